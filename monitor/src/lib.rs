@@ -1,0 +1,13 @@
+//! Statistics of a run, computed from a stream of samples so the monitor process can use
+//! them live and the in-process reference run uses the very same code.
+//!
+//! [`RunStats`] takes the per-tick controller values ([`RunStats::record_tick`]) and the
+//! gate's events ([`RunStats::record_event`]) in any interleaving that keeps each stream
+//! in tick order, and [`RunStats::summary`] gives the [`Summary`] both write as JSON.
+
+pub mod records;
+pub mod report;
+pub mod summary;
+pub mod traffic;
+
+pub use summary::{RunStats, Summary};

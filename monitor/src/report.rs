@@ -1,0 +1,91 @@
+//! The human report: our figures beside the paper's (SPEC §6), saying where they differ.
+
+use std::fmt::Write;
+
+use crate::summary::Summary;
+
+/// What the paper reports for a scenario (Section 4).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PaperFigures {
+    pub events: u64,
+    pub saving_vs_500hz: f64,
+}
+
+/// The paper's figures for the run `s` describes, if the paper made that run (20 s,
+/// 1 kHz or any period, Tc = 3 or 6 with the relative rule, Tc = 3 with the fixed rule).
+pub fn paper_figures(s: &Summary) -> Option<PaperFigures> {
+    if (s.duration_s - 20.0).abs() > 1e-9 {
+        return None;
+    }
+    match (s.rule.as_str(), s.tc_s) {
+        ("relative", tc) if tc == 3.0 => Some(PaperFigures { events: 986, saving_vs_500hz: 0.9014 }),
+        ("relative", tc) if tc == 6.0 => Some(PaperFigures { events: 735, saving_vs_500hz: 1.0 - 735.0 / 10_000.0 }),
+        ("fixed", tc) if tc == 3.0 => Some(PaperFigures { events: 1582, saving_vs_500hz: 0.8418 }),
+        _ => None,
+    }
+}
+
+fn opt(v: Option<f64>, scale: f64, digits: usize) -> String {
+    v.map_or_else(|| "never".to_owned(), |x| format!("{:.*}", digits, x * scale))
+}
+
+/// The trigger and tracking part of the report (the monitor adds traffic and timing).
+pub fn render(s: &Summary) -> String {
+    let mut o = String::new();
+    let _ = writeln!(o, "scenario     {} (rule {}, Tc = {} s, h = {} ms, {} ticks = {:.3} s)",
+        s.scenario, s.rule, s.tc_s, s.sample_period_s * 1e3, s.ticks, s.duration_s);
+    if s.interrupted {
+        let _ = writeln!(o, "             INTERRUPTED before the last tick: figures cover what ran");
+    }
+    let i = &s.inter_event_s;
+    let _ = writeln!(o, "events       {} ({:.1}/s); saving {:.2} % vs this periodic loop, {:.2} % vs 500 Hz, {:.2} % vs 1 kHz",
+        s.events, s.events_per_s, 100.0 * s.saving_vs_periodic, 100.0 * s.saving_vs_500hz, 100.0 * s.saving_vs_1khz);
+    let _ = writeln!(o, "inter-event  min {} / mean {} / p50 {} / p99 {} / max {} ms (min is the Zeno guard)",
+        opt(i.min, 1e3, 1), opt(i.mean, 1e3, 2), opt(i.p50, 1e3, 1), opt(i.p99, 1e3, 1), opt(i.max, 1e3, 1));
+    let st = &s.settling_time_s;
+    let _ = writeln!(o, "settling     |z1| < 2° at {} s, < 1° at {} s, < 0.01 rad at {} s (bound 2·Tc = {} s)",
+        opt(st.deg2, 1.0, 3), opt(st.deg1, 1.0, 3), opt(st.rad0_01, 1.0, 3), s.settling_bound_s);
+    let a = &s.z1_after_2tc_deg;
+    let _ = writeln!(o, "after 2·Tc   z1 max |.| {}°, RMS {}°, mean {}°",
+        opt(a.max, 1.0, 4), opt(a.rms, 1.0, 4), opt(a.mean, 1.0, 4));
+    let t = &s.theta_hat;
+    let _ = writeln!(o, "signals      max |u| {} N·m; θ̂ in [{}, {}], final {}",
+        opt(s.max_abs_u_nm, 1.0, 3), opt(t.min, 1.0, 4), opt(t.max, 1.0, 4), opt(t.last, 1.0, 4));
+    if let Some(f) = s.final_state {
+        let _ = writeln!(o, "final state  x1 = {:.6} rad, x2 = {:.6} rad/s", f.x1_rad, f.x2_rad_s);
+    }
+    if let Some(p) = paper_figures(s) {
+        let _ = writeln!(o, "vs paper     events {} (paper {}, {:+.1} %); saving vs 500 Hz {:.2} % (paper {:.2} %)",
+            s.events, p.events, 100.0 * (s.events as f64 / p.events as f64 - 1.0),
+            100.0 * s.saving_vs_500hz, 100.0 * p.saving_vs_500hz);
+        let converged = st.deg2.is_some_and(|t| t < s.settling_bound_s);
+        let _ = writeln!(o, "             convergence before 2·Tc: ours {}, paper yes{}",
+            if converged { "yes" } else { "NO" },
+            if converged { "" } else { " — this run differs from the paper here" });
+        let _ = writeln!(o, "             (the paper gives neither its integrator, its step nor its fixed threshold m, so its counts are a reference, not a target)");
+    }
+    o
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::summary::RunStats;
+    use protocol::config::Scenario;
+
+    #[test]
+    fn report_names_the_papers_figures_for_the_papers_run() {
+        let mut st = RunStats::new(&Scenario::paper());
+        for k in 0..20_000u64 {
+            st.record_tick(k as f64 * 0.001, if k < 3000 { 0.5 } else { 0.0 }, 1.0);
+            if k % 20 == 0 {
+                st.record_event(k, 1.0);
+            }
+        }
+        let text = render(&st.summary(Some(1.0), None));
+        assert!(text.contains("paper 986"), "{text}");
+        assert!(text.contains("events       1000"), "{text}");
+        assert!(text.contains("ours yes"), "{text}");
+        assert!(text.contains("< 2° at 3.000 s"), "{text}");
+    }
+}

@@ -1,0 +1,361 @@
+//! Trigger and tracking statistics (the `summary.json` schema).
+
+use hdrhistogram::Histogram;
+use protocol::config::Scenario;
+use serde::{Deserialize, Serialize};
+
+/// The settling bands of |z1|, rad: 2°, 1°, 0.01 rad.
+pub const BANDS_RAD: [f64; 3] = [2.0 * std::f64::consts::PI / 180.0, std::f64::consts::PI / 180.0, 0.01];
+
+/// Min / mean / p50 / p99 / max of a set of durations, s (null when the set is empty).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Spread {
+    pub min: Option<f64>,
+    pub mean: Option<f64>,
+    pub p50: Option<f64>,
+    pub p99: Option<f64>,
+    pub max: Option<f64>,
+}
+
+/// One bin of the inter-event histogram: `count` intervals in (previous upper_s, upper_s].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Bin {
+    pub upper_s: f64,
+    pub count: u64,
+}
+
+/// Settling time of |z1| into each band, s: the first sample time after which |z1| stays
+/// inside to the end of the run; null if it never does.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Settling {
+    pub deg2: Option<f64>,
+    pub deg1: Option<f64>,
+    pub rad0_01: Option<f64>,
+}
+
+/// z1 over [2·Tc, end], degrees: max |z1|, RMS, and the signed mean (a steady bias).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct AfterBound {
+    pub max: Option<f64>,
+    pub rms: Option<f64>,
+    pub mean: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct ThetaRange {
+    pub min: Option<f64>,
+    pub max: Option<f64>,
+    /// θ̂ after the run's last update.
+    #[serde(rename = "final")]
+    pub last: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct FinalState {
+    pub x1_rad: f64,
+    pub x2_rad_s: f64,
+}
+
+/// The run's summary, written by `sim --json` and `monitor --summary` alike.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub scenario: String,
+    pub rule: String,
+    pub tc_s: f64,
+    pub sample_period_s: f64,
+    /// Ticks recorded (controller samples).
+    pub ticks: u64,
+    /// Events (actuations) recorded.
+    pub events: u64,
+    pub duration_s: f64,
+    pub events_per_s: f64,
+    pub inter_event_s: Spread,
+    pub inter_event_histogram: Vec<Bin>,
+    /// 1 − events / ticks: against sending every sample of this loop.
+    pub saving_vs_periodic: f64,
+    /// 1 − events / (500 Hz · duration): the paper's comparison.
+    pub saving_vs_500hz: f64,
+    /// 1 − events / (1 kHz · duration).
+    pub saving_vs_1khz: f64,
+    pub settling_bound_s: f64,
+    pub settling_time_s: Settling,
+    pub z1_after_2tc_deg: AfterBound,
+    pub max_abs_u_nm: Option<f64>,
+    pub theta_hat: ThetaRange,
+    pub final_state: Option<FinalState>,
+    /// Per-service traffic (monitor only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub services: Option<crate::traffic::Services>,
+    /// Latency, jitter and deadlines (monitor, realtime clock only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub realtime: Option<crate::traffic::RealtimeFigures>,
+    /// True when the run was stopped (Ctrl-C) before its last tick.
+    #[serde(default)]
+    pub interrupted: bool,
+}
+
+/// Streaming settling detector for one band.
+#[derive(Debug, Clone, Copy, Default)]
+struct Band {
+    /// Time of the first sample of the current run of inside samples; None while outside.
+    inside_since_s: Option<f64>,
+}
+
+/// The statistics accumulator.
+#[derive(Debug, Clone)]
+pub struct RunStats {
+    scenario: String,
+    rule: String,
+    tc_s: f64,
+    h_s: f64,
+    bound_s: f64,
+    ticks: u64,
+    bands: [Band; 3],
+    after_n: u64,
+    after_sum: f64,
+    after_sumsq: f64,
+    after_max: f64,
+    theta_min: f64,
+    theta_max: f64,
+    events: u64,
+    last_event_tick: Option<u64>,
+    /// Inter-event intervals in ticks (exact below 2048 ticks at 3 significant figures).
+    intervals: Histogram<u64>,
+    interval_min: u64,
+    interval_max: u64,
+    interval_sum: u64,
+    max_abs_u: f64,
+}
+
+impl RunStats {
+    pub fn new(s: &Scenario) -> Self {
+        Self {
+            scenario: s.name().to_owned(),
+            rule: s.trigger().rule.to_string(),
+            tc_s: s.controller().tc_s,
+            h_s: s.h_s(),
+            bound_s: s.settling_bound_s(),
+            ticks: 0,
+            bands: [Band::default(); 3],
+            after_n: 0,
+            after_sum: 0.0,
+            after_sumsq: 0.0,
+            after_max: 0.0,
+            theta_min: f64::INFINITY,
+            theta_max: f64::NEG_INFINITY,
+            events: 0,
+            last_event_tick: None,
+            // 3 significant figures, auto-resizing: cannot fail.
+            intervals: Histogram::new(3).unwrap_or_else(|_| unreachable!("sigfig 3 is valid")),
+            interval_min: u64::MAX,
+            interval_max: 0,
+            interval_sum: 0,
+            max_abs_u: 0.0,
+        }
+    }
+
+    /// One controller sample: time, z1 (rad) and the θ̂ used at that tick.
+    pub fn record_tick(&mut self, t_s: f64, z1_rad: f64, theta_hat: f64) {
+        self.ticks += 1;
+        let a = z1_rad.abs();
+        for (band, limit) in self.bands.iter_mut().zip(BANDS_RAD) {
+            if a <= limit {
+                band.inside_since_s.get_or_insert(t_s);
+            } else {
+                band.inside_since_s = None;
+            }
+        }
+        if t_s >= self.bound_s {
+            let deg = z1_rad.to_degrees();
+            self.after_n += 1;
+            self.after_sum += deg;
+            self.after_sumsq += deg * deg;
+            self.after_max = self.after_max.max(deg.abs());
+        }
+        self.theta_min = self.theta_min.min(theta_hat);
+        self.theta_max = self.theta_max.max(theta_hat);
+    }
+
+    /// One event of the gate at `tick` sending `u_nm`.
+    pub fn record_event(&mut self, tick: u64, u_nm: f64) {
+        self.events += 1;
+        if let Some(prev) = self.last_event_tick {
+            let d = tick.saturating_sub(prev).max(1);
+            // Auto-resizing histogram: recording cannot fail for d ≥ 1.
+            let _ = self.intervals.record(d);
+            self.interval_min = self.interval_min.min(d);
+            self.interval_max = self.interval_max.max(d);
+            self.interval_sum += d;
+        }
+        self.last_event_tick = Some(tick);
+        self.max_abs_u = self.max_abs_u.max(u_nm.abs());
+    }
+
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+    pub fn events(&self) -> u64 {
+        self.events
+    }
+
+    /// The summary so far. `theta_final`: θ̂ after the last update; `final_state`: x at
+    /// the end of the run (both None if not known yet).
+    pub fn summary(&self, theta_final: Option<f64>, final_state: Option<FinalState>) -> Summary {
+        let h = self.h_s;
+        let duration = self.ticks as f64 * h;
+        let n_int = self.intervals.len();
+        let inter = if n_int == 0 {
+            Spread::default()
+        } else {
+            Spread {
+                min: Some(self.interval_min as f64 * h),
+                mean: Some(self.interval_sum as f64 / n_int as f64 * h),
+                p50: Some(self.intervals.value_at_quantile(0.5) as f64 * h),
+                p99: Some(self.intervals.value_at_quantile(0.99) as f64 * h),
+                max: Some(self.interval_max as f64 * h),
+            }
+        };
+        let histogram = if n_int == 0 {
+            Vec::new()
+        } else {
+            self.intervals
+                .iter_log(1, 2.0)
+                .map(|v| Bin { upper_s: v.value_iterated_to() as f64 * h, count: v.count_since_last_iteration() })
+                .collect()
+        };
+        let saving = |reference: f64| if reference > 0.0 { 1.0 - self.events as f64 / reference } else { 0.0 };
+        let after = if self.after_n == 0 {
+            AfterBound::default()
+        } else {
+            let n = self.after_n as f64;
+            AfterBound {
+                max: Some(self.after_max),
+                rms: Some((self.after_sumsq / n).sqrt()),
+                mean: Some(self.after_sum / n),
+            }
+        };
+        let seen = self.ticks > 0;
+        Summary {
+            scenario: self.scenario.clone(),
+            rule: self.rule.clone(),
+            tc_s: self.tc_s,
+            sample_period_s: h,
+            ticks: self.ticks,
+            events: self.events,
+            duration_s: duration,
+            events_per_s: if duration > 0.0 { self.events as f64 / duration } else { 0.0 },
+            inter_event_s: inter,
+            inter_event_histogram: histogram,
+            saving_vs_periodic: saving(self.ticks as f64),
+            saving_vs_500hz: saving(500.0 * duration),
+            saving_vs_1khz: saving(1000.0 * duration),
+            settling_bound_s: self.bound_s,
+            settling_time_s: Settling {
+                deg2: self.bands[0].inside_since_s,
+                deg1: self.bands[1].inside_since_s,
+                rad0_01: self.bands[2].inside_since_s,
+            },
+            z1_after_2tc_deg: after,
+            max_abs_u_nm: (self.events > 0).then_some(self.max_abs_u),
+            theta_hat: ThetaRange {
+                min: seen.then_some(self.theta_min),
+                max: seen.then_some(self.theta_max),
+                last: theta_final,
+            },
+            final_state,
+            services: None,
+            realtime: None,
+            interrupted: false,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stats() -> RunStats {
+        RunStats::new(&Scenario::paper())
+    }
+
+    #[test]
+    fn settling_is_the_first_time_after_the_last_excursion() {
+        let mut s = stats();
+        let h = 0.001;
+        // |z1| = 0.1 rad until t = 1 s, 0.02 rad (inside 2°, outside 1°) until 2 s, one
+        // excursion to 0.05 at 2.5 s, then 0.001 rad to the end at 10 s.
+        for k in 0..10_000u64 {
+            let t = k as f64 * h;
+            let z = if k < 1000 {
+                0.1
+            } else if k < 2000 {
+                -0.02
+            } else if k == 2500 {
+                0.05
+            } else {
+                0.001
+            };
+            s.record_tick(t, z, 1.0);
+        }
+        let sum = s.summary(None, None);
+        assert_eq!(sum.settling_time_s.deg2, Some(2501.0 * h));
+        assert_eq!(sum.settling_time_s.deg1, Some(2501.0 * h));
+        assert_eq!(sum.settling_time_s.rad0_01, Some(2501.0 * h));
+        // After 2·Tc = 6 s: |z1| = 0.001 rad throughout.
+        let deg = 0.001f64.to_degrees();
+        assert!((sum.z1_after_2tc_deg.max.unwrap() - deg).abs() < 1e-15);
+        assert!((sum.z1_after_2tc_deg.rms.unwrap() - deg).abs() < 1e-12);
+        assert!((sum.z1_after_2tc_deg.mean.unwrap() - deg).abs() < 1e-12);
+    }
+
+    #[test]
+    fn never_settling_is_null_and_always_inside_is_zero() {
+        let mut s = stats();
+        s.record_tick(0.0, 0.0, 1.0);
+        s.record_tick(0.001, 0.0, 1.0);
+        assert_eq!(s.summary(None, None).settling_time_s.deg1, Some(0.0));
+        s.record_tick(0.002, 1.0, 1.0);
+        let sum = s.summary(None, None);
+        assert_eq!(sum.settling_time_s.deg2, None);
+        assert_eq!(sum.settling_time_s.rad0_01, None);
+    }
+
+    #[test]
+    fn inter_event_figures_and_savings() {
+        let mut s = stats();
+        for k in 0..1000 {
+            s.record_tick(k as f64 * 0.001, 0.0, 0.5 + k as f64 * 1e-3);
+        }
+        // Events at ticks 0, 1, 3, 7, 107: intervals 1, 2, 4, 100 ticks.
+        for (tick, u) in [(0, 1.0), (1, -3.0), (3, 2.0), (7, 0.0), (107, 1.5)] {
+            s.record_event(tick, u);
+        }
+        let sum = s.summary(Some(0.25), Some(FinalState { x1_rad: 0.1, x2_rad_s: 0.2 }));
+        assert_eq!(sum.events, 5);
+        assert_eq!(sum.ticks, 1000);
+        let i = sum.inter_event_s;
+        assert_eq!(i.min, Some(0.001));
+        assert_eq!(i.max, Some(0.1));
+        assert!((i.mean.unwrap() - 0.107 / 4.0).abs() < 1e-15);
+        assert_eq!(i.p50, Some(0.002));
+        assert_eq!(i.p99, Some(0.1));
+        assert_eq!(sum.inter_event_histogram.iter().map(|b| b.count).sum::<u64>(), 4);
+        assert_eq!(sum.saving_vs_periodic, 1.0 - 5.0 / 1000.0);
+        assert_eq!(sum.saving_vs_500hz, 1.0 - 5.0 / 500.0);
+        assert_eq!(sum.saving_vs_1khz, 1.0 - 5.0 / 1000.0);
+        assert_eq!(sum.max_abs_u_nm, Some(3.0));
+        assert_eq!(sum.theta_hat.min, Some(0.5));
+        assert!((sum.theta_hat.max.unwrap() - 1.499).abs() < 1e-12);
+        assert_eq!(sum.theta_hat.last, Some(0.25));
+        // The JSON schema: the keys the tests and scripts read.
+        let json = serde_json::to_value(&sum).unwrap();
+        for key in ["ticks", "events", "inter_event_s", "saving_vs_periodic", "settling_time_s",
+                    "z1_after_2tc_deg", "max_abs_u_nm", "theta_hat", "final_state"] {
+            assert!(json.get(key).is_some(), "missing {key}");
+        }
+        assert!(json["theta_hat"].get("final").is_some());
+        assert!(json["settling_time_s"].get("rad0_01").is_some());
+        let back: Summary = serde_json::from_value(json).unwrap();
+        assert_eq!(back, sum);
+    }
+}

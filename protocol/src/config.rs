@@ -1,0 +1,630 @@
+//! Scenario configuration: every parameter of SPEC §1–5, read from TOML, overridden from
+//! the command line, validated once.
+//!
+//! Two layers, as in ripgrep's `lowargs`/`hiargs`: [`RawScenario`] is what the file and
+//! the flags say (serde, every key optional with the paper's default), [`Scenario`] is
+//! the validated form the cores use. Every key carries its unit in its name where it has
+//! one. A value that breaks a rule is rejected with the key, the value and the rule.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// Why a scenario could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The scenario file could not be read.
+    #[error("reading scenario file {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// The scenario file is not valid TOML or has unknown keys / wrong types.
+    #[error("parsing scenario file {path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    /// A parameter breaks one of the rules of SPEC §3 or an obvious physical rule.
+    #[error("invalid scenario: `{key}` = {value} breaks the rule: {rule}")]
+    Invalid {
+        /// The TOML key, `section.key`.
+        key: &'static str,
+        /// The offending value as written.
+        value: String,
+        /// The rule in words.
+        rule: String,
+    },
+}
+
+/// Which event rule the gate applies (SPEC §3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum TriggerRule {
+    /// Time-varying threshold, eq. (35): |e| ≥ ν|u| + r1.
+    Relative,
+    /// Fixed threshold (the paper's Fig. 9 comparison): |e| ≥ m.
+    Fixed,
+    /// Every sample is sent (the baseline).
+    Periodic,
+}
+
+impl std::fmt::Display for TriggerRule {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            TriggerRule::Relative => "relative",
+            TriggerRule::Fixed => "fixed",
+            TriggerRule::Periodic => "periodic",
+        })
+    }
+}
+
+/// The manipulator, eq. (1)–(2), Table 1.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantParams {
+    /// Link mass m, kg.
+    pub mass_kg: f64,
+    /// Link length l, m.
+    pub length_m: f64,
+    /// Viscous friction c0, N·m·s/rad.
+    pub friction_nm_s_rad: f64,
+    /// Gravitational acceleration g, m/s².
+    pub gravity_m_s2: f64,
+}
+
+impl Default for PlantParams {
+    fn default() -> Self {
+        Self { mass_kg: 1.0, length_m: 0.5, friction_nm_s_rad: 1.0, gravity_m_s2: 9.8 }
+    }
+}
+
+impl PlantParams {
+    /// Inertia I = (4/3) m l², kg·m².
+    pub fn inertia_kg_m2(&self) -> f64 {
+        4.0 / 3.0 * self.mass_kg * self.length_m * self.length_m
+    }
+    /// Input gain g1 = 1/I, 1/(kg·m²): the one plant constant the controller knows.
+    pub fn input_gain(&self) -> f64 {
+        1.0 / self.inertia_kg_m2()
+    }
+}
+
+/// A sinusoid `amplitude · sin(frequency · t)`: the disturbance d(t) and the reference y_d(t).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Disturbance {
+    /// Amplitude of d(t), N·m.
+    pub amplitude_nm: f64,
+    /// Angular frequency of d(t), rad/s.
+    pub frequency_rad_s: f64,
+}
+
+impl Default for Disturbance {
+    fn default() -> Self {
+        Self { amplitude_nm: 1.0, frequency_rad_s: 1.0 }
+    }
+}
+
+/// The reference y_d(t) = amplitude · sin(frequency · t).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Reference {
+    /// Amplitude of y_d, rad.
+    pub amplitude_rad: f64,
+    /// Angular frequency of y_d, rad/s.
+    pub frequency_rad_s: f64,
+}
+
+impl Default for Reference {
+    fn default() -> Self {
+        Self { amplitude_rad: 0.72, frequency_rad_s: 1.0 }
+    }
+}
+
+/// Initial plant state x(0).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InitialState {
+    /// Joint angle q(0), rad.
+    pub q_rad: f64,
+    /// Joint velocity q'(0), rad/s.
+    pub q_dot_rad_s: f64,
+}
+
+impl Default for InitialState {
+    fn default() -> Self {
+        Self { q_rad: 1.0, q_dot_rad_s: 1.5 }
+    }
+}
+
+/// Backstepping and adaptive-law parameters, eq. (14)–(16), (30)–(33).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerParams {
+    /// Predefined-time exponent β, dimensionless, 0 < β < 1.
+    pub beta: f64,
+    /// Predefined-time constant Tc, s: the settling time is bounded by 2·Tc.
+    pub tc_s: f64,
+    /// ρ in tanh(z2 Sn / ρ), eq. (31)–(32), > 0.
+    pub rho: f64,
+    /// ε1 in α1, eq. (30), > 0.
+    pub epsilon1: f64,
+    /// ε2 in α2, eq. (31), > 0.
+    pub epsilon2: f64,
+    /// Adaptation gain r, eq. (32), > 0.
+    pub r: f64,
+    /// ζ in the tanh smoothing of ψ, eq. (33), > 0.
+    pub zeta: f64,
+    /// Initial adaptive parameter θ̂(0), ≥ 0.
+    pub theta_hat0: f64,
+}
+
+impl Default for ControllerParams {
+    fn default() -> Self {
+        Self {
+            beta: 4.0 / 9.0,
+            tc_s: 3.0,
+            rho: 1.0,
+            epsilon1: 0.001,
+            epsilon2: 0.001,
+            r: 0.1,
+            zeta: 5.0,
+            theta_hat0: 1.0,
+        }
+    }
+}
+
+/// The radial-basis-function network, eq. (10)–(11).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RbfParams {
+    /// Number of Gaussian nodes l, ≥ 1.
+    pub nodes: usize,
+    /// First centre c_1 (every input coordinate), same units as the inputs (rad, rad/s).
+    pub centre_min: f64,
+    /// Last centre c_l; the centres are evenly spaced on [centre_min, centre_max].
+    pub centre_max: f64,
+    /// Width η of every node, same units as the inputs, > 0.
+    pub width: f64,
+}
+
+impl Default for RbfParams {
+    fn default() -> Self {
+        Self { nodes: 7, centre_min: -1.5, centre_max: 1.5, width: 10.0 }
+    }
+}
+
+/// The event-triggered mechanism, eq. (33)–(35).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TriggerParams {
+    /// Which rule the gate applies.
+    pub rule: TriggerRule,
+    /// ν: relative part of the threshold, also in ψ's gain (1 + ν); 0 < ν < 1.
+    pub nu: f64,
+    /// r1: absolute part of the relative threshold, N·m, > 0.
+    pub r1_nm: f64,
+    /// r̄1: robustness term of ψ, N·m, > r1 / (1 − ν).
+    pub r_bar1_nm: f64,
+    /// m: the fixed rule's threshold, N·m, > 0 (not given by the paper).
+    pub fixed_threshold_nm: f64,
+}
+
+impl Default for TriggerParams {
+    fn default() -> Self {
+        Self {
+            rule: TriggerRule::Relative,
+            nu: 0.2,
+            r1_nm: 0.5,
+            r_bar1_nm: 11.0,
+            fixed_threshold_nm: 0.5,
+        }
+    }
+}
+
+/// The sampled-data loop, SPEC §5.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimulationParams {
+    /// Sample period h, s (1 ms = a 1 kHz sensor).
+    pub sample_period_s: f64,
+    /// Classic RK4 sub-steps per sample period, ≥ 1.
+    pub rk4_substeps: u32,
+    /// Length of the run, s; the run has round(duration / h) ticks.
+    pub duration_s: f64,
+}
+
+impl Default for SimulationParams {
+    fn default() -> Self {
+        Self { sample_period_s: 0.001, rk4_substeps: 10, duration_s: 20.0 }
+    }
+}
+
+/// A scenario as the file says it, before validation. Every section and key may be
+/// omitted; what is omitted takes the paper's value.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawScenario {
+    /// A one-line name for reports.
+    pub name: Option<String>,
+    pub plant: PlantParams,
+    pub disturbance: Disturbance,
+    pub reference: Reference,
+    pub initial: InitialState,
+    pub controller: ControllerParams,
+    pub rbf: RbfParams,
+    pub trigger: TriggerParams,
+    pub simulation: SimulationParams,
+}
+
+/// Command-line overrides shared by `sim` and every process of the stack, so one flag
+/// means the same thing everywhere.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct Overrides {
+    /// Predefined-time constant Tc, s (settling bound 2·Tc) [file: controller.tc_s]
+    #[arg(long, value_name = "S")]
+    pub tc: Option<f64>,
+    /// Event rule [file: trigger.rule]
+    #[arg(long, value_enum)]
+    pub rule: Option<TriggerRule>,
+    /// Fixed-rule threshold m, N·m [file: trigger.fixed_threshold_nm]
+    #[arg(long, value_name = "NM")]
+    pub threshold: Option<f64>,
+    /// Run length, s [file: simulation.duration_s]
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Sample period h, s [file: simulation.sample_period_s]
+    #[arg(long, value_name = "S")]
+    pub sample_period: Option<f64>,
+    /// RK4 sub-steps per sample [file: simulation.rk4_substeps]
+    #[arg(long, value_name = "N")]
+    pub substeps: Option<u32>,
+    /// Initial joint angle q(0), rad [file: initial.q_rad]
+    #[arg(long, value_name = "RAD", allow_hyphen_values = true)]
+    pub q0: Option<f64>,
+    /// Initial joint velocity q'(0), rad/s [file: initial.q_dot_rad_s]
+    #[arg(long, value_name = "RAD_S", allow_hyphen_values = true)]
+    pub q_dot0: Option<f64>,
+}
+
+impl RawScenario {
+    /// Reads a TOML scenario file (unknown keys are an error: a typo must not silently
+    /// fall back to a default).
+    pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ConfigError::Read { path: path.to_owned(), source })?;
+        Self::from_toml(&text).map_err(|message| ConfigError::Parse { path: path.to_owned(), message })
+    }
+
+    /// Parses TOML text; the error is the parser's message.
+    pub fn from_toml(text: &str) -> Result<Self, String> {
+        toml::from_str(text).map_err(|e| e.to_string())
+    }
+
+    /// Applies the command-line overrides on top of the file's values.
+    pub fn apply(&mut self, o: &Overrides) {
+        if let Some(v) = o.tc {
+            self.controller.tc_s = v;
+        }
+        if let Some(v) = o.rule {
+            self.trigger.rule = v;
+        }
+        if let Some(v) = o.threshold {
+            self.trigger.fixed_threshold_nm = v;
+        }
+        if let Some(v) = o.duration {
+            self.simulation.duration_s = v;
+        }
+        if let Some(v) = o.sample_period {
+            self.simulation.sample_period_s = v;
+        }
+        if let Some(v) = o.substeps {
+            self.simulation.rk4_substeps = v;
+        }
+        if let Some(v) = o.q0 {
+            self.initial.q_rad = v;
+        }
+        if let Some(v) = o.q_dot0 {
+            self.initial.q_dot_rad_s = v;
+        }
+    }
+
+    /// Checks every rule once; the result is the configuration the cores use.
+    pub fn validate(self) -> Result<Scenario, ConfigError> {
+        let finite: [(&'static str, f64); 26] = [
+            ("plant.mass_kg", self.plant.mass_kg),
+            ("plant.length_m", self.plant.length_m),
+            ("plant.friction_nm_s_rad", self.plant.friction_nm_s_rad),
+            ("plant.gravity_m_s2", self.plant.gravity_m_s2),
+            ("disturbance.amplitude_nm", self.disturbance.amplitude_nm),
+            ("disturbance.frequency_rad_s", self.disturbance.frequency_rad_s),
+            ("reference.amplitude_rad", self.reference.amplitude_rad),
+            ("reference.frequency_rad_s", self.reference.frequency_rad_s),
+            ("initial.q_rad", self.initial.q_rad),
+            ("initial.q_dot_rad_s", self.initial.q_dot_rad_s),
+            ("controller.beta", self.controller.beta),
+            ("controller.tc_s", self.controller.tc_s),
+            ("controller.rho", self.controller.rho),
+            ("controller.epsilon1", self.controller.epsilon1),
+            ("controller.epsilon2", self.controller.epsilon2),
+            ("controller.r", self.controller.r),
+            ("controller.zeta", self.controller.zeta),
+            ("controller.theta_hat0", self.controller.theta_hat0),
+            ("rbf.centre_min", self.rbf.centre_min),
+            ("rbf.centre_max", self.rbf.centre_max),
+            ("rbf.width", self.rbf.width),
+            ("trigger.nu", self.trigger.nu),
+            ("trigger.r1_nm", self.trigger.r1_nm),
+            ("trigger.r_bar1_nm", self.trigger.r_bar1_nm),
+            ("trigger.fixed_threshold_nm", self.trigger.fixed_threshold_nm),
+            ("simulation.sample_period_s", self.simulation.sample_period_s),
+        ];
+        for (key, value) in finite {
+            require(value.is_finite(), key, value, "must be a finite number")?;
+        }
+        let duration = self.simulation.duration_s;
+        require(duration.is_finite(), "simulation.duration_s", duration, "must be a finite number")?;
+
+        let positive: [(&'static str, f64, &str); 13] = [
+            ("plant.mass_kg", self.plant.mass_kg, "the link mass must be > 0"),
+            ("plant.length_m", self.plant.length_m, "the link length must be > 0"),
+            ("controller.tc_s", self.controller.tc_s, "Tc > 0 (SPEC §3)"),
+            ("controller.rho", self.controller.rho, "ρ > 0 (SPEC §3)"),
+            ("controller.epsilon1", self.controller.epsilon1, "ε1 > 0 (SPEC §3)"),
+            ("controller.epsilon2", self.controller.epsilon2, "ε2 > 0 (SPEC §3)"),
+            ("controller.r", self.controller.r, "r > 0 (SPEC §3)"),
+            ("controller.zeta", self.controller.zeta, "ζ > 0 (SPEC §3)"),
+            ("trigger.r1_nm", self.trigger.r1_nm, "r1 > 0 (SPEC §3)"),
+            ("trigger.fixed_threshold_nm", self.trigger.fixed_threshold_nm, "the fixed threshold m must be > 0"),
+            ("rbf.width", self.rbf.width, "the RBF width η must be > 0"),
+            ("simulation.sample_period_s", self.simulation.sample_period_s, "the sample period must be > 0"),
+            ("simulation.duration_s", duration, "the duration must be > 0"),
+        ];
+        for (key, value, rule) in positive {
+            require(value > 0.0, key, value, rule)?;
+        }
+        let p = &self.plant;
+        require(p.friction_nm_s_rad >= 0.0, "plant.friction_nm_s_rad", p.friction_nm_s_rad, "friction c0 ≥ 0")?;
+        require(p.gravity_m_s2 >= 0.0, "plant.gravity_m_s2", p.gravity_m_s2, "gravity g ≥ 0")?;
+
+        let c = &self.controller;
+        require(c.beta > 0.0 && c.beta < 1.0, "controller.beta", c.beta, "0 < β < 1 (SPEC §3)")?;
+        require(c.theta_hat0 >= 0.0, "controller.theta_hat0", c.theta_hat0, "θ̂(0) ≥ 0 (Lemma 6)")?;
+
+        let t = &self.trigger;
+        require(t.nu > 0.0 && t.nu < 1.0, "trigger.nu", t.nu, "0 < ν < 1 (SPEC §3)")?;
+        let bound = t.r1_nm / (1.0 - t.nu);
+        if t.r_bar1_nm <= bound {
+            return Err(ConfigError::Invalid {
+                key: "trigger.r_bar1_nm",
+                value: t.r_bar1_nm.to_string(),
+                rule: format!("r̄1 > r1 / (1 − ν) = {bound} (SPEC §3)"),
+            });
+        }
+
+        let r = &self.rbf;
+        if r.nodes == 0 {
+            return Err(ConfigError::Invalid {
+                key: "rbf.nodes",
+                value: "0".into(),
+                rule: "the RBF network needs at least one node".into(),
+            });
+        }
+        require(r.centre_max >= r.centre_min, "rbf.centre_max", r.centre_max, "centre_max ≥ centre_min")?;
+
+        let s = &self.simulation;
+        if s.rk4_substeps == 0 {
+            return Err(ConfigError::Invalid {
+                key: "simulation.rk4_substeps",
+                value: "0".into(),
+                rule: "at least one RK4 sub-step per sample".into(),
+            });
+        }
+        let ticks_f = (s.duration_s / s.sample_period_s).round();
+        if ticks_f < 1.0 || ticks_f > u32::MAX as f64 {
+            return Err(ConfigError::Invalid {
+                key: "simulation.duration_s",
+                value: s.duration_s.to_string(),
+                rule: format!(
+                    "duration / sample period must give between 1 and {} ticks (gives {ticks_f})",
+                    u32::MAX
+                ),
+            });
+        }
+        Ok(Scenario { raw: self, ticks: ticks_f as u64 })
+    }
+}
+
+fn require(ok: bool, key: &'static str, value: f64, rule: &str) -> Result<(), ConfigError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(ConfigError::Invalid { key, value: value.to_string(), rule: rule.to_owned() })
+    }
+}
+
+/// A validated scenario: every rule of SPEC §3 holds. Built only by [`RawScenario::validate`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    raw: RawScenario,
+    ticks: u64,
+}
+
+impl Scenario {
+    /// Reads `path`, applies `overrides`, validates.
+    pub fn load(path: &Path, overrides: &Overrides) -> Result<Self, ConfigError> {
+        let mut raw = RawScenario::from_file(path)?;
+        raw.apply(overrides);
+        raw.validate()
+    }
+
+    /// The paper's scenario (every default), validated.
+    pub fn paper() -> Self {
+        // The defaults are the paper's and satisfy every rule; a failure here is a bug
+        // in this file, caught by the tests.
+        RawScenario::default().validate().unwrap_or_else(|e| panic!("paper defaults invalid: {e}"))
+    }
+
+    pub fn name(&self) -> &str {
+        self.raw.name.as_deref().unwrap_or("unnamed scenario")
+    }
+    pub fn plant(&self) -> &PlantParams {
+        &self.raw.plant
+    }
+    pub fn disturbance(&self) -> &Disturbance {
+        &self.raw.disturbance
+    }
+    pub fn reference(&self) -> &Reference {
+        &self.raw.reference
+    }
+    pub fn initial(&self) -> &InitialState {
+        &self.raw.initial
+    }
+    pub fn controller(&self) -> &ControllerParams {
+        &self.raw.controller
+    }
+    pub fn rbf(&self) -> &RbfParams {
+        &self.raw.rbf
+    }
+    pub fn trigger(&self) -> &TriggerParams {
+        &self.raw.trigger
+    }
+    pub fn simulation(&self) -> &SimulationParams {
+        &self.raw.simulation
+    }
+    /// Sample period h, s.
+    pub fn h_s(&self) -> f64 {
+        self.raw.simulation.sample_period_s
+    }
+    /// Number of ticks N = round(duration / h).
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+    /// The settling-time bound 2·Tc, s.
+    pub fn settling_bound_s(&self) -> f64 {
+        2.0 * self.raw.controller.tc_s
+    }
+    /// The run time t = k·h of tick k, s. Computed by multiplication, never by
+    /// accumulation, so every process agrees on it bit for bit.
+    pub fn time_of_tick(&self, tick: u64) -> f64 {
+        tick as f64 * self.raw.simulation.sample_period_s
+    }
+    /// The effective (overridden) scenario as TOML, for records.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(&self.raw).unwrap_or_default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rejects(toml_text: &str, key: &str) {
+        let raw = RawScenario::from_toml(toml_text).expect("test TOML parses");
+        match raw.validate() {
+            Err(ConfigError::Invalid { key: k, ref rule, ref value }) => {
+                assert_eq!(k, key, "wrong key blamed (rule: {rule}, value: {value})");
+                let msg = raw_err_message(toml_text);
+                assert!(msg.contains(key), "message does not name the key: {msg}");
+            }
+            other => panic!("expected {key} to be rejected, got {other:?}"),
+        }
+    }
+
+    fn raw_err_message(toml_text: &str) -> String {
+        RawScenario::from_toml(toml_text).unwrap().validate().unwrap_err().to_string()
+    }
+
+    #[test]
+    fn paper_defaults_are_valid_and_are_the_papers() {
+        let s = Scenario::paper();
+        assert_eq!(s.ticks(), 20_000);
+        assert_eq!(s.controller().beta, 4.0 / 9.0);
+        assert_eq!(s.plant().input_gain(), 3.0);
+        assert_eq!(s.trigger().r_bar1_nm, 11.0);
+        assert_eq!(s.settling_bound_s(), 6.0);
+    }
+
+    #[test]
+    fn shipped_scenarios_load() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config");
+        for (file, tc, rule) in [
+            ("paper-tc3.toml", 3.0, TriggerRule::Relative),
+            ("paper-tc6.toml", 6.0, TriggerRule::Relative),
+            ("fixed-threshold.toml", 3.0, TriggerRule::Fixed),
+            ("periodic.toml", 3.0, TriggerRule::Periodic),
+        ] {
+            let s = Scenario::load(&dir.join(file), &Overrides::default())
+                .unwrap_or_else(|e| panic!("{file}: {e}"));
+            assert_eq!(s.controller().tc_s, tc, "{file}");
+            assert_eq!(s.trigger().rule, rule, "{file}");
+            // Every shipped file spells out the paper's parameters.
+            assert_eq!(s.controller().beta, 4.0 / 9.0, "{file}");
+        }
+    }
+
+    #[test]
+    fn overrides_win_over_the_file() {
+        let mut raw = RawScenario::default();
+        raw.apply(&Overrides {
+            tc: Some(6.0),
+            rule: Some(TriggerRule::Periodic),
+            duration: Some(1.0),
+            q0: Some(-0.5),
+            ..Default::default()
+        });
+        let s = raw.validate().unwrap();
+        assert_eq!(s.controller().tc_s, 6.0);
+        assert_eq!(s.trigger().rule, TriggerRule::Periodic);
+        assert_eq!(s.ticks(), 1000);
+        assert_eq!(s.initial().q_rad, -0.5);
+    }
+
+    #[test]
+    fn unknown_keys_are_errors() {
+        let e = RawScenario::from_toml("[controller]\ntc = 3.0\n").unwrap_err();
+        assert!(e.contains("tc"), "{e}");
+    }
+
+    #[test]
+    fn every_rule_rejects_with_the_key() {
+        rejects("[controller]\nbeta = 1.0", "controller.beta");
+        rejects("[controller]\nbeta = 0.0", "controller.beta");
+        rejects("[controller]\ntc_s = 0.0", "controller.tc_s");
+        rejects("[controller]\ntc_s = -3.0", "controller.tc_s");
+        rejects("[controller]\nrho = 0.0", "controller.rho");
+        rejects("[controller]\nepsilon1 = 0.0", "controller.epsilon1");
+        rejects("[controller]\nepsilon2 = -1e-3", "controller.epsilon2");
+        rejects("[controller]\nr = 0.0", "controller.r");
+        rejects("[controller]\nzeta = 0.0", "controller.zeta");
+        rejects("[controller]\ntheta_hat0 = -1.0", "controller.theta_hat0");
+        rejects("[controller]\ntc_s = nan", "controller.tc_s");
+        rejects("[controller]\nrho = inf", "controller.rho");
+        rejects("[trigger]\nnu = 1.0", "trigger.nu");
+        rejects("[trigger]\nnu = 0.0", "trigger.nu");
+        rejects("[trigger]\nr1_nm = 0.0", "trigger.r1_nm");
+        // r̄1 must exceed r1 / (1 − ν) = 0.5 / 0.8 = 0.625.
+        rejects("[trigger]\nr_bar1_nm = 0.625", "trigger.r_bar1_nm");
+        rejects("[trigger]\nfixed_threshold_nm = 0.0", "trigger.fixed_threshold_nm");
+        rejects("[rbf]\nnodes = 0", "rbf.nodes");
+        rejects("[rbf]\nwidth = 0.0", "rbf.width");
+        rejects("[rbf]\ncentre_min = 1.0\ncentre_max = -1.0", "rbf.centre_max");
+        rejects("[simulation]\nsample_period_s = 0.0", "simulation.sample_period_s");
+        rejects("[simulation]\nduration_s = 0.0", "simulation.duration_s");
+        rejects("[simulation]\nduration_s = 1e-9", "simulation.duration_s");
+        rejects("[simulation]\nrk4_substeps = 0", "simulation.rk4_substeps");
+        rejects("[plant]\nmass_kg = 0.0", "plant.mass_kg");
+        rejects("[plant]\nlength_m = -0.5", "plant.length_m");
+        rejects("[plant]\nfriction_nm_s_rad = -1.0", "plant.friction_nm_s_rad");
+        rejects("[plant]\ngravity_m_s2 = -9.8", "plant.gravity_m_s2");
+        rejects("[initial]\nq_rad = nan", "initial.q_rad");
+        rejects("[disturbance]\namplitude_nm = inf", "disturbance.amplitude_nm");
+        rejects("[reference]\namplitude_rad = nan", "reference.amplitude_rad");
+    }
+
+    #[test]
+    fn rejection_message_names_value_and_rule() {
+        let msg = raw_err_message("[trigger]\nr_bar1_nm = 0.6");
+        assert!(msg.contains("trigger.r_bar1_nm") && msg.contains("0.6") && msg.contains("0.625"), "{msg}");
+        let msg = raw_err_message("[controller]\nbeta = 1.5");
+        assert!(msg.contains("1.5") && msg.contains("0 < β < 1"), "{msg}");
+    }
+}

@@ -1,0 +1,179 @@
+//! The samples the processes exchange, named by who publishes them.
+//!
+//! Every type is `#[repr(C)]`, fixed-size and `ZeroCopySend` with an explicit
+//! `#[type_name]`, so iceoryx2's C, C++ and Python bindings and the `iox2` tool can read
+//! them with the same layout. Every sample carries its publisher's `seq` (0, 1, 2, … over
+//! the data samples), so a reader knows how many were sent even if it missed some.
+//! Timestamps are CLOCK_MONOTONIC nanoseconds ([`monotonic_ns`]), comparable across the
+//! processes of one machine.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// `flags` bit: this is the last data tick of the run.
+pub const FLAG_LAST_TICK: u32 = 1;
+/// `flags` bit: end-of-run marker, not a data sample (its `seq` is the number of data
+/// samples the publisher sent; it is not counted as traffic).
+pub const FLAG_END: u32 = 2;
+
+/// Published by the plant (simulated or a hardware driver) every tick on
+/// [`crate::services::PLANT_STATE`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ArmPlantState")]
+pub struct PlantState {
+    /// Publisher sequence number over data samples: 0, 1, 2, …
+    pub seq: u64,
+    /// Tick index k; the sample is x(k·h).
+    pub tick: u64,
+    /// Run time t = k·h, s.
+    pub t_s: f64,
+    /// Joint angle x1 = q, rad.
+    pub q_rad: f64,
+    /// Joint velocity x2 = q', rad/s.
+    pub q_dot_rad_s: f64,
+    /// Torque the actuator holds from this tick on, N·m (before this tick's decision in
+    /// stepped mode; the newest received actuation in realtime mode).
+    pub torque_applied_nm: f64,
+    /// CLOCK_MONOTONIC time of publication, ns.
+    pub publish_ns: u64,
+    /// Gate actuations received by the plant so far (data samples only).
+    pub actuations_received: u64,
+    /// `seq` of the newest actuation applied, or `u64::MAX` before the first.
+    pub actuation_seq_applied: u64,
+    /// For an actuation received since the previous state: CLOCK_MONOTONIC time at which
+    /// the plant took it, ns; 0 if none arrived. With the actuation's `state_publish_ns`
+    /// this gives the sensor-to-actuation latency at the actuator.
+    pub actuation_received_ns: u64,
+    /// `state_publish_ns` of that actuation (the state it answers), ns; 0 if none.
+    pub actuation_answers_ns: u64,
+    /// How late this tick started against its wall-clock deadline, ns (realtime; 0 stepped).
+    pub lateness_ns: u64,
+    /// Ticks so far that started later than the tolerance (realtime; 0 stepped).
+    pub missed_deadlines: u64,
+    /// [`FLAG_LAST_TICK`], [`FLAG_END`].
+    pub flags: u32,
+    pub _reserved: u32,
+}
+
+/// Published by the controller every tick on [`crate::services::CONTROLLER_COMMAND`]:
+/// the continuous control signal ψ(t) and the values it was computed from.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ArmControllerCommand")]
+pub struct ControllerCommand {
+    /// Publisher sequence number over data samples.
+    pub seq: u64,
+    /// Tick index k of the state this answers.
+    pub tick: u64,
+    /// Run time t = k·h, s.
+    pub t_s: f64,
+    /// Continuous control signal ψ(t), eq. (33), N·m.
+    pub psi_nm: f64,
+    /// Tracking error z1 = x1 − y_d, rad.
+    pub z1_rad: f64,
+    /// Virtual-control error z2 = x2 − α1, rad/s.
+    pub z2_rad_s: f64,
+    /// Virtual control α1, eq. (30), rad/s.
+    pub alpha1_rad_s: f64,
+    /// Adaptive parameter θ̂ used at this tick (before its update), dimensionless.
+    /// In the end-of-run marker: θ̂ after the last update.
+    pub theta_hat: f64,
+    /// Reference y_d(t), rad.
+    pub yd_rad: f64,
+    /// Reference velocity y_d'(t), rad/s.
+    pub yd_dot_rad_s: f64,
+    /// `publish_ns` of the plant state this answers, ns.
+    pub state_publish_ns: u64,
+    /// CLOCK_MONOTONIC time of publication, ns.
+    pub publish_ns: u64,
+    /// [`FLAG_LAST_TICK`], [`FLAG_END`].
+    pub flags: u32,
+    pub _reserved: u32,
+}
+
+/// Published by the trigger gate on [`crate::services::GATE_ACTUATION`] only on events:
+/// the new torque the actuator must hold, u = ψ(t_k).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ArmGateActuation")]
+pub struct GateActuation {
+    /// Publisher sequence number over events (equals `event_index`).
+    pub seq: u64,
+    /// Tick index k at which the event fired.
+    pub tick: u64,
+    /// Run time t_k, s.
+    pub t_s: f64,
+    /// Torque to hold from t_k on, N·m.
+    pub u_nm: f64,
+    /// Event index: 0 for the first event (at t = 0), 1, 2, …
+    pub event_index: u64,
+    /// `state_publish_ns` of the command it answers: the plant-state publication time, ns.
+    pub state_publish_ns: u64,
+    /// CLOCK_MONOTONIC time of publication, ns.
+    pub publish_ns: u64,
+    /// [`FLAG_LAST_TICK`] (the event fired on the last tick), [`FLAG_END`].
+    pub flags: u32,
+    pub _reserved: u32,
+}
+
+/// Wire sizes, for the monitor's byte counts.
+pub const PLANT_STATE_BYTES: u64 = std::mem::size_of::<PlantState>() as u64;
+pub const CONTROLLER_COMMAND_BYTES: u64 = std::mem::size_of::<ControllerCommand>() as u64;
+pub const GATE_ACTUATION_BYTES: u64 = std::mem::size_of::<GateActuation>() as u64;
+
+/// CLOCK_MONOTONIC now, ns: the one clock every timestamp in a sample uses.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::mem::{align_of, offset_of, size_of};
+
+    // The layout is the contract with foreign readers: a change here must be deliberate.
+    #[test]
+    fn plant_state_layout() {
+        assert_eq!(size_of::<PlantState>(), 112);
+        assert_eq!(align_of::<PlantState>(), 8);
+        assert_eq!(offset_of!(PlantState, seq), 0);
+        assert_eq!(offset_of!(PlantState, q_rad), 24);
+        assert_eq!(offset_of!(PlantState, publish_ns), 48);
+        assert_eq!(offset_of!(PlantState, flags), 104);
+    }
+
+    #[test]
+    fn controller_command_layout() {
+        assert_eq!(size_of::<ControllerCommand>(), 104);
+        assert_eq!(offset_of!(ControllerCommand, psi_nm), 24);
+        assert_eq!(offset_of!(ControllerCommand, state_publish_ns), 80);
+        assert_eq!(offset_of!(ControllerCommand, flags), 96);
+    }
+
+    #[test]
+    fn gate_actuation_layout() {
+        assert_eq!(size_of::<GateActuation>(), 64);
+        assert_eq!(offset_of!(GateActuation, u_nm), 24);
+        assert_eq!(offset_of!(GateActuation, flags), 56);
+    }
+
+    #[test]
+    fn samples_round_trip_through_bytes() {
+        let s = PlantState { seq: 7, tick: 7, t_s: 0.007, q_rad: 1.25, flags: FLAG_LAST_TICK, ..Default::default() };
+        // SAFETY: PlantState is repr(C), Copy, with no padding-sensitive invariants.
+        let bytes: [u8; size_of::<PlantState>()] = unsafe { std::mem::transmute(s) };
+        let back: PlantState = unsafe { std::mem::transmute(bytes) };
+        assert_eq!(back, s);
+        assert_eq!(&bytes[24..32], &1.25f64.to_ne_bytes());
+    }
+
+    #[test]
+    fn monotonic_clock_advances() {
+        let a = monotonic_ns();
+        let b = monotonic_ns();
+        assert!(a > 0 && b >= a);
+    }
+}

@@ -1,0 +1,117 @@
+//! The in-process reference run: plant, controller and gate composed in lockstep exactly
+//! as SPEC §5 describes. The multi-process stack in stepped mode must equal it bit for bit.
+
+use controller::Controller;
+use monitor::records::TickRecord;
+use monitor::summary::FinalState;
+use monitor::{RunStats, Summary};
+use plant::Arm;
+use protocol::Scenario;
+use trigger::Gate;
+
+/// Runs `scenario` to the end, handing every tick's record to `on_tick`.
+pub fn run(scenario: &Scenario, mut on_tick: impl FnMut(&TickRecord)) -> Summary {
+    let h = scenario.h_s();
+    let mut arm = Arm::new(scenario);
+    let mut ctrl = Controller::new(scenario);
+    let mut gate = Gate::new(scenario);
+    let mut stats = RunStats::new(scenario);
+    for k in 0..scenario.ticks() {
+        let t = scenario.time_of_tick(k);
+        // 1. the plant reports x(t)
+        let x = arm.state();
+        // 2. + 5. the controller computes ψ from x(t) with its current θ̂, then updates θ̂
+        let c = ctrl.step(t, x.q_rad, x.q_dot_rad_s);
+        // 3. the gate decides
+        let d = gate.decide(c.psi_nm);
+        stats.record_tick(t, c.z1_rad, c.theta_hat);
+        if d.event {
+            stats.record_event(k, d.u_nm);
+        }
+        on_tick(&TickRecord {
+            t_s: t,
+            x1_rad: x.q_rad,
+            x2_rad_s: x.q_dot_rad_s,
+            yd_rad: c.yd_rad,
+            yd_dot_rad_s: c.yd_dot_rad_s,
+            z1_rad: c.z1_rad,
+            z2_rad_s: c.z2_rad_s,
+            alpha1_rad_s: c.alpha1_rad_s,
+            psi_nm: c.psi_nm,
+            u_nm: d.u_nm,
+            theta_hat: c.theta_hat,
+            event: d.event as u8,
+        });
+        // 4. the plant integrates [t, t + h] with u held
+        arm.step(t, h, d.u_nm);
+    }
+    let x = arm.state();
+    stats.summary(Some(ctrl.theta_hat()), Some(FinalState { x1_rad: x.q_rad, x2_rad_s: x.q_dot_rad_s }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::{Overrides, TriggerRule};
+    use std::path::Path;
+
+    fn scenario(file: &str, o: Overrides) -> Scenario {
+        Scenario::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../config").join(file), &o).unwrap()
+    }
+
+    #[test]
+    fn tc3_converges_before_2tc_and_stays() {
+        let s = scenario("paper-tc3.toml", Overrides::default());
+        let mut max_after = 0.0f64;
+        let mut max_u = 0.0f64;
+        let mut theta_min = f64::INFINITY;
+        let mut events = 0u64;
+        let sum = run(&s, |r| {
+            if r.t_s >= 6.0 {
+                max_after = max_after.max(r.z1_rad.abs());
+            }
+            max_u = max_u.max(r.u_nm.abs());
+            theta_min = theta_min.min(r.theta_hat);
+            events += r.event as u64;
+            assert!(r.psi_nm.is_finite() && r.x1_rad.is_finite());
+        });
+        let settle = sum.settling_time_s.deg2.expect("|z1| must enter 2°");
+        assert!(settle < 6.0, "settled into 2° at {settle} s, after 2·Tc");
+        assert!(max_after < 2f64.to_radians(), "|z1| after 2·Tc reached {max_after} rad");
+        assert_eq!(events, sum.events);
+        assert!(sum.events < sum.ticks / 5, "{} events for {} ticks", sum.events, sum.ticks);
+        assert!(sum.events > 10);
+        assert!(theta_min >= 0.0);
+        assert_eq!(sum.max_abs_u_nm, Some(max_u));
+        assert_eq!(sum.ticks, 20_000);
+    }
+
+    #[test]
+    fn tc6_settles_later_than_tc3() {
+        let t3 = run(&scenario("paper-tc3.toml", Overrides::default()), |_| {});
+        let t6 = run(&scenario("paper-tc6.toml", Overrides::default()), |_| {});
+        let (s3, s6) = (t3.settling_time_s.deg2.unwrap(), t6.settling_time_s.deg2.unwrap());
+        assert!(s6 > s3, "Tc = 6 settled into 2° at {s6} s, Tc = 3 at {s3} s");
+        assert!(s6 < 12.0, "Tc = 6 settled into 2° at {s6} s, after its 2·Tc");
+    }
+
+    #[test]
+    fn periodic_sends_every_tick_and_relative_saves() {
+        let o = Overrides { duration: Some(2.0), ..Default::default() };
+        let p = run(&scenario("periodic.toml", o.clone()), |_| {});
+        assert_eq!(p.events, p.ticks);
+        assert_eq!(p.saving_vs_periodic, 0.0);
+        let r = run(&scenario("paper-tc3.toml", o), |_| {});
+        assert!(r.saving_vs_periodic > 0.5);
+    }
+
+    #[test]
+    fn the_run_is_deterministic_and_overrides_apply() {
+        let o = Overrides { duration: Some(1.0), rule: Some(TriggerRule::Fixed), ..Default::default() };
+        let a = run(&scenario("paper-tc3.toml", o.clone()), |_| {});
+        let b = run(&scenario("paper-tc3.toml", o), |_| {});
+        assert_eq!(a, b);
+        assert_eq!(a.ticks, 1000);
+        assert_eq!(a.rule, "fixed");
+    }
+}

@@ -1,0 +1,68 @@
+//! `sim`: the in-process reference run of a scenario.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Parser;
+use monitor::records::TraceWriter;
+use protocol::{Overrides, Scenario};
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    let scenario = Scenario::load(&args.config, &args.overrides)?;
+
+    let mut trace = match &args.csv {
+        Some(path) => Some(TraceWriter::new(BufWriter::new(
+            File::create(path).with_context(|| format!("creating --csv {}", path.display()))?,
+        ))),
+        None => None,
+    };
+    let mut write_error = None;
+    let start = std::time::Instant::now();
+    let summary = sim::run(&scenario, |r| {
+        if let (Some(w), None) = (trace.as_mut(), write_error.as_ref()) {
+            if let Err(e) = w.write(r) {
+                write_error = Some(e);
+            }
+        }
+    });
+    let elapsed = start.elapsed();
+    if let Some(e) = write_error {
+        return Err(e).context("writing the --csv trace");
+    }
+    if let (Some(w), Some(path)) = (trace.as_mut(), &args.csv) {
+        w.flush().with_context(|| format!("writing --csv {}", path.display()))?;
+    }
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&summary)?;
+        std::fs::write(path, text + "\n").with_context(|| format!("writing --json {}", path.display()))?;
+    }
+    if !args.quiet {
+        print!("{}", monitor::report::render(&summary));
+        println!("run          {} ticks in {:.1} ms (in-process reference)", summary.ticks, elapsed.as_secs_f64() * 1e3);
+    }
+    Ok(())
+}
+
+/// The in-process reference run: plant, controller and trigger gate composed in lockstep
+/// (SPEC §5), the run the multi-process stack must equal in stepped mode.
+#[derive(Debug, Parser)]
+#[command(version)]
+struct Args {
+    /// Scenario file (TOML; see config/)
+    #[arg(long, default_value = "config/paper-tc3.toml")]
+    config: PathBuf,
+    #[command(flatten)]
+    overrides: Overrides,
+    /// Write one CSV row per tick here
+    #[arg(long, value_name = "FILE")]
+    csv: Option<PathBuf>,
+    /// Write the run summary (JSON) here
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Print nothing on success
+    #[arg(long, short)]
+    quiet: bool,
+}

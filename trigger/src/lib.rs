@@ -1,0 +1,169 @@
+//! The event-triggered mechanism, eq. (34)–(35): the actuator holds u(t) = ψ(t_k) on
+//! [t_k, t_k+1), and a new u is sent only when the error e = ψ − u reaches the threshold.
+//! A pure value with a `decide`; no clock, no I/O.
+
+use protocol::config::{Scenario, TriggerParams, TriggerRule};
+
+/// The gate's threshold rule.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Rule {
+    /// eq. (35): event when |ψ − u| ≥ ν |u| + r1.
+    Relative { nu: f64, r1_nm: f64 },
+    /// event when |ψ − u| ≥ m.
+    Fixed { m_nm: f64 },
+    /// every sample is sent.
+    Periodic,
+}
+
+impl Rule {
+    pub fn from_params(p: &TriggerParams) -> Self {
+        match p.rule {
+            TriggerRule::Relative => Rule::Relative { nu: p.nu, r1_nm: p.r1_nm },
+            TriggerRule::Fixed => Rule::Fixed { m_nm: p.fixed_threshold_nm },
+            TriggerRule::Periodic => Rule::Periodic,
+        }
+    }
+
+    /// The threshold on |e| while `u_nm` is held, N·m (0 for periodic).
+    pub fn threshold_nm(&self, u_nm: f64) -> f64 {
+        match *self {
+            Rule::Relative { nu, r1_nm } => nu * u_nm.abs() + r1_nm,
+            Rule::Fixed { m_nm } => m_nm,
+            Rule::Periodic => 0.0,
+        }
+    }
+}
+
+/// The gate's decision for one sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    /// Whether a new u is sent this sample.
+    pub event: bool,
+    /// The torque held after the decision, N·m.
+    pub u_nm: f64,
+}
+
+/// The trigger gate: the rule and the value the actuator holds.
+#[derive(Debug, Clone)]
+pub struct Gate {
+    rule: Rule,
+    held_nm: Option<f64>,
+    events: u64,
+}
+
+impl Gate {
+    pub fn new(scenario: &Scenario) -> Self {
+        Self::with_rule(Rule::from_params(scenario.trigger()))
+    }
+
+    pub fn with_rule(rule: Rule) -> Self {
+        Self { rule, held_nm: None, events: 0 }
+    }
+
+    /// Applies the rule to ψ(t). The first sample is always an event (t = 0: the actuator
+    /// holds nothing yet).
+    pub fn decide(&mut self, psi_nm: f64) -> Decision {
+        let event = match (self.rule, self.held_nm) {
+            (_, None) | (Rule::Periodic, _) => true,
+            (rule, Some(u)) => (psi_nm - u).abs() >= rule.threshold_nm(u),
+        };
+        if event {
+            self.held_nm = Some(psi_nm);
+            self.events += 1;
+        }
+        // After the first sample something is always held.
+        Decision { event, u_nm: self.held_nm.unwrap_or(psi_nm) }
+    }
+
+    /// Events so far.
+    pub fn events(&self) -> u64 {
+        self.events
+    }
+
+    /// The torque held, N·m (None before the first event).
+    pub fn held_nm(&self) -> Option<f64> {
+        self.held_nm
+    }
+
+    pub fn rule(&self) -> Rule {
+        self.rule
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const RELATIVE: Rule = Rule::Relative { nu: 0.2, r1_nm: 0.5 };
+
+    #[test]
+    fn first_sample_is_an_event() {
+        for rule in [RELATIVE, Rule::Fixed { m_nm: 1e9 }, Rule::Periodic] {
+            let mut g = Gate::with_rule(rule);
+            let d = g.decide(0.0);
+            assert!(d.event, "{rule:?}");
+            assert_eq!(d.u_nm, 0.0);
+            assert_eq!(g.events(), 1);
+        }
+    }
+
+    #[test]
+    fn relative_rule_fires_exactly_at_the_threshold() {
+        let mut g = Gate::with_rule(RELATIVE);
+        g.decide(10.0);
+        // threshold = 0.2·10 + 0.5 = 2.5: 12.5 is exactly on it (all values exact in f64).
+        let below = g.decide(12.499_999_999);
+        assert!(!below.event);
+        assert_eq!(below.u_nm, 10.0, "held value is reported while no event");
+        let at = g.decide(12.5);
+        assert!(at.event, "|e| = threshold must fire (eq. 35 uses ≥)");
+        assert_eq!(at.u_nm, 12.5);
+        // Now the held u is 12.5: threshold 3.0, both directions.
+        assert!(!g.decide(9.6).event);
+        assert!(g.decide(9.5).event);
+        assert_eq!(g.events(), 3);
+    }
+
+    #[test]
+    fn relative_threshold_grows_with_u_fixed_does_not() {
+        let rel = RELATIVE;
+        let fixed = Rule::Fixed { m_nm: 0.5 };
+        assert_eq!(rel.threshold_nm(0.0), 0.5);
+        assert_eq!(rel.threshold_nm(-20.0), 4.5);
+        assert_eq!(fixed.threshold_nm(-20.0), 0.5);
+        // Same drift of 1 N·m from a held 20 N·m: the fixed rule fires, the relative does not.
+        let mut r = Gate::with_rule(rel);
+        let mut f = Gate::with_rule(fixed);
+        r.decide(20.0);
+        f.decide(20.0);
+        assert!(!r.decide(21.0).event);
+        assert!(f.decide(21.0).event);
+        // Near u = 0 both thresholds are 0.5.
+        let mut r = Gate::with_rule(rel);
+        let mut f = Gate::with_rule(fixed);
+        r.decide(0.0);
+        f.decide(0.0);
+        assert_eq!(r.decide(0.4999).event, f.decide(0.4999).event);
+        assert!(r.decide(0.5).event && f.decide(0.5).event);
+    }
+
+    #[test]
+    fn periodic_sends_every_tick() {
+        let mut g = Gate::with_rule(Rule::Periodic);
+        for k in 0..100 {
+            let d = g.decide(1.0);
+            assert!(d.event && d.u_nm == 1.0, "tick {k}");
+        }
+        assert_eq!(g.events(), 100);
+    }
+
+    #[test]
+    fn a_constant_signal_fires_once() {
+        let mut g = Gate::with_rule(Rule::Fixed { m_nm: 0.1 });
+        for _ in 0..1000 {
+            g.decide(3.0);
+        }
+        assert_eq!(g.events(), 1);
+        assert_eq!(g.held_nm(), Some(3.0));
+    }
+}
