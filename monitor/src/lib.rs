@@ -5,6 +5,7 @@
 //! gate's events ([`RunStats::record_event`]) in any interleaving that keeps each stream
 //! in tick order, and [`RunStats::summary`] gives the [`Summary`] both write as JSON.
 
+pub mod join;
 pub mod records;
 pub mod report;
 pub mod summary;

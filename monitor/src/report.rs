@@ -64,6 +64,25 @@ pub fn render(s: &Summary) -> String {
             if converged { "" } else { " — this run differs from the paper here" });
         let _ = writeln!(o, "             (the paper gives neither its integrator, its step nor its fixed threshold m, so its counts are a reference, not a target)");
     }
+    if let Some(sv) = &s.services {
+        let _ = writeln!(o, "traffic      service     sent   received   lost      bytes");
+        for (name, c) in [("state", sv.state), ("command", sv.command), ("actuation", sv.actuation)] {
+            let _ = writeln!(o, "             {:<9} {:>6} {:>10} {:>6} {:>10}", name, c.sent, c.received, c.lost, c.bytes);
+        }
+        if let Some(n) = sv.actuation_received_by_plant {
+            let _ = writeln!(o, "             actuations taken by the plant: {n}");
+        }
+    }
+    if let Some(rt) = &s.realtime {
+        let p = |x: &crate::traffic::Percentiles| {
+            format!("p50 {} / p99 {} / max {} µs ({} samples)",
+                opt(x.p50_us, 1.0, 1), opt(x.p99_us, 1.0, 1), opt(x.max_us, 1.0, 1), x.samples)
+        };
+        let _ = writeln!(o, "latency      state → gate actuation   {}", p(&rt.latency_state_to_actuation_us));
+        let _ = writeln!(o, "             state → plant takes it   {}", p(&rt.latency_state_to_plant_us));
+        let _ = writeln!(o, "tick jitter  {}", p(&rt.tick_jitter_us));
+        let _ = writeln!(o, "deadlines    {} missed", rt.missed_deadlines);
+    }
     o
 }
 

@@ -51,6 +51,8 @@ pub struct Services {
     pub state: ServiceCount,
     pub command: ServiceCount,
     pub actuation: ServiceCount,
+    /// Actuations the plant reports having received (from its end-of-run marker).
+    pub actuation_received_by_plant: Option<u64>,
 }
 
 /// p50 / p99 / max of a latency, µs (null when nothing was measured).

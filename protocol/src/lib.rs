@@ -4,6 +4,7 @@
 //!
 //! No maths lives here.
 
+pub mod cli;
 pub mod config;
 pub mod messages;
 pub mod services;

@@ -42,8 +42,10 @@ pub const GATE_TICK_DONE: &str = "arm/gate/tick-done";
 
 /// The event id every `*_NOTIFY` service uses for "new sample".
 pub const EVENT_NEW_SAMPLE: EventId = EventId::new(1);
-/// The event id of [`GATE_TICK_DONE`].
+/// The event id of [`GATE_TICK_DONE`] for every tick but the last (stepped clock only).
 pub const EVENT_TICK_DONE: EventId = EventId::new(2);
+/// The event id of [`GATE_TICK_DONE`] for the last tick (both clocks).
+pub const EVENT_LAST_TICK_DONE: EventId = EventId::new(3);
 
 /// The most samples a reader may queue; a realtime reader that falls further behind
 /// loses its oldest samples (counted from `seq`), a stepped writer waits for it.
@@ -249,5 +251,65 @@ mod tests {
         ];
         let set: std::collections::HashSet<_> = names.iter().collect();
         assert_eq!(set.len(), names.len());
+    }
+}
+
+/// How a reactive loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LoopEnd {
+    /// The handler said the run is over.
+    Finished,
+    /// SIGINT or SIGTERM.
+    Interrupted,
+}
+
+/// The one loop idiom of the reacting processes: wait on `listeners` (and, with `wake_every`,
+/// at least that often), drain their events, call `on_wake` (which drains the subscribers);
+/// stop when it returns `Ok(true)`, fails, or a termination signal arrives.
+pub fn react<E: From<StackError>>(
+    listeners: &[&iceoryx2::port::listener::Listener<ipc::Service>],
+    wake_every: Option<std::time::Duration>,
+    mut on_wake: impl FnMut() -> Result<bool, E>,
+) -> Result<LoopEnd, E> {
+    use iceoryx2::waitset::WaitSetRunResult;
+    let waitset = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| err("creating the wait set")(&e))?;
+    let mut guards = Vec::with_capacity(listeners.len());
+    for l in listeners {
+        guards.push(waitset.attach_notification(*l).map_err(|e| err("attaching a listener to the wait set")(&e))?);
+    }
+    let _interval = match wake_every {
+        Some(period) => {
+            Some(waitset.attach_interval(period).map_err(|e| err("attaching an interval to the wait set")(&e))?)
+        }
+        None => None,
+    };
+    let mut outcome: Option<Result<LoopEnd, E>> = None;
+    let result = waitset.wait_and_process(|_| {
+        for l in listeners {
+            if let Err(e) = l.try_wait(|_| {}) {
+                outcome = Some(Err(err("draining a listener")(&e).into()));
+                return CallbackProgression::Stop;
+            }
+        }
+        match on_wake() {
+            Ok(false) => CallbackProgression::Continue,
+            Ok(true) => {
+                outcome = Some(Ok(LoopEnd::Finished));
+                CallbackProgression::Stop
+            }
+            Err(e) => {
+                outcome = Some(Err(e));
+                CallbackProgression::Stop
+            }
+        }
+    });
+    if let Some(o) = outcome {
+        return o;
+    }
+    match result.map_err(|e| err("waiting in the wait set")(&e))? {
+        WaitSetRunResult::Interrupt | WaitSetRunResult::TerminationRequest => Ok(LoopEnd::Interrupted),
+        _ => Ok(LoopEnd::Finished),
     }
 }

@@ -1,0 +1,241 @@
+//! `monitor`: reads all three services, counts the traffic, computes the trigger and
+//! tracking statistics with the same code as `sim`, prints a live line and a report.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use clap::Parser;
+use monitor::join::TraceJoin;
+use monitor::records::TraceWriter;
+use monitor::summary::FinalState;
+use monitor::traffic::{Latency, RealtimeFigures, ServiceCounter, Services};
+use monitor::RunStats;
+use protocol::cli::{StackArgs, EXIT_INTERRUPTED};
+use protocol::messages::{
+    CONTROLLER_COMMAND_BYTES, FLAG_END, GATE_ACTUATION_BYTES, PLANT_STATE_BYTES,
+};
+use protocol::services::{self, LoopEnd, Stack};
+use protocol::Clock;
+
+fn main() {
+    let args = Args::parse();
+    match run(&args) {
+        Ok(LoopEnd::Finished) => {}
+        Ok(LoopEnd::Interrupted) => std::process::exit(EXIT_INTERRUPTED),
+        Err(e) => {
+            eprintln!("monitor: error: {e:#}");
+            std::process::exit(1);
+        }
+    }
+}
+
+/// Everything the monitor accumulates.
+struct Tally {
+    stats: RunStats,
+    state: ServiceCounter,
+    command: ServiceCounter,
+    actuation: ServiceCounter,
+    to_gate: Latency,
+    to_plant: Latency,
+    jitter: Latency,
+    missed: u64,
+    final_state: Option<FinalState>,
+    theta_final: Option<f64>,
+    plant_received: Option<u64>,
+    ends: [bool; 3],
+    last_t_s: f64,
+    last_z1: f64,
+}
+
+impl Tally {
+    fn summary(&self, clock: Clock, interrupted: bool) -> monitor::Summary {
+        let mut s = self.stats.summary(self.theta_final, self.final_state);
+        s.services = Some(Services {
+            state: self.state.count(),
+            command: self.command.count(),
+            actuation: self.actuation.count(),
+            actuation_received_by_plant: self.plant_received,
+        });
+        if clock == Clock::Realtime {
+            s.realtime = Some(RealtimeFigures {
+                latency_state_to_actuation_us: self.to_gate.percentiles(),
+                latency_state_to_plant_us: self.to_plant.percentiles(),
+                tick_jitter_us: self.jitter.percentiles(),
+                missed_deadlines: self.missed,
+            });
+        }
+        s.interrupted = interrupted;
+        s
+    }
+}
+
+fn run(args: &Args) -> anyhow::Result<LoopEnd> {
+    let scenario = args.stack.scenario()?;
+    let clock = args.stack.clock;
+    let stack = Stack::join(&args.stack.domain, "monitor", clock)?;
+    let ports = stack.ports()?;
+    let sub = |what: &str| format!("subscribing to {what}");
+    let state_sub = ports.state.subscriber_builder().buffer_size(services::MAX_READER_BUFFER).create().context(sub("arm/plant/state"))?;
+    let command_sub = ports.command.subscriber_builder().buffer_size(services::MAX_READER_BUFFER).create().context(sub("arm/controller/command"))?;
+    let actuation_sub = ports.actuation.subscriber_builder().buffer_size(services::MAX_READER_BUFFER).create().context(sub("arm/gate/actuation"))?;
+    let listeners = [
+        ports.state_notify.listener_builder().create().context("listening to arm/plant/state")?,
+        ports.command_notify.listener_builder().create().context("listening to arm/controller/command")?,
+        ports.actuation_notify.listener_builder().create().context("listening to arm/gate/actuation")?,
+    ];
+
+    let mut trace = match &args.trace {
+        Some(p) => Some(TraceWriter::new(BufWriter::new(
+            File::create(p).with_context(|| format!("creating --trace {}", p.display()))?,
+        ))),
+        None => None,
+    };
+    let mut join = TraceJoin::default();
+    let mut t = Tally {
+        stats: RunStats::new(&scenario),
+        state: ServiceCounter::new(PLANT_STATE_BYTES),
+        command: ServiceCounter::new(CONTROLLER_COMMAND_BYTES),
+        actuation: ServiceCounter::new(GATE_ACTUATION_BYTES),
+        to_gate: Latency::default(),
+        to_plant: Latency::default(),
+        jitter: Latency::default(),
+        missed: 0,
+        final_state: None,
+        theta_final: None,
+        plant_received: None,
+        ends: [false; 3],
+        last_t_s: 0.0,
+        last_z1: 0.0,
+    };
+    let mut last_live = Instant::now();
+    let live_every = Duration::from_secs_f64(args.live_every_s.max(0.05));
+    let mut write_error: Option<anyhow::Error> = None;
+
+    let end = services::react(&[&listeners[0], &listeners[1], &listeners[2]], Some(live_every), || -> anyhow::Result<bool> {
+        while let Some(s) = state_sub.receive().context("receiving arm/plant/state")? {
+            if s.flags & FLAG_END != 0 {
+                t.state.end(s.seq);
+                t.final_state = Some(FinalState { x1_rad: s.q_rad, x2_rad_s: s.q_dot_rad_s });
+                t.plant_received = Some(s.actuations_received);
+                t.missed = s.missed_deadlines;
+                t.ends[0] = true;
+                join.end_states();
+                continue;
+            }
+            t.state.data(s.seq);
+            if clock == Clock::Realtime {
+                t.jitter.record(s.lateness_ns);
+                if s.actuation_received_ns != 0 {
+                    t.to_plant.record(s.actuation_received_ns.saturating_sub(s.actuation_answers_ns));
+                }
+                t.missed = s.missed_deadlines;
+            }
+            join.push_state(&s);
+        }
+        while let Some(c) = command_sub.receive().context("receiving arm/controller/command")? {
+            if c.flags & FLAG_END != 0 {
+                t.command.end(c.seq);
+                t.theta_final = Some(c.theta_hat);
+                t.ends[1] = true;
+                continue;
+            }
+            t.command.data(c.seq);
+            t.stats.record_tick(c.t_s, c.z1_rad, c.theta_hat);
+            t.last_t_s = c.t_s;
+            t.last_z1 = c.z1_rad;
+            join.push_command(&c);
+        }
+        while let Some(a) = actuation_sub.receive().context("receiving arm/gate/actuation")? {
+            if a.flags & FLAG_END != 0 {
+                t.actuation.end(a.seq);
+                t.ends[2] = true;
+                join.end_actuations();
+                continue;
+            }
+            t.actuation.data(a.seq);
+            t.stats.record_event(a.tick, a.u_nm);
+            if clock == Clock::Realtime {
+                t.to_gate.record(a.publish_ns.saturating_sub(a.state_publish_ns));
+            }
+            join.push_event(a.tick, a.u_nm);
+        }
+        if let Some(w) = trace.as_mut() {
+            join.drain_ready(|r| {
+                if write_error.is_none() {
+                    if let Err(e) = w.write(r) {
+                        write_error = Some(anyhow::Error::new(e).context("writing --trace"));
+                    }
+                }
+            });
+        } else {
+            join.drain_ready(|_| {});
+        }
+        if let Some(e) = write_error.take() {
+            return Err(e);
+        }
+        if last_live.elapsed() >= live_every && !args.quiet {
+            last_live = Instant::now();
+            let lost = t.state.count().lost + t.command.count().lost + t.actuation.count().lost;
+            let ticks = t.stats.ticks();
+            let events = t.stats.events();
+            eprintln!(
+                "monitor: t {:7.3} s | ticks {:6} | events {:5} (saving {:5.1} %) | z1 {:+8.4}° | lost {} | missed {}",
+                t.last_t_s,
+                ticks,
+                events,
+                if ticks > 0 { 100.0 * (1.0 - events as f64 / ticks as f64) } else { 0.0 },
+                t.last_z1.to_degrees(),
+                lost,
+                t.missed
+            );
+        }
+        Ok(t.ends.iter().all(|&e| e))
+    })?;
+
+    let interrupted = end == LoopEnd::Interrupted;
+    // What is still waiting had no event (or state) that reached us.
+    join.end_actuations();
+    join.end_states();
+    if let Some(w) = trace.as_mut() {
+        let mut result = Ok(());
+        join.drain_ready(|r| {
+            if result.is_ok() {
+                result = w.write(r);
+            }
+        });
+        result.context("writing --trace")?;
+        w.flush().context("writing --trace")?;
+    }
+    let summary = t.summary(clock, interrupted);
+    if let Some(p) = &args.summary {
+        let text = serde_json::to_string_pretty(&summary)?;
+        std::fs::write(p, text + "\n").with_context(|| format!("writing --summary {}", p.display()))?;
+    }
+    print!("{}", monitor::report::render(&summary));
+    println!("clock        {clock}, domain {}", args.stack.domain);
+    Ok(end)
+}
+
+/// The stack's monitor: counts every service's samples, computes the trigger and tracking
+/// statistics (the same code as `sim`), prints a live line and a final report.
+#[derive(Debug, Parser)]
+#[command(version)]
+struct Args {
+    #[command(flatten)]
+    stack: StackArgs,
+    /// Write the run summary (JSON, the schema of `sim --json` plus `services`) here
+    #[arg(long, value_name = "FILE")]
+    summary: Option<PathBuf>,
+    /// Write one CSV row per tick (the `sim --csv` columns) here
+    #[arg(long, value_name = "FILE")]
+    trace: Option<PathBuf>,
+    /// Seconds between live lines on stderr
+    #[arg(long, default_value_t = 1.0, value_name = "S")]
+    live_every_s: f64,
+    /// No live lines
+    #[arg(long, short)]
+    quiet: bool,
+}
