@@ -46,8 +46,12 @@ pub fn render(s: &Summary) -> String {
     let _ = writeln!(o, "settling     |z1| < 2° at {} s, < 1° at {} s, < 0.01 rad at {} s (bound 2·Tc = {} s)",
         opt(st.deg2, 1.0, 3), opt(st.deg1, 1.0, 3), opt(st.rad0_01, 1.0, 3), s.settling_bound_s);
     let a = &s.z1_after_2tc_deg;
-    let _ = writeln!(o, "after 2·Tc   z1 max |.| {}°, RMS {}°, mean {}°",
-        opt(a.max, 1.0, 4), opt(a.rms, 1.0, 4), opt(a.mean, 1.0, 4));
+    if a.max.is_some() {
+        let _ = writeln!(o, "after 2·Tc   z1 max |.| {}°, RMS {}°, mean {}°",
+            opt(a.max, 1.0, 4), opt(a.rms, 1.0, 4), opt(a.mean, 1.0, 4));
+    } else {
+        let _ = writeln!(o, "after 2·Tc   no samples: the run ended before 2·Tc = {} s", s.settling_bound_s);
+    }
     let t = &s.theta_hat;
     let _ = writeln!(o, "signals      max |u| {} N·m; θ̂ in [{}, {}], final {}",
         opt(s.max_abs_u_nm, 1.0, 3), opt(t.min, 1.0, 4), opt(t.max, 1.0, 4), opt(t.last, 1.0, 4));

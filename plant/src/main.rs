@@ -110,6 +110,12 @@ fn run(args: &Args) -> anyhow::Result<Outcome> {
         }
     }
 
+    if clock == Clock::Realtime {
+        // Linux lets a sleeping thread wake up to 50 µs late by default (timer slack): at a
+        // 1 ms period that is jitter we do not want.
+        // SAFETY: PR_SET_TIMERSLACK takes an unsigned long and has no memory effects.
+        unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong) };
+    }
     let h = scenario.h_s();
     let n = scenario.ticks();
     let mut arm = Arm::new(&scenario);

@@ -260,19 +260,19 @@ pub struct RawScenario {
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct Overrides {
     /// Predefined-time constant Tc, s (settling bound 2·Tc) [file: controller.tc_s]
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
     pub tc: Option<f64>,
     /// Event rule [file: trigger.rule]
     #[arg(long, value_enum)]
     pub rule: Option<TriggerRule>,
     /// Fixed-rule threshold m, N·m [file: trigger.fixed_threshold_nm]
-    #[arg(long, value_name = "NM")]
+    #[arg(long, value_name = "NM", allow_hyphen_values = true)]
     pub threshold: Option<f64>,
     /// Run length, s [file: simulation.duration_s]
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
     pub duration: Option<f64>,
     /// Sample period h, s [file: simulation.sample_period_s]
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
     pub sample_period: Option<f64>,
     /// RK4 sub-steps per sample [file: simulation.rk4_substeps]
     #[arg(long, value_name = "N")]

@@ -139,6 +139,9 @@ pub struct StackPorts {
 impl Stack {
     /// Creates the node `name` in `domain`.
     pub fn join(domain: &str, name: &str, clock: Clock) -> Result<Self, StackError> {
+        // iceoryx2 warns when it cleans up after a peer that has just exited; our own
+        // errors say what failed. IOX2_LOG_LEVEL=Info (or Debug) shows its messages again.
+        set_log_level_from_env_or(LogLevel::Error);
         let cfg = domain_config(domain)?;
         let node_name: NodeName = name.try_into().map_err(|e| err(format!("node name {name:?}"))(&e))?;
         let node = NodeBuilder::new()

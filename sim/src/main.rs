@@ -9,9 +9,19 @@ use clap::Parser;
 use monitor::records::TraceWriter;
 use protocol::{Overrides, Scenario};
 
-fn main() -> anyhow::Result<()> {
+fn main() {
     let args = Args::parse();
+    if let Err(e) = run(&args) {
+        eprintln!("sim: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(args: &Args) -> anyhow::Result<()> {
     let scenario = Scenario::load(&args.config, &args.overrides)?;
+    if args.check {
+        return Ok(());
+    }
 
     let mut trace = match &args.csv {
         Some(path) => Some(TraceWriter::new(BufWriter::new(
@@ -65,4 +75,7 @@ struct Args {
     /// Print nothing on success
     #[arg(long, short)]
     quiet: bool,
+    /// Only load and validate the scenario (with the overrides), then exit
+    #[arg(long)]
+    check: bool,
 }

@@ -1,0 +1,159 @@
+#!/usr/bin/env bash
+# Runs the whole stack: monitor, trigger gate, controller and plant as separate processes
+# in a fresh iceoryx2 domain; prints the monitor's report; stops everything on Ctrl-C.
+set -uo pipefail
+
+usage() {
+  cat <<'EOF'
+Usage: ./launch.sh [options]
+
+Runs plant, controller, trigger gate and monitor as four processes over iceoryx2 shared
+memory, waits for the run to end and prints the monitor's report.
+Default: the paper's Tc = 3 s scenario, realtime clock, 20 s.
+
+Options:
+  --config FILE        scenario file (default config/paper-tc3.toml)
+  --clock CLOCK        realtime (wall-clock ticks, default) or stepped (lockstep,
+                       bit-identical to `sim`, as fast as the processes go)
+  --tc S               predefined-time constant Tc, s (settling bound 2*Tc)
+  --rule RULE          relative | fixed | periodic
+  --threshold NM       fixed-rule threshold m, N*m
+  --duration S         run length, s
+  --out DIR            write summary.json and trace.csv there (default out/<domain>)
+  --domain NAME        iceoryx2 domain (default: a fresh one per run)
+  --pin CPUS           pin every process to these CPUs (taskset list, e.g. 1), or
+                       `none` (default: none; see README for the measurement)
+  --plant-cmd CMD      run CMD instead of the simulated plant (a hardware driver);
+                       it gets the same arguments as the plant
+  --no-build           do not run `cargo build --release` first
+  -h, --help           this text
+
+Exit status: 0 when every process finished its run, 130 when interrupted (Ctrl-C),
+1 when a process failed or died (the launcher says which and how).
+EOF
+}
+
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+config="$root/config/paper-tc3.toml"
+clock=realtime
+domain="arm$$_$(date +%s%N | tail -c 7)"
+out=""
+pin=none
+plant_cmd=""
+build=1
+common=()
+
+need() { [ "$#" -ge 2 ] || { echo "launch.sh: $1 needs a value (see --help)" >&2; exit 2; }; }
+while [ "$#" -gt 0 ]; do
+  case "$1" in
+    -h|--help) usage; exit 0 ;;
+    --config) need "$@"; config="$2"; shift 2 ;;
+    --clock) need "$@"; clock="$2"; shift 2 ;;
+    --tc) need "$@"; common+=(--tc "$2"); shift 2 ;;
+    --rule) need "$@"; common+=(--rule "$2"); shift 2 ;;
+    --threshold) need "$@"; common+=(--threshold "$2"); shift 2 ;;
+    --duration) need "$@"; common+=(--duration "$2"); shift 2 ;;
+    --out) need "$@"; out="$2"; shift 2 ;;
+    --domain) need "$@"; domain="$2"; shift 2 ;;
+    --pin) need "$@"; pin="$2"; shift 2 ;;
+    --plant-cmd) need "$@"; plant_cmd="$2"; shift 2 ;;
+    --no-build) build=0; shift ;;
+    *) echo "launch.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
+  esac
+done
+case "$clock" in realtime|stepped) ;; *) echo "launch.sh: --clock must be realtime or stepped, not '$clock'" >&2; exit 2 ;; esac
+[ -f "$config" ] || { echo "launch.sh: --config $config: no such file" >&2; exit 2; }
+[[ "$domain" =~ ^[A-Za-z0-9_-]{1,40}$ ]] || { echo "launch.sh: --domain must be 1-40 of A-Z a-z 0-9 _ -" >&2; exit 2; }
+[ -n "$out" ] || out="$root/out/$domain"
+mkdir -p "$out" || exit 2
+
+if [ "$build" = 1 ]; then
+  (cd "$root" && cargo build --release --quiet --bins) || { echo "launch.sh: build failed" >&2; exit 1; }
+fi
+bin="$root/target/release"
+for b in plant controller trigger monitor; do
+  [ -x "$bin/$b" ] || { echo "launch.sh: $bin/$b is missing: run without --no-build" >&2; exit 1; }
+done
+
+args=(--config "$config" --clock "$clock" --domain "$domain" "${common[@]}")
+prefix=()
+if [ "$pin" != none ]; then prefix=(taskset -c "$pin"); fi
+
+# Check the scenario once, here, so a bad value is one clear message, not four.
+"$bin/sim" --config "$config" "${common[@]}" --check || exit 2
+
+declare -A pids=()
+cleanup_shm() {
+  # iceoryx2 removes a service when its last user leaves; the domain's one management
+  # file (and anything a killed process left) is ours to remove once all have exited.
+  rm -f /dev/shm/"${domain}"_* 2>/dev/null
+  find /tmp/iceoryx2 -name "${domain}_*" -exec rm -rf {} + 2>/dev/null
+  true
+}
+stop_all() { # signal, then wait at most ~1 s before SIGKILL
+  local sig="$1" name
+  for name in "${!pids[@]}"; do kill -"$sig" "${pids[$name]}" 2>/dev/null; done
+  for _ in $(seq 20); do
+    local alive=0
+    for name in "${!pids[@]}"; do kill -0 "${pids[$name]}" 2>/dev/null && alive=1; done
+    [ "$alive" = 0 ] && break
+    sleep 0.05
+  done
+  for name in "${!pids[@]}"; do kill -KILL "${pids[$name]}" 2>/dev/null; done
+  wait 2>/dev/null
+}
+interrupted=0
+on_signal() { interrupted=1; }
+trap on_signal INT TERM
+
+echo "launch.sh: domain $domain, clock $clock, config $config, records in $out" >&2
+"${prefix[@]}" "$bin/monitor" "${args[@]}" --summary "$out/summary.json" --trace "$out/trace.csv" &
+pids[monitor]=$!
+"${prefix[@]}" "$bin/trigger" "${args[@]}" &
+pids[trigger]=$!
+"${prefix[@]}" "$bin/controller" "${args[@]}" &
+pids[controller]=$!
+if [ -n "$plant_cmd" ]; then
+  # shellcheck disable=SC2086 # the driver command is a command line
+  "${prefix[@]}" $plant_cmd "${args[@]}" &
+else
+  "${prefix[@]}" "$bin/plant" "${args[@]}" &
+fi
+pids[plant]=$!
+
+describe() { # exit status -> words
+  local rc="$1"
+  if [ "$rc" -gt 128 ]; then echo "killed by signal $((rc - 128)) ($(kill -l "$((rc - 128))" 2>/dev/null || echo '?'))"; else echo "exit status $rc"; fi
+}
+
+failed=""
+while [ "${#pids[@]}" -gt 0 ]; do
+  if [ "$interrupted" = 1 ]; then
+    echo "launch.sh: interrupted: stopping every process" >&2
+    stop_all TERM
+    pids=()
+    break
+  fi
+  wait -n -p done_pid "${pids[@]}"
+  rc=$?
+  if [ -z "${done_pid:-}" ]; then continue; fi  # a trapped signal woke `wait`
+  for name in "${!pids[@]}"; do
+    if [ "${pids[$name]}" = "$done_pid" ]; then
+      unset "pids[$name]"
+      if [ "$rc" != 0 ] && [ "$interrupted" = 0 ]; then
+        failed="$name"
+        echo "launch.sh: $name died ($(describe "$rc")): stopping the others" >&2
+        stop_all TERM
+        pids=()
+      fi
+      break
+    fi
+  done
+  done_pid=""
+done
+cleanup_shm
+
+if [ -n "$failed" ]; then exit 1; fi
+if [ "$interrupted" = 1 ]; then exit 130; fi
+echo "launch.sh: run complete; summary $out/summary.json, trace $out/trace.csv" >&2
+exit 0
