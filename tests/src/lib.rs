@@ -1,0 +1,311 @@
+//! The integration harness: builds the release binaries once, launches a stack through
+//! `launch.sh` in a unique iceoryx2 domain, waits with a bound, and returns exit status,
+//! output and the parsed summary.
+//!
+//! Set `ARM_PLANT_CMD` to a hardware driver's command line to run every stack test
+//! against it instead of the simulated plant (it receives the plant's arguments).
+
+use std::io::{BufRead, BufReader, Read};
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
+use std::sync::OnceLock;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+pub use monitor::Summary;
+
+pub type Result<T> = std::result::Result<T, String>;
+
+/// The workspace root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
+}
+
+/// Builds every release binary once per test process (cargo's own lock serialises test
+/// processes; after the first build it is a quick no-op), so a fresh clone never runs a
+/// stale or missing binary.
+pub fn binaries() -> Result<PathBuf> {
+    static BUILT: OnceLock<std::result::Result<PathBuf, String>> = OnceLock::new();
+    BUILT
+        .get_or_init(|| {
+            let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+            let out = Command::new(cargo)
+                .args(["build", "--release", "--quiet", "--bins"])
+                .current_dir(root())
+                .output()
+                .map_err(|e| format!("running cargo build: {e}"))?;
+            if !out.status.success() {
+                return Err(format!("cargo build --release failed:\n{}", String::from_utf8_lossy(&out.stderr)));
+            }
+            Ok(root().join("target/release"))
+        })
+        .clone()
+}
+
+/// A domain no other test (or run) uses: tag, process id and a counter.
+pub fn unique_domain(tag: &str) -> String {
+    static N: AtomicU32 = AtomicU32::new(0);
+    let tag: String = tag.chars().filter(|c| c.is_ascii_alphanumeric()).take(12).collect();
+    format!("t{}_{}_{}", tag, std::process::id(), N.fetch_add(1, Ordering::Relaxed))
+}
+
+/// Files iceoryx2 left for `domain` in /dev/shm and /tmp/iceoryx2.
+pub fn shm_leftovers(domain: &str) -> Vec<String> {
+    let prefix = format!("{domain}_");
+    let mut found = Vec::new();
+    for dir in ["/dev/shm", "/tmp/iceoryx2", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
+        let Ok(entries) = std::fs::read_dir(dir) else { continue };
+        for e in entries.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix) {
+                found.push(e.path().display().to_string());
+            }
+        }
+    }
+    found
+}
+
+/// Processes whose command line names `--domain <domain>`.
+pub fn processes_in_domain(domain: &str) -> Vec<(u32, String)> {
+    let mut found = Vec::new();
+    let Ok(entries) = std::fs::read_dir("/proc") else { return found };
+    for e in entries.flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+        let Ok(raw) = std::fs::read(e.path().join("cmdline")) else { continue };
+        let args: Vec<String> = raw.split(|&b| b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+        if args.windows(2).any(|w| w[0] == "--domain" && w[1] == domain) && !args.iter().any(|a| a.ends_with("launch.sh")) {
+            found.push((pid, args.join(" ")));
+        }
+    }
+    found
+}
+
+/// What a finished process gave back.
+#[derive(Debug)]
+pub struct Outcome {
+    pub status: ExitStatus,
+    pub stdout: String,
+    pub stderr: String,
+}
+
+impl Outcome {
+    pub fn code(&self) -> Option<i32> {
+        self.status.code()
+    }
+    /// Panics with the process's output unless it exited with `code`.
+    pub fn expect_code(&self, code: i32, what: &str) {
+        assert_eq!(
+            self.status.code(),
+            Some(code),
+            "{what}: exit {:?} (signal {:?})\n--- stdout\n{}\n--- stderr\n{}",
+            self.status.code(),
+            self.status.signal(),
+            self.stdout,
+            self.stderr
+        );
+    }
+}
+
+/// A child process with its output collected by threads, waited on with a bound.
+pub struct Spawned {
+    child: Child,
+    stdout: Option<JoinHandle<String>>,
+    stderr_lines: Receiver<String>,
+    stderr_seen: Vec<String>,
+    exited: Option<ExitStatus>,
+}
+
+impl Spawned {
+    /// Spawns `cmd` in its own process group (so a timeout can kill all it started).
+    pub fn spawn(mut cmd: Command) -> Result<Self> {
+        cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped()).process_group(0);
+        let mut child = cmd.spawn().map_err(|e| format!("spawning {cmd:?}: {e}"))?;
+        let mut out = child.stdout.take().ok_or("no stdout pipe")?;
+        let err = child.stderr.take().ok_or("no stderr pipe")?;
+        let stdout = std::thread::spawn(move || {
+            let mut s = String::new();
+            let _ = out.read_to_string(&mut s);
+            s
+        });
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(err).lines().map_while(std::result::Result::ok) {
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        Ok(Self { child, stdout: Some(stdout), stderr_lines: rx, stderr_seen: Vec::new(), exited: None })
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Waits until a stderr line contains `needle` (an event, not a sleep), at most `timeout`.
+    pub fn wait_for_stderr(&mut self, needle: &str, timeout: Duration) -> Result<String> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.stderr_lines.recv_timeout(left) {
+                Ok(line) => {
+                    self.stderr_seen.push(line.clone());
+                    if line.contains(needle) {
+                        return Ok(line);
+                    }
+                }
+                Err(RecvTimeoutError::Timeout) => {
+                    return Err(format!(
+                        "no stderr line with {needle:?} within {timeout:?}; stderr so far:\n{}",
+                        self.stderr_seen.join("\n")
+                    ))
+                }
+                Err(RecvTimeoutError::Disconnected) => {
+                    return Err(format!(
+                        "process closed stderr without a line containing {needle:?}; stderr:\n{}",
+                        self.stderr_seen.join("\n")
+                    ))
+                }
+            }
+        }
+    }
+
+    /// Sends `signal` to the process (not its group).
+    pub fn signal(&self, signal: i32) {
+        // SAFETY: kill(2) on our own child's pid.
+        unsafe { libc::kill(self.child.id() as i32, signal) };
+    }
+
+    /// Waits for the exit, at most `timeout`; on timeout kills the whole process group and
+    /// fails with what it printed. Stderr's end is the event waited for: it closes when the
+    /// process and everything it started have exited.
+    pub fn wait(mut self, timeout: Duration) -> Result<Outcome> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.stderr_lines.recv_timeout(left) {
+                Ok(line) => self.stderr_seen.push(line),
+                Err(RecvTimeoutError::Disconnected) => break,
+                Err(RecvTimeoutError::Timeout) => {
+                    // SAFETY: kill(2) on our child's process group.
+                    unsafe { libc::kill(-(self.child.id() as i32), libc::SIGKILL) };
+                    let _ = self.child.wait();
+                    return Err(format!(
+                        "still running after {timeout:?}: killed. stderr:\n{}",
+                        self.stderr_seen.join("\n")
+                    ));
+                }
+            }
+        }
+        let status = match self.exited {
+            Some(s) => s,
+            None => self.child.wait().map_err(|e| format!("waiting for the child: {e}"))?,
+        };
+        let stdout = self.stdout.take().and_then(|h| h.join().ok()).unwrap_or_default();
+        Ok(Outcome { status, stdout, stderr: self.stderr_seen.join("\n") })
+    }
+}
+
+impl Drop for Spawned {
+    fn drop(&mut self) {
+        if self.exited.is_none() && matches!(self.child.try_wait(), Ok(None)) {
+            // SAFETY: kill(2) on our child's process group, so a failed test leaves nothing running.
+            unsafe { libc::kill(-(self.child.id() as i32), libc::SIGKILL) };
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// One stack run through `launch.sh`, in its own domain with its own records directory.
+pub struct Stack {
+    pub domain: String,
+    pub out: tempfile::TempDir,
+    args: Vec<String>,
+}
+
+/// A finished stack run.
+pub struct StackRun {
+    pub outcome: Outcome,
+    pub summary: Option<Summary>,
+    pub trace_path: PathBuf,
+}
+
+impl Stack {
+    pub fn new(tag: &str) -> Result<Self> {
+        binaries()?;
+        Ok(Self {
+            domain: unique_domain(tag),
+            out: tempfile::tempdir().map_err(|e| format!("making a temp dir: {e}"))?,
+            args: Vec::new(),
+        })
+    }
+
+    /// Adds launch.sh arguments.
+    pub fn args<I: IntoIterator<Item = S>, S: Into<String>>(mut self, args: I) -> Self {
+        self.args.extend(args.into_iter().map(Into::into));
+        self
+    }
+
+    fn command(&self) -> Command {
+        let mut cmd = Command::new(root().join("launch.sh"));
+        cmd.arg("--no-build").arg("--domain").arg(&self.domain).arg("--out").arg(self.out.path());
+        if let Ok(plant) = std::env::var("ARM_PLANT_CMD") {
+            cmd.arg("--plant-cmd").arg(plant);
+        }
+        cmd.args(&self.args).current_dir(root());
+        cmd
+    }
+
+    pub fn spawn(&self) -> Result<Spawned> {
+        Spawned::spawn(self.command())
+    }
+
+    /// Runs to the end (at most `timeout`) and reads the summary.
+    pub fn run(&self, timeout: Duration) -> Result<StackRun> {
+        let outcome = self.spawn()?.wait(timeout)?;
+        Ok(self.finish(outcome))
+    }
+
+    /// Reads the records of a finished run.
+    pub fn finish(&self, outcome: Outcome) -> StackRun {
+        let summary = std::fs::read_to_string(self.out.path().join("summary.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok());
+        StackRun { outcome, summary, trace_path: self.out.path().join("trace.csv") }
+    }
+
+    /// Panics unless the domain left no shared memory and no process behind.
+    pub fn assert_clean(&self) {
+        let procs = processes_in_domain(&self.domain);
+        assert!(procs.is_empty(), "processes left running in {}: {procs:?}", self.domain);
+        let files = shm_leftovers(&self.domain);
+        assert!(files.is_empty(), "iceoryx2 files left for {}: {files:?}", self.domain);
+    }
+}
+
+/// Runs the in-process reference `sim` with `args`; returns its summary and CSV trace.
+pub fn reference(args: &[&str]) -> Result<(Summary, String)> {
+    let bin = binaries()?.join("sim");
+    let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
+    let csv = dir.path().join("trace.csv");
+    let json = dir.path().join("summary.json");
+    let out = Command::new(bin)
+        .args(args)
+        .arg("--csv")
+        .arg(&csv)
+        .arg("--json")
+        .arg(&json)
+        .arg("-q")
+        .current_dir(root())
+        .output()
+        .map_err(|e| format!("running sim: {e}"))?;
+    if !out.status.success() {
+        return Err(format!("sim {args:?} failed: {}", String::from_utf8_lossy(&out.stderr)));
+    }
+    let summary = serde_json::from_str(&std::fs::read_to_string(&json).map_err(|e| e.to_string())?)
+        .map_err(|e| format!("parsing sim's summary: {e}"))?;
+    let trace = std::fs::read_to_string(&csv).map_err(|e| e.to_string())?;
+    Ok((summary, trace))
+}

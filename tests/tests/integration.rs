@@ -1,0 +1,8 @@
+//! Real stacks end to end: four processes over iceoryx2 in a domain of their own each.
+
+// stepped clock: the stack equals the in-process reference bit for bit
+mod stepped;
+// realtime clock: traffic counts, no loss, tracking as in the reference
+mod realtime;
+// start-up, shutdown, signals and dead processes
+mod lifecycle;

@@ -1,0 +1,62 @@
+use std::time::Duration;
+
+use tests::{reference, Stack};
+
+const BOUND: Duration = Duration::from_secs(120);
+
+/// The stepped stack's trace and summary must be the `sim` reference's, bit for bit.
+fn equals_reference(tag: &str, config: &str, extra: &[&str]) {
+    let mut args = vec!["--config", config];
+    args.extend_from_slice(extra);
+    let (expected, expected_trace) = reference(&args).unwrap();
+    let stack = Stack::new(tag).unwrap().args(["--clock", "stepped", "--config", config]).args(extra.iter().copied());
+    let run = stack.run(BOUND).unwrap();
+    run.outcome.expect_code(0, "stepped stack");
+    let mut got = run.summary.expect("the monitor wrote summary.json");
+    let services = got.services.take().expect("the monitor reports its services");
+    assert_eq!(got, expected, "stack summary differs from the sim reference");
+    let trace = std::fs::read_to_string(&run.trace_path).unwrap();
+    assert_eq!(trace.lines().count() as u64, expected.ticks + 1);
+    if trace != expected_trace {
+        let (line, (a, b)) = trace.lines().zip(expected_trace.lines()).enumerate().find(|(_, (a, b))| a != b).unwrap();
+        panic!("trace differs from the reference at line {}:\n stack {a}\n   sim {b}", line + 1);
+    }
+    // Nothing is lost in stepped mode, and the saving is real traffic not sent.
+    assert_eq!(services.state.sent, expected.ticks);
+    assert_eq!(services.state.lost + services.command.lost + services.actuation.lost, 0);
+    assert_eq!(services.command.received, expected.ticks);
+    assert_eq!(services.actuation.received, expected.events);
+    assert_eq!(services.actuation_received_by_plant, Some(expected.events));
+    stack.assert_clean();
+}
+
+#[test]
+fn tc3_equals_the_reference() {
+    equals_reference("steptc3", "config/paper-tc3.toml", &[]);
+}
+
+#[test]
+fn fixed_threshold_equals_the_reference() {
+    equals_reference("stepfix", "config/fixed-threshold.toml", &[]);
+}
+
+/// Two stacks at once in two domains: each equals its own reference, so neither saw the other.
+#[test]
+fn two_domains_do_not_cross_talk() {
+    let a = Stack::new("crossa").unwrap().args(["--clock", "stepped", "--config", "config/paper-tc3.toml", "--duration", "5"]);
+    let b = Stack::new("crossb").unwrap().args(["--clock", "stepped", "--config", "config/paper-tc6.toml", "--duration", "4"]);
+    let (ra, rb) = (a.spawn().unwrap(), b.spawn().unwrap());
+    let (ra, rb) = (a.finish(ra.wait(BOUND).unwrap()), b.finish(rb.wait(BOUND).unwrap()));
+    ra.outcome.expect_code(0, "stack A");
+    rb.outcome.expect_code(0, "stack B");
+    for (run, config, duration) in [(ra, "config/paper-tc3.toml", "5"), (rb, "config/paper-tc6.toml", "4")] {
+        let (expected, expected_trace) = reference(&["--config", config, "--duration", duration]).unwrap();
+        let mut got = run.summary.unwrap();
+        let services = got.services.take().unwrap();
+        assert_eq!(services.state.received, expected.ticks, "{config}: a stack received another's samples");
+        assert_eq!(got, expected, "{config}");
+        assert_eq!(std::fs::read_to_string(&run.trace_path).unwrap(), expected_trace, "{config}");
+    }
+    a.assert_clean();
+    b.assert_clean();
+}
