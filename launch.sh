@@ -21,8 +21,11 @@ Options:
   --duration S         run length, s
   --out DIR            write summary.json and trace.csv there (default out/<domain>)
   --domain NAME        iceoryx2 domain (default: a fresh one per run)
-  --pin CPUS           pin every process to these CPUs (taskset list, e.g. 1), or
-                       `none` (default: none; see README for the measurement)
+  --pin CPUS           pin every process to these CPUs (taskset list, e.g. 1),
+                       `auto` (default: the last CPU) or `none`. On the 2-core
+                       machines measured, one shared core halves the
+                       sensor-to-actuation latency and makes the stepped clock
+                       5x faster (README, "Pinning")
   --plant-cmd CMD      run CMD instead of the simulated plant (a hardware driver);
                        it gets the same arguments as the plant
   --no-build           do not run `cargo build --release` first
@@ -38,7 +41,7 @@ config="$root/config/paper-tc3.toml"
 clock=realtime
 domain="arm$$_$(date +%s%N | tail -c 7)"
 out=""
-pin=none
+pin=auto
 plant_cmd=""
 build=1
 common=()
@@ -77,7 +80,15 @@ done
 
 args=(--config "$config" --clock "$clock" --domain "$domain" "${common[@]}")
 prefix=()
-if [ "$pin" != none ]; then prefix=(taskset -c "$pin"); fi
+if [ "$pin" = auto ]; then
+  cpus=$(nproc 2>/dev/null || echo 1)
+  if [ "$cpus" -gt 1 ] && command -v taskset >/dev/null; then pin=$((cpus - 1)); else pin=none; fi
+fi
+if [ "$pin" != none ]; then
+  command -v taskset >/dev/null || { echo "launch.sh: --pin needs taskset (util-linux)" >&2; exit 2; }
+  taskset -c "$pin" true 2>/dev/null || { echo "launch.sh: --pin $pin: not a usable CPU list here" >&2; exit 2; }
+  prefix=(taskset -c "$pin")
+fi
 
 # Check the scenario once, here, so a bad value is one clear message, not four.
 "$bin/sim" --config "$config" "${common[@]}" --check || exit 2
@@ -106,7 +117,7 @@ interrupted=0
 on_signal() { interrupted=1; }
 trap on_signal INT TERM
 
-echo "launch.sh: domain $domain, clock $clock, config $config, records in $out" >&2
+echo "launch.sh: domain $domain, clock $clock, config $config, pinned to CPU(s) $pin, records in $out" >&2
 "${prefix[@]}" "$bin/monitor" "${args[@]}" --summary "$out/summary.json" --trace "$out/trace.csv" &
 pids[monitor]=$!
 "${prefix[@]}" "$bin/trigger" "${args[@]}" &

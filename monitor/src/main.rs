@@ -73,6 +73,12 @@ impl Tally {
 }
 
 fn run(args: &Args) -> anyhow::Result<LoopEnd> {
+    if !(args.poll_ms.is_finite() && args.poll_ms >= 0.1 && args.poll_ms <= 1000.0) {
+        anyhow::bail!("--poll-ms = {}: must be between 0.1 and 1000 ms", args.poll_ms);
+    }
+    if !(args.live_every_s.is_finite() && args.live_every_s > 0.0) {
+        anyhow::bail!("--live-every-s = {}: must be a positive number of seconds", args.live_every_s);
+    }
     let scenario = args.stack.scenario()?;
     let clock = args.stack.clock;
     let stack = Stack::join(&args.stack.domain, "monitor", clock)?;
@@ -81,11 +87,6 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
     let state_sub = ports.state.subscriber_builder().buffer_size(services::MAX_READER_BUFFER).create().context(sub("arm/plant/state"))?;
     let command_sub = ports.command.subscriber_builder().buffer_size(services::MAX_READER_BUFFER).create().context(sub("arm/controller/command"))?;
     let actuation_sub = ports.actuation.subscriber_builder().buffer_size(services::MAX_READER_BUFFER).create().context(sub("arm/gate/actuation"))?;
-    let listeners = [
-        ports.state_notify.listener_builder().create().context("listening to arm/plant/state")?,
-        ports.command_notify.listener_builder().create().context("listening to arm/controller/command")?,
-        ports.actuation_notify.listener_builder().create().context("listening to arm/gate/actuation")?,
-    ];
 
     let mut trace = match &args.trace {
         Some(p) => Some(TraceWriter::new(BufWriter::new(
@@ -111,10 +112,10 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
         last_z1: 0.0,
     };
     let mut last_live = Instant::now();
-    let live_every = Duration::from_secs_f64(args.live_every_s.max(0.05));
+    let live_every = Duration::from_secs_f64(args.live_every_s.clamp(0.05, 1e6));
     let mut write_error: Option<anyhow::Error> = None;
 
-    let end = services::react(&[&listeners[0], &listeners[1], &listeners[2]], Some(live_every), || -> anyhow::Result<bool> {
+    let end = services::react(&[], Some(Duration::from_secs_f64(args.poll_ms / 1e3)), || -> anyhow::Result<bool> {
         while let Some(s) = state_sub.receive().context("receiving arm/plant/state")? {
             if s.flags & FLAG_END != 0 {
                 t.state.end(s.seq);
@@ -235,6 +236,9 @@ struct Args {
     /// Seconds between live lines on stderr
     #[arg(long, default_value_t = 1.0, value_name = "S")]
     live_every_s: f64,
+    /// How often the monitor drains its queues, ms (it never wakes per sample)
+    #[arg(long, default_value_t = 10.0, value_name = "MS")]
+    poll_ms: f64,
     /// No live lines
     #[arg(long, short)]
     quiet: bool,

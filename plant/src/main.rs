@@ -124,6 +124,7 @@ fn run(args: &Args) -> anyhow::Result<Outcome> {
     let period_ns = (h * 1e9).round() as u64;
     let mut missed = 0u64;
     let start_ns = monotonic_ns() + period_ns;
+    let loop_start = Instant::now();
     let mut published = 0u64;
 
     let publish = |seq: u64, tick: u64, x: plant::ArmState, act: &mut Actuator, lateness_ns: u64, missed: u64, flags: u32|
@@ -216,8 +217,9 @@ fn run(args: &Args) -> anyhow::Result<Outcome> {
     // The end marker carries the final state x(N·h) and the number of data samples sent.
     publish(published, published, arm.state(), &mut act, 0, missed, FLAG_END)?;
     eprintln!(
-        "plant: {} ticks published, {} actuations received, {} missed deadlines{}",
+        "plant: {} ticks published in {:.1} ms, {} actuations received, {} missed deadlines{}",
         published,
+        loop_start.elapsed().as_secs_f64() * 1e3,
         act.received,
         missed,
         if interrupted { " (interrupted)" } else { "" }

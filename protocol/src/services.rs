@@ -4,11 +4,15 @@
 //! | service | pattern | publisher | readers | when |
 //! |---|---|---|---|---|
 //! | [`PLANT_STATE`] | pub-sub [`PlantState`] | plant | controller, monitor | every tick, then one end marker |
-//! | [`PLANT_STATE_NOTIFY`] | event | plant | controller, monitor | after each publish |
+//! | [`PLANT_STATE_NOTIFY`] | event | plant | controller | after each publish |
 //! | [`CONTROLLER_COMMAND`] | pub-sub [`ControllerCommand`] | controller | gate, monitor | every tick, then one end marker |
-//! | [`CONTROLLER_COMMAND_NOTIFY`] | event | controller | gate, monitor | after each publish |
+//! | [`CONTROLLER_COMMAND_NOTIFY`] | event | controller | gate | after each publish |
 //! | [`GATE_ACTUATION`] | pub-sub [`GateActuation`] | gate | plant, monitor | only on events, then one end marker |
-//! | [`GATE_ACTUATION_NOTIFY`] | event | gate | monitor (plant in realtime drains at its tick) | after each publish |
+//! | [`GATE_ACTUATION_NOTIFY`] | event | gate | a plant driver that applies at once (the simulated plant drains at its tick) | after each publish |
+//!
+//! The monitor wakes on a short interval and drains its queues instead of waking per
+//! sample: it stays off the control loop's CPU, and its queues ([`MAX_READER_BUFFER`])
+//! hold far more than one interval.
 //! | [`GATE_TICK_DONE`] | event | gate | plant | after the gate has decided each tick (simulation infrastructure, not control traffic) |
 //!
 //! A plant driver's obligations: publish [`PlantState`] on [`PLANT_STATE`] once per period
@@ -206,21 +210,21 @@ impl StackPorts {
         let actuation = self.actuation.dynamic_config().number_of_subscribers();
         let state_listeners = self.state_notify.dynamic_config().number_of_listeners();
         let command_listeners = self.command_notify.dynamic_config().number_of_listeners();
-        let actuation_listeners = self.actuation_notify.dynamic_config().number_of_listeners();
         let tick_done = self.tick_done.dynamic_config().number_of_notifiers();
-        if state < 2 || state_listeners < 2 {
+        // The controller and the gate wake on notifications; the monitor polls its queues.
+        if state < 2 || state_listeners < 1 {
             missing.push("controller and monitor reading arm/plant/state");
         }
         if command_pubs < 1 {
             missing.push("controller publishing arm/controller/command");
         }
-        if command < 2 || command_listeners < 2 {
+        if command < 2 || command_listeners < 1 {
             missing.push("trigger gate and monitor reading arm/controller/command");
         }
         if actuation_pubs < 1 || tick_done < 1 {
             missing.push("trigger gate publishing arm/gate/actuation");
         }
-        if actuation < 2 || actuation_listeners < 1 {
+        if actuation < 2 {
             missing.push("monitor reading arm/gate/actuation");
         }
         missing
