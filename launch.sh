@@ -19,13 +19,18 @@ Options:
   --rule RULE          relative | fixed | periodic
   --threshold NM       fixed-rule threshold m, N*m
   --duration S         run length, s
-  --out DIR            write summary.json and trace.csv there (default out/<domain>)
+  --out DIR            write the run's records there (default out/<domain>):
+                       summary.json, trace.csv, events.csv, run.mcap
   --domain NAME        iceoryx2 domain (default: a fresh one per run)
   --pin CPUS           pin every process to these CPUs (taskset list, e.g. 1),
                        `auto` (default: the last CPU) or `none`. On the 2-core
                        machines measured, one shared core halves the
                        sensor-to-actuation latency and makes the stepped clock
                        5x faster (README, "Pinning")
+  --rt-priority P      realtime clock: run plant, controller and gate under
+                       SCHED_FIFO priority P (1-99), `auto` (default: 50 when
+                       permitted, else none) or `none`. The monitor stays
+                       SCHED_OTHER: it is off the control loop
   --plant-cmd CMD      run CMD instead of the simulated plant (a hardware driver);
                        it gets the same arguments as the plant
   --no-build           do not run `cargo build --release` first
@@ -42,6 +47,7 @@ clock=realtime
 domain="arm$$_$(date +%s%N | tail -c 7)"
 out=""
 pin=auto
+rt_priority=auto
 plant_cmd=""
 build=1
 common=()
@@ -59,6 +65,7 @@ while [ "$#" -gt 0 ]; do
     --out) need "$@"; out="$2"; shift 2 ;;
     --domain) need "$@"; domain="$2"; shift 2 ;;
     --pin) need "$@"; pin="$2"; shift 2 ;;
+    --rt-priority) need "$@"; rt_priority="$2"; shift 2 ;;
     --plant-cmd) need "$@"; plant_cmd="$2"; shift 2 ;;
     --no-build) build=0; shift ;;
     *) echo "launch.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
@@ -90,6 +97,20 @@ if [ "$pin" != none ]; then
   prefix=(taskset -c "$pin")
 fi
 
+loop_prefix=("${prefix[@]}")
+if [ "$clock" = realtime ] && [ "$rt_priority" != none ]; then
+  if [ "$rt_priority" = auto ]; then
+    if command -v chrt >/dev/null && chrt -f 50 true 2>/dev/null; then rt_priority=50; else rt_priority=none; fi
+  elif ! [[ "$rt_priority" =~ ^[0-9]+$ ]] || [ "$rt_priority" -lt 1 ] || [ "$rt_priority" -gt 99 ]; then
+    echo "launch.sh: --rt-priority must be 1-99, auto or none, not '$rt_priority'" >&2; exit 2
+  elif ! chrt -f "$rt_priority" true 2>/dev/null; then
+    echo "launch.sh: --rt-priority $rt_priority: SCHED_FIFO is not permitted here (needs root or CAP_SYS_NICE)" >&2; exit 2
+  fi
+  if [ "$rt_priority" != none ]; then loop_prefix=("${prefix[@]}" chrt -f "$rt_priority"); fi
+else
+  rt_priority=none
+fi
+
 # Check the scenario once, here, so a bad value is one clear message, not four.
 "$bin/sim" --config "$config" "${common[@]}" --check || exit 2
 
@@ -117,18 +138,18 @@ interrupted=0
 on_signal() { interrupted=1; }
 trap on_signal INT TERM
 
-echo "launch.sh: domain $domain, clock $clock, config $config, pinned to CPU(s) $pin, records in $out" >&2
-"${prefix[@]}" "$bin/monitor" "${args[@]}" --summary "$out/summary.json" --trace "$out/trace.csv" &
+echo "launch.sh: domain $domain, clock $clock, config $config, pinned to CPU(s) $pin, SCHED_FIFO priority $rt_priority, records in $out" >&2
+"${prefix[@]}" "$bin/monitor" "${args[@]}" --out "$out" &
 pids[monitor]=$!
-"${prefix[@]}" "$bin/trigger" "${args[@]}" &
+"${loop_prefix[@]}" "$bin/trigger" "${args[@]}" &
 pids[trigger]=$!
-"${prefix[@]}" "$bin/controller" "${args[@]}" &
+"${loop_prefix[@]}" "$bin/controller" "${args[@]}" &
 pids[controller]=$!
 if [ -n "$plant_cmd" ]; then
   # shellcheck disable=SC2086 # the driver command is a command line
-  "${prefix[@]}" $plant_cmd "${args[@]}" &
+  "${loop_prefix[@]}" $plant_cmd "${args[@]}" &
 else
-  "${prefix[@]}" "$bin/plant" "${args[@]}" &
+  "${loop_prefix[@]}" "$bin/plant" "${args[@]}" &
 fi
 pids[plant]=$!
 
@@ -166,5 +187,5 @@ cleanup_shm
 
 if [ -n "$failed" ]; then exit 1; fi
 if [ "$interrupted" = 1 ]; then exit 130; fi
-echo "launch.sh: run complete; summary $out/summary.json, trace $out/trace.csv" >&2
+echo "launch.sh: run complete; records in $out (summary.json, trace.csv, events.csv, run.mcap)" >&2
 exit 0

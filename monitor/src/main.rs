@@ -1,21 +1,21 @@
 //! `monitor`: reads all three services, counts the traffic, computes the trigger and
 //! tracking statistics with the same code as `sim`, prints a live line and a report.
 
-use std::fs::File;
-use std::io::BufWriter;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::Parser;
 use monitor::join::TraceJoin;
-use monitor::records::TraceWriter;
+use monitor::records::{RecordError, RunRecorder, TickRecord};
 use monitor::summary::FinalState;
 use monitor::traffic::{Latency, RealtimeFigures, ServiceCounter, Services};
 use monitor::RunStats;
 use protocol::cli::{StackArgs, EXIT_INTERRUPTED};
 use protocol::messages::{
-    CONTROLLER_COMMAND_BYTES, FLAG_END, GATE_ACTUATION_BYTES, PLANT_STATE_BYTES,
+    ControllerCommand, GateActuation, PlantState, CONTROLLER_COMMAND_BYTES, FLAG_END, GATE_ACTUATION_BYTES,
+    PLANT_STATE_BYTES,
 };
 use protocol::services::{self, LoopEnd, Stack};
 use protocol::Clock;
@@ -29,6 +29,55 @@ fn main() {
             eprintln!("monitor: error: {e:#}");
             std::process::exit(1);
         }
+    }
+}
+
+/// What the monitor hands its record writer.
+enum Record {
+    State(PlantState),
+    Command(ControllerCommand),
+    Actuation(GateActuation),
+    Row(TickRecord),
+}
+
+/// The record writer runs on its own thread, so file I/O never delays the monitor's
+/// draining of its queues (and the queues never back up into the control loop).
+struct Records {
+    tx: mpsc::Sender<Record>,
+    handle: std::thread::JoinHandle<Result<RunRecorder, RecordError>>,
+}
+
+impl Records {
+    fn start(dir: &Path) -> Result<Self, RecordError> {
+        let mut rec = RunRecorder::create(dir)?;
+        let (tx, rx) = mpsc::channel::<Record>();
+        let handle = std::thread::Builder::new()
+            .name("records".into())
+            .spawn(move || {
+                for r in rx {
+                    match r {
+                        Record::State(s) => rec.state(&s)?,
+                        Record::Command(c) => rec.command(&c)?,
+                        Record::Actuation(a) => rec.actuation(&a)?,
+                        Record::Row(row) => rec.trace_row(&row)?,
+                    }
+                }
+                Ok(rec)
+            })
+            .map_err(|source| RecordError::Io { path: dir.to_owned(), source })?;
+        Ok(Self { tx, handle })
+    }
+
+    /// Queues a record; if the writer has failed, `finish` reports why.
+    fn send(&self, r: Record) {
+        let _ = self.tx.send(r);
+    }
+
+    fn finish(self, summary: &monitor::Summary) -> anyhow::Result<()> {
+        drop(self.tx);
+        let rec = self.handle.join().map_err(|_| anyhow::anyhow!("the record writer panicked"))??;
+        rec.finish(summary)?;
+        Ok(())
     }
 }
 
@@ -88,10 +137,8 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
     let command_sub = ports.command.subscriber_builder().buffer_size(services::MAX_READER_BUFFER).create().context(sub("arm/controller/command"))?;
     let actuation_sub = ports.actuation.subscriber_builder().buffer_size(services::MAX_READER_BUFFER).create().context(sub("arm/gate/actuation"))?;
 
-    let mut trace = match &args.trace {
-        Some(p) => Some(TraceWriter::new(BufWriter::new(
-            File::create(p).with_context(|| format!("creating --trace {}", p.display()))?,
-        ))),
+    let records = match &args.out {
+        Some(dir) => Some(Records::start(dir).with_context(|| format!("creating records in --out {}", dir.display()))?),
         None => None,
     };
     let mut join = TraceJoin::default();
@@ -113,7 +160,6 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
     };
     let mut last_live = Instant::now();
     let live_every = Duration::from_secs_f64(args.live_every_s.clamp(0.05, 1e6));
-    let mut write_error: Option<anyhow::Error> = None;
 
     let end = services::react(&[], Some(Duration::from_secs_f64(args.poll_ms / 1e3)), || -> anyhow::Result<bool> {
         while let Some(s) = state_sub.receive().context("receiving arm/plant/state")? {
@@ -135,6 +181,9 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
                 t.missed = s.missed_deadlines;
             }
             join.push_state(&s);
+            if let Some(r) = &records {
+                r.send(Record::State(*s));
+            }
         }
         while let Some(c) = command_sub.receive().context("receiving arm/controller/command")? {
             if c.flags & FLAG_END != 0 {
@@ -148,6 +197,9 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
             t.last_t_s = c.t_s;
             t.last_z1 = c.z1_rad;
             join.push_command(&c);
+            if let Some(r) = &records {
+                r.send(Record::Command(*c));
+            }
         }
         while let Some(a) = actuation_sub.receive().context("receiving arm/gate/actuation")? {
             if a.flags & FLAG_END != 0 {
@@ -162,21 +214,15 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
                 t.to_gate.record(a.publish_ns.saturating_sub(a.state_publish_ns));
             }
             join.push_event(a.tick, a.u_nm);
+            if let Some(r) = &records {
+                r.send(Record::Actuation(*a));
+            }
         }
-        if let Some(w) = trace.as_mut() {
-            join.drain_ready(|r| {
-                if write_error.is_none() {
-                    if let Err(e) = w.write(r) {
-                        write_error = Some(anyhow::Error::new(e).context("writing --trace"));
-                    }
-                }
-            });
-        } else {
-            join.drain_ready(|_| {});
-        }
-        if let Some(e) = write_error.take() {
-            return Err(e);
-        }
+        join.drain_ready(|row| {
+            if let Some(r) = &records {
+                r.send(Record::Row(*row));
+            }
+        });
         if last_live.elapsed() >= live_every && !args.quiet {
             last_live = Instant::now();
             let lost = t.state.count().lost + t.command.count().lost + t.actuation.count().lost;
@@ -200,17 +246,15 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
     // What is still waiting had no event (or state) that reached us.
     join.end_actuations();
     join.end_states();
-    if let Some(w) = trace.as_mut() {
-        let mut result = Ok(());
-        join.drain_ready(|r| {
-            if result.is_ok() {
-                result = w.write(r);
-            }
-        });
-        result.context("writing --trace")?;
-        w.flush().context("writing --trace")?;
-    }
+    join.drain_ready(|row| {
+        if let Some(r) = &records {
+            r.send(Record::Row(*row));
+        }
+    });
     let summary = t.summary(clock, interrupted);
+    if let Some(r) = records {
+        r.finish(&summary).context("writing the records in --out")?;
+    }
     if let Some(p) = &args.summary {
         let text = serde_json::to_string_pretty(&summary)?;
         std::fs::write(p, text + "\n").with_context(|| format!("writing --summary {}", p.display()))?;
@@ -230,9 +274,10 @@ struct Args {
     /// Write the run summary (JSON, the schema of `sim --json` plus `services`) here
     #[arg(long, value_name = "FILE")]
     summary: Option<PathBuf>,
-    /// Write one CSV row per tick (the `sim --csv` columns) here
-    #[arg(long, value_name = "FILE")]
-    trace: Option<PathBuf>,
+    /// Write every record of the run into this directory: summary.json, trace.csv (the
+    /// `sim --csv` columns), events.csv and run.mcap (what the monitor received)
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
     /// Seconds between live lines on stderr
     #[arg(long, default_value_t = 1.0, value_name = "S")]
     live_every_s: f64,

@@ -1,6 +1,18 @@
-//! The per-tick trace row (`trace.csv`), written by `sim` and by the monitor alike.
+//! The records of a run, written by `sim --out` and by the monitor alike:
+//! `trace.csv` (one row per tick), `events.csv` (one row per event), `run.mcap` (one
+//! channel per service, JSON messages with JSON schemas, for Foxglove or PlotJuggler) and
+//! `summary.json`.
 
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use protocol::messages::{ControllerCommand, GateActuation, PlantState};
+use protocol::services::{CONTROLLER_COMMAND, GATE_ACTUATION, PLANT_STATE};
 use serde::{Deserialize, Serialize};
+
+use crate::summary::Summary;
 
 /// The CSV header, in column order (serde writes the fields in declaration order).
 pub const TRACE_HEADER: &str =
@@ -39,6 +51,147 @@ impl<W: std::io::Write> TraceWriter<W> {
     }
 }
 
+/// One row of `events.csv`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EventRow {
+    /// 0 for the first event (at t = 0).
+    pub event_index: u64,
+    pub tick: u64,
+    pub t_s: f64,
+    /// The torque sent, N·m.
+    pub u_nm: f64,
+    /// t_k − t_(k−1), s; empty for the first event.
+    pub interval_s: Option<f64>,
+}
+
+/// Why a record could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// Creating or writing a file.
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    /// Writing a CSV row.
+    #[error("{path}: {source}")]
+    Csv { path: PathBuf, source: csv::Error },
+    /// Writing the MCAP file.
+    #[error("{path}: {source}")]
+    Mcap { path: PathBuf, source: mcap::McapError },
+    /// Encoding a message or the summary as JSON.
+    #[error("encoding JSON: {0}")]
+    Json(#[from] serde_json::Error),
+}
+
+/// File names inside a records directory.
+pub const TRACE_CSV: &str = "trace.csv";
+pub const EVENTS_CSV: &str = "events.csv";
+pub const RUN_MCAP: &str = "run.mcap";
+pub const SUMMARY_JSON: &str = "summary.json";
+
+/// Writes every record of one run into a directory.
+pub struct RunRecorder {
+    dir: PathBuf,
+    trace: csv::Writer<BufWriter<File>>,
+    events: csv::Writer<BufWriter<File>>,
+    mcap: mcap::Writer<BufWriter<File>>,
+    channels: [u16; 3],
+    sequences: [u32; 3],
+    last_event_t: Option<f64>,
+}
+
+fn create(dir: &Path, name: &str) -> Result<BufWriter<File>, RecordError> {
+    let path = dir.join(name);
+    File::create(&path).map(BufWriter::new).map_err(|source| RecordError::Io { path, source })
+}
+
+impl RunRecorder {
+    /// Creates `dir` (if needed) and the record files in it.
+    pub fn create(dir: &Path) -> Result<Self, RecordError> {
+        std::fs::create_dir_all(dir).map_err(|source| RecordError::Io { path: dir.to_owned(), source })?;
+        let mcap_path = dir.join(RUN_MCAP);
+        let mcap_err = |source| RecordError::Mcap { path: mcap_path.clone(), source };
+        let mut mcap = mcap::Writer::new(create(dir, RUN_MCAP)?).map_err(mcap_err)?;
+        let mut channels = [0u16; 3];
+        let schemas = [
+            (PLANT_STATE, "ArmPlantState", serde_json::to_vec(&schemars::schema_for!(PlantState))?),
+            (CONTROLLER_COMMAND, "ArmControllerCommand", serde_json::to_vec(&schemars::schema_for!(ControllerCommand))?),
+            (GATE_ACTUATION, "ArmGateActuation", serde_json::to_vec(&schemars::schema_for!(GateActuation))?),
+        ];
+        for (i, (topic, name, schema)) in schemas.iter().enumerate() {
+            let schema_id = mcap.add_schema(name, "jsonschema", schema).map_err(mcap_err)?;
+            channels[i] = mcap.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(mcap_err)?;
+        }
+        Ok(Self {
+            dir: dir.to_owned(),
+            trace: csv::Writer::from_writer(create(dir, TRACE_CSV)?),
+            events: csv::Writer::from_writer(create(dir, EVENTS_CSV)?),
+            mcap,
+            channels,
+            sequences: [0; 3],
+            last_event_t: None,
+        })
+    }
+
+    fn csv_err(&self, name: &str) -> impl Fn(csv::Error) -> RecordError {
+        let path = self.dir.join(name);
+        move |source| RecordError::Csv { path: path.clone(), source }
+    }
+
+    pub fn trace_row(&mut self, r: &TickRecord) -> Result<(), RecordError> {
+        let err = self.csv_err(TRACE_CSV);
+        self.trace.serialize(r).map_err(err)
+    }
+
+    /// Log time is the run time t (so a stepped and a realtime run line up); publish time
+    /// is the sample's CLOCK_MONOTONIC stamp.
+    fn message<T: Serialize>(&mut self, i: usize, t_s: f64, publish_ns: u64, msg: &T) -> Result<(), RecordError> {
+        let data = serde_json::to_vec(msg)?;
+        let header = mcap::records::MessageHeader {
+            channel_id: self.channels[i],
+            sequence: self.sequences[i],
+            log_time: (t_s * 1e9).round() as u64,
+            publish_time: publish_ns,
+        };
+        self.sequences[i] = self.sequences[i].wrapping_add(1);
+        let path = self.dir.join(RUN_MCAP);
+        self.mcap.write_to_known_channel(&header, &data).map_err(|source| RecordError::Mcap { path, source })
+    }
+
+    pub fn state(&mut self, s: &PlantState) -> Result<(), RecordError> {
+        self.message(0, s.t_s, s.publish_ns, s)
+    }
+
+    pub fn command(&mut self, c: &ControllerCommand) -> Result<(), RecordError> {
+        self.message(1, c.t_s, c.publish_ns, c)
+    }
+
+    /// An event: into the MCAP file and `events.csv`.
+    pub fn actuation(&mut self, a: &GateActuation) -> Result<(), RecordError> {
+        self.message(2, a.t_s, a.publish_ns, a)?;
+        let row = EventRow {
+            event_index: a.event_index,
+            tick: a.tick,
+            t_s: a.t_s,
+            u_nm: a.u_nm,
+            interval_s: self.last_event_t.map(|t| a.t_s - t),
+        };
+        self.last_event_t = Some(a.t_s);
+        let err = self.csv_err(EVENTS_CSV);
+        self.events.serialize(row).map_err(err)
+    }
+
+    /// Writes `summary.json` and closes every file.
+    pub fn finish(mut self, summary: &Summary) -> Result<(), RecordError> {
+        let io = |path: PathBuf| move |source| RecordError::Io { path: path.clone(), source };
+        self.trace.flush().map_err(io(self.dir.join(TRACE_CSV)))?;
+        self.events.flush().map_err(io(self.dir.join(EVENTS_CSV)))?;
+        let mcap_path = self.dir.join(RUN_MCAP);
+        self.mcap.finish().map_err(|source| RecordError::Mcap { path: mcap_path, source })?;
+        let path = self.dir.join(SUMMARY_JSON);
+        let text = serde_json::to_string_pretty(summary)? + "\n";
+        std::fs::write(&path, text).map_err(io(path))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -53,5 +206,38 @@ mod tests {
         assert_eq!(text.lines().next(), Some(TRACE_HEADER));
         let back: TickRecord = csv::Reader::from_reader(text.as_bytes()).deserialize().next().unwrap().unwrap();
         assert_eq!(back, r, "floats must survive the CSV bit for bit");
+    }
+
+    #[test]
+    fn recorder_writes_every_file() {
+        let dir = std::env::temp_dir().join(format!("arm-records-{}", std::process::id()));
+        let mut rec = RunRecorder::create(&dir).unwrap();
+        for k in 0..10u64 {
+            let t = k as f64 * 1e-3;
+            rec.state(&PlantState { seq: k, tick: k, t_s: t, ..Default::default() }).unwrap();
+            rec.command(&ControllerCommand { seq: k, tick: k, t_s: t, ..Default::default() }).unwrap();
+            rec.trace_row(&TickRecord { t_s: t, ..Default::default() }).unwrap();
+            if k % 4 == 0 {
+                rec.actuation(&GateActuation { seq: k / 4, tick: k, t_s: t, event_index: k / 4, u_nm: 1.0, ..Default::default() }).unwrap();
+            }
+        }
+        let summary = crate::RunStats::new(&protocol::Scenario::paper()).summary(None, None);
+        rec.finish(&summary).unwrap();
+        let events: Vec<EventRow> = csv::Reader::from_path(dir.join(EVENTS_CSV)).unwrap().deserialize().map(|r| r.unwrap()).collect();
+        assert_eq!(events.len(), 3);
+        assert_eq!(events[0].interval_s, None);
+        assert!((events[2].interval_s.unwrap() - 0.004).abs() < 1e-15);
+        let bytes = std::fs::read(dir.join(RUN_MCAP)).unwrap();
+        let mut per_topic = BTreeMap::<String, usize>::new();
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            assert!(v.get("tick").is_some() && v.get("_reserved").is_none());
+            *per_topic.entry(m.channel.topic.clone()).or_default() += 1;
+        }
+        assert_eq!(per_topic.get(PLANT_STATE), Some(&10));
+        assert_eq!(per_topic.get(GATE_ACTUATION), Some(&3));
+        assert!(dir.join(SUMMARY_JSON).exists());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -83,7 +83,7 @@ pub fn render(s: &Summary) -> String {
                 opt(x.p50_us, 1.0, 1), opt(x.p99_us, 1.0, 1), opt(x.max_us, 1.0, 1), x.samples)
         };
         let _ = writeln!(o, "latency      state → gate actuation   {}", p(&rt.latency_state_to_actuation_us));
-        let _ = writeln!(o, "             state → plant takes it   {}", p(&rt.latency_state_to_plant_us));
+        let _ = writeln!(o, "             state → plant receives   {}", p(&rt.latency_state_to_plant_us));
         let _ = writeln!(o, "tick jitter  {}", p(&rt.tick_jitter_us));
         let _ = writeln!(o, "deadlines    {} missed", rt.missed_deadlines);
     }

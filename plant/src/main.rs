@@ -2,6 +2,8 @@
 //! newest actuation from the trigger gate. The seam where a hardware driver replaces it
 //! (the contract is in `protocol::services`).
 
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
@@ -32,7 +34,7 @@ enum Outcome {
 }
 
 /// What the plant knows about the actuations it has taken.
-#[derive(Default)]
+#[derive(Default, Clone, Copy)]
 struct Actuator {
     torque_nm: f64,
     received: u64,
@@ -81,12 +83,25 @@ fn run(args: &Args) -> anyhow::Result<Outcome> {
         .default_event_id(EVENT_NEW_SAMPLE)
         .create()
         .context("creating the arm/plant/state notifier")?;
-    let actuation_sub = ports
-        .actuation
-        .subscriber_builder()
-        .buffer_size(services::LOOP_READER_BUFFER)
-        .create()
-        .context("subscribing to arm/gate/actuation")?;
+    // Stepped: the tick loop drains actuations itself, after the gate's tick-done, so the
+    // run is deterministic. Realtime: a receiver thread takes each actuation the moment it
+    // is notified (what a driver does to apply it at once, and what makes the measured
+    // state → plant latency the transport's, not the tick's); the simulated arm holds it
+    // from its next tick.
+    let (actuation_sub, receiver) = match clock {
+        Clock::Stepped => (
+            Some(
+                ports
+                    .actuation
+                    .subscriber_builder()
+                    .buffer_size(services::LOOP_READER_BUFFER)
+                    .create()
+                    .context("subscribing to arm/gate/actuation")?,
+            ),
+            None,
+        ),
+        Clock::Realtime => (None, Some(Receiver::start(&args.stack.domain, clock)?)),
+    };
     let tick_done = ports.tick_done.listener_builder().create().context("listening to arm/gate/tick-done")?;
 
     // No sample may be lost to start-up order: every reader must be connected first.
@@ -168,8 +183,10 @@ fn run(args: &Args) -> anyhow::Result<Outcome> {
             if lateness_ns > tolerance_ns {
                 missed += 1;
             }
-            // A simulated plant takes the actuation at the tick: one sample of delay.
-            act.drain(&actuation_sub)?;
+            // The simulated arm takes the newest actuation at the tick: one sample of delay.
+            if let Some(r) = &receiver {
+                r.take(&mut act);
+            }
         }
         publish(k, k, arm.state(), &mut act, lateness_ns, missed, last)?;
         published += 1;
@@ -186,7 +203,9 @@ fn run(args: &Args) -> anyhow::Result<Outcome> {
                     args.step_timeout_s
                 ),
             }
-            act.drain(&actuation_sub)?;
+            if let Some(sub) = &actuation_sub {
+                act.drain(sub)?;
+            }
         }
         arm.step(t, h, act.torque_nm);
         if clock == Clock::Realtime && SignalHandler::termination_requested() {
@@ -211,7 +230,9 @@ fn run(args: &Args) -> anyhow::Result<Outcome> {
         if !seen_last && !interrupted {
             eprintln!("plant: warning: the gate did not confirm the last tick within {} s", args.step_timeout_s);
         }
-        act.drain(&actuation_sub)?;
+    }
+    if let Some(r) = receiver {
+        r.finish(&mut act)?;
     }
 
     // The end marker carries the final state x(N·h) and the number of data samples sent.
@@ -225,6 +246,86 @@ fn run(args: &Args) -> anyhow::Result<Outcome> {
         if interrupted { " (interrupted)" } else { "" }
     );
     Ok(if interrupted { Outcome::Interrupted } else { Outcome::Finished })
+}
+
+/// The realtime plant's actuation receiver: its own node and subscriber on a thread that
+/// sleeps until the gate notifies.
+struct Receiver {
+    shared: Arc<Mutex<Actuator>>,
+    stop: Arc<AtomicBool>,
+    handle: std::thread::JoinHandle<anyhow::Result<()>>,
+}
+
+impl Receiver {
+    /// Starts the thread and returns once its subscriber exists (so the start-up wait
+    /// counts it).
+    fn start(domain: &str, clock: Clock) -> anyhow::Result<Self> {
+        let shared = Arc::new(Mutex::new(Actuator::default()));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let (domain, thread_shared, thread_stop) = (domain.to_owned(), shared.clone(), stop.clone());
+        let handle = std::thread::Builder::new().name("actuation".into()).spawn(move || -> anyhow::Result<()> {
+            let setup = || -> anyhow::Result<_> {
+                let stack = Stack::join(&domain, "plant-actuator", clock)?;
+                let ports = stack.ports()?;
+                let sub = ports
+                    .actuation
+                    .subscriber_builder()
+                    .buffer_size(services::LOOP_READER_BUFFER)
+                    .create()
+                    .context("subscribing to arm/gate/actuation")?;
+                let listener =
+                    ports.actuation_notify.listener_builder().create().context("listening to arm/gate/actuation")?;
+                Ok((stack, ports, sub, listener))
+            };
+            let (_stack, _ports, sub, listener) = match setup() {
+                Ok(v) => {
+                    let _ = ready_tx.send(Ok(()));
+                    v
+                }
+                Err(e) => {
+                    let _ = ready_tx.send(Err(e));
+                    return Ok(());
+                }
+            };
+            let lock = || thread_shared.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+            loop {
+                let stopping = thread_stop.load(Ordering::Acquire);
+                // Woken at once by a notification; the timeout only bounds how late `stop` is seen.
+                listener.timed_wait(|_| {}, Duration::from_millis(20)).context("waiting on arm/gate/actuation")?;
+                let mut local = *lock();
+                local.drain(&sub)?;
+                *lock() = local;
+                if stopping {
+                    return Ok(());
+                }
+            }
+        })?;
+        match ready_rx.recv() {
+            Ok(Ok(())) => Ok(Self { shared, stop, handle }),
+            Ok(Err(e)) => Err(e),
+            Err(_) => bail!("the actuation receiver thread ended during start-up"),
+        }
+    }
+
+    /// Copies what was received into `act`, taking the fresh-actuation timestamps.
+    fn take(&self, act: &mut Actuator) {
+        let mut shared = self.shared.lock().unwrap_or_else(|p| p.into_inner());
+        *act = *shared;
+        shared.fresh = None;
+    }
+
+    /// Stops the thread after a last drain and takes its final counts.
+    fn finish(self, act: &mut Actuator) -> anyhow::Result<()> {
+        let Receiver { shared, stop, handle } = self;
+        stop.store(true, Ordering::Release);
+        match handle.join() {
+            Ok(result) => result?,
+            Err(_) => bail!("the actuation receiver thread panicked"),
+        }
+        *act = *shared.lock().unwrap_or_else(|p| p.into_inner());
+        Ok(())
+    }
 }
 
 enum Wait {

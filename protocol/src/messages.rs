@@ -5,7 +5,8 @@
 //! them with the same layout. Every sample carries its publisher's `seq` (0, 1, 2, … over
 //! the data samples), so a reader knows how many were sent even if it missed some.
 //! Timestamps are CLOCK_MONOTONIC nanoseconds ([`monotonic_ns`]), comparable across the
-//! processes of one machine.
+//! processes of one machine. The serde/JSON-schema derives are for records (MCAP), not
+//! for the wire, which is the `repr(C)` layout itself.
 
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -17,7 +18,7 @@ pub const FLAG_END: u32 = 2;
 
 /// Published by the plant (simulated or a hardware driver) every tick on
 /// [`crate::services::PLANT_STATE`].
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, schemars::JsonSchema)]
 #[repr(C)]
 #[type_name("ArmPlantState")]
 pub struct PlantState {
@@ -52,12 +53,13 @@ pub struct PlantState {
     pub missed_deadlines: u64,
     /// [`FLAG_LAST_TICK`], [`FLAG_END`].
     pub flags: u32,
+    #[serde(skip)]
     pub _reserved: u32,
 }
 
 /// Published by the controller every tick on [`crate::services::CONTROLLER_COMMAND`]:
 /// the continuous control signal ψ(t) and the values it was computed from.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, schemars::JsonSchema)]
 #[repr(C)]
 #[type_name("ArmControllerCommand")]
 pub struct ControllerCommand {
@@ -88,12 +90,13 @@ pub struct ControllerCommand {
     pub publish_ns: u64,
     /// [`FLAG_LAST_TICK`], [`FLAG_END`].
     pub flags: u32,
+    #[serde(skip)]
     pub _reserved: u32,
 }
 
 /// Published by the trigger gate on [`crate::services::GATE_ACTUATION`] only on events:
 /// the new torque the actuator must hold, u = ψ(t_k).
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, schemars::JsonSchema)]
 #[repr(C)]
 #[type_name("ArmGateActuation")]
 pub struct GateActuation {
@@ -113,6 +116,7 @@ pub struct GateActuation {
     pub publish_ns: u64,
     /// [`FLAG_LAST_TICK`] (the event fired on the last tick), [`FLAG_END`].
     pub flags: u32,
+    #[serde(skip)]
     pub _reserved: u32,
 }
 

@@ -49,6 +49,74 @@ pub fn run(scenario: &Scenario, mut on_tick: impl FnMut(&TickRecord)) -> Summary
     stats.summary(Some(ctrl.theta_hat()), Some(FinalState { x1_rad: x.q_rad, x2_rad_s: x.q_dot_rad_s }))
 }
 
+/// The samples the stack's processes would have published at one tick of the reference
+/// run, for records: plant state, controller command and (on an event) the actuation.
+/// Timestamps are the run time in ns (the reference has no wall clock).
+pub struct TickMessages {
+    pub state: protocol::messages::PlantState,
+    pub command: protocol::messages::ControllerCommand,
+    pub actuation: Option<protocol::messages::GateActuation>,
+}
+
+/// Turns a stream of [`TickRecord`]s back into the stack's messages.
+#[derive(Debug, Default)]
+pub struct MessageReplay {
+    tick: u64,
+    events: u64,
+    held_nm: f64,
+}
+
+impl MessageReplay {
+    pub fn next(&mut self, r: &TickRecord) -> TickMessages {
+        use protocol::messages::{ControllerCommand, GateActuation, PlantState};
+        let k = self.tick;
+        let stamp = (r.t_s * 1e9).round() as u64;
+        let state = PlantState {
+            seq: k,
+            tick: k,
+            t_s: r.t_s,
+            q_rad: r.x1_rad,
+            q_dot_rad_s: r.x2_rad_s,
+            torque_applied_nm: self.held_nm,
+            publish_ns: stamp,
+            actuations_received: self.events,
+            actuation_seq_applied: self.events.checked_sub(1).unwrap_or(u64::MAX),
+            ..Default::default()
+        };
+        let command = ControllerCommand {
+            seq: k,
+            tick: k,
+            t_s: r.t_s,
+            psi_nm: r.psi_nm,
+            z1_rad: r.z1_rad,
+            z2_rad_s: r.z2_rad_s,
+            alpha1_rad_s: r.alpha1_rad_s,
+            theta_hat: r.theta_hat,
+            yd_rad: r.yd_rad,
+            yd_dot_rad_s: r.yd_dot_rad_s,
+            state_publish_ns: stamp,
+            publish_ns: stamp,
+            ..Default::default()
+        };
+        let actuation = (r.event == 1).then(|| GateActuation {
+            seq: self.events,
+            tick: k,
+            t_s: r.t_s,
+            u_nm: r.u_nm,
+            event_index: self.events,
+            state_publish_ns: stamp,
+            publish_ns: stamp,
+            ..Default::default()
+        });
+        if r.event == 1 {
+            self.events += 1;
+            self.held_nm = r.u_nm;
+        }
+        self.tick += 1;
+        TickMessages { state, command, actuation }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

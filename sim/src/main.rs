@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Parser;
-use monitor::records::TraceWriter;
+use monitor::records::{RunRecorder, TraceWriter};
 use protocol::{Overrides, Scenario};
 
 fn main() {
@@ -29,18 +29,37 @@ fn run(args: &Args) -> anyhow::Result<()> {
         ))),
         None => None,
     };
-    let mut write_error = None;
+    let mut records = match &args.out {
+        Some(dir) => Some(RunRecorder::create(dir).with_context(|| format!("creating records in --out {}", dir.display()))?),
+        None => None,
+    };
+    let mut replay = sim::MessageReplay::default();
+    let mut write_error: Option<anyhow::Error> = None;
     let start = std::time::Instant::now();
     let summary = sim::run(&scenario, |r| {
-        if let (Some(w), None) = (trace.as_mut(), write_error.as_ref()) {
-            if let Err(e) = w.write(r) {
-                write_error = Some(e);
-            }
+        if write_error.is_some() {
+            return;
         }
+        let result = (|| -> anyhow::Result<()> {
+            if let Some(w) = trace.as_mut() {
+                w.write(r).context("writing the --csv trace")?;
+            }
+            if let Some(rec) = records.as_mut() {
+                let m = replay.next(r);
+                rec.state(&m.state)?;
+                rec.command(&m.command)?;
+                if let Some(a) = &m.actuation {
+                    rec.actuation(a)?;
+                }
+                rec.trace_row(r)?;
+            }
+            Ok(())
+        })();
+        write_error = result.err();
     });
     let elapsed = start.elapsed();
     if let Some(e) = write_error {
-        return Err(e).context("writing the --csv trace");
+        return Err(e);
     }
     if let (Some(w), Some(path)) = (trace.as_mut(), &args.csv) {
         w.flush().with_context(|| format!("writing --csv {}", path.display()))?;
@@ -48,6 +67,9 @@ fn run(args: &Args) -> anyhow::Result<()> {
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&summary)?;
         std::fs::write(path, text + "\n").with_context(|| format!("writing --json {}", path.display()))?;
+    }
+    if let Some(rec) = records {
+        rec.finish(&summary).context("finishing the records in --out")?;
     }
     if !args.quiet {
         print!("{}", monitor::report::render(&summary));
@@ -72,6 +94,10 @@ struct Args {
     /// Write the run summary (JSON) here
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
+    /// Write every record of the run into this directory: summary.json, trace.csv,
+    /// events.csv and run.mcap (Foxglove, PlotJuggler)
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
     /// Print nothing on success
     #[arg(long, short)]
     quiet: bool,

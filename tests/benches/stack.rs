@@ -4,7 +4,8 @@
 //! - realtime at 1 kHz: sensor-to-actuation latency, tick jitter, missed deadlines and the
 //!   CPU time of each process, unpinned and with every process pinned to one core.
 //!
-//! `cargo bench -p tests --bench stack` (ARM_BENCH_REALTIME_S sets the realtime length, default 10 s)
+//! `cargo bench -p tests --bench stack` (ARM_BENCH_REALTIME_S sets the realtime length,
+//! default 10 s; ARM_BENCH_ROUNDS repeats the realtime variants, default 1)
 
 use std::process::{Command, Stdio};
 use std::time::Instant;
@@ -19,7 +20,7 @@ struct ProcessRun {
 
 /// Starts the four processes (optionally under `taskset -c pin`), waits for each with
 /// wait4 to read its CPU time, and returns the monitor's summary.
-fn stack(domain: &str, clock: &str, duration: &str, pin: Option<&str>) -> (Summary, Vec<ProcessRun>, f64) {
+fn stack(domain: &str, clock: &str, duration: &str, pin: Option<&str>, fifo: bool) -> (Summary, Vec<ProcessRun>, f64) {
     let bin = binaries().expect("build");
     let dir = tempfile::tempdir().expect("tempdir");
     let summary = dir.path().join("summary.json");
@@ -27,14 +28,18 @@ fn stack(domain: &str, clock: &str, duration: &str, pin: Option<&str>) -> (Summa
     let mut children = Vec::new();
     let start = Instant::now();
     for name in ["monitor", "trigger", "controller", "plant"] {
-        let mut cmd = match pin {
-            Some(cpus) => {
-                let mut c = Command::new("taskset");
-                c.args(["-c", cpus]).arg(bin.join(name));
-                c
-            }
-            None => Command::new(bin.join(name)),
-        };
+        // The same wrappers launch.sh uses: taskset for the core, chrt for SCHED_FIFO
+        // (control loop only, never the monitor).
+        let mut argv: Vec<String> = Vec::new();
+        if let Some(cpus) = pin {
+            argv.extend(["taskset".into(), "-c".into(), cpus.into()]);
+        }
+        if fifo && name != "monitor" {
+            argv.extend(["chrt".into(), "-f".into(), "50".into()]);
+        }
+        argv.push(bin.join(name).display().to_string());
+        let mut cmd = Command::new(&argv[0]);
+        cmd.args(&argv[1..]);
         cmd.args(common).current_dir(root()).stdout(Stdio::null()).stderr(Stdio::piped());
         if name == "monitor" {
             cmd.arg("--summary").arg(&summary).arg("-q");
@@ -81,7 +86,7 @@ fn main() {
     let sim_ms = t.elapsed().as_secs_f64() * 1e3;
     println!("sim (in-process)            {sim_ms:8.1} ms  {:10.0} ticks/s", 20_000.0 / sim_ms * 1e3);
     for (round, pin) in [None, None, Some("1"), Some("1")].into_iter().enumerate() {
-        let (summary, runs, wall) = stack(&unique_domain("benchstep"), "stepped", "20", pin);
+        let (summary, runs, wall) = stack(&unique_domain("benchstep"), "stepped", "20", pin, false);
         assert_eq!(summary.events, reference.events, "stepped stack must equal sim");
         let loop_ms = plant_loop_ms(&runs).unwrap_or(f64::NAN);
         println!(
@@ -94,15 +99,26 @@ fn main() {
     }
 
     let duration = format!("{realtime_s}");
-    for pin in [None, Some("1"), Some("0")] {
-        println!("\n== realtime clock, 1 kHz, {realtime_s} s, {} ==", pin.map_or("unpinned".into(), |c| format!("all pinned to CPU {c}")));
-        let (s, runs, _) = stack(&unique_domain("benchrt"), "realtime", &duration, pin);
+    let fifo_ok = Command::new("chrt").args(["-f", "50", "true"]).status().is_ok_and(|s| s.success());
+    let mut variants = vec![(None, false), (Some("1"), false)];
+    if fifo_ok {
+        variants.extend([(None, true), (Some("1"), true)]);
+    }
+    let rounds: usize = std::env::var("ARM_BENCH_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(1);
+    let variants: Vec<_> = (0..rounds).flat_map(|_| variants.clone()).collect();
+    for (pin, fifo) in variants {
+        println!(
+            "\n== realtime clock, 1 kHz, {realtime_s} s, {}{} ==",
+            pin.map_or("unpinned".into(), |c| format!("all pinned to CPU {c}")),
+            if fifo { ", loop under SCHED_FIFO 50" } else { "" }
+        );
+        let (s, runs, _) = stack(&unique_domain("benchrt"), "realtime", &duration, pin, fifo);
         let rt = s.realtime.expect("realtime figures");
         let p = |x: &monitor::traffic::Percentiles| {
             format!("p50 {:7.1}  p99 {:7.1}  max {:8.1} µs", x.p50_us.unwrap_or(f64::NAN), x.p99_us.unwrap_or(f64::NAN), x.max_us.unwrap_or(f64::NAN))
         };
         println!("state → gate actuation      {}", p(&rt.latency_state_to_actuation_us));
-        println!("state → plant takes it      {}  (at its next tick)", p(&rt.latency_state_to_plant_us));
+        println!("state → plant receives      {}", p(&rt.latency_state_to_plant_us));
         println!("tick jitter                 {}", p(&rt.tick_jitter_us));
         println!("missed deadlines            {} of {} ticks", rt.missed_deadlines, s.ticks);
         let sv = s.services.expect("services");

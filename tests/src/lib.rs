@@ -309,3 +309,28 @@ pub fn reference(args: &[&str]) -> Result<(Summary, String)> {
     let trace = std::fs::read_to_string(&csv).map_err(|e| e.to_string())?;
     Ok((summary, trace))
 }
+
+/// Messages per topic in an MCAP file, read back with the `mcap` crate; every message
+/// must be a JSON object.
+pub fn mcap_counts(path: &Path) -> Result<std::collections::BTreeMap<String, u64>> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut counts = std::collections::BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).map_err(|e| format!("{}: {e}", path.display()))? {
+        let m = m.map_err(|e| format!("{}: {e}", path.display()))?;
+        let v: serde_json::Value = serde_json::from_slice(&m.data).map_err(|e| format!("message not JSON: {e}"))?;
+        if !v.is_object() || v.get("seq").is_none() {
+            return Err(format!("message on {} without seq: {v}", m.channel.topic));
+        }
+        if m.channel.schema.as_ref().is_none_or(|s| s.encoding != "jsonschema") {
+            return Err(format!("channel {} has no JSON schema", m.channel.topic));
+        }
+        *counts.entry(m.channel.topic.clone()).or_insert(0) += 1;
+    }
+    Ok(counts)
+}
+
+/// Rows of `events.csv`.
+pub fn events_rows(path: &Path) -> Result<Vec<monitor::records::EventRow>> {
+    let mut r = csv::Reader::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    r.deserialize().map(|row| row.map_err(|e| format!("{}: {e}", path.display()))).collect()
+}

@@ -1,6 +1,6 @@
 use std::time::Duration;
 
-use tests::{reference, Stack};
+use tests::{events_rows, mcap_counts, reference, Stack};
 
 const BOUND: Duration = Duration::from_secs(120);
 
@@ -27,6 +27,14 @@ fn equals_reference(tag: &str, config: &str, extra: &[&str]) {
     assert_eq!(services.command.received, expected.ticks);
     assert_eq!(services.actuation.received, expected.events);
     assert_eq!(services.actuation_received_by_plant, Some(expected.events));
+    // The records: the MCAP file holds what the monitor received, events.csv one row per event.
+    let counts = mcap_counts(&stack.out.path().join("run.mcap")).unwrap();
+    assert_eq!(counts.get("arm/plant/state").copied(), Some(services.state.received));
+    assert_eq!(counts.get("arm/controller/command").copied(), Some(services.command.received));
+    assert_eq!(counts.get("arm/gate/actuation").copied(), Some(services.actuation.received));
+    let events = events_rows(&stack.out.path().join("events.csv")).unwrap();
+    assert_eq!(events.len() as u64, expected.events);
+    assert!(events.iter().enumerate().all(|(i, e)| e.event_index == i as u64));
     stack.assert_clean();
 }
 
