@@ -117,6 +117,36 @@ impl MessageReplay {
     }
 }
 
+/// Runs `scenario` and writes every record of the run into `dir` (summary.json,
+/// trace.csv, events.csv, run.mcap), handing each tick to `on_tick` as well.
+pub fn run_recorded(
+    scenario: &Scenario,
+    dir: &std::path::Path,
+    mut on_tick: impl FnMut(&TickRecord),
+) -> Result<Summary, monitor::records::RecordError> {
+    let mut rec = monitor::records::RunRecorder::create(dir)?;
+    let mut replay = MessageReplay::default();
+    let mut failure = None;
+    let summary = run(scenario, |r| {
+        on_tick(r);
+        if failure.is_some() {
+            return;
+        }
+        let m = replay.next(r);
+        let result = rec
+            .state(&m.state)
+            .and_then(|_| rec.command(&m.command))
+            .and_then(|_| m.actuation.as_ref().map_or(Ok(()), |a| rec.actuation(a)))
+            .and_then(|_| rec.trace_row(r));
+        failure = result.err();
+    });
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    rec.finish(&summary)?;
+    Ok(summary)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Parser;
-use monitor::records::{RunRecorder, TraceWriter};
+use monitor::records::TraceWriter;
 use protocol::{Overrides, Scenario};
 
 fn main() {
@@ -29,34 +29,20 @@ fn run(args: &Args) -> anyhow::Result<()> {
         ))),
         None => None,
     };
-    let mut records = match &args.out {
-        Some(dir) => Some(RunRecorder::create(dir).with_context(|| format!("creating records in --out {}", dir.display()))?),
-        None => None,
-    };
-    let mut replay = sim::MessageReplay::default();
     let mut write_error: Option<anyhow::Error> = None;
     let start = std::time::Instant::now();
-    let summary = sim::run(&scenario, |r| {
-        if write_error.is_some() {
-            return;
+    let mut on_tick = |r: &monitor::records::TickRecord| {
+        if let (Some(w), None) = (trace.as_mut(), write_error.as_ref()) {
+            if let Err(e) = w.write(r) {
+                write_error = Some(anyhow::Error::new(e).context("writing the --csv trace"));
+            }
         }
-        let result = (|| -> anyhow::Result<()> {
-            if let Some(w) = trace.as_mut() {
-                w.write(r).context("writing the --csv trace")?;
-            }
-            if let Some(rec) = records.as_mut() {
-                let m = replay.next(r);
-                rec.state(&m.state)?;
-                rec.command(&m.command)?;
-                if let Some(a) = &m.actuation {
-                    rec.actuation(a)?;
-                }
-                rec.trace_row(r)?;
-            }
-            Ok(())
-        })();
-        write_error = result.err();
-    });
+    };
+    let summary = match &args.out {
+        Some(dir) => sim::run_recorded(&scenario, dir, &mut on_tick)
+            .with_context(|| format!("writing the records in --out {}", dir.display()))?,
+        None => sim::run(&scenario, &mut on_tick),
+    };
     let elapsed = start.elapsed();
     if let Some(e) = write_error {
         return Err(e);
@@ -67,9 +53,6 @@ fn run(args: &Args) -> anyhow::Result<()> {
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&summary)?;
         std::fs::write(path, text + "\n").with_context(|| format!("writing --json {}", path.display()))?;
-    }
-    if let Some(rec) = records {
-        rec.finish(&summary).context("finishing the records in --out")?;
     }
     if !args.quiet {
         print!("{}", monitor::report::render(&summary));

@@ -1,0 +1,214 @@
+//! Line, step and scatter charts written as PNG and SVG with plotters. One drawing
+//! function serves both back ends.
+
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+/// Width and height of every figure, pixels.
+pub const SIZE: (u32, u32) = (1000, 560);
+
+/// How a series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Style {
+    Line,
+    /// Held value: horizontal from each point to the next (a zero-order hold).
+    Step,
+    Points,
+    /// Larger, outlined markers (a highlighted point).
+    Marker,
+}
+
+#[derive(Debug, Clone)]
+pub struct Series {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+    pub style: Style,
+    pub colour: RGBColor,
+}
+
+impl Series {
+    pub fn new(name: impl Into<String>, points: Vec<(f64, f64)>, style: Style, colour: RGBColor) -> Self {
+        Self { name: name.into(), points, style, colour }
+    }
+}
+
+/// A chart: title, axis labels with units, series, and vertical marker lines.
+#[derive(Debug, Clone, Default)]
+pub struct Chart {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub series: Vec<Series>,
+    /// Vertical lines at x, with a label (e.g. the bound 2·Tc).
+    pub vlines: Vec<(f64, String)>,
+    /// Fixed y range; computed from the data when None.
+    pub y_range: Option<(f64, f64)>,
+    pub log_x: bool,
+}
+
+/// Why a chart could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum ChartError {
+    #[error("drawing {path}: {message}")]
+    Draw { path: PathBuf, message: String },
+    #[error("chart {0:?} has no finite data")]
+    Empty(String),
+}
+
+/// The palette (colour-blind safe, Okabe–Ito).
+pub const BLUE: RGBColor = RGBColor(0, 114, 178);
+pub const ORANGE: RGBColor = RGBColor(230, 159, 0);
+pub const GREEN: RGBColor = RGBColor(0, 158, 115);
+pub const RED: RGBColor = RGBColor(213, 94, 0);
+pub const PURPLE: RGBColor = RGBColor(204, 121, 167);
+pub const GREY: RGBColor = RGBColor(120, 120, 120);
+
+/// Registers the embedded DejaVu Sans as plotters' "sans-serif" (ab_glyph needs one).
+fn fonts() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The embedded font is a valid TrueType file; a failure would only lose text.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Bold, dejavu::sans::bold());
+    });
+}
+
+fn padded(lo: f64, hi: f64) -> (f64, f64) {
+    let span = (hi - lo).abs().max(1e-12);
+    (lo - 0.05 * span, hi + 0.05 * span)
+}
+
+impl Chart {
+    fn ranges(&self) -> Option<((f64, f64), (f64, f64))> {
+        let finite = self.series.iter().flat_map(|s| s.points.iter()).filter(|(x, y)| x.is_finite() && y.is_finite());
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        for &(x, y) in finite {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+        if !x0.is_finite() {
+            return None;
+        }
+        for (x, _) in &self.vlines {
+            x0 = x0.min(*x);
+            x1 = x1.max(*x);
+        }
+        let x = if self.log_x { (x0.max(1e-9) * 0.8, x1 * 1.25) } else { (x0, if x1 > x0 { x1 } else { x0 + 1.0 }) };
+        Some((x, self.y_range.unwrap_or_else(|| padded(y0, y1))))
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>
+    where
+        DB::ErrorType: 'static,
+    {
+        let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+        let ((x0, x1), (y0, y1)) = self.ranges().ok_or("no finite data")?;
+        root.fill(&WHITE).map_err(e)?;
+        let mut builder = ChartBuilder::on(root);
+        builder
+            .caption(&self.title, ("sans-serif", 24))
+            .margin(16)
+            .x_label_area_size(48)
+            .y_label_area_size(72);
+        if self.log_x {
+            let mut chart = builder.build_cartesian_2d((x0..x1).log_scale(), y0..y1).map_err(e)?;
+            chart
+                .configure_mesh()
+                .x_desc(&self.x_label)
+                .y_desc(&self.y_label)
+                .label_style(("sans-serif", 15))
+                .draw()
+                .map_err(e)?;
+            self.draw_series(&mut chart, y0, y1).map_err(e)?;
+            self.legend(&mut chart).map_err(e)?;
+        } else {
+            let mut chart = builder.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?;
+            chart
+                .configure_mesh()
+                .x_desc(&self.x_label)
+                .y_desc(&self.y_label)
+                .label_style(("sans-serif", 15))
+                .draw()
+                .map_err(e)?;
+            self.draw_series(&mut chart, y0, y1).map_err(e)?;
+            self.legend(&mut chart).map_err(e)?;
+        }
+        root.present().map_err(e)
+    }
+
+    fn draw_series<'a, DB: DrawingBackend + 'a, X>(
+        &self,
+        chart: &mut ChartContext<'a, DB, Cartesian2d<X, plotters::coord::types::RangedCoordf64>>,
+        y0: f64,
+        y1: f64,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>
+    where
+        X: Ranged<ValueType = f64>,
+    {
+        for (x, label) in &self.vlines {
+            let (x, label) = (*x, label.clone());
+            chart
+                .draw_series(LineSeries::new([(x, y0), (x, y1)], GREY.stroke_width(2)))?
+                .label(label)
+                .legend(|(lx, ly)| PathElement::new([(lx, ly), (lx + 20, ly)], GREY.stroke_width(2)));
+        }
+        for s in &self.series {
+            let c = s.colour;
+            let pts = s.points.iter().copied().filter(|(x, y)| x.is_finite() && y.is_finite());
+            let anno = match s.style {
+                Style::Line => chart.draw_series(LineSeries::new(pts, c.stroke_width(2)))?,
+                Style::Step => {
+                    let v: Vec<_> = pts.collect();
+                    let mut stepped = Vec::with_capacity(2 * v.len());
+                    for w in v.windows(2) {
+                        stepped.push(w[0]);
+                        stepped.push((w[1].0, w[0].1));
+                    }
+                    if let Some(last) = v.last() {
+                        stepped.push(*last);
+                    }
+                    chart.draw_series(LineSeries::new(stepped, c.stroke_width(2)))?
+                }
+                Style::Points => chart.draw_series(pts.map(|p| Circle::new(p, 3, c.filled())))?,
+                Style::Marker => chart.draw_series(pts.map(|p| Circle::new(p, 9, c.stroke_width(3))))?,
+            };
+            anno.label(s.name.clone()).legend(move |(lx, ly)| Rectangle::new([(lx, ly - 5), (lx + 20, ly + 5)], c.filled()));
+        }
+        Ok(())
+    }
+
+    fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+        &self,
+        chart: &mut ChartContext<'a, DB, CT>,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 15))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+    }
+
+    /// Writes `<stem>.png` and `<stem>.svg`; returns the two paths.
+    pub fn write(&self, stem: &Path) -> Result<(PathBuf, PathBuf), ChartError> {
+        fonts();
+        if self.ranges().is_none() {
+            return Err(ChartError::Empty(self.title.clone()));
+        }
+        let png = stem.with_extension("png");
+        let svg = stem.with_extension("svg");
+        let fail = |path: &Path| {
+            let path = path.to_owned();
+            move |message: String| ChartError::Draw { path: path.clone(), message }
+        };
+        self.draw(&BitMapBackend::new(&png, SIZE).into_drawing_area()).map_err(fail(&png))?;
+        self.draw(&SVGBackend::new(&svg, SIZE).into_drawing_area()).map_err(fail(&svg))?;
+        Ok((png, svg))
+    }
+}
