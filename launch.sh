@@ -23,7 +23,8 @@ Options:
                        summary.json, trace.csv, events.csv, run.mcap
   --domain NAME        iceoryx2 domain (default: a fresh one per run)
   --pin CPUS           pin every process to these CPUs (taskset list, e.g. 1),
-                       `auto` (default: the last CPU) or `none`. On the 2-core
+                       `auto` (default: plant, controller and gate on the last
+                       CPU, the monitor on the others) or `none`. On the 2-core
                        machines measured, one shared core halves the
                        sensor-to-actuation latency and makes the stepped clock
                        5x faster (README, "Pinning")
@@ -87,14 +88,22 @@ done
 
 args=(--config "$config" --clock "$clock" --domain "$domain" "${common[@]}")
 prefix=()
+monitor_prefix=()
 if [ "$pin" = auto ]; then
   cpus=$(nproc 2>/dev/null || echo 1)
-  if [ "$cpus" -gt 1 ] && command -v taskset >/dev/null; then pin=$((cpus - 1)); else pin=none; fi
+  if [ "$cpus" -gt 1 ] && command -v taskset >/dev/null; then
+    pin=$((cpus - 1))
+    # The monitor (and its record writing) keeps off the control loop's core.
+    monitor_prefix=(taskset -c "0-$((cpus - 2))")
+  else
+    pin=none
+  fi
 fi
 if [ "$pin" != none ]; then
   command -v taskset >/dev/null || { echo "launch.sh: --pin needs taskset (util-linux)" >&2; exit 2; }
   taskset -c "$pin" true 2>/dev/null || { echo "launch.sh: --pin $pin: not a usable CPU list here" >&2; exit 2; }
   prefix=(taskset -c "$pin")
+  [ "${#monitor_prefix[@]}" -gt 0 ] || monitor_prefix=("${prefix[@]}")
 fi
 
 loop_prefix=("${prefix[@]}")
@@ -139,7 +148,7 @@ on_signal() { interrupted=1; }
 trap on_signal INT TERM
 
 echo "launch.sh: domain $domain, clock $clock, config $config, pinned to CPU(s) $pin, SCHED_FIFO priority $rt_priority, records in $out" >&2
-"${prefix[@]}" "$bin/monitor" "${args[@]}" --out "$out" &
+"${monitor_prefix[@]}" "$bin/monitor" "${args[@]}" --out "$out" &
 pids[monitor]=$!
 "${loop_prefix[@]}" "$bin/trigger" "${args[@]}" &
 pids[trigger]=$!

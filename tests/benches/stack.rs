@@ -5,7 +5,8 @@
 //!   CPU time of each process, unpinned and with every process pinned to one core.
 //!
 //! `cargo bench -p tests --bench stack` (ARM_BENCH_REALTIME_S sets the realtime length,
-//! default 10 s; ARM_BENCH_ROUNDS repeats the realtime variants, default 1)
+//! default 10 s; ARM_BENCH_ROUNDS repeats the realtime variants, default 1;
+//! ARM_BENCH_VARIANTS=defaults runs only launch.sh's defaults, records off and on)
 
 use std::process::{Command, Stdio};
 use std::time::Instant;
@@ -20,7 +21,7 @@ struct ProcessRun {
 
 /// Starts the four processes (optionally under `taskset -c pin`), waits for each with
 /// wait4 to read its CPU time, and returns the monitor's summary.
-fn stack(domain: &str, clock: &str, duration: &str, pin: Option<&str>, fifo: bool) -> (Summary, Vec<ProcessRun>, f64) {
+fn stack(domain: &str, clock: &str, duration: &str, pin: Option<&str>, fifo: bool, records: bool) -> (Summary, Vec<ProcessRun>, f64) {
     let bin = binaries().expect("build");
     let dir = tempfile::tempdir().expect("tempdir");
     let summary = dir.path().join("summary.json");
@@ -30,9 +31,11 @@ fn stack(domain: &str, clock: &str, duration: &str, pin: Option<&str>, fifo: boo
     for name in ["monitor", "trigger", "controller", "plant"] {
         // The same wrappers launch.sh uses: taskset for the core, chrt for SCHED_FIFO
         // (control loop only, never the monitor).
+        // Pinned like launch.sh: the loop on the given CPU, the monitor on the others.
         let mut argv: Vec<String> = Vec::new();
         if let Some(cpus) = pin {
-            argv.extend(["taskset".into(), "-c".into(), cpus.into()]);
+            let monitor_cpus = if cpus == "1" { "0" } else { "1" };
+            argv.extend(["taskset".into(), "-c".into(), if name == "monitor" { monitor_cpus } else { cpus }.into()]);
         }
         if fifo && name != "monitor" {
             argv.extend(["chrt".into(), "-f".into(), "50".into()]);
@@ -43,6 +46,9 @@ fn stack(domain: &str, clock: &str, duration: &str, pin: Option<&str>, fifo: boo
         cmd.args(common).current_dir(root()).stdout(Stdio::null()).stderr(Stdio::piped());
         if name == "monitor" {
             cmd.arg("--summary").arg(&summary).arg("-q");
+            if records {
+                cmd.arg("--out").arg(dir.path().join("records"));
+            }
         }
         children.push((name, cmd.spawn().expect("spawn")));
     }
@@ -86,7 +92,7 @@ fn main() {
     let sim_ms = t.elapsed().as_secs_f64() * 1e3;
     println!("sim (in-process)            {sim_ms:8.1} ms  {:10.0} ticks/s", 20_000.0 / sim_ms * 1e3);
     for (round, pin) in [None, None, Some("1"), Some("1")].into_iter().enumerate() {
-        let (summary, runs, wall) = stack(&unique_domain("benchstep"), "stepped", "20", pin, false);
+        let (summary, runs, wall) = stack(&unique_domain("benchstep"), "stepped", "20", pin, false, false);
         assert_eq!(summary.events, reference.events, "stepped stack must equal sim");
         let loop_ms = plant_loop_ms(&runs).unwrap_or(f64::NAN);
         println!(
@@ -100,19 +106,26 @@ fn main() {
 
     let duration = format!("{realtime_s}");
     let fifo_ok = Command::new("chrt").args(["-f", "50", "true"]).status().is_ok_and(|s| s.success());
-    let mut variants = vec![(None, false), (Some("1"), false)];
+    // (pin, SCHED_FIFO, monitor writes records): the last two compare records off and on
+    // at launch.sh's defaults.
+    let mut variants = vec![(None, false, false), (Some("1"), false, false)];
     if fifo_ok {
-        variants.extend([(None, true), (Some("1"), true)]);
+        variants.extend([(None, true, false)]);
+    }
+    variants.extend([(Some("1"), fifo_ok, false), (Some("1"), fifo_ok, true)]);
+    if std::env::var("ARM_BENCH_VARIANTS").is_ok_and(|v| v == "defaults") {
+        variants.drain(..variants.len() - 2);
     }
     let rounds: usize = std::env::var("ARM_BENCH_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(1);
     let variants: Vec<_> = (0..rounds).flat_map(|_| variants.clone()).collect();
-    for (pin, fifo) in variants {
+    for (pin, fifo, records) in variants {
         println!(
-            "\n== realtime clock, 1 kHz, {realtime_s} s, {}{} ==",
-            pin.map_or("unpinned".into(), |c| format!("all pinned to CPU {c}")),
-            if fifo { ", loop under SCHED_FIFO 50" } else { "" }
+            "\n== realtime clock, 1 kHz, {realtime_s} s, {}{}, records {} ==",
+            pin.map_or("unpinned".into(), |c| format!("loop pinned to CPU {c}, monitor to the other")),
+            if fifo { ", loop under SCHED_FIFO 50" } else { "" },
+            if records { "on" } else { "off" }
         );
-        let (s, runs, _) = stack(&unique_domain("benchrt"), "realtime", &duration, pin, fifo);
+        let (s, runs, _) = stack(&unique_domain("benchrt"), "realtime", &duration, pin, fifo, records);
         let rt = s.realtime.expect("realtime figures");
         let p = |x: &monitor::traffic::Percentiles| {
             format!("p50 {:7.1}  p99 {:7.1}  max {:8.1} µs", x.p50_us.unwrap_or(f64::NAN), x.p99_us.unwrap_or(f64::NAN), x.max_us.unwrap_or(f64::NAN))
