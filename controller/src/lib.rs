@@ -91,8 +91,7 @@ impl Gains {
             eps2: c.epsilon2,
             r: c.r,
             varsigma: k.powf(2.0 / (2.0 - beta)),
-            c: std::f64::consts::PI * (2.0 + beta)
-                / (2.0 * beta * c.tc_s * c.r.powf(beta / 2.0) * (1.0 + beta)),
+            c: std::f64::consts::PI * (2.0 + beta) / (2.0 * beta * c.tc_s * c.r.powf(beta / 2.0) * (1.0 + beta)),
             zeta: c.zeta,
             nu: s.trigger().nu,
             r_bar1: s.trigger().r_bar1_nm,
@@ -191,9 +190,8 @@ impl Controller {
 
         // eq. (32): z2 tanh(z2 Sn/ρ) ≥ 0, so the first term never pulls θ̂ below 0; sig
         // keeps a rounding step below 0 from producing NaN.
-        let theta_hat_dot = g.r * z2 * g.g1 * sn * tanh_sn
-            - g.varsigma * self.theta_hat
-            - g.c * sig(self.theta_hat, 1.0 + g.beta);
+        let theta_hat_dot =
+            g.r * z2 * g.g1 * sn * tanh_sn - g.varsigma * self.theta_hat - g.c * sig(self.theta_hat, 1.0 + g.beta);
 
         ControlOutput {
             yd_rad: yd,
@@ -327,8 +325,9 @@ mod tests {
                 assert!(o.alpha1_rad_s.is_finite() && o.alpha2_nm.is_finite() && o.psi_nm.is_finite());
                 let dev = (o.alpha1_rad_s - yd_dot).abs();
                 let k = std::f64::consts::PI / (4.0 / 9.0 * 3.0);
-                let a1 = k * (2f64.powf(4.0 / 9.0) * 0.5f64.powf(11.0 / 9.0) * z.powf(13.0 / 9.0)
-                    + 0.5f64.powf(7.0 / 9.0) * z.powf(5.0 / 9.0));
+                let a1 = k
+                    * (2f64.powf(4.0 / 9.0) * 0.5f64.powf(11.0 / 9.0) * z.powf(13.0 / 9.0)
+                        + 0.5f64.powf(7.0 / 9.0) * z.powf(5.0 / 9.0));
                 assert!(dev <= a1 * (1.0 + 1e-12) + 1e-300, "z = {z}: |α1 − y_d'| = {dev} > ǎ1 = {a1}");
                 if sign > 0.0 {
                     assert!(dev <= prev + 1e-15);

@@ -3,24 +3,17 @@
 use anyhow::Context;
 use clap::Parser;
 use controller::Controller;
-use protocol::cli::{StackArgs, EXIT_INTERRUPTED};
+use protocol::cli::StackArgs;
 use protocol::messages::{monotonic_ns, ControllerCommand, PlantState, FLAG_END, FLAG_LAST_TICK};
 use protocol::services::{self, LoopEnd, Stack, EVENT_NEW_SAMPLE};
 
 fn main() {
     let args = Args::parse();
-    match run(&args) {
-        Ok(true) => {}
-        Ok(false) => std::process::exit(EXIT_INTERRUPTED),
-        Err(e) => {
-            eprintln!("controller: error: {e:#}");
-            std::process::exit(1);
-        }
-    }
+    protocol::cli::exit("controller", run(&args));
 }
 
-/// Runs until the plant's end marker (Ok(true)) or a termination signal (Ok(false)).
-fn run(args: &Args) -> anyhow::Result<bool> {
+/// Runs until the plant's end marker or a termination signal.
+fn run(args: &Args) -> anyhow::Result<LoopEnd> {
     let scenario = args.stack.scenario()?;
     let stack = Stack::join(&args.stack.domain, "controller", args.stack.clock)?;
     let ports = stack.ports()?;
@@ -31,7 +24,8 @@ fn run(args: &Args) -> anyhow::Result<bool> {
         .create()
         .context("subscribing to arm/plant/state")?;
     let state_listener = ports.state_notify.listener_builder().create().context("listening to arm/plant/state")?;
-    let command_pub = ports.command.publisher_builder().create().context("creating the arm/controller/command publisher")?;
+    let command_pub =
+        ports.command.publisher_builder().create().context("creating the arm/controller/command publisher")?;
     let command_notifier = ports
         .command_notify
         .notifier_builder()
@@ -44,7 +38,14 @@ fn run(args: &Args) -> anyhow::Result<bool> {
     let mut handle = |s: &PlantState| -> anyhow::Result<bool> {
         let command = if s.flags & FLAG_END != 0 {
             // The end marker answers with θ̂ after the last update and the data count.
-            ControllerCommand { seq, tick: s.tick, t_s: s.t_s, theta_hat: law.theta_hat(), flags: FLAG_END, ..Default::default() }
+            ControllerCommand {
+                seq,
+                tick: s.tick,
+                t_s: s.t_s,
+                theta_hat: law.theta_hat(),
+                flags: FLAG_END,
+                ..Default::default()
+            }
         } else {
             let o = law.step(s.t_s, s.q_rad, s.q_dot_rad_s);
             ControllerCommand {
@@ -85,7 +86,7 @@ fn run(args: &Args) -> anyhow::Result<bool> {
         }
         Ok(false)
     })?;
-    Ok(end == LoopEnd::Finished)
+    Ok(end)
 }
 
 /// The predefined-time adaptive neural controller (eq. 10–33) as a stack process.

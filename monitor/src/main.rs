@@ -12,7 +12,7 @@ use monitor::records::{RecordError, RunRecorder, TickRecord};
 use monitor::summary::FinalState;
 use monitor::traffic::{Latency, RealtimeFigures, ServiceCounter, Services};
 use monitor::RunStats;
-use protocol::cli::{StackArgs, EXIT_INTERRUPTED};
+use protocol::cli::StackArgs;
 use protocol::messages::{
     ControllerCommand, GateActuation, PlantState, CONTROLLER_COMMAND_BYTES, FLAG_END, GATE_ACTUATION_BYTES,
     PLANT_STATE_BYTES,
@@ -22,14 +22,7 @@ use protocol::Clock;
 
 fn main() {
     let args = Args::parse();
-    match run(&args) {
-        Ok(LoopEnd::Finished) => {}
-        Ok(LoopEnd::Interrupted) => std::process::exit(EXIT_INTERRUPTED),
-        Err(e) => {
-            eprintln!("monitor: error: {e:#}");
-            std::process::exit(1);
-        }
-    }
+    protocol::cli::exit("monitor", run(&args));
 }
 
 /// What the monitor hands its record writer.
@@ -133,9 +126,24 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
     let stack = Stack::join(&args.stack.domain, "monitor", clock)?;
     let ports = stack.ports()?;
     let sub = |what: &str| format!("subscribing to {what}");
-    let state_sub = ports.state.subscriber_builder().buffer_size(services::MAX_READER_BUFFER).create().context(sub("arm/plant/state"))?;
-    let command_sub = ports.command.subscriber_builder().buffer_size(services::MAX_READER_BUFFER).create().context(sub("arm/controller/command"))?;
-    let actuation_sub = ports.actuation.subscriber_builder().buffer_size(services::MAX_READER_BUFFER).create().context(sub("arm/gate/actuation"))?;
+    let state_sub = ports
+        .state
+        .subscriber_builder()
+        .buffer_size(services::MAX_READER_BUFFER)
+        .create()
+        .context(sub("arm/plant/state"))?;
+    let command_sub = ports
+        .command
+        .subscriber_builder()
+        .buffer_size(services::MAX_READER_BUFFER)
+        .create()
+        .context(sub("arm/controller/command"))?;
+    let actuation_sub = ports
+        .actuation
+        .subscriber_builder()
+        .buffer_size(services::MAX_READER_BUFFER)
+        .create()
+        .context(sub("arm/gate/actuation"))?;
 
     let records = match &args.out {
         Some(dir) => Some(Records::start(dir).with_context(|| format!("creating records in --out {}", dir.display()))?),

@@ -113,7 +113,11 @@ impl RunRecorder {
         let mut channels = [0u16; 3];
         let schemas = [
             (PLANT_STATE, "ArmPlantState", serde_json::to_vec(&schemars::schema_for!(PlantState))?),
-            (CONTROLLER_COMMAND, "ArmControllerCommand", serde_json::to_vec(&schemars::schema_for!(ControllerCommand))?),
+            (
+                CONTROLLER_COMMAND,
+                "ArmControllerCommand",
+                serde_json::to_vec(&schemars::schema_for!(ControllerCommand))?,
+            ),
             (GATE_ACTUATION, "ArmGateActuation", serde_json::to_vec(&schemars::schema_for!(GateActuation))?),
         ];
         for (i, (topic, name, schema)) in schemas.iter().enumerate() {
@@ -218,12 +222,21 @@ mod tests {
             rec.command(&ControllerCommand { seq: k, tick: k, t_s: t, ..Default::default() }).unwrap();
             rec.trace_row(&TickRecord { t_s: t, ..Default::default() }).unwrap();
             if k % 4 == 0 {
-                rec.actuation(&GateActuation { seq: k / 4, tick: k, t_s: t, event_index: k / 4, u_nm: 1.0, ..Default::default() }).unwrap();
+                rec.actuation(&GateActuation {
+                    seq: k / 4,
+                    tick: k,
+                    t_s: t,
+                    event_index: k / 4,
+                    u_nm: 1.0,
+                    ..Default::default()
+                })
+                .unwrap();
             }
         }
         let summary = crate::RunStats::new(&protocol::Scenario::paper()).summary(None, None);
         rec.finish(&summary).unwrap();
-        let events: Vec<EventRow> = csv::Reader::from_path(dir.join(EVENTS_CSV)).unwrap().deserialize().map(|r| r.unwrap()).collect();
+        let events: Vec<EventRow> =
+            csv::Reader::from_path(dir.join(EVENTS_CSV)).unwrap().deserialize().map(|r| r.unwrap()).collect();
         assert_eq!(events.len(), 3);
         assert_eq!(events[0].interval_s, None);
         assert!((events[2].interval_s.unwrap() - 0.004).abs() < 1e-15);

@@ -17,10 +17,12 @@ pub fn paper_figures(s: &Summary) -> Option<PaperFigures> {
     if (s.duration_s - 20.0).abs() > 1e-9 {
         return None;
     }
-    match (s.rule.as_str(), s.tc_s) {
-        ("relative", tc) if tc == 3.0 => Some(PaperFigures { events: 986, saving_vs_500hz: 0.9014 }),
-        ("relative", tc) if tc == 6.0 => Some(PaperFigures { events: 735, saving_vs_500hz: 1.0 - 735.0 / 10_000.0 }),
-        ("fixed", tc) if tc == 3.0 => Some(PaperFigures { events: 1582, saving_vs_500hz: 0.8418 }),
+    let tc3 = s.tc_s == 3.0;
+    let tc6 = s.tc_s == 6.0;
+    match s.rule.as_str() {
+        "relative" if tc3 => Some(PaperFigures { events: 986, saving_vs_500hz: 0.9014 }),
+        "relative" if tc6 => Some(PaperFigures { events: 735, saving_vs_500hz: 1.0 - 735.0 / 10_000.0 }),
+        "fixed" if tc3 => Some(PaperFigures { events: 1582, saving_vs_500hz: 0.8418 }),
         _ => None,
     }
 }
@@ -32,46 +34,95 @@ fn opt(v: Option<f64>, scale: f64, digits: usize) -> String {
 /// The trigger and tracking part of the report (the monitor adds traffic and timing).
 pub fn render(s: &Summary) -> String {
     let mut o = String::new();
-    let _ = writeln!(o, "scenario     {} (rule {}, Tc = {} s, h = {} ms, {} ticks = {:.3} s)",
-        s.scenario, s.rule, s.tc_s, s.sample_period_s * 1e3, s.ticks, s.duration_s);
+    let _ = writeln!(
+        o,
+        "scenario     {} (rule {}, Tc = {} s, h = {} ms, {} ticks = {:.3} s)",
+        s.scenario,
+        s.rule,
+        s.tc_s,
+        s.sample_period_s * 1e3,
+        s.ticks,
+        s.duration_s
+    );
     if s.interrupted {
         let _ = writeln!(o, "             INTERRUPTED before the last tick: figures cover what ran");
     }
     let i = &s.inter_event_s;
-    let _ = writeln!(o, "events       {} ({:.1}/s); saving {:.2} % vs this periodic loop, {:.2} % vs 500 Hz, {:.2} % vs 1 kHz",
-        s.events, s.events_per_s, 100.0 * s.saving_vs_periodic, 100.0 * s.saving_vs_500hz, 100.0 * s.saving_vs_1khz);
-    let _ = writeln!(o, "inter-event  min {} / mean {} / p50 {} / p99 {} / max {} ms (min is the Zeno guard)",
-        opt(i.min, 1e3, 1), opt(i.mean, 1e3, 2), opt(i.p50, 1e3, 1), opt(i.p99, 1e3, 1), opt(i.max, 1e3, 1));
+    let _ = writeln!(
+        o,
+        "events       {} ({:.1}/s); saving {:.2} % vs this periodic loop, {:.2} % vs 500 Hz, {:.2} % vs 1 kHz",
+        s.events,
+        s.events_per_s,
+        100.0 * s.saving_vs_periodic,
+        100.0 * s.saving_vs_500hz,
+        100.0 * s.saving_vs_1khz
+    );
+    let _ = writeln!(
+        o,
+        "inter-event  min {} / mean {} / p50 {} / p99 {} / max {} ms (min is the Zeno guard)",
+        opt(i.min, 1e3, 1),
+        opt(i.mean, 1e3, 2),
+        opt(i.p50, 1e3, 1),
+        opt(i.p99, 1e3, 1),
+        opt(i.max, 1e3, 1)
+    );
     let st = &s.settling_time_s;
-    let _ = writeln!(o, "settling     |z1| < 2° at {} s, < 1° at {} s, < 0.01 rad at {} s (bound 2·Tc = {} s)",
-        opt(st.deg2, 1.0, 3), opt(st.deg1, 1.0, 3), opt(st.rad0_01, 1.0, 3), s.settling_bound_s);
+    let _ = writeln!(
+        o,
+        "settling     |z1| < 2° at {} s, < 1° at {} s, < 0.01 rad at {} s (bound 2·Tc = {} s)",
+        opt(st.deg2, 1.0, 3),
+        opt(st.deg1, 1.0, 3),
+        opt(st.rad0_01, 1.0, 3),
+        s.settling_bound_s
+    );
     let a = &s.z1_after_2tc_deg;
     if a.max.is_some() {
-        let _ = writeln!(o, "after 2·Tc   z1 max |.| {}°, RMS {}°, mean {}°",
-            opt(a.max, 1.0, 4), opt(a.rms, 1.0, 4), opt(a.mean, 1.0, 4));
+        let _ = writeln!(
+            o,
+            "after 2·Tc   z1 max |.| {}°, RMS {}°, mean {}°",
+            opt(a.max, 1.0, 4),
+            opt(a.rms, 1.0, 4),
+            opt(a.mean, 1.0, 4)
+        );
     } else {
         let _ = writeln!(o, "after 2·Tc   no samples: the run ended before 2·Tc = {} s", s.settling_bound_s);
     }
     let t = &s.theta_hat;
-    let _ = writeln!(o, "signals      max |u| {} N·m; θ̂ in [{}, {}], final {}",
-        opt(s.max_abs_u_nm, 1.0, 3), opt(t.min, 1.0, 4), opt(t.max, 1.0, 4), opt(t.last, 1.0, 4));
+    let _ = writeln!(
+        o,
+        "signals      max |u| {} N·m; θ̂ in [{}, {}], final {}",
+        opt(s.max_abs_u_nm, 1.0, 3),
+        opt(t.min, 1.0, 4),
+        opt(t.max, 1.0, 4),
+        opt(t.last, 1.0, 4)
+    );
     if let Some(f) = s.final_state {
         let _ = writeln!(o, "final state  x1 = {:.6} rad, x2 = {:.6} rad/s", f.x1_rad, f.x2_rad_s);
     }
     if let Some(p) = paper_figures(s) {
-        let _ = writeln!(o, "vs paper     events {} (paper {}, {:+.1} %); saving vs 500 Hz {:.2} % (paper {:.2} %)",
-            s.events, p.events, 100.0 * (s.events as f64 / p.events as f64 - 1.0),
-            100.0 * s.saving_vs_500hz, 100.0 * p.saving_vs_500hz);
+        let _ = writeln!(
+            o,
+            "vs paper     events {} (paper {}, {:+.1} %); saving vs 500 Hz {:.2} % (paper {:.2} %)",
+            s.events,
+            p.events,
+            100.0 * (s.events as f64 / p.events as f64 - 1.0),
+            100.0 * s.saving_vs_500hz,
+            100.0 * p.saving_vs_500hz
+        );
         let converged = st.deg2.is_some_and(|t| t < s.settling_bound_s);
-        let _ = writeln!(o, "             convergence before 2·Tc: ours {}, paper yes{}",
+        let _ = writeln!(
+            o,
+            "             convergence before 2·Tc: ours {}, paper yes{}",
             if converged { "yes" } else { "NO" },
-            if converged { "" } else { " — this run differs from the paper here" });
+            if converged { "" } else { " — this run differs from the paper here" }
+        );
         let _ = writeln!(o, "             (the paper gives neither its integrator, its step nor its fixed threshold m, so its counts are a reference, not a target)");
     }
     if let Some(sv) = &s.services {
         let _ = writeln!(o, "traffic      service     sent   received   lost      bytes");
         for (name, c) in [("state", sv.state), ("command", sv.command), ("actuation", sv.actuation)] {
-            let _ = writeln!(o, "             {:<9} {:>6} {:>10} {:>6} {:>10}", name, c.sent, c.received, c.lost, c.bytes);
+            let _ =
+                writeln!(o, "             {:<9} {:>6} {:>10} {:>6} {:>10}", name, c.sent, c.received, c.lost, c.bytes);
         }
         if let Some(n) = sv.actuation_received_by_plant {
             let _ = writeln!(o, "             actuations taken by the plant: {n}");
@@ -79,8 +130,13 @@ pub fn render(s: &Summary) -> String {
     }
     if let Some(rt) = &s.realtime {
         let p = |x: &crate::traffic::Percentiles| {
-            format!("p50 {} / p99 {} / max {} µs ({} samples)",
-                opt(x.p50_us, 1.0, 1), opt(x.p99_us, 1.0, 1), opt(x.max_us, 1.0, 1), x.samples)
+            format!(
+                "p50 {} / p99 {} / max {} µs ({} samples)",
+                opt(x.p50_us, 1.0, 1),
+                opt(x.p99_us, 1.0, 1),
+                opt(x.max_us, 1.0, 1),
+                x.samples
+            )
         };
         let _ = writeln!(o, "latency      state → gate actuation   {}", p(&rt.latency_state_to_actuation_us));
         let _ = writeln!(o, "             state → plant receives   {}", p(&rt.latency_state_to_plant_us));

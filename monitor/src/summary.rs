@@ -349,8 +349,17 @@ mod tests {
         assert_eq!(sum.theta_hat.last, Some(0.25));
         // The JSON schema: the keys the tests and scripts read.
         let json = serde_json::to_value(&sum).unwrap();
-        for key in ["ticks", "events", "inter_event_s", "saving_vs_periodic", "settling_time_s",
-                    "z1_after_2tc_deg", "max_abs_u_nm", "theta_hat", "final_state"] {
+        for key in [
+            "ticks",
+            "events",
+            "inter_event_s",
+            "saving_vs_periodic",
+            "settling_time_s",
+            "z1_after_2tc_deg",
+            "max_abs_u_nm",
+            "theta_hat",
+            "final_state",
+        ] {
             assert!(json.get(key).is_some(), "missing {key}");
         }
         assert!(json["theta_hat"].get("final").is_some());

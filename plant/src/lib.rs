@@ -151,8 +151,12 @@ mod tests {
         // At q = 0 (horizontal), at rest, no torque: q'' = −m g l / I = −9.8·0.5/(1/3) = −14.7
         // (friction c0 q'/I takes 0.015 % off over the step).
         let s = Scenario::paper();
-        let mut arm = Arm::with(*s.plant(), Disturbance { amplitude_nm: 0.0, frequency_rad_s: 1.0 }, 10,
-            ArmState { q_rad: 0.0, q_dot_rad_s: 0.0 });
+        let mut arm = Arm::with(
+            *s.plant(),
+            Disturbance { amplitude_nm: 0.0, frequency_rad_s: 1.0 },
+            10,
+            ArmState { q_rad: 0.0, q_dot_rad_s: 0.0 },
+        );
         let h = 1e-4;
         let after = arm.step(0.0, h, 0.0);
         assert!((after.q_dot_rad_s / h + 14.7).abs() < 5e-3, "{}", after.q_dot_rad_s / h);

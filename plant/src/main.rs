@@ -11,26 +11,14 @@ use clap::Parser;
 use iceoryx2::prelude::*;
 use iceoryx2_bb_posix::signal::SignalHandler;
 use plant::Arm;
-use protocol::cli::{StackArgs, EXIT_INTERRUPTED};
+use protocol::cli::StackArgs;
 use protocol::messages::{monotonic_ns, GateActuation, PlantState, FLAG_END, FLAG_LAST_TICK};
-use protocol::services::{self, Stack, EVENT_LAST_TICK_DONE, EVENT_NEW_SAMPLE, EVENT_TICK_DONE};
+use protocol::services::{self, LoopEnd, Stack, EVENT_LAST_TICK_DONE, EVENT_NEW_SAMPLE, EVENT_TICK_DONE};
 use protocol::Clock;
 
 fn main() {
     let args = Args::parse();
-    match run(&args) {
-        Ok(Outcome::Finished) => {}
-        Ok(Outcome::Interrupted) => std::process::exit(EXIT_INTERRUPTED),
-        Err(e) => {
-            eprintln!("plant: error: {e:#}");
-            std::process::exit(1);
-        }
-    }
-}
-
-enum Outcome {
-    Finished,
-    Interrupted,
+    protocol::cli::exit("plant", run(&args));
 }
 
 /// What the plant knows about the actuations it has taken.
@@ -46,7 +34,10 @@ struct Actuator {
 
 impl Actuator {
     /// Takes every queued actuation; the newest one's torque is held from now on.
-    fn drain(&mut self, sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, GateActuation, ()>) -> anyhow::Result<()> {
+    fn drain(
+        &mut self,
+        sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, GateActuation, ()>,
+    ) -> anyhow::Result<()> {
         while let Some(sample) = sub.receive().context("receiving arm/gate/actuation")? {
             let a: &GateActuation = &sample;
             if a.flags & FLAG_END != 0 {
@@ -62,7 +53,7 @@ impl Actuator {
     }
 }
 
-fn run(args: &Args) -> anyhow::Result<Outcome> {
+fn run(args: &Args) -> anyhow::Result<LoopEnd> {
     for (flag, v) in [
         ("--wait-readers-s", args.wait_readers_s),
         ("--step-timeout-s", args.step_timeout_s),
@@ -121,7 +112,7 @@ fn run(args: &Args) -> anyhow::Result<Outcome> {
             );
         }
         if stack.node.wait(Duration::from_millis(2)).is_err() {
-            return Ok(Outcome::Interrupted);
+            return Ok(LoopEnd::Interrupted);
         }
     }
 
@@ -142,7 +133,13 @@ fn run(args: &Args) -> anyhow::Result<Outcome> {
     let loop_start = Instant::now();
     let mut published = 0u64;
 
-    let publish = |seq: u64, tick: u64, x: plant::ArmState, act: &mut Actuator, lateness_ns: u64, missed: u64, flags: u32|
+    let publish = |seq: u64,
+                   tick: u64,
+                   x: plant::ArmState,
+                   act: &mut Actuator,
+                   lateness_ns: u64,
+                   missed: u64,
+                   flags: u32|
      -> anyhow::Result<()> {
         let (received_ns, answers_ns) = act.fresh.take().unwrap_or((0, 0));
         let sample = state_pub.loan_uninit().context("loaning an arm/plant/state sample")?;
@@ -245,7 +242,7 @@ fn run(args: &Args) -> anyhow::Result<Outcome> {
         missed,
         if interrupted { " (interrupted)" } else { "" }
     );
-    Ok(if interrupted { Outcome::Interrupted } else { Outcome::Finished })
+    Ok(if interrupted { LoopEnd::Interrupted } else { LoopEnd::Finished })
 }
 
 /// The realtime plant's actuation receiver: its own node and subscriber on a thread that
@@ -365,7 +362,8 @@ fn sleep_until(deadline_ns: u64) -> bool {
     let ts = libc::timespec { tv_sec: (deadline_ns / 1_000_000_000) as _, tv_nsec: (deadline_ns % 1_000_000_000) as _ };
     loop {
         // SAFETY: `ts` is a valid timespec; a null remainder is allowed with TIMER_ABSTIME.
-        let rc = unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+        let rc =
+            unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
         if rc == 0 {
             return false;
         }

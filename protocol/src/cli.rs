@@ -28,3 +28,16 @@ impl StackArgs {
 
 /// Exit status of a process stopped by SIGINT/SIGTERM (128 + SIGINT, the shell's convention).
 pub const EXIT_INTERRUPTED: i32 = 130;
+
+/// Ends a process: 0 when its run finished, [`EXIT_INTERRUPTED`] on SIGINT/SIGTERM, 1 with
+/// the error (and its causes, for anyhow's alternate format) on stderr.
+pub fn exit(process: &str, outcome: Result<crate::services::LoopEnd, impl std::fmt::Display>) -> ! {
+    match outcome {
+        Ok(crate::services::LoopEnd::Finished) => std::process::exit(0),
+        Ok(crate::services::LoopEnd::Interrupted) => std::process::exit(EXIT_INTERRUPTED),
+        Err(e) => {
+            eprintln!("{process}: error: {e:#}");
+            std::process::exit(1);
+        }
+    }
+}

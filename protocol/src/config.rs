@@ -15,10 +15,7 @@ use serde::{Deserialize, Serialize};
 pub enum ConfigError {
     /// The scenario file could not be read.
     #[error("reading scenario file {path}: {source}")]
-    Read {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Read { path: PathBuf, source: std::io::Error },
     /// The scenario file is not valid TOML or has unknown keys / wrong types.
     #[error("parsing scenario file {path}: {message}")]
     Parse { path: PathBuf, message: String },
@@ -210,13 +207,7 @@ pub struct TriggerParams {
 
 impl Default for TriggerParams {
     fn default() -> Self {
-        Self {
-            rule: TriggerRule::Relative,
-            nu: 0.2,
-            r1_nm: 0.5,
-            r_bar1_nm: 11.0,
-            fixed_threshold_nm: 0.5,
-        }
+        Self { rule: TriggerRule::Relative, nu: 0.2, r1_nm: 0.5, r_bar1_nm: 11.0, fixed_threshold_nm: 0.5 }
     }
 }
 
@@ -289,8 +280,8 @@ impl RawScenario {
     /// Reads a TOML scenario file (unknown keys are an error: a typo must not silently
     /// fall back to a default).
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ConfigError::Read { path: path.to_owned(), source })?;
+        let text =
+            std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_owned(), source })?;
         Self::from_toml(&text).map_err(|message| ConfigError::Parse { path: path.to_owned(), message })
     }
 
@@ -423,10 +414,7 @@ impl RawScenario {
             return Err(ConfigError::Invalid {
                 key: "simulation.duration_s",
                 value: s.duration_s.to_string(),
-                rule: format!(
-                    "duration / sample period must give between 1 and {} ticks (gives {ticks_f})",
-                    u32::MAX
-                ),
+                rule: format!("duration / sample period must give between 1 and {} ticks (gives {ticks_f})", u32::MAX),
             });
         }
         Ok(Scenario { raw: self, ticks: ticks_f as u64 })
@@ -552,8 +540,7 @@ mod tests {
             ("fixed-threshold.toml", 3.0, TriggerRule::Fixed),
             ("periodic.toml", 3.0, TriggerRule::Periodic),
         ] {
-            let s = Scenario::load(&dir.join(file), &Overrides::default())
-                .unwrap_or_else(|e| panic!("{file}: {e}"));
+            let s = Scenario::load(&dir.join(file), &Overrides::default()).unwrap_or_else(|e| panic!("{file}: {e}"));
             assert_eq!(s.controller().tc_s, tc, "{file}");
             assert_eq!(s.trigger().rule, rule, "{file}");
             // Every shipped file spells out the paper's parameters.

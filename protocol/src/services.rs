@@ -117,8 +117,8 @@ pub fn domain_prefix(domain: &str) -> String {
 pub fn domain_config(domain: &str) -> Result<Config, StackError> {
     validate_domain(domain)?;
     let mut cfg = Config::default();
-    cfg.global.prefix = FileName::new(domain_prefix(domain).as_bytes())
-        .map_err(|e| err(format!("--domain {domain:?}"))(&e))?;
+    cfg.global.prefix =
+        FileName::new(domain_prefix(domain).as_bytes()).map_err(|e| err(format!("--domain {domain:?}"))(&e))?;
     Ok(cfg)
 }
 
@@ -279,9 +279,7 @@ pub fn react<E: From<StackError>>(
     mut on_wake: impl FnMut() -> Result<bool, E>,
 ) -> Result<LoopEnd, E> {
     use iceoryx2::waitset::WaitSetRunResult;
-    let waitset = WaitSetBuilder::new()
-        .create::<ipc::Service>()
-        .map_err(|e| err("creating the wait set")(&e))?;
+    let waitset = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| err("creating the wait set")(&e))?;
     let mut guards = Vec::with_capacity(listeners.len());
     for l in listeners {
         guards.push(waitset.attach_notification(*l).map_err(|e| err("attaching a listener to the wait set")(&e))?);

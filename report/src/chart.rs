@@ -46,7 +46,6 @@ pub struct Chart {
     pub vlines: Vec<(f64, String)>,
     /// Fixed y range; computed from the data when None.
     pub y_range: Option<(f64, f64)>,
-    pub log_x: bool,
 }
 
 /// Why a chart could not be written.
@@ -98,7 +97,7 @@ impl Chart {
             x0 = x0.min(*x);
             x1 = x1.max(*x);
         }
-        let x = if self.log_x { (x0.max(1e-9) * 0.8, x1 * 1.25) } else { (x0, if x1 > x0 { x1 } else { x0 + 1.0 }) };
+        let x = (x0, if x1 > x0 { x1 } else { x0 + 1.0 });
         Some((x, self.y_range.unwrap_or_else(|| padded(y0, y1))))
     }
 
@@ -110,46 +109,30 @@ impl Chart {
         let ((x0, x1), (y0, y1)) = self.ranges().ok_or("no finite data")?;
         root.fill(&WHITE).map_err(e)?;
         let mut builder = ChartBuilder::on(root);
-        builder
-            .caption(&self.title, ("sans-serif", 24))
-            .margin(16)
-            .x_label_area_size(48)
-            .y_label_area_size(72);
-        if self.log_x {
-            let mut chart = builder.build_cartesian_2d((x0..x1).log_scale(), y0..y1).map_err(e)?;
-            chart
-                .configure_mesh()
-                .x_desc(&self.x_label)
-                .y_desc(&self.y_label)
-                .label_style(("sans-serif", 15))
-                .draw()
-                .map_err(e)?;
-            self.draw_series(&mut chart, y0, y1).map_err(e)?;
-            self.legend(&mut chart).map_err(e)?;
-        } else {
-            let mut chart = builder.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?;
-            chart
-                .configure_mesh()
-                .x_desc(&self.x_label)
-                .y_desc(&self.y_label)
-                .label_style(("sans-serif", 15))
-                .draw()
-                .map_err(e)?;
-            self.draw_series(&mut chart, y0, y1).map_err(e)?;
-            self.legend(&mut chart).map_err(e)?;
-        }
+        builder.caption(&self.title, ("sans-serif", 24)).margin(16).x_label_area_size(48).y_label_area_size(72);
+        let mut chart = builder.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?;
+        chart
+            .configure_mesh()
+            .x_desc(&self.x_label)
+            .y_desc(&self.y_label)
+            .label_style(("sans-serif", 15))
+            .draw()
+            .map_err(e)?;
+        self.draw_series(&mut chart, y0, y1).map_err(e)?;
+        self.legend(&mut chart).map_err(e)?;
         root.present().map_err(e)
     }
 
-    fn draw_series<'a, DB: DrawingBackend + 'a, X>(
+    fn draw_series<'a, DB: DrawingBackend + 'a>(
         &self,
-        chart: &mut ChartContext<'a, DB, Cartesian2d<X, plotters::coord::types::RangedCoordf64>>,
+        chart: &mut ChartContext<
+            'a,
+            DB,
+            Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+        >,
         y0: f64,
         y1: f64,
-    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>
-    where
-        X: Ranged<ValueType = f64>,
-    {
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
         for (x, label) in &self.vlines {
             let (x, label) = (*x, label.clone());
             chart
@@ -177,7 +160,8 @@ impl Chart {
                 Style::Points => chart.draw_series(pts.map(|p| Circle::new(p, 3, c.filled())))?,
                 Style::Marker => chart.draw_series(pts.map(|p| Circle::new(p, 9, c.stroke_width(3))))?,
             };
-            anno.label(s.name.clone()).legend(move |(lx, ly)| Rectangle::new([(lx, ly - 5), (lx + 20, ly + 5)], c.filled()));
+            anno.label(s.name.clone())
+                .legend(move |(lx, ly)| Rectangle::new([(lx, ly - 5), (lx + 20, ly + 5)], c.filled()));
         }
         Ok(())
     }

@@ -4,7 +4,8 @@
 /// minimised. A point dominates another when it is no worse in both and better in one.
 /// Points with a NaN coordinate are never on the front.
 pub fn front(points: &[(f64, f64)]) -> Vec<usize> {
-    let mut order: Vec<usize> = (0..points.len()).filter(|&i| points[i].0.is_finite() && points[i].1.is_finite()).collect();
+    let mut order: Vec<usize> =
+        (0..points.len()).filter(|&i| points[i].0.is_finite() && points[i].1.is_finite()).collect();
     order.sort_by(|&a, &b| points[a].0.total_cmp(&points[b].0).then(points[a].1.total_cmp(&points[b].1)));
     let mut out = Vec::new();
     let mut best_y = f64::INFINITY;

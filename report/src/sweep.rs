@@ -82,16 +82,20 @@ impl Axis {
     /// `NAME=START:END:COUNT` (COUNT evenly spaced values, both ends included) or
     /// `NAME=V1,V2,...`.
     pub fn parse(spec: &str) -> Result<Self, String> {
-        let (name, values) = spec.split_once('=').ok_or_else(|| format!("--param {spec:?}: expected NAME=START:END:COUNT or NAME=V1,V2,..."))?;
+        let (name, values) = spec
+            .split_once('=')
+            .ok_or_else(|| format!("--param {spec:?}: expected NAME=START:END:COUNT or NAME=V1,V2,..."))?;
         let param = Param::parse(name.trim())?;
-        let num = |s: &str| s.trim().parse::<f64>().map_err(|e| format!("--param {spec:?}: {s:?} is not a number ({e})"));
+        let num =
+            |s: &str| s.trim().parse::<f64>().map_err(|e| format!("--param {spec:?}: {s:?} is not a number ({e})"));
         let values = if values.contains(':') {
             let parts: Vec<&str> = values.split(':').collect();
             let [a, b, n] = parts[..] else {
                 return Err(format!("--param {spec:?}: a range is START:END:COUNT"));
             };
             let (a, b) = (num(a)?, num(b)?);
-            let n: usize = n.trim().parse().map_err(|_| format!("--param {spec:?}: COUNT {n:?} is not a whole number"))?;
+            let n: usize =
+                n.trim().parse().map_err(|_| format!("--param {spec:?}: COUNT {n:?} is not a whole number"))?;
             if n == 0 || n > 10_000 {
                 return Err(format!("--param {spec:?}: COUNT must be 1 to 10000"));
             }
@@ -144,11 +148,13 @@ pub fn run(base: &RawScenario, axes: &[Axis], progress: impl Fn() + Sync) -> Res
     for axis in axes {
         grid = grid
             .into_iter()
-            .flat_map(|prefix| axis.values.iter().map(move |&v| {
-                let mut p = prefix.clone();
-                p.push((axis.param, v));
-                p
-            }))
+            .flat_map(|prefix| {
+                axis.values.iter().map(move |&v| {
+                    let mut p = prefix.clone();
+                    p.push((axis.param, v));
+                    p
+                })
+            })
             .collect();
     }
     // The base point, so the chart can show where the scenario file (the paper) sits.
@@ -237,7 +243,8 @@ mod tests {
         assert_eq!(count.into_inner(), 5);
         assert_eq!(r.iter().filter(|p| p.is_base).count(), 1);
         // A larger r1 sends fewer events at the same ν.
-        let events = |nu: f64, r1: f64| r.iter().find(|p| p.at == vec![(Param::Nu, nu), (Param::R1, r1)]).unwrap().events;
+        let events =
+            |nu: f64, r1: f64| r.iter().find(|p| p.at == vec![(Param::Nu, nu), (Param::R1, r1)]).unwrap().events;
         assert!(events(0.1, 0.8) < events(0.1, 0.2));
         let front: Vec<_> = r.iter().filter(|p| p.on_front).collect();
         assert!(!front.is_empty());

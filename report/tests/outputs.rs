@@ -47,10 +47,23 @@ fn report_writes_figures_records_and_the_comparison() {
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let md = std::fs::read_to_string(dir.path().join("REPORT.md")).unwrap();
-    for needle in ["| events, Tc = 3 s, relative threshold | 986 |", "| saving vs 500 Hz, fixed | 84.18 % |", "fig9_fixed_vs_relative.png"] {
+    for needle in [
+        "| events, Tc = 3 s, relative threshold | 986 |",
+        "| saving vs 500 Hz, fixed | 84.18 % |",
+        "fig9_fixed_vs_relative.png",
+    ] {
         assert!(md.contains(needle), "REPORT.md lacks {needle:?}");
     }
-    for fig in ["fig3_z1", "fig3_z1_zoom", "fig4_position", "fig5_velocity", "fig6_control", "fig7_theta", "fig8_intervals", "fig9_fixed_vs_relative"] {
+    for fig in [
+        "fig3_z1",
+        "fig3_z1_zoom",
+        "fig4_position",
+        "fig5_velocity",
+        "fig6_control",
+        "fig7_theta",
+        "fig8_intervals",
+        "fig9_fixed_vs_relative",
+    ] {
         let (w, h, colours) = png_info(&dir.path().join(format!("{fig}.png")));
         assert_eq!((w, h), report::chart::SIZE, "{fig}");
         assert!(colours > 1, "{fig}.png is a single colour");
@@ -60,7 +73,8 @@ fn report_writes_figures_records_and_the_comparison() {
     }
     for run in ["tc3", "tc6", "fixed"] {
         let d = dir.path().join(run);
-        let summary: monitor::Summary = serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
+        let summary: monitor::Summary =
+            serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
         assert_eq!(summary.ticks, 13_000);
         let counts = mcap_counts(&d.join("run.mcap"));
         assert_eq!(counts.len(), 3, "{run}: channels {counts:?}");

@@ -15,7 +15,7 @@ fn cores(c: &mut Criterion) {
             k += 1;
             let t = (k % 20_000) as f64 * 1e-3;
             // Keep θ̂ in its range so the law stays on its usual path.
-            if k % 20_000 == 0 {
+            if k.is_multiple_of(20_000) {
                 ctrl.set_theta_hat(1.0);
             }
             black_box(ctrl.step(black_box(t), black_box(0.3), black_box(-0.2)))

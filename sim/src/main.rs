@@ -56,7 +56,11 @@ fn run(args: &Args) -> anyhow::Result<()> {
     }
     if !args.quiet {
         print!("{}", monitor::report::render(&summary));
-        println!("run          {} ticks in {:.1} ms (in-process reference)", summary.ticks, elapsed.as_secs_f64() * 1e3);
+        println!(
+            "run          {} ticks in {:.1} ms (in-process reference)",
+            summary.ticks,
+            elapsed.as_secs_f64() * 1e3
+        );
     }
     Ok(())
 }

@@ -21,7 +21,14 @@ struct ProcessRun {
 
 /// Starts the four processes (optionally under `taskset -c pin`), waits for each with
 /// wait4 to read its CPU time, and returns the monitor's summary.
-fn stack(domain: &str, clock: &str, duration: &str, pin: Option<&str>, fifo: bool, records: bool) -> (Summary, Vec<ProcessRun>, f64) {
+fn stack(
+    domain: &str,
+    clock: &str,
+    duration: &str,
+    pin: Option<&str>,
+    fifo: bool,
+    records: bool,
+) -> (Summary, Vec<ProcessRun>, f64) {
     let bin = binaries().expect("build");
     let dir = tempfile::tempdir().expect("tempdir");
     let summary = dir.path().join("summary.json");
@@ -76,7 +83,8 @@ fn stack(domain: &str, clock: &str, duration: &str, pin: Option<&str>, fifo: boo
 }
 
 fn plant_loop_ms(runs: &[ProcessRun]) -> Option<f64> {
-    let line = runs.iter().find(|r| r.name == "plant")?.stderr.lines().find(|l| l.contains("ticks published in"))?.to_owned();
+    let line =
+        runs.iter().find(|r| r.name == "plant")?.stderr.lines().find(|l| l.contains("ticks published in"))?.to_owned();
     line.split("published in ").nth(1)?.split(" ms").next()?.parse().ok()
 }
 
@@ -128,7 +136,12 @@ fn main() {
         let (s, runs, _) = stack(&unique_domain("benchrt"), "realtime", &duration, pin, fifo, records);
         let rt = s.realtime.expect("realtime figures");
         let p = |x: &monitor::traffic::Percentiles| {
-            format!("p50 {:7.1}  p99 {:7.1}  max {:8.1} µs", x.p50_us.unwrap_or(f64::NAN), x.p99_us.unwrap_or(f64::NAN), x.max_us.unwrap_or(f64::NAN))
+            format!(
+                "p50 {:7.1}  p99 {:7.1}  max {:8.1} µs",
+                x.p50_us.unwrap_or(f64::NAN),
+                x.p99_us.unwrap_or(f64::NAN),
+                x.max_us.unwrap_or(f64::NAN)
+            )
         };
         println!("state → gate actuation      {}", p(&rt.latency_state_to_actuation_us));
         println!("state → plant receives      {}", p(&rt.latency_state_to_plant_us));

@@ -75,7 +75,9 @@ pub fn processes_in_domain(domain: &str) -> Vec<(u32, String)> {
         let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
         let Ok(raw) = std::fs::read(e.path().join("cmdline")) else { continue };
         let args: Vec<String> = raw.split(|&b| b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
-        if args.windows(2).any(|w| w[0] == "--domain" && w[1] == domain) && !args.iter().any(|a| a.ends_with("launch.sh")) {
+        if args.windows(2).any(|w| w[0] == "--domain" && w[1] == domain)
+            && !args.iter().any(|a| a.ends_with("launch.sh"))
+        {
             found.push((pid, args.join(" ")));
         }
     }

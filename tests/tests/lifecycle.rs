@@ -67,6 +67,10 @@ fn launcher_rejects_bad_parameters() {
     let stack = Stack::new("badtc").unwrap().args(["--tc", "-3"]);
     let run = stack.run(Duration::from_secs(30)).unwrap();
     run.outcome.expect_code(2, "bad --tc");
-    assert!(run.outcome.stderr.contains("controller.tc_s") && run.outcome.stderr.contains("Tc > 0"), "{}", run.outcome.stderr);
+    assert!(
+        run.outcome.stderr.contains("controller.tc_s") && run.outcome.stderr.contains("Tc > 0"),
+        "{}",
+        run.outcome.stderr
+    );
     stack.assert_clean();
 }

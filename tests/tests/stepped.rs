@@ -51,8 +51,22 @@ fn fixed_threshold_equals_the_reference() {
 /// Two stacks at once in two domains: each equals its own reference, so neither saw the other.
 #[test]
 fn two_domains_do_not_cross_talk() {
-    let a = Stack::new("crossa").unwrap().args(["--clock", "stepped", "--config", "config/paper-tc3.toml", "--duration", "5"]);
-    let b = Stack::new("crossb").unwrap().args(["--clock", "stepped", "--config", "config/paper-tc6.toml", "--duration", "4"]);
+    let a = Stack::new("crossa").unwrap().args([
+        "--clock",
+        "stepped",
+        "--config",
+        "config/paper-tc3.toml",
+        "--duration",
+        "5",
+    ]);
+    let b = Stack::new("crossb").unwrap().args([
+        "--clock",
+        "stepped",
+        "--config",
+        "config/paper-tc6.toml",
+        "--duration",
+        "4",
+    ]);
     let (ra, rb) = (a.spawn().unwrap(), b.spawn().unwrap());
     let (ra, rb) = (a.finish(ra.wait(BOUND).unwrap()), b.finish(rb.wait(BOUND).unwrap()));
     ra.outcome.expect_code(0, "stack A");

@@ -3,7 +3,7 @@
 
 use anyhow::Context;
 use clap::Parser;
-use protocol::cli::{StackArgs, EXIT_INTERRUPTED};
+use protocol::cli::StackArgs;
 use protocol::messages::{monotonic_ns, ControllerCommand, GateActuation, FLAG_END, FLAG_LAST_TICK};
 use protocol::services::{self, LoopEnd, Stack, EVENT_LAST_TICK_DONE, EVENT_NEW_SAMPLE, EVENT_TICK_DONE};
 use protocol::Clock;
@@ -11,14 +11,7 @@ use trigger::Gate;
 
 fn main() {
     let args = Args::parse();
-    match run(&args) {
-        Ok(LoopEnd::Finished) => {}
-        Ok(LoopEnd::Interrupted) => std::process::exit(EXIT_INTERRUPTED),
-        Err(e) => {
-            eprintln!("trigger: error: {e:#}");
-            std::process::exit(1);
-        }
-    }
+    protocol::cli::exit("trigger", run(&args));
 }
 
 fn run(args: &Args) -> anyhow::Result<LoopEnd> {
@@ -34,7 +27,8 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
         .context("subscribing to arm/controller/command")?;
     let command_listener =
         ports.command_notify.listener_builder().create().context("listening to arm/controller/command")?;
-    let actuation_pub = ports.actuation.publisher_builder().create().context("creating the arm/gate/actuation publisher")?;
+    let actuation_pub =
+        ports.actuation.publisher_builder().create().context("creating the arm/gate/actuation publisher")?;
     let actuation_notifier = ports
         .actuation_notify
         .notifier_builder()
@@ -55,7 +49,13 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
     };
     let mut handle = |c: &ControllerCommand| -> anyhow::Result<bool> {
         if c.flags & FLAG_END != 0 {
-            send(GateActuation { seq: gate.events(), tick: c.tick, t_s: c.t_s, flags: FLAG_END, ..Default::default() })?;
+            send(GateActuation {
+                seq: gate.events(),
+                tick: c.tick,
+                t_s: c.t_s,
+                flags: FLAG_END,
+                ..Default::default()
+            })?;
             return Ok(true);
         }
         let d = gate.decide(c.psi_nm);

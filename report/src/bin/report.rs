@@ -68,96 +68,138 @@ fn draw(out: &Path, tc3: &Run, tc6: &Run, fixed: &Run) -> anyhow::Result<Vec<(&'
     let b3 = tc3.scenario.settling_bound_s();
     let b6 = tc6.scenario.settling_bound_s();
     let figs: Vec<(&'static str, Chart)> = vec![
-        ("fig3_z1", Chart {
-            title: "Fig. 3: tracking error z1 for Tc = 3 s and Tc = 6 s".into(),
-            x_label: "t (s)".into(),
-            y_label: "z1 (°)".into(),
-            series: vec![
-                Series::new("Tc = 3 s", tc3.series(|r| r.z1_rad.to_degrees()), Style::Line, BLUE),
-                Series::new("Tc = 6 s", tc6.series(|r| r.z1_rad.to_degrees()), Style::Line, ORANGE),
-            ],
-            vlines: vec![(b3, format!("2·Tc = {b3} s")), (b6, format!("2·Tc = {b6} s"))],
-            ..Default::default()
-        }),
-        ("fig3_z1_zoom", Chart {
-            title: "Fig. 3 (detail): z1 near zero".into(),
-            x_label: "t (s)".into(),
-            y_label: "z1 (°)".into(),
-            series: vec![
-                Series::new("Tc = 3 s", tc3.series(|r| r.z1_rad.to_degrees()), Style::Line, BLUE),
-                Series::new("Tc = 6 s", tc6.series(|r| r.z1_rad.to_degrees()), Style::Line, ORANGE),
-            ],
-            vlines: vec![(b3, format!("2·Tc = {b3} s")), (b6, format!("2·Tc = {b6} s"))],
-            y_range: Some((-3.0, 3.0)),
-            ..Default::default()
-        }),
-        ("fig4_position", Chart {
-            title: "Fig. 4: reference y_d and joint angle x1".into(),
-            x_label: "t (s)".into(),
-            y_label: "angle (rad)".into(),
-            series: vec![
-                Series::new("y_d", tc3.series(|r| r.yd_rad), Style::Line, GREY),
-                Series::new("x1, Tc = 3 s", tc3.series(|r| r.x1_rad), Style::Line, BLUE),
-                Series::new("x1, Tc = 6 s", tc6.series(|r| r.x1_rad), Style::Line, ORANGE),
-            ],
-            ..Default::default()
-        }),
-        ("fig5_velocity", Chart {
-            title: "Fig. 5: reference velocity y_d' and joint velocity x2".into(),
-            x_label: "t (s)".into(),
-            y_label: "angular velocity (rad/s)".into(),
-            series: vec![
-                Series::new("y_d'", tc3.series(|r| r.yd_dot_rad_s), Style::Line, GREY),
-                Series::new("x2, Tc = 3 s", tc3.series(|r| r.x2_rad_s), Style::Line, BLUE),
-                Series::new("x2, Tc = 6 s", tc6.series(|r| r.x2_rad_s), Style::Line, ORANGE),
-            ],
-            ..Default::default()
-        }),
-        ("fig6_control", Chart {
-            title: "Fig. 6: control signal ψ and the held torque u (Tc = 3 s)".into(),
-            x_label: "t (s)".into(),
-            y_label: "torque (N·m)".into(),
-            series: vec![
-                Series::new("ψ (continuous)", tc3.series(|r| r.psi_nm), Style::Line, GREY),
-                Series::new("u (held between events)", tc3.series(|r| r.u_nm), Style::Step, RED),
-            ],
-            ..Default::default()
-        }),
-        ("fig7_theta", Chart {
-            title: "Fig. 7: adaptive parameter θ̂".into(),
-            x_label: "t (s)".into(),
-            y_label: "θ̂ (dimensionless)".into(),
-            series: vec![
-                Series::new("Tc = 3 s", tc3.series(|r| r.theta_hat), Style::Line, BLUE),
-                Series::new("Tc = 6 s", tc6.series(|r| r.theta_hat), Style::Line, ORANGE),
-            ],
-            ..Default::default()
-        }),
-        ("fig8_intervals", Chart {
-            title: "Fig. 8: inter-event intervals t_k+1 − t_k (relative threshold)".into(),
-            x_label: "t_k (s)".into(),
-            y_label: "t_k+1 − t_k (s)".into(),
-            series: vec![
-                Series::new(format!("Tc = 3 s ({} events)", tc3.summary.events), tc3.intervals(), Style::Points, BLUE),
-                Series::new(format!("Tc = 6 s ({} events)", tc6.summary.events), tc6.intervals(), Style::Points, ORANGE),
-            ],
-            ..Default::default()
-        }),
-        ("fig9_fixed_vs_relative", Chart {
-            title: "Fig. 9: inter-event intervals, fixed vs relative threshold (Tc = 3 s)".into(),
-            x_label: "t_k (s)".into(),
-            y_label: "t_k+1 − t_k (s)".into(),
-            series: vec![
-                Series::new(format!("relative ({} events)", tc3.summary.events), tc3.intervals(), Style::Points, GREEN),
-                Series::new(
-                    format!("fixed m = {} N·m ({} events)", fixed.scenario.trigger().fixed_threshold_nm, fixed.summary.events),
-                    fixed.intervals(),
-                    Style::Points,
-                    PURPLE,
-                ),
-            ],
-            ..Default::default()
-        }),
+        (
+            "fig3_z1",
+            Chart {
+                title: "Fig. 3: tracking error z1 for Tc = 3 s and Tc = 6 s".into(),
+                x_label: "t (s)".into(),
+                y_label: "z1 (°)".into(),
+                series: vec![
+                    Series::new("Tc = 3 s", tc3.series(|r| r.z1_rad.to_degrees()), Style::Line, BLUE),
+                    Series::new("Tc = 6 s", tc6.series(|r| r.z1_rad.to_degrees()), Style::Line, ORANGE),
+                ],
+                vlines: vec![(b3, format!("2·Tc = {b3} s")), (b6, format!("2·Tc = {b6} s"))],
+                ..Default::default()
+            },
+        ),
+        (
+            "fig3_z1_zoom",
+            Chart {
+                title: "Fig. 3 (detail): z1 near zero".into(),
+                x_label: "t (s)".into(),
+                y_label: "z1 (°)".into(),
+                series: vec![
+                    Series::new("Tc = 3 s", tc3.series(|r| r.z1_rad.to_degrees()), Style::Line, BLUE),
+                    Series::new("Tc = 6 s", tc6.series(|r| r.z1_rad.to_degrees()), Style::Line, ORANGE),
+                ],
+                vlines: vec![(b3, format!("2·Tc = {b3} s")), (b6, format!("2·Tc = {b6} s"))],
+                y_range: Some((-3.0, 3.0)),
+            },
+        ),
+        (
+            "fig4_position",
+            Chart {
+                title: "Fig. 4: reference y_d and joint angle x1".into(),
+                x_label: "t (s)".into(),
+                y_label: "angle (rad)".into(),
+                series: vec![
+                    Series::new("y_d", tc3.series(|r| r.yd_rad), Style::Line, GREY),
+                    Series::new("x1, Tc = 3 s", tc3.series(|r| r.x1_rad), Style::Line, BLUE),
+                    Series::new("x1, Tc = 6 s", tc6.series(|r| r.x1_rad), Style::Line, ORANGE),
+                ],
+                ..Default::default()
+            },
+        ),
+        (
+            "fig5_velocity",
+            Chart {
+                title: "Fig. 5: reference velocity y_d' and joint velocity x2".into(),
+                x_label: "t (s)".into(),
+                y_label: "angular velocity (rad/s)".into(),
+                series: vec![
+                    Series::new("y_d'", tc3.series(|r| r.yd_dot_rad_s), Style::Line, GREY),
+                    Series::new("x2, Tc = 3 s", tc3.series(|r| r.x2_rad_s), Style::Line, BLUE),
+                    Series::new("x2, Tc = 6 s", tc6.series(|r| r.x2_rad_s), Style::Line, ORANGE),
+                ],
+                ..Default::default()
+            },
+        ),
+        (
+            "fig6_control",
+            Chart {
+                title: "Fig. 6: control signal ψ and the held torque u (Tc = 3 s)".into(),
+                x_label: "t (s)".into(),
+                y_label: "torque (N·m)".into(),
+                series: vec![
+                    Series::new("ψ (continuous)", tc3.series(|r| r.psi_nm), Style::Line, GREY),
+                    Series::new("u (held between events)", tc3.series(|r| r.u_nm), Style::Step, RED),
+                ],
+                ..Default::default()
+            },
+        ),
+        (
+            "fig7_theta",
+            Chart {
+                title: "Fig. 7: adaptive parameter θ̂".into(),
+                x_label: "t (s)".into(),
+                y_label: "θ̂ (dimensionless)".into(),
+                series: vec![
+                    Series::new("Tc = 3 s", tc3.series(|r| r.theta_hat), Style::Line, BLUE),
+                    Series::new("Tc = 6 s", tc6.series(|r| r.theta_hat), Style::Line, ORANGE),
+                ],
+                ..Default::default()
+            },
+        ),
+        (
+            "fig8_intervals",
+            Chart {
+                title: "Fig. 8: inter-event intervals t_k+1 − t_k (relative threshold)".into(),
+                x_label: "t_k (s)".into(),
+                y_label: "t_k+1 − t_k (s)".into(),
+                series: vec![
+                    Series::new(
+                        format!("Tc = 3 s ({} events)", tc3.summary.events),
+                        tc3.intervals(),
+                        Style::Points,
+                        BLUE,
+                    ),
+                    Series::new(
+                        format!("Tc = 6 s ({} events)", tc6.summary.events),
+                        tc6.intervals(),
+                        Style::Points,
+                        ORANGE,
+                    ),
+                ],
+                ..Default::default()
+            },
+        ),
+        (
+            "fig9_fixed_vs_relative",
+            Chart {
+                title: "Fig. 9: inter-event intervals, fixed vs relative threshold (Tc = 3 s)".into(),
+                x_label: "t_k (s)".into(),
+                y_label: "t_k+1 − t_k (s)".into(),
+                series: vec![
+                    Series::new(
+                        format!("relative ({} events)", tc3.summary.events),
+                        tc3.intervals(),
+                        Style::Points,
+                        GREEN,
+                    ),
+                    Series::new(
+                        format!(
+                            "fixed m = {} N·m ({} events)",
+                            fixed.scenario.trigger().fixed_threshold_nm,
+                            fixed.summary.events
+                        ),
+                        fixed.intervals(),
+                        Style::Points,
+                        PURPLE,
+                    ),
+                ],
+                ..Default::default()
+            },
+        ),
     ];
     let mut written = Vec::new();
     for (stem, chart) in figs {
@@ -189,10 +231,22 @@ fn report_md(out: &Path, records: bool, tc3: &Run, tc6: &Run, fixed: &Run, figur
     let rms = |s: &Summary| s.z1_after_2tc_deg.rms.map_or("n/a".into(), |v| format!("{v:.4}°"));
     let mut o = String::new();
     let _ = writeln!(o, "# The paper's Section 3, reproduced by the in-process reference run\n");
-    let _ = writeln!(o, "Generated by `cargo run --release -p report -- --out {}`. Every number below was computed by", out.display());
-    let _ = writeln!(o, "that command from `config/paper-tc3.toml`, `config/paper-tc6.toml` and `config/fixed-threshold.toml`");
-    let _ = writeln!(o, "(RK4 with {} sub-steps per {} ms sample, {} s).",
-        tc3.scenario.simulation().rk4_substeps, tc3.scenario.h_s() * 1e3, tc3.scenario.simulation().duration_s);
+    let _ = writeln!(
+        o,
+        "Generated by `cargo run --release -p report -- --out {}`. Every number below was computed by",
+        out.display()
+    );
+    let _ = writeln!(
+        o,
+        "that command from `config/paper-tc3.toml`, `config/paper-tc6.toml` and `config/fixed-threshold.toml`"
+    );
+    let _ = writeln!(
+        o,
+        "(RK4 with {} sub-steps per {} ms sample, {} s).",
+        tc3.scenario.simulation().rk4_substeps,
+        tc3.scenario.h_s() * 1e3,
+        tc3.scenario.simulation().duration_s
+    );
     if records {
         let _ = writeln!(o, "Each run's records (summary.json, trace.csv, events.csv, run.mcap) are in the sub-directories `{}/`, `{}/` and `{}/`.", tc3.label, tc6.label, fixed.label);
     }
@@ -200,12 +254,25 @@ fn report_md(out: &Path, records: bool, tc3: &Run, tc6: &Run, fixed: &Run, figur
     let _ = writeln!(o, "## Our numbers beside the paper's\n");
     let _ = writeln!(o, "| quantity | paper | ours | difference |");
     let _ = writeln!(o, "|---|---|---|---|");
-    let _ = writeln!(o, "| events, Tc = 3 s, relative threshold | 986 | {} | {}: the paper gives neither its integrator nor its step |", s3.events, versus(s3.events as f64, 986.0));
+    let _ = writeln!(
+        o,
+        "| events, Tc = 3 s, relative threshold | 986 | {} | {}: the paper gives neither its integrator nor its step |",
+        s3.events,
+        versus(s3.events as f64, 986.0)
+    );
     let _ = writeln!(o, "| events, Tc = 6 s, relative threshold | 735 | {} | {}: the paper's Tc = 6 s run sends {:.0} % fewer events than its Tc = 3 s run, ours {:.0} % fewer |",
         s6.events, versus(s6.events as f64, 735.0), 100.0 * (1.0 - 735.0 / 986.0), 100.0 * (1.0 - s6.events as f64 / s3.events as f64));
     let _ = writeln!(o, "| events, Tc = 3 s, fixed threshold | 1582 | {} (m = {m} N·m) | {}: the paper does not give m; ours is m = r1 |", sf.events, versus(sf.events as f64, 1582.0));
-    let _ = writeln!(o, "| saving vs 500 Hz, relative | 90.14 % | {} | follows from the event count |", pct(s3.saving_vs_500hz));
-    let _ = writeln!(o, "| saving vs 500 Hz, fixed | 84.18 % | {} | follows from the event count |", pct(sf.saving_vs_500hz));
+    let _ = writeln!(
+        o,
+        "| saving vs 500 Hz, relative | 90.14 % | {} | follows from the event count |",
+        pct(s3.saving_vs_500hz)
+    );
+    let _ = writeln!(
+        o,
+        "| saving vs 500 Hz, fixed | 84.18 % | {} | follows from the event count |",
+        pct(sf.saving_vs_500hz)
+    );
     let _ = writeln!(o, "| z1 converged before 2·Tc, Tc = 3 s | yes | {} | |", settled(s3));
     let _ = writeln!(o, "| z1 converged before 2·Tc, Tc = 6 s | yes | {} | |", settled(s6));
     let faster = match (s3.settling_time_s.deg2, s6.settling_time_s.deg2) {
@@ -214,8 +281,12 @@ fn report_md(out: &Path, records: bool, tc3: &Run, tc6: &Run, fixed: &Run, figur
         _ => "n/a".into(),
     };
     let _ = writeln!(o, "| faster for Tc = 3 s than Tc = 6 s | yes | {faster} | |");
-    let _ = writeln!(o, "| fixed threshold sends more | yes | {} ({:.2}× the relative rule's events) | |",
-        if sf.events > s3.events { "yes" } else { "NO" }, sf.events as f64 / s3.events as f64);
+    let _ = writeln!(
+        o,
+        "| fixed threshold sends more | yes | {} ({:.2}× the relative rule's events) | |",
+        if sf.events > s3.events { "yes" } else { "NO" },
+        sf.events as f64 / s3.events as f64
+    );
     let ratio = match (sf.z1_after_2tc_deg.rms, s3.z1_after_2tc_deg.rms) {
         (Some(f), Some(r)) if r > 0.0 => f / r,
         _ => f64::NAN,
@@ -227,13 +298,32 @@ fn report_md(out: &Path, records: bool, tc3: &Run, tc6: &Run, fixed: &Run, figur
     } else {
         "no, it tracks better"
     };
-    let _ = writeln!(o, "| fixed threshold tracks worse | yes | {verdict} (RMS z1 after 2·Tc {} against {}, ratio {ratio:.3}) | {} |",
-        rms(sf), rms(s3),
-        if ratio > 1.05 { "" } else { "the steady error here comes from the controller's bias, which both rules share; the fixed rule with m = r1 also sends twice as often" });
-    let _ = writeln!(o, "| θ̂ bounded | yes | [{:.4}, {:.4}] (Tc = 3 s) | |", s3.theta_hat.min.unwrap_or(f64::NAN), s3.theta_hat.max.unwrap_or(f64::NAN));
+    let _ = writeln!(
+        o,
+        "| fixed threshold tracks worse | yes | {verdict} (RMS z1 after 2·Tc {} against {}, ratio {ratio:.3}) | {} |",
+        rms(sf),
+        rms(s3),
+        if ratio > 1.05 {
+            ""
+        } else {
+            "the steady error here comes from the controller's bias, which both rules share; the fixed rule with m = r1 also sends twice as often"
+        }
+    );
+    let _ = writeln!(
+        o,
+        "| θ̂ bounded | yes | [{:.4}, {:.4}] (Tc = 3 s) | |",
+        s3.theta_hat.min.unwrap_or(f64::NAN),
+        s3.theta_hat.max.unwrap_or(f64::NAN)
+    );
     let _ = writeln!(o, "| max \\|u\\| | (Fig. 6) | {:.3} N·m (Tc = 3 s) | |\n", s3.max_abs_u_nm.unwrap_or(f64::NAN));
-    let _ = writeln!(o, "Steady tracking error after 2·Tc (RMS, signed mean): Tc = 3 s {} / {:.4}°, Tc = 6 s {} / {:.4}°.",
-        rms(s3), s3.z1_after_2tc_deg.mean.unwrap_or(f64::NAN), rms(s6), s6.z1_after_2tc_deg.mean.unwrap_or(f64::NAN));
+    let _ = writeln!(
+        o,
+        "Steady tracking error after 2·Tc (RMS, signed mean): Tc = 3 s {} / {:.4}°, Tc = 6 s {} / {:.4}°.",
+        rms(s3),
+        s3.z1_after_2tc_deg.mean.unwrap_or(f64::NAN),
+        rms(s6),
+        s6.z1_after_2tc_deg.mean.unwrap_or(f64::NAN)
+    );
     let _ = writeln!(o, "The error does not go to zero: the gate holds u until ψ has drifted by ν|u| + r1, and the");
     let _ = writeln!(o, "paper's guarantee is convergence to a neighbourhood of 0, not to 0.\n");
     let _ = writeln!(o, "## Figures\n");

@@ -18,7 +18,8 @@ fn main() {
 }
 
 fn run(args: &Args) -> anyhow::Result<()> {
-    let axes: Vec<Axis> = args.param.iter().map(|p| Axis::parse(p)).collect::<Result<_, _>>().map_err(anyhow::Error::msg)?;
+    let axes: Vec<Axis> =
+        args.param.iter().map(|p| Axis::parse(p)).collect::<Result<_, _>>().map_err(anyhow::Error::msg)?;
     if axes.is_empty() || axes.len() > 2 {
         anyhow::bail!("--param: give one or two parameters (got {})", axes.len());
     }
@@ -43,8 +44,16 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let mut w = csv::Writer::from_path(&csv_path).with_context(|| format!("creating {}", csv_path.display()))?;
     let mut header: Vec<String> = axes.iter().map(|a| a.param.column().to_owned()).collect();
     header.extend(
-        ["events", "saving_vs_periodic", "rms_after_2tc_deg", "max_after_2tc_deg", "settling_deg2_s", "on_front", "is_base"]
-            .map(String::from),
+        [
+            "events",
+            "saving_vs_periodic",
+            "rms_after_2tc_deg",
+            "max_after_2tc_deg",
+            "settling_deg2_s",
+            "on_front",
+            "is_base",
+        ]
+        .map(String::from),
     );
     w.write_record(&header)?;
     for r in &results {
@@ -73,7 +82,12 @@ fn run(args: &Args) -> anyhow::Result<()> {
         series: vec![
             Series::new("sweep points", results.iter().map(xy).collect(), Style::Points, BLUE),
             Series::new("Pareto front", front, Style::Line, RED),
-            Series::new("scenario file's parameters (the paper's)", results.iter().filter(|r| r.is_base).map(xy).collect(), Style::Marker, ORANGE),
+            Series::new(
+                "scenario file's parameters (the paper's)",
+                results.iter().filter(|r| r.is_base).map(xy).collect(),
+                Style::Marker,
+                ORANGE,
+            ),
         ],
         ..Default::default()
     };
