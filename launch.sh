@@ -29,9 +29,9 @@ Options:
                        sensor-to-actuation latency and makes the stepped clock
                        5x faster (README, "Pinning")
   --rt-priority P      realtime clock: run plant, controller and gate under
-                       SCHED_FIFO priority P (1-99), `auto` (default: 50 when
-                       permitted, else none) or `none`. The monitor stays
-                       SCHED_OTHER: it is off the control loop
+                       SCHED_FIFO priorities P, P+1, P+2 (P in 1-97), `auto`
+                       (default: 50 when permitted, else none) or `none`. The
+                       monitor stays SCHED_OTHER: it is off the control loop
   --plant-cmd CMD      run CMD instead of the simulated plant (a hardware driver);
                        it gets the same arguments as the plant
   --no-build           do not run `cargo build --release` first
@@ -106,7 +106,7 @@ if [ "$pin" != none ]; then
   [ "${#monitor_prefix[@]}" -gt 0 ] || monitor_prefix=("${prefix[@]}")
 fi
 
-loop_prefix=("${prefix[@]}")
+plant_rt=(); controller_rt=(); gate_rt=()
 if [ "$clock" = realtime ] && [ "$rt_priority" != none ]; then
   if [ "$rt_priority" = auto ]; then
     if command -v chrt >/dev/null && chrt -f 50 true 2>/dev/null; then rt_priority=50; else rt_priority=none; fi
@@ -115,7 +115,13 @@ if [ "$clock" = realtime ] && [ "$rt_priority" != none ]; then
   elif ! chrt -f "$rt_priority" true 2>/dev/null; then
     echo "launch.sh: --rt-priority $rt_priority: SCHED_FIFO is not permitted here (needs root or CAP_SYS_NICE)" >&2; exit 2
   fi
-  if [ "$rt_priority" != none ]; then loop_prefix=("${prefix[@]}" chrt -f "$rt_priority"); fi
+  if [ "$rt_priority" != none ]; then
+    # Priorities rise along the pipeline (plant < controller < gate): each stage preempts
+    # the one that fed it, so a sample is handled at once and a plant catching up after
+    # a stall cannot flood the controller's queue while holding the core.
+    [ "$rt_priority" -le 97 ] || rt_priority=97
+    plant_rt=(chrt -f "$rt_priority"); controller_rt=(chrt -f "$((rt_priority + 1))"); gate_rt=(chrt -f "$((rt_priority + 2))")
+  fi
 else
   rt_priority=none
 fi
@@ -147,18 +153,18 @@ interrupted=0
 on_signal() { interrupted=1; }
 trap on_signal INT TERM
 
-echo "launch.sh: domain $domain, clock $clock, config $config, pinned to CPU(s) $pin, SCHED_FIFO priority $rt_priority, records in $out" >&2
+echo "launch.sh: domain $domain, clock $clock, config $config, pinned to CPU(s) $pin, SCHED_FIFO priority $rt_priority (plant; controller +1, gate +2), records in $out" >&2
 "${monitor_prefix[@]}" "$bin/monitor" "${args[@]}" --out "$out" &
 pids[monitor]=$!
-"${loop_prefix[@]}" "$bin/trigger" "${args[@]}" &
+"${prefix[@]}" "${gate_rt[@]}" "$bin/trigger" "${args[@]}" &
 pids[trigger]=$!
-"${loop_prefix[@]}" "$bin/controller" "${args[@]}" &
+"${prefix[@]}" "${controller_rt[@]}" "$bin/controller" "${args[@]}" &
 pids[controller]=$!
 if [ -n "$plant_cmd" ]; then
   # shellcheck disable=SC2086 # the driver command is a command line
-  "${loop_prefix[@]}" $plant_cmd "${args[@]}" &
+  "${prefix[@]}" "${plant_rt[@]}" $plant_cmd "${args[@]}" &
 else
-  "${loop_prefix[@]}" "$bin/plant" "${args[@]}" &
+  "${prefix[@]}" "${plant_rt[@]}" "$bin/plant" "${args[@]}" &
 fi
 pids[plant]=$!
 

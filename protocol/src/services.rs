@@ -54,9 +54,10 @@ pub const EVENT_LAST_TICK_DONE: EventId = EventId::new(3);
 /// The most samples a reader may queue; a realtime reader that falls further behind
 /// loses its oldest samples (counted from `seq`), a stepped writer waits for it.
 pub const MAX_READER_BUFFER: usize = 2048;
-/// Queue of the control-loop readers (controller, gate, plant): they keep up, and
-/// this bounds what a stalled one can hold.
-pub const LOOP_READER_BUFFER: usize = 64;
+/// Queue of the control-loop readers (controller, gate, plant), samples: they keep up
+/// tick by tick, but after a stall the plant catches up on missed ticks back to back, and
+/// every tick must still reach the controller. 256 covers a quarter-second stall at 1 kHz.
+pub const LOOP_READER_BUFFER: usize = 256;
 
 /// How the plant's tick advances.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]

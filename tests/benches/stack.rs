@@ -44,8 +44,14 @@ fn stack(
             let monitor_cpus = if cpus == "1" { "0" } else { "1" };
             argv.extend(["taskset".into(), "-c".into(), if name == "monitor" { monitor_cpus } else { cpus }.into()]);
         }
-        if fifo && name != "monitor" {
-            argv.extend(["chrt".into(), "-f".into(), "50".into()]);
+        let priority = match name {
+            "plant" => Some("50"),
+            "controller" => Some("51"),
+            "trigger" => Some("52"),
+            _ => None,
+        };
+        if let (true, Some(p)) = (fifo, priority) {
+            argv.extend(["chrt".into(), "-f".into(), p.into()]);
         }
         argv.push(bin.join(name).display().to_string());
         let mut cmd = Command::new(&argv[0]);
@@ -130,7 +136,7 @@ fn main() {
         println!(
             "\n== realtime clock, 1 kHz, {realtime_s} s, {}{}, records {} ==",
             pin.map_or("unpinned".into(), |c| format!("loop pinned to CPU {c}, monitor to the other")),
-            if fifo { ", loop under SCHED_FIFO 50" } else { "" },
+            if fifo { ", loop under SCHED_FIFO 50/51/52" } else { "" },
             if records { "on" } else { "off" }
         );
         let (s, runs, _) = stack(&unique_domain("benchrt"), "realtime", &duration, pin, fifo, records);
