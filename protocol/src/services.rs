@@ -201,34 +201,26 @@ impl Stack {
 impl StackPorts {
     /// What the plant still waits for before tick 0, in words; empty when every reader of
     /// every service is connected, so no sample of the run can be lost to start-up order.
-    /// `plant_is_local`: the caller is the plant and has already opened its own ports.
-    pub fn missing_peers(&self) -> Vec<&'static str> {
-        let mut missing = Vec::new();
-        let state = self.state.dynamic_config().number_of_subscribers();
-        let command_pubs = self.command.dynamic_config().number_of_publishers();
-        let command = self.command.dynamic_config().number_of_subscribers();
-        let actuation_pubs = self.actuation.dynamic_config().number_of_publishers();
-        let actuation = self.actuation.dynamic_config().number_of_subscribers();
-        let state_listeners = self.state_notify.dynamic_config().number_of_listeners();
-        let command_listeners = self.command_notify.dynamic_config().number_of_listeners();
-        let tick_done = self.tick_done.dynamic_config().number_of_notifiers();
+    pub fn missing_peers(&self) -> Vec<String> {
+        let state = self.state.dynamic_config();
+        let command = self.command.dynamic_config();
+        let actuation = self.actuation.dynamic_config();
         // The controller and the gate wake on notifications; the monitor polls its queues.
-        if state < 2 || state_listeners < 1 {
-            missing.push("controller and monitor reading arm/plant/state");
-        }
-        if command_pubs < 1 {
-            missing.push("controller publishing arm/controller/command");
-        }
-        if command < 2 || command_listeners < 1 {
-            missing.push("trigger gate and monitor reading arm/controller/command");
-        }
-        if actuation_pubs < 1 || tick_done < 1 {
-            missing.push("trigger gate publishing arm/gate/actuation");
-        }
-        if actuation < 2 {
-            missing.push("monitor reading arm/gate/actuation");
-        }
-        missing
+        let checks = [
+            ("readers of arm/plant/state (controller, monitor)", state.number_of_subscribers(), 2),
+            ("listeners on arm/plant/state/notify (controller)", self.state_notify.dynamic_config().number_of_listeners(), 1),
+            ("publisher of arm/controller/command (controller)", command.number_of_publishers(), 1),
+            ("readers of arm/controller/command (gate, monitor)", command.number_of_subscribers(), 2),
+            ("listeners on arm/controller/command/notify (gate)", self.command_notify.dynamic_config().number_of_listeners(), 1),
+            ("publisher of arm/gate/actuation (gate)", actuation.number_of_publishers(), 1),
+            ("notifier on arm/gate/tick-done (gate)", self.tick_done.dynamic_config().number_of_notifiers(), 1),
+            ("readers of arm/gate/actuation (plant, monitor)", actuation.number_of_subscribers(), 2),
+        ];
+        checks
+            .iter()
+            .filter(|(_, have, need)| have < need)
+            .map(|(what, have, need)| format!("{what}: {have} of {need}"))
+            .collect()
     }
 }
 
