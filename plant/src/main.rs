@@ -250,7 +250,18 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
 struct Receiver {
     shared: Arc<Mutex<Actuator>>,
     stop: Arc<AtomicBool>,
-    handle: std::thread::JoinHandle<anyhow::Result<()>>,
+    /// Taken by `finish`; `Drop` stops and joins a thread not finished (an error path),
+    /// so its node is released before the process exits.
+    handle: Option<std::thread::JoinHandle<anyhow::Result<()>>>,
+}
+
+impl Drop for Receiver {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Release);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
 }
 
 impl Receiver {
@@ -299,7 +310,7 @@ impl Receiver {
             }
         })?;
         match ready_rx.recv() {
-            Ok(Ok(())) => Ok(Self { shared, stop, handle }),
+            Ok(Ok(())) => Ok(Self { shared, stop, handle: Some(handle) }),
             Ok(Err(e)) => Err(e),
             Err(_) => bail!("the actuation receiver thread ended during start-up"),
         }
@@ -313,14 +324,15 @@ impl Receiver {
     }
 
     /// Stops the thread after a last drain and takes its final counts.
-    fn finish(self, act: &mut Actuator) -> anyhow::Result<()> {
-        let Receiver { shared, stop, handle } = self;
-        stop.store(true, Ordering::Release);
-        match handle.join() {
-            Ok(result) => result?,
-            Err(_) => bail!("the actuation receiver thread panicked"),
+    fn finish(mut self, act: &mut Actuator) -> anyhow::Result<()> {
+        self.stop.store(true, Ordering::Release);
+        if let Some(handle) = self.handle.take() {
+            match handle.join() {
+                Ok(result) => result?,
+                Err(_) => bail!("the actuation receiver thread panicked"),
+            }
         }
-        *act = *shared.lock().unwrap_or_else(|p| p.into_inner());
+        *act = *self.shared.lock().unwrap_or_else(|p| p.into_inner());
         Ok(())
     }
 }

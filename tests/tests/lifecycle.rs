@@ -16,8 +16,11 @@ fn plant_without_readers_fails_clearly() {
     assert!(out.stderr.contains("still missing"), "{}", out.stderr);
     assert!(out.stderr.contains("controller"), "{}", out.stderr);
     assert!(out.stderr.contains("--wait-readers-s"), "{}", out.stderr);
-    // The plant's own domain file is the owner's (here: this test's) to remove.
-    for f in shm_leftovers(&domain) {
+    // The plant released its ports on the way out; only the domain's management file is
+    // left, and that is the owner's (launch.sh's, here this test's) to remove.
+    let left = shm_leftovers(&domain);
+    assert!(left.iter().all(|f| f.ends_with(".global_mgmt")), "the failed plant left {left:?}");
+    for f in left {
         let _ = std::fs::remove_file(f);
     }
     assert!(shm_leftovers(&domain).is_empty());
