@@ -208,10 +208,18 @@ impl StackPorts {
         // The controller and the gate wake on notifications; the monitor polls its queues.
         let checks = [
             ("readers of arm/plant/state (controller, monitor)", state.number_of_subscribers(), 2),
-            ("listeners on arm/plant/state/notify (controller)", self.state_notify.dynamic_config().number_of_listeners(), 1),
+            (
+                "listeners on arm/plant/state/notify (controller)",
+                self.state_notify.dynamic_config().number_of_listeners(),
+                1,
+            ),
             ("publisher of arm/controller/command (controller)", command.number_of_publishers(), 1),
             ("readers of arm/controller/command (gate, monitor)", command.number_of_subscribers(), 2),
-            ("listeners on arm/controller/command/notify (gate)", self.command_notify.dynamic_config().number_of_listeners(), 1),
+            (
+                "listeners on arm/controller/command/notify (gate)",
+                self.command_notify.dynamic_config().number_of_listeners(),
+                1,
+            ),
             ("publisher of arm/gate/actuation (gate)", actuation.number_of_publishers(), 1),
             ("notifier on arm/gate/tick-done (gate)", self.tick_done.dynamic_config().number_of_notifiers(), 1),
             ("readers of arm/gate/actuation (plant, monitor)", actuation.number_of_subscribers(), 2),

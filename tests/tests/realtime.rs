@@ -41,7 +41,11 @@ fn periodic_baseline_and_the_relative_saving() {
     p.outcome.expect_code(0, "periodic stack");
     let p = p.summary.unwrap();
     let pv = p.services.unwrap();
-    assert_eq!((p.ticks, pv.state.lost + pv.command.lost + pv.actuation.lost), (2000, 0), "periodic run lost samples: {pv:?}");
+    assert_eq!(
+        (p.ticks, pv.state.lost + pv.command.lost + pv.actuation.lost),
+        (2000, 0),
+        "periodic run lost samples: {pv:?}"
+    );
     assert_eq!(pv.actuation.sent, p.ticks, "periodic: one actuation per tick");
     assert_eq!(pv.actuation.received, p.ticks);
     assert_eq!(p.saving_vs_periodic, 0.0);
@@ -52,7 +56,11 @@ fn periodic_baseline_and_the_relative_saving() {
     r.outcome.expect_code(0, "relative stack");
     let r = r.summary.unwrap();
     let rv = r.services.unwrap();
-    assert_eq!((r.ticks, rv.state.lost + rv.command.lost + rv.actuation.lost), (2000, 0), "relative run lost samples: {rv:?}");
+    assert_eq!(
+        (r.ticks, rv.state.lost + rv.command.lost + rv.actuation.lost),
+        (2000, 0),
+        "relative run lost samples: {rv:?}"
+    );
     let measured = 1.0 - rv.actuation.sent as f64 / pv.actuation.sent as f64;
     assert!((measured - r.saving_vs_periodic).abs() < 1e-12, "{measured} vs {}", r.saving_vs_periodic);
     assert!(measured > 0.8, "the relative trigger saved only {:.1} %", 100.0 * measured);

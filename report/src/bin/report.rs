@@ -65,8 +65,17 @@ fn run(args: &Args) -> anyhow::Result<()> {
 }
 
 fn draw(out: &Path, tc3: &Run, tc6: &Run, fixed: &Run) -> anyhow::Result<Vec<(&'static str, String)>> {
-    let b3 = tc3.scenario.settling_bound_s();
-    let b6 = tc6.scenario.settling_bound_s();
+    // The same quantity for Tc = 3 s and Tc = 6 s, as the paper's Figs. 3 and 7 show it.
+    let both = |f: fn(&TickRecord) -> f64| {
+        vec![
+            Series::new("Tc = 3 s", tc3.series(f), Style::Line, BLUE),
+            Series::new("Tc = 6 s", tc6.series(f), Style::Line, ORANGE),
+        ]
+    };
+    let bounds = vec![
+        (tc3.scenario.settling_bound_s(), format!("2·Tc = {} s", tc3.scenario.settling_bound_s())),
+        (tc6.scenario.settling_bound_s(), format!("2·Tc = {} s", tc6.scenario.settling_bound_s())),
+    ];
     let figs: Vec<(&'static str, Chart)> = vec![
         (
             "fig3_z1",
@@ -74,11 +83,8 @@ fn draw(out: &Path, tc3: &Run, tc6: &Run, fixed: &Run) -> anyhow::Result<Vec<(&'
                 title: "Fig. 3: tracking error z1 for Tc = 3 s and Tc = 6 s".into(),
                 x_label: "t (s)".into(),
                 y_label: "z1 (°)".into(),
-                series: vec![
-                    Series::new("Tc = 3 s", tc3.series(|r| r.z1_rad.to_degrees()), Style::Line, BLUE),
-                    Series::new("Tc = 6 s", tc6.series(|r| r.z1_rad.to_degrees()), Style::Line, ORANGE),
-                ],
-                vlines: vec![(b3, format!("2·Tc = {b3} s")), (b6, format!("2·Tc = {b6} s"))],
+                series: both(|r| r.z1_rad.to_degrees()),
+                vlines: bounds.clone(),
                 ..Default::default()
             },
         ),
@@ -88,11 +94,8 @@ fn draw(out: &Path, tc3: &Run, tc6: &Run, fixed: &Run) -> anyhow::Result<Vec<(&'
                 title: "Fig. 3 (detail): z1 near zero".into(),
                 x_label: "t (s)".into(),
                 y_label: "z1 (°)".into(),
-                series: vec![
-                    Series::new("Tc = 3 s", tc3.series(|r| r.z1_rad.to_degrees()), Style::Line, BLUE),
-                    Series::new("Tc = 6 s", tc6.series(|r| r.z1_rad.to_degrees()), Style::Line, ORANGE),
-                ],
-                vlines: vec![(b3, format!("2·Tc = {b3} s")), (b6, format!("2·Tc = {b6} s"))],
+                series: both(|r| r.z1_rad.to_degrees()),
+                vlines: bounds.clone(),
                 y_range: Some((-3.0, 3.0)),
             },
         ),
@@ -143,10 +146,7 @@ fn draw(out: &Path, tc3: &Run, tc6: &Run, fixed: &Run) -> anyhow::Result<Vec<(&'
                 title: "Fig. 7: adaptive parameter θ̂".into(),
                 x_label: "t (s)".into(),
                 y_label: "θ̂ (dimensionless)".into(),
-                series: vec![
-                    Series::new("Tc = 3 s", tc3.series(|r| r.theta_hat), Style::Line, BLUE),
-                    Series::new("Tc = 6 s", tc6.series(|r| r.theta_hat), Style::Line, ORANGE),
-                ],
+                series: both(|r| r.theta_hat),
                 ..Default::default()
             },
         ),
