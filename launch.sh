@@ -126,6 +126,8 @@ else
   rt_priority=none
 fi
 
+if [ "$rt_priority" = none ]; then rt_words="no SCHED_FIFO"; else rt_words="SCHED_FIFO $rt_priority/$((rt_priority + 1))/$((rt_priority + 2)) (plant/controller/gate)"; fi
+
 # Check the scenario once, here, so a bad value is one clear message, not four.
 "$bin/sim" --config "$config" "${common[@]}" --check || exit 2
 
@@ -153,7 +155,7 @@ interrupted=0
 on_signal() { interrupted=1; }
 trap on_signal INT TERM
 
-echo "launch.sh: domain $domain, clock $clock, config $config, pinned to CPU(s) $pin, SCHED_FIFO priority $rt_priority (plant; controller +1, gate +2), records in $out" >&2
+echo "launch.sh: domain $domain, clock $clock, config $config, pinned to CPU(s) $pin, $rt_words, records in $out" >&2
 "${monitor_prefix[@]}" "$bin/monitor" "${args[@]}" --out "$out" &
 pids[monitor]=$!
 "${prefix[@]}" "${gate_rt[@]}" "$bin/trigger" "${args[@]}" &
