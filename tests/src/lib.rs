@@ -116,7 +116,6 @@ pub struct Spawned {
     stdout: Option<JoinHandle<String>>,
     stderr_lines: Receiver<String>,
     stderr_seen: Vec<String>,
-    exited: Option<ExitStatus>,
 }
 
 impl Spawned {
@@ -139,7 +138,7 @@ impl Spawned {
                 }
             }
         });
-        Ok(Self { child, stdout: Some(stdout), stderr_lines: rx, stderr_seen: Vec::new(), exited: None })
+        Ok(Self { child, stdout: Some(stdout), stderr_lines: rx, stderr_seen: Vec::new() })
     }
 
     pub fn pid(&self) -> u32 {
@@ -201,10 +200,7 @@ impl Spawned {
                 }
             }
         }
-        let status = match self.exited {
-            Some(s) => s,
-            None => self.child.wait().map_err(|e| format!("waiting for the child: {e}"))?,
-        };
+        let status = self.child.wait().map_err(|e| format!("waiting for the child: {e}"))?;
         let stdout = self.stdout.take().and_then(|h| h.join().ok()).unwrap_or_default();
         Ok(Outcome { status, stdout, stderr: self.stderr_seen.join("\n") })
     }
@@ -212,7 +208,7 @@ impl Spawned {
 
 impl Drop for Spawned {
     fn drop(&mut self) {
-        if self.exited.is_none() && matches!(self.child.try_wait(), Ok(None)) {
+        if matches!(self.child.try_wait(), Ok(None)) {
             // SAFETY: kill(2) on our child's process group, so a failed test leaves nothing running.
             unsafe { libc::kill(-(self.child.id() as i32), libc::SIGKILL) };
             let _ = self.child.wait();
