@@ -32,37 +32,34 @@ fn realtime_counts_every_sample_and_tracks() {
     stack.assert_clean();
 }
 
+/// Runs `config` for 2 s on the realtime stack; fails unless it exits 0 with every one of
+/// its 2000 ticks and no sample lost. Returns the summary and its traffic.
+fn lossless_two_seconds(tag: &str, config: &str) -> (tests::Summary, monitor::traffic::Services) {
+    let stack = Stack::new(tag).unwrap().args(["--config", config, "--duration", "2"]);
+    let run = stack.run(BOUND).unwrap();
+    run.outcome.expect_code(0, config);
+    let summary = run.summary.unwrap();
+    let sv = summary.services.unwrap();
+    assert_eq!(
+        (summary.ticks, sv.state.lost + sv.command.lost + sv.actuation.lost),
+        (2000, 0),
+        "{config}: run lost samples: {sv:?}"
+    );
+    stack.assert_clean();
+    (summary, sv)
+}
+
 /// The periodic baseline sends every tick; the relative trigger's saving is measured
 /// against it on the same stack.
 #[test]
 fn periodic_baseline_and_the_relative_saving() {
-    let periodic = Stack::new("per").unwrap().args(["--config", "config/periodic.toml", "--duration", "2"]);
-    let p = periodic.run(BOUND).unwrap();
-    p.outcome.expect_code(0, "periodic stack");
-    let p = p.summary.unwrap();
-    let pv = p.services.unwrap();
-    assert_eq!(
-        (p.ticks, pv.state.lost + pv.command.lost + pv.actuation.lost),
-        (2000, 0),
-        "periodic run lost samples: {pv:?}"
-    );
+    let (p, pv) = lossless_two_seconds("per", "config/periodic.toml");
     assert_eq!(pv.actuation.sent, p.ticks, "periodic: one actuation per tick");
     assert_eq!(pv.actuation.received, p.ticks);
     assert_eq!(p.saving_vs_periodic, 0.0);
-    periodic.assert_clean();
 
-    let relative = Stack::new("rel").unwrap().args(["--config", "config/paper-tc3.toml", "--duration", "2"]);
-    let r = relative.run(BOUND).unwrap();
-    r.outcome.expect_code(0, "relative stack");
-    let r = r.summary.unwrap();
-    let rv = r.services.unwrap();
-    assert_eq!(
-        (r.ticks, rv.state.lost + rv.command.lost + rv.actuation.lost),
-        (2000, 0),
-        "relative run lost samples: {rv:?}"
-    );
+    let (r, rv) = lossless_two_seconds("rel", "config/paper-tc3.toml");
     let measured = 1.0 - rv.actuation.sent as f64 / pv.actuation.sent as f64;
     assert!((measured - r.saving_vs_periodic).abs() < 1e-12, "{measured} vs {}", r.saving_vs_periodic);
     assert!(measured > 0.8, "the relative trigger saved only {:.1} %", 100.0 * measured);
-    relative.assert_clean();
 }
