@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Runs the whole stack: monitor, trigger gate, controller and plant as separate processes
+# Runs the whole stack: monitor, gate, controller and plant as separate processes
 # in a fresh iceoryx2 domain; prints the monitor's report; stops everything on Ctrl-C.
 set -uo pipefail
 
@@ -7,7 +7,7 @@ usage() {
   cat <<'EOF'
 Usage: ./launch.sh [options]
 
-Runs plant, controller, trigger gate and monitor as four processes over iceoryx2 shared
+Runs plant, controller, gate and monitor as four processes over iceoryx2 shared
 memory, waits for the run to end and prints the monitor's report.
 Default: the paper's Tc = 3 s scenario, realtime clock, 20 s.
 
@@ -19,8 +19,18 @@ Options:
   --rule RULE          relative | fixed | periodic
   --threshold NM       fixed-rule threshold m, N*m
   --duration S         run length, s
+  --sample-period S    sample period h, s
+  --substeps N         RK4 sub-steps per sample (simulated arm)
+  --q0 RAD             initial joint angle q(0), rad
+  --q-dot0 RAD_S       initial joint velocity q'(0), rad/s
+  --wait-readers-s S   how long the plant waits for the other processes before
+                       tick 0, s (default 10)
+  --step-timeout-s S   how long the plant waits for the gate to finish a tick
+                       (stepped) or confirm the last one, s (default 10)
   --out DIR            write the run's records there (default out/<domain>):
-                       summary.json, trace.csv, events.csv, run.mcap
+                       summary.json, trace.csv, events.csv, run.mcap, and
+                       config/iceoryx2.toml, the domain's iceoryx2 config for
+                       outside readers (`cd DIR && iox2 service list`)
   --domain NAME        iceoryx2 domain (default: a fresh one per run)
   --pin CPUS           pin every process to these CPUs (taskset list, e.g. 1),
                        `auto` (default: plant, controller and gate on the last
@@ -34,11 +44,14 @@ Options:
                        monitor stays SCHED_OTHER: it is off the control loop
   --plant-cmd CMD      run CMD instead of the simulated plant (a hardware driver);
                        it gets the same arguments as the plant
+                       (docs/driver-contract.md)
   --no-build           do not run `cargo build --release` first
+  --version            the stack's version
   -h, --help           this text
 
 Exit status: 0 when every process finished its run, 130 when interrupted (Ctrl-C),
-1 when a process failed or died (the launcher says which and how).
+1 when a process failed, died, or left the run without its end-of-run marker (the
+launcher says which process and how).
 EOF
 }
 
@@ -52,6 +65,7 @@ rt_priority=auto
 plant_cmd=""
 build=1
 common=()
+plant_only=()
 
 need() { [ "$#" -ge 2 ] || { echo "launch.sh: $1 needs a value (see --help)" >&2; exit 2; }; }
 while [ "$#" -gt 0 ]; do
@@ -63,6 +77,13 @@ while [ "$#" -gt 0 ]; do
     --rule) need "$@"; common+=(--rule "$2"); shift 2 ;;
     --threshold) need "$@"; common+=(--threshold "$2"); shift 2 ;;
     --duration) need "$@"; common+=(--duration "$2"); shift 2 ;;
+    --sample-period) need "$@"; common+=(--sample-period "$2"); shift 2 ;;
+    --substeps) need "$@"; common+=(--substeps "$2"); shift 2 ;;
+    --q0) need "$@"; common+=(--q0 "$2"); shift 2 ;;
+    --q-dot0) need "$@"; common+=(--q-dot0 "$2"); shift 2 ;;
+    --wait-readers-s) need "$@"; plant_only+=(--wait-readers-s "$2"); shift 2 ;;
+    --step-timeout-s) need "$@"; plant_only+=(--step-timeout-s "$2"); shift 2 ;;
+    --version) echo "launch.sh (arm-etc) $(sed -n 's/^version = "\(.*\)"/\1/p' "$root/Cargo.toml" | head -n 1)"; exit 0 ;;
     --out) need "$@"; out="$2"; shift 2 ;;
     --domain) need "$@"; domain="$2"; shift 2 ;;
     --pin) need "$@"; pin="$2"; shift 2 ;;
@@ -82,7 +103,7 @@ if [ "$build" = 1 ]; then
   (cd "$root" && cargo build --release --quiet --bins) || { echo "launch.sh: build failed" >&2; exit 1; }
 fi
 bin="$root/target/release"
-for b in plant controller trigger monitor; do
+for b in plant controller gate monitor sim; do
   [ -x "$bin/$b" ] || { echo "launch.sh: $bin/$b is missing: run without --no-build" >&2; exit 1; }
 done
 
@@ -155,18 +176,27 @@ interrupted=0
 on_signal() { interrupted=1; }
 trap on_signal INT TERM
 
+# Outside readers (iox2, the Python bindings) find the domain through this file: iox2
+# reads ./config/iceoryx2.toml, so `cd "$out" && iox2 service list` sees this stack.
+mkdir -p "$out/config" && cat > "$out/config/iceoryx2.toml" <<EOF_CFG || exit 2
+# iceoryx2 configuration of the stack domain $domain: the prefix its shared memory uses.
+[global]
+prefix = "${domain}_"
+EOF_CFG
+
 echo "launch.sh: domain $domain, clock $clock, config $config, pinned to CPU(s) $pin, $rt_words, records in $out" >&2
+echo "launch.sh: to watch from outside: cd $out && iox2 service list   (iceoryx2 config: $out/config/iceoryx2.toml)" >&2
 "${monitor_prefix[@]}" "$bin/monitor" "${args[@]}" --out "$out" &
 pids[monitor]=$!
-"${prefix[@]}" "${gate_rt[@]}" "$bin/trigger" "${args[@]}" &
-pids[trigger]=$!
+"${prefix[@]}" "${gate_rt[@]}" "$bin/gate" "${args[@]}" &
+pids[gate]=$!
 "${prefix[@]}" "${controller_rt[@]}" "$bin/controller" "${args[@]}" &
 pids[controller]=$!
 if [ -n "$plant_cmd" ]; then
   # shellcheck disable=SC2086 # the driver command is a command line
-  "${prefix[@]}" "${plant_rt[@]}" $plant_cmd "${args[@]}" &
+  "${prefix[@]}" "${plant_rt[@]}" $plant_cmd "${args[@]}" "${plant_only[@]}" &
 else
-  "${prefix[@]}" "${plant_rt[@]}" "$bin/plant" "${args[@]}" &
+  "${prefix[@]}" "${plant_rt[@]}" "$bin/plant" "${args[@]}" "${plant_only[@]}" &
 fi
 pids[plant]=$!
 
@@ -175,7 +205,13 @@ describe() { # exit status -> words
   if [ "$rc" -gt 128 ]; then echo "killed by signal $((rc - 128)) ($(kill -l "$((rc - 128))" 2>/dev/null || echo '?'))"; else echo "exit status $rc"; fi
 }
 
+lost_peer() { # exit status -> the peer whose loss it reports (protocol::services::exit_peer_lost)
+  case "$1" in 3) echo plant ;; 4) echo controller ;; 5) echo gate ;; 6) echo monitor ;; *) echo "" ;; esac
+}
+
 failed=""
+incomplete=""
+reaper=""
 while [ "${#pids[@]}" -gt 0 ]; do
   if [ "$interrupted" = 1 ]; then
     echo "launch.sh: interrupted: stopping every process" >&2
@@ -189,7 +225,17 @@ while [ "${#pids[@]}" -gt 0 ]; do
   for name in "${!pids[@]}"; do
     if [ "${pids[$name]}" = "$done_pid" ]; then
       unset "pids[$name]"
-      if [ "$rc" != 0 ] && [ "$interrupted" = 0 ]; then
+      peer=$(lost_peer "$rc")
+      if [ -n "$peer" ] && [ "$interrupted" = 0 ]; then
+        # The others notice the same loss by themselves (within ~50 ms) and the monitor
+        # writes what it has; stop whoever is still there after 3 s.
+        [ -n "$incomplete" ] || incomplete="$peer"
+        echo "launch.sh: $name stopped: the $peer left the run without its end-of-run marker" >&2
+        if [ -z "$reaper" ]; then
+          ( sleep 3; for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null; done ) &
+          reaper=$!
+        fi
+      elif [ "$rc" != 0 ] && [ "$interrupted" = 0 ] && [ -z "$failed" ]; then
         failed="$name"
         echo "launch.sh: $name died ($(describe "$rc")): stopping the others" >&2
         stop_all TERM
@@ -200,9 +246,14 @@ while [ "${#pids[@]}" -gt 0 ]; do
   done
   done_pid=""
 done
+[ -z "$reaper" ] || kill "$reaper" 2>/dev/null
 cleanup_shm
 
 if [ -n "$failed" ]; then exit 1; fi
+if [ -n "$incomplete" ]; then
+  echo "launch.sh: run INCOMPLETE: the $incomplete left the run without its end-of-run marker; records in $out" >&2
+  exit 1
+fi
 if [ "$interrupted" = 1 ]; then exit 130; fi
 echo "launch.sh: run complete; records in $out (summary.json, trace.csv, events.csv, run.mcap)" >&2
 exit 0

@@ -2,6 +2,8 @@
 //! backstepping (eq. 14–16, 30–31), the adaptive law (eq. 32) and the continuous control
 //! signal ψ (eq. 33). A pure value with a `step`; no clock, no I/O.
 
+pub mod process;
+
 use nalgebra::{DVector, Matrix4xX, Vector4};
 use protocol::config::{Reference, Scenario};
 

@@ -6,6 +6,7 @@
 //! in tick order, and [`RunStats::summary`] gives the [`Summary`] both write as JSON.
 
 pub mod join;
+pub mod process;
 pub mod records;
 pub mod report;
 pub mod summary;

@@ -47,6 +47,9 @@ pub fn render(s: &Summary) -> String {
     if s.interrupted {
         let _ = writeln!(o, "             INTERRUPTED before the last tick: figures cover what ran");
     }
+    if let Some(why) = &s.incomplete {
+        let _ = writeln!(o, "             INCOMPLETE: {why}; figures cover what ran");
+    }
     let i = &s.inter_event_s;
     let _ = writeln!(
         o,
@@ -119,10 +122,13 @@ pub fn render(s: &Summary) -> String {
         let _ = writeln!(o, "             (the paper gives neither its integrator, its step nor its fixed threshold m, so its counts are a reference, not a target)");
     }
     if let Some(sv) = &s.services {
-        let _ = writeln!(o, "traffic      service     sent   received   lost      bytes");
+        let _ = writeln!(o, "traffic      service     sent   received   lost  stale      bytes");
         for (name, c) in [("state", sv.state), ("command", sv.command), ("actuation", sv.actuation)] {
-            let _ =
-                writeln!(o, "             {:<9} {:>6} {:>10} {:>6} {:>10}", name, c.sent, c.received, c.lost, c.bytes);
+            let _ = writeln!(
+                o,
+                "             {:<9} {:>6} {:>10} {:>6} {:>6} {:>10}",
+                name, c.sent, c.received, c.lost, c.stale, c.bytes
+            );
         }
         if let Some(n) = sv.actuation_received_by_plant {
             let _ = writeln!(o, "             actuations taken by the plant: {n}");

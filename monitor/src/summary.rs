@@ -92,6 +92,10 @@ pub struct Summary {
     /// True when the run was stopped (Ctrl-C) before its last tick.
     #[serde(default)]
     pub interrupted: bool,
+    /// Why the run is incomplete when a process left it without its end-of-run marker
+    /// (null for a complete or an interrupted run).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub incomplete: Option<String>,
 }
 
 /// Streaming settling detector for one band.
@@ -266,6 +270,7 @@ impl RunStats {
             services: None,
             realtime: None,
             interrupted: false,
+            incomplete: None,
         }
     }
 }

@@ -4,45 +4,23 @@ use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
 
 /// Samples of one service: `sent` is known from the publisher's `seq` (or its end
-/// marker), so `lost` = sent − received is exact even for samples never seen.
+/// marker), so `lost` is exact even for samples never seen. `stale` are duplicates,
+/// replays and samples that went back: rejected, and not counted as received.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct ServiceCount {
     pub sent: u64,
     pub received: u64,
     pub lost: u64,
+    #[serde(default)]
+    pub stale: u64,
     /// Payload bytes received.
     pub bytes: u64,
 }
 
-/// Counts data samples of one service as they arrive.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct ServiceCounter {
-    sample_bytes: u64,
-    received: u64,
-    /// Highest `seq` + 1 seen, or the end marker's count.
-    sent: u64,
-}
-
-impl ServiceCounter {
-    pub fn new(sample_bytes: u64) -> Self {
-        Self { sample_bytes, ..Default::default() }
-    }
-    /// A data sample with publisher sequence number `seq`.
-    pub fn data(&mut self, seq: u64) {
-        self.received += 1;
-        self.sent = self.sent.max(seq + 1);
-    }
-    /// The end marker: the publisher sent `count` data samples in all.
-    pub fn end(&mut self, count: u64) {
-        self.sent = self.sent.max(count);
-    }
-    pub fn count(&self) -> ServiceCount {
-        ServiceCount {
-            sent: self.sent,
-            received: self.received,
-            lost: self.sent.saturating_sub(self.received),
-            bytes: self.received * self.sample_bytes,
-        }
+impl ServiceCount {
+    /// The count of a reader of samples of `sample_bytes` each.
+    pub fn of(c: runtime::ReaderCounts, sample_bytes: u64) -> Self {
+        Self { sent: c.sent, received: c.received, lost: c.lost, stale: c.stale, bytes: c.received * sample_bytes }
     }
 }
 
@@ -112,13 +90,16 @@ mod tests {
     use super::*;
 
     #[test]
-    fn counts_losses_from_seq() {
-        let mut c = ServiceCounter::new(64);
-        for seq in [0, 1, 2, 5, 6] {
-            c.data(seq);
+    fn counts_come_from_the_reader() {
+        let mut c = runtime::SeqCheck::default();
+        for seq in [0, 1, 2, 5, 6, 6] {
+            c.check(seq, false);
         }
-        c.end(9);
-        assert_eq!(c.count(), ServiceCount { sent: 9, received: 5, lost: 4, bytes: 320 });
+        c.check(9, true);
+        assert_eq!(
+            ServiceCount::of(c.counts(), 64),
+            ServiceCount { sent: 9, received: 5, lost: 4, stale: 1, bytes: 320 }
+        );
     }
 
     #[test]

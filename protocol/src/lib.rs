@@ -1,10 +1,10 @@
-//! The contract between the stack's processes. A hardware-driver author reads only this
-//! crate: [`messages`] (the samples and their units), [`services`] (names, QoS, domains,
-//! the plant's obligations) and [`config`] (the scenario every process reads).
+//! The contract between the stack's processes, and nothing else: [`messages`] (the
+//! samples, their layout and units), [`services`] (names, QoS, event ids, node names,
+//! exit statuses, the domain rule) and [`config`] (the scenario file every process reads).
+//! `docs/driver-contract.md` says what a plant does with them, in any language.
 //!
 //! No maths lives here.
 
-pub mod cli;
 pub mod config;
 pub mod messages;
 pub mod services;

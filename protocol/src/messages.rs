@@ -16,6 +16,50 @@ pub const FLAG_LAST_TICK: u32 = 1;
 /// samples the publisher sent; it is not counted as traffic).
 pub const FLAG_END: u32 = 2;
 
+/// What every sample type shares: its service, its publisher's sequence number, its
+/// publication time and its flags. The runtime's typed ports stamp and check these.
+pub trait Sample: Copy + std::fmt::Debug + Default + ZeroCopySend + 'static {
+    /// The pub-sub service the sample travels on.
+    const SERVICE: &'static str;
+    /// The event service that wakes its readers.
+    const NOTIFY: &'static str;
+    fn seq(&self) -> u64;
+    fn flags(&self) -> u32;
+    /// Sets `seq` and `publish_ns` (CLOCK_MONOTONIC, ns) at publication.
+    fn stamp(&mut self, seq: u64, publish_ns: u64);
+    /// Marks the sample as the end-of-run marker.
+    fn mark_end(&mut self);
+    fn is_end(&self) -> bool {
+        self.flags() & FLAG_END != 0
+    }
+}
+
+macro_rules! sample {
+    ($t:ty, $service:path, $notify:path) => {
+        impl Sample for $t {
+            const SERVICE: &'static str = $service;
+            const NOTIFY: &'static str = $notify;
+            fn seq(&self) -> u64 {
+                self.seq
+            }
+            fn flags(&self) -> u32 {
+                self.flags
+            }
+            fn stamp(&mut self, seq: u64, publish_ns: u64) {
+                self.seq = seq;
+                self.publish_ns = publish_ns;
+            }
+            fn mark_end(&mut self) {
+                self.flags |= FLAG_END;
+            }
+        }
+    };
+}
+
+sample!(PlantState, crate::services::PLANT_STATE, crate::services::PLANT_STATE_NOTIFY);
+sample!(ControllerCommand, crate::services::CONTROLLER_COMMAND, crate::services::CONTROLLER_COMMAND_NOTIFY);
+sample!(GateActuation, crate::services::GATE_ACTUATION, crate::services::GATE_ACTUATION_NOTIFY);
+
 /// Published by the plant (simulated or a hardware driver) every tick on
 /// [`crate::services::PLANT_STATE`].
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, schemars::JsonSchema)]

@@ -1,5 +1,6 @@
-//! Service names, quality of service and the domain: the contract a process (or a
-//! hardware driver) keeps to join a stack.
+//! Service names, quality of service, event ids, node names and the domain rule: what a
+//! process (or a hardware driver, in any language) must match to join a stack. The whole
+//! contract, with what to do at each tick, is `docs/driver-contract.md`.
 //!
 //! | service | pattern | publisher | readers | when |
 //! |---|---|---|---|---|
@@ -8,33 +9,21 @@
 //! | [`CONTROLLER_COMMAND`] | pub-sub [`ControllerCommand`] | controller | gate, monitor | every tick, then one end marker |
 //! | [`CONTROLLER_COMMAND_NOTIFY`] | event | controller | gate | after each publish |
 //! | [`GATE_ACTUATION`] | pub-sub [`GateActuation`] | gate | plant, monitor | only on events, then one end marker |
-//! | [`GATE_ACTUATION_NOTIFY`] | event | gate | a plant driver that applies at once (the simulated plant drains at its tick) | after each publish |
+//! | [`GATE_ACTUATION_NOTIFY`] | event | gate | plant | after each publish |
+//! | [`GATE_TICK_DONE`] | event | gate | plant | after the gate has decided a tick (stepped: every tick; both clocks: the last) |
 //!
 //! The monitor wakes on a short interval and drains its queues instead of waking per
 //! sample: it stays off the control loop's CPU, and its queues ([`MAX_READER_BUFFER`])
 //! hold far more than one interval.
-//! | [`GATE_TICK_DONE`] | event | gate | plant | after the gate has decided each tick (simulation infrastructure, not control traffic) |
-//!
-//! A plant driver's obligations: publish [`PlantState`] on [`PLANT_STATE`] once per period
-//! with rising `seq` and `tick` and notify [`PLANT_STATE_NOTIFY`]; before tick 0 wait until
-//! [`StackPorts::missing_peers`] is empty; take the newest [`GateActuation`] at each tick and
-//! apply its `u_nm`; mark the last tick with [`FLAG_LAST_TICK`], wait (bounded) for the
-//! gate's [`GATE_TICK_DONE`] of that tick, then publish one [`FLAG_END`] marker carrying the
-//! final state.
 //!
 //! [`PlantState`]: crate::messages::PlantState
 //! [`ControllerCommand`]: crate::messages::ControllerCommand
 //! [`GateActuation`]: crate::messages::GateActuation
-//! [`FLAG_LAST_TICK`]: crate::messages::FLAG_LAST_TICK
-//! [`FLAG_END`]: crate::messages::FLAG_END
 
 use iceoryx2::config::Config;
 use iceoryx2::port::event_id::EventId;
-use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
+use iceoryx2::prelude::SemanticString;
 use iceoryx2_bb_system_types::file_name::FileName;
-
-use crate::messages::{ControllerCommand, GateActuation, PlantState};
 
 pub const PLANT_STATE: &str = "arm/plant/state";
 pub const PLANT_STATE_NOTIFY: &str = "arm/plant/state/notify";
@@ -58,6 +47,52 @@ pub const MAX_READER_BUFFER: usize = 2048;
 /// tick by tick, but after a stall the plant catches up on missed ticks back to back, and
 /// every tick must still reach the controller. 256 covers a quarter-second stall at 1 kHz.
 pub const LOOP_READER_BUFFER: usize = 256;
+/// Publishers allowed per pub-sub service (one writer, one spare for tools).
+pub const MAX_PUBLISHERS: usize = 2;
+/// Readers allowed per pub-sub service: the stack's two and room for outside readers.
+pub const MAX_SUBSCRIBERS: usize = 8;
+/// Samples a late reader is handed on connecting: none, a run starts only when every
+/// reader is connected.
+pub const HISTORY_SIZE: usize = 0;
+
+/// The iceoryx2 node name of each process. The plant's start-up wait looks for the ports
+/// of these nodes, so an outside reader can neither satisfy it nor be required by it,
+/// and every process watches its peers' nodes to learn that one is gone.
+pub const NODE_PLANT: &str = "plant";
+pub const NODE_CONTROLLER: &str = "controller";
+pub const NODE_GATE: &str = "gate";
+pub const NODE_MONITOR: &str = "monitor";
+
+/// Exit status of a process whose run finished (its end marker sent or received).
+pub const EXIT_FINISHED: i32 = 0;
+/// Exit status of a process that failed; the reason is on its stderr.
+pub const EXIT_FAILED: i32 = 1;
+/// Exit status of a process stopped by SIGINT/SIGTERM (128 + SIGINT, the shell's convention).
+pub const EXIT_INTERRUPTED: i32 = 130;
+
+/// Exit status of a process that stopped because the peer `node` left the stack without
+/// its end-of-run marker (3 plant, 4 controller, 5 gate, 6 monitor), so the launcher can
+/// name the process that broke the run.
+pub fn exit_peer_lost(node: &str) -> i32 {
+    match node {
+        NODE_PLANT => 3,
+        NODE_CONTROLLER => 4,
+        NODE_GATE => 5,
+        NODE_MONITOR => 6,
+        _ => EXIT_FAILED,
+    }
+}
+
+/// The peer named by an [`exit_peer_lost`] status.
+pub fn lost_peer_of_exit(code: i32) -> Option<&'static str> {
+    match code {
+        3 => Some(NODE_PLANT),
+        4 => Some(NODE_CONTROLLER),
+        5 => Some(NODE_GATE),
+        6 => Some(NODE_MONITOR),
+        _ => None,
+    }
+}
 
 /// How the plant's tick advances.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
@@ -123,118 +158,32 @@ pub fn domain_config(domain: &str) -> Result<Config, StackError> {
     Ok(cfg)
 }
 
-/// One process's membership of a stack: its node and the stack's clock.
-pub struct Stack {
-    pub node: Node<ipc::Service>,
-    pub clock: Clock,
-    pub domain: String,
-}
-
-/// Every service of the stack, opened (or created) with the stack's quality of service.
-pub struct StackPorts {
-    pub state: pubsub_factory::PortFactory<ipc::Service, PlantState, ()>,
-    pub state_notify: event_factory::PortFactory<ipc::Service>,
-    pub command: pubsub_factory::PortFactory<ipc::Service, ControllerCommand, ()>,
-    pub command_notify: event_factory::PortFactory<ipc::Service>,
-    pub actuation: pubsub_factory::PortFactory<ipc::Service, GateActuation, ()>,
-    pub actuation_notify: event_factory::PortFactory<ipc::Service>,
-    pub tick_done: event_factory::PortFactory<ipc::Service>,
-}
-
-impl Stack {
-    /// Creates the node `name` in `domain`.
-    pub fn join(domain: &str, name: &str, clock: Clock) -> Result<Self, StackError> {
-        // iceoryx2 warns when it cleans up after a peer that has just exited; our own
-        // errors say what failed. IOX2_LOG_LEVEL=Info (or Debug) shows its messages again.
-        set_log_level_from_env_or(LogLevel::Error);
-        let cfg = domain_config(domain)?;
-        let node_name: NodeName = name.try_into().map_err(|e| err(format!("node name {name:?}"))(&e))?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .config(&cfg)
-            .create::<ipc::Service>()
-            .map_err(|e| err(format!("creating node {name:?} in domain {domain:?}"))(&e))?;
-        Ok(Self { node, clock, domain: domain.to_owned() })
-    }
-
-    fn pubsub<T: std::fmt::Debug + ZeroCopySend + 'static>(
-        &self,
-        name: &str,
-    ) -> Result<pubsub_factory::PortFactory<ipc::Service, T, ()>, StackError> {
-        let service_name: ServiceName = name.try_into().map_err(|e| err(format!("service name {name}"))(&e))?;
-        self.node
-            .service_builder(&service_name)
-            .publish_subscribe::<T>()
-            // Stepped: nothing may be lost, writers wait. Realtime: the loop never waits.
-            .enable_safe_overflow(self.clock == Clock::Realtime)
-            .subscriber_max_buffer_size(MAX_READER_BUFFER)
-            .history_size(0)
-            .max_publishers(2)
-            .max_subscribers(8)
-            .open_or_create()
-            .map_err(|e| err(format!("opening service {name} ({} clock)", self.clock))(&e))
-    }
-
-    fn event(&self, name: &str) -> Result<event_factory::PortFactory<ipc::Service>, StackError> {
-        let service_name: ServiceName = name.try_into().map_err(|e| err(format!("service name {name}"))(&e))?;
-        self.node
-            .service_builder(&service_name)
-            .event()
-            .open_or_create()
-            .map_err(|e| err(format!("opening event service {name}"))(&e))
-    }
-
-    /// Opens every service of the stack.
-    pub fn ports(&self) -> Result<StackPorts, StackError> {
-        Ok(StackPorts {
-            state: self.pubsub(PLANT_STATE)?,
-            state_notify: self.event(PLANT_STATE_NOTIFY)?,
-            command: self.pubsub(CONTROLLER_COMMAND)?,
-            command_notify: self.event(CONTROLLER_COMMAND_NOTIFY)?,
-            actuation: self.pubsub(GATE_ACTUATION)?,
-            actuation_notify: self.event(GATE_ACTUATION_NOTIFY)?,
-            tick_done: self.event(GATE_TICK_DONE)?,
-        })
-    }
-}
-
-impl StackPorts {
-    /// What the plant still waits for before tick 0, in words; empty when every reader of
-    /// every service is connected, so no sample of the run can be lost to start-up order.
-    pub fn missing_peers(&self) -> Vec<String> {
-        let state = self.state.dynamic_config();
-        let command = self.command.dynamic_config();
-        let actuation = self.actuation.dynamic_config();
-        // The controller and the gate wake on notifications; the monitor polls its queues.
-        let checks = [
-            ("readers of arm/plant/state (controller, monitor)", state.number_of_subscribers(), 2),
-            (
-                "listeners on arm/plant/state/notify (controller)",
-                self.state_notify.dynamic_config().number_of_listeners(),
-                1,
-            ),
-            ("publisher of arm/controller/command (controller)", command.number_of_publishers(), 1),
-            ("readers of arm/controller/command (gate, monitor)", command.number_of_subscribers(), 2),
-            (
-                "listeners on arm/controller/command/notify (gate)",
-                self.command_notify.dynamic_config().number_of_listeners(),
-                1,
-            ),
-            ("publisher of arm/gate/actuation (gate)", actuation.number_of_publishers(), 1),
-            ("notifier on arm/gate/tick-done (gate)", self.tick_done.dynamic_config().number_of_notifiers(), 1),
-            ("readers of arm/gate/actuation (plant, monitor)", actuation.number_of_subscribers(), 2),
-        ];
-        checks
-            .iter()
-            .filter(|(_, have, need)| have < need)
-            .map(|(what, have, need)| format!("{what}: {have} of {need}"))
-            .collect()
-    }
+/// The iceoryx2 configuration file of `domain` (TOML), for outside readers: `iox2` and
+/// the Python bindings see the stack's services only with the domain's prefix.
+pub fn domain_config_file(domain: &str) -> Result<String, StackError> {
+    let cfg = domain_config(domain)?;
+    toml::to_string(&cfg).map_err(|e| err(format!("writing the iceoryx2 config of domain {domain:?}"))(&e))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lost_peer_exit_codes_round_trip() {
+        for node in [NODE_PLANT, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR] {
+            assert_eq!(lost_peer_of_exit(exit_peer_lost(node)), Some(node));
+        }
+        assert_eq!(lost_peer_of_exit(EXIT_FAILED), None);
+        assert_eq!(lost_peer_of_exit(EXIT_INTERRUPTED), None);
+    }
+
+    #[test]
+    fn the_config_file_carries_the_prefix() {
+        let text = domain_config_file("run7").unwrap();
+        let back: Config = toml::from_str(&text).unwrap();
+        assert_eq!(back.global.prefix.as_bytes(), b"run7_");
+    }
 
     #[test]
     fn domains_are_checked() {
@@ -259,63 +208,5 @@ mod tests {
         ];
         let set: std::collections::HashSet<_> = names.iter().collect();
         assert_eq!(set.len(), names.len());
-    }
-}
-
-/// How a reactive loop ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum LoopEnd {
-    /// The handler said the run is over.
-    Finished,
-    /// SIGINT or SIGTERM.
-    Interrupted,
-}
-
-/// The one loop idiom of the reacting processes: wait on `listeners` (and, with `wake_every`,
-/// at least that often), drain their events, call `on_wake` (which drains the subscribers);
-/// stop when it returns `Ok(true)`, fails, or a termination signal arrives.
-pub fn react<E: From<StackError>>(
-    listeners: &[&iceoryx2::port::listener::Listener<ipc::Service>],
-    wake_every: Option<std::time::Duration>,
-    mut on_wake: impl FnMut() -> Result<bool, E>,
-) -> Result<LoopEnd, E> {
-    use iceoryx2::waitset::WaitSetRunResult;
-    let waitset = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| err("creating the wait set")(&e))?;
-    let mut guards = Vec::with_capacity(listeners.len());
-    for l in listeners {
-        guards.push(waitset.attach_notification(*l).map_err(|e| err("attaching a listener to the wait set")(&e))?);
-    }
-    let _interval = match wake_every {
-        Some(period) => {
-            Some(waitset.attach_interval(period).map_err(|e| err("attaching an interval to the wait set")(&e))?)
-        }
-        None => None,
-    };
-    let mut outcome: Option<Result<LoopEnd, E>> = None;
-    let result = waitset.wait_and_process(|_| {
-        for l in listeners {
-            if let Err(e) = l.try_wait(|_| {}) {
-                outcome = Some(Err(err("draining a listener")(&e).into()));
-                return CallbackProgression::Stop;
-            }
-        }
-        match on_wake() {
-            Ok(false) => CallbackProgression::Continue,
-            Ok(true) => {
-                outcome = Some(Ok(LoopEnd::Finished));
-                CallbackProgression::Stop
-            }
-            Err(e) => {
-                outcome = Some(Err(e));
-                CallbackProgression::Stop
-            }
-        }
-    });
-    if let Some(o) = outcome {
-        return o;
-    }
-    match result.map_err(|e| err("waiting in the wait set")(&e))? {
-        WaitSetRunResult::Interrupt | WaitSetRunResult::TerminationRequest => Ok(LoopEnd::Interrupted),
-        _ => Ok(LoopEnd::Finished),
     }
 }

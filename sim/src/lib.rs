@@ -2,12 +2,12 @@
 //! as SPEC §5 describes. The multi-process stack in stepped mode must equal it bit for bit.
 
 use controller::Controller;
+use gate::Gate;
 use monitor::records::TickRecord;
 use monitor::summary::FinalState;
 use monitor::{RunStats, Summary};
 use plant::Arm;
 use protocol::Scenario;
-use trigger::Gate;
 
 /// Runs `scenario` to the end, handing every tick's record to `on_tick`.
 pub fn run(scenario: &Scenario, mut on_tick: impl FnMut(&TickRecord)) -> Summary {

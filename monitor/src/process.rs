@@ -1,0 +1,275 @@
+//! The monitor as a stack process: reads all three services, counts the traffic,
+//! computes the trigger and tracking statistics with the same code as `sim`, prints a
+//! live line and a report, and writes the run's records.
+
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use protocol::messages::{
+    ControllerCommand, GateActuation, PlantState, Sample, CONTROLLER_COMMAND_BYTES, GATE_ACTUATION_BYTES,
+    PLANT_STATE_BYTES,
+};
+use protocol::services::{Clock, MAX_READER_BUFFER, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_PLANT};
+use runtime::cli::StackArgs;
+use runtime::peers::{Watch, WATCH_EVERY};
+use runtime::{react, LoopEnd, Reader, Stack};
+
+use crate::join::TraceJoin;
+use crate::records::{RecordError, RunRecorder, TickRecord};
+use crate::summary::FinalState;
+use crate::traffic::{Latency, RealtimeFigures, ServiceCount, Services};
+use crate::RunStats;
+
+/// The stack's monitor: counts every service's samples, computes the trigger and tracking
+/// statistics (the same code as `sim`), prints a live line and a final report.
+#[derive(Debug, clap::Parser)]
+#[command(version)]
+pub struct MonitorArgs {
+    #[command(flatten)]
+    pub stack: StackArgs,
+    /// Write the run summary (JSON, the schema of `sim --json` plus `services`) here
+    #[arg(long, value_name = "FILE")]
+    pub summary: Option<PathBuf>,
+    /// Write every record of the run into this directory: summary.json, trace.csv (the
+    /// `sim --csv` columns), events.csv and run.mcap (what the monitor received)
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Seconds between live lines on stderr
+    #[arg(long, default_value_t = 1.0, value_name = "S")]
+    pub live_every_s: f64,
+    /// How often the monitor drains its queues, ms (it never wakes per sample)
+    #[arg(long, default_value_t = 10.0, value_name = "MS")]
+    pub poll_ms: f64,
+    /// No live lines
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// What the monitor hands its record writer.
+enum Record {
+    State(PlantState),
+    Command(ControllerCommand),
+    Actuation(GateActuation),
+    Row(TickRecord),
+}
+
+/// The record writer runs on its own thread, so file I/O never delays the monitor's
+/// draining of its queues (and the queues never back up into the control loop).
+struct Records {
+    tx: mpsc::Sender<Record>,
+    handle: std::thread::JoinHandle<Result<RunRecorder, RecordError>>,
+}
+
+impl Records {
+    fn start(dir: &Path) -> Result<Self, RecordError> {
+        let mut rec = RunRecorder::create(dir)?;
+        let (tx, rx) = mpsc::channel::<Record>();
+        let handle = std::thread::Builder::new()
+            .name("records".into())
+            .spawn(move || {
+                for r in rx {
+                    match r {
+                        Record::State(s) => rec.state(&s)?,
+                        Record::Command(c) => rec.command(&c)?,
+                        Record::Actuation(a) => rec.actuation(&a)?,
+                        Record::Row(row) => rec.trace_row(&row)?,
+                    }
+                }
+                Ok(rec)
+            })
+            .map_err(|source| RecordError::Io { path: dir.to_owned(), source })?;
+        Ok(Self { tx, handle })
+    }
+
+    /// Queues a record; if the writer has failed, `finish` reports why.
+    fn send(&self, r: Record) {
+        let _ = self.tx.send(r);
+    }
+
+    fn finish(self, summary: &crate::Summary) -> anyhow::Result<()> {
+        drop(self.tx);
+        let rec = self.handle.join().map_err(|_| anyhow::anyhow!("the record writer panicked"))??;
+        rec.finish(summary)?;
+        Ok(())
+    }
+}
+
+/// Everything the monitor accumulates.
+struct Tally {
+    stats: RunStats,
+    to_gate: Latency,
+    to_plant: Latency,
+    jitter: Latency,
+    missed: u64,
+    final_state: Option<FinalState>,
+    theta_final: Option<f64>,
+    plant_received: Option<u64>,
+    last_t_s: f64,
+    last_z1: f64,
+}
+
+/// The monitor's three readers.
+struct Readers {
+    state: Reader<PlantState>,
+    command: Reader<ControllerCommand>,
+    actuation: Reader<GateActuation>,
+}
+
+impl Readers {
+    fn services(&self, plant_received: Option<u64>) -> Services {
+        Services {
+            state: ServiceCount::of(self.state.counts(), PLANT_STATE_BYTES),
+            command: ServiceCount::of(self.command.counts(), CONTROLLER_COMMAND_BYTES),
+            actuation: ServiceCount::of(self.actuation.counts(), GATE_ACTUATION_BYTES),
+            actuation_received_by_plant: plant_received,
+        }
+    }
+
+    fn all_ended(&self) -> bool {
+        self.state.counts().ended && self.command.counts().ended && self.actuation.counts().ended
+    }
+}
+
+/// Runs the monitor until every service's end marker, a termination signal or the loss
+/// of a process; prints the report and writes the records and the summary.
+pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
+    if !(args.poll_ms.is_finite() && args.poll_ms >= 0.1 && args.poll_ms <= 1000.0) {
+        anyhow::bail!("--poll-ms = {}: must be between 0.1 and 1000 ms", args.poll_ms);
+    }
+    if !(args.live_every_s.is_finite() && args.live_every_s > 0.0) {
+        anyhow::bail!("--live-every-s = {}: must be a positive number of seconds", args.live_every_s);
+    }
+    let scenario = args.stack.scenario()?;
+    let clock = args.stack.clock;
+    let stack = Stack::join(&args.stack.domain, NODE_MONITOR, clock)?;
+    let mut r = Readers {
+        state: stack.reader(MAX_READER_BUFFER)?,
+        command: stack.reader(MAX_READER_BUFFER)?,
+        actuation: stack.reader(MAX_READER_BUFFER)?,
+    };
+    let records = match &args.out {
+        Some(dir) => Some(Records::start(dir).with_context(|| format!("creating records in --out {}", dir.display()))?),
+        None => None,
+    };
+    let record = |rec: Record| {
+        if let Some(w) = &records {
+            w.send(rec);
+        }
+    };
+    let mut join = TraceJoin::default();
+    let mut t = Tally {
+        stats: RunStats::new(&scenario),
+        to_gate: Latency::default(),
+        to_plant: Latency::default(),
+        jitter: Latency::default(),
+        missed: 0,
+        final_state: None,
+        theta_final: None,
+        plant_received: None,
+        last_t_s: 0.0,
+        last_z1: 0.0,
+    };
+    let mut watch = Watch::new(&[NODE_PLANT, NODE_CONTROLLER, NODE_GATE], WATCH_EVERY);
+    let mut last_live = Instant::now();
+    let live_every = Duration::from_secs_f64(args.live_every_s.clamp(0.05, 1e6));
+
+    let end = react(&[], Some(Duration::from_secs_f64(args.poll_ms / 1e3)), || -> anyhow::Result<Option<LoopEnd>> {
+        while let Some(s) = r.state.take()? {
+            if s.is_end() {
+                t.final_state = Some(FinalState { x1_rad: s.q_rad, x2_rad_s: s.q_dot_rad_s });
+                t.plant_received = Some(s.actuations_received);
+                t.missed = s.missed_deadlines;
+                watch.ended(NODE_PLANT);
+                join.end_states();
+                continue;
+            }
+            if clock == Clock::Realtime {
+                t.jitter.record(s.lateness_ns);
+                if s.actuation_received_ns != 0 {
+                    t.to_plant.record(s.actuation_received_ns.saturating_sub(s.actuation_answers_ns));
+                }
+                t.missed = s.missed_deadlines;
+            }
+            join.push_state(&s);
+            record(Record::State(s));
+        }
+        while let Some(c) = r.command.take()? {
+            if c.is_end() {
+                t.theta_final = Some(c.theta_hat);
+                watch.ended(NODE_CONTROLLER);
+                continue;
+            }
+            t.stats.record_tick(c.t_s, c.z1_rad, c.theta_hat);
+            t.last_t_s = c.t_s;
+            t.last_z1 = c.z1_rad;
+            join.push_command(&c);
+            record(Record::Command(c));
+        }
+        while let Some(a) = r.actuation.take()? {
+            if a.is_end() {
+                watch.ended(NODE_GATE);
+                join.end_actuations();
+                continue;
+            }
+            t.stats.record_event(a.tick, a.u_nm);
+            if clock == Clock::Realtime {
+                t.to_gate.record(a.publish_ns.saturating_sub(a.state_publish_ns));
+            }
+            join.push_event(a.tick, a.u_nm);
+            record(Record::Actuation(a));
+        }
+        join.drain_ready(|row| record(Record::Row(*row)));
+        if last_live.elapsed() >= live_every && !args.quiet {
+            last_live = Instant::now();
+            let sv = r.services(None);
+            let ticks = t.stats.ticks();
+            let events = t.stats.events();
+            eprintln!(
+                "monitor: t {:7.3} s | ticks {:6} | events {:5} (saving {:5.1} %) | z1 {:+8.4}° | lost {} | stale {} | missed {}",
+                t.last_t_s,
+                ticks,
+                events,
+                if ticks > 0 { 100.0 * (1.0 - events as f64 / ticks as f64) } else { 0.0 },
+                t.last_z1.to_degrees(),
+                sv.state.lost + sv.command.lost + sv.actuation.lost,
+                sv.state.stale + sv.command.stale + sv.actuation.stale,
+                t.missed
+            );
+        }
+        if r.all_ended() {
+            return Ok(Some(LoopEnd::Finished));
+        }
+        Ok(watch.check(&stack)?.map(LoopEnd::PeerLost))
+    })?;
+
+    // What is still waiting had no event (or state) that reached us.
+    join.end_actuations();
+    join.end_states();
+    join.drain_ready(|row| record(Record::Row(*row)));
+    let mut summary = t.stats.summary(t.theta_final, t.final_state);
+    summary.services = Some(r.services(t.plant_received));
+    if clock == Clock::Realtime {
+        summary.realtime = Some(RealtimeFigures {
+            latency_state_to_actuation_us: t.to_gate.percentiles(),
+            latency_state_to_plant_us: t.to_plant.percentiles(),
+            tick_jitter_us: t.jitter.percentiles(),
+            missed_deadlines: t.missed,
+        });
+    }
+    summary.interrupted = end == LoopEnd::Interrupted;
+    if let LoopEnd::PeerLost(lost) = end {
+        summary.incomplete = Some(lost.to_string());
+    }
+    if let Some(w) = records {
+        w.finish(&summary).context("writing the records in --out")?;
+    }
+    if let Some(p) = &args.summary {
+        let text = serde_json::to_string_pretty(&summary)?;
+        std::fs::write(p, text + "\n").with_context(|| format!("writing --summary {}", p.display()))?;
+    }
+    print!("{}", crate::report::render(&summary));
+    println!("clock        {clock}, domain {}", args.stack.domain);
+    Ok(end)
+}

@@ -1,0 +1,102 @@
+//! The plant's command line and the `main` of every Rust plant process.
+
+use std::time::Duration;
+
+use protocol::Scenario;
+use runtime::cli::StackArgs;
+use runtime::LoopEnd;
+
+use crate::driver::{Driver, DriverError};
+use crate::host::{self, HostError, HostOptions};
+use crate::link::StackLink;
+
+/// A plant of the stack: publishes the joint state on arm/plant/state every tick and
+/// applies each torque the gate sends on arm/gate/actuation. Before tick 0 it waits until
+/// the controller, the gate and the monitor have opened their ports.
+#[derive(Debug, Clone, clap::Parser)]
+#[command(version)]
+pub struct PlantArgs {
+    #[command(flatten)]
+    pub stack: StackArgs,
+    /// How long to wait for the other processes before tick 0, s
+    #[arg(long, default_value_t = 10.0, value_name = "S")]
+    pub wait_readers_s: f64,
+    /// How long the gate may take to finish a tick (stepped) or confirm the last one, s
+    #[arg(long, default_value_t = 10.0, value_name = "S")]
+    pub step_timeout_s: f64,
+    /// Realtime clock: a tick that starts later than this fraction of the period is a missed deadline
+    #[arg(long, default_value_t = 0.5, value_name = "FRACTION")]
+    pub deadline_tolerance: f64,
+}
+
+/// Why a plant process failed before or while running.
+#[derive(Debug, thiserror::Error)]
+pub enum PlantError {
+    #[error("{flag} = {value}: must be a positive number below 1e6")]
+    BadOption { flag: &'static str, value: f64 },
+    #[error(transparent)]
+    Config(#[from] protocol::ConfigError),
+    #[error(transparent)]
+    Stack(#[from] runtime::StackError),
+    #[error("starting the driver: {0}")]
+    Driver(#[from] DriverError),
+    #[error(transparent)]
+    Host(#[from] HostError),
+}
+
+impl PlantArgs {
+    /// The host's options, checked.
+    pub fn options(&self) -> Result<HostOptions, PlantError> {
+        for (flag, value) in [
+            ("--wait-readers-s", self.wait_readers_s),
+            ("--step-timeout-s", self.step_timeout_s),
+            ("--deadline-tolerance", self.deadline_tolerance),
+        ] {
+            if !(value.is_finite() && value > 0.0 && value < 1e6) {
+                return Err(PlantError::BadOption { flag, value });
+            }
+        }
+        Ok(HostOptions {
+            clock: self.stack.clock,
+            wait_peers: Duration::from_secs_f64(self.wait_readers_s),
+            step_timeout: Duration::from_secs_f64(self.step_timeout_s),
+            deadline_tolerance: self.deadline_tolerance,
+        })
+    }
+}
+
+/// Runs a plant process with the driver `make` builds from the scenario: parses the
+/// arguments, joins the stack, runs the host and exits by the stack's convention. This
+/// is the whole `main` of a Rust driver.
+pub fn main<D: Driver + 'static>(make: impl FnOnce(&Scenario, &PlantArgs) -> Result<D, DriverError>) -> ! {
+    use clap::Parser;
+    let args = PlantArgs::parse();
+    runtime::cli::exit("plant", run(&args, make));
+}
+
+/// [`main`] without the exit: the outcome of one plant run.
+pub fn run<D: Driver + 'static>(
+    args: &PlantArgs,
+    make: impl FnOnce(&Scenario, &PlantArgs) -> Result<D, DriverError>,
+) -> Result<LoopEnd, PlantError> {
+    let options = args.options()?;
+    let scenario = args.stack.scenario()?;
+    let mut link = StackLink::open(&args.stack.domain, args.stack.clock)?;
+    let driver = make(&scenario, args)?;
+    let started = std::time::Instant::now();
+    let (result, _) = host::run(&scenario, driver, &mut link, options);
+    let r = result?;
+    eprintln!(
+        "plant: {} ticks published in {:.1} ms, {} actuations received, {} missed deadlines{}",
+        r.ticks_published,
+        started.elapsed().as_secs_f64() * 1e3,
+        r.actuations_received,
+        r.missed_deadlines,
+        match r.end {
+            LoopEnd::Finished => "",
+            LoopEnd::Interrupted => " (interrupted)",
+            LoopEnd::PeerLost(_) => " (a peer was lost)",
+        }
+    );
+    Ok(r.end)
+}

@@ -1,0 +1,247 @@
+//! The plant host's ports on the stack, over iceoryx2.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::*;
+use protocol::messages::{monotonic_ns, GateActuation, PlantState, Sample};
+use protocol::services::{
+    Clock, EVENT_LAST_TICK_DONE, EVENT_TICK_DONE, GATE_TICK_DONE, LOOP_READER_BUFFER, NODE_CONTROLLER, NODE_GATE,
+    NODE_PLANT,
+};
+use runtime::peers::{missing_peers, Lost, Watch, WATCH_EVERY};
+use runtime::{termination_requested, Reader, Stack, StackError, Writer};
+
+use crate::host::{HostError, Intake, Link, Wake};
+
+/// The peers whose loss stops the plant: without them no torque reaches the arm.
+const LOOP_PEERS: [&str; 2] = [NODE_CONTROLLER, NODE_GATE];
+
+/// How long one blocking wait lasts before the host looks at signals and peers again.
+const WAIT_SLICE: Duration = Duration::from_millis(20);
+
+/// The plant's ports: the state writer, the gate's tick-done listener, and the actuation
+/// reader (stepped: read by the tick loop; realtime: by a receiving thread).
+pub struct StackLink {
+    stack: Stack,
+    state: Writer<PlantState>,
+    tick_done: Listener<ipc::Service>,
+    actuations: Option<Reader<GateActuation>>,
+    intake: Option<IntakeThread>,
+    watch: Watch,
+}
+
+impl StackLink {
+    /// Joins `domain` as the plant.
+    pub fn open(domain: &str, clock: Clock) -> Result<Self, StackError> {
+        let stack = Stack::join(domain, NODE_PLANT, clock)?;
+        let state = stack.writer::<PlantState>()?;
+        let tick_done = stack.listener(GATE_TICK_DONE)?;
+        // Stepped: the tick loop drains actuations itself, after the gate's tick-done, so
+        // the run is deterministic.
+        let actuations = match clock {
+            Clock::Stepped => Some(stack.reader::<GateActuation>(LOOP_READER_BUFFER)?),
+            Clock::Realtime => None,
+        };
+        Ok(Self { stack, state, tick_done, actuations, intake: None, watch: Watch::new(&LOOP_PEERS, WATCH_EVERY) })
+    }
+
+    fn lost(&mut self) -> Result<Option<Lost>, HostError> {
+        Ok(self.watch.check(&self.stack)?)
+    }
+}
+
+impl Link for StackLink {
+    fn wait_for_peers(&mut self, bound: Duration) -> Result<(Wake, Vec<String>), HostError> {
+        let start = Instant::now();
+        loop {
+            let missing = missing_peers(&self.stack)?;
+            if missing.is_empty() {
+                return Ok((Wake::Ready, missing));
+            }
+            if start.elapsed() >= bound {
+                return Ok((Wake::TimedOut, missing));
+            }
+            // Also installs iceoryx2's SIGINT/SIGTERM handler.
+            if self.stack.node.wait(Duration::from_millis(2)).is_err() {
+                return Ok((Wake::Interrupted, Vec::new()));
+            }
+        }
+    }
+
+    fn publish(&mut self, state: PlantState) -> Result<(), HostError> {
+        self.state.send(state)?;
+        Ok(())
+    }
+
+    fn publish_end(&mut self, state: PlantState) -> Result<(), HostError> {
+        Ok(self.state.send_end(state)?)
+    }
+
+    fn wait_tick_done(&mut self, last_only: bool, timeout: Duration) -> Result<Wake, HostError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let mut done = false;
+            self.tick_done
+                .timed_wait(
+                    |e| done |= e.id == EVENT_LAST_TICK_DONE || (!last_only && e.id == EVENT_TICK_DONE),
+                    WAIT_SLICE,
+                )
+                .map_err(|e| StackError { what: format!("waiting on {GATE_TICK_DONE}"), detail: format!("{e:?}") })?;
+            if done {
+                return Ok(Wake::Ready);
+            }
+            if termination_requested() || self.stack.node.wait(Duration::ZERO).is_err() {
+                return Ok(Wake::Interrupted);
+            }
+            if let Some(lost) = self.lost()? {
+                return Ok(Wake::Lost(lost));
+            }
+            if let Some(lost) = self.intake.as_ref().and_then(IntakeThread::lost) {
+                return Ok(Wake::Lost(lost));
+            }
+            if Instant::now() >= deadline {
+                return Ok(Wake::TimedOut);
+            }
+        }
+    }
+
+    fn take_actuations(&mut self, take: &mut dyn FnMut(&GateActuation, u64)) -> Result<(), HostError> {
+        if let Some(reader) = &mut self.actuations {
+            while let Some(a) = reader.take()? {
+                if !a.is_end() {
+                    take(&a, monotonic_ns());
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn start_intake(&mut self, intake: Intake) -> Result<(), HostError> {
+        self.intake = Some(IntakeThread::start(&self.stack.domain, self.stack.clock, intake)?);
+        Ok(())
+    }
+
+    fn stop_intake(&mut self) -> Result<(), HostError> {
+        match self.intake.take() {
+            Some(t) => t.finish(),
+            None => Ok(()),
+        }
+    }
+
+    fn sleep_until(&mut self, deadline_ns: u64) -> Wake {
+        let ts =
+            libc::timespec { tv_sec: (deadline_ns / 1_000_000_000) as _, tv_nsec: (deadline_ns % 1_000_000_000) as _ };
+        loop {
+            if termination_requested() {
+                return Wake::Interrupted;
+            }
+            // SAFETY: `ts` is a valid timespec; a null remainder is allowed with TIMER_ABSTIME.
+            let rc =
+                unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+            if rc == 0 {
+                return Wake::Ready;
+            }
+            // EINTR: a signal; SIGINT/SIGTERM show up as the flag, anything else sleeps on.
+        }
+    }
+
+    fn now_ns(&self) -> u64 {
+        monotonic_ns()
+    }
+
+    fn lost_peer(&mut self) -> Result<Option<Lost>, HostError> {
+        Ok(self.intake.as_ref().and_then(IntakeThread::lost))
+    }
+}
+
+/// The realtime plant's actuation receiver: a thread with its own node (iceoryx2 ports
+/// stay on the thread that made them) that sleeps until the gate notifies, hands each
+/// actuation to the host at once, and watches the loop's peers between wakes.
+struct IntakeThread {
+    stop: Arc<AtomicBool>,
+    lost: Arc<Mutex<Option<Lost>>>,
+    handle: Option<std::thread::JoinHandle<Result<(), StackError>>>,
+}
+
+impl Drop for IntakeThread {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Release);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+impl IntakeThread {
+    /// Starts the thread and returns once its reader exists (so the start-up wait counts it).
+    fn start(domain: &str, clock: Clock, intake: Intake) -> Result<Self, HostError> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let lost = Arc::new(Mutex::new(None));
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let (domain, thread_stop, thread_lost) = (domain.to_owned(), stop.clone(), lost.clone());
+        let handle = std::thread::Builder::new()
+            .name("actuation".into())
+            .spawn(move || -> Result<(), StackError> {
+                let setup = || -> Result<_, StackError> {
+                    let stack = Stack::join(&domain, NODE_PLANT, clock)?;
+                    let reader = stack.reader::<GateActuation>(LOOP_READER_BUFFER)?;
+                    let listener = stack.listener_of::<GateActuation>()?;
+                    Ok((stack, reader, listener))
+                };
+                let (stack, mut reader, listener) = match setup() {
+                    Ok(v) => {
+                        let _ = ready_tx.send(Ok(()));
+                        v
+                    }
+                    Err(e) => {
+                        let _ = ready_tx.send(Err(e));
+                        return Ok(());
+                    }
+                };
+                let mut watch = Watch::new(&LOOP_PEERS, WATCH_EVERY);
+                loop {
+                    let stopping = thread_stop.load(Ordering::Acquire);
+                    // Woken at once by a notification; the slice bounds how late `stop`
+                    // and a lost peer are seen.
+                    listener.timed_wait(|_| {}, WAIT_SLICE).map_err(|e| StackError {
+                        what: "waiting on arm/gate/actuation/notify".into(),
+                        detail: format!("{e:?}"),
+                    })?;
+                    while let Some(a) = reader.take()? {
+                        if !a.is_end() {
+                            intake(&a, monotonic_ns());
+                        }
+                    }
+                    if stopping {
+                        return Ok(());
+                    }
+                    if let Some(l) = watch.check(&stack)? {
+                        *thread_lost.lock().unwrap_or_else(|p| p.into_inner()) = Some(l);
+                    }
+                }
+            })
+            .map_err(|e| HostError::Intake(format!("starting the thread: {e}")))?;
+        match ready_rx.recv() {
+            Ok(Ok(())) => Ok(Self { stop, lost, handle: Some(handle) }),
+            Ok(Err(e)) => Err(e.into()),
+            Err(_) => Err(HostError::Intake("the thread ended during start-up".into())),
+        }
+    }
+
+    fn lost(&self) -> Option<Lost> {
+        *self.lost.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Stops the thread after a last drain.
+    fn finish(mut self) -> Result<(), HostError> {
+        self.stop.store(true, Ordering::Release);
+        match self.handle.take().map(|h| h.join()) {
+            Some(Ok(result)) => Ok(result?),
+            Some(Err(_)) => Err(HostError::Intake("the thread panicked".into())),
+            None => Ok(()),
+        }
+    }
+}

@@ -1,0 +1,49 @@
+//! The arguments every process of the stack takes, so one flag means the same everywhere,
+//! and the exit convention the launcher reads.
+
+use std::path::PathBuf;
+
+use protocol::config::{ConfigError, Overrides, Scenario};
+use protocol::services::{exit_peer_lost, Clock, EXIT_FAILED, EXIT_FINISHED, EXIT_INTERRUPTED};
+
+use crate::react::LoopEnd;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct StackArgs {
+    /// Scenario file (TOML; see config/). A relative path is looked up in the current
+    /// directory, then in the workspace the binary was built from
+    #[arg(long, default_value = "config/paper-tc3.toml")]
+    pub config: PathBuf,
+    #[command(flatten)]
+    pub overrides: Overrides,
+    /// iceoryx2 domain (shared-memory prefix): stacks in different domains never see each other
+    #[arg(long, default_value = "arm")]
+    pub domain: String,
+    /// stepped: reproducible lockstep, bit-identical to `sim`; realtime: wall-clock ticks
+    #[arg(long, value_enum, default_value_t = Clock::Realtime)]
+    pub clock: Clock,
+}
+
+impl StackArgs {
+    pub fn scenario(&self) -> Result<Scenario, ConfigError> {
+        Scenario::load(&self.config, &self.overrides)
+    }
+}
+
+/// Ends a process by the stack's convention: 0 when its run finished, 130 on
+/// SIGINT/SIGTERM, 3–6 when a peer left without its end marker (the peer is named on
+/// stderr and by the code), 1 with the error and its causes on stderr.
+pub fn exit<E: std::fmt::Display>(process: &str, outcome: Result<LoopEnd, E>) -> ! {
+    match outcome {
+        Ok(LoopEnd::Finished) => std::process::exit(EXIT_FINISHED),
+        Ok(LoopEnd::Interrupted) => std::process::exit(EXIT_INTERRUPTED),
+        Ok(LoopEnd::PeerLost(lost)) => {
+            eprintln!("{process}: stopping: {lost}");
+            std::process::exit(exit_peer_lost(lost.peer))
+        }
+        Err(e) => {
+            eprintln!("{process}: error: {e:#}");
+            std::process::exit(EXIT_FAILED);
+        }
+    }
+}

@@ -1,0 +1,26 @@
+//! The stack's runtime: what the four processes (and a Rust plant driver) share between
+//! the contract in `protocol` and their own step.
+//!
+//! - [`Stack`]: a process's node in a domain, and its services opened with the stack's QoS;
+//! - [`Writer`] and [`Reader`]: typed ports. A writer stamps `seq` and `publish_ns`, sends
+//!   and notifies in one call; a reader drains and checks `seq` ([`SeqCheck`]);
+//! - [`peers`]: the start-up wait by process name and the liveness watch of peers;
+//! - [`react`]: the one loop idiom of the reacting processes;
+//! - [`cli`]: the arguments every process takes and the exit convention.
+
+pub mod cli;
+pub mod peers;
+mod ports;
+mod react;
+mod stack;
+
+pub use ports::{Reader, ReaderCounts, SeqCheck, SeqVerdict, Writer};
+pub use react::{react, LoopEnd};
+pub use stack::{Stack, StackError};
+
+pub use iceoryx2_bb_posix::signal::SignalHandler;
+
+/// True once SIGINT or SIGTERM has arrived (iceoryx2's handler, installed by the first wait).
+pub fn termination_requested() -> bool {
+    SignalHandler::termination_requested()
+}

@@ -1,0 +1,84 @@
+//! The one loop idiom of the reacting processes.
+
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+use iceoryx2_bb_posix::signal::SignalHandler;
+use protocol::services::StackError;
+
+use crate::peers::Lost;
+use crate::stack::err;
+
+/// How a reactive loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LoopEnd {
+    /// The run is over: the end marker went through.
+    Finished,
+    /// SIGINT or SIGTERM.
+    Interrupted,
+    /// A peer left the stack without its end-of-run marker.
+    PeerLost(Lost),
+}
+
+/// What a wake's handler says.
+pub type Step = Option<LoopEnd>;
+
+/// Waits on `listeners` (and at least every `wake_every`), drains their events and calls
+/// `on_wake`, which drains the readers and returns `Some(end)` to stop. Only SIGINT and
+/// SIGTERM end the loop from outside: an interrupted wait (EINTR, e.g. after SIGSTOP and
+/// SIGCONT) is resumed.
+pub fn react<E: From<StackError>>(
+    listeners: &[&Listener<ipc::Service>],
+    wake_every: Option<Duration>,
+    mut on_wake: impl FnMut() -> Result<Step, E>,
+) -> Result<LoopEnd, E> {
+    let waitset = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| err("creating the wait set")(&e))?;
+    let mut guards = Vec::with_capacity(listeners.len());
+    for l in listeners {
+        guards.push(waitset.attach_notification(*l).map_err(|e| err("attaching a listener to the wait set")(&e))?);
+    }
+    let _interval = match wake_every {
+        Some(period) => {
+            Some(waitset.attach_interval(period).map_err(|e| err("attaching an interval to the wait set")(&e))?)
+        }
+        None => None,
+    };
+    loop {
+        let mut outcome: Option<Result<LoopEnd, E>> = None;
+        let result = waitset.wait_and_process(|_| {
+            for l in listeners {
+                if let Err(e) = l.try_wait(|_| {}) {
+                    outcome = Some(Err(err("draining a listener")(&e).into()));
+                    return CallbackProgression::Stop;
+                }
+            }
+            match on_wake() {
+                Ok(None) => CallbackProgression::Continue,
+                Ok(Some(end)) => {
+                    outcome = Some(Ok(end));
+                    CallbackProgression::Stop
+                }
+                Err(e) => {
+                    outcome = Some(Err(e));
+                    CallbackProgression::Stop
+                }
+            }
+        });
+        if let Some(o) = outcome {
+            return o;
+        }
+        match result.map_err(|e| err("waiting in the wait set")(&e))? {
+            WaitSetRunResult::TerminationRequest => return Ok(LoopEnd::Interrupted),
+            // EINTR: a signal that is not a termination request (SIGCONT after SIGSTOP,
+            // SIGCHLD, …) woke the wait. SIGINT's own EINTR shows up as the flag.
+            WaitSetRunResult::Interrupt => {
+                if SignalHandler::termination_requested() {
+                    return Ok(LoopEnd::Interrupted);
+                }
+            }
+            WaitSetRunResult::StopRequest | WaitSetRunResult::AllEventsHandled => return Ok(LoopEnd::Finished),
+        }
+    }
+}

@@ -1,0 +1,96 @@
+//! A process's membership of a stack: its node, and services opened with the stack's QoS.
+
+use iceoryx2::config::Config;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
+use protocol::messages::Sample;
+use protocol::services::{self, domain_config, Clock};
+
+use crate::ports::{Reader, Writer};
+
+pub use protocol::services::StackError;
+
+pub(crate) fn err(what: impl Into<String>) -> impl FnOnce(&dyn std::fmt::Debug) -> StackError {
+    let what = what.into();
+    move |e| StackError { what, detail: format!("{e:?}") }
+}
+
+/// One process's node in a domain, with the stack's clock (which sets the QoS).
+pub struct Stack {
+    pub node: Node<ipc::Service>,
+    pub clock: Clock,
+    pub domain: String,
+    pub config: Config,
+}
+
+impl Stack {
+    /// Creates the node `name` (one of `protocol::services::NODE_*` for the stack's own
+    /// processes) in `domain`.
+    pub fn join(domain: &str, name: &str, clock: Clock) -> Result<Self, StackError> {
+        // iceoryx2 warns when it cleans up after a peer that has just exited; our own
+        // errors say what failed. IOX2_LOG_LEVEL=Info (or Debug) shows its messages again.
+        set_log_level_from_env_or(LogLevel::Error);
+        let config = domain_config(domain)?;
+        let node_name: NodeName = name.try_into().map_err(|e| err(format!("node name {name:?}"))(&e))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&config)
+            .create::<ipc::Service>()
+            .map_err(|e| err(format!("creating node {name:?} in domain {domain:?}"))(&e))?;
+        Ok(Self { node, clock, domain: domain.to_owned(), config })
+    }
+
+    /// Opens (or creates) the pub-sub service of `T` with the stack's QoS.
+    pub fn pubsub<T: Sample>(&self) -> Result<pubsub_factory::PortFactory<ipc::Service, T, ()>, StackError> {
+        let name = T::SERVICE;
+        let service_name: ServiceName = name.try_into().map_err(|e| err(format!("service name {name}"))(&e))?;
+        self.node
+            .service_builder(&service_name)
+            .publish_subscribe::<T>()
+            // Stepped: nothing may be lost, writers wait. Realtime: the loop never waits.
+            .enable_safe_overflow(self.clock == Clock::Realtime)
+            .subscriber_max_buffer_size(services::MAX_READER_BUFFER)
+            .history_size(services::HISTORY_SIZE)
+            .max_publishers(services::MAX_PUBLISHERS)
+            .max_subscribers(services::MAX_SUBSCRIBERS)
+            .open_or_create()
+            .map_err(|e| err(format!("opening service {name} ({} clock)", self.clock))(&e))
+    }
+
+    /// Opens (or creates) the event service `name`.
+    pub fn event(&self, name: &str) -> Result<event_factory::PortFactory<ipc::Service>, StackError> {
+        let service_name: ServiceName = name.try_into().map_err(|e| err(format!("service name {name}"))(&e))?;
+        self.node
+            .service_builder(&service_name)
+            .event()
+            .open_or_create()
+            .map_err(|e| err(format!("opening event service {name}"))(&e))
+    }
+
+    /// The writer of `T`'s service: the one publisher, with its notifier.
+    pub fn writer<T: Sample>(&self) -> Result<Writer<T>, StackError> {
+        Writer::open(self)
+    }
+
+    /// A reader of `T`'s service with a queue of `buffer` samples.
+    pub fn reader<T: Sample>(&self, buffer: usize) -> Result<Reader<T>, StackError> {
+        Reader::open(self, buffer)
+    }
+
+    /// A listener on `T`'s notify service: wakes when a `T` was published.
+    pub fn listener_of<T: Sample>(&self) -> Result<Listener<ipc::Service>, StackError> {
+        self.listener(T::NOTIFY)
+    }
+
+    /// A listener on the event service `name`.
+    pub fn listener(&self, name: &str) -> Result<Listener<ipc::Service>, StackError> {
+        self.event(name)?.listener_builder().create().map_err(|e| err(format!("listening to {name}"))(&e))
+    }
+
+    /// A notifier on the event service `name`.
+    pub fn notifier(&self, name: &str) -> Result<Notifier<ipc::Service>, StackError> {
+        self.event(name)?.notifier_builder().create().map_err(|e| err(format!("creating the {name} notifier"))(&e))
+    }
+}
