@@ -32,6 +32,7 @@ pub enum PeerState {
 #[derive(Debug, Default)]
 pub struct NodeTable {
     alive: HashMap<String, Vec<u128>>,
+    pids: HashMap<String, Vec<i32>>,
     dead: HashMap<String, u32>,
 }
 
@@ -52,7 +53,9 @@ impl NodeTable {
             match state {
                 NodeState::Alive(view) => {
                     if let Some(details) = view.details() {
-                        table.alive.entry(details.name().as_str().to_owned()).or_default().push(node_key(view.id()));
+                        let name = details.name().as_str().to_owned();
+                        table.pids.entry(name.clone()).or_default().push(details.process_id().value());
+                        table.alive.entry(name).or_default().push(node_key(view.id()));
                     }
                 }
                 NodeState::Dead(view) => {
@@ -83,6 +86,11 @@ impl NodeTable {
         let mut v: Vec<String> = self.alive.keys().cloned().collect();
         v.sort();
         v
+    }
+
+    /// Process ids of the alive nodes named `name`.
+    pub fn pids(&self, name: &str) -> &[i32] {
+        self.pids.get(name).map_or(&[], Vec::as_slice)
     }
 
     fn owns(&self, name: &str, node: u128) -> bool {
@@ -185,51 +193,88 @@ impl std::fmt::Display for Lost {
 }
 
 /// Watches named peers: a peer is lost when it was seen alive and is now dead or gone,
-/// and its end marker has not arrived ([`Watch::ended`]). Checks at most every `every`,
-/// so a loop can call [`Watch::check`] on every wake.
+/// and its end marker has not arrived ([`Watch::ended`]).
+///
+/// Listing the domain's nodes costs about 1 ms here (iceoryx2 reads a few files per
+/// node), far too much for a 1 kHz loop. So the watch lists the nodes only until it has
+/// seen each peer (at most every [`LIST_EVERY`]), keeps the peer's process id, and from
+/// then on checks the process itself (`kill(pid, 0)`, about a microsecond) at most every
+/// `every`. Only after a loss does it list again, to tell a death from a clean exit.
 pub struct Watch {
-    peers: Vec<(&'static str, bool /* seen alive */, bool /* ended */)>,
+    peers: Vec<Peer>,
     every: Duration,
-    last: Option<Instant>,
+    last_check: Option<Instant>,
+    last_list: Option<Instant>,
 }
 
-/// How often a process looks at its peers' nodes by default: a lost peer is noticed
-/// within this bound plus one wake.
+#[derive(Debug, Clone)]
+struct Peer {
+    name: &'static str,
+    pid: Option<i32>,
+    ended: bool,
+}
+
+/// How often a process looks at its peers by default: a lost peer is noticed within this
+/// bound plus one wake.
 pub const WATCH_EVERY: Duration = Duration::from_millis(20);
+/// How often the node list is read while a peer has not been seen yet.
+pub const LIST_EVERY: Duration = Duration::from_millis(200);
+
+/// Whether process `pid` exists (a zombie counts until its parent reaps it).
+fn process_exists(pid: i32) -> bool {
+    // SAFETY: kill(2) with signal 0 only checks that the process exists.
+    let rc = unsafe { libc::kill(pid, 0) };
+    rc == 0 || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH)
+}
 
 impl Watch {
     pub fn new(peers: &[&'static str], every: Duration) -> Self {
-        Self { peers: peers.iter().map(|&p| (p, false, false)).collect(), every, last: None }
+        Self {
+            peers: peers.iter().map(|&name| Peer { name, pid: None, ended: false }).collect(),
+            every,
+            last_check: None,
+            last_list: None,
+        }
     }
 
     /// The peer's run is over (its end marker arrived): its leaving is no loss.
     pub fn ended(&mut self, peer: &str) {
         for p in &mut self.peers {
-            if p.0 == peer {
-                p.2 = true;
+            if p.name == peer {
+                p.ended = true;
             }
         }
     }
 
-    /// Looks at the peers' nodes if `every` has passed since the last look.
+    /// Looks at the peers if `every` has passed since the last look.
     pub fn check(&mut self, stack: &Stack) -> Result<Option<Lost>, StackError> {
-        if self.last.is_some_and(|t| t.elapsed() < self.every) {
+        if self.last_check.is_some_and(|t| t.elapsed() < self.every) {
             return Ok(None);
         }
-        self.last = Some(Instant::now());
-        self.check_now(&NodeTable::read(stack)?)
-    }
-
-    /// Looks at the peers in `nodes`.
-    pub fn check_now(&mut self, nodes: &NodeTable) -> Result<Option<Lost>, StackError> {
-        for p in &mut self.peers {
-            let state = nodes.state(p.0);
-            if state == PeerState::Alive {
-                p.1 = true;
-            } else if p.1 && !p.2 {
-                return Ok(Some(Lost { peer: p.0, state }));
+        self.last_check = Some(Instant::now());
+        let unseen = self.peers.iter().any(|p| p.pid.is_none() && !p.ended);
+        if unseen && self.last_list.is_none_or(|t| t.elapsed() >= LIST_EVERY) {
+            self.last_list = Some(Instant::now());
+            self.learn(&NodeTable::read(stack)?);
+        }
+        for p in &self.peers {
+            if let (Some(pid), false) = (p.pid, p.ended) {
+                if !process_exists(pid) {
+                    let state = NodeTable::read(stack)?.state(p.name);
+                    let state = if state == PeerState::Alive { PeerState::Absent } else { state };
+                    return Ok(Some(Lost { peer: p.name, state }));
+                }
             }
         }
         Ok(None)
+    }
+
+    /// Takes the process ids of the peers that `nodes` shows alive.
+    pub fn learn(&mut self, nodes: &NodeTable) {
+        for p in &mut self.peers {
+            if p.pid.is_none() {
+                p.pid = nodes.pids(p.name).first().copied();
+            }
+        }
     }
 }
