@@ -1,0 +1,226 @@
+"""The stack's contract in Python (docs/driver-contract.md): sample layouts, service
+names and QoS, event ids, node names, exit statuses, the domain rule and the scenario
+file. Shared by the example driver (plant_driver.py) and the outside reader
+(count_samples.py). Needs the iceoryx2 Python package, version 0.10.
+"""
+
+import ctypes
+import math
+import os
+import time
+import tomllib
+
+import iceoryx2 as iox2
+
+# Services (protocol::services).
+PLANT_STATE = "arm/plant/state"
+PLANT_STATE_NOTIFY = "arm/plant/state/notify"
+CONTROLLER_COMMAND = "arm/controller/command"
+CONTROLLER_COMMAND_NOTIFY = "arm/controller/command/notify"
+GATE_ACTUATION = "arm/gate/actuation"
+GATE_ACTUATION_NOTIFY = "arm/gate/actuation/notify"
+GATE_TICK_DONE = "arm/gate/tick-done"
+
+# Event ids.
+EVENT_NEW_SAMPLE = 1
+EVENT_TICK_DONE = 2
+EVENT_LAST_TICK_DONE = 3
+
+# Quality of service every process opens the pub-sub services with.
+MAX_READER_BUFFER = 2048
+LOOP_READER_BUFFER = 256
+MAX_PUBLISHERS = 2
+MAX_SUBSCRIBERS = 8
+HISTORY_SIZE = 0
+
+# Node names.
+NODE_PLANT, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR = "plant", "controller", "gate", "monitor"
+
+# Flags.
+FLAG_LAST_TICK = 1
+FLAG_END = 2
+NO_ACTUATION = 2**64 - 1  # actuation_seq_applied before the first actuation
+
+# Exit statuses.
+EXIT_FINISHED, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+EXIT_PEER_LOST = {NODE_PLANT: 3, NODE_CONTROLLER: 4, NODE_GATE: 5, NODE_MONITOR: 6}
+
+
+class PlantState(ctypes.Structure):
+    """arm/plant/state, 112 bytes, align 8, native byte order."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("tick", ctypes.c_uint64),
+        ("t_s", ctypes.c_double),
+        ("q_rad", ctypes.c_double),
+        ("q_dot_rad_s", ctypes.c_double),
+        ("torque_applied_nm", ctypes.c_double),
+        ("publish_ns", ctypes.c_uint64),
+        ("actuations_received", ctypes.c_uint64),
+        ("actuation_seq_applied", ctypes.c_uint64),
+        ("actuation_received_ns", ctypes.c_uint64),
+        ("actuation_answers_ns", ctypes.c_uint64),
+        ("lateness_ns", ctypes.c_uint64),
+        ("missed_deadlines", ctypes.c_uint64),
+        ("flags", ctypes.c_uint32),
+        ("_reserved", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "ArmPlantState"
+
+
+class ControllerCommand(ctypes.Structure):
+    """arm/controller/command, 104 bytes, align 8."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("tick", ctypes.c_uint64),
+        ("t_s", ctypes.c_double),
+        ("psi_nm", ctypes.c_double),
+        ("z1_rad", ctypes.c_double),
+        ("z2_rad_s", ctypes.c_double),
+        ("alpha1_rad_s", ctypes.c_double),
+        ("theta_hat", ctypes.c_double),
+        ("yd_rad", ctypes.c_double),
+        ("yd_dot_rad_s", ctypes.c_double),
+        ("state_publish_ns", ctypes.c_uint64),
+        ("publish_ns", ctypes.c_uint64),
+        ("flags", ctypes.c_uint32),
+        ("_reserved", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "ArmControllerCommand"
+
+
+class GateActuation(ctypes.Structure):
+    """arm/gate/actuation, 64 bytes, align 8."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("tick", ctypes.c_uint64),
+        ("t_s", ctypes.c_double),
+        ("u_nm", ctypes.c_double),
+        ("event_index", ctypes.c_uint64),
+        ("state_publish_ns", ctypes.c_uint64),
+        ("publish_ns", ctypes.c_uint64),
+        ("flags", ctypes.c_uint32),
+        ("_reserved", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "ArmGateActuation"
+
+
+assert ctypes.sizeof(PlantState) == 112 and ctypes.sizeof(ControllerCommand) == 104
+assert ctypes.sizeof(GateActuation) == 64
+
+
+def domain_config(domain):
+    """The iceoryx2 config of a domain: the prefix `<domain>_`."""
+    cfg = iox2.config.default()
+    cfg.global_cfg.prefix = iox2.FileName.new(domain + "_")
+    return cfg
+
+
+def monotonic_ns():
+    """CLOCK_MONOTONIC, ns: the clock of every timestamp in a sample."""
+    return time.clock_gettime_ns(time.CLOCK_MONOTONIC)
+
+
+class Stack:
+    """A node in a domain, with the stack's QoS for the clock ("stepped" or "realtime")."""
+
+    def __init__(self, domain, node_name, clock):
+        iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
+        self.config = domain_config(domain)
+        self.clock = clock
+        self.node = (
+            iox2.NodeBuilder.new()
+            .name(iox2.NodeName.new(node_name))
+            .config(self.config)
+            .create(iox2.ServiceType.Ipc)
+        )
+
+    def pubsub(self, name, payload):
+        return (
+            self.node.service_builder(iox2.ServiceName.new(name))
+            .publish_subscribe(payload)
+            # Stepped: nothing may be lost, writers wait. Realtime: the loop never waits.
+            .enable_safe_overflow(self.clock == "realtime")
+            .subscriber_max_buffer_size(MAX_READER_BUFFER)
+            .history_size(HISTORY_SIZE)
+            .max_publishers(MAX_PUBLISHERS)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .open_or_create()
+        )
+
+    def event(self, name):
+        return self.node.service_builder(iox2.ServiceName.new(name)).event().open_or_create()
+
+    def nodes(self):
+        """{name: [pid, ...]} of the domain's alive nodes, and the names of dead ones."""
+        alive, dead = {}, set()
+        for state in iox2.Node.list(iox2.ServiceType.Ipc, self.config):
+            details = state._0.details if hasattr(state._0, "details") else None
+            if details is None:
+                continue
+            name = details.name.as_str()
+            if isinstance(state, iox2.NodeState.Alive):
+                alive.setdefault(name, []).append(details.process_id)
+            elif isinstance(state, iox2.NodeState.Dead):
+                dead.add(name)
+        return alive, dead
+
+
+def process_exists(pid):
+    try:
+        os.kill(pid, 0)
+        return True
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+
+
+# The scenario file: the keys a plant reads, with the defaults the Rust loader uses.
+DEFAULTS = {
+    "plant": {"mass_kg": 1.0, "length_m": 0.5, "friction_nm_s_rad": 1.0, "gravity_m_s2": 9.8},
+    "disturbance": {"amplitude_nm": 1.0, "frequency_rad_s": 1.0},
+    "initial": {"q_rad": 1.0, "q_dot_rad_s": 1.5},
+    "simulation": {"sample_period_s": 0.001, "rk4_substeps": 10, "duration_s": 20.0},
+}
+
+# Command-line overrides the launcher passes: flag -> (section, key).
+OVERRIDES = {
+    "duration": ("simulation", "duration_s"),
+    "sample_period": ("simulation", "sample_period_s"),
+    "substeps": ("simulation", "rk4_substeps"),
+    "q0": ("initial", "q_rad"),
+    "q_dot0": ("initial", "q_dot_rad_s"),
+}
+
+
+def load_scenario(path, overrides):
+    """Reads the scenario TOML, fills the defaults and applies the overrides."""
+    with open(path, "rb") as f:
+        raw = tomllib.load(f)
+    scenario = {section: dict(values) for section, values in DEFAULTS.items()}
+    for section, values in raw.items():
+        if isinstance(values, dict) and section in scenario:
+            scenario[section].update(values)
+    for flag, (section, key) in OVERRIDES.items():
+        value = overrides.get(flag)
+        if value is not None:
+            scenario[section][key] = value
+    sim = scenario["simulation"]
+    h = sim["sample_period_s"]
+    if not (h > 0 and math.isfinite(h)):
+        raise ValueError(f"simulation.sample_period_s = {h}: must be a positive number of seconds")
+    scenario["ticks"] = round(sim["duration_s"] / h)
+    return scenario
