@@ -35,7 +35,7 @@ fn stack(
     let common = ["--domain", domain, "--clock", clock, "--duration", duration];
     let mut children = Vec::new();
     let start = Instant::now();
-    for name in ["monitor", "trigger", "controller", "plant"] {
+    for name in ["monitor", "gate", "controller", "plant"] {
         // The same wrappers launch.sh uses: taskset for the core, chrt for SCHED_FIFO
         // (control loop only, never the monitor).
         // Pinned like launch.sh: the loop on the given CPU, the monitor on the others.
@@ -47,7 +47,7 @@ fn stack(
         let priority = match name {
             "plant" => Some("50"),
             "controller" => Some("51"),
-            "trigger" => Some("52"),
+            "gate" => Some("52"),
             _ => None,
         };
         if let (true, Some(p)) = (fifo, priority) {

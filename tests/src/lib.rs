@@ -2,8 +2,9 @@
 //! `launch.sh` in a unique iceoryx2 domain, waits with a bound, and returns exit status,
 //! output and the parsed summary.
 //!
-//! Set `ARM_PLANT_CMD` to a hardware driver's command line to run every stack test
-//! against it instead of the simulated plant (it receives the plant's arguments).
+//! Set `ARM_PLANT_CMD` to a plant driver's command line to run the stack tests against
+//! it instead of the built-in plant (it receives the plant's arguments). The checks of
+//! the simulated arm itself (bit-identity with `sim`) always use the built-in plant.
 
 use std::io::{BufRead, BufReader, Read};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
@@ -43,6 +44,69 @@ pub fn binaries() -> Result<PathBuf> {
             Ok(root().join("target/release"))
         })
         .clone()
+}
+
+/// The plant command under test: `ARM_PLANT_CMD`, or None for the built-in plant.
+pub fn plant_cmd() -> Option<String> {
+    std::env::var("ARM_PLANT_CMD").ok().filter(|c| !c.trim().is_empty())
+}
+
+/// The plant under test as a command: `ARM_PLANT_CMD` split into words as launch.sh
+/// splits it, or the built-in plant binary.
+pub fn plant_command() -> Result<Command> {
+    match plant_cmd() {
+        Some(line) => {
+            let mut words = line.split_whitespace();
+            let first = words.next().ok_or("ARM_PLANT_CMD is empty")?;
+            let mut cmd = Command::new(first);
+            cmd.args(words);
+            Ok(cmd)
+        }
+        None => Ok(Command::new(binaries()?.join("plant"))),
+    }
+}
+
+/// A Python with the iceoryx2 (0.10) and mcap packages: a virtual environment in
+/// `target/py-venv`, made once (under a file lock, so parallel tests wait for one
+/// install) from the registry.
+pub fn python() -> Result<PathBuf> {
+    static MADE: OnceLock<std::result::Result<PathBuf, String>> = OnceLock::new();
+    MADE.get_or_init(|| {
+        let venv = root().join("target/py-venv");
+        let python = venv.join("bin/python");
+        let ready = venv.join(".ready");
+        std::fs::create_dir_all(root().join("target")).map_err(|e| format!("making target/: {e}"))?;
+        let lock = std::fs::File::create(root().join("target/py-venv.lock")).map_err(|e| format!("lock file: {e}"))?;
+        // SAFETY: flock(2) on a file we own; released when `lock` closes.
+        if unsafe { libc::flock(std::os::fd::AsRawFd::as_raw_fd(&lock), libc::LOCK_EX) } != 0 {
+            return Err("locking target/py-venv.lock".into());
+        }
+        if !ready.exists() {
+            let run = |cmd: &mut Command, what: &str| -> Result<()> {
+                let out = cmd.output().map_err(|e| format!("{what}: {e}"))?;
+                if out.status.success() {
+                    Ok(())
+                } else {
+                    Err(format!("{what} failed:\n{}", String::from_utf8_lossy(&out.stderr)))
+                }
+            };
+            run(Command::new("python3").args(["-m", "venv"]).arg(&venv), "python3 -m venv target/py-venv")?;
+            run(
+                Command::new(&python)
+                    .args(["-m", "pip", "install", "-q", "-r"])
+                    .arg(root().join("examples/python/requirements.txt")),
+                "pip install -r examples/python/requirements.txt",
+            )?;
+            std::fs::write(&ready, "").map_err(|e| format!("{}: {e}", ready.display()))?;
+        }
+        Ok(python)
+    })
+    .clone()
+}
+
+/// The example Python driver as a plant command line.
+pub fn python_driver_cmd() -> Result<String> {
+    Ok(format!("{} {}", python()?.display(), root().join("examples/python/plant_driver.py").display()))
 }
 
 /// A domain no other test (or run) uses: tag, process id and a counter.
@@ -221,6 +285,7 @@ pub struct Stack {
     pub domain: String,
     pub out: tempfile::TempDir,
     args: Vec<String>,
+    plant: Option<String>,
 }
 
 /// A finished stack run.
@@ -237,7 +302,21 @@ impl Stack {
             domain: unique_domain(tag),
             out: tempfile::tempdir().map_err(|e| format!("making a temp dir: {e}"))?,
             args: Vec::new(),
+            plant: plant_cmd(),
         })
+    }
+
+    /// Runs the built-in simulated plant whatever `ARM_PLANT_CMD` says: for checks of the
+    /// simulated arm itself.
+    pub fn builtin_plant(mut self) -> Self {
+        self.plant = None;
+        self
+    }
+
+    /// Runs `cmd` as the plant.
+    pub fn plant(mut self, cmd: impl Into<String>) -> Self {
+        self.plant = Some(cmd.into());
+        self
     }
 
     /// Adds launch.sh arguments.
@@ -249,7 +328,7 @@ impl Stack {
     fn command(&self) -> Command {
         let mut cmd = Command::new(root().join("launch.sh"));
         cmd.arg("--no-build").arg("--domain").arg(&self.domain).arg("--out").arg(self.out.path());
-        if let Ok(plant) = std::env::var("ARM_PLANT_CMD") {
+        if let Some(plant) = &self.plant {
             cmd.arg("--plant-cmd").arg(plant);
         }
         cmd.args(&self.args).current_dir(root());
@@ -331,4 +410,22 @@ pub fn mcap_counts(path: &Path) -> Result<std::collections::BTreeMap<String, u64
 pub fn events_rows(path: &Path) -> Result<Vec<monitor::records::EventRow>> {
     let mut r = csv::Reader::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?;
     r.deserialize().map(|row| row.map_err(|e| format!("{}: {e}", path.display()))).collect()
+}
+
+/// The JSON messages of one topic of an MCAP file, in file order.
+pub fn mcap_messages(path: &Path, topic: &str) -> Result<Vec<serde_json::Value>> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut out = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).map_err(|e| format!("{}: {e}", path.display()))? {
+        let m = m.map_err(|e| format!("{}: {e}", path.display()))?;
+        if m.channel.topic == topic {
+            out.push(serde_json::from_slice(&m.data).map_err(|e| format!("message not JSON: {e}"))?);
+        }
+    }
+    Ok(out)
+}
+
+/// The `u64` field `key` of a JSON message.
+pub fn field(v: &serde_json::Value, key: &str) -> u64 {
+    v.get(key).and_then(serde_json::Value::as_u64).unwrap_or_else(|| panic!("message without {key}: {v}"))
 }

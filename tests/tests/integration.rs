@@ -4,5 +4,7 @@
 mod stepped;
 // realtime clock: traffic counts, no loss, tracking as in the reference
 mod realtime;
-// start-up, shutdown, signals and dead processes
+// the launcher, plants that break the contract, outside readers
 mod lifecycle;
+// what any plant must do (runs against ARM_PLANT_CMD when set)
+mod conformance;

@@ -1,68 +1,6 @@
-use std::process::Command;
 use std::time::{Duration, Instant};
 
-use tests::{binaries, processes_in_domain, shm_leftovers, unique_domain, Spawned, Stack};
-
-/// A plant whose readers never come waits a bounded time and names what is missing.
-#[test]
-fn plant_without_readers_fails_clearly() {
-    let domain = unique_domain("alone");
-    let mut cmd = Command::new(binaries().unwrap().join("plant"));
-    cmd.args(["--domain", &domain, "--wait-readers-s", "1"]).current_dir(tests::root());
-    let start = Instant::now();
-    let out = Spawned::spawn(cmd).unwrap().wait(Duration::from_secs(20)).unwrap();
-    out.expect_code(1, "lonely plant");
-    assert!(start.elapsed() < Duration::from_secs(15));
-    assert!(out.stderr.contains("still missing"), "{}", out.stderr);
-    assert!(out.stderr.contains("controller"), "{}", out.stderr);
-    assert!(out.stderr.contains("--wait-readers-s"), "{}", out.stderr);
-    // The plant released its ports on the way out; only the domain's management file is
-    // left, and that is the owner's (launch.sh's, here this test's) to remove.
-    let left = shm_leftovers(&domain);
-    assert!(left.iter().all(|f| f.ends_with(".global_mgmt")), "the failed plant left {left:?}");
-    for f in left {
-        let _ = std::fs::remove_file(f);
-    }
-    assert!(shm_leftovers(&domain).is_empty());
-}
-
-/// SIGINT to the launcher mid-run: every process gone within a second or so, the monitor
-/// prints what it has, nothing left in /dev/shm.
-#[test]
-fn sigint_stops_everything_and_leaves_nothing() {
-    let stack = Stack::new("sigint").unwrap();
-    let mut running = stack.spawn().unwrap();
-    running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
-    assert_eq!(processes_in_domain(&stack.domain).len(), 4, "all four processes run");
-    let stopped = Instant::now();
-    running.signal(libc::SIGINT);
-    let out = running.wait(Duration::from_secs(10)).unwrap();
-    let took = stopped.elapsed();
-    out.expect_code(130, "interrupted launcher");
-    assert!(took < Duration::from_secs(3), "stopping took {took:?}");
-    assert!(out.stdout.contains("INTERRUPTED"), "the monitor's report:\n{}", out.stdout);
-    assert!(out.stdout.contains("traffic"), "{}", out.stdout);
-    let run = stack.finish(out);
-    let s = run.summary.expect("summary written on interrupt");
-    assert!(s.interrupted && s.ticks > 0 && s.ticks < 20_000);
-    stack.assert_clean();
-}
-
-/// A process that dies: the launcher stops the others, says who died and how, exits 1.
-#[test]
-fn a_dead_controller_stops_the_stack() {
-    let stack = Stack::new("dead").unwrap();
-    let mut running = stack.spawn().unwrap();
-    running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
-    let procs = processes_in_domain(&stack.domain);
-    let (pid, _) = procs.iter().find(|(_, cmd)| cmd.contains("release/controller")).expect("controller runs");
-    // SAFETY: kill(2) on a process this test's stack started.
-    unsafe { libc::kill(*pid as i32, libc::SIGKILL) };
-    let out = running.wait(Duration::from_secs(10)).unwrap();
-    out.expect_code(1, "launcher after a death");
-    assert!(out.stderr.contains("controller died (killed by signal 9"), "{}", out.stderr);
-    stack.assert_clean();
-}
+use tests::{python, root, Spawned, Stack};
 
 /// The launcher rejects a bad parameter with its name and rule, before starting anything.
 #[test]
@@ -75,5 +13,70 @@ fn launcher_rejects_bad_parameters() {
         "{}",
         run.outcome.stderr
     );
+    stack.assert_clean();
+}
+
+fn rogue_plant(mode: &str, tick: u32) -> String {
+    format!("{} {} {mode} {tick}", python().unwrap().display(), root().join("tests/fixtures/rogue_plant.py").display())
+}
+
+/// A plant that ends cleanly but never sends its end marker: the others notice that it
+/// left, stop within a bound, the monitor reports the run incomplete, and the launcher
+/// exits 1 naming the plant.
+#[test]
+fn a_plant_without_end_marker_makes_the_run_incomplete() {
+    let stack = Stack::new("noend").unwrap().plant(rogue_plant("no-end-marker", 1500)).args(["--duration", "3"]);
+    let start = Instant::now();
+    let run = stack.run(Duration::from_secs(60)).unwrap();
+    run.outcome.expect_code(1, "launcher after a plant without end marker");
+    let err = &run.outcome.stderr;
+    assert!(err.contains("the plant left the run without its end-of-run marker"), "{err}");
+    assert!(err.contains("run INCOMPLETE"), "{err}");
+    // 1.5 s of run, then the loss is seen within ~20 ms: far inside 8 s.
+    assert!(start.elapsed() < Duration::from_secs(8), "took {:?}", start.elapsed());
+    let s = run.summary.expect("the monitor still writes its summary");
+    assert!(s.incomplete.as_deref().is_some_and(|w| w.contains("plant")), "{:?}", s.incomplete);
+    assert_eq!(s.ticks, 1500, "the monitor has every tick up to the loss");
+    assert!(run.outcome.stdout.contains("INCOMPLETE"), "{}", run.outcome.stdout);
+    stack.assert_clean();
+}
+
+/// A plant that dies mid-run: the launcher names it and exits 1 within seconds.
+#[test]
+fn a_plant_dying_mid_run_is_named() {
+    let stack = Stack::new("dieplant").unwrap().plant(rogue_plant("die-at", 800)).args(["--duration", "3"]);
+    let start = Instant::now();
+    let run = stack.run(Duration::from_secs(60)).unwrap();
+    run.outcome.expect_code(1, "launcher after the plant died");
+    assert!(run.outcome.stderr.contains("plant died (killed by signal 9"), "{}", run.outcome.stderr);
+    assert!(start.elapsed() < Duration::from_secs(8), "took {:?}", start.elapsed());
+    stack.assert_clean();
+}
+
+/// An outside reader (the Python example) started before the run counts exactly what
+/// the monitor counts, and its presence neither blocks nor satisfies the start-up wait.
+#[test]
+fn an_outside_reader_counts_what_the_monitor_counts() {
+    let stack = Stack::new("outside").unwrap().args(["--duration", "2"]);
+    let mut reader = std::process::Command::new(python().unwrap());
+    reader
+        .arg(root().join("examples/python/count_samples.py"))
+        .args(["--domain", &stack.domain, "--clock", "realtime", "--timeout-s", "60"])
+        .current_dir(root());
+    let mut reader = Spawned::spawn(reader).unwrap();
+    reader.wait_for_stderr("reading domain", Duration::from_secs(30)).unwrap();
+    let run = stack.run(Duration::from_secs(60)).unwrap();
+    run.outcome.expect_code(0, "stack with an outside reader");
+    let counted = reader.wait(Duration::from_secs(30)).unwrap();
+    counted.expect_code(0, "outside reader");
+    let got: serde_json::Value = serde_json::from_str(counted.stdout.trim()).unwrap();
+    let sv = run.summary.unwrap().services.unwrap();
+    for (service, count) in
+        [("arm/plant/state", sv.state), ("arm/controller/command", sv.command), ("arm/gate/actuation", sv.actuation)]
+    {
+        assert_eq!(got[service]["received"].as_u64(), Some(count.received), "{service}: {got}");
+        assert_eq!(got[service]["sent"].as_u64(), Some(count.sent), "{service}: {got}");
+    }
+    assert_eq!(sv.state.sent, 2000);
     stack.assert_clean();
 }

@@ -4,12 +4,17 @@ use tests::{events_rows, mcap_counts, reference, Stack};
 
 const BOUND: Duration = Duration::from_secs(120);
 
-/// The stepped stack's trace and summary must be the `sim` reference's, bit for bit.
+/// The stepped stack's trace and summary must be the `sim` reference's, bit for bit: a
+/// check of the simulated arm, so it always runs the built-in plant (`sim_plant_*`).
 fn equals_reference(tag: &str, config: &str, extra: &[&str]) {
     let mut args = vec!["--config", config];
     args.extend_from_slice(extra);
     let (expected, expected_trace) = reference(&args).unwrap();
-    let stack = Stack::new(tag).unwrap().args(["--clock", "stepped", "--config", config]).args(extra.iter().copied());
+    let stack = Stack::new(tag)
+        .unwrap()
+        .builtin_plant()
+        .args(["--clock", "stepped", "--config", config])
+        .args(extra.iter().copied());
     let run = stack.run(BOUND).unwrap();
     run.outcome.expect_code(0, "stepped stack");
     let mut got = run.summary.expect("the monitor wrote summary.json");
@@ -39,19 +44,19 @@ fn equals_reference(tag: &str, config: &str, extra: &[&str]) {
 }
 
 #[test]
-fn tc3_equals_the_reference() {
+fn sim_plant_tc3_equals_the_reference() {
     equals_reference("steptc3", "config/paper-tc3.toml", &[]);
 }
 
 #[test]
-fn fixed_threshold_equals_the_reference() {
+fn sim_plant_fixed_threshold_equals_the_reference() {
     equals_reference("stepfix", "config/fixed-threshold.toml", &[]);
 }
 
 /// Two stacks at once in two domains: each equals its own reference, so neither saw the other.
 #[test]
-fn two_domains_do_not_cross_talk() {
-    let a = Stack::new("crossa").unwrap().args([
+fn sim_plant_two_domains_do_not_cross_talk() {
+    let a = Stack::new("crossa").unwrap().builtin_plant().args([
         "--clock",
         "stepped",
         "--config",
@@ -59,7 +64,7 @@ fn two_domains_do_not_cross_talk() {
         "--duration",
         "5",
     ]);
-    let b = Stack::new("crossb").unwrap().args([
+    let b = Stack::new("crossb").unwrap().builtin_plant().args([
         "--clock",
         "stepped",
         "--config",

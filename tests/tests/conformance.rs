@@ -1,0 +1,122 @@
+//! The conformance suite: what any plant (the built-in one, or the driver that
+//! `ARM_PLANT_CMD` names) must do to keep the contract of docs/driver-contract.md.
+//! `cargo nextest run -p tests -E 'test(conformance)'`.
+
+use std::time::{Duration, Instant};
+
+use tests::{field, mcap_messages, plant_command, processes_in_domain, shm_leftovers, unique_domain, Spawned, Stack};
+
+const BOUND: Duration = Duration::from_secs(90);
+
+/// Alone, the plant waits a bounded time and names each process that is missing.
+#[test]
+fn conformance_startup_wait_is_bounded_and_names_the_missing() {
+    let domain = unique_domain("alone");
+    let mut cmd = plant_command().unwrap();
+    cmd.args(["--domain", &domain, "--wait-readers-s", "1", "--config", "config/paper-tc3.toml"])
+        .current_dir(tests::root());
+    let start = Instant::now();
+    let out = Spawned::spawn(cmd).unwrap().wait(Duration::from_secs(30)).unwrap();
+    out.expect_code(1, "a plant alone");
+    assert!(start.elapsed() < Duration::from_secs(20), "the wait was not bounded: {:?}", start.elapsed());
+    for needed in ["controller", "gate", "monitor", "--wait-readers-s"] {
+        assert!(out.stderr.contains(needed), "the error does not name {needed:?}:\n{}", out.stderr);
+    }
+    // Only the domain's management file may be left: the owner (here the test) removes it.
+    let left = shm_leftovers(&domain);
+    assert!(left.iter().all(|f| f.ends_with(".global_mgmt")), "the failed plant left {left:?}");
+    for f in left {
+        let _ = std::fs::remove_file(f);
+    }
+}
+
+/// Stepped: every tick published once, in order, ending with an end marker that counts
+/// them; every actuation the gate sent taken by the plant; nothing lost or stale.
+#[test]
+fn conformance_stepped_run_is_complete_and_in_order() {
+    let stack = Stack::new("cstep").unwrap().args(["--clock", "stepped", "--duration", "2"]);
+    let run = stack.run(BOUND).unwrap();
+    run.outcome.expect_code(0, "stepped run");
+    let s = run.summary.expect("summary.json");
+    let sv = s.services.expect("traffic");
+    assert_eq!((s.ticks, sv.state.sent, sv.state.received), (2000, 2000, 2000));
+    assert_eq!(sv.actuation_received_by_plant, Some(sv.actuation.sent), "the plant took every actuation");
+    assert_eq!(sv.actuation.sent, s.events);
+    assert_eq!(sv.state.lost + sv.state.stale + sv.actuation.lost, 0);
+    let states = mcap_messages(&stack.out.path().join("run.mcap"), "arm/plant/state").unwrap();
+    assert_eq!(states.len(), 2000);
+    for (k, m) in states.iter().enumerate() {
+        assert_eq!((field(m, "seq"), field(m, "tick")), (k as u64, k as u64), "sample {k}");
+    }
+    assert!(s.final_state.is_some(), "the end marker carries the final state");
+    stack.assert_clean();
+}
+
+/// Realtime: the period is held (measured from the publication times the plant stamps,
+/// not from its own lateness figures), and every actuation reaches it.
+#[test]
+fn conformance_realtime_holds_the_period() {
+    let stack = Stack::new("crt").unwrap().args(["--duration", "3"]);
+    let run = stack.run(BOUND).unwrap();
+    run.outcome.expect_code(0, "realtime run");
+    let s = run.summary.expect("summary.json");
+    let sv = s.services.expect("traffic");
+    assert_eq!((sv.state.sent, sv.state.lost, sv.actuation.lost), (3000, 0, 0));
+    assert_eq!(sv.actuation_received_by_plant, Some(sv.actuation.sent));
+    let states = mcap_messages(&stack.out.path().join("run.mcap"), "arm/plant/state").unwrap();
+    let stamps: Vec<u64> = states.iter().map(|m| field(m, "publish_ns")).collect();
+    assert!(stamps.windows(2).all(|w| w[1] > w[0]), "publication times must rise");
+    let mean_period_s = (stamps[stamps.len() - 1] - stamps[0]) as f64 / (stamps.len() - 1) as f64 / 1e9;
+    // Absolute deadlines cannot drift: over 3 s the mean period is h within 1 %, however
+    // noisy the machine (a late tick is late, not a longer period).
+    assert!((mean_period_s - 1e-3).abs() < 1e-5, "mean period {mean_period_s} s for h = 1 ms");
+    stack.assert_clean();
+}
+
+/// SIGINT to the launcher mid-run: every process gone within a second or so, the monitor
+/// prints what it has, nothing left in /dev/shm.
+#[test]
+fn conformance_ctrl_c_stops_everything_and_leaves_nothing() {
+    let stack = Stack::new("sigint").unwrap();
+    let mut running = stack.spawn().unwrap();
+    running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
+    assert_eq!(processes_in_domain(&stack.domain).len(), 4, "all four processes run");
+    let stopped = Instant::now();
+    running.signal(libc::SIGINT);
+    let out = running.wait(Duration::from_secs(10)).unwrap();
+    let took = stopped.elapsed();
+    out.expect_code(130, "interrupted launcher");
+    assert!(took < Duration::from_secs(3), "stopping took {took:?}");
+    assert!(out.stdout.contains("INTERRUPTED"), "the monitor's report:\n{}", out.stdout);
+    let run = stack.finish(out);
+    let s = run.summary.expect("summary written on interrupt");
+    assert!(s.interrupted && s.ticks > 0 && s.ticks < 20_000);
+    stack.assert_clean();
+}
+
+/// A loop process killed mid-run: the launcher stops the rest, names it, exits 1.
+fn a_dead_peer_stops_the_stack(tag: &str, binary: &str) {
+    let stack = Stack::new(tag).unwrap();
+    let mut running = stack.spawn().unwrap();
+    running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
+    let procs = processes_in_domain(&stack.domain);
+    let suffix = format!("release/{binary}");
+    let (pid, _) =
+        procs.iter().find(|(_, cmd)| cmd.split(' ').next().is_some_and(|c| c.ends_with(&suffix))).expect("runs");
+    // SAFETY: kill(2) on a process this test's stack started.
+    unsafe { libc::kill(*pid as i32, libc::SIGKILL) };
+    let out = running.wait(Duration::from_secs(10)).unwrap();
+    out.expect_code(1, "launcher after a death");
+    assert!(out.stderr.contains(&format!("{binary} died (killed by signal 9")), "{}", out.stderr);
+    stack.assert_clean();
+}
+
+#[test]
+fn conformance_a_dead_controller_stops_the_stack() {
+    a_dead_peer_stops_the_stack("deadc", "controller");
+}
+
+#[test]
+fn conformance_a_dead_gate_stops_the_stack() {
+    a_dead_peer_stops_the_stack("deadg", "gate");
+}
