@@ -47,3 +47,32 @@ pub fn exit<E: std::fmt::Display>(process: &str, outcome: Result<LoopEnd, E>) ->
         }
     }
 }
+
+/// The command line of a process that takes only the stack's arguments.
+#[derive(Debug, clap::Parser)]
+#[command(version)]
+struct ProcessArgs {
+    #[command(flatten)]
+    stack: StackArgs,
+}
+
+/// The whole `main` of a process that takes only the stack's arguments (the controller,
+/// the gate): parses them (`--help` says `about`), loads the scenario, runs `body` and
+/// exits by the stack's convention.
+pub fn main<E>(
+    process: &'static str,
+    about: &'static str,
+    body: impl FnOnce(&Scenario, &StackArgs) -> Result<LoopEnd, E>,
+) -> !
+where
+    E: std::fmt::Display + From<ConfigError>,
+{
+    use clap::{CommandFactory, FromArgMatches};
+    let matches = ProcessArgs::command().name(process).about(about).get_matches();
+    let args = match ProcessArgs::from_arg_matches(&matches) {
+        Ok(a) => a,
+        Err(e) => e.exit(),
+    };
+    let outcome = args.stack.scenario().map_err(E::from).and_then(|scenario| body(&scenario, &args.stack));
+    exit(process, outcome)
+}
