@@ -396,7 +396,7 @@ mod tests {
 
     impl FakeLink {
         fn gate(&mut self, s: &PlantState) {
-            if s.tick % 3 == 0 {
+            if s.tick.is_multiple_of(3) {
                 let n = self.events_sent;
                 self.events_sent += 1;
                 self.queued.push(GateActuation {
