@@ -49,6 +49,18 @@ pub enum Wake {
     Lost(Lost),
 }
 
+impl Wake {
+    /// How the run ends if a wait returned this: None to go on (ready) or on a timeout,
+    /// which each wait treats in its own way.
+    fn end(self) -> Option<LoopEnd> {
+        match self {
+            Wake::Ready | Wake::TimedOut => None,
+            Wake::Interrupted => Some(LoopEnd::Interrupted),
+            Wake::Lost(lost) => Some(LoopEnd::PeerLost(lost)),
+        }
+    }
+}
+
 /// Takes an actuation the moment it arrives, with its receipt time (CLOCK_MONOTONIC ns).
 pub type Intake = Arc<dyn Fn(&GateActuation, u64) + Send + Sync>;
 
@@ -221,16 +233,15 @@ fn run_loop<D: Driver + 'static, L: Link>(
         link.start_intake(Arc::new(move |a: &GateActuation, at_ns: u64| lock(&shared).actuate(a, at_ns)))?;
     }
     // No sample may be lost to start-up order: every peer must be connected first.
-    match link.wait_for_peers(options.wait_peers)? {
-        (Wake::Ready, _) => {}
-        (Wake::Interrupted, _) => return Ok(report(LoopEnd::Interrupted, 0, core, 0)),
-        (Wake::Lost(lost), _) => return Ok(report(LoopEnd::PeerLost(lost), 0, core, 0)),
-        (Wake::TimedOut, missing) => {
-            return Err(HostError::PeersMissing {
-                waited_s: options.wait_peers.as_secs_f64(),
-                missing: missing.join("; "),
-            })
-        }
+    let (wake, missing) = link.wait_for_peers(options.wait_peers)?;
+    if let Some(end) = wake.end() {
+        return Ok(report(end, 0, core, 0));
+    }
+    if wake == Wake::TimedOut {
+        return Err(HostError::PeersMissing {
+            waited_s: options.wait_peers.as_secs_f64(),
+            missing: missing.join("; "),
+        });
     }
 
     let h = scenario.h_s();
@@ -246,12 +257,8 @@ fn run_loop<D: Driver + 'static, L: Link>(
         match clock {
             Clock::Realtime => {
                 let deadline = start_ns + k * period_ns;
-                match link.sleep_until(deadline) {
-                    Wake::Ready => {}
-                    Wake::Lost(lost) => return Ok(report(LoopEnd::PeerLost(lost), published, core, missed)),
-                    Wake::Interrupted | Wake::TimedOut => {
-                        return Ok(report(LoopEnd::Interrupted, published, core, missed))
-                    }
+                if let Some(end) = link.sleep_until(deadline).end() {
+                    return Ok(report(end, published, core, missed));
                 }
                 let lateness_ns = link.now_ns().saturating_sub(deadline);
                 if lateness_ns > tolerance_ns {
@@ -274,13 +281,12 @@ fn run_loop<D: Driver + 'static, L: Link>(
                 link.publish(state)?;
                 published += 1;
                 // Tick k+1 starts only when the gate has decided tick k.
-                match link.wait_tick_done(false, options.step_timeout)? {
-                    Wake::Ready => {}
-                    Wake::Interrupted => return Ok(report(LoopEnd::Interrupted, published, core, missed)),
-                    Wake::Lost(lost) => return Ok(report(LoopEnd::PeerLost(lost), published, core, missed)),
-                    Wake::TimedOut => {
-                        return Err(HostError::TickTimeout { tick: k, timeout_s: options.step_timeout.as_secs_f64() })
-                    }
+                let wake = link.wait_tick_done(false, options.step_timeout)?;
+                if let Some(end) = wake.end() {
+                    return Ok(report(end, published, core, missed));
+                }
+                if wake == Wake::TimedOut {
+                    return Err(HostError::TickTimeout { tick: k, timeout_s: options.step_timeout.as_secs_f64() });
                 }
                 let mut c = lock(core);
                 link.take_actuations(&mut |a, at_ns| c.actuate(a, at_ns))?;
@@ -294,21 +300,22 @@ fn run_loop<D: Driver + 'static, L: Link>(
 
     if clock == Clock::Realtime && n > 0 {
         // Count the last tick's actuation too: wait (bounded) until the gate has decided it.
-        match link.wait_tick_done(true, options.step_timeout)? {
-            Wake::Ready => {}
-            Wake::Interrupted => return Ok(report(LoopEnd::Interrupted, published, core, missed)),
-            Wake::Lost(lost) => return Ok(report(LoopEnd::PeerLost(lost), published, core, missed)),
-            Wake::TimedOut => eprintln!(
+        let wake = link.wait_tick_done(true, options.step_timeout)?;
+        if let Some(end) = wake.end() {
+            return Ok(report(end, published, core, missed));
+        }
+        if wake == Wake::TimedOut {
+            eprintln!(
                 "plant: warning: the gate did not confirm the last tick within {} s",
                 options.step_timeout.as_secs_f64()
-            ),
+            );
         }
         link.stop_intake()?;
     }
     // The end marker carries the final state x(N·h) and, as its seq, the number of data
     // samples sent.
     let end = lock(core).sample(scenario, published, 0, missed, 0).map_err(drive)?;
-    link.publish_end(PlantState { t_s: scenario.time_of_tick(published), ..end })?;
+    link.publish_end(end)?;
     Ok(report(LoopEnd::Finished, published, core, missed))
 }
 

@@ -11,7 +11,7 @@ use protocol::services::{
     Clock, EVENT_LAST_TICK_DONE, EVENT_TICK_DONE, GATE_TICK_DONE, LOOP_READER_BUFFER, NODE_CONTROLLER, NODE_GATE,
     NODE_PLANT,
 };
-use runtime::peers::{missing_peers, Lost, Watch, WATCH_EVERY};
+use runtime::peers::{Lost, StartupCheck, Watch, WATCH_EVERY};
 use runtime::{termination_requested, Reader, Stack, StackError, Writer};
 
 use crate::host::{HostError, Intake, Link, Wake};
@@ -56,8 +56,9 @@ impl StackLink {
 impl Link for StackLink {
     fn wait_for_peers(&mut self, bound: Duration) -> Result<(Wake, Vec<String>), HostError> {
         let start = Instant::now();
+        let check = StartupCheck::open(&self.stack)?;
         loop {
-            let missing = missing_peers(&self.stack)?;
+            let missing = check.missing(&self.stack)?;
             if missing.is_empty() {
                 return Ok((Wake::Ready, missing));
             }
@@ -89,7 +90,7 @@ impl Link for StackLink {
                     |e| done |= e.id == EVENT_LAST_TICK_DONE || (!last_only && e.id == EVENT_TICK_DONE),
                     WAIT_SLICE,
                 )
-                .map_err(|e| StackError { what: format!("waiting on {GATE_TICK_DONE}"), detail: format!("{e:?}") })?;
+                .map_err(StackError::on(format!("waiting on {GATE_TICK_DONE}")))?;
             if done {
                 return Ok(Wake::Ready);
             }
@@ -206,10 +207,9 @@ impl IntakeThread {
                     let stopping = thread_stop.load(Ordering::Acquire);
                     // Woken at once by a notification; the slice bounds how late `stop`
                     // and a lost peer are seen.
-                    listener.timed_wait(|_| {}, WAIT_SLICE).map_err(|e| StackError {
-                        what: "waiting on arm/gate/actuation/notify".into(),
-                        detail: format!("{e:?}"),
-                    })?;
+                    listener
+                        .timed_wait(|_| {}, WAIT_SLICE)
+                        .map_err(StackError::on(format!("waiting on {}", GateActuation::NOTIFY)))?;
                     while let Some(a) = reader.take()? {
                         if !a.is_end() {
                             intake(&a, monotonic_ns());

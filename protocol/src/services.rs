@@ -124,9 +124,13 @@ pub struct StackError {
     pub detail: String,
 }
 
-fn err(what: impl Into<String>) -> impl FnOnce(&dyn std::fmt::Debug) -> StackError {
-    let what = what.into();
-    move |e| StackError { what, detail: format!("{e:?}") }
+impl StackError {
+    /// A `map_err` adapter that keeps what was being done and iceoryx2's reason:
+    /// `.map_err(StackError::on("sending arm/plant/state"))`.
+    pub fn on<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> StackError {
+        let what = what.into();
+        move |e| StackError { what, detail: format!("{e:?}") }
+    }
 }
 
 /// Checks a domain name: 1–40 of `[A-Za-z0-9_-]`, because it becomes a file-name prefix.
@@ -154,7 +158,7 @@ pub fn domain_config(domain: &str) -> Result<Config, StackError> {
     validate_domain(domain)?;
     let mut cfg = Config::default();
     cfg.global.prefix =
-        FileName::new(domain_prefix(domain).as_bytes()).map_err(|e| err(format!("--domain {domain:?}"))(&e))?;
+        FileName::new(domain_prefix(domain).as_bytes()).map_err(StackError::on(format!("--domain {domain:?}")))?;
     Ok(cfg)
 }
 
@@ -162,7 +166,7 @@ pub fn domain_config(domain: &str) -> Result<Config, StackError> {
 /// the Python bindings see the stack's services only with the domain's prefix.
 pub fn domain_config_file(domain: &str) -> Result<String, StackError> {
     let cfg = domain_config(domain)?;
-    toml::to_string(&cfg).map_err(|e| err(format!("writing the iceoryx2 config of domain {domain:?}"))(&e))
+    toml::to_string(&cfg).map_err(StackError::on(format!("writing the iceoryx2 config of domain {domain:?}")))
 }
 
 #[cfg(test)]

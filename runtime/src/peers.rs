@@ -10,12 +10,13 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
 use protocol::messages::{ControllerCommand, GateActuation, PlantState};
 use protocol::services::{
     StackError, CONTROLLER_COMMAND_NOTIFY, GATE_TICK_DONE, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, PLANT_STATE_NOTIFY,
 };
 
-use crate::stack::{err, Stack};
+use crate::stack::Stack;
 
 /// How a peer's node stands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -67,7 +68,7 @@ impl NodeTable {
             }
             CallbackProgression::Continue
         })
-        .map_err(|e| err("listing the nodes of the domain")(&e))?;
+        .map_err(StackError::on("listing the nodes of the domain"))?;
         Ok(table)
     }
 
@@ -104,17 +105,41 @@ struct Need {
     what: &'static str,
 }
 
-/// What the plant still waits for before tick 0, in words, one entry per process; empty
-/// when the controller, the gate and the monitor are running and each has opened every
-/// port it uses, so no sample of the run can be lost to start-up order.
-pub fn missing_peers(stack: &Stack) -> Result<Vec<String>, StackError> {
+/// The plant's start-up check: what it still waits for before tick 0, in words, one
+/// entry per process; empty when the controller, the gate and the monitor are running
+/// and each has opened every port it uses, so no sample of the run can be lost to
+/// start-up order.
+pub struct StartupCheck {
+    state: pubsub_factory::PortFactory<ipc::Service, PlantState, ()>,
+    command: pubsub_factory::PortFactory<ipc::Service, ControllerCommand, ()>,
+    actuation: pubsub_factory::PortFactory<ipc::Service, GateActuation, ()>,
+    state_notify: event_factory::PortFactory<ipc::Service>,
+    command_notify: event_factory::PortFactory<ipc::Service>,
+    tick_done: event_factory::PortFactory<ipc::Service>,
+}
+
+impl StartupCheck {
+    /// Opens the services whose ports the check looks at (once: the wait asks often).
+    pub fn open(stack: &Stack) -> Result<Self, StackError> {
+        Ok(Self {
+            state: stack.pubsub::<PlantState>()?,
+            command: stack.pubsub::<ControllerCommand>()?,
+            actuation: stack.pubsub::<GateActuation>()?,
+            state_notify: stack.event(PLANT_STATE_NOTIFY)?,
+            command_notify: stack.event(CONTROLLER_COMMAND_NOTIFY)?,
+            tick_done: stack.event(GATE_TICK_DONE)?,
+        })
+    }
+
+    /// What the plant still waits for, in words; empty when every peer is ready.
+    pub fn missing(&self, stack: &Stack) -> Result<Vec<String>, StackError> {
+        missing_peers(stack, self)
+    }
+}
+
+fn missing_peers(stack: &Stack, services: &StartupCheck) -> Result<Vec<String>, StackError> {
     let nodes = NodeTable::read(stack)?;
-    let state = stack.pubsub::<PlantState>()?;
-    let command = stack.pubsub::<ControllerCommand>()?;
-    let actuation = stack.pubsub::<GateActuation>()?;
-    let state_notify = stack.event(PLANT_STATE_NOTIFY)?;
-    let command_notify = stack.event(CONTROLLER_COMMAND_NOTIFY)?;
-    let tick_done = stack.event(GATE_TICK_DONE)?;
+    let StartupCheck { state, command, actuation, state_notify, command_notify, tick_done } = services;
 
     let mut have: Vec<(&'static str, &'static str)> = Vec::new();
     let owners = |ids: Vec<u128>, what: &'static str, have: &mut Vec<(&'static str, &'static str)>| {

@@ -9,7 +9,7 @@ use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe 
 use protocol::messages::{monotonic_ns, Sample};
 use protocol::services::{StackError, EVENT_NEW_SAMPLE};
 
-use crate::stack::{err, Stack};
+use crate::stack::Stack;
 
 /// The publisher of one service with its notifier. It owns `seq`: data samples are
 /// numbered 0, 1, 2, … and the end marker carries the number of data samples sent.
@@ -27,12 +27,12 @@ impl<T: Sample> Writer<T> {
         let publisher = service
             .publisher_builder()
             .create()
-            .map_err(|e| err(format!("creating the {} publisher", T::SERVICE))(&e))?;
+            .map_err(StackError::on(format!("creating the {} publisher", T::SERVICE)))?;
         let notifier = notify
             .notifier_builder()
             .default_event_id(EVENT_NEW_SAMPLE)
             .create()
-            .map_err(|e| err(format!("creating the {} notifier", T::NOTIFY))(&e))?;
+            .map_err(StackError::on(format!("creating the {} notifier", T::NOTIFY)))?;
         Ok(Self { publisher, notifier, next_seq: 0, _services: (service, notify) })
     }
 
@@ -58,9 +58,9 @@ impl<T: Sample> Writer<T> {
 
     fn publish(&self, mut sample: T, seq: u64) -> Result<(), StackError> {
         sample.stamp(seq, monotonic_ns());
-        let slot = self.publisher.loan_uninit().map_err(|e| err(format!("loaning a {} sample", T::SERVICE))(&e))?;
-        slot.write_payload(sample).send().map_err(|e| err(format!("sending {}", T::SERVICE))(&e))?;
-        self.notifier.notify().map_err(|e| err(format!("notifying {}", T::NOTIFY))(&e))?;
+        let slot = self.publisher.loan_uninit().map_err(StackError::on(format!("loaning a {} sample", T::SERVICE)))?;
+        slot.write_payload(sample).send().map_err(StackError::on(format!("sending {}", T::SERVICE)))?;
+        self.notifier.notify().map_err(StackError::on(format!("notifying {}", T::NOTIFY)))?;
         Ok(())
     }
 }
@@ -142,7 +142,7 @@ impl<T: Sample> Reader<T> {
             .subscriber_builder()
             .buffer_size(buffer)
             .create()
-            .map_err(|e| err(format!("subscribing to {}", T::SERVICE))(&e))?;
+            .map_err(StackError::on(format!("subscribing to {}", T::SERVICE)))?;
         Ok(Self { subscriber, check: SeqCheck::default(), _service: service })
     }
 
@@ -150,7 +150,8 @@ impl<T: Sample> Reader<T> {
     /// the queue is empty.
     pub fn take(&mut self) -> Result<Option<T>, StackError> {
         loop {
-            let Some(sample) = self.subscriber.receive().map_err(|e| err(format!("receiving {}", T::SERVICE))(&e))?
+            let Some(sample) =
+                self.subscriber.receive().map_err(StackError::on(format!("receiving {}", T::SERVICE)))?
             else {
                 return Ok(None);
             };

@@ -9,7 +9,6 @@ use iceoryx2_bb_posix::signal::SignalHandler;
 use protocol::services::StackError;
 
 use crate::peers::Lost;
-use crate::stack::err;
 
 /// How a reactive loop ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -34,14 +33,14 @@ pub fn react<E: From<StackError>>(
     wake_every: Option<Duration>,
     mut on_wake: impl FnMut() -> Result<Step, E>,
 ) -> Result<LoopEnd, E> {
-    let waitset = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| err("creating the wait set")(&e))?;
+    let waitset = WaitSetBuilder::new().create::<ipc::Service>().map_err(StackError::on("creating the wait set"))?;
     let mut guards = Vec::with_capacity(listeners.len());
     for l in listeners {
-        guards.push(waitset.attach_notification(*l).map_err(|e| err("attaching a listener to the wait set")(&e))?);
+        guards.push(waitset.attach_notification(*l).map_err(StackError::on("attaching a listener to the wait set"))?);
     }
     let _interval = match wake_every {
         Some(period) => {
-            Some(waitset.attach_interval(period).map_err(|e| err("attaching an interval to the wait set")(&e))?)
+            Some(waitset.attach_interval(period).map_err(StackError::on("attaching an interval to the wait set"))?)
         }
         None => None,
     };
@@ -50,7 +49,7 @@ pub fn react<E: From<StackError>>(
         let result = waitset.wait_and_process(|_| {
             for l in listeners {
                 if let Err(e) = l.try_wait(|_| {}) {
-                    outcome = Some(Err(err("draining a listener")(&e).into()));
+                    outcome = Some(Err(StackError::on("draining a listener")(e).into()));
                     return CallbackProgression::Stop;
                 }
             }
@@ -69,7 +68,7 @@ pub fn react<E: From<StackError>>(
         if let Some(o) = outcome {
             return o;
         }
-        match result.map_err(|e| err("waiting in the wait set")(&e))? {
+        match result.map_err(StackError::on("waiting in the wait set"))? {
             WaitSetRunResult::TerminationRequest => return Ok(LoopEnd::Interrupted),
             // EINTR: a signal that is not a termination request (SIGCONT after SIGSTOP,
             // SIGCHLD, …) woke the wait. SIGINT's own EINTR shows up as the flag.

@@ -12,11 +12,6 @@ use crate::ports::{Reader, Writer};
 
 pub use protocol::services::StackError;
 
-pub(crate) fn err(what: impl Into<String>) -> impl FnOnce(&dyn std::fmt::Debug) -> StackError {
-    let what = what.into();
-    move |e| StackError { what, detail: format!("{e:?}") }
-}
-
 /// One process's node in a domain, with the stack's clock (which sets the QoS).
 pub struct Stack {
     pub node: Node<ipc::Service>,
@@ -33,19 +28,19 @@ impl Stack {
         // errors say what failed. IOX2_LOG_LEVEL=Info (or Debug) shows its messages again.
         set_log_level_from_env_or(LogLevel::Error);
         let config = domain_config(domain)?;
-        let node_name: NodeName = name.try_into().map_err(|e| err(format!("node name {name:?}"))(&e))?;
+        let node_name: NodeName = name.try_into().map_err(StackError::on(format!("node name {name:?}")))?;
         let node = NodeBuilder::new()
             .name(&node_name)
             .config(&config)
             .create::<ipc::Service>()
-            .map_err(|e| err(format!("creating node {name:?} in domain {domain:?}"))(&e))?;
+            .map_err(StackError::on(format!("creating node {name:?} in domain {domain:?}")))?;
         Ok(Self { node, clock, domain: domain.to_owned(), config })
     }
 
     /// Opens (or creates) the pub-sub service of `T` with the stack's QoS.
     pub fn pubsub<T: Sample>(&self) -> Result<pubsub_factory::PortFactory<ipc::Service, T, ()>, StackError> {
         let name = T::SERVICE;
-        let service_name: ServiceName = name.try_into().map_err(|e| err(format!("service name {name}"))(&e))?;
+        let service_name: ServiceName = name.try_into().map_err(StackError::on(format!("service name {name}")))?;
         self.node
             .service_builder(&service_name)
             .publish_subscribe::<T>()
@@ -56,17 +51,17 @@ impl Stack {
             .max_publishers(services::MAX_PUBLISHERS)
             .max_subscribers(services::MAX_SUBSCRIBERS)
             .open_or_create()
-            .map_err(|e| err(format!("opening service {name} ({} clock)", self.clock))(&e))
+            .map_err(StackError::on(format!("opening service {name} ({} clock)", self.clock)))
     }
 
     /// Opens (or creates) the event service `name`.
     pub fn event(&self, name: &str) -> Result<event_factory::PortFactory<ipc::Service>, StackError> {
-        let service_name: ServiceName = name.try_into().map_err(|e| err(format!("service name {name}"))(&e))?;
+        let service_name: ServiceName = name.try_into().map_err(StackError::on(format!("service name {name}")))?;
         self.node
             .service_builder(&service_name)
             .event()
             .open_or_create()
-            .map_err(|e| err(format!("opening event service {name}"))(&e))
+            .map_err(StackError::on(format!("opening event service {name}")))
     }
 
     /// The writer of `T`'s service: the one publisher, with its notifier.
@@ -86,11 +81,11 @@ impl Stack {
 
     /// A listener on the event service `name`.
     pub fn listener(&self, name: &str) -> Result<Listener<ipc::Service>, StackError> {
-        self.event(name)?.listener_builder().create().map_err(|e| err(format!("listening to {name}"))(&e))
+        self.event(name)?.listener_builder().create().map_err(StackError::on(format!("listening to {name}")))
     }
 
     /// A notifier on the event service `name`.
     pub fn notifier(&self, name: &str) -> Result<Notifier<ipc::Service>, StackError> {
-        self.event(name)?.notifier_builder().create().map_err(|e| err(format!("creating the {name} notifier"))(&e))
+        self.event(name)?.notifier_builder().create().map_err(StackError::on(format!("creating the {name} notifier")))
     }
 }
