@@ -229,6 +229,46 @@ impl Default for SimulationParams {
     }
 }
 
+/// What the stack does when something goes wrong: the bounds that make a sample or a
+/// state a fault, and the safe action at the actuator. The paper has none of this; the
+/// defaults stay out of the paper's way (no torque limit, joint limits far outside the
+/// paper's trajectory).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetyParams {
+    /// No sign of progress from the controller and the gate for this long after a state
+    /// went out: the loop is stalled, s.
+    pub stall_s: f64,
+    /// After a fault, hold the last torque this long before the safe torque, s (0: at once).
+    pub hold_s: f64,
+    /// The safe torque, N·m (a device maps it to its own safe stop, e.g. torque off).
+    pub safe_torque_nm: f64,
+    /// |q| beyond this is out of limits: the controller rejects the sample, the plant
+    /// stops on a fault, rad.
+    pub q_limit_rad: f64,
+    /// |q'| beyond this is out of limits, rad/s.
+    pub q_dot_limit_rad_s: f64,
+    /// Actuator saturation: |u| is clamped to this and each clamp is counted, N·m.
+    /// Absent: no saturation (the paper has none).
+    pub torque_limit_nm: Option<f64>,
+    /// Consecutive rejected samples after which the gate sends the safe torque.
+    pub max_rejects: u32,
+}
+
+impl Default for SafetyParams {
+    fn default() -> Self {
+        Self {
+            stall_s: 0.02,
+            hold_s: 0.0,
+            safe_torque_nm: 0.0,
+            q_limit_rad: 2.0 * std::f64::consts::PI,
+            q_dot_limit_rad_s: 100.0,
+            torque_limit_nm: None,
+            max_rejects: 3,
+        }
+    }
+}
+
 /// A scenario as the file says it, before validation. Every section and key may be
 /// omitted; what is omitted takes the paper's value.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -244,6 +284,7 @@ pub struct RawScenario {
     pub rbf: RbfParams,
     pub trigger: TriggerParams,
     pub simulation: SimulationParams,
+    pub safety: SafetyParams,
 }
 
 /// Command-line overrides shared by `sim` and every process of the stack, so one flag
@@ -285,9 +326,16 @@ impl RawScenario {
         Self::from_toml(&text).map_err(|message| ConfigError::Parse { path: path.to_owned(), message })
     }
 
-    /// Parses TOML text; the error is the parser's message.
+    /// Parses TOML text; the error is the parser's message. A file that sets nothing is
+    /// refused: it would run the defaults without saying so.
     pub fn from_toml(text: &str) -> Result<Self, String> {
-        toml::from_str(text).map_err(|e| e.to_string())
+        let table: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+        if table.is_empty() {
+            return Err("the file sets no key at all, so every value would silently be a default; \
+                        write the values out (config/paper-tc3.toml spells every one) or at least a `name`"
+                .into());
+        }
+        table.try_into().map_err(|e: toml::de::Error| e.to_string())
     }
 
     /// Applies the command-line overrides on top of the file's values.
@@ -401,6 +449,80 @@ impl RawScenario {
         }
         require(r.centre_max >= r.centre_min, "rbf.centre_max", r.centre_max, "centre_max ≥ centre_min")?;
 
+        // Magnitudes the integrator and the law can carry without overflow: the products
+        // of these (I = 4/3 m l², g1 = 1/I, the gains ~ 1/Tc, θ̂ Sn) must stay finite.
+        let ranges: [(&'static str, f64, f64, f64); 8] = [
+            ("plant.mass_kg", self.plant.mass_kg, 1e-6, 1e4),
+            ("plant.length_m", self.plant.length_m, 1e-4, 1e2),
+            ("plant.friction_nm_s_rad", self.plant.friction_nm_s_rad, 0.0, 1e6),
+            ("plant.gravity_m_s2", self.plant.gravity_m_s2, 0.0, 1e3),
+            ("controller.theta_hat0", self.controller.theta_hat0, 0.0, 1e6),
+            ("initial.q_rad", self.initial.q_rad, -1e3, 1e3),
+            ("initial.q_dot_rad_s", self.initial.q_dot_rad_s, -1e4, 1e4),
+            ("simulation.sample_period_s", self.simulation.sample_period_s, 1e-5, 10.0),
+        ];
+        for (key, value, lo, hi) in ranges {
+            require((lo..=hi).contains(&value), key, value, &format!("must be within [{lo:e}, {hi:e}]"))?;
+        }
+        let h = self.simulation.sample_period_s;
+        require(
+            self.controller.tc_s >= 10.0 * h,
+            "controller.tc_s",
+            self.controller.tc_s,
+            &format!("Tc ≥ 10 sample periods ({}) s: the predefined-time gains grow as 1/Tc, and a sampled law with Tc near h diverges", 10.0 * h),
+        )?;
+        let inertia = self.plant.inertia_kg_m2();
+        require(
+            inertia.is_finite() && inertia >= 1e-12,
+            "plant.length_m",
+            self.plant.length_m,
+            "the inertia 4/3 m l² must be ≥ 1e-12 kg·m²",
+        )?;
+
+        let f = &self.safety;
+        for (key, value) in [
+            ("safety.stall_s", f.stall_s),
+            ("safety.q_limit_rad", f.q_limit_rad),
+            ("safety.q_dot_limit_rad_s", f.q_dot_limit_rad_s),
+        ] {
+            require(value.is_finite() && value > 0.0, key, value, "must be a positive number")?;
+        }
+        require(
+            f.stall_s >= 2.0 * h,
+            "safety.stall_s",
+            f.stall_s,
+            "the stall bound must be at least 2 sample periods",
+        )?;
+        require(f.hold_s.is_finite() && f.hold_s >= 0.0, "safety.hold_s", f.hold_s, "must be ≥ 0 s")?;
+        require(f.safe_torque_nm.is_finite(), "safety.safe_torque_nm", f.safe_torque_nm, "must be a finite number")?;
+        if let Some(limit) = f.torque_limit_nm {
+            require(
+                limit.is_finite() && limit > 0.0,
+                "safety.torque_limit_nm",
+                limit,
+                "must be a positive number (omit it for no limit)",
+            )?;
+            require(
+                f.safe_torque_nm.abs() <= limit,
+                "safety.safe_torque_nm",
+                f.safe_torque_nm,
+                "the safe torque must be within the torque limit",
+            )?;
+        }
+        require(
+            self.initial.q_rad.abs() < f.q_limit_rad,
+            "initial.q_rad",
+            self.initial.q_rad,
+            "the initial angle must be inside safety.q_limit_rad",
+        )?;
+        if f.max_rejects == 0 {
+            return Err(ConfigError::Invalid {
+                key: "safety.max_rejects",
+                value: "0".into(),
+                rule: "at least 1 rejected sample before the safe action".into(),
+            });
+        }
+
         let s = &self.simulation;
         if s.rk4_substeps == 0 {
             return Err(ConfigError::Invalid {
@@ -409,17 +531,33 @@ impl RawScenario {
                 rule: "at least one RK4 sub-step per sample".into(),
             });
         }
-        let ticks_f = (s.duration_s / s.sample_period_s).round();
-        if ticks_f < 1.0 || ticks_f > u32::MAX as f64 {
+        let exact = s.duration_s / s.sample_period_s;
+        let ticks_f = exact.round();
+        if !(1.0..=MAX_TICKS as f64).contains(&ticks_f) {
             return Err(ConfigError::Invalid {
                 key: "simulation.duration_s",
                 value: s.duration_s.to_string(),
-                rule: format!("duration / sample period must give between 1 and {} ticks (gives {ticks_f})", u32::MAX),
+                rule: format!("duration / sample period must give between 1 and {MAX_TICKS} ticks (gives {ticks_f})"),
+            });
+        }
+        // A duration that is not a whole number of periods would be rounded silently.
+        if (exact - ticks_f).abs() > 1e-6 {
+            return Err(ConfigError::Invalid {
+                key: "simulation.duration_s",
+                value: s.duration_s.to_string(),
+                rule: format!(
+                    "must be a whole number of sample periods ({} s); {exact} periods is not",
+                    s.sample_period_s
+                ),
             });
         }
         Ok(Scenario { raw: self, ticks: ticks_f as u64 })
     }
 }
+
+/// The most ticks a run may have: 1e8 (28 hours at 1 kHz), so counts and times stay
+/// exact in f64 and a typo in a duration cannot start a run of years.
+pub const MAX_TICKS: u64 = 100_000_000;
 
 fn require(ok: bool, key: &'static str, value: f64, rule: &str) -> Result<(), ConfigError> {
     if ok {
@@ -477,6 +615,9 @@ impl Scenario {
     }
     pub fn simulation(&self) -> &SimulationParams {
         &self.raw.simulation
+    }
+    pub fn safety(&self) -> &SafetyParams {
+        &self.raw.safety
     }
     /// Sample period h, s.
     pub fn h_s(&self) -> f64 {
@@ -613,5 +754,34 @@ mod tests {
         assert!(msg.contains("trigger.r_bar1_nm") && msg.contains("0.6") && msg.contains("0.625"), "{msg}");
         let msg = raw_err_message("[controller]\nbeta = 1.5");
         assert!(msg.contains("1.5") && msg.contains("0 < β < 1"), "{msg}");
+    }
+
+    /// The values that passed validation once and then ran into NaN or forever.
+    #[test]
+    fn scenarios_that_would_misbehave_are_refused() {
+        assert!(RawScenario::from_toml("").unwrap_err().contains("sets no key"));
+        assert!(RawScenario::from_toml("# only a comment\n").unwrap_err().contains("sets no key"));
+        for (toml, key, rule) in [
+            ("[simulation]\nduration_s = 1.0005", "simulation.duration_s", "whole number of sample periods"),
+            ("[simulation]\nduration_s = 4e6", "simulation.duration_s", "100000000 ticks"),
+            ("[simulation]\nsample_period_s = 1e-9\nduration_s = 1e-6", "simulation.sample_period_s", "within"),
+            ("[controller]\ntc_s = 1e-300", "controller.tc_s", "Tc ≥ 10 sample periods"),
+            ("[plant]\nlength_m = 1e200", "plant.length_m", "within"),
+            ("[controller]\ntheta_hat0 = 1e308", "controller.theta_hat0", "within"),
+            ("[safety]\nstall_s = 0.0005", "safety.stall_s", "2 sample periods"),
+            ("[safety]\ntorque_limit_nm = -1.0", "safety.torque_limit_nm", "positive"),
+            (
+                "[safety]\ntorque_limit_nm = 5.0\nsafe_torque_nm = 6.0",
+                "safety.safe_torque_nm",
+                "within the torque limit",
+            ),
+            ("[safety]\nmax_rejects = 0", "safety.max_rejects", "at least 1"),
+            ("[initial]\nq_rad = 7.0", "initial.q_rad", "inside safety.q_limit_rad"),
+        ] {
+            let msg = raw_err_message(toml);
+            assert!(msg.contains(key) && msg.contains(rule), "{toml:?}: {msg}");
+        }
+        // The paper's own values stay accepted.
+        assert!(RawScenario::from_toml("name = \"paper\"").unwrap().validate().is_ok());
     }
 }
