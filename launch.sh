@@ -205,13 +205,17 @@ describe() { # exit status -> words
   if [ "$rc" -gt 128 ]; then echo "killed by signal $((rc - 128)) ($(kill -l "$((rc - 128))" 2>/dev/null || echo '?'))"; else echo "exit status $rc"; fi
 }
 
+# Exit statuses (protocol::services): 3-6 a peer left without its end marker, 7 the plant
+# stopped the run on a fault.
 lost_peer() { # exit status -> the peer whose loss it reports (protocol::services::exit_peer_lost)
   case "$1" in 3) echo plant ;; 4) echo controller ;; 5) echo gate ;; 6) echo monitor ;; *) echo "" ;; esac
 }
 
 failed=""
 incomplete=""
+fault=""
 reaper=""
+reaper_at=0
 while [ "${#pids[@]}" -gt 0 ]; do
   if [ "$interrupted" = 1 ]; then
     echo "launch.sh: interrupted: stopping every process" >&2
@@ -226,15 +230,25 @@ while [ "${#pids[@]}" -gt 0 ]; do
     if [ "${pids[$name]}" = "$done_pid" ]; then
       unset "pids[$name]"
       peer=$(lost_peer "$rc")
-      if [ -n "$peer" ] && [ "$interrupted" = 0 ]; then
-        # The others notice the same loss by themselves (within ~50 ms) and the monitor
-        # writes what it has; stop whoever is still there after 3 s.
-        [ -n "$incomplete" ] || incomplete="$peer"
-        echo "launch.sh: $name stopped: the $peer left the run without its end-of-run marker" >&2
-        if [ -z "$reaper" ]; then
-          ( sleep 3; for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null; done ) &
-          reaper=$!
+      if { [ -n "$peer" ] || [ "$rc" = 7 ]; } && [ "$interrupted" = 0 ]; then
+        if [ "$rc" = 7 ]; then
+          [ -n "$fault" ] || fault="$name"
+          echo "launch.sh: the $name stopped the run on a FAULT and took the safe action (its message is above)" >&2
+        elif [ -z "$fault" ]; then
+          [ -n "$incomplete" ] || incomplete="$peer"
+          echo "launch.sh: $name stopped: the $peer left the run without its end-of-run marker" >&2
         fi
+        # The others notice by themselves (within ~50 ms) and the monitor writes what it
+        # has; stop whoever is still there after 3 s (a stopped process needs SIGKILL).
+        if [ -z "$reaper" ]; then
+          ( sleep 3; for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null; done
+            sleep 1; for p in "${pids[@]}"; do kill -KILL "$p" 2>/dev/null; done ) &
+          reaper=$!
+          reaper_at=${EPOCHREALTIME/./}
+        fi
+      elif [ "$rc" != 0 ] && [ "$interrupted" = 0 ] && [ -z "$failed" ] && [ -n "$reaper" ] \
+           && [ $(( ${EPOCHREALTIME/./} - reaper_at )) -ge 2900000 ] && { [ "$rc" = 137 ] || [ "$rc" = 143 ]; }; then
+        echo "launch.sh: $name did not end by itself after the run stopped: the launcher stopped it" >&2
       elif [ "$rc" != 0 ] && [ "$interrupted" = 0 ] && [ -z "$failed" ]; then
         failed="$name"
         echo "launch.sh: $name died ($(describe "$rc")): stopping the others" >&2
@@ -250,6 +264,10 @@ done
 cleanup_shm
 
 if [ -n "$failed" ]; then exit 1; fi
+if [ -n "$fault" ]; then
+  echo "launch.sh: run stopped on a FAULT (see the plant's message and the monitor's report); records in $out" >&2
+  exit 1
+fi
 if [ -n "$incomplete" ]; then
   echo "launch.sh: run INCOMPLETE: the $incomplete left the run without its end-of-run marker; records in $out" >&2
   exit 1

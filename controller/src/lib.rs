@@ -213,8 +213,26 @@ impl Controller {
     /// Euler (step 5, which depends only on this tick's values).
     pub fn step(&mut self, t_s: f64, q_rad: f64, q_dot_rad_s: f64) -> ControlOutput {
         let out = self.evaluate(t_s, q_rad, q_dot_rad_s);
-        self.theta_hat += self.h_s * out.theta_hat_dot;
+        self.theta_hat = self.next_theta_hat(&out);
         out
+    }
+
+    /// [`Controller::step`], but only when ψ and the next θ̂ are finite: otherwise None,
+    /// and θ̂ stays as it was, so one bad sample cannot poison the estimate for the rest
+    /// of the run.
+    pub fn try_step(&mut self, t_s: f64, q_rad: f64, q_dot_rad_s: f64) -> Option<ControlOutput> {
+        let out = self.evaluate(t_s, q_rad, q_dot_rad_s);
+        let next = self.next_theta_hat(&out);
+        if !(out.psi_nm.is_finite() && next.is_finite()) {
+            return None;
+        }
+        self.theta_hat = next;
+        Some(out)
+    }
+
+    /// θ̂ after this tick: forward Euler of eq. (32).
+    fn next_theta_hat(&self, out: &ControlOutput) -> f64 {
+        self.theta_hat + self.h_s * out.theta_hat_dot
     }
 }
 

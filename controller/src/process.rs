@@ -1,7 +1,8 @@
 //! The controller as a stack process: one step of the law per plant state, one command
 //! per state, until the plant's end marker.
 
-use protocol::messages::{ControllerCommand, PlantState, Sample, FLAG_LAST_TICK};
+use protocol::config::SafetyParams;
+use protocol::messages::{ControllerCommand, PlantState, RejectReason, Sample, FLAG_LAST_TICK, FLAG_REJECTED};
 use protocol::services::{LOOP_READER_BUFFER, NODE_CONTROLLER, NODE_GATE, NODE_PLANT};
 use protocol::Scenario;
 use runtime::peers::{Watch, WATCH_EVERY};
@@ -9,9 +10,36 @@ use runtime::{react, LoopEnd, Stack, StackError};
 
 use crate::Controller;
 
-/// The command that answers one plant state: ψ and the values it came from.
-fn command_for(law: &mut Controller, s: &PlantState) -> ControllerCommand {
-    let o = law.step(s.t_s, s.q_rad, s.q_dot_rad_s);
+/// Why a state must not reach the law, if it must not.
+pub fn check_state(s: &PlantState, safety: &SafetyParams) -> Option<RejectReason> {
+    if !(s.q_rad.is_finite() && s.q_dot_rad_s.is_finite()) {
+        Some(RejectReason::NonFiniteState)
+    } else if s.q_rad.abs() > safety.q_limit_rad || s.q_dot_rad_s.abs() > safety.q_dot_limit_rad_s {
+        Some(RejectReason::StateOutOfLimits)
+    } else {
+        None
+    }
+}
+
+/// The command that answers one plant state: ψ and the values it came from, or a
+/// rejection (ψ = 0, θ̂ unchanged) naming why.
+fn command_for(law: &mut Controller, s: &PlantState, safety: &SafetyParams) -> ControllerCommand {
+    let theta_hat = law.theta_hat();
+    let rejected = |reason: RejectReason| ControllerCommand {
+        tick: s.tick,
+        t_s: s.t_s,
+        theta_hat,
+        state_publish_ns: s.publish_ns,
+        flags: (s.flags & FLAG_LAST_TICK) | FLAG_REJECTED,
+        reject_reason: reason as u32,
+        ..Default::default()
+    };
+    if let Some(reason) = check_state(s, safety) {
+        return rejected(reason);
+    }
+    let Some(o) = law.try_step(s.t_s, s.q_rad, s.q_dot_rad_s) else {
+        return rejected(RejectReason::NonFiniteLaw);
+    };
     ControllerCommand {
         tick: s.tick,
         t_s: s.t_s,
@@ -37,6 +65,8 @@ pub fn run(scenario: &Scenario, domain: &str, clock: protocol::Clock) -> Result<
     let mut commands = stack.writer::<ControllerCommand>()?;
     let mut watch = Watch::new(&[NODE_PLANT, NODE_GATE], WATCH_EVERY);
     let mut law = Controller::new(scenario);
+    let safety = *scenario.safety();
+    let mut rejects = [0u64; 3];
     react(&[&wake], Some(WATCH_EVERY), || -> Result<Option<LoopEnd>, StackError> {
         while let Some(s) = states.take()? {
             if s.is_end() {
@@ -47,10 +77,75 @@ pub fn run(scenario: &Scenario, domain: &str, clock: protocol::Clock) -> Result<
                     theta_hat: law.theta_hat(),
                     ..Default::default()
                 })?;
+                report_rejects(&rejects);
                 return Ok(Some(LoopEnd::Finished));
             }
-            commands.send(command_for(&mut law, &s))?;
+            let c = command_for(&mut law, &s, &safety);
+            if c.reject_reason != 0 {
+                rejects[c.reject_reason as usize - 1] += 1;
+                if rejects.iter().sum::<u64>() == 1 {
+                    eprintln!(
+                        "controller: rejected the state of tick {} (q = {}, q' = {}): {}",
+                        s.tick,
+                        s.q_rad,
+                        s.q_dot_rad_s,
+                        RejectReason::ALL[c.reject_reason as usize - 1].name()
+                    );
+                }
+            }
+            commands.send(c)?;
         }
         Ok(watch.check(&stack)?.map(LoopEnd::PeerLost))
     })
+}
+
+/// Says on stderr how many states were rejected, per reason (nothing when none were).
+fn report_rejects(rejects: &[u64; 3]) {
+    if rejects.iter().any(|&n| n > 0) {
+        let parts: Vec<String> =
+            RejectReason::ALL.iter().zip(rejects).map(|(r, n)| format!("{n} {}", r.name())).collect();
+        eprintln!("controller: states rejected: {}", parts.join(", "));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state(q: f64, w: f64) -> PlantState {
+        PlantState { q_rad: q, q_dot_rad_s: w, t_s: 0.3, tick: 300, ..Default::default() }
+    }
+
+    #[test]
+    fn bad_states_never_reach_theta_hat() {
+        let scenario = protocol::Scenario::paper();
+        let safety = *scenario.safety();
+        let mut law = Controller::new(&scenario);
+        let before = law.theta_hat();
+        for (s, reason) in [
+            (state(f64::NAN, 0.0), RejectReason::NonFiniteState),
+            (state(0.5, f64::INFINITY), RejectReason::NonFiniteState),
+            (state(1e300, 0.0), RejectReason::StateOutOfLimits),
+            (state(0.5, -1e3), RejectReason::StateOutOfLimits),
+        ] {
+            let c = command_for(&mut law, &s, &safety);
+            assert_eq!(c.reject_reason, reason as u32, "{s:?}");
+            assert!(c.flags & FLAG_REJECTED != 0 && c.psi_nm == 0.0);
+            assert_eq!(law.theta_hat(), before, "θ̂ moved on a rejected state");
+        }
+        // A good state goes through and moves θ̂.
+        let c = command_for(&mut law, &state(1.0, 1.5), &safety);
+        assert_eq!((c.reject_reason, c.flags & FLAG_REJECTED), (0, 0));
+        assert!(c.psi_nm.is_finite() && law.theta_hat() != before);
+    }
+
+    #[test]
+    fn a_law_that_would_go_non_finite_is_refused() {
+        let scenario = protocol::Scenario::paper();
+        let mut law = Controller::new(&scenario);
+        law.set_theta_hat(f64::MAX);
+        let theta = law.theta_hat();
+        assert!(law.try_step(0.0, 1.0, 1.5).is_none());
+        assert_eq!(law.theta_hat(), theta);
+    }
 }

@@ -39,6 +39,8 @@ NODE_PLANT, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR = "plant", "controller", "g
 # Flags.
 FLAG_LAST_TICK = 1
 FLAG_END = 2
+FLAG_REJECTED = 4  # command: the controller rejected the state
+FLAG_SAFE_ACTION = 8  # actuation: the gate's safe action after consecutive rejects
 NO_ACTUATION = 2**64 - 1  # actuation_seq_applied before the first actuation
 
 # Exit statuses.
@@ -89,7 +91,7 @@ class ControllerCommand(ctypes.Structure):
         ("state_publish_ns", ctypes.c_uint64),
         ("publish_ns", ctypes.c_uint64),
         ("flags", ctypes.c_uint32),
-        ("_reserved", ctypes.c_uint32),
+        ("reject_reason", ctypes.c_uint32),
     ]
 
     @staticmethod

@@ -77,6 +77,12 @@ impl Gate {
         Decision { event, u_nm: self.held_nm.unwrap_or(psi_nm) }
     }
 
+    /// Makes the actuator's torque `u_nm` without an event (the safe action): the rule
+    /// compares ψ with it from now on.
+    pub fn hold(&mut self, u_nm: f64) {
+        self.held_nm = Some(u_nm);
+    }
+
     /// Events so far.
     pub fn events(&self) -> u64 {
         self.events

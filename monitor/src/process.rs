@@ -8,8 +8,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use protocol::messages::{
-    ControllerCommand, GateActuation, PlantState, Sample, CONTROLLER_COMMAND_BYTES, GATE_ACTUATION_BYTES,
-    PLANT_STATE_BYTES,
+    ControllerCommand, GateActuation, PlantFault, PlantState, Sample, CONTROLLER_COMMAND_BYTES, FLAG_REJECTED,
+    FLAG_SAFE_ACTION, GATE_ACTUATION_BYTES, PLANT_STATE_BYTES,
 };
 use protocol::services::{Clock, MAX_READER_BUFFER, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_PLANT};
 use runtime::cli::StackArgs;
@@ -110,16 +110,28 @@ struct Tally {
     last_z1: f64,
 }
 
-/// The monitor's three readers.
+/// What the monitor counts apart from the figures: samples that are not control data.
+#[derive(Debug, Default)]
+struct Odd {
+    commands_rejected: u64,
+    safe_actions: u64,
+    non_finite_states: u64,
+}
+
+/// The monitor's readers.
 struct Readers {
+    fault: Reader<PlantFault>,
     state: Reader<PlantState>,
     command: Reader<ControllerCommand>,
     actuation: Reader<GateActuation>,
 }
 
 impl Readers {
-    fn services(&self, plant_received: Option<u64>) -> Services {
+    fn services(&self, plant_received: Option<u64>, odd: &Odd) -> Services {
         Services {
+            commands_rejected: odd.commands_rejected,
+            safe_actions: odd.safe_actions,
+            non_finite_states: odd.non_finite_states,
             state: ServiceCount::of(self.state.counts(), PLANT_STATE_BYTES),
             command: ServiceCount::of(self.command.counts(), CONTROLLER_COMMAND_BYTES),
             actuation: ServiceCount::of(self.actuation.counts(), GATE_ACTUATION_BYTES),
@@ -145,6 +157,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     let clock = args.stack.clock;
     let stack = Stack::join(&args.stack.domain, NODE_MONITOR, clock)?;
     let mut r = Readers {
+        fault: stack.reader(MAX_READER_BUFFER)?,
         state: stack.reader(MAX_READER_BUFFER)?,
         command: stack.reader(MAX_READER_BUFFER)?,
         actuation: stack.reader(MAX_READER_BUFFER)?,
@@ -171,11 +184,19 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         last_t_s: 0.0,
         last_z1: 0.0,
     };
+    let mut fault = None;
+    let mut odd = Odd::default();
     let mut watch = Watch::new(&[NODE_PLANT, NODE_CONTROLLER, NODE_GATE], WATCH_EVERY);
     let mut last_live = Instant::now();
     let live_every = Duration::from_secs_f64(args.live_every_s.clamp(0.05, 1e6));
 
     let end = react(&[], Some(Duration::from_secs_f64(args.poll_ms / 1e3)), || -> anyhow::Result<Option<LoopEnd>> {
+        while let Some(f) = r.fault.take()? {
+            if !f.is_end() {
+                eprintln!("monitor: the plant reports a FAULT at tick {}", f.tick);
+                fault = Some(crate::summary::FaultSummary::of(&f));
+            }
+        }
         while let Some(s) = r.state.take()? {
             if s.is_end() {
                 t.final_state = Some(FinalState { x1_rad: s.q_rad, x2_rad_s: s.q_dot_rad_s });
@@ -184,6 +205,9 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
                 watch.ended(NODE_PLANT);
                 join.end_states();
                 continue;
+            }
+            if !(s.q_rad.is_finite() && s.q_dot_rad_s.is_finite()) {
+                odd.non_finite_states += 1;
             }
             if clock == Clock::Realtime {
                 t.jitter.record(s.lateness_ns);
@@ -201,7 +225,12 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
                 watch.ended(NODE_CONTROLLER);
                 continue;
             }
-            t.stats.record_tick(c.t_s, c.z1_rad, c.theta_hat);
+            if c.flags & FLAG_REJECTED != 0 {
+                // ψ = 0 by contract, not a value of the law: counted, kept out of the figures.
+                odd.commands_rejected += 1;
+            } else {
+                t.stats.record_tick(c.t_s, c.z1_rad, c.theta_hat);
+            }
             t.last_t_s = c.t_s;
             t.last_z1 = c.z1_rad;
             join.push_command(&c);
@@ -213,7 +242,11 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
                 join.end_actuations();
                 continue;
             }
-            t.stats.record_event(a.tick, a.u_nm);
+            if a.flags & FLAG_SAFE_ACTION != 0 {
+                odd.safe_actions += 1;
+            } else {
+                t.stats.record_event(a.tick, a.u_nm);
+            }
             if clock == Clock::Realtime {
                 t.to_gate.record(a.publish_ns.saturating_sub(a.state_publish_ns));
             }
@@ -223,7 +256,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         join.drain_ready(|row| record(Record::Row(*row)));
         if last_live.elapsed() >= live_every && !args.quiet {
             last_live = Instant::now();
-            let sv = r.services(None);
+            let sv = r.services(None, &odd);
             let ticks = t.stats.ticks();
             let events = t.stats.events();
             eprintln!(
@@ -249,7 +282,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     join.end_states();
     join.drain_ready(|row| record(Record::Row(*row)));
     let mut summary = t.stats.summary(t.theta_final, t.final_state);
-    summary.services = Some(r.services(t.plant_received));
+    summary.services = Some(r.services(t.plant_received, &odd));
     if clock == Clock::Realtime {
         summary.realtime = Some(RealtimeFigures {
             latency_state_to_actuation_us: t.to_gate.percentiles(),
@@ -259,6 +292,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         });
     }
     summary.interrupted = end == LoopEnd::Interrupted;
+    summary.fault = fault;
     if let LoopEnd::PeerLost(lost) = end {
         summary.incomplete = Some(lost.to_string());
     }

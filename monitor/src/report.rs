@@ -47,6 +47,13 @@ pub fn render(s: &Summary) -> String {
     if s.interrupted {
         let _ = writeln!(o, "             INTERRUPTED before the last tick: figures cover what ran");
     }
+    if let Some(f) = &s.fault {
+        let _ = writeln!(
+            o,
+            "FAULT        {} ({}) at t = {:.3} s (tick {}), detected after {:.1} ms; held {:.3} N·m, then the safe torque {} N·m",
+            f.kind, f.process, f.t_s, f.tick, f.detected_after_ms, f.torque_held_nm, f.safe_torque_nm
+        );
+    }
     if let Some(why) = &s.incomplete {
         let _ = writeln!(o, "             INCOMPLETE: {why}; figures cover what ran");
     }
@@ -128,6 +135,13 @@ pub fn render(s: &Summary) -> String {
                 o,
                 "             {:<9} {:>6} {:>10} {:>6} {:>6} {:>10}",
                 name, c.sent, c.received, c.lost, c.stale, c.bytes
+            );
+        }
+        if sv.commands_rejected + sv.safe_actions + sv.non_finite_states > 0 {
+            let _ = writeln!(
+                o,
+                "             REJECTED: {} non-finite states seen, {} commands rejected by the controller, {} safe torques sent by the gate",
+                sv.non_finite_states, sv.commands_rejected, sv.safe_actions
             );
         }
         if let Some(n) = sv.actuation_received_by_plant {

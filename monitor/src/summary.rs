@@ -96,6 +96,42 @@ pub struct Summary {
     /// (null for a complete or an interrupted run).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub incomplete: Option<String>,
+    /// The fault the plant stopped the run on (monitor only; null when none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fault: Option<FaultSummary>,
+}
+
+/// A fault as the plant published it on arm/plant/fault.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FaultSummary {
+    /// `peer-died`, `peer-left`, `peer-stalled`, `state-out-of-limits`, `driver-failed`.
+    pub kind: String,
+    /// The process at fault (`plant` for its own joint or driver).
+    pub process: String,
+    pub tick: u64,
+    pub t_s: f64,
+    /// How long it had lasted when the plant detected it, ms.
+    pub detected_after_ms: f64,
+    pub torque_held_nm: f64,
+    pub safe_torque_nm: f64,
+}
+
+impl FaultSummary {
+    pub fn of(f: &protocol::messages::PlantFault) -> Self {
+        let kind = protocol::messages::FaultKind::from_code(f.kind)
+            .and_then(|k| serde_json::to_value(k).ok())
+            .and_then(|v| v.as_str().map(str::to_owned))
+            .unwrap_or_else(|| format!("unknown ({})", f.kind));
+        Self {
+            kind,
+            process: protocol::messages::fault_process_name(f.process).to_owned(),
+            tick: f.tick,
+            t_s: f.t_s,
+            detected_after_ms: f.detected_after_ns as f64 / 1e6,
+            torque_held_nm: f.torque_held_nm,
+            safe_torque_nm: f.safe_torque_nm,
+        }
+    }
 }
 
 /// Streaming settling detector for one band.
@@ -271,6 +307,7 @@ impl RunStats {
             realtime: None,
             interrupted: false,
             incomplete: None,
+            fault: None,
         }
     }
 }

@@ -31,6 +31,16 @@ pub struct Services {
     pub actuation: ServiceCount,
     /// Actuations the plant reports having received (from its end-of-run marker).
     pub actuation_received_by_plant: Option<u64>,
+    /// Commands the controller marked rejected (a bad state never reached θ̂).
+    #[serde(default)]
+    pub commands_rejected: u64,
+    /// Safe torques the gate sent after `safety.max_rejects` rejected commands in a row
+    /// (actuations, but not trigger events).
+    #[serde(default)]
+    pub safe_actions: u64,
+    /// States whose q or q' was NaN or infinite.
+    #[serde(default)]
+    pub non_finite_states: u64,
 }
 
 /// p50 / p99 / max of a latency, µs (null when nothing was measured).

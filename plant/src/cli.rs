@@ -87,15 +87,18 @@ pub fn run<D: Driver + 'static>(
     let (result, _) = host::run(&scenario, driver, &mut link, options);
     let r = result?;
     eprintln!(
-        "plant: {} ticks published in {:.1} ms, {} actuations received, {} missed deadlines{}",
+        "plant: {} ticks published in {:.1} ms, {} actuations received ({} non-finite refused, {} clamped), {} missed deadlines{}",
         r.ticks_published,
         started.elapsed().as_secs_f64() * 1e3,
         r.actuations_received,
+        r.actuations_rejected,
+        r.actuations_clamped,
         r.missed_deadlines,
         match r.end {
             LoopEnd::Finished => "",
             LoopEnd::Interrupted => " (interrupted)",
             LoopEnd::PeerLost(_) => " (a peer was lost)",
+            LoopEnd::Fault(_) => " (stopped on a fault)",
         }
     );
     Ok(r.end)

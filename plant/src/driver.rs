@@ -37,6 +37,8 @@ pub enum StopReason {
     PeerLost(String),
     /// The host or the driver failed.
     Failed(String),
+    /// The host stopped the run on a fault (a stalled or lost peer, the joint out of limits).
+    Fault(String),
 }
 
 impl std::fmt::Display for StopReason {
@@ -46,6 +48,7 @@ impl std::fmt::Display for StopReason {
             StopReason::Interrupted => f.write_str("interrupted"),
             StopReason::PeerLost(why) => f.write_str(why),
             StopReason::Failed(why) => write!(f, "failure: {why}"),
+            StopReason::Fault(why) => write!(f, "fault: {why}"),
         }
     }
 }
@@ -70,8 +73,9 @@ pub trait Driver: Send {
     fn advance(&mut self, _t_s: f64, _h_s: f64) -> Result<(), DriverError> {
         Ok(())
     }
-    /// Brings the actuator to its safe state (zero torque, torque off). Called once on
-    /// every exit path with the reason; it must not fail, so it reports trouble itself.
+    /// Brings the actuator to its safe state (torque off). Called once on every exit path
+    /// with the reason, right after the host wrote the scenario's safe torque; it must not
+    /// fail, so it reports trouble itself.
     fn safe_stop(&mut self, reason: &StopReason);
 }
 
@@ -107,7 +111,6 @@ impl Driver for SimulatedArm {
         self.arm.step(t_s, h_s, self.torque_nm);
         Ok(())
     }
-    fn safe_stop(&mut self, _reason: &StopReason) {
-        self.torque_nm = 0.0;
-    }
+    /// The simulated arm has no torque-off: it keeps the safe torque the host wrote.
+    fn safe_stop(&mut self, _reason: &StopReason) {}
 }

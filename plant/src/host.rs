@@ -8,7 +8,7 @@
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
-use protocol::messages::{GateActuation, PlantState, FLAG_LAST_TICK};
+use protocol::messages::{fault_process_code, FaultKind, GateActuation, PlantFault, PlantState, FLAG_LAST_TICK};
 use protocol::services::Clock;
 use protocol::Scenario;
 use runtime::peers::Lost;
@@ -88,6 +88,13 @@ pub trait Link {
     fn now_ns(&self) -> u64;
     /// A peer that left without its end marker, if one did (cheap; called every tick).
     fn lost_peer(&mut self) -> Result<Option<Lost>, HostError>;
+    /// Realtime: whether the gate finished a tick since the last call (the loop's
+    /// progress; it must cost no wake-up).
+    fn progress(&mut self) -> Result<bool, HostError>;
+    /// The loop peer whose process is stopped (SIGSTOP), if one is: names a stall.
+    fn stopped_peer(&self) -> Option<&'static str>;
+    /// Publishes the fault that stops the run.
+    fn publish_fault(&mut self, fault: PlantFault) -> Result<(), HostError>;
 }
 
 /// The host's bounds and tolerances (the plant's command-line options).
@@ -110,6 +117,12 @@ struct Actuator {
     seq_applied: Option<u64>,
     /// (received at, answers state published at) of the newest actuation since the last state.
     fresh: Option<(u64, u64)>,
+    /// Non-finite torques refused.
+    rejected: u64,
+    /// Torques clamped to `safety.torque_limit_nm`.
+    clamped: u64,
+    /// Actuations that arrived after a fault: never applied, the loop does not resume.
+    ignored: u64,
 }
 
 /// The driver and what the host knows about the run, shared with the realtime intake.
@@ -117,15 +130,34 @@ struct Core<D: Driver> {
     driver: D,
     act: Actuator,
     failure: Option<DriverError>,
+    torque_limit_nm: Option<f64>,
+    /// Set on a fault: from then on no actuation reaches the driver.
+    faulted: bool,
 }
 
 impl<D: Driver> Core<D> {
     fn actuate(&mut self, a: &GateActuation, received_ns: u64) {
-        if let Err(e) = self.driver.write(a.u_nm) {
+        if self.faulted {
+            self.act.ignored += 1;
+            return;
+        }
+        // No NaN or infinite torque reaches the actuator, whoever sent it.
+        if !a.u_nm.is_finite() {
+            self.act.rejected += 1;
+            return;
+        }
+        let u = match self.torque_limit_nm {
+            Some(limit) if a.u_nm.abs() > limit => {
+                self.act.clamped += 1;
+                limit.copysign(a.u_nm)
+            }
+            _ => a.u_nm,
+        };
+        if let Err(e) = self.driver.write(u) {
             self.failure.get_or_insert(e);
             return;
         }
-        self.act.torque_nm = a.u_nm;
+        self.act.torque_nm = u;
         self.act.received += 1;
         self.act.seq_applied = Some(a.seq);
         self.act.fresh = Some((received_ns, a.state_publish_ns));
@@ -163,13 +195,30 @@ impl<D: Driver> Core<D> {
     }
 }
 
+/// A fault the host detected: the run stops at the safe action.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fault {
+    pub kind: FaultKind,
+    /// The process at fault; None for the plant's own joint or driver.
+    pub process: Option<&'static str>,
+    /// The tick at which it was detected.
+    pub tick: u64,
+    /// How long it had lasted when detected, ns.
+    pub detected_after_ns: u64,
+    /// In words, for stderr and the monitor.
+    pub message: String,
+}
+
 /// What a finished host run reports.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct HostReport {
     pub end: LoopEnd,
     pub ticks_published: u64,
     pub actuations_received: u64,
+    pub actuations_rejected: u64,
+    pub actuations_clamped: u64,
     pub missed_deadlines: u64,
+    pub fault: Option<Fault>,
 }
 
 /// Runs `driver` through `scenario` on `link`, and stops it safely on every way out.
@@ -182,29 +231,42 @@ pub fn run<D: Driver + 'static, L: Link>(
     options: HostOptions,
 ) -> (Result<HostReport, HostError>, Option<D>) {
     let name = driver.name();
-    let core = Arc::new(Mutex::new(Core { driver, act: Actuator::default(), failure: None }));
+    let core = Arc::new(Mutex::new(Core {
+        driver,
+        act: Actuator::default(),
+        failure: None,
+        torque_limit_nm: scenario.safety().torque_limit_nm,
+        faulted: false,
+    }));
     let result = run_loop(scenario, &core, link, options, &name);
     // The intake may still hold the core: stop it before taking the driver back.
     let stopped = link.stop_intake();
     let reason = match &result {
-        Ok(r) => match r.end {
-            LoopEnd::Finished => StopReason::Finished,
-            LoopEnd::Interrupted => StopReason::Interrupted,
-            LoopEnd::PeerLost(lost) => StopReason::PeerLost(lost.to_string()),
+        Ok(r) => match (&r.end, &r.fault) {
+            (_, Some(f)) => StopReason::Fault(f.message.clone()),
+            (LoopEnd::Finished, None) => StopReason::Finished,
+            (LoopEnd::PeerLost(lost), None) => StopReason::PeerLost(lost.to_string()),
+            (_, None) => StopReason::Interrupted,
         },
         Err(e) => StopReason::Failed(e.to_string()),
     };
+    let safe_torque_nm = scenario.safety().safe_torque_nm;
     let core = match Arc::try_unwrap(core) {
         Ok(m) => m.into_inner().unwrap_or_else(|p| p.into_inner()),
         // A link that kept its intake after stop_intake: stop the actuator through the
         // shared core, and say so.
         Err(shared) => {
-            lock(&shared).driver.safe_stop(&reason);
+            let mut c = lock(&shared);
+            let _ = c.driver.write(safe_torque_nm);
+            c.driver.safe_stop(&reason);
             let e = HostError::Intake("the link kept the actuation intake after stopping it".into());
             return (Err(e), None);
         }
     };
     let mut driver = core.driver;
+    // Every way out: the safe torque first (a failing driver may refuse it; its safe
+    // stop still runs), then the driver's own safe stop.
+    let _ = driver.write(safe_torque_nm);
     driver.safe_stop(&reason);
     let result = match (result, stopped) {
         (Ok(r), Ok(())) => Ok(r),
@@ -217,6 +279,18 @@ fn lock<D: Driver>(core: &Mutex<Core<D>>) -> MutexGuard<'_, Core<D>> {
     core.lock().unwrap_or_else(|p| p.into_inner())
 }
 
+/// The fault a lost peer makes.
+fn lost_fault(lost: Lost, tick: u64) -> Fault {
+    let kind = if lost.state == runtime::peers::PeerState::Dead { FaultKind::PeerDied } else { FaultKind::PeerLeft };
+    Fault { kind, process: Some(lost.peer), tick, detected_after_ns: 0, message: lost.to_string() }
+}
+
+/// What a run has counted so far.
+struct Tally {
+    published: u64,
+    missed: u64,
+}
+
 fn run_loop<D: Driver + 'static, L: Link>(
     scenario: &Scenario,
     core: &Arc<Mutex<Core<D>>>,
@@ -226,16 +300,18 @@ fn run_loop<D: Driver + 'static, L: Link>(
 ) -> Result<HostReport, HostError> {
     let drive = |e: DriverError| HostError::Driver { driver: name.to_owned(), source: e };
     let clock = options.clock;
+    let safety = *scenario.safety();
     // Realtime: each actuation reaches the driver the moment it arrives. Started before
     // the peer wait so its reader is connected when tick 0 goes out.
     if clock == Clock::Realtime {
         let shared = core.clone();
         link.start_intake(Arc::new(move |a: &GateActuation, at_ns: u64| lock(&shared).actuate(a, at_ns)))?;
     }
+    let mut tally = Tally { published: 0, missed: 0 };
     // No sample may be lost to start-up order: every peer must be connected first.
     let (wake, missing) = link.wait_for_peers(options.wait_peers)?;
     if let Some(end) = wake.end() {
-        return Ok(report(end, 0, core, 0));
+        return Ok(report(end, &tally, core, None));
     }
     if wake == Wake::TimedOut {
         return Err(HostError::PeersMissing {
@@ -248,45 +324,97 @@ fn run_loop<D: Driver + 'static, L: Link>(
     let n = scenario.ticks();
     let period_ns = (h * 1e9).round() as u64;
     let tolerance_ns = (options.deadline_tolerance * h * 1e9) as u64;
+    let stall_ns = (safety.stall_s * 1e9) as u64;
+    let hold_ticks = (safety.hold_s / h).ceil() as u64;
     let start_ns = link.now_ns() + period_ns;
-    let mut missed = 0u64;
-    let mut published = 0u64;
+    // The publication time of the oldest state the gate has not answered yet.
+    let mut unanswered_since: Option<u64> = None;
+    let mut fault: Option<Fault> = None;
+    let mut stop_at_tick = n;
     for k in 0..n {
+        if k >= stop_at_tick {
+            break;
+        }
         let t = scenario.time_of_tick(k);
         let last = if k + 1 == n { FLAG_LAST_TICK } else { 0 };
         match clock {
             Clock::Realtime => {
                 let deadline = start_ns + k * period_ns;
                 if let Some(end) = link.sleep_until(deadline).end() {
-                    return Ok(report(end, published, core, missed));
+                    return Ok(report(end, &tally, core, fault));
                 }
-                let lateness_ns = link.now_ns().saturating_sub(deadline);
+                let now = link.now_ns();
+                let lateness_ns = now.saturating_sub(deadline);
                 if lateness_ns > tolerance_ns {
-                    missed += 1;
+                    tally.missed += 1;
+                }
+                if fault.is_none() {
+                    // Liveness without control traffic: the gate's tick-done, which costs
+                    // no wake-up here, is the loop's progress; silence on the actuation
+                    // service is normal under an event trigger and proves nothing.
+                    if link.progress()? {
+                        unanswered_since = None;
+                    } else if let Some(since) = unanswered_since.filter(|&s| now.saturating_sub(s) > stall_ns) {
+                        let process = link.stopped_peer();
+                        let who = process.map_or("the controller or the gate".to_owned(), |p| {
+                            format!("the {p} (its process is stopped)")
+                        });
+                        fault = Some(Fault {
+                            kind: FaultKind::PeerStalled,
+                            process: Some(process.unwrap_or("controller or gate")),
+                            tick: k,
+                            detected_after_ns: now - since,
+                            message: format!(
+                                "no progress from {who} for {:.1} ms (safety.stall_s = {} s)",
+                                (now - since) as f64 / 1e6,
+                                safety.stall_s
+                            ),
+                        });
+                    }
+                    if let (None, Some(lost)) = (&fault, link.lost_peer()?) {
+                        fault = Some(lost_fault(lost, k));
+                    }
+                    if fault.is_some() {
+                        lock(core).faulted = true;
+                        stop_at_tick = k + hold_ticks;
+                    }
                 }
                 // The driver is held from the read to the advance: an actuation that
                 // arrives meanwhile is applied from the next interval on.
                 let mut c = lock(core);
-                let state = c.sample(scenario, k, lateness_ns, missed, last).map_err(drive)?;
+                let state = c.sample(scenario, k, lateness_ns, tally.missed, last).map_err(drive)?;
                 link.publish(state)?;
-                published += 1;
-                c.driver.advance(t, h).map_err(drive)?;
-                drop(c);
-                if let Some(lost) = link.lost_peer()? {
-                    return Ok(report(LoopEnd::PeerLost(lost), published, core, missed));
+                tally.published += 1;
+                unanswered_since.get_or_insert(link.now_ns());
+                if fault.is_none() {
+                    if let Some(f) = out_of_limits(&state, &safety) {
+                        c.faulted = true;
+                        fault = Some(f);
+                        stop_at_tick = k + 1 + hold_ticks;
+                    }
                 }
+                c.driver.advance(t, h).map_err(drive)?;
             }
             Clock::Stepped => {
                 let state = lock(core).sample(scenario, k, 0, 0, last).map_err(drive)?;
                 link.publish(state)?;
-                published += 1;
+                tally.published += 1;
+                if let Some(f) = out_of_limits(&state, &safety) {
+                    fault = Some(f);
+                    break;
+                }
                 // Tick k+1 starts only when the gate has decided tick k.
                 let wake = link.wait_tick_done(false, options.step_timeout)?;
-                if let Some(end) = wake.end() {
-                    return Ok(report(end, published, core, missed));
-                }
-                if wake == Wake::TimedOut {
-                    return Err(HostError::TickTimeout { tick: k, timeout_s: options.step_timeout.as_secs_f64() });
+                match wake {
+                    Wake::Ready => {}
+                    Wake::Lost(lost) => {
+                        fault = Some(lost_fault(lost, k));
+                        break;
+                    }
+                    Wake::Interrupted => return Ok(report(LoopEnd::Interrupted, &tally, core, None)),
+                    Wake::TimedOut => {
+                        return Err(HostError::TickTimeout { tick: k, timeout_s: options.step_timeout.as_secs_f64() })
+                    }
                 }
                 let mut c = lock(core);
                 link.take_actuations(&mut |a, at_ns| c.actuate(a, at_ns))?;
@@ -298,33 +426,82 @@ fn run_loop<D: Driver + 'static, L: Link>(
         }
     }
 
-    if clock == Clock::Realtime && n > 0 {
+    if let Some(f) = &fault {
+        // The safe action: the last torque was held for `hold_s`; now the safe torque,
+        // the fault on its service, and the end marker, so every peer still alive ends.
+        let mut c = lock(core);
+        c.faulted = true;
+        let held = c.act.torque_nm;
+        c.driver.write(safety.safe_torque_nm).map_err(drive)?;
+        c.act.torque_nm = safety.safe_torque_nm;
+        drop(c);
+        eprintln!(
+            "plant: FAULT at tick {} (t = {:.3} s): {}; held {:.3} N·m for {} s, then the safe torque {} N·m",
+            f.tick,
+            scenario.time_of_tick(f.tick),
+            f.message,
+            held,
+            safety.hold_s,
+            safety.safe_torque_nm
+        );
+        link.publish_fault(PlantFault {
+            tick: f.tick,
+            t_s: scenario.time_of_tick(f.tick),
+            detected_after_ns: f.detected_after_ns,
+            torque_held_nm: held,
+            safe_torque_nm: safety.safe_torque_nm,
+            kind: f.kind as u32,
+            process: fault_process_code(f.process),
+            ..Default::default()
+        })?;
+    } else if clock == Clock::Realtime && n > 0 {
         // Count the last tick's actuation too: wait (bounded) until the gate has decided it.
         let wake = link.wait_tick_done(true, options.step_timeout)?;
-        if let Some(end) = wake.end() {
-            return Ok(report(end, published, core, missed));
-        }
-        if wake == Wake::TimedOut {
-            eprintln!(
+        match wake {
+            Wake::Lost(lost) => fault = Some(lost_fault(lost, n)),
+            Wake::Interrupted => return Ok(report(LoopEnd::Interrupted, &tally, core, None)),
+            Wake::TimedOut => eprintln!(
                 "plant: warning: the gate did not confirm the last tick within {} s",
                 options.step_timeout.as_secs_f64()
-            );
+            ),
+            Wake::Ready => {}
         }
         link.stop_intake()?;
     }
-    // The end marker carries the final state x(N·h) and, as its seq, the number of data
+    // The end marker carries the final state and, as its seq, the number of data
     // samples sent.
-    let end = lock(core).sample(scenario, published, 0, missed, 0).map_err(drive)?;
+    let end = lock(core).sample(scenario, tally.published, 0, tally.missed, 0).map_err(drive)?;
     link.publish_end(end)?;
-    Ok(report(LoopEnd::Finished, published, core, missed))
+    let end = fault.as_ref().map_or(LoopEnd::Finished, |f| LoopEnd::Fault(f.kind));
+    Ok(report(end, &tally, core, fault))
 }
 
-fn report<D: Driver>(end: LoopEnd, published: u64, core: &Mutex<Core<D>>, missed: u64) -> HostReport {
+/// A state outside the scenario's joint limits (or not finite) is a fault of the plant's own.
+fn out_of_limits(s: &PlantState, safety: &protocol::config::SafetyParams) -> Option<Fault> {
+    let q_ok = s.q_rad.is_finite() && s.q_rad.abs() <= safety.q_limit_rad;
+    let w_ok = s.q_dot_rad_s.is_finite() && s.q_dot_rad_s.abs() <= safety.q_dot_limit_rad_s;
+    (!(q_ok && w_ok)).then(|| Fault {
+        kind: FaultKind::StateOutOfLimits,
+        process: None,
+        tick: s.tick,
+        detected_after_ns: 0,
+        message: format!(
+            "the joint is out of limits: q = {} rad (limit {}), q' = {} rad/s (limit {})",
+            s.q_rad, safety.q_limit_rad, s.q_dot_rad_s, safety.q_dot_limit_rad_s
+        ),
+    })
+}
+
+fn report<D: Driver>(end: LoopEnd, tally: &Tally, core: &Mutex<Core<D>>, fault: Option<Fault>) -> HostReport {
+    let act = lock(core).act;
     HostReport {
         end,
-        ticks_published: published,
-        actuations_received: lock(core).act.received,
-        missed_deadlines: missed,
+        ticks_published: tally.published,
+        actuations_received: act.received,
+        actuations_rejected: act.rejected,
+        actuations_clamped: act.clamped,
+        missed_deadlines: tally.missed,
+        fault,
     }
 }
 
@@ -347,12 +524,20 @@ mod tests {
 
     /// A joint whose angle counts the intervals it advanced and whose velocity is the
     /// torque it holds, so every sample shows what the host did before it.
-    #[derive(Default)]
     struct FakeJoint {
         calls: Arc<Mutex<Vec<Call>>>,
         advances: u64,
         torque_nm: f64,
         fail_read_at: Option<u64>,
+        /// rad per interval: small enough to stay inside the joint limits unless a test
+        /// wants out.
+        q_per_advance: f64,
+    }
+
+    impl Default for FakeJoint {
+        fn default() -> Self {
+            Self { calls: Arc::default(), advances: 0, torque_nm: 0.0, fail_read_at: None, q_per_advance: 0.125 }
+        }
     }
 
     impl Driver for FakeJoint {
@@ -364,7 +549,10 @@ mod tests {
             if self.fail_read_at == Some(self.advances) {
                 return Err(DriverError("encoder unplugged".into()));
             }
-            Ok(crate::driver::JointState { q_rad: self.advances as f64, q_dot_rad_s: self.torque_nm })
+            Ok(crate::driver::JointState {
+                q_rad: self.q_per_advance * self.advances as f64,
+                q_dot_rad_s: self.torque_nm,
+            })
         }
         fn write(&mut self, torque_nm: f64) -> Result<(), DriverError> {
             self.calls.lock().unwrap().push(Call::Write(torque_nm));
@@ -399,10 +587,17 @@ mod tests {
         interrupt_at: Option<u64>,
         ticks_slept: u64,
         events_sent: u64,
+        /// From this tick on the gate answers nothing (a stalled loop).
+        stall_from: Option<u64>,
+        stopped: Option<&'static str>,
+        faults: Vec<PlantFault>,
     }
 
     impl FakeLink {
         fn gate(&mut self, s: &PlantState) {
+            if self.stall_from.is_some_and(|t| s.tick >= t) {
+                return;
+            }
             if s.tick.is_multiple_of(3) {
                 let n = self.events_sent;
                 self.events_sent += 1;
@@ -478,12 +673,29 @@ mod tests {
             let tick = self.states.last().map_or(0, |s| s.tick);
             Ok((self.lose_gate_at == Some(tick)).then_some(Lost { peer: "gate", state: PeerState::Absent }))
         }
+        fn progress(&mut self) -> Result<bool, HostError> {
+            // Called at the start of tick k: did the gate answer tick k - 1?
+            let k = self.states.len() as u64;
+            Ok(k > 0 && self.stall_from.is_none_or(|t| k - 1 < t))
+        }
+        fn stopped_peer(&self) -> Option<&'static str> {
+            self.stopped
+        }
+        fn publish_fault(&mut self, fault: PlantFault) -> Result<(), HostError> {
+            self.faults.push(fault);
+            Ok(())
+        }
     }
 
     fn scenario(ticks: u32) -> Scenario {
-        let o = Overrides { duration: Some(ticks as f64 * 1e-3), ..Default::default() };
-        Scenario::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/paper-tc3.toml")), &o)
-            .unwrap()
+        scenario_with(ticks, "")
+    }
+
+    /// The paper's scenario with `ticks` ticks and extra TOML (a `[safety]` section).
+    fn scenario_with(ticks: u32, extra: &str) -> Scenario {
+        let mut raw = protocol::RawScenario::from_toml(&format!("name = \"host test\"\n{extra}")).unwrap();
+        raw.apply(&Overrides { duration: Some(ticks as f64 * 1e-3), ..Default::default() });
+        raw.validate().unwrap()
     }
 
     fn options(clock: Clock) -> HostOptions {
@@ -496,8 +708,17 @@ mod tests {
     }
 
     fn run_fake(clock: Clock, link: &mut FakeLink, joint: FakeJoint) -> (Result<HostReport, HostError>, Vec<Call>) {
+        run_scenario(&scenario(10), clock, link, joint)
+    }
+
+    fn run_scenario(
+        s: &Scenario,
+        clock: Clock,
+        link: &mut FakeLink,
+        joint: FakeJoint,
+    ) -> (Result<HostReport, HostError>, Vec<Call>) {
         let calls = joint.calls.clone();
-        let (result, driver) = run(&scenario(10), joint, link, options(clock));
+        let (result, driver) = run(s, joint, link, options(clock));
         assert!(driver.is_some(), "the host hands the driver back");
         let log = calls.lock().unwrap().clone();
         (result, log)
@@ -523,7 +744,7 @@ mod tests {
         // tick k sets is integrated over [k, k+1]: sample k+1 shows it (q' = torque).
         for (k, s) in link.states.iter().enumerate() {
             assert_eq!(s.tick, k as u64);
-            assert_eq!(s.q_rad, k as f64, "sample k follows k advances");
+            assert_eq!(s.q_rad, 0.125 * k as f64, "sample k follows k advances");
             assert_eq!(s.flags & FLAG_LAST_TICK != 0, k == 9);
         }
         assert_eq!(link.states[1].q_dot_rad_s, 10.0);
@@ -534,7 +755,7 @@ mod tests {
         assert_eq!(&log[..4], &[Call::Read, Call::Write(10.0), Call::Advance(0.0), Call::Read]);
         // The end marker: the final state after the 10th interval, the count of actuations.
         let end = link.end.expect("end marker");
-        assert_eq!((end.tick, end.q_rad, end.actuations_received), (10, 10.0, 4));
+        assert_eq!((end.tick, end.q_rad, end.actuations_received), (10, 1.25, 4));
         assert_eq!(stops(&log), vec![StopReason::Finished], "one safe stop, at the end");
     }
 
@@ -563,18 +784,92 @@ mod tests {
     }
 
     #[test]
-    fn a_lost_gate_stops_the_actuator_without_an_end_marker() {
-        for clock in [Clock::Stepped, Clock::Realtime] {
+    fn a_lost_gate_is_a_fault_that_ends_at_the_safe_torque() {
+        for (clock, published) in [(Clock::Stepped, 5), (Clock::Realtime, 6)] {
             let mut link = FakeLink { lose_gate_at: Some(4), ..Default::default() };
             let (result, log) = run_fake(clock, &mut link, FakeJoint::default());
             let r = result.unwrap();
-            assert!(matches!(r.end, LoopEnd::PeerLost(Lost { peer: "gate", .. })), "{clock}: {r:?}");
-            assert_eq!(link.states.len(), 5, "{clock}: no tick after the loss");
-            assert!(link.end.is_none(), "{clock}: an end marker would claim a finished run");
-            let s = stops(&log);
-            assert!(matches!(&s[..], [StopReason::PeerLost(why)] if why.contains("gate")), "{clock}: {s:?}");
-            assert_eq!(log.last(), Some(&Call::SafeStop(s[0].clone())), "{clock}: nothing after the safe stop");
+            let f = r.fault.clone().expect("a fault");
+            assert!(matches!(r.end, LoopEnd::Fault(FaultKind::PeerDied | FaultKind::PeerLeft)), "{clock}: {r:?}");
+            assert_eq!(f.process, Some("gate"), "{clock}");
+            assert_eq!(link.states.len(), published, "{clock}: no tick after the loss");
+            assert_eq!(link.faults.len(), 1, "{clock}: one fault on arm/plant/fault");
+            assert_eq!(link.faults[0].process, fault_process_code(Some("gate")));
+            // The end marker still goes out, so every peer still alive ends its run.
+            assert!(link.end.is_some(), "{clock}");
+            // The safe torque (0 by default), then the driver's safe stop, then nothing.
+            let n = log.len();
+            assert_eq!(log[n - 2], Call::Write(0.0), "{clock}: {log:?}");
+            assert!(matches!(&log[n - 1], Call::SafeStop(StopReason::Fault(why)) if why.contains("gate")), "{clock}");
         }
+    }
+
+    #[test]
+    fn a_stalled_loop_is_detected_within_the_bound_and_named() {
+        // The gate answers ticks 0..9, then nothing; the controller's process is stopped.
+        let mut link = FakeLink { stall_from: Some(10), stopped: Some("controller"), ..Default::default() };
+        let s = scenario(200);
+        let (result, log) = run_scenario(&s, Clock::Realtime, &mut link, FakeJoint::default());
+        let r = result.unwrap();
+        assert_eq!(r.end, LoopEnd::Fault(FaultKind::PeerStalled));
+        let f = r.fault.unwrap();
+        assert_eq!(f.process, Some("controller"));
+        assert!(f.message.contains("the controller (its process is stopped)"), "{}", f.message);
+        // The first unanswered state is tick 10; stall_s = 20 ms at h = 1 ms: detected at
+        // the first tick more than 20 ms later, tick 31, having lasted 21 ms.
+        assert_eq!(f.tick, 31);
+        assert_eq!(f.detected_after_ns, 21_000_000);
+        assert_eq!(link.states.len(), 32, "hold_s = 0: the run stops at the detecting tick");
+        assert_eq!(link.faults[0].kind, FaultKind::PeerStalled as u32);
+        assert_eq!(log.iter().rev().nth(1), Some(&Call::Write(0.0)));
+    }
+
+    #[test]
+    fn after_a_fault_the_torque_is_held_for_hold_s_and_nothing_new_is_applied() {
+        let s = scenario_with(200, "[safety]\nhold_s = 0.005\nsafe_torque_nm = 1.5");
+        let mut link = FakeLink { stall_from: Some(10), ..Default::default() };
+        let (result, log) = run_scenario(&s, Clock::Realtime, &mut link, FakeJoint::default());
+        let r = result.unwrap();
+        let f = r.fault.unwrap();
+        assert_eq!((f.tick, f.process), (31, Some("controller or gate")));
+        // Ticks 31..35 go out with the last torque held, then the safe torque.
+        assert_eq!(link.states.len(), 36);
+        let held = link.states[31].torque_applied_nm;
+        assert!(link.states[31..].iter().all(|s| s.torque_applied_nm == held));
+        assert_eq!(link.faults[0].torque_held_nm, held);
+        assert_eq!(link.faults[0].safe_torque_nm, 1.5);
+        assert_eq!(log.iter().rev().nth(1), Some(&Call::Write(1.5)));
+    }
+
+    #[test]
+    fn the_joint_out_of_limits_stops_the_run() {
+        // 0.125 rad per tick passes q_limit = 2π at tick 51.
+        let joint = FakeJoint::default();
+        let mut link = FakeLink::default();
+        let (result, _) = run_scenario(&scenario(100), Clock::Stepped, &mut link, joint);
+        let r = result.unwrap();
+        let f = r.fault.unwrap();
+        assert_eq!((f.kind, f.process, f.tick), (FaultKind::StateOutOfLimits, None, 51));
+        assert_eq!(link.states.len(), 52);
+    }
+
+    #[test]
+    fn no_non_finite_torque_reaches_the_driver_and_the_limit_clamps() {
+        let s = scenario_with(10, "[safety]\ntorque_limit_nm = 11.0");
+        let core = Mutex::new(Core {
+            driver: FakeJoint::default(),
+            act: Actuator::default(),
+            failure: None,
+            torque_limit_nm: s.safety().torque_limit_nm,
+            faulted: false,
+        });
+        let mut c = lock(&core);
+        for u in [f64::NAN, f64::INFINITY, -f64::INFINITY, 20.0, -30.0, 3.0] {
+            c.actuate(&GateActuation { u_nm: u, ..Default::default() }, 1);
+        }
+        assert_eq!((c.act.rejected, c.act.clamped, c.act.received), (3, 2, 3));
+        let writes: Vec<Call> = c.driver.calls.lock().unwrap().clone();
+        assert_eq!(writes, vec![Call::Write(11.0), Call::Write(-11.0), Call::Write(3.0)]);
     }
 
     #[test]

@@ -4,14 +4,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::prelude::*;
-use protocol::messages::{monotonic_ns, GateActuation, PlantState, Sample};
+use protocol::messages::{monotonic_ns, GateActuation, PlantFault, PlantState, Sample};
 use protocol::services::{
     Clock, EVENT_LAST_TICK_DONE, EVENT_TICK_DONE, GATE_TICK_DONE, LOOP_READER_BUFFER, NODE_CONTROLLER, NODE_GATE,
     NODE_PLANT,
 };
-use runtime::peers::{Lost, StartupCheck, Watch, WATCH_EVERY};
+use runtime::peers::{process_stopped, Lost, StartupCheck, Watch, WATCH_EVERY};
 use runtime::{termination_requested, Reader, Stack, StackError, Writer};
 
 use crate::host::{HostError, Intake, Link, Wake};
@@ -27,6 +27,7 @@ const WAIT_SLICE: Duration = Duration::from_millis(20);
 pub struct StackLink {
     stack: Stack,
     state: Writer<PlantState>,
+    fault: Writer<PlantFault>,
     tick_done: Listener<ipc::Service>,
     actuations: Option<Reader<GateActuation>>,
     intake: Option<IntakeThread>,
@@ -38,6 +39,7 @@ impl StackLink {
     pub fn open(domain: &str, clock: Clock) -> Result<Self, StackError> {
         let stack = Stack::join(domain, NODE_PLANT, clock)?;
         let state = stack.writer::<PlantState>()?;
+        let fault = stack.writer::<PlantFault>()?;
         let tick_done = stack.listener(GATE_TICK_DONE)?;
         // Stepped: the tick loop drains actuations itself, after the gate's tick-done, so
         // the run is deterministic.
@@ -45,7 +47,15 @@ impl StackLink {
             Clock::Stepped => Some(stack.reader::<GateActuation>(LOOP_READER_BUFFER)?),
             Clock::Realtime => None,
         };
-        Ok(Self { stack, state, tick_done, actuations, intake: None, watch: Watch::new(&LOOP_PEERS, WATCH_EVERY) })
+        Ok(Self {
+            stack,
+            state,
+            fault,
+            tick_done,
+            actuations,
+            intake: None,
+            watch: Watch::new(&LOOP_PEERS, WATCH_EVERY),
+        })
     }
 
     fn lost(&mut self) -> Result<Option<Lost>, HostError> {
@@ -58,8 +68,9 @@ impl Link for StackLink {
         let start = Instant::now();
         let check = StartupCheck::open(&self.stack)?;
         loop {
-            let missing = check.missing(&self.stack)?;
+            let (missing, nodes) = check.missing(&self.stack)?;
             if missing.is_empty() {
+                self.watch.learn(&nodes);
                 return Ok((Wake::Ready, missing));
             }
             if start.elapsed() >= bound {
@@ -90,6 +101,7 @@ impl Link for StackLink {
                     |e| done |= e.id == EVENT_LAST_TICK_DONE || (!last_only && e.id == EVENT_TICK_DONE),
                     WAIT_SLICE,
                 )
+                .or_else(interrupted_is_a_wake)
                 .map_err(StackError::on(format!("waiting on {GATE_TICK_DONE}")))?;
             if done {
                 return Ok(Wake::Ready);
@@ -156,6 +168,33 @@ impl Link for StackLink {
     fn lost_peer(&mut self) -> Result<Option<Lost>, HostError> {
         Ok(self.intake.as_ref().and_then(IntakeThread::lost))
     }
+
+    fn progress(&mut self) -> Result<bool, HostError> {
+        let mut seen = false;
+        self.tick_done
+            .try_wait(|e| seen |= e.id == EVENT_TICK_DONE || e.id == EVENT_LAST_TICK_DONE)
+            .or_else(interrupted_is_a_wake)
+            .map_err(StackError::on(format!("reading {GATE_TICK_DONE}")))?;
+        Ok(seen)
+    }
+
+    fn stopped_peer(&self) -> Option<&'static str> {
+        LOOP_PEERS.into_iter().find(|p| self.watch.pid(p).is_some_and(process_stopped))
+    }
+
+    fn publish_fault(&mut self, fault: PlantFault) -> Result<(), HostError> {
+        self.fault.send(fault)?;
+        Ok(())
+    }
+}
+
+/// A wait that a signal cut short (EINTR: SIGCONT after SIGSTOP, SIGCHLD, …) is a wake
+/// like any other: the caller looks at its flags and goes on. Only SIGINT/SIGTERM stop.
+fn interrupted_is_a_wake(e: ListenerWaitError) -> Result<u64, ListenerWaitError> {
+    match e {
+        ListenerWaitError::InterruptSignal => Ok(0),
+        other => Err(other),
+    }
 }
 
 /// The realtime plant's actuation receiver: a thread with its own node (iceoryx2 ports
@@ -209,6 +248,7 @@ impl IntakeThread {
                     // and a lost peer are seen.
                     listener
                         .timed_wait(|_| {}, WAIT_SLICE)
+                        .or_else(interrupted_is_a_wake)
                         .map_err(StackError::on(format!("waiting on {}", GateActuation::NOTIFY)))?;
                     while let Some(a) = reader.take()? {
                         if !a.is_end() {

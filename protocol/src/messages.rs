@@ -12,6 +12,11 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// `flags` bit: this is the last data tick of the run.
 pub const FLAG_LAST_TICK: u32 = 1;
+/// `flags` bit (commands): the controller rejected the state; ψ is not to be used.
+pub const FLAG_REJECTED: u32 = 4;
+/// `flags` bit (actuations): the gate's safe action after `safety.max_rejects`
+/// consecutive rejected commands, not a trigger event.
+pub const FLAG_SAFE_ACTION: u32 = 8;
 /// `flags` bit: end-of-run marker, not a data sample (its `seq` is the number of data
 /// samples the publisher sent; it is not counted as traffic).
 pub const FLAG_END: u32 = 2;
@@ -59,6 +64,55 @@ macro_rules! sample {
 sample!(PlantState, crate::services::PLANT_STATE, crate::services::PLANT_STATE_NOTIFY);
 sample!(ControllerCommand, crate::services::CONTROLLER_COMMAND, crate::services::CONTROLLER_COMMAND_NOTIFY);
 sample!(GateActuation, crate::services::GATE_ACTUATION, crate::services::GATE_ACTUATION_NOTIFY);
+sample!(PlantFault, crate::services::PLANT_FAULT, crate::services::PLANT_FAULT_NOTIFY);
+
+/// Why the plant stopped a run. The codes travel in [`PlantFault::kind`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+#[repr(u32)]
+pub enum FaultKind {
+    /// A peer's process died (kill -9, a crash) without its end marker.
+    PeerDied = 1,
+    /// A peer left (exited) without its end marker.
+    PeerLeft = 2,
+    /// No sign of progress from the controller and the gate for `safety.stall_s`.
+    PeerStalled = 3,
+    /// The joint went outside `safety.q_limit_rad` / `q_dot_limit_rad_s`, or read non-finite.
+    StateOutOfLimits = 4,
+    /// The driver failed.
+    DriverFailed = 5,
+}
+
+impl FaultKind {
+    pub fn from_code(code: u32) -> Option<Self> {
+        [Self::PeerDied, Self::PeerLeft, Self::PeerStalled, Self::StateOutOfLimits, Self::DriverFailed]
+            .into_iter()
+            .find(|k| *k as u32 == code)
+    }
+}
+
+/// The process a fault names, in [`PlantFault::process`]: 0 the plant itself (its joint
+/// or its driver), 2 controller, 3 gate, 4 monitor, 5 "the controller or the gate".
+pub fn fault_process_code(node: Option<&str>) -> u32 {
+    match node {
+        Some(crate::services::NODE_CONTROLLER) => 2,
+        Some(crate::services::NODE_GATE) => 3,
+        Some(crate::services::NODE_MONITOR) => 4,
+        Some(_) => 5,
+        None => 0,
+    }
+}
+
+/// The process named by a fault's `process` code.
+pub fn fault_process_name(code: u32) -> &'static str {
+    match code {
+        2 => crate::services::NODE_CONTROLLER,
+        3 => crate::services::NODE_GATE,
+        4 => crate::services::NODE_MONITOR,
+        5 => "controller or gate",
+        _ => crate::services::NODE_PLANT,
+    }
+}
 
 /// Published by the plant (simulated or a hardware driver) every tick on
 /// [`crate::services::PLANT_STATE`].
@@ -132,10 +186,35 @@ pub struct ControllerCommand {
     pub state_publish_ns: u64,
     /// CLOCK_MONOTONIC time of publication, ns.
     pub publish_ns: u64,
-    /// [`FLAG_LAST_TICK`], [`FLAG_END`].
+    /// [`FLAG_LAST_TICK`], [`FLAG_END`], [`FLAG_REJECTED`].
     pub flags: u32,
-    #[serde(skip)]
-    pub _reserved: u32,
+    /// Why the controller rejected the state it answers ([`RejectReason`] code; 0 when
+    /// accepted). A rejected command carries ψ = 0 and must not reach the actuator.
+    pub reject_reason: u32,
+}
+
+/// Why the controller refused a plant state: the value never reaches θ̂ or the gate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum RejectReason {
+    /// q or q' is NaN or infinite.
+    NonFiniteState = 1,
+    /// |q| or |q'| beyond the scenario's `[safety]` limits.
+    StateOutOfLimits = 2,
+    /// The law's ψ or the next θ̂ would not be finite.
+    NonFiniteLaw = 3,
+}
+
+impl RejectReason {
+    pub const ALL: [RejectReason; 3] = [Self::NonFiniteState, Self::StateOutOfLimits, Self::NonFiniteLaw];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::NonFiniteState => "non-finite state",
+            Self::StateOutOfLimits => "state out of limits",
+            Self::NonFiniteLaw => "non-finite law output",
+        }
+    }
 }
 
 /// Published by the trigger gate on [`crate::services::GATE_ACTUATION`] only on events:
@@ -159,6 +238,36 @@ pub struct GateActuation {
     /// CLOCK_MONOTONIC time of publication, ns.
     pub publish_ns: u64,
     /// [`FLAG_LAST_TICK`] (the event fired on the last tick), [`FLAG_END`].
+    pub flags: u32,
+    #[serde(skip)]
+    pub _reserved: u32,
+}
+
+/// Published by the plant on [`crate::services::PLANT_FAULT`], once, when it stops the
+/// run on a fault and takes the safe action.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, schemars::JsonSchema)]
+#[repr(C)]
+#[type_name("ArmPlantFault")]
+pub struct PlantFault {
+    /// Publisher sequence number (0: one fault per run).
+    pub seq: u64,
+    /// Tick at which the fault was detected.
+    pub tick: u64,
+    /// Its run time, s.
+    pub t_s: f64,
+    /// How long the fault had lasted when it was detected, ns: since the first state no
+    /// one answered (a stall), since the peer was last seen (a loss); 0 for the plant's own.
+    pub detected_after_ns: u64,
+    /// Torque held from the fault until the safe torque, N·m.
+    pub torque_held_nm: f64,
+    /// The safe torque applied after `safety.hold_s`, N·m.
+    pub safe_torque_nm: f64,
+    /// CLOCK_MONOTONIC time of publication, ns.
+    pub publish_ns: u64,
+    /// A [`FaultKind`] code.
+    pub kind: u32,
+    /// The process at fault ([`fault_process_name`]).
+    pub process: u32,
     pub flags: u32,
     #[serde(skip)]
     pub _reserved: u32,
@@ -199,6 +308,17 @@ mod tests {
         assert_eq!(offset_of!(ControllerCommand, psi_nm), 24);
         assert_eq!(offset_of!(ControllerCommand, state_publish_ns), 80);
         assert_eq!(offset_of!(ControllerCommand, flags), 96);
+    }
+
+    #[test]
+    fn plant_fault_layout() {
+        assert_eq!(size_of::<PlantFault>(), 72);
+        assert_eq!(offset_of!(PlantFault, kind), 56);
+        assert_eq!(offset_of!(PlantFault, flags), 64);
+        for k in [FaultKind::PeerDied, FaultKind::PeerStalled, FaultKind::DriverFailed] {
+            assert_eq!(FaultKind::from_code(k as u32), Some(k));
+        }
+        assert_eq!(FaultKind::from_code(0), None);
     }
 
     #[test]

@@ -10,7 +10,8 @@
 //! | [`CONTROLLER_COMMAND_NOTIFY`] | event | controller | gate | after each publish |
 //! | [`GATE_ACTUATION`] | pub-sub [`GateActuation`] | gate | plant, monitor | only on events, then one end marker |
 //! | [`GATE_ACTUATION_NOTIFY`] | event | gate | plant | after each publish |
-//! | [`GATE_TICK_DONE`] | event | gate | plant | after the gate has decided a tick (stepped: every tick; both clocks: the last) |
+//! | [`GATE_TICK_DONE`] | event | gate | plant | after the gate has decided a tick (id 2, id 3 for the last): the plant's sign of the loop's progress |
+//! | [`PLANT_FAULT`] | pub-sub [`PlantFault`] | plant | monitor | once, when the plant stops the run on a fault |
 //!
 //! The monitor wakes on a short interval and drains its queues instead of waking per
 //! sample: it stays off the control loop's CPU, and its queues ([`MAX_READER_BUFFER`])
@@ -19,6 +20,7 @@
 //! [`PlantState`]: crate::messages::PlantState
 //! [`ControllerCommand`]: crate::messages::ControllerCommand
 //! [`GateActuation`]: crate::messages::GateActuation
+//! [`PlantFault`]: crate::messages::PlantFault
 
 use iceoryx2::config::Config;
 use iceoryx2::port::event_id::EventId;
@@ -32,6 +34,8 @@ pub const CONTROLLER_COMMAND_NOTIFY: &str = "arm/controller/command/notify";
 pub const GATE_ACTUATION: &str = "arm/gate/actuation";
 pub const GATE_ACTUATION_NOTIFY: &str = "arm/gate/actuation/notify";
 pub const GATE_TICK_DONE: &str = "arm/gate/tick-done";
+pub const PLANT_FAULT: &str = "arm/plant/fault";
+pub const PLANT_FAULT_NOTIFY: &str = "arm/plant/fault/notify";
 
 /// The event id every `*_NOTIFY` service uses for "new sample".
 pub const EVENT_NEW_SAMPLE: EventId = EventId::new(1);
@@ -67,6 +71,9 @@ pub const NODE_MONITOR: &str = "monitor";
 pub const EXIT_FINISHED: i32 = 0;
 /// Exit status of a process that failed; the reason is on its stderr.
 pub const EXIT_FAILED: i32 = 1;
+/// Exit status of a plant that stopped the run on a fault and took the safe action (the
+/// fault is on its stderr and on [`PLANT_FAULT`]).
+pub const EXIT_FAULT: i32 = 7;
 /// Exit status of a process stopped by SIGINT/SIGTERM (128 + SIGINT, the shell's convention).
 pub const EXIT_INTERRUPTED: i32 = 130;
 
@@ -209,6 +216,8 @@ mod tests {
             GATE_ACTUATION,
             GATE_ACTUATION_NOTIFY,
             GATE_TICK_DONE,
+            PLANT_FAULT,
+            PLANT_FAULT_NOTIFY,
         ];
         let set: std::collections::HashSet<_> = names.iter().collect();
         assert_eq!(set.len(), names.len());

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use protocol::config::{ConfigError, Overrides, Scenario};
-use protocol::services::{exit_peer_lost, Clock, EXIT_FAILED, EXIT_FINISHED, EXIT_INTERRUPTED};
+use protocol::services::{exit_peer_lost, Clock, EXIT_FAILED, EXIT_FAULT, EXIT_FINISHED, EXIT_INTERRUPTED};
 
 use crate::react::LoopEnd;
 
@@ -32,11 +32,13 @@ impl StackArgs {
 
 /// Ends a process by the stack's convention: 0 when its run finished, 130 on
 /// SIGINT/SIGTERM, 3–6 when a peer left without its end marker (the peer is named on
-/// stderr and by the code), 1 with the error and its causes on stderr.
+/// stderr and by the code), 7 when the plant stopped the run on a fault, 1 with the
+/// error and its causes on stderr.
 pub fn exit<E: std::fmt::Display>(process: &str, outcome: Result<LoopEnd, E>) -> ! {
     match outcome {
         Ok(LoopEnd::Finished) => std::process::exit(EXIT_FINISHED),
         Ok(LoopEnd::Interrupted) => std::process::exit(EXIT_INTERRUPTED),
+        Ok(LoopEnd::Fault(_)) => std::process::exit(EXIT_FAULT),
         Ok(LoopEnd::PeerLost(lost)) => {
             eprintln!("{process}: stopping: {lost}");
             std::process::exit(exit_peer_lost(lost.peer))

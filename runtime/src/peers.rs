@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
-use protocol::messages::{ControllerCommand, GateActuation, PlantState};
+use protocol::messages::{ControllerCommand, GateActuation, PlantFault, PlantState};
 use protocol::services::{
     StackError, CONTROLLER_COMMAND_NOTIFY, GATE_TICK_DONE, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, PLANT_STATE_NOTIFY,
 };
@@ -30,7 +30,7 @@ pub enum PeerState {
 
 /// The nodes of the domain, by name: the ids of the alive ones, and whether a dead one
 /// of that name is there.
-#[derive(Debug, Default)]
+#[derive(Debug, Default, Clone)]
 pub struct NodeTable {
     alive: HashMap<String, Vec<u128>>,
     pids: HashMap<String, Vec<i32>>,
@@ -116,6 +116,7 @@ pub struct StartupCheck {
     state_notify: event_factory::PortFactory<ipc::Service>,
     command_notify: event_factory::PortFactory<ipc::Service>,
     tick_done: event_factory::PortFactory<ipc::Service>,
+    fault: pubsub_factory::PortFactory<ipc::Service, PlantFault, ()>,
 }
 
 impl StartupCheck {
@@ -128,18 +129,20 @@ impl StartupCheck {
             state_notify: stack.event(PLANT_STATE_NOTIFY)?,
             command_notify: stack.event(CONTROLLER_COMMAND_NOTIFY)?,
             tick_done: stack.event(GATE_TICK_DONE)?,
+            fault: stack.pubsub::<PlantFault>()?,
         })
     }
 
-    /// What the plant still waits for, in words; empty when every peer is ready.
-    pub fn missing(&self, stack: &Stack) -> Result<Vec<String>, StackError> {
-        missing_peers(stack, self)
+    /// What the plant still waits for, in words; empty when every peer is ready. Also
+    /// hands back the node table it read, so the caller can learn its peers' processes.
+    pub fn missing(&self, stack: &Stack) -> Result<(Vec<String>, NodeTable), StackError> {
+        let nodes = NodeTable::read(stack)?;
+        Ok((missing_peers(&nodes, self), nodes))
     }
 }
 
-fn missing_peers(stack: &Stack, services: &StartupCheck) -> Result<Vec<String>, StackError> {
-    let nodes = NodeTable::read(stack)?;
-    let StartupCheck { state, command, actuation, state_notify, command_notify, tick_done } = services;
+fn missing_peers(nodes: &NodeTable, services: &StartupCheck) -> Vec<String> {
+    let StartupCheck { state, command, actuation, state_notify, command_notify, tick_done, fault } = services;
 
     let mut have: Vec<(&'static str, &'static str)> = Vec::new();
     let owners = |ids: Vec<u128>, what: &'static str, have: &mut Vec<(&'static str, &'static str)>| {
@@ -168,6 +171,7 @@ fn missing_peers(stack: &Stack, services: &StartupCheck) -> Result<Vec<String>, 
     owners(ids!(actuation, list_publishers), "writer of arm/gate/actuation", &mut have);
     owners(ids!(actuation, list_subscribers), "reader of arm/gate/actuation", &mut have);
     owners(ids!(tick_done, list_notifiers), "notifier on arm/gate/tick-done", &mut have);
+    owners(ids!(fault, list_subscribers), "reader of arm/plant/fault", &mut have);
 
     let needs = [
         Need { process: NODE_CONTROLLER, what: "reader of arm/plant/state" },
@@ -180,6 +184,7 @@ fn missing_peers(stack: &Stack, services: &StartupCheck) -> Result<Vec<String>, 
         Need { process: NODE_MONITOR, what: "reader of arm/plant/state" },
         Need { process: NODE_MONITOR, what: "reader of arm/controller/command" },
         Need { process: NODE_MONITOR, what: "reader of arm/gate/actuation" },
+        Need { process: NODE_MONITOR, what: "reader of arm/plant/fault" },
     ];
     let mut missing = Vec::new();
     for process in [NODE_CONTROLLER, NODE_GATE, NODE_MONITOR] {
@@ -198,7 +203,7 @@ fn missing_peers(stack: &Stack, services: &StartupCheck) -> Result<Vec<String>, 
             PeerState::Absent => missing.push(format!("{process}: not running (no node named {process:?})")),
         }
     }
-    Ok(missing)
+    missing
 }
 
 /// A peer that left the stack without its end-of-run marker.
@@ -252,7 +257,21 @@ fn process_exists(pid: i32) -> bool {
     rc == 0 || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH)
 }
 
+/// Whether process `pid` is stopped (SIGSTOP, a debugger): state `T` or `t` in
+/// `/proc/<pid>/stat`. A stopped process's node stays `Alive`; only its progress tells.
+pub fn process_stopped(pid: i32) -> bool {
+    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else { return false };
+    // The state follows the command name, which is in parentheses and may hold spaces.
+    let state = stat.rfind(')').and_then(|i| stat[i + 1..].split_whitespace().next());
+    matches!(state, Some("T") | Some("t"))
+}
+
 impl Watch {
+    /// The process id of `peer`, once seen.
+    pub fn pid(&self, peer: &str) -> Option<i32> {
+        self.peers.iter().find(|p| p.name == peer).and_then(|p| p.pid)
+    }
+
     pub fn new(peers: &[&'static str], every: Duration) -> Self {
         Self {
             peers: peers.iter().map(|&name| Peer { name, pid: None, ended: false }).collect(),

@@ -19,6 +19,8 @@ pub enum LoopEnd {
     Interrupted,
     /// A peer left the stack without its end-of-run marker.
     PeerLost(Lost),
+    /// The plant stopped the run on a fault and took the safe action.
+    Fault(protocol::messages::FaultKind),
 }
 
 /// What a wake's handler says.

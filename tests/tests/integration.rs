@@ -8,3 +8,5 @@ mod realtime;
 mod lifecycle;
 // what any plant must do (runs against ARM_PLANT_CMD when set)
 mod conformance;
+// stalls, bad values and duplicates end at the safe action or are counted
+mod faults;

@@ -1,0 +1,129 @@
+//! Faults: stalled processes, bad values, duplicates. Each ends at a safe torque with a
+//! record naming the cause, or, where the rule says so, is survived and counted.
+
+use std::time::Duration;
+
+use tests::{processes_in_domain, python, root, Stack};
+
+const BOUND: Duration = Duration::from_secs(60);
+
+fn rogue_plant(mode: &str, tick: u32) -> String {
+    format!("{} {} {mode} {tick}", python().unwrap().display(), root().join("tests/fixtures/rogue_plant.py").display())
+}
+
+fn pid_of(stack: &Stack, binary: &str) -> i32 {
+    let suffix = format!("release/{binary}");
+    let procs = processes_in_domain(&stack.domain);
+    let (pid, _) = procs
+        .iter()
+        .find(|(_, cmd)| cmd.split(' ').next().is_some_and(|c| c.ends_with(&suffix)))
+        .unwrap_or_else(|| panic!("no {binary} in {procs:?}"));
+    *pid as i32
+}
+
+/// A stopped controller (SIGSTOP): its node stays alive, only the missing progress tells.
+/// The plant detects the stall, takes the safe action, publishes the fault; the launcher
+/// exits 1 and the summary names the controller.
+#[test]
+fn a_stalled_controller_ends_at_the_safe_torque_with_a_fault_record() {
+    let stack = Stack::new("stall").unwrap().builtin_plant().args(["--duration", "10"]);
+    let mut running = stack.spawn().unwrap();
+    running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
+    let controller = pid_of(&stack, "controller");
+    // SAFETY: kill(2) on a process this test's stack started.
+    unsafe { libc::kill(controller, libc::SIGSTOP) };
+    let out = running.wait(Duration::from_secs(30)).unwrap();
+    out.expect_code(1, "launcher after a stalled controller");
+    assert!(
+        out.stderr.contains("FAULT") && out.stderr.contains("the controller (its process is stopped)"),
+        "{}",
+        out.stderr
+    );
+    let run = stack.finish(out);
+    let f = run.summary.expect("summary").fault.expect("the monitor recorded the fault");
+    assert_eq!((f.kind.as_str(), f.process.as_str()), ("peer-stalled", "controller"));
+    assert_eq!(f.safe_torque_nm, 0.0);
+    // The bound is stall_s = 20 ms plus a tick; a loaded machine may add a few ticks
+    // (the figure itself is measured by the fault bench, not asserted here).
+    assert!(f.detected_after_ms >= 20.0 && f.detected_after_ms < 200.0, "detected after {} ms", f.detected_after_ms);
+    stack.assert_clean();
+}
+
+/// SIGSTOP and SIGCONT of the monitor (off the loop) for a second: the run goes on and
+/// completes; nothing is lost (its queue holds two seconds).
+#[test]
+fn a_stopped_and_resumed_monitor_does_not_end_the_run() {
+    let stack = Stack::new("stopmon").unwrap().args(["--duration", "4"]);
+    let mut running = stack.spawn().unwrap();
+    running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
+    let monitor = pid_of(&stack, "monitor");
+    // SAFETY: kill(2) on a process this test's stack started.
+    unsafe { libc::kill(monitor, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_secs(1)); // the stall itself is what is tested
+    unsafe { libc::kill(monitor, libc::SIGCONT) };
+    let out = running.wait(BOUND).unwrap();
+    out.expect_code(0, "a run whose monitor was stopped for 1 s");
+    let s = stack.finish(out).summary.unwrap();
+    let sv = s.services.unwrap();
+    assert_eq!((sv.state.received, sv.state.lost), (4000, 0));
+    stack.assert_clean();
+}
+
+/// One NaN in the state: rejected by the controller (θ̂ untouched), never reaches the
+/// gate's rule, counted and reported; the run completes with finite figures.
+#[test]
+fn one_nan_state_is_rejected_and_reported() {
+    let stack =
+        Stack::new("nan1").unwrap().plant(rogue_plant("nan-at", 300)).args(["--clock", "stepped", "--duration", "1"]);
+    let run = stack.run(BOUND).unwrap();
+    run.outcome.expect_code(0, "a run with one NaN state");
+    assert!(
+        run.outcome.stdout.contains("REJECTED: 1 non-finite states seen, 1 commands rejected"),
+        "{}",
+        run.outcome.stdout
+    );
+    let s = run.summary.unwrap();
+    let sv = s.services.unwrap();
+    assert_eq!((sv.non_finite_states, sv.commands_rejected, sv.safe_actions), (1, 1, 0));
+    assert!(s.theta_hat.last.is_some_and(f64::is_finite), "θ̂ {:?}", s.theta_hat);
+    assert!(s.max_abs_u_nm.is_some_and(f64::is_finite));
+    assert!(run.outcome.stderr.contains("non-finite state"), "{}", run.outcome.stderr);
+    stack.assert_clean();
+}
+
+/// NaN from tick 300 on: after `safety.max_rejects` (3) rejected commands in a row the
+/// gate sends the safe torque once, and no NaN torque is ever published.
+#[test]
+fn consecutive_rejects_bring_the_safe_torque() {
+    let stack = Stack::new("nanmany").unwrap().plant(rogue_plant("nan-from", 300)).args([
+        "--clock",
+        "stepped",
+        "--duration",
+        "1",
+    ]);
+    let run = stack.run(BOUND).unwrap();
+    run.outcome.expect_code(0, "a run with NaN from tick 300");
+    let sv = run.summary.unwrap().services.unwrap();
+    assert_eq!((sv.commands_rejected, sv.safe_actions), (700, 1));
+    let actuations = tests::mcap_messages(&stack.out.path().join("run.mcap"), "arm/gate/actuation").unwrap();
+    let last = actuations.last().unwrap();
+    assert_eq!((last["tick"].as_u64(), last["u_nm"].as_f64()), (Some(302), Some(0.0)), "{last}");
+    assert!(actuations.iter().all(|a| a["u_nm"].as_f64().is_some_and(f64::is_finite)));
+    assert!(run.outcome.stderr.contains("sending the safe torque"), "{}", run.outcome.stderr);
+    stack.assert_clean();
+}
+
+/// A duplicated state sample is dropped by every reader and counted apart from losses.
+#[test]
+fn a_duplicate_state_is_dropped_and_counted() {
+    let stack =
+        Stack::new("dup").unwrap().plant(rogue_plant("dup-at", 300)).args(["--clock", "stepped", "--duration", "1"]);
+    let run = stack.run(BOUND).unwrap();
+    run.outcome.expect_code(0, "a run with a duplicate state");
+    let sv = run.summary.unwrap().services.unwrap();
+    assert_eq!((sv.state.received, sv.state.stale, sv.state.lost), (1000, 1, 0));
+    // The controller answered it once: one command per tick.
+    assert_eq!((sv.command.sent, sv.command.received), (1000, 1000));
+    assert!(run.outcome.stdout.contains("stale"), "{}", run.outcome.stdout);
+    stack.assert_clean();
+}
