@@ -103,7 +103,7 @@ if [ "$build" = 1 ]; then
   (cd "$root" && cargo build --release --quiet --bins) || { echo "launch.sh: build failed" >&2; exit 1; }
 fi
 bin="$root/target/release"
-for b in plant controller gate monitor sim; do
+for b in plant controller gate monitor sim arm-domain; do
   [ -x "$bin/$b" ] || { echo "launch.sh: $bin/$b is missing: run without --no-build" >&2; exit 1; }
 done
 
@@ -152,10 +152,27 @@ if [ "$rt_priority" = none ]; then rt_words="no SCHED_FIFO"; else rt_words="SCHE
 # Check the scenario once, here, so a bad value is one clear message, not four.
 "$bin/sim" --config "$config" "${common[@]}" --check || exit 2
 
+# One stack per domain: a second one would join the first one's services and mix data.
+# Outside readers (any other node name) may wait for a run; the stack's own may not.
+in_use=$("$bin/arm-domain" nodes "$domain") || exit 2
+in_use=$(echo "$in_use" | grep -E '^(plant|controller|gate|monitor) ' || true)
+if [ -n "$in_use" ]; then
+  echo "launch.sh: --domain $domain is in use by live processes (name pid): $(echo "$in_use" | paste -sd, -)" >&2
+  echo "launch.sh: choose another --domain, or stop that stack first" >&2
+  exit 2
+fi
+
 declare -A pids=()
 cleanup_shm() {
   # iceoryx2 removes a service when its last user leaves; the domain's one management
-  # file (and anything a killed process left) is ours to remove once all have exited.
+  # file (and anything a killed process left) is ours to remove once all have exited,
+  # and only then: never under a process that still uses the domain (an outside reader).
+  local live
+  live=$("$bin/arm-domain" nodes "$domain" 2>/dev/null)
+  if [ -n "$live" ]; then
+    echo "launch.sh: left domain $domain's shared memory alone: still used by $(echo "$live" | paste -sd, -)" >&2
+    return
+  fi
   rm -f /dev/shm/"${domain}"_* 2>/dev/null
   find /tmp/iceoryx2 -name "${domain}_*" -exec rm -rf {} + 2>/dev/null
   true

@@ -78,5 +78,30 @@ fn an_outside_reader_counts_what_the_monitor_counts() {
         assert_eq!(got[service]["sent"].as_u64(), Some(count.sent), "{service}: {got}");
     }
     assert_eq!(sv.state.sent, 2000);
+    // The launcher leaves a domain's memory alone while a reader still uses it; once the
+    // reader is gone only the domain's management file is left, the owner's to remove.
+    let left = tests::shm_leftovers(&stack.domain);
+    assert!(left.iter().all(|f| f.ends_with(".global_mgmt")), "left behind: {left:?}");
+    for f in left {
+        let _ = std::fs::remove_file(f);
+    }
     stack.assert_clean();
+}
+
+/// A second stack in a domain that is in use is refused at start, and the first one runs
+/// on unharmed: its traffic is its own and its shared memory stays until it is done.
+#[test]
+fn a_second_stack_in_a_busy_domain_is_refused() {
+    let first = Stack::new("busy").unwrap().args(["--duration", "3"]);
+    let mut running = first.spawn().unwrap();
+    running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
+    let second = Stack::new("busy2").unwrap().args(["--duration", "1", "--domain", &first.domain]);
+    let refused = second.run(Duration::from_secs(30)).unwrap();
+    refused.outcome.expect_code(2, "a second launcher in the same domain");
+    assert!(refused.outcome.stderr.contains("is in use by live processes"), "{}", refused.outcome.stderr);
+    let run = first.finish(running.wait(Duration::from_secs(60)).unwrap());
+    run.outcome.expect_code(0, "the first stack");
+    let sv = run.summary.unwrap().services.unwrap();
+    assert_eq!((sv.state.sent, sv.state.received, sv.command.received), (3000, 3000, 3000));
+    first.assert_clean();
 }
