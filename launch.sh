@@ -103,7 +103,7 @@ if [ "$build" = 1 ]; then
   (cd "$root" && cargo build --release --quiet --bins) || { echo "launch.sh: build failed" >&2; exit 1; }
 fi
 bin="$root/target/release"
-for b in plant controller gate monitor sim arm-domain; do
+for b in plant controller gate monitor sim arm-domain recover; do
   [ -x "$bin/$b" ] || { echo "launch.sh: $bin/$b is missing: run without --no-build" >&2; exit 1; }
 done
 
@@ -279,6 +279,13 @@ while [ "${#pids[@]}" -gt 0 ]; do
 done
 [ -z "$reaper" ] || kill "$reaper" 2>/dev/null
 cleanup_shm
+
+# A monitor that died wrote no summary: finish its records from what is on disk (every
+# row and message up to its last flush, at most a second old).
+if [ ! -f "$out/summary.json" ] && [ -f "$out/trace.csv" ]; then
+  echo "launch.sh: the monitor left no summary: recovering the records in $out" >&2
+  "$bin/recover" --out "$out" --config "$config" "${common[@]}" || echo "launch.sh: recovering the records failed" >&2
+fi
 
 if [ -n "$failed" ]; then exit 1; fi
 if [ -n "$fault" ]; then

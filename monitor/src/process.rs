@@ -55,6 +55,9 @@ enum Record {
     Row(TickRecord),
 }
 
+/// How often the records reach the disk.
+const FLUSH_EVERY: Duration = Duration::from_secs(1);
+
 /// The record writer runs on its own thread, so file I/O never delays the monitor's
 /// draining of its queues (and the queues never back up into the control loop).
 struct Records {
@@ -69,15 +72,23 @@ impl Records {
         let handle = std::thread::Builder::new()
             .name("records".into())
             .spawn(move || {
-                for r in rx {
-                    match r {
-                        Record::State(s) => rec.state(&s)?,
-                        Record::Command(c) => rec.command(&c)?,
-                        Record::Actuation(a) => rec.actuation(&a)?,
-                        Record::Row(row) => rec.trace_row(&row)?,
+                // Everything received is on disk within FLUSH_EVERY, so a monitor killed
+                // with -9 loses at most that (`recover` finishes the files).
+                let mut flushed = Instant::now();
+                loop {
+                    match rx.recv_timeout(FLUSH_EVERY.saturating_sub(flushed.elapsed())) {
+                        Ok(Record::State(s)) => rec.state(&s)?,
+                        Ok(Record::Command(c)) => rec.command(&c)?,
+                        Ok(Record::Actuation(a)) => rec.actuation(&a)?,
+                        Ok(Record::Row(row)) => rec.trace_row(&row)?,
+                        Err(mpsc::RecvTimeoutError::Timeout) => {}
+                        Err(mpsc::RecvTimeoutError::Disconnected) => return Ok(rec),
+                    }
+                    if flushed.elapsed() >= FLUSH_EVERY {
+                        rec.flush()?;
+                        flushed = Instant::now();
                     }
                 }
-                Ok(rec)
             })
             .map_err(|source| RecordError::Io { path: dir.to_owned(), source })?;
         Ok(Self { tx, handle })

@@ -183,6 +183,17 @@ impl RunRecorder {
         self.events.serialize(row).map_err(err)
     }
 
+    /// Puts everything written so far on disk: the CSV rows, and the MCAP file's open
+    /// chunk, closed, so a streaming reader gets every message up to here even if the
+    /// process dies next (`recover` then finishes the file).
+    pub fn flush(&mut self) -> Result<(), RecordError> {
+        let io = |path: PathBuf| move |source| RecordError::Io { path: path.clone(), source };
+        self.trace.flush().map_err(io(self.dir.join(TRACE_CSV)))?;
+        self.events.flush().map_err(io(self.dir.join(EVENTS_CSV)))?;
+        let mcap_path = self.dir.join(RUN_MCAP);
+        self.mcap.flush().map_err(|source| RecordError::Mcap { path: mcap_path, source })
+    }
+
     /// Writes `summary.json` and closes every file.
     pub fn finish(mut self, summary: &Summary) -> Result<(), RecordError> {
         let io = |path: PathBuf| move |source| RecordError::Io { path: path.clone(), source };
@@ -196,9 +207,108 @@ impl RunRecorder {
     }
 }
 
+/// What `recover` found in a records directory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recovered {
+    pub summary: Summary,
+    /// MCAP messages kept (every complete chunk up to the monitor's last flush).
+    pub mcap_messages: u64,
+    /// A trailing row cut in the middle, dropped from trace.csv or events.csv.
+    pub cut_rows: u64,
+}
+
+/// Finishes the records of a run whose monitor died (kill -9): keeps every complete row
+/// of trace.csv and events.csv (a row cut in the middle is dropped), rewrites run.mcap
+/// from the messages a streaming reader gets out of it so a standard reader opens it,
+/// and computes summary.json from the rows with the monitor's own statistics, marked
+/// incomplete.
+pub fn recover(dir: &Path, scenario: &protocol::Scenario) -> Result<Recovered, RecordError> {
+    let io = |path: PathBuf| move |source| RecordError::Io { path: path.clone(), source };
+    let mut cut_rows = 0;
+    for name in [TRACE_CSV, EVENTS_CSV] {
+        let path = dir.join(name);
+        let text = std::fs::read_to_string(&path).map_err(io(path.clone()))?;
+        if !text.is_empty() && !text.ends_with('\n') {
+            let keep = text.rfind('\n').map_or(0, |i| i + 1);
+            std::fs::write(&path, &text[..keep]).map_err(io(path.clone()))?;
+            cut_rows += 1;
+        }
+    }
+    let mut stats = crate::RunStats::new(scenario);
+    let csv_err = |path: PathBuf| move |source| RecordError::Csv { path: path.clone(), source };
+    let trace_path = dir.join(TRACE_CSV);
+    let mut last: Option<TickRecord> = None;
+    for row in csv::Reader::from_path(&trace_path).map_err(csv_err(trace_path.clone()))?.deserialize() {
+        let r: TickRecord = row.map_err(csv_err(trace_path.clone()))?;
+        stats.record_tick(r.t_s, r.z1_rad, r.theta_hat);
+        last = Some(r);
+    }
+    let events_path = dir.join(EVENTS_CSV);
+    for row in csv::Reader::from_path(&events_path).map_err(csv_err(events_path.clone()))?.deserialize() {
+        let e: EventRow = row.map_err(csv_err(events_path.clone()))?;
+        stats.record_event(e.tick, e.u_nm);
+    }
+    let mut summary = stats.summary(last.map(|r| r.theta_hat), None);
+    summary.incomplete = Some("the monitor died: records recovered up to its last flush".into());
+
+    // The MCAP file: every message a lenient streaming read gets, into a complete file.
+    let mcap_path = dir.join(RUN_MCAP);
+    let bytes = std::fs::read(&mcap_path).map_err(io(mcap_path.clone()))?;
+    let mcap_err = |source| RecordError::Mcap { path: mcap_path.clone(), source };
+    let tmp = dir.join("run.mcap.recovering");
+    let mut out = mcap::Writer::new(BufWriter::new(File::create(&tmp).map_err(io(tmp.clone()))?)).map_err(mcap_err)?;
+    let mut mcap_messages = 0;
+    if let Ok(stream) = mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into()) {
+        // A chunk cut by the crash ends the stream with an error: what came before stays.
+        for m in stream.map_while(Result::ok) {
+            out.write(&m).map_err(mcap_err)?;
+            mcap_messages += 1;
+        }
+    }
+    out.finish().map_err(mcap_err)?;
+    drop(out);
+    std::fs::rename(&tmp, &mcap_path).map_err(io(mcap_path.clone()))?;
+    let path = dir.join(SUMMARY_JSON);
+    std::fs::write(&path, serde_json::to_string_pretty(&summary)? + "\n").map_err(io(path))?;
+    Ok(Recovered { summary, mcap_messages, cut_rows })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_killed_recorder_is_recovered_up_to_its_last_flush() {
+        let dir = std::env::temp_dir().join(format!("arm-recover-{}", std::process::id()));
+        let mut rec = RunRecorder::create(&dir).unwrap();
+        let write_ticks = |rec: &mut RunRecorder, ticks: std::ops::Range<u64>| {
+            for k in ticks {
+                let t = k as f64 * 1e-3;
+                rec.state(&PlantState { seq: k, tick: k, t_s: t, ..Default::default() }).unwrap();
+                rec.trace_row(&TickRecord { t_s: t, z1_rad: 0.01, theta_hat: 0.5, ..Default::default() }).unwrap();
+            }
+        };
+        write_ticks(&mut rec, 0..100);
+        rec.flush().unwrap();
+        write_ticks(&mut rec, 100..150);
+        // The process dies here: nothing after the flush is on disk but what the buffers
+        // happened to write, and a row may be cut.
+        std::mem::forget(rec);
+        let trace = dir.join(TRACE_CSV);
+        let mut text = std::fs::read_to_string(&trace).unwrap();
+        text.push_str("0.1000,1.0"); // half a row, as a crash leaves it
+        std::fs::write(&trace, text).unwrap();
+        let got = recover(&dir, &protocol::Scenario::paper()).unwrap();
+        assert_eq!(got.mcap_messages, 100, "every message up to the flush");
+        assert_eq!(got.cut_rows, 1);
+        assert_eq!(got.summary.ticks, 100);
+        assert!(got.summary.incomplete.is_some());
+        // The rewritten file is complete: the standard (strict) reader opens it.
+        let bytes = std::fs::read(dir.join(RUN_MCAP)).unwrap();
+        assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 100);
+        assert!(dir.join(SUMMARY_JSON).exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn header_and_round_trip() {

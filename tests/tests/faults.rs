@@ -127,3 +127,30 @@ fn a_duplicate_state_is_dropped_and_counted() {
     assert!(run.outcome.stdout.contains("stale"), "{}", run.outcome.stdout);
     stack.assert_clean();
 }
+
+/// kill -9 of the monitor: the launcher names it, finishes the records from the disk, and
+/// a standard reader opens every file, up to the monitor's last flush.
+#[test]
+fn a_killed_monitor_leaves_readable_records() {
+    let stack = Stack::new("killmon").unwrap().args(["--duration", "6"]);
+    let mut running = stack.spawn().unwrap();
+    // Two live lines: at least one flush (every second) is on disk.
+    running.wait_for_stderr("monitor: t   1.", Duration::from_secs(60)).unwrap();
+    running.wait_for_stderr("monitor: t   2.", Duration::from_secs(60)).unwrap();
+    let monitor = pid_of(&stack, "monitor");
+    // SAFETY: kill(2) on a process this test's stack started.
+    unsafe { libc::kill(monitor, libc::SIGKILL) };
+    let out = running.wait(BOUND).unwrap();
+    out.expect_code(1, "launcher after the monitor died");
+    assert!(out.stderr.contains("monitor died (killed by signal 9"), "{}", out.stderr);
+    assert!(out.stderr.contains("recover:"), "{}", out.stderr);
+    let run = stack.finish(out);
+    let s = run.summary.expect("summary.json written by recover");
+    assert!(s.incomplete.as_deref().is_some_and(|w| w.contains("monitor died")), "{:?}", s.incomplete);
+    assert!(s.ticks >= 1000 && s.ticks < 6000, "{} ticks recovered", s.ticks);
+    let counts = tests::mcap_counts(&stack.out.path().join("run.mcap")).unwrap();
+    assert!(counts.get("arm/plant/state").is_some_and(|&n| n >= 1000), "{counts:?}");
+    let events = tests::events_rows(&stack.out.path().join("events.csv")).unwrap();
+    assert_eq!(events.len() as u64, s.events);
+    stack.assert_clean();
+}

@@ -14,8 +14,8 @@ fn main() -> ExitCode {
         eprintln!("arm-domain: unknown command {cmd:?} (usage: arm-domain nodes DOMAIN)");
         return ExitCode::from(2);
     }
-    let listed = protocol::services::domain_config(domain)
-        .and_then(|config| runtime::peers::NodeTable::read_config(&config));
+    let listed =
+        protocol::services::domain_config(domain).and_then(|config| runtime::peers::NodeTable::read_config(&config));
     match listed {
         Ok(nodes) => {
             for name in nodes.alive_names() {
