@@ -256,15 +256,16 @@ while [ "${#pids[@]}" -gt 0 ]; do
           echo "launch.sh: $name stopped: the $peer left the run without its end-of-run marker" >&2
         fi
         # The others notice by themselves (within ~50 ms) and the monitor writes what it
-        # has; stop whoever is still there after 3 s (a stopped process needs SIGKILL).
+        # has (it drains every 10 ms); stop whoever is still there after 1 s (a stopped
+        # process needs SIGKILL).
         if [ -z "$reaper" ]; then
-          ( sleep 3; for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null; done
-            sleep 1; for p in "${pids[@]}"; do kill -KILL "$p" 2>/dev/null; done ) &
+          ( sleep 1; for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null; done
+            sleep 0.5; for p in "${pids[@]}"; do kill -KILL "$p" 2>/dev/null; done ) &
           reaper=$!
           reaper_at=${EPOCHREALTIME/./}
         fi
       elif [ "$rc" != 0 ] && [ "$interrupted" = 0 ] && [ -z "$failed" ] && [ -n "$reaper" ] \
-           && [ $(( ${EPOCHREALTIME/./} - reaper_at )) -ge 2900000 ] && { [ "$rc" = 137 ] || [ "$rc" = 143 ]; }; then
+           && [ $(( ${EPOCHREALTIME/./} - reaper_at )) -ge 900000 ] && { [ "$rc" = 137 ] || [ "$rc" = 143 ]; }; then
         echo "launch.sh: $name did not end by itself after the run stopped: the launcher stopped it" >&2
       elif [ "$rc" != 0 ] && [ "$interrupted" = 0 ] && [ -z "$failed" ]; then
         failed="$name"

@@ -1,0 +1,178 @@
+//! The fault suite as a benchmark that prints a table (not pass/fail): seeded kill -9 of
+//! each process at a random moment of a realtime run, SIGSTOP of the controller and of
+//! the gate (a stall), SIGSTOP/SIGCONT of the plant and of the monitor (a pause that must
+//! be survived). For every trial: the launcher's exit and message, the time from the
+//! signal to the launcher's exit, the fault record and its detection time, leftovers,
+//! and a relaunch in the same domain.
+//!
+//! `cargo bench -p tests --bench faults` (ARM_FAULT_TRIALS per kind, default 10;
+//! ARM_FAULT_SEED, default 1).
+
+use std::time::{Duration, Instant};
+
+use tests::{processes_in_domain, shm_leftovers, Stack};
+
+/// xorshift64*: a seeded, reproducible choice of moments, nothing more.
+struct Rng(u64);
+impl Rng {
+    fn below(&mut self, n: u64) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) % n
+    }
+}
+
+#[derive(Default)]
+struct Row {
+    trials: u32,
+    as_expected: u32,
+    clean: u32,
+    relaunched: u32,
+    stop_ms: Vec<f64>,
+    detect_ms: Vec<f64>,
+    failures: Vec<String>,
+}
+
+fn pid_of(domain: &str, binary: &str) -> Option<i32> {
+    let suffix = format!("release/{binary}");
+    processes_in_domain(domain)
+        .into_iter()
+        .find(|(_, cmd)| cmd.split(' ').next().is_some_and(|c| c.ends_with(&suffix)))
+        .map(|(pid, _)| pid as i32)
+}
+
+fn signal(pid: i32, sig: i32) {
+    // SAFETY: kill(2) on a process of a stack this bench started.
+    unsafe { libc::kill(pid, sig) };
+}
+
+/// What a trial does to its process.
+#[derive(Clone, Copy)]
+enum Action {
+    Kill,
+    Stall,
+    Pause,
+}
+
+fn trial(process: &str, action: Action, delay_ms: u64, row: &mut Row) {
+    row.trials += 1;
+    let Ok(stack) = Stack::new(&format!("f{process}")) else { return };
+    let stack = stack.args(["--duration", "4"]);
+    let Ok(mut running) = stack.spawn() else { return };
+    if running.wait_for_stderr("monitor: t", Duration::from_secs(60)).is_err() {
+        row.failures.push(format!("{process}: the run did not start"));
+        return;
+    }
+    std::thread::sleep(Duration::from_millis(delay_ms));
+    let Some(pid) = pid_of(&stack.domain, process) else {
+        row.failures.push(format!("{process}: not found"));
+        return;
+    };
+    let at = Instant::now();
+    match action {
+        Action::Kill => signal(pid, libc::SIGKILL),
+        Action::Stall => signal(pid, libc::SIGSTOP),
+        Action::Pause => {
+            signal(pid, libc::SIGSTOP);
+            std::thread::sleep(Duration::from_millis(300));
+            signal(pid, libc::SIGCONT);
+        }
+    }
+    let out = match running.wait(Duration::from_secs(60)) {
+        Ok(o) => o,
+        Err(e) => {
+            row.failures.push(format!("{process}: {e}"));
+            return;
+        }
+    };
+    row.stop_ms.push(at.elapsed().as_secs_f64() * 1e3);
+    let run = stack.finish(out);
+    let summary = run.summary.as_ref();
+    let expected = match action {
+        Action::Kill => {
+            run.outcome.code() == Some(1)
+                && run.outcome.stderr.contains(&format!("{process} died (killed by signal 9"))
+                && summary.is_some()
+        }
+        Action::Stall => {
+            let fault = summary.and_then(|s| s.fault.as_ref());
+            if let Some(f) = fault {
+                row.detect_ms.push(f.detected_after_ms);
+            }
+            run.outcome.code() == Some(1) && fault.is_some_and(|f| f.process == process && f.kind == "peer-stalled")
+        }
+        Action::Pause => run.outcome.code() == Some(0),
+    };
+    if expected {
+        row.as_expected += 1;
+    } else {
+        row.failures.push(format!(
+            "{process}: exit {:?}; stderr tail: {}",
+            run.outcome.code(),
+            run.outcome.stderr.lines().rev().take(3).collect::<Vec<_>>().join(" | ")
+        ));
+    }
+    if processes_in_domain(&stack.domain).is_empty() && shm_leftovers(&stack.domain).is_empty() {
+        row.clean += 1;
+    }
+    // A relaunch in the same domain, with no manual cleanup.
+    if let Ok(again) = Stack::new("again") {
+        let again = again.args(["--domain", &stack.domain, "--clock", "stepped", "--duration", "0.2"]);
+        if again.run(Duration::from_secs(60)).is_ok_and(|r| r.outcome.code() == Some(0)) {
+            row.relaunched += 1;
+        }
+    }
+}
+
+fn spread(v: &[f64]) -> String {
+    if v.is_empty() {
+        return "-".into();
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    format!("{:.0} / {:.0} / {:.0}", s[0], s[s.len() / 2], s[s.len() - 1])
+}
+
+fn main() {
+    let trials: u32 = std::env::var("ARM_FAULT_TRIALS").ok().and_then(|v| v.parse().ok()).unwrap_or(10);
+    let seed: u64 = std::env::var("ARM_FAULT_SEED").ok().and_then(|v| v.parse().ok()).unwrap_or(1);
+    let mut rng = Rng(seed.max(1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let plan: [(&str, Action, &str); 8] = [
+        ("controller", Action::Kill, "kill -9"),
+        ("gate", Action::Kill, "kill -9"),
+        ("monitor", Action::Kill, "kill -9"),
+        ("plant", Action::Kill, "kill -9"),
+        ("controller", Action::Stall, "SIGSTOP"),
+        ("gate", Action::Stall, "SIGSTOP"),
+        ("plant", Action::Pause, "SIGSTOP 300 ms, SIGCONT"),
+        ("monitor", Action::Pause, "SIGSTOP 300 ms, SIGCONT"),
+    ];
+    println!("fault suite: {trials} trials per row, seed {seed}, realtime 1 kHz runs of 4 s, launch.sh defaults");
+    println!(
+        "{:<11} {:<24} {:>7} {:>12} {:>6} {:>9} {:>24} {:>22}",
+        "process", "fault", "trials", "as expected", "clean", "relaunch", "signal → exit, ms", "stall detected after, ms"
+    );
+    for (process, action, what) in plan {
+        let mut row = Row::default();
+        for _ in 0..trials {
+            trial(process, action, rng.below(1500), &mut row);
+        }
+        println!(
+            "{:<11} {:<24} {:>7} {:>12} {:>6} {:>9} {:>24} {:>22}",
+            process,
+            what,
+            row.trials,
+            row.as_expected,
+            row.clean,
+            row.relaunched,
+            spread(&row.stop_ms),
+            spread(&row.detect_ms)
+        );
+        for f in &row.failures {
+            println!("    not as expected: {f}");
+        }
+    }
+    println!("(min / median / max; 'as expected': kill -9 → exit 1 naming the process, summary.json written;");
+    println!(" SIGSTOP → the plant's fault names the process; a 300 ms pause → the run completes, exit 0)");
+}
