@@ -11,6 +11,14 @@ use protocol::Scenario;
 
 /// Runs `scenario` to the end, handing every tick's record to `on_tick`.
 pub fn run(scenario: &Scenario, mut on_tick: impl FnMut(&TickRecord)) -> Summary {
+    run_while(scenario, |r| {
+        on_tick(r);
+        true
+    })
+}
+
+/// [`run`], stopping early after the first tick for which `on_tick` returns false.
+pub fn run_while(scenario: &Scenario, mut on_tick: impl FnMut(&TickRecord) -> bool) -> Summary {
     let h = scenario.h_s();
     let mut arm = Arm::new(scenario);
     let mut ctrl = Controller::new(scenario);
@@ -28,7 +36,7 @@ pub fn run(scenario: &Scenario, mut on_tick: impl FnMut(&TickRecord)) -> Summary
         if d.event {
             stats.record_event(k, d.u_nm);
         }
-        on_tick(&TickRecord {
+        let go_on = on_tick(&TickRecord {
             t_s: t,
             x1_rad: x.q_rad,
             x2_rad_s: x.q_dot_rad_s,
@@ -44,9 +52,56 @@ pub fn run(scenario: &Scenario, mut on_tick: impl FnMut(&TickRecord)) -> Summary
         });
         // 4. the plant integrates [t, t + h] with u held
         arm.step(t, h, d.u_nm);
+        if !go_on {
+            break;
+        }
     }
     let x = arm.state();
     stats.summary(Some(ctrl.theta_hat()), Some(FinalState { x1_rad: x.q_rad, x2_rad_s: x.q_dot_rad_s }))
+}
+
+/// The most ticks [`check_finite`] runs: a scenario's first 200 s at 1 kHz.
+pub const CHECK_TICKS: u64 = 200_000;
+
+/// Where a scenario's reference run first went non-finite.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "the scenario's reference run goes non-finite at t = {t_s} s (tick {tick}): x1 = {x1_rad} rad, x2 = {x2_rad_s} rad/s, \
+     ψ = {psi_nm} N·m, θ̂ = {theta_hat}; the sampled law is unstable at this sample period with these gains and this \
+     arm (shorten simulation.sample_period_s, or change the values)"
+)]
+pub struct NonFinite {
+    pub tick: u64,
+    pub t_s: f64,
+    pub x1_rad: f64,
+    pub x2_rad_s: f64,
+    pub psi_nm: f64,
+    pub theta_hat: f64,
+}
+
+/// Runs the first [`CHECK_TICKS`] ticks of `scenario` in-process and fails at the first
+/// non-finite value: what validation's rules cannot see (the sampled loop's stability)
+/// is checked by running it. `sim --check`, which the launcher runs, includes this.
+pub fn check_finite(scenario: &Scenario) -> Result<(), NonFinite> {
+    let mut first = None;
+    let mut tick = 0u64;
+    run_while(scenario, |r| {
+        let values = [r.x1_rad, r.x2_rad_s, r.psi_nm, r.u_nm, r.theta_hat];
+        if values.iter().any(|v| !v.is_finite()) {
+            first = Some(NonFinite {
+                tick,
+                t_s: r.t_s,
+                x1_rad: r.x1_rad,
+                x2_rad_s: r.x2_rad_s,
+                psi_nm: r.psi_nm,
+                theta_hat: r.theta_hat,
+            });
+            return false;
+        }
+        tick += 1;
+        tick < CHECK_TICKS
+    });
+    first.map_or(Ok(()), Err)
 }
 
 /// The samples the stack's processes would have published at one tick of the reference

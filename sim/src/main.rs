@@ -20,6 +20,7 @@ fn main() {
 fn run(args: &Args) -> anyhow::Result<()> {
     let scenario = Scenario::load(&args.config, &args.overrides)?;
     if args.check {
+        sim::check_finite(&scenario)?;
         return Ok(());
     }
 
@@ -88,7 +89,8 @@ struct Args {
     /// Print nothing on success
     #[arg(long, short)]
     quiet: bool,
-    /// Only load and validate the scenario (with the overrides), then exit
+    /// Only load and validate the scenario (with the overrides), and run its first
+    /// 200 000 ticks in-process to check that the loop stays finite, then exit
     #[arg(long)]
     check: bool,
 }

@@ -151,7 +151,14 @@ fn main() {
     println!("fault suite: {trials} trials per row, seed {seed}, realtime 1 kHz runs of 4 s, launch.sh defaults");
     println!(
         "{:<11} {:<24} {:>7} {:>12} {:>6} {:>9} {:>24} {:>22}",
-        "process", "fault", "trials", "as expected", "clean", "relaunch", "signal → exit, ms", "stall detected after, ms"
+        "process",
+        "fault",
+        "trials",
+        "as expected",
+        "clean",
+        "relaunch",
+        "signal → exit, ms",
+        "stall detected after, ms"
     );
     for (process, action, what) in plan {
         let mut row = Row::default();
