@@ -66,8 +66,8 @@ pub const CHECK_TICKS: u64 = 200_000;
 /// Where a scenario's reference run first went non-finite.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error(
-    "the scenario's reference run goes non-finite at t = {t_s} s (tick {tick}): x1 = {x1_rad} rad, x2 = {x2_rad_s} rad/s, \
-     ψ = {psi_nm} N·m, θ̂ = {theta_hat}; the sampled law is unstable at this sample period with these gains and this \
+    "the scenario's reference run goes non-finite at t = {t_s} s (tick {tick}): x1 = {x1_rad:.4e} rad, x2 = {x2_rad_s:.4e} rad/s, \
+     ψ = {psi_nm:.4e} N·m, θ̂ = {theta_hat:.4e}; the sampled law is unstable at this sample period with these gains and this \
      arm (shorten simulation.sample_period_s, or change the values)"
 )]
 pub struct NonFinite {
