@@ -10,7 +10,7 @@
 
 use std::time::{Duration, Instant};
 
-use tests::{processes_in_domain, shm_leftovers, Stack};
+use tests::{pid_of, processes_in_domain, shm_leftovers, Stack};
 
 /// xorshift64*: a seeded, reproducible choice of moments, nothing more.
 struct Rng(u64);
@@ -32,14 +32,6 @@ struct Row {
     stop_ms: Vec<f64>,
     detect_ms: Vec<f64>,
     failures: Vec<String>,
-}
-
-fn pid_of(domain: &str, binary: &str) -> Option<i32> {
-    let suffix = format!("release/{binary}");
-    processes_in_domain(domain)
-        .into_iter()
-        .find(|(_, cmd)| cmd.split(' ').next().is_some_and(|c| c.ends_with(&suffix)))
-        .map(|(pid, _)| pid as i32)
 }
 
 fn signal(pid: i32, sig: i32) {

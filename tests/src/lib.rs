@@ -148,6 +148,16 @@ pub fn processes_in_domain(domain: &str) -> Vec<(u32, String)> {
     found
 }
 
+/// The process id of the stack binary `binary` (`controller`, `gate`, …) running in
+/// `domain`, if it runs.
+pub fn pid_of(domain: &str, binary: &str) -> Option<i32> {
+    let suffix = format!("release/{binary}");
+    processes_in_domain(domain)
+        .into_iter()
+        .find(|(_, cmd)| cmd.split(' ').next().is_some_and(|c| c.ends_with(&suffix)))
+        .map(|(pid, _)| pid as i32)
+}
+
 /// What a finished process gave back.
 #[derive(Debug)]
 pub struct Outcome {

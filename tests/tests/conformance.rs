@@ -99,12 +99,9 @@ fn a_dead_peer_stops_the_stack(tag: &str, binary: &str) {
     let stack = Stack::new(tag).unwrap();
     let mut running = stack.spawn().unwrap();
     running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
-    let procs = processes_in_domain(&stack.domain);
-    let suffix = format!("release/{binary}");
-    let (pid, _) =
-        procs.iter().find(|(_, cmd)| cmd.split(' ').next().is_some_and(|c| c.ends_with(&suffix))).expect("runs");
+    let pid = tests::pid_of(&stack.domain, binary).expect("runs");
     // SAFETY: kill(2) on a process this test's stack started.
-    unsafe { libc::kill(*pid as i32, libc::SIGKILL) };
+    unsafe { libc::kill(pid, libc::SIGKILL) };
     let out = running.wait(Duration::from_secs(10)).unwrap();
     out.expect_code(1, "launcher after a death");
     assert!(out.stderr.contains(&format!("{binary} died (killed by signal 9")), "{}", out.stderr);

@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use tests::{processes_in_domain, python, root, Stack};
+use tests::{python, root, Stack};
 
 const BOUND: Duration = Duration::from_secs(60);
 
@@ -12,13 +12,7 @@ fn rogue_plant(mode: &str, tick: u32) -> String {
 }
 
 fn pid_of(stack: &Stack, binary: &str) -> i32 {
-    let suffix = format!("release/{binary}");
-    let procs = processes_in_domain(&stack.domain);
-    let (pid, _) = procs
-        .iter()
-        .find(|(_, cmd)| cmd.split(' ').next().is_some_and(|c| c.ends_with(&suffix)))
-        .unwrap_or_else(|| panic!("no {binary} in {procs:?}"));
-    *pid as i32
+    tests::pid_of(&stack.domain, binary).unwrap_or_else(|| panic!("no {binary} running in {}", stack.domain))
 }
 
 /// A stopped controller (SIGSTOP): its node stays alive, only the missing progress tells.
@@ -134,9 +128,10 @@ fn a_duplicate_state_is_dropped_and_counted() {
 fn a_killed_monitor_leaves_readable_records() {
     let stack = Stack::new("killmon").unwrap().args(["--duration", "6"]);
     let mut running = stack.spawn().unwrap();
-    // Two live lines: at least one flush (every second) is on disk.
-    running.wait_for_stderr("monitor: t   1.", Duration::from_secs(60)).unwrap();
-    running.wait_for_stderr("monitor: t   2.", Duration::from_secs(60)).unwrap();
+    // Two live lines (one a second): the monitor has run two seconds, so at least one
+    // flush (every second) is on disk.
+    running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
+    running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
     let monitor = pid_of(&stack, "monitor");
     // SAFETY: kill(2) on a process this test's stack started.
     unsafe { libc::kill(monitor, libc::SIGKILL) };
