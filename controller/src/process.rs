@@ -2,10 +2,14 @@
 //! per state, until the plant's end marker.
 
 use protocol::config::SafetyParams;
-use protocol::messages::{ControllerCommand, PlantState, RejectReason, Sample, FLAG_LAST_TICK, FLAG_REJECTED};
+use std::time::{Duration, Instant};
+
+use protocol::messages::{
+    ControllerCheckpoint, ControllerCommand, PlantState, RejectReason, Sample, FLAG_LAST_TICK, FLAG_REJECTED,
+};
 use protocol::services::{LOOP_READER_BUFFER, NODE_CONTROLLER, NODE_GATE, NODE_PLANT};
 use protocol::Scenario;
-use runtime::peers::{Watch, WATCH_EVERY};
+use runtime::peers::{remove_dead, Watch, WATCH_EVERY};
 use runtime::{react, LoopEnd, Stack, StackError};
 
 use crate::Controller;
@@ -56,18 +60,92 @@ fn command_for(law: &mut Controller, s: &PlantState, safety: &SafetyParams) -> C
     }
 }
 
+/// The controller's command line: the stack's arguments and the restart.
+#[derive(Debug, clap::Parser)]
+#[command(version)]
+pub struct ControllerArgs {
+    #[command(flatten)]
+    pub stack: runtime::cli::StackArgs,
+    /// Replace a controller that died: clean up what it left, take θ̂ from the gate's
+    /// checkpoint (arm/gate/checkpoint) and go on from the plant's next state. The run must
+    /// allow restarts (safety.restart_wait_s > 0, realtime clock); `launch.sh --restart
+    /// controller` passes this
+    #[arg(long)]
+    pub resume: bool,
+    /// With --resume: how long to wait for the gate's checkpoint, s
+    #[arg(long, default_value_t = 5.0, value_name = "S")]
+    pub resume_wait_s: f64,
+}
+
+/// Errors of a resuming controller that are not the stack's.
+#[derive(Debug, thiserror::Error)]
+pub enum ResumeError {
+    #[error("--resume: {0}")]
+    Refused(String),
+    #[error(transparent)]
+    Stack(#[from] StackError),
+}
+
+/// Takes over from a dead controller: removes what it left and waits (bounded) for the
+/// gate's checkpoint.
+fn resume(stack: &Stack, scenario: &Scenario, wait_s: f64) -> Result<ControllerCheckpoint, ResumeError> {
+    if scenario.safety().restart_wait_s <= 0.0 || stack.clock != protocol::Clock::Realtime {
+        return Err(ResumeError::Refused(format!(
+            "this run does not allow a restart (safety.restart_wait_s = {} s, {} clock): the plant has ended it \
+             at the safe action; launch a new run",
+            scenario.safety().restart_wait_s,
+            stack.clock
+        )));
+    }
+    if !(wait_s.is_finite() && wait_s > 0.0 && wait_s <= 3600.0) {
+        return Err(ResumeError::Refused(format!("--resume-wait-s = {wait_s}: must be between 0 and 3600 s")));
+    }
+    let removed = remove_dead(stack, NODE_CONTROLLER)?;
+    let mut checkpoints = stack.reader::<ControllerCheckpoint>(1)?;
+    let start = Instant::now();
+    loop {
+        if let Some(cp) = checkpoints.take()? {
+            eprintln!(
+                "controller: resuming: θ̂ = {} from the gate's checkpoint (last command at tick {}, t = {:.3} s); \
+                 removed {removed} dead controller node(s)",
+                cp.theta_hat, cp.tick, cp.t_s
+            );
+            return Ok(cp);
+        }
+        if runtime::termination_requested() {
+            return Err(ResumeError::Refused("interrupted while waiting for the gate's checkpoint".into()));
+        }
+        if start.elapsed().as_secs_f64() > wait_s {
+            return Err(ResumeError::Refused(format!(
+                "no checkpoint from the gate on arm/gate/checkpoint within {wait_s} s (--resume-wait-s): \
+                 is the gate running, and did it lose a controller?"
+            )));
+        }
+        // The gate hands its history to new readers on its own wake (every 20 ms).
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
 /// Runs the controller in `domain` until the plant's end marker, a termination signal,
-/// or the loss of the plant or the gate.
-pub fn run(scenario: &Scenario, domain: &str, clock: protocol::Clock) -> Result<LoopEnd, StackError> {
+/// or the loss of the plant or the gate. `resume_wait_s`: replace a dead controller.
+pub fn run(
+    scenario: &Scenario,
+    domain: &str,
+    clock: protocol::Clock,
+    resume_wait_s: Option<f64>,
+) -> Result<LoopEnd, ResumeError> {
     let stack = Stack::join(domain, NODE_CONTROLLER, clock)?;
+    let mut law = Controller::new(scenario);
+    if let Some(wait_s) = resume_wait_s {
+        law.set_theta_hat(resume(&stack, scenario, wait_s)?.theta_hat);
+    }
     let mut states = stack.reader::<PlantState>(LOOP_READER_BUFFER)?;
     let wake = stack.listener_of::<PlantState>()?;
     let mut commands = stack.writer::<ControllerCommand>()?;
     let mut watch = Watch::new(&[NODE_PLANT, NODE_GATE], WATCH_EVERY);
-    let mut law = Controller::new(scenario);
     let safety = *scenario.safety();
     let mut rejects = [0u64; 3];
-    react(&[&wake], Some(WATCH_EVERY), || -> Result<Option<LoopEnd>, StackError> {
+    react(&[&wake], Some(WATCH_EVERY), || -> Result<Option<LoopEnd>, ResumeError> {
         while let Some(s) = states.take()? {
             if s.is_end() {
                 // The end marker answers with θ̂ after the last update; its seq is the count.

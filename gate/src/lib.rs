@@ -83,6 +83,12 @@ impl Gate {
         self.held_nm = Some(u_nm);
     }
 
+    /// Forgets the held torque (a restarted controller): the next sample is an event, as
+    /// at t = 0, since what the actuator holds now is the plant's safe action, not a ψ.
+    pub fn restart(&mut self) {
+        self.held_nm = None;
+    }
+
     /// Events so far.
     pub fn events(&self) -> u64 {
         self.events

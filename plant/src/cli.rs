@@ -81,7 +81,8 @@ pub fn run<D: Driver + 'static>(
 ) -> Result<LoopEnd, PlantError> {
     let options = args.options()?;
     let scenario = args.stack.scenario()?;
-    let mut link = StackLink::open(&args.stack.domain, args.stack.clock)?;
+    let restart = scenario.safety().restart_wait_s > 0.0 && args.stack.clock == protocol::Clock::Realtime;
+    let mut link = StackLink::open(&args.stack.domain, args.stack.clock, restart)?;
     let driver = make(&scenario, args)?;
     let started = std::time::Instant::now();
     let (result, _) = host::run(&scenario, driver, &mut link, options);

@@ -8,8 +8,12 @@
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
-use protocol::messages::{fault_process_code, FaultKind, GateActuation, PlantFault, PlantState, FLAG_LAST_TICK};
+use protocol::messages::{
+    fault_process_code, FaultKind, GateActuation, PlantFault, PlantState, FLAG_AWAITING_RESTART, FLAG_LAST_TICK,
+    FLAG_RESUME,
+};
 use protocol::services::Clock;
+use protocol::services::NODE_CONTROLLER;
 use protocol::Scenario;
 use runtime::peers::Lost;
 use runtime::{LoopEnd, StackError};
@@ -121,7 +125,8 @@ struct Actuator {
     rejected: u64,
     /// Torques clamped to `safety.torque_limit_nm`.
     clamped: u64,
-    /// Actuations that arrived after a fault: never applied, the loop does not resume.
+    /// Actuations that arrived after a fault, or while waiting for a restarted controller
+    /// before the gate's resume: never applied.
     ignored: u64,
 }
 
@@ -133,11 +138,14 @@ struct Core<D: Driver> {
     torque_limit_nm: Option<f64>,
     /// Set on a fault: from then on no actuation reaches the driver.
     faulted: bool,
+    /// Set while the plant waits at the safe action for a restarted controller: only the
+    /// gate's resume ([`FLAG_RESUME`]) reaches the driver, and clears it.
+    paused: bool,
 }
 
 impl<D: Driver> Core<D> {
     fn actuate(&mut self, a: &GateActuation, received_ns: u64) {
-        if self.faulted {
+        if self.faulted || (self.paused && a.flags & FLAG_RESUME == 0) {
             self.act.ignored += 1;
             return;
         }
@@ -157,6 +165,7 @@ impl<D: Driver> Core<D> {
             self.failure.get_or_insert(e);
             return;
         }
+        self.paused = false;
         self.act.torque_nm = u;
         self.act.received += 1;
         self.act.seq_applied = Some(a.seq);
@@ -219,6 +228,8 @@ pub struct HostReport {
     pub actuations_clamped: u64,
     pub missed_deadlines: u64,
     pub fault: Option<Fault>,
+    /// Controller restarts the loop resumed from.
+    pub restarts: u64,
 }
 
 /// Runs `driver` through `scenario` on `link`, and stops it safely on every way out.
@@ -237,6 +248,7 @@ pub fn run<D: Driver + 'static, L: Link>(
         failure: None,
         torque_limit_nm: scenario.safety().torque_limit_nm,
         faulted: false,
+        paused: false,
     }));
     let result = run_loop(scenario, &core, link, options, &name);
     // The intake may still hold the core: stop it before taking the driver back.
@@ -289,6 +301,17 @@ fn lost_fault(lost: Lost, tick: u64) -> Fault {
 struct Tally {
     published: u64,
     missed: u64,
+    restarts: u64,
+}
+
+/// The plant waits at the safe action for a restarted controller.
+struct Recovery {
+    lost: Lost,
+    tick: u64,
+    since_ns: u64,
+    /// The tick from which the safe torque replaces the held one (`hold_s` after the loss).
+    safe_from_tick: u64,
+    safe_applied: bool,
 }
 
 fn run_loop<D: Driver + 'static, L: Link>(
@@ -307,7 +330,7 @@ fn run_loop<D: Driver + 'static, L: Link>(
         let shared = core.clone();
         link.start_intake(Arc::new(move |a: &GateActuation, at_ns: u64| lock(&shared).actuate(a, at_ns)))?;
     }
-    let mut tally = Tally { published: 0, missed: 0 };
+    let mut tally = Tally { published: 0, missed: 0, restarts: 0 };
     // No sample may be lost to start-up order: every peer must be connected first.
     let (wake, missing) = link.wait_for_peers(options.wait_peers)?;
     if let Some(end) = wake.end() {
@@ -327,6 +350,9 @@ fn run_loop<D: Driver + 'static, L: Link>(
     let stall_ns = (safety.stall_s * 1e9) as u64;
     let hold_ticks = (safety.hold_s / h).ceil() as u64;
     let start_ns = link.now_ns() + period_ns;
+    // Realtime: a dead controller may be replaced (`safety.restart_wait_s`).
+    let restart_ns = if clock == Clock::Realtime { (safety.restart_wait_s * 1e9) as u64 } else { 0 };
+    let mut recovery: Option<Recovery> = None;
     // The publication time of the oldest state the gate has not answered yet.
     let mut unanswered_since: Option<u64> = None;
     let mut fault: Option<Fault> = None;
@@ -348,7 +374,46 @@ fn run_loop<D: Driver + 'static, L: Link>(
                 if lateness_ns > tolerance_ns {
                     tally.missed += 1;
                 }
-                if fault.is_none() {
+                if let (None, Some(rec)) = (&fault, recovery.as_mut()) {
+                    let mut c = lock(core);
+                    if !c.paused {
+                        drop(c);
+                        tally.restarts += 1;
+                        eprintln!(
+                            "plant: the loop resumed at tick {k} with a restarted controller, {} ticks ({:.3} s) after the loss",
+                            k - rec.tick,
+                            (now - rec.since_ns) as f64 / 1e9
+                        );
+                        recovery = None;
+                        unanswered_since = None;
+                        let _ = link.progress()?;
+                    } else if now.saturating_sub(rec.since_ns) > restart_ns {
+                        drop(c);
+                        fault = Some(Fault {
+                            message: format!(
+                                "{}, and no restarted controller resumed the loop within {} s (safety.restart_wait_s)",
+                                rec.lost, safety.restart_wait_s
+                            ),
+                            ..lost_fault(rec.lost, rec.tick)
+                        });
+                        // The safe torque is on already, or goes on now.
+                        stop_at_tick = k.max(rec.safe_from_tick);
+                    } else {
+                        if k >= rec.safe_from_tick && !rec.safe_applied {
+                            c.driver.write(safety.safe_torque_nm).map_err(drive)?;
+                            c.act.torque_nm = safety.safe_torque_nm;
+                            rec.safe_applied = true;
+                        }
+                        drop(c);
+                        if let Some(lost) = link.lost_peer()? {
+                            fault = Some(lost_fault(lost, k));
+                            stop_at_tick = k + hold_ticks;
+                        }
+                    }
+                    if fault.is_some() {
+                        lock(core).faulted = true;
+                    }
+                } else if fault.is_none() {
                     // Liveness without control traffic: the gate's tick-done, which costs
                     // no wake-up here, is the loop's progress; silence on the actuation
                     // service is normal under an event trigger and proves nothing.
@@ -371,8 +436,40 @@ fn run_loop<D: Driver + 'static, L: Link>(
                             ),
                         });
                     }
-                    if let (None, Some(lost)) = (&fault, link.lost_peer()?) {
-                        fault = Some(lost_fault(lost, k));
+                    match (&fault, link.lost_peer()?) {
+                        (None, Some(lost)) if lost.peer == NODE_CONTROLLER && restart_ns > 0 => {
+                            // Hold, then the safe torque, and wait for a restarted
+                            // controller: the run goes on if the gate resumes it in time.
+                            let mut c = lock(core);
+                            c.paused = true;
+                            let held = c.act.torque_nm;
+                            drop(c);
+                            let f = lost_fault(lost, k);
+                            eprintln!(
+                                "plant: FAULT at tick {k} (t = {t:.3} s): {}; holding {held:.3} N·m for {} s, then the \
+                                 safe torque {} N·m, and waiting up to {} s (safety.restart_wait_s) for a restarted controller",
+                                f.message, safety.hold_s, safety.safe_torque_nm, safety.restart_wait_s
+                            );
+                            link.publish_fault(PlantFault {
+                                tick: k,
+                                t_s: t,
+                                torque_held_nm: held,
+                                safe_torque_nm: safety.safe_torque_nm,
+                                kind: f.kind as u32,
+                                process: fault_process_code(f.process),
+                                flags: FLAG_AWAITING_RESTART,
+                                ..Default::default()
+                            })?;
+                            recovery = Some(Recovery {
+                                lost,
+                                tick: k,
+                                since_ns: now,
+                                safe_from_tick: k + hold_ticks,
+                                safe_applied: false,
+                            });
+                        }
+                        (None, Some(lost)) => fault = Some(lost_fault(lost, k)),
+                        _ => {}
                     }
                     if fault.is_some() {
                         lock(core).faulted = true;
@@ -385,7 +482,9 @@ fn run_loop<D: Driver + 'static, L: Link>(
                 let state = c.sample(scenario, k, lateness_ns, tally.missed, last).map_err(drive)?;
                 link.publish(state)?;
                 tally.published += 1;
-                unanswered_since.get_or_insert(link.now_ns());
+                if recovery.is_none() {
+                    unanswered_since.get_or_insert(link.now_ns());
+                }
                 if fault.is_none() {
                     if let Some(f) = out_of_limits(&state, &safety) {
                         c.faulted = true;
@@ -426,6 +525,12 @@ fn run_loop<D: Driver + 'static, L: Link>(
         }
     }
 
+    if let (None, Some(rec)) = (&fault, &recovery) {
+        fault = Some(Fault {
+            message: format!("{}, and the run ended before a restarted controller resumed it", rec.lost),
+            ..lost_fault(rec.lost, rec.tick)
+        });
+    }
     if let Some(f) = &fault {
         // The safe action: the last torque was held for `hold_s`; now the safe torque,
         // the fault on its service, and the end marker, so every peer still alive ends.
@@ -502,6 +607,7 @@ fn report<D: Driver>(end: LoopEnd, tally: &Tally, core: &Mutex<Core<D>>, fault: 
         actuations_clamped: act.clamped,
         missed_deadlines: tally.missed,
         fault,
+        restarts: tally.restarts,
     }
 }
 
@@ -591,13 +697,30 @@ mod tests {
         stall_from: Option<u64>,
         stopped: Option<&'static str>,
         faults: Vec<PlantFault>,
+        /// The controller dies after this tick's state (and a new one answers from
+        /// `controller_back_at` on, the gate's first event flagged as the resume).
+        lose_controller_at: Option<u64>,
+        controller_back_at: Option<u64>,
+        /// An actuation without the resume flag at this tick (a stray sample in the gap).
+        stray_at: Option<u64>,
     }
 
     impl FakeLink {
+        fn controller_gone(&self, tick: u64) -> bool {
+            self.lose_controller_at.is_some_and(|t| tick > t) && self.controller_back_at.is_none_or(|b| tick < b)
+        }
+
         fn gate(&mut self, s: &PlantState) {
             if self.stall_from.is_some_and(|t| s.tick >= t) {
                 return;
             }
+            if self.stray_at == Some(s.tick) {
+                self.queued.push(GateActuation { tick: s.tick, u_nm: -99.0, ..Default::default() });
+            }
+            if self.controller_gone(s.tick) {
+                return;
+            }
+            let resume = if self.controller_back_at == Some(s.tick) { FLAG_RESUME } else { 0 };
             if s.tick.is_multiple_of(3) {
                 let n = self.events_sent;
                 self.events_sent += 1;
@@ -606,6 +729,7 @@ mod tests {
                     tick: s.tick,
                     u_nm: 10.0 + s.tick as f64,
                     state_publish_ns: 1000 + s.tick,
+                    flags: resume,
                     ..Default::default()
                 });
             }
@@ -671,12 +795,15 @@ mod tests {
         }
         fn lost_peer(&mut self) -> Result<Option<Lost>, HostError> {
             let tick = self.states.last().map_or(0, |s| s.tick);
+            if self.lose_controller_at == Some(tick) {
+                return Ok(Some(Lost { peer: NODE_CONTROLLER, state: PeerState::Dead }));
+            }
             Ok((self.lose_gate_at == Some(tick)).then_some(Lost { peer: "gate", state: PeerState::Absent }))
         }
         fn progress(&mut self) -> Result<bool, HostError> {
             // Called at the start of tick k: did the gate answer tick k - 1?
             let k = self.states.len() as u64;
-            Ok(k > 0 && self.stall_from.is_none_or(|t| k - 1 < t))
+            Ok(k > 0 && self.stall_from.is_none_or(|t| k - 1 < t) && !self.controller_gone(k - 1))
         }
         fn stopped_peer(&self) -> Option<&'static str> {
             self.stopped
@@ -841,6 +968,69 @@ mod tests {
         assert_eq!(log.iter().rev().nth(1), Some(&Call::Write(1.5)));
     }
 
+    const RESTART: &str =
+        "[safety]\nhold_s = 0.005\nsafe_torque_nm = 1.5\nrestart_wait_s = 0.1\nq_dot_limit_rad_s = 1000.0";
+
+    /// A joint that stays far inside the limits for the whole test.
+    fn slow_joint() -> FakeJoint {
+        FakeJoint { q_per_advance: 0.001, ..Default::default() }
+    }
+
+    #[test]
+    fn a_dead_controller_is_held_safe_until_the_gate_resumes_with_a_new_one() {
+        let s = scenario_with(200, RESTART);
+        let mut link = FakeLink {
+            lose_controller_at: Some(20),
+            controller_back_at: Some(60),
+            stray_at: Some(30),
+            ..Default::default()
+        };
+        let (result, _) = run_scenario(&s, Clock::Realtime, &mut link, slow_joint());
+        let r = result.unwrap();
+        assert_eq!((r.end, r.fault.as_ref(), r.restarts), (LoopEnd::Finished, None, 1), "{r:?}");
+        assert_eq!(link.states.len(), 200, "the run went on to its end");
+        // The loss is seen at tick 21 and published at once, flagged: the run goes on.
+        let f = link.faults[0];
+        assert_eq!((f.tick, f.kind, f.process), (21, FaultKind::PeerDied as u32, 2));
+        assert!(f.flags & FLAG_AWAITING_RESTART != 0 && link.faults.len() == 1);
+        let held = link.states[21].torque_applied_nm;
+        assert_eq!(held, 10.0 + 18.0, "the last event before the loss was at tick 18");
+        assert!(link.states[21..26].iter().all(|s| s.torque_applied_nm == held), "held for hold_s = 5 ticks");
+        // Then the safe torque, which the stray actuation at tick 30 does not replace.
+        assert!(link.states[26..=60].iter().all(|s| s.torque_applied_nm == 1.5));
+        // The gate's resume (tick 60) reaches the driver; the loop goes on as before.
+        assert_eq!(link.states[61].torque_applied_nm, 70.0);
+        assert_eq!(link.states[199].torque_applied_nm, 10.0 + 198.0);
+    }
+
+    #[test]
+    fn a_controller_that_does_not_come_back_in_time_ends_the_run_on_the_fault() {
+        let s = scenario_with(300, RESTART);
+        let mut link = FakeLink { lose_controller_at: Some(20), ..Default::default() };
+        let (result, log) = run_scenario(&s, Clock::Realtime, &mut link, slow_joint());
+        let r = result.unwrap();
+        let f = r.fault.unwrap();
+        assert_eq!((r.end, f.kind, f.tick), (LoopEnd::Fault(FaultKind::PeerDied), FaultKind::PeerDied, 21));
+        assert!(f.message.contains("safety.restart_wait_s"), "{}", f.message);
+        // 100 ms after the loss (at tick 21), not at the end of the run.
+        let n = link.states.len();
+        assert!((121..=123).contains(&n), "{n} states");
+        assert!(link.states[26..].iter().all(|s| s.torque_applied_nm == 1.5));
+        assert_eq!(link.faults.len(), 2, "the waiting notice, then the fault that ends the run");
+        assert_eq!(link.faults[1].flags & FLAG_AWAITING_RESTART, 0);
+        assert!(matches!(log.last(), Some(Call::SafeStop(StopReason::Fault(_)))));
+    }
+
+    #[test]
+    fn without_restart_wait_a_dead_controller_ends_the_run() {
+        let s = scenario_with(200, "[safety]\nhold_s = 0.005");
+        let mut link = FakeLink { lose_controller_at: Some(20), controller_back_at: Some(60), ..Default::default() };
+        let (result, _) = run_scenario(&s, Clock::Realtime, &mut link, slow_joint());
+        let r = result.unwrap();
+        assert_eq!((r.end, r.restarts), (LoopEnd::Fault(FaultKind::PeerDied), 0));
+        assert_eq!(link.states.len(), 26);
+    }
+
     #[test]
     fn the_joint_out_of_limits_stops_the_run() {
         // 0.125 rad per tick passes q_limit = 2π at tick 51.
@@ -862,6 +1052,7 @@ mod tests {
             failure: None,
             torque_limit_nm: s.safety().torque_limit_nm,
             faulted: false,
+            paused: false,
         });
         let mut c = lock(&core);
         for u in [f64::NAN, f64::INFINITY, -f64::INFINITY, 20.0, -30.0, 3.0] {

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::prelude::*;
-use protocol::messages::{monotonic_ns, GateActuation, PlantFault, PlantState, Sample};
+use protocol::messages::{monotonic_ns, GateActuation, PlantFault, PlantState, Sample, FLAG_RESUME};
 use protocol::services::{
     Clock, EVENT_LAST_TICK_DONE, EVENT_TICK_DONE, GATE_TICK_DONE, LOOP_READER_BUFFER, NODE_CONTROLLER, NODE_GATE,
     NODE_PLANT,
@@ -32,11 +32,14 @@ pub struct StackLink {
     actuations: Option<Reader<GateActuation>>,
     intake: Option<IntakeThread>,
     watch: Watch,
+    restart_controller: bool,
 }
 
 impl StackLink {
-    /// Joins `domain` as the plant.
-    pub fn open(domain: &str, clock: Clock) -> Result<Self, StackError> {
+    /// Joins `domain` as the plant. `restart_controller`: a lost controller may be
+    /// replaced (realtime), so after its loss it is watched again only once the gate
+    /// resumes the loop.
+    pub fn open(domain: &str, clock: Clock, restart_controller: bool) -> Result<Self, StackError> {
         let stack = Stack::join(domain, NODE_PLANT, clock)?;
         let state = stack.writer::<PlantState>()?;
         let fault = stack.writer::<PlantFault>()?;
@@ -55,6 +58,7 @@ impl StackLink {
             actuations,
             intake: None,
             watch: Watch::new(&LOOP_PEERS, WATCH_EVERY),
+            restart_controller,
         })
     }
 
@@ -112,7 +116,7 @@ impl Link for StackLink {
             if let Some(lost) = self.lost()? {
                 return Ok(Wake::Lost(lost));
             }
-            if let Some(lost) = self.intake.as_ref().and_then(IntakeThread::lost) {
+            if let Some(lost) = self.intake.as_ref().and_then(IntakeThread::take_lost) {
                 return Ok(Wake::Lost(lost));
             }
             if Instant::now() >= deadline {
@@ -133,7 +137,7 @@ impl Link for StackLink {
     }
 
     fn start_intake(&mut self, intake: Intake) -> Result<(), HostError> {
-        self.intake = Some(IntakeThread::start(&self.stack.domain, self.stack.clock, intake)?);
+        self.intake = Some(IntakeThread::start(&self.stack.domain, self.stack.clock, intake, self.restart_controller)?);
         Ok(())
     }
 
@@ -166,7 +170,7 @@ impl Link for StackLink {
     }
 
     fn lost_peer(&mut self) -> Result<Option<Lost>, HostError> {
-        Ok(self.intake.as_ref().and_then(IntakeThread::lost))
+        Ok(self.intake.as_ref().and_then(IntakeThread::take_lost))
     }
 
     fn progress(&mut self) -> Result<bool, HostError> {
@@ -217,7 +221,7 @@ impl Drop for IntakeThread {
 
 impl IntakeThread {
     /// Starts the thread and returns once its reader exists (so the start-up wait counts it).
-    fn start(domain: &str, clock: Clock, intake: Intake) -> Result<Self, HostError> {
+    fn start(domain: &str, clock: Clock, intake: Intake, restart_controller: bool) -> Result<Self, HostError> {
         let stop = Arc::new(AtomicBool::new(false));
         let lost = Arc::new(Mutex::new(None));
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
@@ -253,12 +257,19 @@ impl IntakeThread {
                     while let Some(a) = reader.take()? {
                         if !a.is_end() {
                             intake(&a, monotonic_ns());
+                            if restart_controller && a.flags & FLAG_RESUME != 0 {
+                                // The gate resumed the loop with a new controller: watch it.
+                                watch.rewatch(NODE_CONTROLLER);
+                            }
                         }
                     }
                     if stopping {
                         return Ok(());
                     }
                     if let Some(l) = watch.check(&stack)? {
+                        if restart_controller && l.peer == NODE_CONTROLLER {
+                            watch.forget(NODE_CONTROLLER);
+                        }
                         *thread_lost.lock().unwrap_or_else(|p| p.into_inner()) = Some(l);
                     }
                 }
@@ -271,8 +282,9 @@ impl IntakeThread {
         }
     }
 
-    fn lost(&self) -> Option<Lost> {
-        *self.lost.lock().unwrap_or_else(|p| p.into_inner())
+    /// The loss seen since the last call, reported once.
+    fn take_lost(&self) -> Option<Lost> {
+        self.lost.lock().unwrap_or_else(|p| p.into_inner()).take()
     }
 
     /// Stops the thread after a last drain.

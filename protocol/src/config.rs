@@ -253,6 +253,10 @@ pub struct SafetyParams {
     pub torque_limit_nm: Option<f64>,
     /// Consecutive rejected samples after which the gate sends the safe torque.
     pub max_rejects: u32,
+    /// Realtime clock: after the controller dies, the plant holds the safe action and
+    /// waits this long for a restarted controller (`launch.sh --restart controller`)
+    /// before it ends the run on the fault, s. 0: a lost controller ends the run.
+    pub restart_wait_s: f64,
 }
 
 impl Default for SafetyParams {
@@ -265,6 +269,7 @@ impl Default for SafetyParams {
             q_dot_limit_rad_s: 100.0,
             torque_limit_nm: None,
             max_rejects: 3,
+            restart_wait_s: 0.0,
         }
     }
 }
@@ -315,6 +320,10 @@ pub struct Overrides {
     /// Initial joint velocity q'(0), rad/s [file: initial.q_dot_rad_s]
     #[arg(long, value_name = "RAD_S", allow_hyphen_values = true)]
     pub q_dot0: Option<f64>,
+    /// How long the plant waits at the safe action for a restarted controller, s; 0: a
+    /// lost controller ends the run [file: safety.restart_wait_s]
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
+    pub restart_wait_s: Option<f64>,
 }
 
 impl RawScenario {
@@ -363,6 +372,9 @@ impl RawScenario {
         }
         if let Some(v) = o.q_dot0 {
             self.initial.q_dot_rad_s = v;
+        }
+        if let Some(v) = o.restart_wait_s {
+            self.safety.restart_wait_s = v;
         }
     }
 
@@ -494,6 +506,12 @@ impl RawScenario {
             "the stall bound must be at least 2 sample periods",
         )?;
         require(f.hold_s.is_finite() && f.hold_s >= 0.0, "safety.hold_s", f.hold_s, "must be ≥ 0 s")?;
+        require(
+            f.restart_wait_s.is_finite() && (0.0..=3600.0).contains(&f.restart_wait_s),
+            "safety.restart_wait_s",
+            f.restart_wait_s,
+            "must be between 0 (no restart) and 3600 s",
+        )?;
         require(f.safe_torque_nm.is_finite(), "safety.safe_torque_nm", f.safe_torque_nm, "must be a finite number")?;
         if let Some(limit) = f.torque_limit_nm {
             require(
@@ -776,6 +794,7 @@ mod tests {
                 "within the torque limit",
             ),
             ("[safety]\nmax_rejects = 0", "safety.max_rejects", "at least 1"),
+            ("[safety]\nrestart_wait_s = -1.0", "safety.restart_wait_s", "between 0"),
             ("[initial]\nq_rad = 7.0", "initial.q_rad", "inside safety.q_limit_rad"),
         ] {
             let msg = raw_err_message(toml);

@@ -17,6 +17,12 @@ pub const FLAG_REJECTED: u32 = 4;
 /// `flags` bit (actuations): the gate's safe action after `safety.max_rejects`
 /// consecutive rejected commands, not a trigger event.
 pub const FLAG_SAFE_ACTION: u32 = 8;
+/// `flags` bit (actuations): the first actuation after a controller restart; a plant
+/// waiting at the safe action for the restarted controller resumes on it.
+pub const FLAG_RESUME: u32 = 16;
+/// `flags` bit (faults): the plant holds the safe action and waits (at most
+/// `safety.restart_wait_s`) for a restarted controller; the run goes on.
+pub const FLAG_AWAITING_RESTART: u32 = 32;
 /// `flags` bit: end-of-run marker, not a data sample (its `seq` is the number of data
 /// samples the publisher sent; it is not counted as traffic).
 pub const FLAG_END: u32 = 2;
@@ -28,6 +34,8 @@ pub trait Sample: Copy + std::fmt::Debug + Default + ZeroCopySend + 'static {
     const SERVICE: &'static str;
     /// The event service that wakes its readers.
     const NOTIFY: &'static str;
+    /// Samples a reader that connects late is handed ([`crate::services::HISTORY_SIZE`]).
+    const HISTORY: usize = crate::services::HISTORY_SIZE;
     fn seq(&self) -> u64;
     fn flags(&self) -> u32;
     /// Sets `seq` and `publish_ns` (CLOCK_MONOTONIC, ns) at publication.
@@ -41,9 +49,13 @@ pub trait Sample: Copy + std::fmt::Debug + Default + ZeroCopySend + 'static {
 
 macro_rules! sample {
     ($t:ty, $service:path, $notify:path) => {
+        sample!($t, $service, $notify, crate::services::HISTORY_SIZE);
+    };
+    ($t:ty, $service:path, $notify:path, $history:expr) => {
         impl Sample for $t {
             const SERVICE: &'static str = $service;
             const NOTIFY: &'static str = $notify;
+            const HISTORY: usize = $history;
             fn seq(&self) -> u64 {
                 self.seq
             }
@@ -65,6 +77,12 @@ sample!(PlantState, crate::services::PLANT_STATE, crate::services::PLANT_STATE_N
 sample!(ControllerCommand, crate::services::CONTROLLER_COMMAND, crate::services::CONTROLLER_COMMAND_NOTIFY);
 sample!(GateActuation, crate::services::GATE_ACTUATION, crate::services::GATE_ACTUATION_NOTIFY);
 sample!(PlantFault, crate::services::PLANT_FAULT, crate::services::PLANT_FAULT_NOTIFY);
+sample!(
+    ControllerCheckpoint,
+    crate::services::GATE_CHECKPOINT,
+    crate::services::GATE_CHECKPOINT_NOTIFY,
+    crate::services::CHECKPOINT_HISTORY_SIZE
+);
 
 /// Why the plant stopped a run. The codes travel in [`PlantFault::kind`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
@@ -237,7 +255,8 @@ pub struct GateActuation {
     pub state_publish_ns: u64,
     /// CLOCK_MONOTONIC time of publication, ns.
     pub publish_ns: u64,
-    /// [`FLAG_LAST_TICK`] (the event fired on the last tick), [`FLAG_END`].
+    /// [`FLAG_LAST_TICK`] (the event fired on the last tick), [`FLAG_SAFE_ACTION`],
+    /// [`FLAG_RESUME`], [`FLAG_END`].
     pub flags: u32,
     #[serde(skip)]
     pub _reserved: u32,
@@ -268,6 +287,30 @@ pub struct PlantFault {
     pub kind: u32,
     /// The process at fault ([`fault_process_name`]).
     pub process: u32,
+    /// [`FLAG_AWAITING_RESTART`]: the run goes on if the controller comes back.
+    pub flags: u32,
+    #[serde(skip)]
+    pub _reserved: u32,
+}
+
+/// Published by the gate on [`crate::services::GATE_CHECKPOINT`] when it has lost the
+/// controller and restarts are allowed: what a restarted controller resumes from.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, schemars::JsonSchema)]
+#[repr(C)]
+#[type_name("ArmControllerCheckpoint")]
+pub struct ControllerCheckpoint {
+    /// Publisher sequence number (one per controller loss).
+    pub seq: u64,
+    /// Tick of the last command the gate accepted from the lost controller.
+    pub tick: u64,
+    /// Its run time, s.
+    pub t_s: f64,
+    /// θ̂ of that command (the value its ψ used).
+    pub theta_hat: f64,
+    /// Commands the gate had accepted from the lost controller.
+    pub commands: u64,
+    /// CLOCK_MONOTONIC time of publication, ns.
+    pub publish_ns: u64,
     pub flags: u32,
     #[serde(skip)]
     pub _reserved: u32,
@@ -319,6 +362,15 @@ mod tests {
             assert_eq!(FaultKind::from_code(k as u32), Some(k));
         }
         assert_eq!(FaultKind::from_code(0), None);
+    }
+
+    #[test]
+    fn controller_checkpoint_layout() {
+        assert_eq!(size_of::<ControllerCheckpoint>(), 56);
+        assert_eq!(offset_of!(ControllerCheckpoint, theta_hat), 24);
+        assert_eq!(offset_of!(ControllerCheckpoint, flags), 48);
+        assert_eq!(ControllerCheckpoint::HISTORY, 1);
+        assert_eq!(PlantState::HISTORY, 0);
     }
 
     #[test]

@@ -11,7 +11,8 @@
 //! | [`GATE_ACTUATION`] | pub-sub [`GateActuation`] | gate | plant, monitor | only on events, then one end marker |
 //! | [`GATE_ACTUATION_NOTIFY`] | event | gate | plant | after each publish |
 //! | [`GATE_TICK_DONE`] | event | gate | plant | after the gate has decided a tick (id 2, id 3 for the last): the plant's sign of the loop's progress |
-//! | [`PLANT_FAULT`] | pub-sub [`PlantFault`] | plant | monitor | once, when the plant stops the run on a fault |
+//! | [`PLANT_FAULT`] | pub-sub [`PlantFault`] | plant | monitor | once, when the plant stops the run on a fault (or waits at the safe action for a restarted controller) |
+//! | [`GATE_CHECKPOINT`] | pub-sub [`ControllerCheckpoint`], history 1 | gate | a restarted controller | once per controller loss, only when restarts are allowed (`safety.restart_wait_s` > 0) |
 //!
 //! The monitor wakes on a short interval and drains its queues instead of waking per
 //! sample: it stays off the control loop's CPU, and its queues ([`MAX_READER_BUFFER`])
@@ -21,6 +22,7 @@
 //! [`ControllerCommand`]: crate::messages::ControllerCommand
 //! [`GateActuation`]: crate::messages::GateActuation
 //! [`PlantFault`]: crate::messages::PlantFault
+//! [`ControllerCheckpoint`]: crate::messages::ControllerCheckpoint
 
 use iceoryx2::config::Config;
 use iceoryx2::port::event_id::EventId;
@@ -36,6 +38,8 @@ pub const GATE_ACTUATION_NOTIFY: &str = "arm/gate/actuation/notify";
 pub const GATE_TICK_DONE: &str = "arm/gate/tick-done";
 pub const PLANT_FAULT: &str = "arm/plant/fault";
 pub const PLANT_FAULT_NOTIFY: &str = "arm/plant/fault/notify";
+pub const GATE_CHECKPOINT: &str = "arm/gate/checkpoint";
+pub const GATE_CHECKPOINT_NOTIFY: &str = "arm/gate/checkpoint/notify";
 
 /// The event id every `*_NOTIFY` service uses for "new sample".
 pub const EVENT_NEW_SAMPLE: EventId = EventId::new(1);
@@ -58,6 +62,11 @@ pub const MAX_SUBSCRIBERS: usize = 8;
 /// Samples a late reader is handed on connecting: none, a run starts only when every
 /// reader is connected.
 pub const HISTORY_SIZE: usize = 0;
+/// History of [`GATE_CHECKPOINT`]: a restarted controller, which connects after the
+/// checkpoint went out, is handed the last one. iceoryx2 keeps a publisher's history in
+/// the publishing process, so a dead controller could not hand its own commands on: the
+/// gate, which outlives it, keeps what the new one needs.
+pub const CHECKPOINT_HISTORY_SIZE: usize = 1;
 
 /// The iceoryx2 node name of each process. The plant's start-up wait looks for the ports
 /// of these nodes, so an outside reader can neither satisfy it nor be required by it,

@@ -206,6 +206,27 @@ fn missing_peers(nodes: &NodeTable, services: &StartupCheck) -> Vec<String> {
     missing
 }
 
+/// Removes what dead nodes named `name` left in the domain (a restarted process cleans up
+/// after the one it replaces, so the ports it left do not take the new one's places).
+/// Returns how many it removed.
+pub fn remove_dead(stack: &Stack, name: &str) -> Result<usize, StackError> {
+    let mut dead = Vec::new();
+    Node::<ipc::Service>::list(&stack.config, |state| {
+        if let NodeState::Dead(view) = state {
+            if view.details().as_ref().is_some_and(|d| d.name().as_str() == name) {
+                dead.push(view);
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(StackError::on("listing the nodes of the domain"))?;
+    let n = dead.len();
+    for view in dead {
+        view.try_remove_stale_resources().map_err(StackError::on(format!("removing what a dead {name} left")))?;
+    }
+    Ok(n)
+}
+
 /// A peer that left the stack without its end-of-run marker.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Lost {
@@ -288,6 +309,29 @@ impl Watch {
                 p.ended = true;
             }
         }
+    }
+
+    /// Stops watching `peer` (it is lost and may be restarted): no loss is reported for it
+    /// until [`Watch::rewatch`].
+    pub fn forget(&mut self, peer: &str) {
+        for p in &mut self.peers {
+            if p.name == peer {
+                p.pid = None;
+                p.ended = true;
+            }
+        }
+    }
+
+    /// Watches `peer` again (a restarted process): its new process is learned from the
+    /// node list, which costs about 1 ms, at most every [`LIST_EVERY`] until seen.
+    pub fn rewatch(&mut self, peer: &str) {
+        for p in &mut self.peers {
+            if p.name == peer {
+                p.pid = None;
+                p.ended = false;
+            }
+        }
+        self.last_list = None;
     }
 
     /// Looks at the peers if `every` has passed since the last look.

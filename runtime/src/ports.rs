@@ -4,6 +4,7 @@
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
 use protocol::messages::{monotonic_ns, Sample};
@@ -56,6 +57,13 @@ impl<T: Sample> Writer<T> {
         self.next_seq
     }
 
+    /// Connects readers that appeared since the last publish and hands them the service's
+    /// history (iceoryx2 does this on a publish; a writer that publishes rarely calls it
+    /// while it waits for a reader).
+    pub fn connect_new_readers(&self) -> Result<(), StackError> {
+        self.publisher.update_connections().map_err(StackError::on(format!("connecting new readers of {}", T::SERVICE)))
+    }
+
     fn publish(&self, mut sample: T, seq: u64) -> Result<(), StackError> {
         sample.stamp(seq, monotonic_ns());
         let slot = self.publisher.loan_uninit().map_err(StackError::on(format!("loaning a {} sample", T::SERVICE)))?;
@@ -96,9 +104,24 @@ pub struct ReaderCounts {
 pub struct SeqCheck {
     next: u64,
     counts: ReaderCounts,
+    /// Data samples sent by the writers before the current one (a restarted process).
+    sent_before: u64,
 }
 
 impl SeqCheck {
+    /// A new writer took the stream over (a restarted process, whose `seq` starts at 0
+    /// again): its samples are checked from 0; the counts go on.
+    pub fn restart(&mut self) {
+        self.sent_before = self.counts.sent;
+        self.next = 0;
+        self.counts.ended = false;
+    }
+
+    /// A sample that is not the stream's (a second writer): counted with the stale ones.
+    pub fn reject(&mut self) {
+        self.counts.stale += 1;
+    }
+
     pub fn check(&mut self, seq: u64, is_end: bool) -> SeqVerdict {
         let c = &mut self.counts;
         if c.ended {
@@ -108,7 +131,7 @@ impl SeqCheck {
         if is_end {
             c.ended = true;
             c.lost += seq.saturating_sub(self.next);
-            c.sent = c.sent.max(seq);
+            c.sent = c.sent.max(self.sent_before + seq);
             return SeqVerdict::End;
         }
         if seq < self.next {
@@ -119,7 +142,7 @@ impl SeqCheck {
         c.lost += lost;
         c.received += 1;
         self.next = seq + 1;
-        c.sent = c.sent.max(self.next);
+        c.sent = c.sent.max(self.sent_before + self.next);
         SeqVerdict::Fresh { lost }
     }
 
@@ -128,10 +151,16 @@ impl SeqCheck {
     }
 }
 
-/// A subscriber that hands out only fresh samples and the end marker, in order.
+/// A subscriber that hands out only fresh samples and the end marker, in order, from one
+/// writer: samples of a second publisher on the service (a rogue or stray process) are
+/// rejected and counted as stale, unless the reader was told its writer is gone and may
+/// be replaced ([`Reader::accept_new_writer`]).
 pub struct Reader<T: Sample> {
     subscriber: Subscriber<ipc::Service, T, ()>,
     check: SeqCheck,
+    writer: Option<u128>,
+    may_switch: bool,
+    writers: u64,
     _service: pubsub_factory::PortFactory<ipc::Service, T, ()>,
 }
 
@@ -143,7 +172,25 @@ impl<T: Sample> Reader<T> {
             .buffer_size(buffer)
             .create()
             .map_err(StackError::on(format!("subscribing to {}", T::SERVICE)))?;
-        Ok(Self { subscriber, check: SeqCheck::default(), _service: service })
+        Ok(Self {
+            subscriber,
+            check: SeqCheck::default(),
+            writer: None,
+            may_switch: false,
+            writers: 0,
+            _service: service,
+        })
+    }
+
+    /// The writer is gone (its process died): the next sample from another publisher
+    /// starts a new stream, checked from `seq` 0 on.
+    pub fn accept_new_writer(&mut self) {
+        self.may_switch = true;
+    }
+
+    /// Writers whose samples this reader has taken (more than 1 after a restart).
+    pub fn writers(&self) -> u64 {
+        self.writers
     }
 
     /// The next fresh sample or end marker, skipping (and counting) stale ones; None when
@@ -156,6 +203,24 @@ impl<T: Sample> Reader<T> {
                 return Ok(None);
             };
             let value: T = *sample;
+            let from = sample.header().publisher_id().value();
+            match self.writer {
+                Some(w) if w == from => {}
+                Some(_) if !self.may_switch => {
+                    self.check.reject();
+                    continue;
+                }
+                Some(_) => {
+                    self.check.restart();
+                    self.may_switch = false;
+                    self.writer = Some(from);
+                    self.writers += 1;
+                }
+                None => {
+                    self.writer = Some(from);
+                    self.writers = 1;
+                }
+            }
             match self.check.check(value.seq(), value.is_end()) {
                 SeqVerdict::Stale => continue,
                 SeqVerdict::Fresh { .. } | SeqVerdict::End => return Ok(Some(value)),
@@ -194,5 +259,20 @@ mod tests {
         assert_eq!(c.check(8, true), SeqVerdict::End);
         assert_eq!(c.check(9, false), SeqVerdict::Stale, "data after the end");
         assert_eq!(c.counts(), ReaderCounts { received: 3, lost: 5, stale: 3, sent: 8, ended: true });
+    }
+
+    #[test]
+    fn a_restarted_writer_starts_from_zero_and_the_counts_go_on() {
+        let mut c = SeqCheck::default();
+        for s in 0..4 {
+            c.check(s, false);
+        }
+        c.restart();
+        assert_eq!(c.check(0, false), SeqVerdict::Fresh { lost: 0 }, "the new writer's first sample");
+        assert_eq!(c.check(0, false), SeqVerdict::Stale);
+        assert_eq!(c.check(2, false), SeqVerdict::Fresh { lost: 1 });
+        c.reject();
+        assert_eq!(c.check(3, true), SeqVerdict::End);
+        assert_eq!(c.counts(), ReaderCounts { received: 6, lost: 1, stale: 2, sent: 7, ended: true });
     }
 }

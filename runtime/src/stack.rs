@@ -47,7 +47,7 @@ impl Stack {
             // Stepped: nothing may be lost, writers wait. Realtime: the loop never waits.
             .enable_safe_overflow(self.clock == Clock::Realtime)
             .subscriber_max_buffer_size(services::MAX_READER_BUFFER)
-            .history_size(services::HISTORY_SIZE)
+            .history_size(T::HISTORY)
             .max_publishers(services::MAX_PUBLISHERS)
             .max_subscribers(services::MAX_SUBSCRIBERS)
             .open_or_create()
