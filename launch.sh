@@ -42,6 +42,16 @@ Options:
                        SCHED_FIFO priorities P, P+1, P+2 (P in 1-97), `auto`
                        (default: 50 when permitted, else none) or `none`. The
                        monitor stays SCHED_OTHER: it is off the control loop
+  --restart controller realtime clock: when the controller dies (a crash, kill -9),
+                       start a new one that takes θ̂ from the gate's checkpoint and
+                       resumes the loop; the plant holds the last torque for
+                       safety.hold_s, then the safe torque, until it does. Without it
+                       a dead controller ends the run on a fault
+  --max-restarts N     with --restart: at most N restarts per run (default 3)
+  --restart-wait-s S   how long the plant waits at the safe action for a restarted
+                       controller before it ends the run on the fault, s (overrides
+                       safety.restart_wait_s; with --restart and a scenario that sets
+                       0: 5)
   --plant-cmd CMD      run CMD instead of the simulated plant (a hardware driver);
                        it gets the same arguments as the plant
                        (docs/driver-contract.md)
@@ -49,7 +59,8 @@ Options:
   --version            the stack's version
   -h, --help           this text
 
-Exit status: 0 when every process finished its run, 130 when interrupted (Ctrl-C),
+Exit status: 0 when every process finished its run (after a restart too, which the
+report lists), 130 when interrupted (Ctrl-C),
 1 when a process failed, died, or left the run without its end-of-run marker (the
 launcher says which process and how).
 EOF
@@ -63,6 +74,9 @@ out=""
 pin=auto
 rt_priority=auto
 plant_cmd=""
+restart=""
+max_restarts=3
+restart_wait=""
 build=1
 common=()
 plant_only=()
@@ -89,12 +103,31 @@ while [ "$#" -gt 0 ]; do
     --pin) need "$@"; pin="$2"; shift 2 ;;
     --rt-priority) need "$@"; rt_priority="$2"; shift 2 ;;
     --plant-cmd) need "$@"; plant_cmd="$2"; shift 2 ;;
+    --restart) need "$@"; restart="$2"; shift 2 ;;
+    --max-restarts) need "$@"; max_restarts="$2"; shift 2 ;;
+    --restart-wait-s) need "$@"; restart_wait="$2"; common+=(--restart-wait-s "$2"); shift 2 ;;
     --no-build) build=0; shift ;;
     *) echo "launch.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
 case "$clock" in realtime|stepped) ;; *) echo "launch.sh: --clock must be realtime or stepped, not '$clock'" >&2; exit 2 ;; esac
 [ -f "$config" ] || { echo "launch.sh: --config $config: no such file" >&2; exit 2; }
+case "$restart" in
+  "") ;;
+  controller)
+    [ "$clock" = realtime ] || { echo "launch.sh: --restart controller needs --clock realtime (a stepped run is reproduced, not resumed: run it again)" >&2; exit 2; }
+    [[ "$max_restarts" =~ ^[0-9]+$ ]] && [ "$max_restarts" -ge 1 ] && [ "$max_restarts" -le 100 ] \
+      || { echo "launch.sh: --max-restarts must be 1-100, not '$max_restarts'" >&2; exit 2; }
+    if [ -z "$restart_wait" ]; then
+      file_wait=$(sed -n 's/^[[:space:]]*restart_wait_s[[:space:]]*=[[:space:]]*\([0-9.eE+-]*\).*/\1/p' "$config" | head -n 1)
+      if awk -v w="${file_wait:-0}" 'BEGIN { exit !(w + 0 == 0) }'; then
+        restart_wait=5
+        common+=(--restart-wait-s "$restart_wait")
+        echo "launch.sh: --restart controller: the scenario sets no safety.restart_wait_s; the plant waits up to 5 s for a restarted controller (--restart-wait-s)" >&2
+      fi
+    fi ;;
+  *) echo "launch.sh: --restart takes 'controller' (the process that can take its state from the gate), not '$restart'" >&2; exit 2 ;;
+esac
 [[ "$domain" =~ ^[A-Za-z0-9_-]{1,40}$ ]] || { echo "launch.sh: --domain must be 1-40 of A-Z a-z 0-9 _ -" >&2; exit 2; }
 [ -n "$out" ] || out="$root/out/$domain"
 mkdir -p "$out" || exit 2
@@ -229,6 +262,7 @@ lost_peer() { # exit status -> the peer whose loss it reports (protocol::service
 }
 
 failed=""
+restarts=0
 incomplete=""
 fault=""
 reaper=""
@@ -246,6 +280,19 @@ while [ "${#pids[@]}" -gt 0 ]; do
   for name in "${!pids[@]}"; do
     if [ "${pids[$name]}" = "$done_pid" ]; then
       unset "pids[$name]"
+      # A controller that crashed (not one that stopped for a peer, a fault or a signal
+      # we sent): start a new one, which resumes from the gate's checkpoint.
+      if [ "$name" = controller ] && [ "$restart" = controller ] && [ "$interrupted" = 0 ] && [ -z "$fault$failed$reaper" ] \
+         && [ "$rc" != 0 ] && [ "$rc" != 130 ] && [ -z "$(lost_peer "$rc")" ] && [ "$rc" != 7 ]; then
+        if [ "$restarts" -lt "$max_restarts" ]; then
+          restarts=$((restarts + 1))
+          echo "launch.sh: the controller died ($(describe "$rc")): starting a new one (restart $restarts of $max_restarts); the plant holds the safe action meanwhile" >&2
+          "${prefix[@]}" "${controller_rt[@]}" "$bin/controller" "${args[@]}" --resume &
+          pids[controller]=$!
+          break
+        fi
+        echo "launch.sh: the controller died ($(describe "$rc")) and --max-restarts $max_restarts is used up" >&2
+      fi
       peer=$(lost_peer "$rc")
       if { [ -n "$peer" ] || [ "$rc" = 7 ]; } && [ "$interrupted" = 0 ]; then
         if [ "$rc" = 7 ]; then
@@ -298,5 +345,6 @@ if [ -n "$incomplete" ]; then
   exit 1
 fi
 if [ "$interrupted" = 1 ]; then exit 130; fi
+[ "$restarts" = 0 ] || echo "launch.sh: the controller was restarted $restarts time(s); the report lists each gap" >&2
 echo "launch.sh: run complete; records in $out (summary.json, trace.csv, events.csv, run.mcap)" >&2
 exit 0

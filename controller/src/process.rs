@@ -9,7 +9,7 @@ use protocol::messages::{
 };
 use protocol::services::{LOOP_READER_BUFFER, NODE_CONTROLLER, NODE_GATE, NODE_PLANT};
 use protocol::Scenario;
-use runtime::peers::{remove_dead, Watch, WATCH_EVERY};
+use runtime::peers::{Watch, WATCH_EVERY};
 use runtime::{react, LoopEnd, Stack, StackError};
 
 use crate::Controller;
@@ -66,7 +66,7 @@ fn command_for(law: &mut Controller, s: &PlantState, safety: &SafetyParams) -> C
 pub struct ControllerArgs {
     #[command(flatten)]
     pub stack: runtime::cli::StackArgs,
-    /// Replace a controller that died: clean up what it left, take θ̂ from the gate's
+    /// Replace a controller that died: take θ̂ from the gate's
     /// checkpoint (arm/gate/checkpoint) and go on from the plant's next state. The run must
     /// allow restarts (safety.restart_wait_s > 0, realtime clock); `launch.sh --restart
     /// controller` passes this
@@ -86,8 +86,7 @@ pub enum ResumeError {
     Stack(#[from] StackError),
 }
 
-/// Takes over from a dead controller: removes what it left and waits (bounded) for the
-/// gate's checkpoint.
+/// Takes over from a dead controller: waits (bounded) for the gate's checkpoint.
 fn resume(stack: &Stack, scenario: &Scenario, wait_s: f64) -> Result<ControllerCheckpoint, ResumeError> {
     if scenario.safety().restart_wait_s <= 0.0 || stack.clock != protocol::Clock::Realtime {
         return Err(ResumeError::Refused(format!(
@@ -100,14 +99,14 @@ fn resume(stack: &Stack, scenario: &Scenario, wait_s: f64) -> Result<ControllerC
     if !(wait_s.is_finite() && wait_s > 0.0 && wait_s <= 3600.0) {
         return Err(ResumeError::Refused(format!("--resume-wait-s = {wait_s}: must be between 0 and 3600 s")));
     }
-    let removed = remove_dead(stack, NODE_CONTROLLER)?;
+    // What the dead controller left (its ports, its node) iceoryx2 removed when this
+    // process created its node (the domain's config keeps `cleanup-dead-nodes-on-creation`).
     let mut checkpoints = stack.reader::<ControllerCheckpoint>(1)?;
     let start = Instant::now();
     loop {
         if let Some(cp) = checkpoints.take()? {
             eprintln!(
-                "controller: resuming: θ̂ = {} from the gate's checkpoint (last command at tick {}, t = {:.3} s); \
-                 removed {removed} dead controller node(s)",
+                "controller: resuming: θ̂ = {} from the gate's checkpoint (last command at tick {}, t = {:.3} s)",
                 cp.theta_hat, cp.tick, cp.t_s
             );
             return Ok(cp);

@@ -8,8 +8,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use protocol::messages::{
-    ControllerCommand, GateActuation, PlantFault, PlantState, Sample, CONTROLLER_COMMAND_BYTES, FLAG_REJECTED,
-    FLAG_SAFE_ACTION, GATE_ACTUATION_BYTES, PLANT_STATE_BYTES,
+    ControllerCommand, GateActuation, PlantFault, PlantState, Sample, CONTROLLER_COMMAND_BYTES, FLAG_AWAITING_RESTART,
+    FLAG_REJECTED, FLAG_SAFE_ACTION, GATE_ACTUATION_BYTES, PLANT_STATE_BYTES,
 };
 use protocol::services::{Clock, MAX_READER_BUFFER, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_PLANT};
 use runtime::cli::StackArgs;
@@ -18,7 +18,7 @@ use runtime::{react, LoopEnd, Reader, Stack};
 
 use crate::join::TraceJoin;
 use crate::records::{RecordError, RunRecorder, TickRecord};
-use crate::summary::FinalState;
+use crate::summary::{FaultSummary, FinalState, RestartSummary};
 use crate::traffic::{Latency, RealtimeFigures, ServiceCount, Services};
 use crate::RunStats;
 
@@ -196,6 +196,12 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         last_z1: 0.0,
     };
     let mut fault = None;
+    // A controller loss the run may go on through (`safety.restart_wait_s`, realtime).
+    let restart_allowed = scenario.safety().restart_wait_s > 0.0 && clock == Clock::Realtime;
+    let h_s = scenario.h_s();
+    let mut last_command_tick: Option<u64> = None;
+    let mut awaiting: Option<Option<FaultSummary>> = None;
+    let mut restarts: Vec<RestartSummary> = Vec::new();
     let mut odd = Odd::default();
     let mut watch = Watch::new(&[NODE_PLANT, NODE_CONTROLLER, NODE_GATE], WATCH_EVERY);
     let mut last_live = Instant::now();
@@ -203,9 +209,23 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
 
     let end = react(&[], Some(Duration::from_secs_f64(args.poll_ms / 1e3)), || -> anyhow::Result<Option<LoopEnd>> {
         while let Some(f) = r.fault.take()? {
-            if !f.is_end() {
+            if f.is_end() {
+                continue;
+            }
+            if f.flags & FLAG_AWAITING_RESTART != 0 {
+                eprintln!(
+                    "monitor: the plant lost the controller at tick {}: it holds the safe action and waits for a restarted one",
+                    f.tick
+                );
+                if awaiting.is_none() {
+                    // The plant's notice can come before the monitor's own watch sees it.
+                    watch.forget(NODE_CONTROLLER);
+                    r.command.accept_new_writer();
+                }
+                awaiting = Some(Some(FaultSummary::of(&f)));
+            } else {
                 eprintln!("monitor: the plant reports a FAULT at tick {}", f.tick);
-                fault = Some(crate::summary::FaultSummary::of(&f));
+                fault = Some(FaultSummary::of(&f));
             }
         }
         while let Some(s) = r.state.take()? {
@@ -231,6 +251,26 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
             record(Record::State(s));
         }
         while let Some(c) = r.command.take()? {
+            if let (Some(notice), false) = (awaiting.as_ref(), c.is_end()) {
+                let last = last_command_tick.unwrap_or(0);
+                let gap_ticks = c.tick.saturating_sub(last + 1);
+                eprintln!(
+                    "monitor: a restarted controller resumed at tick {} ({gap_ticks} ticks without a command)",
+                    c.tick
+                );
+                restarts.push(RestartSummary {
+                    last_command_tick: last,
+                    resumed_at_tick: c.tick,
+                    gap_ticks,
+                    gap_s: gap_ticks as f64 * h_s,
+                    plant_notice: notice.clone(),
+                });
+                awaiting = None;
+                watch.rewatch(NODE_CONTROLLER);
+            }
+            if !c.is_end() {
+                last_command_tick = Some(c.tick);
+            }
             if c.is_end() {
                 t.theta_final = Some(c.theta_hat);
                 watch.ended(NODE_CONTROLLER);
@@ -282,10 +322,23 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
                 t.missed
             );
         }
-        if r.all_ended() {
+        // The plant ended the run while the controller was lost: no command end will come.
+        if r.all_ended() || (awaiting.is_some() && r.state.counts().ended) {
             return Ok(Some(LoopEnd::Finished));
         }
-        Ok(watch.check(&stack)?.map(LoopEnd::PeerLost))
+        match watch.check(&stack)? {
+            Some(lost) if lost.peer == NODE_CONTROLLER && restart_allowed => {
+                // The plant waits for a restarted controller: so does the monitor, whose
+                // command reader takes the new one's stream from seq 0. If none comes,
+                // the plant ends the run on the fault and its end marker ends ours.
+                eprintln!("monitor: {lost}; the run may go on with a restarted controller");
+                watch.forget(NODE_CONTROLLER);
+                r.command.accept_new_writer();
+                awaiting.get_or_insert(None);
+                Ok(None)
+            }
+            other => Ok(other.map(LoopEnd::PeerLost)),
+        }
     })?;
 
     // What is still waiting had no event (or state) that reached us.
@@ -304,6 +357,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     }
     summary.interrupted = end == LoopEnd::Interrupted;
     summary.fault = fault;
+    summary.restarts = restarts;
     if let LoopEnd::PeerLost(lost) = end {
         summary.incomplete = Some(lost.to_string());
     }

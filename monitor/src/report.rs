@@ -54,6 +54,20 @@ pub fn render(s: &Summary) -> String {
             f.kind, f.process, f.t_s, f.tick, f.detected_after_ms, f.torque_held_nm, f.safe_torque_nm
         );
     }
+    for r in &s.restarts {
+        let _ = writeln!(
+            o,
+            "RESTART      controller lost after tick {}, resumed at tick {} by a restarted controller: {} ticks ({:.3} s) without control{}",
+            r.last_command_tick,
+            r.resumed_at_tick,
+            r.gap_ticks,
+            r.gap_s,
+            r.plant_notice
+                .as_ref()
+                .map(|f| format!(", the plant at the safe torque {} N·m after holding {:.3} N·m", f.safe_torque_nm, f.torque_held_nm))
+                .unwrap_or_default()
+        );
+    }
     if let Some(why) = &s.incomplete {
         let _ = writeln!(o, "             INCOMPLETE: {why}; figures cover what ran");
     }

@@ -99,6 +99,25 @@ pub struct Summary {
     /// The fault the plant stopped the run on (monitor only; null when none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fault: Option<FaultSummary>,
+    /// Controller restarts the run went on through (monitor, `launch.sh --restart
+    /// controller`); absent when none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub restarts: Vec<RestartSummary>,
+}
+
+/// One controller loss that a restarted controller resumed from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RestartSummary {
+    /// The tick of the lost controller's last command.
+    pub last_command_tick: u64,
+    /// The tick of the restarted controller's first command.
+    pub resumed_at_tick: u64,
+    /// Ticks without a command between them.
+    pub gap_ticks: u64,
+    /// The same, s.
+    pub gap_s: f64,
+    /// The plant's notice of the loss (tick, torques), when it reached the monitor.
+    pub plant_notice: Option<FaultSummary>,
 }
 
 /// A fault as the plant published it on arm/plant/fault.
@@ -308,6 +327,7 @@ impl RunStats {
             interrupted: false,
             incomplete: None,
             fault: None,
+            restarts: Vec::new(),
         }
     }
 }

@@ -97,6 +97,9 @@ pub trait Link {
     fn progress(&mut self) -> Result<bool, HostError>;
     /// The loop peer whose process is stopped (SIGSTOP), if one is: names a stall.
     fn stopped_peer(&self) -> Option<&'static str>;
+    /// Whether `peer`'s process, once seen, no longer exists (asked directly, not from
+    /// the watch's last look).
+    fn peer_gone(&self, peer: &str) -> bool;
     /// Publishes the fault that stops the run.
     fn publish_fault(&mut self, fault: PlantFault) -> Result<(), HostError>;
 }
@@ -405,7 +408,9 @@ fn run_loop<D: Driver + 'static, L: Link>(
                             rec.safe_applied = true;
                         }
                         drop(c);
-                        if let Some(lost) = link.lost_peer()? {
+                        // The controller's own loss is known (and may come late from the
+                        // watch, after the stall check saw it): only the gate's matters now.
+                        if let Some(lost) = link.lost_peer()?.filter(|l| l.peer != NODE_CONTROLLER) {
                             fault = Some(lost_fault(lost, k));
                             stop_at_tick = k + hold_ticks;
                         }
@@ -417,9 +422,19 @@ fn run_loop<D: Driver + 'static, L: Link>(
                     // Liveness without control traffic: the gate's tick-done, which costs
                     // no wake-up here, is the loop's progress; silence on the actuation
                     // service is normal under an event trigger and proves nothing.
+                    let mut lost = link.lost_peer()?;
                     if link.progress()? {
                         unanswered_since = None;
-                    } else if let Some(since) = unanswered_since.filter(|&s| now.saturating_sub(s) > stall_ns) {
+                    } else if unanswered_since.is_some_and(|s| now.saturating_sub(s) > stall_ns) {
+                        // A dead controller stops the progress too, and the stall bound may
+                        // run out before the watch reports the death: a controller that may
+                        // be restarted is asked directly.
+                        if lost.is_none() && restart_ns > 0 && link.peer_gone(NODE_CONTROLLER) {
+                            lost = Some(Lost { peer: NODE_CONTROLLER, state: runtime::peers::PeerState::Dead });
+                        }
+                    }
+                    if let (None, Some(since)) = (&lost, unanswered_since.filter(|&s| now.saturating_sub(s) > stall_ns))
+                    {
                         let process = link.stopped_peer();
                         let who = process.map_or("the controller or the gate".to_owned(), |p| {
                             format!("the {p} (its process is stopped)")
@@ -436,7 +451,7 @@ fn run_loop<D: Driver + 'static, L: Link>(
                             ),
                         });
                     }
-                    match (&fault, link.lost_peer()?) {
+                    match (&fault, lost) {
                         (None, Some(lost)) if lost.peer == NODE_CONTROLLER && restart_ns > 0 => {
                             // Hold, then the safe torque, and wait for a restarted
                             // controller: the run goes on if the gate resumes it in time.
@@ -807,6 +822,9 @@ mod tests {
         }
         fn stopped_peer(&self) -> Option<&'static str> {
             self.stopped
+        }
+        fn peer_gone(&self, peer: &str) -> bool {
+            peer == NODE_CONTROLLER && self.controller_gone(self.states.len() as u64)
         }
         fn publish_fault(&mut self, fault: PlantFault) -> Result<(), HostError> {
             self.faults.push(fault);

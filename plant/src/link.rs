@@ -1,6 +1,6 @@
 //! The plant host's ports on the stack, over iceoryx2.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -11,7 +11,7 @@ use protocol::services::{
     Clock, EVENT_LAST_TICK_DONE, EVENT_TICK_DONE, GATE_TICK_DONE, LOOP_READER_BUFFER, NODE_CONTROLLER, NODE_GATE,
     NODE_PLANT,
 };
-use runtime::peers::{process_stopped, Lost, StartupCheck, Watch, WATCH_EVERY};
+use runtime::peers::{process_exists, process_stopped, Lost, StartupCheck, Watch, WATCH_EVERY};
 use runtime::{termination_requested, Reader, Stack, StackError, Writer};
 
 use crate::host::{HostError, Intake, Link, Wake};
@@ -186,6 +186,15 @@ impl Link for StackLink {
         LOOP_PEERS.into_iter().find(|p| self.watch.pid(p).is_some_and(process_stopped))
     }
 
+    fn peer_gone(&self, peer: &str) -> bool {
+        // Realtime: the intake's watch follows a restarted controller; this one does not.
+        let pid = match (&self.intake, peer) {
+            (Some(intake), NODE_CONTROLLER) => Some(intake.controller_pid.load(Ordering::Acquire)).filter(|&p| p > 0),
+            _ => self.watch.pid(peer),
+        };
+        pid.is_some_and(|pid| !process_exists(pid))
+    }
+
     fn publish_fault(&mut self, fault: PlantFault) -> Result<(), HostError> {
         self.fault.send(fault)?;
         Ok(())
@@ -207,6 +216,8 @@ fn interrupted_is_a_wake(e: ListenerWaitError) -> Result<u64, ListenerWaitError>
 struct IntakeThread {
     stop: Arc<AtomicBool>,
     lost: Arc<Mutex<Option<Lost>>>,
+    /// The watched controller's process id (0 while not known).
+    controller_pid: Arc<AtomicI32>,
     handle: Option<std::thread::JoinHandle<Result<(), StackError>>>,
 }
 
@@ -224,8 +235,10 @@ impl IntakeThread {
     fn start(domain: &str, clock: Clock, intake: Intake, restart_controller: bool) -> Result<Self, HostError> {
         let stop = Arc::new(AtomicBool::new(false));
         let lost = Arc::new(Mutex::new(None));
+        let controller_pid = Arc::new(AtomicI32::new(0));
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let (domain, thread_stop, thread_lost) = (domain.to_owned(), stop.clone(), lost.clone());
+        let thread_pid = controller_pid.clone();
         let handle = std::thread::Builder::new()
             .name("actuation".into())
             .spawn(move || -> Result<(), StackError> {
@@ -272,11 +285,12 @@ impl IntakeThread {
                         }
                         *thread_lost.lock().unwrap_or_else(|p| p.into_inner()) = Some(l);
                     }
+                    thread_pid.store(watch.pid(NODE_CONTROLLER).unwrap_or(0), Ordering::Release);
                 }
             })
             .map_err(|e| HostError::Intake(format!("starting the thread: {e}")))?;
         match ready_rx.recv() {
-            Ok(Ok(())) => Ok(Self { stop, lost, handle: Some(handle) }),
+            Ok(Ok(())) => Ok(Self { stop, lost, controller_pid, handle: Some(handle) }),
             Ok(Err(e)) => Err(e.into()),
             Err(_) => Err(HostError::Intake("the thread ended during start-up".into())),
         }

@@ -206,27 +206,6 @@ fn missing_peers(nodes: &NodeTable, services: &StartupCheck) -> Vec<String> {
     missing
 }
 
-/// Removes what dead nodes named `name` left in the domain (a restarted process cleans up
-/// after the one it replaces, so the ports it left do not take the new one's places).
-/// Returns how many it removed.
-pub fn remove_dead(stack: &Stack, name: &str) -> Result<usize, StackError> {
-    let mut dead = Vec::new();
-    Node::<ipc::Service>::list(&stack.config, |state| {
-        if let NodeState::Dead(view) = state {
-            if view.details().as_ref().is_some_and(|d| d.name().as_str() == name) {
-                dead.push(view);
-            }
-        }
-        CallbackProgression::Continue
-    })
-    .map_err(StackError::on("listing the nodes of the domain"))?;
-    let n = dead.len();
-    for view in dead {
-        view.try_remove_stale_resources().map_err(StackError::on(format!("removing what a dead {name} left")))?;
-    }
-    Ok(n)
-}
-
 /// A peer that left the stack without its end-of-run marker.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Lost {
@@ -272,7 +251,7 @@ pub const WATCH_EVERY: Duration = Duration::from_millis(20);
 pub const LIST_EVERY: Duration = Duration::from_millis(200);
 
 /// Whether process `pid` exists (a zombie counts until its parent reaps it).
-fn process_exists(pid: i32) -> bool {
+pub fn process_exists(pid: i32) -> bool {
     // SAFETY: kill(2) with signal 0 only checks that the process exists.
     let rc = unsafe { libc::kill(pid, 0) };
     rc == 0 || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH)

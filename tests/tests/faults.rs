@@ -149,3 +149,67 @@ fn a_killed_monitor_leaves_readable_records() {
     assert_eq!(events.len() as u64, s.events);
     stack.assert_clean();
 }
+
+/// Warm restart: kill -9 of the controller under `launch.sh --restart controller`. The
+/// plant holds the safe torque, a new controller takes θ̂ from the gate's checkpoint, the
+/// gate's first decision for it is an event, and the run completes (exit 0) with the gap
+/// in the report.
+#[test]
+fn a_killed_controller_is_restarted_and_resumes_from_its_theta_hat() {
+    let stack = Stack::new("restart").unwrap().builtin_plant().args([
+        "--duration",
+        "6",
+        "--restart",
+        "controller",
+        "--restart-wait-s",
+        "20",
+    ]);
+    let mut running = stack.spawn().unwrap();
+    running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
+    let controller = pid_of(&stack, "controller");
+    // SAFETY: kill(2) on a process this test's stack started.
+    unsafe { libc::kill(controller, libc::SIGKILL) };
+    let out = running.wait(BOUND).unwrap();
+    out.expect_code(0, "a run whose controller was killed and restarted");
+    assert!(out.stderr.contains("starting a new one (restart 1 of 3)"), "{}", out.stderr);
+    assert!(out.stderr.contains("controller: resuming: θ̂ ="), "{}", out.stderr);
+    let run = stack.finish(out);
+    let s = run.summary.expect("summary");
+    assert!(s.fault.is_none() && s.incomplete.is_none(), "{:?} {:?}", s.fault, s.incomplete);
+    assert_eq!(s.restarts.len(), 1, "{:?}", s.restarts);
+    let r = &s.restarts[0];
+    assert!(r.gap_ticks > 0 && r.resumed_at_tick == r.last_command_tick + r.gap_ticks + 1, "{r:?}");
+    let notice = r.plant_notice.as_ref().expect("the plant's notice of the loss");
+    // "died" while its node is there to say so; "left" when the new controller's start
+    // (iceoryx2 removes dead nodes when a node is created) came first.
+    assert!(matches!(notice.kind.as_str(), "peer-died" | "peer-left") && notice.process == "controller", "{notice:?}");
+    let sv = s.services.unwrap();
+    assert_eq!((sv.state.sent, sv.state.received), (6000, 6000), "the plant ran to the end");
+    assert_eq!(sv.command.received + r.gap_ticks, 6000, "one command per tick but the gap's");
+
+    // θ̂ goes on from the checkpoint: the new controller's first command carries the θ̂ of
+    // the dead one's last (a fresh controller would start from θ̂(0) = 1).
+    let mcap = stack.out.path().join("run.mcap");
+    let commands = tests::mcap_messages(&mcap, "arm/controller/command").unwrap();
+    let theta_at = |tick: u64| {
+        commands
+            .iter()
+            .find(|c| tests::field(c, "tick") == tick)
+            .and_then(|c| c["theta_hat"].as_f64())
+            .unwrap_or_else(|| panic!("no command at tick {tick}"))
+    };
+    assert_eq!(theta_at(r.resumed_at_tick), theta_at(r.last_command_tick));
+    // The plant held the safe torque (0, hold_s = 0) from its notice until the resume.
+    let states = tests::mcap_messages(&mcap, "arm/plant/state").unwrap();
+    let torque = |v: &serde_json::Value| v["torque_applied_nm"].as_f64().unwrap_or(f64::NAN);
+    let gap: Vec<f64> = states
+        .iter()
+        .filter(|v| (notice.tick + 1..=r.resumed_at_tick).contains(&tests::field(v, "tick")))
+        .map(torque)
+        .collect();
+    assert!(!gap.is_empty() && gap.iter().all(|&u| u == 0.0), "torques in the gap: {gap:?}");
+    // The gate's first decision for the new controller is an event.
+    let events = tests::events_rows(&stack.out.path().join("events.csv")).unwrap();
+    assert!(events.iter().any(|e| e.tick == r.resumed_at_tick), "no event at tick {}", r.resumed_at_tick);
+    stack.assert_clean();
+}
