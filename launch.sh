@@ -195,6 +195,17 @@ if [ -n "$in_use" ]; then
   exit 2
 fi
 
+# Two launchers started at once would both pass the node check before either stack's
+# nodes exist: the one that holds the domain's lock runs, the other is refused.
+lock_file="${TMPDIR:-/tmp}/arm-stack-$domain.lock"
+exec {lock_fd}<>"$lock_file" || { echo "launch.sh: cannot open the domain lock $lock_file" >&2; exit 2; }
+if ! flock -n "$lock_fd"; then
+  echo "launch.sh: --domain $domain is in use by another launcher (pid $(head -c 20 "$lock_file" 2>/dev/null || echo '?'), lock $lock_file): choose another --domain" >&2
+  exit 2
+fi
+echo "$$" > "$lock_file"
+trap 'rm -f "$lock_file"' EXIT
+
 declare -A pids=()
 cleanup_shm() {
   # iceoryx2 removes a service when its last user leaves; the domain's one management

@@ -9,16 +9,16 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use protocol::messages::{
     ControllerCommand, GateActuation, PlantFault, PlantState, Sample, CONTROLLER_COMMAND_BYTES, FLAG_AWAITING_RESTART,
-    FLAG_REJECTED, FLAG_SAFE_ACTION, GATE_ACTUATION_BYTES, PLANT_STATE_BYTES,
+    FLAG_LAST_TICK, FLAG_REJECTED, FLAG_SAFE_ACTION, GATE_ACTUATION_BYTES, PLANT_STATE_BYTES,
 };
 use protocol::services::{Clock, MAX_READER_BUFFER, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_PLANT};
 use runtime::cli::StackArgs;
-use runtime::peers::{Watch, WATCH_EVERY};
+use runtime::peers::{process_stopped, Watch, WATCH_EVERY};
 use runtime::{react, LoopEnd, Reader, Stack};
 
 use crate::join::TraceJoin;
 use crate::records::{RecordError, RunRecorder, TickRecord};
-use crate::summary::{FaultSummary, FinalState, RestartSummary};
+use crate::summary::{FaultSummary, FinalState, PlantStall, RestartSummary};
 use crate::traffic::{Latency, RealtimeFigures, ServiceCount, Services};
 use crate::RunStats;
 
@@ -202,6 +202,12 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     let mut last_command_tick: Option<u64> = None;
     let mut awaiting: Option<Option<FaultSummary>> = None;
     let mut restarts: Vec<RestartSummary> = Vec::new();
+    // A silent plant (realtime): reported, and the run goes on when it does.
+    // At least three drains: the monitor sees states in batches, one per drain.
+    let stall_after = Duration::from_secs_f64(scenario.safety().stall_s.max(3.0 * args.poll_ms / 1e3));
+    let mut last_state: Option<(u64, Instant)> = None;
+    let mut plant_stall: Option<PlantStall> = None;
+    let mut plant_stalls: Vec<PlantStall> = Vec::new();
     let mut odd = Odd::default();
     let mut watch = Watch::new(&[NODE_PLANT, NODE_CONTROLLER, NODE_GATE], WATCH_EVERY);
     let mut last_live = Instant::now();
@@ -229,6 +235,15 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
             }
         }
         while let Some(s) = r.state.take()? {
+            if let (Some(mut st), Some((_, at))) = (plant_stall.take(), last_state) {
+                st.lasted_ms = at.elapsed().as_secs_f64() * 1e3;
+                st.resumed = true;
+                eprintln!("monitor: the plant is back after {:.1} ms", st.lasted_ms);
+                plant_stalls.push(st);
+            }
+            // After the last data tick the plant confirms it and stops its intake before
+            // the end marker: a silence that is no stall.
+            last_state = (s.flags & FLAG_LAST_TICK == 0).then(|| (s.tick, Instant::now()));
             if s.is_end() {
                 t.final_state = Some(FinalState { x1_rad: s.q_rad, x2_rad_s: s.q_dot_rad_s });
                 t.plant_received = Some(s.actuations_received);
@@ -322,6 +337,20 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
                 t.missed
             );
         }
+        if let (Clock::Realtime, None, Some((tick, at)), false) =
+            (clock, &plant_stall, last_state, r.state.counts().ended)
+        {
+            if at.elapsed() > stall_after {
+                let stopped = watch.pid(NODE_PLANT).is_some_and(process_stopped);
+                eprintln!(
+                    "monitor: no state from the plant for {:.1} ms after tick {tick}{} (safety.stall_s = {} s)",
+                    at.elapsed().as_secs_f64() * 1e3,
+                    if stopped { ": its process is stopped" } else { "" },
+                    scenario.safety().stall_s
+                );
+                plant_stall = Some(PlantStall { after_tick: tick, lasted_ms: 0.0, stopped, resumed: false });
+            }
+        }
         // The plant ended the run while the controller was lost: no command end will come.
         if r.all_ended() || (awaiting.is_some() && r.state.counts().ended) {
             return Ok(Some(LoopEnd::Finished));
@@ -358,6 +387,11 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     summary.interrupted = end == LoopEnd::Interrupted;
     summary.fault = fault;
     summary.restarts = restarts;
+    if let (Some(mut st), Some((_, at))) = (plant_stall, last_state) {
+        st.lasted_ms = at.elapsed().as_secs_f64() * 1e3;
+        plant_stalls.push(st);
+    }
+    summary.plant_stalls = plant_stalls;
     if let LoopEnd::PeerLost(lost) = end {
         summary.incomplete = Some(lost.to_string());
     }

@@ -68,6 +68,16 @@ pub fn render(s: &Summary) -> String {
                 .unwrap_or_default()
         );
     }
+    for st in &s.plant_stalls {
+        let _ = writeln!(
+            o,
+            "STALL        the plant published no state for {:.1} ms after tick {}{}{}",
+            st.lasted_ms,
+            st.after_tick,
+            if st.stopped { " (its process was stopped)" } else { "" },
+            if st.resumed { "; the run went on" } else { "; it did not come back" }
+        );
+    }
     if let Some(why) = &s.incomplete {
         let _ = writeln!(o, "             INCOMPLETE: {why}; figures cover what ran");
     }

@@ -103,6 +103,23 @@ pub struct Summary {
     /// controller`); absent when none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub restarts: Vec<RestartSummary>,
+    /// Silences of the plant longer than `safety.stall_s` (monitor, realtime clock): the
+    /// run goes on when the plant does; absent when none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub plant_stalls: Vec<PlantStall>,
+}
+
+/// A stretch in which the plant published no state for longer than `safety.stall_s`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlantStall {
+    /// The last state before the silence.
+    pub after_tick: u64,
+    /// How long no state came, ms (to the end of the run if it never came back).
+    pub lasted_ms: f64,
+    /// Whether the plant's process was seen stopped (SIGSTOP, a debugger).
+    pub stopped: bool,
+    /// Whether states came again.
+    pub resumed: bool,
 }
 
 /// One controller loss that a restarted controller resumed from.
@@ -328,6 +345,7 @@ impl RunStats {
             incomplete: None,
             fault: None,
             restarts: Vec::new(),
+            plant_stalls: Vec::new(),
         }
     }
 }

@@ -425,6 +425,10 @@ fn run_loop<D: Driver + 'static, L: Link>(
                     let mut lost = link.lost_peer()?;
                     if link.progress()? {
                         unanswered_since = None;
+                    } else if lateness_ns > stall_ns {
+                        // The plant itself was stopped (SIGSTOP, a long preemption): the
+                        // silence is its own, so the peers' time starts again now.
+                        unanswered_since = unanswered_since.map(|_| now);
                     } else if unanswered_since.is_some_and(|s| now.saturating_sub(s) > stall_ns) {
                         // A dead controller stops the progress too, and the stall bound may
                         // run out before the watch reports the death: a controller that may

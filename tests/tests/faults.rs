@@ -213,3 +213,30 @@ fn a_killed_controller_is_restarted_and_resumes_from_its_theta_hat() {
     assert!(events.iter().any(|e| e.tick == r.resumed_at_tick), "no event at tick {}", r.resumed_at_tick);
     stack.assert_clean();
 }
+
+/// SIGSTOP of the plant, then SIGCONT once the monitor has reported the silence: a stall
+/// is not a death. The run completes, nothing is lost, and the summary records the stall.
+#[test]
+fn a_stopped_and_resumed_plant_is_reported_and_the_run_goes_on() {
+    let stack = Stack::new("stopplant").unwrap().builtin_plant().args(["--duration", "3"]);
+    let mut running = stack.spawn().unwrap();
+    running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
+    let plant = pid_of(&stack, "plant");
+    // SAFETY: kill(2) on a process this test's stack started.
+    unsafe { libc::kill(plant, libc::SIGSTOP) };
+    let seen = running.wait_for_stderr("no state from the plant", Duration::from_secs(10));
+    unsafe { libc::kill(plant, libc::SIGCONT) };
+    let line = seen.unwrap();
+    assert!(line.contains("its process is stopped"), "{line}");
+    let out = running.wait(BOUND).unwrap();
+    out.expect_code(0, "a run whose plant was stopped and resumed");
+    assert!(out.stdout.contains("STALL"), "{}", out.stdout);
+    let s = stack.finish(out).summary.unwrap();
+    assert!(s.fault.is_none(), "{:?}", s.fault);
+    assert_eq!(s.plant_stalls.len(), 1, "{:?}", s.plant_stalls);
+    let st = &s.plant_stalls[0];
+    assert!(st.stopped && st.resumed && st.lasted_ms >= 20.0, "{st:?}");
+    let sv = s.services.unwrap();
+    assert_eq!((sv.state.sent, sv.state.received, sv.command.received), (3000, 3000, 3000));
+    stack.assert_clean();
+}

@@ -105,3 +105,21 @@ fn a_second_stack_in_a_busy_domain_is_refused() {
     assert_eq!((sv.state.sent, sv.state.received, sv.command.received), (3000, 3000, 3000));
     first.assert_clean();
 }
+
+/// Two launchers started at the same moment in one domain: neither sees the other's nodes
+/// yet, so only the domain's lock tells them apart. One runs, the other is refused.
+#[test]
+fn two_launchers_started_at_once_in_one_domain_run_one_stack() {
+    let a = Stack::new("race").unwrap().args(["--duration", "1"]);
+    let b = Stack::new("race2").unwrap().args(["--duration", "1", "--domain", &a.domain]);
+    let (first, second) = (a.spawn().unwrap(), b.spawn().unwrap());
+    let (first, second) = (first.wait(Duration::from_secs(60)).unwrap(), second.wait(Duration::from_secs(60)).unwrap());
+    let mut codes = [first.code(), second.code()];
+    codes.sort();
+    assert_eq!(codes, [Some(0), Some(2)], "first:\n{}\nsecond:\n{}", first.stderr, second.stderr);
+    let (stack, ran, refused) = if first.code() == Some(0) { (&a, first, second) } else { (&b, second, first) };
+    assert!(refused.stderr.contains("is in use by"), "{}", refused.stderr);
+    let sv = stack.finish(ran).summary.expect("the stack that ran wrote its summary").services.unwrap();
+    assert_eq!((sv.state.sent, sv.state.received, sv.state.stale), (1000, 1000, 0), "its traffic is its own");
+    a.assert_clean();
+}
