@@ -1,7 +1,8 @@
 //! The fault suite as a benchmark that prints a table (not pass/fail): seeded kill -9 of
 //! each process at a random moment of a realtime run, SIGSTOP of the controller and of
 //! the gate (a stall), SIGSTOP/SIGCONT of the plant and of the monitor (a pause that must
-//! be survived). For every trial: the launcher's exit and message, the time from the
+//! be survived), and kill -9 of the controller under `--restart controller` (a warm
+//! restart that must resume the run). For every trial: the launcher's exit and message, the time from the
 //! signal to the launcher's exit, the fault record and its detection time, leftovers,
 //! and a relaunch in the same domain.
 //!
@@ -31,6 +32,7 @@ struct Row {
     relaunched: u32,
     stop_ms: Vec<f64>,
     detect_ms: Vec<f64>,
+    gap_ms: Vec<f64>,
     failures: Vec<String>,
 }
 
@@ -45,12 +47,14 @@ enum Action {
     Kill,
     Stall,
     Pause,
+    KillRestart,
 }
 
 fn trial(process: &str, action: Action, delay_ms: u64, row: &mut Row) {
     row.trials += 1;
     let Ok(stack) = Stack::new(&format!("f{process}")) else { return };
     let stack = stack.args(["--duration", "4"]);
+    let stack = if matches!(action, Action::KillRestart) { stack.args(["--restart", "controller"]) } else { stack };
     let Ok(mut running) = stack.spawn() else { return };
     if running.wait_for_stderr("monitor: t", Duration::from_secs(60)).is_err() {
         row.failures.push(format!("{process}: the run did not start"));
@@ -63,7 +67,7 @@ fn trial(process: &str, action: Action, delay_ms: u64, row: &mut Row) {
     };
     let at = Instant::now();
     match action {
-        Action::Kill => signal(pid, libc::SIGKILL),
+        Action::Kill | Action::KillRestart => signal(pid, libc::SIGKILL),
         Action::Stall => signal(pid, libc::SIGSTOP),
         Action::Pause => {
             signal(pid, libc::SIGSTOP);
@@ -94,7 +98,16 @@ fn trial(process: &str, action: Action, delay_ms: u64, row: &mut Row) {
             }
             run.outcome.code() == Some(1) && fault.is_some_and(|f| f.process == process && f.kind == "peer-stalled")
         }
-        Action::Pause => run.outcome.code() == Some(0),
+        // The silent plant is reported; the monitor's pause needs no one to notice.
+        Action::Pause => {
+            run.outcome.code() == Some(0)
+                && (process != "plant" || summary.is_some_and(|s| s.plant_stalls.iter().any(|st| st.stopped)))
+        }
+        Action::KillRestart => {
+            let restarts = summary.map(|s| s.restarts.as_slice()).unwrap_or_default();
+            row.gap_ms.extend(restarts.iter().map(|r| r.gap_s * 1e3));
+            run.outcome.code() == Some(0) && restarts.len() == 1 && summary.is_some_and(|s| s.fault.is_none())
+        }
     };
     if expected {
         row.as_expected += 1;
@@ -130,7 +143,7 @@ fn main() {
     let trials: u32 = std::env::var("ARM_FAULT_TRIALS").ok().and_then(|v| v.parse().ok()).unwrap_or(10);
     let seed: u64 = std::env::var("ARM_FAULT_SEED").ok().and_then(|v| v.parse().ok()).unwrap_or(1);
     let mut rng = Rng(seed.max(1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-    let plan: [(&str, Action, &str); 8] = [
+    let plan: [(&str, Action, &str); 9] = [
         ("controller", Action::Kill, "kill -9"),
         ("gate", Action::Kill, "kill -9"),
         ("monitor", Action::Kill, "kill -9"),
@@ -139,10 +152,11 @@ fn main() {
         ("gate", Action::Stall, "SIGSTOP"),
         ("plant", Action::Pause, "SIGSTOP 300 ms, SIGCONT"),
         ("monitor", Action::Pause, "SIGSTOP 300 ms, SIGCONT"),
+        ("controller", Action::KillRestart, "kill -9, --restart"),
     ];
     println!("fault suite: {trials} trials per row, seed {seed}, realtime 1 kHz runs of 4 s, launch.sh defaults");
     println!(
-        "{:<11} {:<24} {:>7} {:>12} {:>6} {:>9} {:>24} {:>22}",
+        "{:<11} {:<24} {:>7} {:>12} {:>6} {:>9} {:>24} {:>22} {:>20}",
         "process",
         "fault",
         "trials",
@@ -150,7 +164,8 @@ fn main() {
         "clean",
         "relaunch",
         "signal → exit, ms",
-        "stall detected after, ms"
+        "stall detected after, ms",
+        "restart gap, ms"
     );
     for (process, action, what) in plan {
         let mut row = Row::default();
@@ -158,7 +173,7 @@ fn main() {
             trial(process, action, rng.below(1500), &mut row);
         }
         println!(
-            "{:<11} {:<24} {:>7} {:>12} {:>6} {:>9} {:>24} {:>22}",
+            "{:<11} {:<24} {:>7} {:>12} {:>6} {:>9} {:>24} {:>22} {:>20}",
             process,
             what,
             row.trials,
@@ -166,12 +181,15 @@ fn main() {
             row.clean,
             row.relaunched,
             spread(&row.stop_ms),
-            spread(&row.detect_ms)
+            spread(&row.detect_ms),
+            spread(&row.gap_ms)
         );
         for f in &row.failures {
             println!("    not as expected: {f}");
         }
     }
     println!("(min / median / max; 'as expected': kill -9 → exit 1 naming the process, summary.json written;");
-    println!(" SIGSTOP → the plant's fault names the process; a 300 ms pause → the run completes, exit 0)");
+    println!(" SIGSTOP → the plant's fault names the process; a 300 ms pause → the run completes, exit 0,");
+    println!(" the plant's reported as a stall; kill -9 with --restart → one restart, no fault, exit 0;");
+    println!(" restart gap: ticks without a command between the dead controller's last and the new one's first)");
 }
