@@ -77,6 +77,11 @@ pub trait Driver: Send {
     /// with the reason, right after the host wrote the scenario's safe torque; it must not
     /// fail, so it reports trouble itself.
     fn safe_stop(&mut self, reason: &StopReason);
+    /// The traffic on the device's bus so far, for a driver that has one (the host
+    /// publishes it on arm/plant/bus about once a second and at the end).
+    fn bus_stats(&self) -> Option<protocol::messages::PlantBus> {
+        None
+    }
 }
 
 /// The simulated arm of SPEC §1 as a driver: [`Arm`] with the torque it holds.

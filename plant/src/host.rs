@@ -102,6 +102,10 @@ pub trait Link {
     fn peer_gone(&self, peer: &str) -> bool;
     /// Publishes the fault that stops the run.
     fn publish_fault(&mut self, fault: PlantFault) -> Result<(), HostError>;
+    /// Publishes the driver's bus statistics (drivers with a bus only).
+    fn publish_bus(&mut self, _bus: protocol::messages::PlantBus) -> Result<(), HostError> {
+        Ok(())
+    }
 }
 
 /// The host's bounds and tolerances (the plant's command-line options).
@@ -360,9 +364,17 @@ fn run_loop<D: Driver + 'static, L: Link>(
     let mut unanswered_since: Option<u64> = None;
     let mut fault: Option<Fault> = None;
     let mut stop_at_tick = n;
+    // A bus driver's statistics go out about once a second (and before the end marker).
+    let bus_every = ((1.0 / h).round() as u64).max(1);
     for k in 0..n {
         if k >= stop_at_tick {
             break;
+        }
+        if k > 0 && k % bus_every == 0 {
+            let bus = lock(core).driver.bus_stats();
+            if let Some(b) = bus {
+                link.publish_bus(b)?;
+            }
         }
         let t = scenario.time_of_tick(k);
         let last = if k + 1 == n { FLAG_LAST_TICK } else { 0 };
@@ -591,6 +603,10 @@ fn run_loop<D: Driver + 'static, L: Link>(
             Wake::Ready => {}
         }
         link.stop_intake()?;
+    }
+    let bus = lock(core).driver.bus_stats();
+    if let Some(b) = bus {
+        link.publish_bus(b)?;
     }
     // The end marker carries the final state and, as its seq, the number of data
     // samples sent.

@@ -33,6 +33,7 @@ pub struct StackLink {
     intake: Option<IntakeThread>,
     watch: Watch,
     restart_controller: bool,
+    bus: Option<Writer<protocol::messages::PlantBus>>,
 }
 
 impl StackLink {
@@ -59,6 +60,7 @@ impl StackLink {
             intake: None,
             watch: Watch::new(&LOOP_PEERS, WATCH_EVERY),
             restart_controller,
+            bus: None,
         })
     }
 
@@ -197,6 +199,16 @@ impl Link for StackLink {
 
     fn publish_fault(&mut self, fault: PlantFault) -> Result<(), HostError> {
         self.fault.send(fault)?;
+        Ok(())
+    }
+
+    fn publish_bus(&mut self, bus: protocol::messages::PlantBus) -> Result<(), HostError> {
+        if self.bus.is_none() {
+            self.bus = Some(self.stack.writer::<protocol::messages::PlantBus>()?);
+        }
+        if let Some(w) = &mut self.bus {
+            w.send(bus)?;
+        }
         Ok(())
     }
 }

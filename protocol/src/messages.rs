@@ -77,6 +77,7 @@ sample!(PlantState, crate::services::PLANT_STATE, crate::services::PLANT_STATE_N
 sample!(ControllerCommand, crate::services::CONTROLLER_COMMAND, crate::services::CONTROLLER_COMMAND_NOTIFY);
 sample!(GateActuation, crate::services::GATE_ACTUATION, crate::services::GATE_ACTUATION_NOTIFY);
 sample!(PlantFault, crate::services::PLANT_FAULT, crate::services::PLANT_FAULT_NOTIFY);
+sample!(PlantBus, crate::services::PLANT_BUS, crate::services::PLANT_BUS_NOTIFY);
 sample!(
     ControllerCheckpoint,
     crate::services::GATE_CHECKPOINT,
@@ -316,6 +317,44 @@ pub struct ControllerCheckpoint {
     pub _reserved: u32,
 }
 
+/// Published by a plant whose driver talks to a device over a bus (the Dynamixel
+/// backend) on [`crate::services::PLANT_BUS`], about once a second and before its end
+/// marker: the bus traffic so far, so the trigger's saving shows on the bus too.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
+#[repr(C)]
+#[type_name("ArmPlantBus")]
+pub struct PlantBus {
+    pub seq: u64,
+    /// Answered state reads (one per tick).
+    pub state_reads: u64,
+    /// Answered goal writes (one per applied actuation).
+    pub goal_writes: u64,
+    /// Answered other transactions (set-up, safe stop).
+    pub other: u64,
+    pub packets_written: u64,
+    pub bytes_written: u64,
+    pub packets_read: u64,
+    pub bytes_read: u64,
+    pub retries: u64,
+    pub timeouts: u64,
+    pub crc_errors: u64,
+    /// Status packets that refused an instruction.
+    pub status_errors: u64,
+    /// Goal values clamped to the device's limit.
+    pub clamped: u64,
+    /// Round trip per transaction, µs.
+    pub round_trip_p50_us: f64,
+    pub round_trip_p99_us: f64,
+    pub round_trip_max_us: f64,
+    /// CLOCK_MONOTONIC time of publication, ns.
+    pub publish_ns: u64,
+    pub flags: u32,
+    #[serde(skip)]
+    pub _reserved: u32,
+}
+
 /// Wire sizes, for the monitor's byte counts.
 pub const PLANT_STATE_BYTES: u64 = std::mem::size_of::<PlantState>() as u64;
 pub const CONTROLLER_COMMAND_BYTES: u64 = std::mem::size_of::<ControllerCommand>() as u64;
@@ -371,6 +410,13 @@ mod tests {
         assert_eq!(offset_of!(ControllerCheckpoint, flags), 48);
         assert_eq!(ControllerCheckpoint::HISTORY, 1);
         assert_eq!(PlantState::HISTORY, 0);
+    }
+
+    #[test]
+    fn plant_bus_layout() {
+        assert_eq!(size_of::<PlantBus>(), 144);
+        assert_eq!(offset_of!(PlantBus, round_trip_p50_us), 104);
+        assert_eq!(offset_of!(PlantBus, flags), 136);
     }
 
     #[test]

@@ -12,6 +12,7 @@
 //! | [`GATE_ACTUATION_NOTIFY`] | event | gate | plant | after each publish |
 //! | [`GATE_TICK_DONE`] | event | gate | plant | after the gate has decided a tick (id 2, id 3 for the last): the plant's sign of the loop's progress |
 //! | [`PLANT_FAULT`] | pub-sub [`PlantFault`] | plant | monitor | once, when the plant stops the run on a fault (or waits at the safe action for a restarted controller) |
+//! | [`PLANT_BUS`] | pub-sub [`PlantBus`] | plant (a bus driver) | monitor | about once a second and before the end marker |
 //! | [`GATE_CHECKPOINT`] | pub-sub [`ControllerCheckpoint`], history 1 | gate | a restarted controller | once per controller loss, only when restarts are allowed (`safety.restart_wait_s` > 0) |
 //!
 //! The monitor wakes on a short interval and drains its queues instead of waking per
@@ -23,6 +24,7 @@
 //! [`GateActuation`]: crate::messages::GateActuation
 //! [`PlantFault`]: crate::messages::PlantFault
 //! [`ControllerCheckpoint`]: crate::messages::ControllerCheckpoint
+//! [`PlantBus`]: crate::messages::PlantBus
 
 use iceoryx2::config::Config;
 use iceoryx2::port::event_id::EventId;
@@ -38,6 +40,8 @@ pub const GATE_ACTUATION_NOTIFY: &str = "arm/gate/actuation/notify";
 pub const GATE_TICK_DONE: &str = "arm/gate/tick-done";
 pub const PLANT_FAULT: &str = "arm/plant/fault";
 pub const PLANT_FAULT_NOTIFY: &str = "arm/plant/fault/notify";
+pub const PLANT_BUS: &str = "arm/plant/bus";
+pub const PLANT_BUS_NOTIFY: &str = "arm/plant/bus/notify";
 pub const GATE_CHECKPOINT: &str = "arm/gate/checkpoint";
 pub const GATE_CHECKPOINT_NOTIFY: &str = "arm/gate/checkpoint/notify";
 

@@ -1,0 +1,197 @@
+//! The servo as a plant driver: current control, the joint state read every tick, the
+//! torque written as Goal Current on events only, and the servo's own safety (Bus
+//! Watchdog, Torque Enable off on every way out).
+
+use std::time::Duration;
+
+use plant::{Driver, DriverError, JointState, StopReason};
+use protocol::config::DynamixelParams;
+
+use crate::client::{BusError, BusStats, Kind, Servo};
+use crate::table::{self, HardwareError};
+
+/// The torque → current map: the torque constant, or the scenario's calibration table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CurrentMap {
+    torque_constant_nm_a: f64,
+    table: Option<Vec<[f64; 2]>>,
+}
+
+impl CurrentMap {
+    pub fn new(p: &DynamixelParams) -> Self {
+        Self { torque_constant_nm_a: p.torque_constant_nm_a, table: p.calibration.clone() }
+    }
+
+    /// The current that makes `torque_nm`, A (odd: −τ needs −i).
+    pub fn current_a(&self, torque_nm: f64) -> f64 {
+        let Some(t) = &self.table else { return torque_nm / self.torque_constant_nm_a };
+        let tau = torque_nm.abs();
+        // Piecewise linear through the points (and the origin), the end slopes beyond them.
+        let mut pts: Vec<[f64; 2]> = vec![[0.0, 0.0]];
+        pts.extend(t.iter().filter(|p| p[0] > 0.0).copied());
+        let i = pts.windows(2).position(|w| tau <= w[1][0]).unwrap_or(pts.len().saturating_sub(2));
+        let (a, b) = (pts[i], pts[(i + 1).min(pts.len() - 1)]);
+        let slope = if b[0] > a[0] { (b[1] - a[1]) / (b[0] - a[0]) } else { 1.0 / self.torque_constant_nm_a };
+        (a[1] + (tau - a[0]) * slope).copysign(torque_nm)
+    }
+}
+
+/// A Dynamixel servo driving the joint.
+pub struct DynamixelArm {
+    servo: Servo,
+    port: String,
+    map: CurrentMap,
+    limit_units: i16,
+    zero_pulse: i64,
+    torque_on: bool,
+}
+
+fn fail<'a>(what: &'a str, port: &'a str, id: u8) -> impl Fn(BusError) -> DriverError + 'a {
+    move |e| DriverError(format!("dynamixel id {id} on {port}: {what}: {e}"))
+}
+
+impl DynamixelArm {
+    /// Opens the bus and brings the servo up: checks the model, clears a watchdog error,
+    /// sets current control, the Current Limit and the Return Delay Time (torque off),
+    /// reads the first state, arms the Bus Watchdog, and only then enables torque.
+    pub fn open(p: &DynamixelParams, port: &str) -> Result<Self, DriverError> {
+        let id = p.id;
+        let e = |what: &'static str| fail(what, port, id);
+        let mut servo =
+            Servo::open(port, p.baud_rate, id, Duration::from_secs_f64(p.reply_timeout_ms / 1e3), p.retries)
+                .map_err(e("opening the port"))?;
+        // Before set-up the servo may still use the factory Return Delay Time (500 µs).
+        servo.set_return_delay(Duration::from_micros(508));
+        let model = servo.ping().map_err(e("ping"))?;
+        if model != p.model {
+            return Err(DriverError(format!(
+                "dynamixel id {id} on {port}: Model Number {model}, but the scenario expects {} (dynamixel.model)",
+                p.model
+            )));
+        }
+        servo.write(Kind::Other, table::TORQUE_ENABLE, &[0]).map_err(e("torque off"))?;
+        let hw = servo.read_u8(table::HARDWARE_ERROR_STATUS).map_err(e("reading Hardware Error Status"))?;
+        if hw != 0 {
+            return Err(DriverError(format!(
+                "dynamixel id {id} on {port}: {}: fix the cause, then reboot the servo (power or the Reboot instruction)",
+                HardwareError(hw)
+            )));
+        }
+        servo.write(Kind::Other, table::BUS_WATCHDOG, &[0]).map_err(e("clearing the Bus Watchdog"))?;
+        servo
+            .write(Kind::Other, table::RETURN_DELAY_TIME, &[(p.return_delay_us / 2) as u8])
+            .map_err(e("setting Return Delay Time"))?;
+        servo.set_return_delay(Duration::from_micros(u64::from(p.return_delay_us)));
+        servo.write(Kind::Other, table::OPERATING_MODE, &[table::MODE_CURRENT]).map_err(e("current control mode"))?;
+        let limit_units = ((p.current_limit_a / table::CURRENT_UNIT_A).floor() as u16).min(table::CURRENT_LIMIT_MAX);
+        servo
+            .write(Kind::Other, table::CURRENT_LIMIT, &limit_units.to_le_bytes())
+            .map_err(e("setting Current Limit"))?;
+        let mut arm = Self {
+            servo,
+            port: port.to_owned(),
+            map: CurrentMap::new(p),
+            limit_units: limit_units as i16,
+            zero_pulse: p.zero_position_pulse,
+            torque_on: false,
+        };
+        arm.read_state()?;
+        let e = |what: &'static str| fail(what, port, id);
+        arm.servo.write(Kind::Other, table::GOAL_CURRENT, &0i16.to_le_bytes()).map_err(e("zero Goal Current"))?;
+        let units = (p.watchdog_ms / table::WATCHDOG_UNIT_MS) as u8;
+        arm.servo.write(Kind::Other, table::BUS_WATCHDOG, &[units]).map_err(e("arming the Bus Watchdog"))?;
+        arm.servo.write(Kind::Other, table::TORQUE_ENABLE, &[1]).map_err(e("torque on"))?;
+        arm.torque_on = true;
+        Ok(arm)
+    }
+
+    fn read_state(&mut self) -> Result<JointState, DriverError> {
+        let (address, len) = table::STATE_BLOCK;
+        let b = self.servo.read(Kind::StateRead, address, len).map_err(fail(
+            "reading the state",
+            &self.port,
+            self.servo.id,
+        ))?;
+        let velocity = i32::from_le_bytes([b[2], b[3], b[4], b[5]]);
+        let position = i32::from_le_bytes([b[6], b[7], b[8], b[9]]);
+        Ok(JointState {
+            q_rad: (i64::from(position) - self.zero_pulse) as f64 * table::POSITION_UNIT_RAD,
+            q_dot_rad_s: f64::from(velocity) * table::VELOCITY_UNIT_RAD_S,
+        })
+    }
+
+    pub fn stats(&self) -> &BusStats {
+        &self.servo.stats
+    }
+
+    /// Goal Current units for `torque_nm`, clamped to the Current Limit (and whether it was).
+    pub fn goal_units(&self, torque_nm: f64) -> (i16, bool) {
+        let units = (self.map.current_a(torque_nm) / table::CURRENT_UNIT_A).round();
+        let limit = f64::from(self.limit_units);
+        if units.abs() > limit {
+            ((limit.copysign(units)) as i16, true)
+        } else {
+            (units as i16, false)
+        }
+    }
+}
+
+impl Driver for DynamixelArm {
+    fn name(&self) -> String {
+        format!("dynamixel id {} on {}", self.servo.id, self.port)
+    }
+
+    fn read(&mut self, _t_s: f64) -> Result<JointState, DriverError> {
+        self.read_state()
+    }
+
+    fn write(&mut self, torque_nm: f64) -> Result<(), DriverError> {
+        let (units, clamped) = self.goal_units(torque_nm);
+        if clamped {
+            self.servo.stats.clamped += 1;
+        }
+        self.servo.write(Kind::GoalWrite, table::GOAL_CURRENT, &units.to_le_bytes()).map_err(fail(
+            "writing Goal Current",
+            &self.port,
+            self.servo.id,
+        ))
+    }
+
+    fn safe_stop(&mut self, reason: &StopReason) {
+        // Torque Enable = 0 on every way out: the servo's own safe state. Errors are
+        // reported, not returned: the next line of defence is the Bus Watchdog.
+        if let Err(e) = self.servo.write(Kind::Other, table::GOAL_CURRENT, &0i16.to_le_bytes()) {
+            eprintln!("plant: dynamixel id {}: zero Goal Current at the safe stop failed: {e}", self.servo.id);
+        }
+        match self.servo.write(Kind::Other, table::TORQUE_ENABLE, &[0]) {
+            Ok(()) => self.torque_on = false,
+            Err(e) => eprintln!(
+                "plant: dynamixel id {}: torque off at the safe stop ({reason}) failed: {e}; the Bus Watchdog stops the servo",
+                self.servo.id
+            ),
+        }
+    }
+
+    fn bus_stats(&self) -> Option<protocol::messages::PlantBus> {
+        Some(crate::bus_sample(&self.servo.stats))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_linear_map_is_the_torque_constant_and_the_table_interpolates() {
+        let mut p = DynamixelParams::default();
+        let m = CurrentMap::new(&p);
+        assert!((m.current_a(10.6) - 4.4).abs() < 1e-12);
+        assert!((m.current_a(-5.3) + 2.2).abs() < 1e-12);
+        p.calibration = Some(vec![[1.0, 0.5], [5.0, 1.5], [10.0, 4.5]]);
+        let m = CurrentMap::new(&p);
+        assert!((m.current_a(0.5) - 0.25).abs() < 1e-12, "from the origin to the first point");
+        assert!((m.current_a(3.0) - 1.0).abs() < 1e-12);
+        assert!((m.current_a(-7.5) + 3.0).abs() < 1e-12);
+        assert!((m.current_a(12.0) - 5.7).abs() < 1e-12, "the last slope beyond the table");
+    }
+}

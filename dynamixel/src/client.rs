@@ -1,0 +1,231 @@
+//! The bus side of the driver: one servo over `dynamixel2`, with a bounded wait for each
+//! reply, a retry budget, and the bus statistics.
+//!
+//! `dynamixel2` 0.9.1's `Bus::read` waits the reply's transfer time plus a flat 34 ms
+//! (the official SDK's margin) before it gives up (`src/bus.rs`, `read_status_response`):
+//! one lost reply would cost a 1 kHz loop 34 ticks. Its lower-level calls take a deadline
+//! (`write_instruction`, then `read_status_response_deadline`), so every transaction here
+//! waits the transfer time of both packets, the servo's Return Delay Time, and
+//! `reply_timeout_ms`, no more.
+
+use std::time::{Duration, Instant};
+
+use dynamixel2::{Bus, InvalidMessage, ReadError};
+use hdrhistogram::Histogram;
+
+use crate::table::{self, instruction, HardwareError, StatusError, ALERT};
+
+/// What a transaction is for, for the statistics.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// The state block read every tick.
+    StateRead,
+    /// Goal Current, on events.
+    GoalWrite,
+    /// Everything else: set-up, safe stop, error status.
+    Other,
+}
+
+/// The bus traffic of a run.
+#[derive(Debug, Clone)]
+pub struct BusStats {
+    /// Transactions that got their reply, per [`Kind`] (state reads, goal writes, others).
+    pub done: [u64; 3],
+    pub packets_written: u64,
+    pub bytes_written: u64,
+    pub packets_read: u64,
+    pub bytes_read: u64,
+    pub retries: u64,
+    pub timeouts: u64,
+    pub crc_errors: u64,
+    /// Status packets with an error number (the instruction was refused).
+    pub status_errors: u64,
+    /// Goal currents clamped to the Current Limit.
+    pub clamped: u64,
+    /// Round trip of each answered transaction, µs.
+    pub round_trip_us: Histogram<u64>,
+}
+
+impl Default for BusStats {
+    fn default() -> Self {
+        Self {
+            done: [0; 3],
+            packets_written: 0,
+            bytes_written: 0,
+            packets_read: 0,
+            bytes_read: 0,
+            retries: 0,
+            timeouts: 0,
+            crc_errors: 0,
+            status_errors: 0,
+            clamped: 0,
+            round_trip_us: Histogram::new_with_bounds(1, 10_000_000, 3).unwrap_or_else(|_| Histogram::new(3).unwrap()),
+        }
+    }
+}
+
+/// Why a transaction failed.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    #[error("no valid reply after {attempts} attempts ({timeouts} timed out after {wait_us} µs each, {crc} corrupted): {last}")]
+    NoReply { attempts: u32, timeouts: u32, crc: u32, wait_us: u64, last: String },
+    #[error("the servo refused the instruction: {0}")]
+    Refused(&'static str),
+    #[error("{0}")]
+    Hardware(HardwareError),
+    #[error("serial port: {0}")]
+    Io(String),
+}
+
+/// One servo on one bus.
+pub struct Servo {
+    bus: Bus<Vec<u8>, Vec<u8>>,
+    pub id: u8,
+    baud: u32,
+    reply_timeout: Duration,
+    return_delay: Duration,
+    retries: u32,
+    pub stats: BusStats,
+}
+
+/// Bytes of an instruction packet with `params` parameters (header 4, id, length 2,
+/// instruction, CRC 2), before stuffing.
+fn instruction_bytes(params: usize) -> u64 {
+    10 + params as u64
+}
+
+/// Bytes of a status packet (one more: the error byte).
+fn status_bytes(params: usize) -> u64 {
+    11 + params as u64
+}
+
+fn transfer_time(bytes: u64, baud: u32) -> Duration {
+    Duration::from_nanos(bytes * 10 * 1_000_000_000 / u64::from(baud.max(1)))
+}
+
+impl Servo {
+    /// Opens `port` at `baud` for servo `id`.
+    pub fn open(port: &str, baud: u32, id: u8, reply_timeout: Duration, retries: u32) -> Result<Self, BusError> {
+        let bus = Bus::open(port, baud).map_err(|e| BusError::Io(format!("opening {port} at {baud} bit/s: {e}")))?;
+        Ok(Self { bus, id, baud, reply_timeout, return_delay: Duration::ZERO, retries, stats: BusStats::default() })
+    }
+
+    /// The servo answers after this delay (its Return Delay Time); waits include it.
+    pub fn set_return_delay(&mut self, delay: Duration) {
+        self.return_delay = delay;
+    }
+
+    /// How long one attempt waits for its reply.
+    pub fn attempt_wait(&self, params: usize, reply_params: usize) -> Duration {
+        transfer_time(instruction_bytes(params) + status_bytes(reply_params), self.baud)
+            + self.return_delay
+            + self.reply_timeout
+    }
+
+    /// One instruction and its status packet, retried within the budget. Returns the
+    /// reply's parameters. A status with the alert bit set is a hardware error.
+    fn transact(&mut self, kind: Kind, instr: u8, params: &[u8], reply_params: usize) -> Result<Vec<u8>, BusError> {
+        let wait = self.attempt_wait(params.len(), reply_params);
+        let (mut timeouts, mut crc) = (0u32, 0u32);
+        let mut last = String::new();
+        for attempt in 0..=self.retries {
+            if attempt > 0 {
+                self.stats.retries += 1;
+            }
+            let start = Instant::now();
+            self.bus
+                .write_instruction(self.id, instr, params.len(), |buf| buf.copy_from_slice(params))
+                .map_err(|e| BusError::Io(format!("writing to the bus: {e}")))?;
+            self.stats.packets_written += 1;
+            self.stats.bytes_written += instruction_bytes(params.len());
+            match self.bus.read_status_response_deadline(start + wait) {
+                Ok(status) => {
+                    let (error, alert, reply) = (status.error(), status.alert(), status.parameters().to_vec());
+                    self.stats.packets_read += 1;
+                    self.stats.bytes_read += status_bytes(reply.len());
+                    let _ = self.stats.round_trip_us.record(start.elapsed().as_micros().max(1) as u64);
+                    if let Some(e) = StatusError::from_byte(error) {
+                        self.stats.status_errors += 1;
+                        return Err(BusError::Refused(e.name()));
+                    }
+                    self.stats.done[kind as usize] += 1;
+                    if alert {
+                        return Err(BusError::Hardware(self.hardware_error()));
+                    }
+                    return Ok(reply);
+                }
+                Err(ReadError::Io(e)) if e.kind() == std::io::ErrorKind::TimedOut => {
+                    self.stats.timeouts += 1;
+                    timeouts += 1;
+                    last = format!("timed out after {} µs", wait.as_micros());
+                }
+                Err(ReadError::InvalidMessage(InvalidMessage::InvalidChecksum(e))) => {
+                    self.stats.packets_read += 1;
+                    self.stats.crc_errors += 1;
+                    crc += 1;
+                    last = format!("CRC error ({e})");
+                }
+                Err(ReadError::MotorError(e)) => {
+                    // dynamixel2 checks the error number itself (not the alert bit).
+                    self.stats.packets_read += 1;
+                    self.stats.status_errors += 1;
+                    if has_alert(e.raw) {
+                        return Err(BusError::Hardware(self.hardware_error()));
+                    }
+                    let name = StatusError::from_byte(e.raw).map_or("unknown status error", |s| s.name());
+                    return Err(BusError::Refused(name));
+                }
+                Err(e) => last = e.to_string(),
+            }
+        }
+        Err(BusError::NoReply { attempts: self.retries + 1, timeouts, crc, wait_us: wait.as_micros() as u64, last })
+    }
+
+    /// Hardware Error Status (70), read after a status packet with the alert bit.
+    fn hardware_error(&mut self) -> HardwareError {
+        let params = [table::HARDWARE_ERROR_STATUS.to_le_bytes(), 1u16.to_le_bytes()].concat();
+        // The reply to this read carries the alert bit too: take its data as is.
+        let wait = self.attempt_wait(4, 1);
+        let start = Instant::now();
+        if self.bus.write_instruction(self.id, instruction::READ, 4, |b| b.copy_from_slice(&params)).is_err() {
+            return HardwareError(0);
+        }
+        match self.bus.read_status_response_deadline(start + wait) {
+            Ok(s) => HardwareError(s.parameters().first().copied().unwrap_or(0)),
+            Err(_) => HardwareError(0),
+        }
+    }
+
+    /// Read of `len` bytes at `address`.
+    pub fn read(&mut self, kind: Kind, address: u16, len: u16) -> Result<Vec<u8>, BusError> {
+        let params = [address.to_le_bytes(), len.to_le_bytes()].concat();
+        let reply = self.transact(kind, instruction::READ, &params, len as usize)?;
+        if reply.len() != len as usize {
+            return Err(BusError::Io(format!("asked {len} bytes at {address}, got {}", reply.len())));
+        }
+        Ok(reply)
+    }
+
+    /// Write of `data` at `address`.
+    pub fn write(&mut self, kind: Kind, address: u16, data: &[u8]) -> Result<(), BusError> {
+        let mut params = address.to_le_bytes().to_vec();
+        params.extend_from_slice(data);
+        self.transact(kind, instruction::WRITE, &params, 0).map(|_| ())
+    }
+
+    /// Ping: the Model Number.
+    pub fn ping(&mut self) -> Result<u16, BusError> {
+        let reply = self.transact(Kind::Other, instruction::PING, &[], 3)?;
+        Ok(u16::from_le_bytes([reply.first().copied().unwrap_or(0), reply.get(1).copied().unwrap_or(0)]))
+    }
+
+    /// The one value at `address` as a byte.
+    pub fn read_u8(&mut self, address: u16) -> Result<u8, BusError> {
+        Ok(self.read(Kind::Other, address, 1)?[0])
+    }
+}
+
+/// Whether a status error byte carries the alert bit.
+pub fn has_alert(error: u8) -> bool {
+    error & ALERT != 0
+}
