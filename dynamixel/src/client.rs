@@ -199,7 +199,12 @@ impl Servo {
     /// Read of `len` bytes at `address`.
     pub fn read(&mut self, kind: Kind, address: u16, len: u16) -> Result<Vec<u8>, BusError> {
         let params = [address.to_le_bytes(), len.to_le_bytes()].concat();
-        let reply = self.transact(kind, instruction::READ, &params, len as usize)?;
+        let mut reply = self.transact(kind, instruction::READ, &params, len as usize)?;
+        if reply.len() > len as usize {
+            // Byte stuffing that dynamixel2 0.9.1 left in (a run of three or more FF before
+            // FD, e.g. velocity −1 before a position whose low byte is FD).
+            reply = crate::packet::unstuff(&reply);
+        }
         if reply.len() != len as usize {
             return Err(BusError::Io(format!("asked {len} bytes at {address}, got {}", reply.len())));
         }

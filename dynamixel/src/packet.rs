@@ -26,7 +26,7 @@ fn stuff(body: &[u8]) -> Vec<u8> {
 }
 
 /// Removes the stuffing from `body`.
-fn unstuff(body: &[u8]) -> Vec<u8> {
+pub(crate) fn unstuff(body: &[u8]) -> Vec<u8> {
     let mut out: Vec<u8> = Vec::with_capacity(body.len());
     let mut i = 0;
     while i < body.len() {
@@ -158,6 +158,17 @@ mod tests {
         assert_eq!((got.id, got.instruction), (7, instruction::STATUS));
         assert_eq!(&got.params[1..], &params, "after the error byte");
         assert_eq!(parser.next_packet(), None);
+    }
+
+    #[test]
+    fn a_run_of_ff_before_the_pattern_is_unstuffed() {
+        // Velocity −1 (FF FF FF FF) then a position whose low byte is FD: the servo stuffs
+        // an FD after the last FF FF FD. dynamixel2 0.9.1 misses this one (its matcher
+        // restarts after a third FF), so the client unstuffs what it hands back.
+        let data = [0x00, 0x00, 0xFF, 0xFF, 0xFF, 0xFF, 0xFD, 0x05, 0x00, 0x00];
+        let stuffed = stuff(&data);
+        assert_eq!(stuffed.len(), 11);
+        assert_eq!(unstuff(&stuffed), data);
     }
 
     #[test]

@@ -8,8 +8,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use protocol::messages::{
-    ControllerCommand, GateActuation, PlantFault, PlantState, Sample, CONTROLLER_COMMAND_BYTES, FLAG_AWAITING_RESTART,
-    FLAG_LAST_TICK, FLAG_REJECTED, FLAG_SAFE_ACTION, GATE_ACTUATION_BYTES, PLANT_STATE_BYTES,
+    ControllerCommand, GateActuation, PlantBus, PlantFault, PlantState, Sample, CONTROLLER_COMMAND_BYTES,
+    FLAG_AWAITING_RESTART, FLAG_LAST_TICK, FLAG_REJECTED, FLAG_SAFE_ACTION, GATE_ACTUATION_BYTES, PLANT_STATE_BYTES,
 };
 use protocol::services::{Clock, MAX_READER_BUFFER, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_PLANT};
 use runtime::cli::StackArgs;
@@ -132,6 +132,7 @@ struct Odd {
 /// The monitor's readers.
 struct Readers {
     fault: Reader<PlantFault>,
+    bus: Reader<PlantBus>,
     state: Reader<PlantState>,
     command: Reader<ControllerCommand>,
     actuation: Reader<GateActuation>,
@@ -169,6 +170,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     let stack = Stack::join(&args.stack.domain, NODE_MONITOR, clock)?;
     let mut r = Readers {
         fault: stack.reader(MAX_READER_BUFFER)?,
+        bus: stack.reader(16)?,
         state: stack.reader(MAX_READER_BUFFER)?,
         command: stack.reader(MAX_READER_BUFFER)?,
         actuation: stack.reader(MAX_READER_BUFFER)?,
@@ -196,6 +198,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         last_z1: 0.0,
     };
     let mut fault = None;
+    let mut bus: Option<PlantBus> = None;
     // A controller loss the run may go on through (`safety.restart_wait_s`, realtime).
     let restart_allowed = scenario.safety().restart_wait_s > 0.0 && clock == Clock::Realtime;
     let h_s = scenario.h_s();
@@ -214,6 +217,9 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     let live_every = Duration::from_secs_f64(args.live_every_s.clamp(0.05, 1e6));
 
     let end = react(&[], Some(Duration::from_secs_f64(args.poll_ms / 1e3)), || -> anyhow::Result<Option<LoopEnd>> {
+        while let Some(b) = r.bus.take()? {
+            bus = Some(b);
+        }
         while let Some(f) = r.fault.take()? {
             if f.is_end() {
                 continue;
@@ -387,6 +393,11 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     summary.interrupted = end == LoopEnd::Interrupted;
     summary.fault = fault;
     summary.restarts = restarts;
+    // The plant's last bus report may still be queued (it goes out before the end marker).
+    while let Ok(Some(b)) = r.bus.take() {
+        bus = Some(b);
+    }
+    summary.bus = bus;
     if let (Some(mut st), Some((_, at))) = (plant_stall, last_state) {
         st.lasted_ms = at.elapsed().as_secs_f64() * 1e3;
         plant_stalls.push(st);

@@ -172,6 +172,24 @@ pub fn render(s: &Summary) -> String {
             let _ = writeln!(o, "             actuations taken by the plant: {n}");
         }
     }
+    if let Some(b) = &s.bus {
+        let _ = writeln!(
+            o,
+            "bus          goal-current writes {} of {} state reads ({:.1} % not sent); packets out {} ({} bytes), in {} ({} bytes)",
+            b.goal_writes,
+            b.state_reads,
+            if b.state_reads > 0 { 100.0 * (1.0 - b.goal_writes as f64 / b.state_reads as f64) } else { 0.0 },
+            b.packets_written,
+            b.bytes_written,
+            b.packets_read,
+            b.bytes_read
+        );
+        let _ = writeln!(
+            o,
+            "             retries {}, timeouts {}, CRC errors {}, refused {}, clamped {}; round trip p50 {:.0} / p99 {:.0} / max {:.0} µs",
+            b.retries, b.timeouts, b.crc_errors, b.status_errors, b.clamped, b.round_trip_p50_us, b.round_trip_p99_us, b.round_trip_max_us
+        );
+    }
     if let Some(rt) = &s.realtime {
         let p = |x: &crate::traffic::Percentiles| {
             format!(

@@ -107,6 +107,9 @@ pub struct Summary {
     /// run goes on when the plant does; absent when none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub plant_stalls: Vec<PlantStall>,
+    /// The device bus of a plant that has one (the Dynamixel backend), as it last reported.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bus: Option<protocol::messages::PlantBus>,
 }
 
 /// A stretch in which the plant published no state for longer than `safety.stall_s`.
@@ -346,6 +349,7 @@ impl RunStats {
             fault: None,
             restarts: Vec::new(),
             plant_stalls: Vec::new(),
+            bus: None,
         }
     }
 }

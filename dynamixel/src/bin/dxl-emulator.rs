@@ -1,0 +1,237 @@
+//! `dxl-emulator`: an emulated Dynamixel servo on a pseudo-terminal. Prints the port to
+//! open, or with `--run` starts the driver with `--port <it>` and serves it until the
+//! driver exits, then exits with the driver's status.
+
+use std::io::Write;
+use std::os::fd::AsRawFd;
+use std::path::PathBuf;
+use std::process::{Command, ExitStatus};
+use std::sync::atomic::{AtomicI32, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use clap::Parser;
+use dynamixel::emulator::{EmulatedServo, Faults};
+use dynamixel::packet::Parser as PacketParser;
+use protocol::{Overrides, Scenario};
+
+/// An emulated Dynamixel X-series servo (protocol 2.0) driving the scenario's arm, on a
+/// pseudo-terminal: the real serial path without the hardware.
+#[derive(Debug, Parser)]
+#[command(version)]
+struct Args {
+    /// Scenario whose arm and `[dynamixel]` section (id, model, torque constant) the servo
+    /// emulates; with --run, the driver's own `--config` when this is not given
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Hold each reply for its byte time at this baud rate, bit/s (realistic bus timing)
+    #[arg(long, value_name = "BIT_S")]
+    byte_time_baud: Option<u32>,
+    /// Seed of the injected faults
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Probability that a reply goes out with a corrupted CRC
+    #[arg(long, default_value_t = 0.0, value_name = "P")]
+    crc_error_rate: f64,
+    /// Probability that a reply is not sent
+    #[arg(long, default_value_t = 0.0, value_name = "P")]
+    drop_rate: f64,
+    /// Probability that a reply is held --delay-ms
+    #[arg(long, default_value_t = 0.0, value_name = "P")]
+    delay_rate: f64,
+    #[arg(long, default_value_t = 5.0, value_name = "MS")]
+    delay_ms: f64,
+    /// An overload shutdown (Hardware Error Status bit 5) at this state read
+    #[arg(long, value_name = "N")]
+    overload_at_read: Option<u64>,
+    /// Start this driver command with `--port <the emulated port>` appended, serve it
+    /// until it exits, and exit with its status
+    #[arg(long, num_args = 1.., allow_hyphen_values = true, trailing_var_arg = true, value_name = "CMD")]
+    run: Vec<String>,
+}
+
+static SIGNAL: AtomicI32 = AtomicI32::new(0);
+
+extern "C" fn on_signal(sig: libc::c_int) {
+    SIGNAL.store(sig, Ordering::SeqCst);
+}
+
+fn scenario_of(args: &Args) -> anyhow::Result<Scenario> {
+    let from_run = args.run.iter().position(|a| a == "--config").and_then(|i| args.run.get(i + 1)).map(PathBuf::from);
+    match args.config.clone().or(from_run) {
+        Some(p) => Ok(Scenario::load(&p, &Overrides::default())?),
+        None => Ok(Scenario::paper()),
+    }
+}
+
+fn main() {
+    match run() {
+        Ok(code) => std::process::exit(code),
+        Err(e) => {
+            eprintln!("dxl-emulator: error: {e:#}");
+            std::process::exit(1);
+        }
+    }
+}
+
+fn run() -> anyhow::Result<i32> {
+    let args = Args::parse();
+    for (flag, p) in
+        [("--crc-error-rate", args.crc_error_rate), ("--drop-rate", args.drop_rate), ("--delay-rate", args.delay_rate)]
+    {
+        if !(0.0..=1.0).contains(&p) {
+            bail!("{flag} = {p}: a probability must be in [0, 1]");
+        }
+    }
+    if !(args.delay_ms.is_finite() && (0.0..=10_000.0).contains(&args.delay_ms)) {
+        bail!("--delay-ms = {}: must be 0–10000 ms", args.delay_ms);
+    }
+    let scenario = scenario_of(&args)?;
+    let faults = Faults {
+        seed: args.seed,
+        crc_error_rate: args.crc_error_rate,
+        drop_rate: args.drop_rate,
+        delay_rate: args.delay_rate,
+        delay: Duration::from_secs_f64(args.delay_ms / 1e3),
+        overload_at_read: args.overload_at_read,
+    };
+    let mut servo = EmulatedServo::new(&scenario, faults);
+    servo.byte_time_baud = args.byte_time_baud;
+
+    let (mut device, host_end) = serial2::SerialPort::pair().context("opening a pseudo-terminal pair")?;
+    // The host end stays open here too: without an open slave, reads on the master fail.
+    let port = std::fs::read_link(format!("/proc/self/fd/{}", host_end.as_raw_fd()))
+        .context("finding the pseudo-terminal's path")?;
+    device.set_read_timeout(Duration::from_millis(1)).context("setting the read timeout")?;
+    // SAFETY: the handler only stores into an atomic.
+    unsafe {
+        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+    }
+
+    let mut child = match args.run.split_first() {
+        Some((cmd, rest)) => Some(
+            Command::new(cmd).args(rest).arg("--port").arg(&port).spawn().with_context(|| format!("starting {cmd}"))?,
+        ),
+        None => {
+            println!("{}", port.display());
+            std::io::stdout().flush().ok();
+            None
+        }
+    };
+    if child.is_some() {
+        move_off_the_loop();
+    }
+    eprintln!("dxl-emulator: servo id {} on {}", servo.id(), port.display());
+
+    let mut parser = PacketParser::default();
+    let mut buf = [0u8; 512];
+    let mut ended: Option<(ExitStatus, Instant)> = None;
+    loop {
+        match device.read(&mut buf) {
+            Ok(n) if n > 0 => parser.push(&buf[..n]),
+            Ok(_) => {}
+            Err(e) if matches!(e.kind(), std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock) => {}
+            Err(e) if e.raw_os_error() == Some(libc::EIO) => std::thread::sleep(Duration::from_millis(1)),
+            Err(e) => return Err(e).context("reading the pseudo-terminal"),
+        }
+        while let Some(p) = parser.next_packet() {
+            let now = Instant::now();
+            if let Some(reply) = servo.on_parsed(p, now) {
+                let due = now + reply.after;
+                while Instant::now() < due {
+                    std::hint::spin_loop();
+                }
+                if !reply.bytes.is_empty() {
+                    device.write_all(&reply.bytes).context("writing the pseudo-terminal")?;
+                }
+            }
+        }
+        servo.advance_to(Instant::now());
+
+        let sig = SIGNAL.swap(0, Ordering::SeqCst);
+        match &mut child {
+            None if sig != 0 => break,
+            None => {}
+            Some(c) => {
+                if sig != 0 {
+                    // The driver needs the bus for its safe stop: pass the signal on and
+                    // serve until it exits.
+                    // SAFETY: kill(2) on our own child.
+                    unsafe { libc::kill(c.id() as i32, sig) };
+                }
+                if ended.is_none() {
+                    if let Some(status) = c.try_wait().context("waiting for the driver")? {
+                        ended = Some((status, Instant::now()));
+                    }
+                }
+            }
+        }
+        if let Some((status, at)) = ended {
+            // A driver that died with the torque on: the watchdog is the servo's last
+            // line of defence. Serve on until it fired (or half a second).
+            let torque_on = servo.counts.watchdog_expiries == 0 && servo.driving();
+            if !torque_on || at.elapsed() > Duration::from_millis(500) {
+                report_end(&servo, status);
+                return Ok(exit_code(status));
+            }
+        }
+    }
+    eprintln!("dxl-emulator: stopped; {}", counts_line(&servo));
+    Ok(0)
+}
+
+/// A servo has its own processor: the emulator must not compete with the driver it
+/// serves. The driver was started with the placement the emulator was given (the loop's
+/// CPU, its SCHED_FIFO priority); the emulator moves to the other CPUs and, under
+/// SCHED_FIFO, 10 above the driver, so it answers as promptly as hardware would.
+fn move_off_the_loop() {
+    // SAFETY: sched and affinity calls on this process with valid, initialised arguments.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) == 0 {
+            let cpus = libc::sysconf(libc::_SC_NPROCESSORS_ONLN).max(1) as usize;
+            let mut others: libc::cpu_set_t = std::mem::zeroed();
+            let mut any = false;
+            for cpu in 0..cpus {
+                if !libc::CPU_ISSET(cpu, &set) {
+                    libc::CPU_SET(cpu, &mut others);
+                    any = true;
+                }
+            }
+            if any {
+                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &others);
+            }
+        }
+        if libc::sched_getscheduler(0) == libc::SCHED_FIFO {
+            let mut param: libc::sched_param = std::mem::zeroed();
+            if libc::sched_getparam(0, &mut param) == 0 {
+                param.sched_priority = (param.sched_priority + 10).min(98);
+                libc::sched_setscheduler(0, libc::SCHED_FIFO, &param);
+            }
+        }
+    }
+}
+
+fn counts_line(s: &EmulatedServo) -> String {
+    let c = &s.counts;
+    format!(
+        "{} packets ({} state reads, {} goal writes), {} replies, {} bad CRC in; injected: {} CRC errors, {} drops, {} delays; watchdog expiries {}",
+        c.packets, c.state_reads, c.goal_writes, c.replies, c.bad_crc_in, c.injected_crc, c.injected_drops, c.injected_delays, c.watchdog_expiries
+    )
+}
+
+fn report_end(s: &EmulatedServo, status: ExitStatus) {
+    eprintln!("dxl-emulator: the driver exited ({status}); {}", counts_line(s));
+    if s.counts.watchdog_expiries > 0 {
+        eprintln!("dxl-emulator: the Bus Watchdog stopped the servo (the driver left it with torque on)");
+    } else if s.driving() {
+        eprintln!("dxl-emulator: WARNING: the driver left the servo with torque on");
+    }
+}
+
+/// The shell's convention: 128 + the signal for a driver killed by one.
+fn exit_code(status: ExitStatus) -> i32 {
+    use std::os::unix::process::ExitStatusExt;
+    status.code().unwrap_or_else(|| 128 + status.signal().unwrap_or(0))
+}

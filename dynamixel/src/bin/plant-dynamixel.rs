@@ -1,0 +1,36 @@
+//! `plant-dynamixel`: the plant process with a Dynamixel servo as its joint. The same
+//! arguments as `plant`, and the serial port.
+
+use clap::{CommandFactory, FromArgMatches};
+use dynamixel::DynamixelArm;
+use plant::cli::PlantArgs;
+use plant::DriverError;
+
+#[derive(Debug, clap::Parser)]
+#[command(version)]
+struct Args {
+    #[command(flatten)]
+    plant: PlantArgs,
+    /// Serial port of the bus, e.g. /dev/ttyUSB0 (overrides dynamixel.port)
+    #[arg(long)]
+    port: Option<String>,
+}
+
+const ABOUT: &str = "A Dynamixel X-series servo in current control as the plant of the stack: reads \
+                     Present Current..Position every tick, writes Goal Current on events only, arms the Bus \
+                     Watchdog, and turns the torque off on every way out. Settings: the scenario's [dynamixel].";
+
+fn main() {
+    let args = Args::from_arg_matches(&Args::command().about(ABOUT).get_matches()).unwrap_or_else(|e| e.exit());
+    let outcome = plant::cli::run(&args.plant, |scenario, _| {
+        let d = scenario.dynamixel();
+        let port = args.port.clone().or_else(|| d.port.clone()).ok_or_else(|| {
+            DriverError("no serial port: pass --port (e.g. /dev/ttyUSB0) or set dynamixel.port in the scenario".into())
+        })?;
+        if let Some(warning) = dynamixel::latency_timer_warning(&port) {
+            eprintln!("plant: warning: {warning}");
+        }
+        DynamixelArm::open(d, &port)
+    });
+    runtime::cli::exit("plant", outcome);
+}
