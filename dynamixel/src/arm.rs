@@ -46,8 +46,9 @@ pub struct DynamixelArm {
     torque_on: bool,
 }
 
-fn fail<'a>(what: &'a str, port: &'a str, id: u8) -> impl Fn(BusError) -> DriverError + 'a {
-    move |e| DriverError(format!("dynamixel id {id} on {port}: {what}: {e}"))
+/// A bus error in words (the host names the driver: "dynamixel id 1 on /dev/ttyUSB0").
+fn fail<'a>(what: &'a str, _port: &'a str, _id: u8) -> impl Fn(BusError) -> DriverError + 'a {
+    move |e| DriverError(format!("{what}: {e}"))
 }
 
 impl DynamixelArm {
@@ -161,10 +162,21 @@ impl Driver for DynamixelArm {
         // Torque Enable = 0 on every way out: the servo's own safe state. Errors are
         // reported, not returned: the next line of defence is the Bus Watchdog.
         if let Err(e) = self.servo.write(Kind::Other, table::GOAL_CURRENT, &0i16.to_le_bytes()) {
-            eprintln!("plant: dynamixel id {}: zero Goal Current at the safe stop failed: {e}", self.servo.id);
+            if !matches!(e, BusError::Hardware(_)) {
+                eprintln!("plant: dynamixel id {}: zero Goal Current at the safe stop failed: {e}", self.servo.id);
+            }
         }
         match self.servo.write(Kind::Other, table::TORQUE_ENABLE, &[0]) {
             Ok(()) => self.torque_on = false,
+            // The write went through; the alert says the servo shut down by itself.
+            Err(BusError::Hardware(h)) => {
+                self.torque_on = false;
+                eprintln!(
+                    "plant: dynamixel id {}: {h}: the servo turned its torque off; reboot it (power, or the Reboot \
+                     instruction) once the cause is fixed",
+                    self.servo.id
+                );
+            }
             Err(e) => eprintln!(
                 "plant: dynamixel id {}: torque off at the safe stop ({reason}) failed: {e}; the Bus Watchdog stops the servo",
                 self.servo.id

@@ -37,6 +37,8 @@ pub struct Faults {
     pub delay: Duration,
     /// An overload shutdown at this state read (the n-th read of Present Current…).
     pub overload_at_read: Option<u64>,
+    /// From this state read on, no reply at all (a cable pulled).
+    pub silent_from_read: Option<u64>,
 }
 
 /// What the emulator counts (printed when it stops).
@@ -204,6 +206,11 @@ impl EmulatedServo {
             Parsed::Packet(p) if p.id == self.id || p.id == 0xFE => {
                 self.counts.packets += 1;
                 self.advance_to(now);
+                if self.faults.silent_from_read.is_some_and(|n| self.counts.state_reads >= n) {
+                    // The cable is cut: nothing arrives, nothing goes back.
+                    self.counts.injected_drops += 1;
+                    return None;
+                }
                 // Any instruction packet feeds the watchdog.
                 self.last_packet = now;
                 let (error, params) = self.execute(&p);

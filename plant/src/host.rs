@@ -102,6 +102,8 @@ pub trait Link {
     fn peer_gone(&self, peer: &str) -> bool;
     /// Publishes the fault that stops the run.
     fn publish_fault(&mut self, fault: PlantFault) -> Result<(), HostError>;
+    /// The last data sample published, if any.
+    fn last_published(&self) -> Option<PlantState>;
     /// Publishes the driver's bus statistics (drivers with a bus only).
     fn publish_bus(&mut self, _bus: protocol::messages::PlantBus) -> Result<(), HostError> {
         Ok(())
@@ -260,6 +262,19 @@ pub fn run<D: Driver + 'static, L: Link>(
     let result = run_loop(scenario, &core, link, options, &name);
     // The intake may still hold the core: stop it before taking the driver back.
     let stopped = link.stop_intake();
+    let result = match result {
+        Err(HostError::Driver { driver, source }) if link.last_published().is_some() => {
+            let (act, bus) = {
+                let c = lock(&core);
+                (c.act, c.driver.bus_stats())
+            };
+            if let Some(b) = bus {
+                let _ = link.publish_bus(b);
+            }
+            Ok(driver_fault(scenario, link, &act, &driver, &source))
+        }
+        other => other,
+    };
     let reason = match &result {
         Ok(r) => match (&r.end, &r.fault) {
             (_, Some(f)) => StopReason::Fault(f.message.clone()),
@@ -292,6 +307,53 @@ pub fn run<D: Driver + 'static, L: Link>(
         (Err(e), _) | (Ok(_), Err(e)) => Err(e),
     };
     (result, Some(driver))
+}
+
+/// A driver that failed mid-run (a bus past its retry budget, a hardware error) is a
+/// fault of the plant's own: the fault record and the end marker (with the last state)
+/// go out so every peer ends and the monitor records why; the safe stop follows.
+fn driver_fault<L: Link>(
+    scenario: &Scenario,
+    link: &mut L,
+    act: &Actuator,
+    driver: &str,
+    e: &DriverError,
+) -> HostReport {
+    let last = link.last_published().unwrap_or_default();
+    let safety = scenario.safety();
+    let message = format!("the driver failed: {driver}: {e}");
+    eprintln!(
+        "plant: FAULT at tick {} (t = {:.3} s): {message}; the safe torque {} N·m and the driver's safe stop follow",
+        last.tick, last.t_s, safety.safe_torque_nm
+    );
+    let record = PlantFault {
+        tick: last.tick,
+        t_s: last.t_s,
+        torque_held_nm: act.torque_nm,
+        safe_torque_nm: safety.safe_torque_nm,
+        kind: FaultKind::DriverFailed as u32,
+        process: fault_process_code(None),
+        ..Default::default()
+    };
+    if let Err(e) = link.publish_fault(record).and_then(|()| link.publish_end(last)) {
+        eprintln!("plant: publishing the fault failed: {e}");
+    }
+    HostReport {
+        end: LoopEnd::Fault(FaultKind::DriverFailed),
+        ticks_published: last.tick + 1,
+        actuations_received: act.received,
+        actuations_rejected: act.rejected,
+        actuations_clamped: act.clamped,
+        missed_deadlines: last.missed_deadlines,
+        fault: Some(Fault {
+            kind: FaultKind::DriverFailed,
+            process: None,
+            tick: last.tick,
+            detected_after_ns: 0,
+            message,
+        }),
+        restarts: 0,
+    }
 }
 
 fn lock<D: Driver>(core: &Mutex<Core<D>>) -> MutexGuard<'_, Core<D>> {
@@ -850,6 +912,9 @@ mod tests {
             self.faults.push(fault);
             Ok(())
         }
+        fn last_published(&self) -> Option<PlantState> {
+            self.states.last().copied()
+        }
     }
 
     fn scenario(ticks: u32) -> Scenario {
@@ -1116,10 +1181,26 @@ mod tests {
         let mut link = FakeLink::default();
         let joint = FakeJoint { fail_read_at: Some(3), ..Default::default() };
         let (result, log) = run_fake(Clock::Stepped, &mut link, joint);
-        let e = result.unwrap_err().to_string();
-        assert!(e.contains("fake joint") && e.contains("encoder unplugged"), "{e}");
+        let r = result.unwrap();
+        let f = r.fault.unwrap();
+        assert_eq!((r.end, f.kind, f.tick), (LoopEnd::Fault(FaultKind::DriverFailed), FaultKind::DriverFailed, 2));
+        assert!(f.message.contains("fake joint") && f.message.contains("encoder unplugged"), "{}", f.message);
         assert_eq!(link.states.len(), 3);
-        assert!(matches!(&stops(&log)[..], [StopReason::Failed(why)] if why.contains("encoder")));
+        // The record and the end marker (with the last state) go out, so the peers end.
+        assert_eq!((link.faults.len(), link.faults[0].kind), (1, FaultKind::DriverFailed as u32));
+        assert_eq!(link.end.map(|e| e.tick), Some(2));
+        assert!(matches!(&stops(&log)[..], [StopReason::Fault(why)] if why.contains("encoder")));
+    }
+
+    #[test]
+    fn a_driver_that_fails_before_tick_0_is_an_error() {
+        let mut link = FakeLink::default();
+        let joint = FakeJoint { fail_read_at: Some(0), ..Default::default() };
+        let (result, log) = run_fake(Clock::Stepped, &mut link, joint);
+        let e = result.unwrap_err().to_string();
+        assert!(e.contains("encoder unplugged"), "{e}");
+        assert!(link.faults.is_empty() && link.end.is_none());
+        assert!(matches!(&stops(&log)[..], [StopReason::Failed(_)]));
     }
 
     #[test]

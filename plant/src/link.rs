@@ -34,6 +34,7 @@ pub struct StackLink {
     watch: Watch,
     restart_controller: bool,
     bus: Option<Writer<protocol::messages::PlantBus>>,
+    last: Option<PlantState>,
 }
 
 impl StackLink {
@@ -61,6 +62,7 @@ impl StackLink {
             watch: Watch::new(&LOOP_PEERS, WATCH_EVERY),
             restart_controller,
             bus: None,
+            last: None,
         })
     }
 
@@ -91,7 +93,12 @@ impl Link for StackLink {
 
     fn publish(&mut self, state: PlantState) -> Result<(), HostError> {
         self.state.send(state)?;
+        self.last = Some(state);
         Ok(())
+    }
+
+    fn last_published(&self) -> Option<PlantState> {
+        self.last
     }
 
     fn publish_end(&mut self, state: PlantState) -> Result<(), HostError> {

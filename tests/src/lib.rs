@@ -439,3 +439,14 @@ pub fn mcap_messages(path: &Path, topic: &str) -> Result<Vec<serde_json::Value>>
 pub fn field(v: &serde_json::Value, key: &str) -> u64 {
     v.get(key).and_then(serde_json::Value::as_u64).unwrap_or_else(|| panic!("message without {key}: {v}"))
 }
+
+/// The Dynamixel backend over an emulated servo on a pseudo-terminal: `dxl-emulator`
+/// with `emulator_args`, running `plant-dynamixel`, as a plant command for launch.sh.
+pub fn dynamixel_plant_cmd(emulator_args: &str) -> Result<String> {
+    let bin = binaries()?;
+    Ok(format!(
+        "{} {emulator_args} --run {}",
+        bin.join("dxl-emulator").display(),
+        bin.join("plant-dynamixel").display()
+    ))
+}

@@ -80,7 +80,12 @@ fn conformance_ctrl_c_stops_everything_and_leaves_nothing() {
     let stack = Stack::new("sigint").unwrap();
     let mut running = stack.spawn().unwrap();
     running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
-    assert_eq!(processes_in_domain(&stack.domain).len(), 4, "all four processes run");
+    // The four, and the plant's own helpers if it has any (an emulated device).
+    let running_now = processes_in_domain(&stack.domain);
+    for binary in ["controller", "gate", "monitor"] {
+        assert!(tests::pid_of(&stack.domain, binary).is_some(), "no {binary} among {running_now:?}");
+    }
+    assert!(running_now.len() >= 4, "all four processes run: {running_now:?}");
     let stopped = Instant::now();
     running.signal(libc::SIGINT);
     let out = running.wait(Duration::from_secs(10)).unwrap();

@@ -10,3 +10,5 @@ mod lifecycle;
 mod conformance;
 // stalls, bad values and duplicates end at the safe action or are counted
 mod faults;
+// the Dynamixel backend over the emulated servo, through a pseudo-terminal
+mod dynamixel;

@@ -44,6 +44,9 @@ struct Args {
     /// An overload shutdown (Hardware Error Status bit 5) at this state read
     #[arg(long, value_name = "N")]
     overload_at_read: Option<u64>,
+    /// From this state read on, answer nothing (a pulled cable)
+    #[arg(long, value_name = "N")]
+    silent_from_read: Option<u64>,
     /// Start this driver command with `--port <the emulated port>` appended, serve it
     /// until it exits, and exit with its status
     #[arg(long, num_args = 1.., allow_hyphen_values = true, trailing_var_arg = true, value_name = "CMD")]
@@ -94,6 +97,7 @@ fn run() -> anyhow::Result<i32> {
         delay_rate: args.delay_rate,
         delay: Duration::from_secs_f64(args.delay_ms / 1e3),
         overload_at_read: args.overload_at_read,
+        silent_from_read: args.silent_from_read,
     };
     let mut servo = EmulatedServo::new(&scenario, faults);
     servo.byte_time_baud = args.byte_time_baud;
@@ -131,7 +135,12 @@ fn run() -> anyhow::Result<i32> {
         match device.read(&mut buf) {
             Ok(n) if n > 0 => parser.push(&buf[..n]),
             Ok(_) => {}
-            Err(e) if matches!(e.kind(), std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock) => {}
+            // A signal (ours: SIGTERM/SIGINT, handled below) or no byte within the slice.
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock | std::io::ErrorKind::Interrupted
+                ) => {}
             Err(e) if e.raw_os_error() == Some(libc::EIO) => std::thread::sleep(Duration::from_millis(1)),
             Err(e) => return Err(e).context("reading the pseudo-terminal"),
         }

@@ -1,0 +1,111 @@
+//! The Dynamixel backend end to end: `plant-dynamixel` drives the emulated servo
+//! (`dxl-emulator`) through a pseudo-terminal, the real serial path, with the scenario
+//! `config/dynamixel-xm540.toml`.
+
+use std::time::Duration;
+
+use tests::{dynamixel_plant_cmd, Stack};
+
+const BOUND: Duration = Duration::from_secs(60);
+
+fn servo_stack(tag: &str, emulator_args: &str, seconds: &str) -> Stack {
+    Stack::new(tag).unwrap().plant(dynamixel_plant_cmd(emulator_args).unwrap()).args([
+        "--config",
+        "config/dynamixel-xm540.toml",
+        "--duration",
+        seconds,
+    ])
+}
+
+/// A realtime 5 s run: the loop closes over the bus and settles, the bus carries a read
+/// per tick and a write per event only, and nothing times out.
+#[test]
+fn a_realtime_run_closes_the_loop_over_the_bus_with_writes_only_on_events() {
+    let stack = servo_stack("dxlrt", "", "5");
+    let run = stack.run(BOUND).unwrap();
+    run.outcome.expect_code(0, "a 5 s run on the emulated servo");
+    let s = run.summary.expect("summary");
+    let sv = s.services.as_ref().unwrap();
+    let bus = s.bus.expect("the plant's bus report");
+    assert_eq!(sv.state.sent, 5000);
+    // One state read per tick, and one for the end marker's final state.
+    assert_eq!(bus.state_reads, 5000 + 1, "{bus:?}");
+    // Goal Current is written once per actuation the plant took, and the gate sent one
+    // per event: nothing between events.
+    assert_eq!(Some(bus.goal_writes), sv.actuation_received_by_plant);
+    assert_eq!(bus.goal_writes, s.events);
+    assert!(bus.goal_writes < 5000 / 2, "{} writes: the trigger saves on the bus too", bus.goal_writes);
+    assert_eq!((bus.timeouts, bus.crc_errors, bus.status_errors), (0, 0, 0), "{bus:?}");
+    // The law starts saturated (20.7 N·m asked, 10.6 given) and still tracks: |z1| < 2°
+    // well inside 2·Tc = 6 s.
+    assert!(bus.clamped > 0, "the first torques exceed the servo's");
+    let t2 = s.settling_time_s.deg2.expect("|z1| reached 2°");
+    assert!(t2 < 3.0, "|z1| < 2° only at {t2} s");
+    assert!(run.outcome.stderr.contains("dxl-emulator: the driver exited (exit status: 0)"), "{}", run.outcome.stderr);
+    assert!(!run.outcome.stderr.contains("WARNING"), "the driver left the torque on:\n{}", run.outcome.stderr);
+    stack.assert_clean();
+}
+
+/// Corrupted and lost replies within the retry budget are survived and counted.
+#[test]
+fn crc_errors_and_lost_replies_within_the_budget_are_survived_and_counted() {
+    let stack = servo_stack("dxlcrc", "--seed 2 --crc-error-rate 0.02 --drop-rate 0.005", "3");
+    let run = stack.run(BOUND).unwrap();
+    run.outcome.expect_code(0, "a run with a noisy bus");
+    let bus = run.summary.expect("summary").bus.expect("bus report");
+    assert!(bus.crc_errors > 10 && bus.timeouts > 0, "{bus:?}");
+    // Every failed attempt was retried (the run went on), each retry counted once.
+    assert_eq!(bus.retries, bus.crc_errors + bus.timeouts, "{bus:?}");
+    assert_eq!(bus.state_reads, 3000 + 1);
+    stack.assert_clean();
+}
+
+/// A bus that stops answering (a pulled cable): past the retry budget the plant stops on
+/// a fault that names the bus, the monitor records it, the launcher exits 1; the torque
+/// cannot be turned off over a dead bus, so the servo's Bus Watchdog stops it.
+#[test]
+fn a_dead_bus_is_a_fault_and_the_watchdog_stops_the_servo() {
+    let stack = servo_stack("dxldead", "--silent-from-read 1500", "4");
+    let run = stack.run(BOUND).unwrap();
+    run.outcome.expect_code(1, "a run whose bus died");
+    let err = &run.outcome.stderr;
+    assert!(err.contains("no valid reply after 3 attempts"), "{err}");
+    assert!(err.contains("the Bus Watchdog stopped the servo"), "{err}");
+    let f = run.summary.expect("summary").fault.expect("the fault record");
+    assert_eq!((f.kind.as_str(), f.process.as_str()), ("driver-failed", "plant"));
+    assert!((1495..1500).contains(&f.tick), "at tick {}", f.tick);
+    stack.assert_clean();
+}
+
+/// An overload shutdown (Hardware Error Status bit 5, the alert bit in every status):
+/// the driver names it, the run stops on the fault, and the torque is off.
+#[test]
+fn a_hardware_error_is_named_and_ends_with_the_torque_off() {
+    let stack = servo_stack("dxlhw", "--overload-at-read 1200", "4");
+    let run = stack.run(BOUND).unwrap();
+    run.outcome.expect_code(1, "a run whose servo overloaded");
+    let err = &run.outcome.stderr;
+    assert!(err.contains("overload (hardware error status 0x20)"), "{err}");
+    assert!(err.contains("the servo turned its torque off"), "{err}");
+    assert!(!err.contains("WARNING"), "the torque stayed on:\n{err}");
+    let f = run.summary.expect("summary").fault.expect("the fault record");
+    assert_eq!(f.kind, "driver-failed");
+    stack.assert_clean();
+}
+
+/// kill -9 of the driver: nothing turns the torque off, so the servo's Bus Watchdog
+/// (100 ms in the scenario) must stop it.
+#[test]
+fn a_killed_driver_leaves_the_servo_to_its_watchdog() {
+    let stack = servo_stack("dxlkill", "", "6");
+    let mut running = stack.spawn().unwrap();
+    running.wait_for_stderr("monitor: t", BOUND).unwrap();
+    let driver = tests::pid_of(&stack.domain, "plant-dynamixel").expect("the driver runs");
+    // SAFETY: kill(2) on a process this test's stack started.
+    unsafe { libc::kill(driver, libc::SIGKILL) };
+    let out = running.wait(BOUND).unwrap();
+    out.expect_code(1, "launcher after the driver died");
+    assert!(out.stderr.contains("the Bus Watchdog stopped the servo"), "{}", out.stderr);
+    assert!(out.stderr.contains("plant died (killed by signal 9"), "{}", out.stderr);
+    stack.assert_clean();
+}
