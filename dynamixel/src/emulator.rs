@@ -214,7 +214,10 @@ impl EmulatedServo {
                 // Any instruction packet feeds the watchdog.
                 self.last_packet = now;
                 let (error, params) = self.execute(&p);
-                (p.id == self.id).then(|| self.reply(self.error_byte(error), &params))
+                // Broadcast instructions get no status, but a Sync Read gets one from
+                // each servo it names.
+                let answers = p.id == self.id || (p.instruction == instruction::SYNC_READ && error.is_none());
+                answers.then(|| self.reply(self.error_byte(error), &params))
             }
             Parsed::Packet(_) => None,
         }
@@ -243,6 +246,16 @@ impl EmulatedServo {
                 let Some(a) = le16(&p.params, 0) else { return (Some(StatusError::DataLengthError), Vec::new()) };
                 let data = &p.params[2..];
                 (self.write(a, data).err(), Vec::new())
+            }
+            instruction::SYNC_READ => {
+                // Address, length, then the ids asked; this servo answers if it is among them.
+                let (Some(a), Some(n)) = (le16(&p.params, 0), le16(&p.params, 2)) else {
+                    return (Some(StatusError::DataLengthError), Vec::new());
+                };
+                if !p.params[4..].contains(&self.id) || a as usize + n as usize > self.ram.len() {
+                    return (Some(StatusError::AccessError), Vec::new());
+                }
+                (None, self.ram[a as usize..][..n as usize].to_vec())
             }
             instruction::REBOOT => {
                 // RAM back to its defaults; the hardware error is gone.
@@ -380,6 +393,24 @@ mod tests {
         assert_eq!(ask(&mut s, instruction::READ, &write(64, &[1, 0]), t).params[1], 0, "torque went off");
         ask(&mut s, instruction::REBOOT, &[], t);
         assert_eq!(ask(&mut s, instruction::READ, &write(70, &[1, 0]), t).params, [0, 0]);
+    }
+
+    #[test]
+    fn sync_read_answers_for_this_id_only() {
+        let mut s = servo();
+        let t = Instant::now();
+        let mut parser = Parser::default();
+        let params = [126u16.to_le_bytes().as_slice(), &10u16.to_le_bytes(), &[3, 1, 5]].concat();
+        parser.push(&instruction_packet(0xFE, instruction::SYNC_READ, &params));
+        let reply = s.on_parsed(parser.next_packet().unwrap(), t).expect("id 1 is asked");
+        let mut back = Parser::default();
+        back.push(&reply.bytes);
+        let Some(Parsed::Packet(p)) = back.next_packet() else { panic!("no status") };
+        assert_eq!((p.id, p.params.len()), (1, 11), "error byte and the 10-byte block");
+        let mut parser = Parser::default();
+        let params = [126u16.to_le_bytes().as_slice(), &10u16.to_le_bytes(), &[3, 5]].concat();
+        parser.push(&instruction_packet(0xFE, instruction::SYNC_READ, &params));
+        assert!(s.on_parsed(parser.next_packet().unwrap(), t).is_none(), "not asked: silent");
     }
 
     #[test]

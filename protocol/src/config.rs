@@ -904,6 +904,11 @@ mod tests {
             ),
             ("[safety]\nmax_rejects = 0", "safety.max_rejects", "at least 1"),
             ("[safety]\nrestart_wait_s = -1.0", "safety.restart_wait_s", "between 0"),
+            ("[dynamixel]\nwatchdog_ms = 30", "dynamixel.watchdog_ms", "multiple of 20"),
+            ("[dynamixel]\nreturn_delay_us = 3", "dynamixel.return_delay_us", "even"),
+            ("[dynamixel]\ncurrent_limit_a = 6.0", "dynamixel.current_limit_a", "2047"),
+            ("[dynamixel]\ncalibration = [[1.0, 2.0], [0.5, 3.0]]", "dynamixel.calibration", "rising"),
+            ("[dynamixel]\nid = 254", "dynamixel.id", "broadcast"),
             ("[initial]\nq_rad = 7.0", "initial.q_rad", "inside safety.q_limit_rad"),
         ] {
             let msg = raw_err_message(toml);
