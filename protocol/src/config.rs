@@ -617,13 +617,13 @@ impl RawScenario {
             "must be in (0, 5.506] A (Current Limit is at most 2047 × 2.69 mA)",
         )?;
         require(
-            d.watchdog_ms >= 20 && d.watchdog_ms <= 2540 && d.watchdog_ms % 20 == 0,
+            d.watchdog_ms >= 20 && d.watchdog_ms <= 2540 && d.watchdog_ms.is_multiple_of(20),
             "dynamixel.watchdog_ms",
             d.watchdog_ms as f64,
             "must be a multiple of 20 ms in 20–2540 (Bus Watchdog counts 20 ms units, 1–127)",
         )?;
         require(
-            d.return_delay_us <= 508 && d.return_delay_us % 2 == 0,
+            d.return_delay_us <= 508 && d.return_delay_us.is_multiple_of(2),
             "dynamixel.return_delay_us",
             d.return_delay_us as f64,
             "must be even, 0–508 µs (Return Delay Time counts 2 µs units)",
