@@ -53,6 +53,8 @@ enum Record {
     Command(ControllerCommand),
     Actuation(GateActuation),
     Row(TickRecord),
+    /// One drain of every service is over: the recorder may write what is old enough.
+    Batch,
 }
 
 /// How often the records reach the disk.
@@ -66,8 +68,8 @@ struct Records {
 }
 
 impl Records {
-    fn start(dir: &Path) -> Result<Self, RecordError> {
-        let mut rec = RunRecorder::create(dir)?;
+    fn start(dir: &Path, h_s: f64) -> Result<Self, RecordError> {
+        let mut rec = RunRecorder::create(dir, h_s)?;
         let (tx, rx) = mpsc::channel::<Record>();
         let handle = std::thread::Builder::new()
             .name("records".into())
@@ -81,6 +83,7 @@ impl Records {
                         Ok(Record::Command(c)) => rec.command(&c)?,
                         Ok(Record::Actuation(a)) => rec.actuation(&a)?,
                         Ok(Record::Row(row)) => rec.trace_row(&row)?,
+                        Ok(Record::Batch) => rec.end_of_batch()?,
                         Err(mpsc::RecvTimeoutError::Timeout) => {}
                         Err(mpsc::RecvTimeoutError::Disconnected) => return Ok(rec),
                     }
@@ -176,7 +179,10 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         actuation: stack.reader(MAX_READER_BUFFER)?,
     };
     let records = match &args.out {
-        Some(dir) => Some(Records::start(dir).with_context(|| format!("creating records in --out {}", dir.display()))?),
+        Some(dir) => Some(
+            Records::start(dir, scenario.h_s())
+                .with_context(|| format!("creating records in --out {}", dir.display()))?,
+        ),
         None => None,
     };
     let record = |rec: Record| {
@@ -326,6 +332,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
             record(Record::Actuation(a));
         }
         join.drain_ready(|row| record(Record::Row(*row)));
+        record(Record::Batch);
         if last_live.elapsed() >= live_every && !args.quiet {
             last_live = Instant::now();
             let sv = r.services(None, &odd);

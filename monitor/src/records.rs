@@ -3,7 +3,8 @@
 //! channel per service, JSON messages with JSON schemas, for Foxglove or PlotJuggler) and
 //! `summary.json`.
 
-use std::collections::BTreeMap;
+use std::cmp::Reverse;
+use std::collections::{BTreeMap, BinaryHeap};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -36,18 +37,66 @@ pub struct TickRecord {
     pub event: u8,
 }
 
-/// Writes trace rows as CSV with [`TRACE_HEADER`]; floats in shortest round-trip form.
-pub struct TraceWriter<W: std::io::Write>(csv::Writer<W>);
+/// Decimals that write every multiple of `h_s` exactly: 3 for 1 ms, 5 for 0.25 ms (at
+/// most 9, a nanosecond).
+pub fn time_decimals(h_s: f64) -> usize {
+    (0..=9)
+        .find(|&d| {
+            let scaled = h_s * 10f64.powi(d as i32);
+            (scaled - scaled.round()).abs() < 1e-6 * scaled.max(1.0)
+        })
+        .unwrap_or(9)
+}
+
+/// A time in the records: fixed decimals (no float noise: `0.004`, never
+/// `0.003999999999997783`).
+fn fixed(t_s: f64, decimals: usize) -> String {
+    format!("{t_s:.decimals$}")
+}
+
+fn shortest(v: f64) -> String {
+    ryu::Buffer::new().format(v).to_owned()
+}
+
+/// Writes trace rows as CSV with [`TRACE_HEADER`]: `t_s` in fixed decimals chosen from
+/// the sample period, every other float in shortest round-trip form (bit for bit).
+pub struct TraceWriter<W: std::io::Write> {
+    csv: csv::Writer<W>,
+    decimals: usize,
+    header: bool,
+}
 
 impl<W: std::io::Write> TraceWriter<W> {
-    pub fn new(w: W) -> Self {
-        Self(csv::WriterBuilder::new().has_headers(true).from_writer(w))
+    /// A trace of a run with sample period `h_s`.
+    pub fn new(w: W, h_s: f64) -> Self {
+        Self {
+            csv: csv::WriterBuilder::new().has_headers(false).from_writer(w),
+            decimals: time_decimals(h_s),
+            header: false,
+        }
     }
     pub fn write(&mut self, r: &TickRecord) -> Result<(), csv::Error> {
-        self.0.serialize(r)
+        if !self.header {
+            self.csv.write_record(TRACE_HEADER.split(','))?;
+            self.header = true;
+        }
+        self.csv.write_record([
+            fixed(r.t_s, self.decimals),
+            shortest(r.x1_rad),
+            shortest(r.x2_rad_s),
+            shortest(r.yd_rad),
+            shortest(r.yd_dot_rad_s),
+            shortest(r.z1_rad),
+            shortest(r.z2_rad_s),
+            shortest(r.alpha1_rad_s),
+            shortest(r.psi_nm),
+            shortest(r.u_nm),
+            shortest(r.theta_hat),
+            r.event.to_string(),
+        ])
     }
     pub fn flush(&mut self) -> std::io::Result<()> {
-        self.0.flush()
+        self.csv.flush()
     }
 }
 
@@ -60,9 +109,12 @@ pub struct EventRow {
     pub t_s: f64,
     /// The torque sent, N·m.
     pub u_nm: f64,
-    /// t_k − t_(k−1), s; empty for the first event.
+    /// t_k − t_(k−1) = (k − k_prev)·h, s; empty for the first event.
     pub interval_s: Option<f64>,
 }
+
+/// The header of `events.csv`.
+pub const EVENTS_HEADER: &str = "event_index,tick,t_s,u_nm,interval_s";
 
 /// Why a record could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -90,12 +142,37 @@ pub const SUMMARY_JSON: &str = "summary.json";
 /// Writes every record of one run into a directory.
 pub struct RunRecorder {
     dir: PathBuf,
-    trace: csv::Writer<BufWriter<File>>,
+    trace: TraceWriter<BufWriter<File>>,
     events: csv::Writer<BufWriter<File>>,
+    h_s: f64,
     mcap: mcap::Writer<BufWriter<File>>,
     channels: [u16; 3],
     sequences: [u32; 3],
-    last_event_t: Option<f64>,
+    last_event_tick: Option<u64>,
+    /// Messages waiting to go out in log-time order (they arrive a service at a time).
+    pending: BinaryHeap<Reverse<Pending>>,
+    /// The newest log time seen on the state and the command channels, ns (None: none yet).
+    newest: [Option<u64>; 2],
+}
+
+/// A message held for the log-time merge.
+#[derive(Debug, PartialEq, Eq, PartialOrd, Ord)]
+struct Pending {
+    log_time: u64,
+    channel: usize,
+    sequence: u32,
+    publish_time: u64,
+    data: Vec<u8>,
+}
+
+/// How long (run time) a message is held before it is written: the three services reach
+/// the monitor a drain at a time, an actuation a little after the command it answers.
+const MERGE_HOLD_NS: u64 = 100_000_000;
+
+/// The MCAP writer of every record: zstd chunks (about a fifth of the JSON's size),
+/// compressed on the writing thread.
+fn mcap_writer(w: BufWriter<File>) -> mcap::McapResult<mcap::Writer<BufWriter<File>>> {
+    mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).compression_threads(0).create(w)
 }
 
 fn create(dir: &Path, name: &str) -> Result<BufWriter<File>, RecordError> {
@@ -104,12 +181,12 @@ fn create(dir: &Path, name: &str) -> Result<BufWriter<File>, RecordError> {
 }
 
 impl RunRecorder {
-    /// Creates `dir` (if needed) and the record files in it.
-    pub fn create(dir: &Path) -> Result<Self, RecordError> {
+    /// Creates `dir` (if needed) and the record files of a run with sample period `h_s`.
+    pub fn create(dir: &Path, h_s: f64) -> Result<Self, RecordError> {
         std::fs::create_dir_all(dir).map_err(|source| RecordError::Io { path: dir.to_owned(), source })?;
         let mcap_path = dir.join(RUN_MCAP);
         let mcap_err = |source| RecordError::Mcap { path: mcap_path.clone(), source };
-        let mut mcap = mcap::Writer::new(create(dir, RUN_MCAP)?).map_err(mcap_err)?;
+        let mut mcap = mcap_writer(create(dir, RUN_MCAP)?).map_err(mcap_err)?;
         let mut channels = [0u16; 3];
         let schemas = [
             (PLANT_STATE, "ArmPlantState", serde_json::to_vec(&schemars::schema_for!(PlantState))?),
@@ -126,12 +203,20 @@ impl RunRecorder {
         }
         Ok(Self {
             dir: dir.to_owned(),
-            trace: csv::Writer::from_writer(create(dir, TRACE_CSV)?),
-            events: csv::Writer::from_writer(create(dir, EVENTS_CSV)?),
+            trace: TraceWriter::new(create(dir, TRACE_CSV)?, h_s),
+            events: {
+                let mut w = csv::WriterBuilder::new().has_headers(false).from_writer(create(dir, EVENTS_CSV)?);
+                w.write_record(EVENTS_HEADER.split(','))
+                    .map_err(|source| RecordError::Csv { path: dir.join(EVENTS_CSV), source })?;
+                w
+            },
+            h_s,
             mcap,
             channels,
             sequences: [0; 3],
-            last_event_t: None,
+            last_event_tick: None,
+            pending: BinaryHeap::new(),
+            newest: [None; 2],
         })
     }
 
@@ -142,22 +227,56 @@ impl RunRecorder {
 
     pub fn trace_row(&mut self, r: &TickRecord) -> Result<(), RecordError> {
         let err = self.csv_err(TRACE_CSV);
-        self.trace.serialize(r).map_err(err)
+        self.trace.write(r).map_err(err)
     }
 
     /// Log time is the run time t (so a stepped and a realtime run line up); publish time
     /// is the sample's CLOCK_MONOTONIC stamp.
+    /// Messages are written in log-time order across channels: each is held until a
+    /// batch ends with the state and command channels [`MERGE_HOLD_NS`] past it.
     fn message<T: Serialize>(&mut self, i: usize, t_s: f64, publish_ns: u64, msg: &T) -> Result<(), RecordError> {
+        let log_time = (t_s * 1e9).round() as u64;
+        if i < 2 {
+            self.newest[i] = Some(self.newest[i].map_or(log_time, |n| n.max(log_time)));
+        }
         let data = serde_json::to_vec(msg)?;
-        let header = mcap::records::MessageHeader {
-            channel_id: self.channels[i],
+        self.pending.push(Reverse(Pending {
+            log_time,
+            channel: i,
             sequence: self.sequences[i],
-            log_time: (t_s * 1e9).round() as u64,
             publish_time: publish_ns,
-        };
+            data,
+        }));
         self.sequences[i] = self.sequences[i].wrapping_add(1);
-        let path = self.dir.join(RUN_MCAP);
-        self.mcap.write_to_known_channel(&header, &data).map_err(|source| RecordError::Mcap { path, source })
+        Ok(())
+    }
+
+    /// The writer of the messages has handed over everything it had (the monitor: one
+    /// drain of every service): what is old enough goes out, in log-time order.
+    pub fn end_of_batch(&mut self) -> Result<(), RecordError> {
+        self.write_pending(Some(self.watermark()))
+    }
+
+    /// Held messages at or before this log time can go out: the slower of the state and
+    /// command channels (of those that have any) is [`MERGE_HOLD_NS`] past it.
+    fn watermark(&self) -> u64 {
+        self.newest.iter().flatten().min().map_or(0, |n| n.saturating_sub(MERGE_HOLD_NS))
+    }
+
+    /// Writes the held messages up to `until` (all of them for None), oldest first.
+    fn write_pending(&mut self, until: Option<u64>) -> Result<(), RecordError> {
+        while self.pending.peek().is_some_and(|Reverse(p)| until.is_none_or(|u| p.log_time <= u)) {
+            let Some(Reverse(p)) = self.pending.pop() else { break };
+            let header = mcap::records::MessageHeader {
+                channel_id: self.channels[p.channel],
+                sequence: p.sequence,
+                log_time: p.log_time,
+                publish_time: p.publish_time,
+            };
+            let path = self.dir.join(RUN_MCAP);
+            self.mcap.write_to_known_channel(&header, &p.data).map_err(|source| RecordError::Mcap { path, source })?;
+        }
+        Ok(())
     }
 
     pub fn state(&mut self, s: &PlantState) -> Result<(), RecordError> {
@@ -171,22 +290,28 @@ impl RunRecorder {
     /// An event: into the MCAP file and `events.csv`.
     pub fn actuation(&mut self, a: &GateActuation) -> Result<(), RecordError> {
         self.message(2, a.t_s, a.publish_ns, a)?;
-        let row = EventRow {
-            event_index: a.event_index,
-            tick: a.tick,
-            t_s: a.t_s,
-            u_nm: a.u_nm,
-            interval_s: self.last_event_t.map(|t| a.t_s - t),
-        };
-        self.last_event_t = Some(a.t_s);
+        // The interval from ticks, not from differences of floats.
+        let d = self.trace.decimals;
+        let interval = self.last_event_tick.map(|k| fixed(a.tick.saturating_sub(k) as f64 * self.h_s, d));
+        self.last_event_tick = Some(a.tick);
         let err = self.csv_err(EVENTS_CSV);
-        self.events.serialize(row).map_err(err)
+        self.events
+            .write_record([
+                a.event_index.to_string(),
+                a.tick.to_string(),
+                fixed(a.t_s, d),
+                shortest(a.u_nm),
+                interval.unwrap_or_default(),
+            ])
+            .map_err(err)
     }
 
     /// Puts everything written so far on disk: the CSV rows, and the MCAP file's open
-    /// chunk, closed, so a streaming reader gets every message up to here even if the
-    /// process dies next (`recover` then finishes the file).
+    /// chunk, closed, so a streaming reader gets every message up to here (but the last
+    /// [`MERGE_HOLD_NS`] of run time, still held for the time order) even if the process
+    /// dies next (`recover` then finishes the file).
     pub fn flush(&mut self) -> Result<(), RecordError> {
+        self.end_of_batch()?;
         let io = |path: PathBuf| move |source| RecordError::Io { path: path.clone(), source };
         self.trace.flush().map_err(io(self.dir.join(TRACE_CSV)))?;
         self.events.flush().map_err(io(self.dir.join(EVENTS_CSV)))?;
@@ -199,6 +324,7 @@ impl RunRecorder {
         let io = |path: PathBuf| move |source| RecordError::Io { path: path.clone(), source };
         self.trace.flush().map_err(io(self.dir.join(TRACE_CSV)))?;
         self.events.flush().map_err(io(self.dir.join(EVENTS_CSV)))?;
+        self.write_pending(None)?;
         let mcap_path = self.dir.join(RUN_MCAP);
         self.mcap.finish().map_err(|source| RecordError::Mcap { path: mcap_path, source })?;
         let path = self.dir.join(SUMMARY_JSON);
@@ -256,7 +382,7 @@ pub fn recover(dir: &Path, scenario: &protocol::Scenario) -> Result<Recovered, R
     let bytes = std::fs::read(&mcap_path).map_err(io(mcap_path.clone()))?;
     let mcap_err = |source| RecordError::Mcap { path: mcap_path.clone(), source };
     let tmp = dir.join("run.mcap.recovering");
-    let mut out = mcap::Writer::new(BufWriter::new(File::create(&tmp).map_err(io(tmp.clone()))?)).map_err(mcap_err)?;
+    let mut out = mcap_writer(BufWriter::new(File::create(&tmp).map_err(io(tmp.clone()))?)).map_err(mcap_err)?;
     let mut mcap_messages = 0;
     if let Ok(stream) = mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into()) {
         // A chunk cut by the crash ends the stream with an error: what came before stays.
@@ -280,7 +406,7 @@ mod tests {
     #[test]
     fn a_killed_recorder_is_recovered_up_to_its_last_flush() {
         let dir = std::env::temp_dir().join(format!("arm-recover-{}", std::process::id()));
-        let mut rec = RunRecorder::create(&dir).unwrap();
+        let mut rec = RunRecorder::create(&dir, 1e-3).unwrap();
         let write_ticks = |rec: &mut RunRecorder, ticks: std::ops::Range<u64>| {
             for k in ticks {
                 let t = k as f64 * 1e-3;
@@ -288,24 +414,25 @@ mod tests {
                 rec.trace_row(&TickRecord { t_s: t, z1_rad: 0.01, theta_hat: 0.5, ..Default::default() }).unwrap();
             }
         };
-        write_ticks(&mut rec, 0..100);
+        write_ticks(&mut rec, 0..300);
         rec.flush().unwrap();
-        write_ticks(&mut rec, 100..150);
+        write_ticks(&mut rec, 300..350);
         // The process dies here: nothing after the flush is on disk but what the buffers
         // happened to write, and a row may be cut.
         std::mem::forget(rec);
         let trace = dir.join(TRACE_CSV);
         let mut text = std::fs::read_to_string(&trace).unwrap();
-        text.push_str("0.1000,1.0"); // half a row, as a crash leaves it
+        text.push_str("0.3000,1.0"); // half a row, as a crash leaves it
         std::fs::write(&trace, text).unwrap();
         let got = recover(&dir, &protocol::Scenario::paper()).unwrap();
-        assert_eq!(got.mcap_messages, 100, "every message up to the flush");
+        // Up to the flush but the last 100 ms, which wait for the time order.
+        assert_eq!(got.mcap_messages, 200, "every message up to the flush but the held ones");
         assert_eq!(got.cut_rows, 1);
-        assert_eq!(got.summary.ticks, 100);
+        assert_eq!(got.summary.ticks, 300);
         assert!(got.summary.incomplete.is_some());
         // The rewritten file is complete: the standard (strict) reader opens it.
         let bytes = std::fs::read(dir.join(RUN_MCAP)).unwrap();
-        assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 100);
+        assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 200);
         assert!(dir.join(SUMMARY_JSON).exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }
@@ -313,10 +440,10 @@ mod tests {
     #[test]
     fn header_and_round_trip() {
         let r = TickRecord { t_s: 0.001, x1_rad: 1.0 / 3.0, psi_nm: -1e-17, event: 1, ..Default::default() };
-        let mut w = TraceWriter::new(Vec::new());
+        let mut w = TraceWriter::new(Vec::new(), 1e-3);
         w.write(&r).unwrap();
         w.flush().unwrap();
-        let text = String::from_utf8(w.0.into_inner().unwrap()).unwrap();
+        let text = String::from_utf8(w.csv.into_inner().unwrap()).unwrap();
         assert_eq!(text.lines().next(), Some(TRACE_HEADER));
         let back: TickRecord = csv::Reader::from_reader(text.as_bytes()).deserialize().next().unwrap().unwrap();
         assert_eq!(back, r, "floats must survive the CSV bit for bit");
@@ -325,7 +452,7 @@ mod tests {
     #[test]
     fn recorder_writes_every_file() {
         let dir = std::env::temp_dir().join(format!("arm-records-{}", std::process::id()));
-        let mut rec = RunRecorder::create(&dir).unwrap();
+        let mut rec = RunRecorder::create(&dir, 1e-3).unwrap();
         for k in 0..10u64 {
             let t = k as f64 * 1e-3;
             rec.state(&PlantState { seq: k, tick: k, t_s: t, ..Default::default() }).unwrap();

@@ -156,7 +156,10 @@ pub struct PlantState {
     pub publish_ns: u64,
     /// Gate actuations received by the plant so far (data samples only).
     pub actuations_received: u64,
-    /// `seq` of the newest actuation applied, or `u64::MAX` before the first.
+    /// `seq` of the newest actuation applied, or `u64::MAX` before the first (on the
+    /// wire; records write null, which a JSON reader can hold).
+    #[serde(serialize_with = "null_if_none_applied")]
+    #[schemars(with = "Option<u64>")]
     pub actuation_seq_applied: u64,
     /// For an actuation received since the previous state: CLOCK_MONOTONIC time at which
     /// the plant took it, ns; 0 if none arrived. With the actuation's `state_publish_ns`
@@ -359,6 +362,16 @@ pub struct PlantBus {
 pub const PLANT_STATE_BYTES: u64 = std::mem::size_of::<PlantState>() as u64;
 pub const CONTROLLER_COMMAND_BYTES: u64 = std::mem::size_of::<ControllerCommand>() as u64;
 pub const GATE_ACTUATION_BYTES: u64 = std::mem::size_of::<GateActuation>() as u64;
+
+/// `u64::MAX` (nothing applied yet) as null: a JSON number that large is not exact in a
+/// double, so JavaScript tools (Foxglove) would show a wrong value.
+fn null_if_none_applied<S: serde::Serializer>(seq: &u64, s: S) -> Result<S::Ok, S::Error> {
+    if *seq == u64::MAX {
+        s.serialize_none()
+    } else {
+        s.serialize_u64(*seq)
+    }
+}
 
 /// CLOCK_MONOTONIC now, ns: the one clock every timestamp in a sample uses.
 pub fn monotonic_ns() -> u64 {

@@ -179,7 +179,7 @@ pub fn run_recorded(
     dir: &std::path::Path,
     mut on_tick: impl FnMut(&TickRecord),
 ) -> Result<Summary, monitor::records::RecordError> {
-    let mut rec = monitor::records::RunRecorder::create(dir)?;
+    let mut rec = monitor::records::RunRecorder::create(dir, scenario.h_s())?;
     let mut replay = MessageReplay::default();
     let mut failure = None;
     let summary = run(scenario, |r| {
@@ -192,7 +192,8 @@ pub fn run_recorded(
             .state(&m.state)
             .and_then(|_| rec.command(&m.command))
             .and_then(|_| m.actuation.as_ref().map_or(Ok(()), |a| rec.actuation(a)))
-            .and_then(|_| rec.trace_row(r));
+            .and_then(|_| rec.trace_row(r))
+            .and_then(|_| rec.end_of_batch());
         failure = result.err();
     });
     if let Some(e) = failure {

@@ -25,9 +25,10 @@ fn run(args: &Args) -> anyhow::Result<()> {
     }
 
     let mut trace = match &args.csv {
-        Some(path) => Some(TraceWriter::new(BufWriter::new(
-            File::create(path).with_context(|| format!("creating --csv {}", path.display()))?,
-        ))),
+        Some(path) => Some(TraceWriter::new(
+            BufWriter::new(File::create(path).with_context(|| format!("creating --csv {}", path.display()))?),
+            scenario.h_s(),
+        )),
         None => None,
     };
     let mut write_error: Option<anyhow::Error> = None;

@@ -12,3 +12,5 @@ mod conformance;
 mod faults;
 // the Dynamixel backend over the emulated servo, through a pseudo-terminal
 mod dynamixel;
+// the records through independent readers
+mod records;

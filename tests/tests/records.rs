@@ -1,0 +1,62 @@
+//! The records as an outside tool reads them: run.mcap through the Python `mcap` package
+//! (an independent reader), the CSV files through their text.
+
+use std::process::Command;
+use std::time::Duration;
+
+use tests::{python, root, Stack};
+
+/// What `tests/fixtures/check_mcap.py` reports about one file.
+fn check_mcap(path: &std::path::Path) -> serde_json::Value {
+    let out = Command::new(python().unwrap())
+        .arg(root().join("tests/fixtures/check_mcap.py"))
+        .arg(path)
+        .output()
+        .expect("running the Python mcap reader");
+    assert!(out.status.success(), "check_mcap.py failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("its JSON")
+}
+
+#[test]
+fn run_mcap_is_zstd_in_log_time_order_and_json_safe_for_an_independent_reader() {
+    for clock in ["stepped", "realtime"] {
+        let stack = Stack::new("mcap").unwrap().builtin_plant().args(["--clock", clock, "--duration", "2"]);
+        let run = stack.run(Duration::from_secs(60)).unwrap();
+        run.outcome.expect_code(0, clock);
+        let s = run.summary.unwrap();
+        let v = check_mcap(&stack.out.path().join("run.mcap"));
+        assert_eq!(v["counts"]["arm/plant/state"], 2000, "{clock}: {v}");
+        assert_eq!(v["counts"]["arm/controller/command"], 2000, "{clock}: {v}");
+        assert_eq!(v["counts"]["arm/gate/actuation"], s.events, "{clock}: {v}");
+        assert_eq!(v["backward_steps"], 0, "{clock}: file order is log-time order: {v}");
+        assert_eq!(v["compression"], serde_json::json!(["zstd"]), "{clock}: {v}");
+        // Before the first actuation: null, not u64::MAX (which a double cannot hold).
+        assert!(v["first_state_seq_applied"].is_null(), "{clock}: {v}");
+        stack.assert_clean();
+    }
+}
+
+#[test]
+fn csv_times_and_intervals_are_exact_decimals_from_ticks() {
+    let stack = Stack::new("csv").unwrap().builtin_plant().args(["--clock", "stepped", "--duration", "3"]);
+    stack.run(Duration::from_secs(60)).unwrap().outcome.expect_code(0, "a stepped run");
+    let events = std::fs::read_to_string(stack.out.path().join("events.csv")).unwrap();
+    let mut prev: Option<u64> = None;
+    let mut rows = 0;
+    for line in events.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let tick: u64 = f[1].parse().unwrap();
+        assert_eq!(f[2], format!("{:.3}", tick as f64 * 1e-3), "t_s of {line}");
+        let want = prev.map(|p| format!("{:.3}", (tick - p) as f64 * 1e-3)).unwrap_or_default();
+        assert_eq!(f[4], want, "interval_s of {line}");
+        prev = Some(tick);
+        rows += 1;
+    }
+    assert!(rows > 10);
+    let trace = std::fs::read_to_string(stack.out.path().join("trace.csv")).unwrap();
+    for (k, line) in trace.lines().skip(1).enumerate() {
+        let t = line.split(',').next().unwrap();
+        assert_eq!(t, format!("{:.3}", k as f64 * 1e-3), "row {k}");
+    }
+    stack.assert_clean();
+}
