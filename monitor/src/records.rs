@@ -100,8 +100,9 @@ impl<W: std::io::Write> TraceWriter<W> {
     }
 }
 
-/// One row of `events.csv`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// One row of `events.csv`, and one message of the records' derived channel
+/// [`EVENTS_TOPIC`] in run.mcap.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct EventRow {
     /// 0 for the first event (at t = 0).
     pub event_index: u64,
@@ -112,6 +113,10 @@ pub struct EventRow {
     /// t_k − t_(k−1) = (k − k_prev)·h, s; empty for the first event.
     pub interval_s: Option<f64>,
 }
+
+/// The MCAP channel of the events as rows (with their interval), derived by the
+/// recorder from arm/gate/actuation, so a viewer can plot the inter-event time.
+pub const EVENTS_TOPIC: &str = "arm/records/events";
 
 /// The header of `events.csv`.
 pub const EVENTS_HEADER: &str = "event_index,tick,t_s,u_nm,interval_s";
@@ -146,8 +151,8 @@ pub struct RunRecorder {
     events: csv::Writer<BufWriter<File>>,
     h_s: f64,
     mcap: mcap::Writer<BufWriter<File>>,
-    channels: [u16; 3],
-    sequences: [u32; 3],
+    channels: [u16; 4],
+    sequences: [u32; 4],
     last_event_tick: Option<u64>,
     /// Messages waiting to go out in log-time order (they arrive a service at a time).
     pending: BinaryHeap<Reverse<Pending>>,
@@ -187,7 +192,7 @@ impl RunRecorder {
         let mcap_path = dir.join(RUN_MCAP);
         let mcap_err = |source| RecordError::Mcap { path: mcap_path.clone(), source };
         let mut mcap = mcap_writer(create(dir, RUN_MCAP)?).map_err(mcap_err)?;
-        let mut channels = [0u16; 3];
+        let mut channels = [0u16; 4];
         let schemas = [
             (PLANT_STATE, "ArmPlantState", serde_json::to_vec(&schemars::schema_for!(PlantState))?),
             (
@@ -196,6 +201,7 @@ impl RunRecorder {
                 serde_json::to_vec(&schemars::schema_for!(ControllerCommand))?,
             ),
             (GATE_ACTUATION, "ArmGateActuation", serde_json::to_vec(&schemars::schema_for!(GateActuation))?),
+            (EVENTS_TOPIC, "ArmEventRow", serde_json::to_vec(&schemars::schema_for!(EventRow))?),
         ];
         for (i, (topic, name, schema)) in schemas.iter().enumerate() {
             let schema_id = mcap.add_schema(name, "jsonschema", schema).map_err(mcap_err)?;
@@ -213,7 +219,7 @@ impl RunRecorder {
             h_s,
             mcap,
             channels,
-            sequences: [0; 3],
+            sequences: [0; 4],
             last_event_tick: None,
             pending: BinaryHeap::new(),
             newest: [None; 2],
@@ -292,8 +298,17 @@ impl RunRecorder {
         self.message(2, a.t_s, a.publish_ns, a)?;
         // The interval from ticks, not from differences of floats.
         let d = self.trace.decimals;
-        let interval = self.last_event_tick.map(|k| fixed(a.tick.saturating_sub(k) as f64 * self.h_s, d));
+        let ticks_since = self.last_event_tick.map(|k| a.tick.saturating_sub(k));
+        let interval = ticks_since.map(|n| fixed(n as f64 * self.h_s, d));
         self.last_event_tick = Some(a.tick);
+        let row = EventRow {
+            event_index: a.event_index,
+            tick: a.tick,
+            t_s: a.t_s,
+            u_nm: a.u_nm,
+            interval_s: ticks_since.map(|n| n as f64 * self.h_s),
+        };
+        self.message(3, a.t_s, a.publish_ns, &row)?;
         let err = self.csv_err(EVENTS_CSV);
         self.events
             .write_record([

@@ -14,8 +14,11 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// The scenario file could not be read.
-    #[error("reading scenario file {path}: {source}")]
-    Read { path: PathBuf, source: std::io::Error },
+    #[error("reading scenario file {path}: {cause}")]
+    Read { path: PathBuf, cause: std::io::Error },
+    /// A relative scenario path found neither here nor in the workspace.
+    #[error("scenario file {path} not found: looked in {}", looked.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(" and "))]
+    NotFound { path: PathBuf, looked: Vec<PathBuf> },
     /// The scenario file is not valid TOML or has unknown keys / wrong types.
     #[error("parsing scenario file {path}: {message}")]
     Parse { path: PathBuf, message: String },
@@ -385,8 +388,7 @@ impl RawScenario {
     /// Reads a TOML scenario file (unknown keys are an error: a typo must not silently
     /// fall back to a default).
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_owned(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|cause| ConfigError::Read { path: path.to_owned(), cause })?;
         Self::from_toml(&text).map_err(|message| ConfigError::Parse { path: path.to_owned(), message })
     }
 
@@ -690,6 +692,27 @@ fn require(ok: bool, key: &'static str, value: f64, rule: &str) -> Result<(), Co
     }
 }
 
+/// The workspace these binaries were built from: relative scenario paths (the default
+/// `config/paper-tc3.toml`) are found from there when they are not in the current
+/// directory, so a binary run from elsewhere still finds the shipped scenarios.
+pub fn workspace_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
+}
+
+/// `path` as given if it exists or is absolute; else the same relative path in the
+/// workspace; else an error that says where it looked.
+pub fn find(path: &Path) -> Result<PathBuf, ConfigError> {
+    if path.exists() || path.is_absolute() {
+        return Ok(path.to_owned());
+    }
+    let in_workspace = workspace_root().join(path);
+    if in_workspace.exists() {
+        return Ok(in_workspace);
+    }
+    let here = std::env::current_dir().map(|d| d.join(path)).unwrap_or_else(|_| path.to_owned());
+    Err(ConfigError::NotFound { path: path.to_owned(), looked: vec![here, in_workspace] })
+}
+
 /// A validated scenario: every rule of SPEC §3 holds. Built only by [`RawScenario::validate`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
@@ -700,7 +723,7 @@ pub struct Scenario {
 impl Scenario {
     /// Reads `path`, applies `overrides`, validates.
     pub fn load(path: &Path, overrides: &Overrides) -> Result<Self, ConfigError> {
-        let mut raw = RawScenario::from_file(path)?;
+        let mut raw = RawScenario::from_file(&find(path)?)?;
         raw.apply(overrides);
         raw.validate()
     }

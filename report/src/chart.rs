@@ -7,6 +7,34 @@ use std::sync::Once;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+/// Draws `text` at `pos` (pixels) in the sans-serif font of `size`, with a hat over each
+/// θ̂: the combining circumflex (U+0302) is not composed by the raster text renderer,
+/// which would print "θˆ", so the hat is drawn as its own glyph above the θ.
+pub fn draw_text<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    text: &str,
+    size: u32,
+    pos: (i32, i32),
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let font = ("sans-serif", size).into_font().color(&BLACK);
+    let mut x = pos.0;
+    let mut parts = text.split("θ\u{302}").peekable();
+    while let Some(part) = parts.next() {
+        if !part.is_empty() {
+            area.draw(&Text::new(part.to_owned(), (x, pos.1), font.clone()))?;
+            x += area.estimate_text_size(part, &font)?.0 as i32;
+        }
+        if parts.peek().is_some() {
+            area.draw(&Text::new("θ", (x, pos.1), font.clone()))?;
+            let w = area.estimate_text_size("θ", &font)?.0 as i32;
+            let hat_w = area.estimate_text_size("^", &font)?.0 as i32;
+            area.draw(&Text::new("^", (x + (w - hat_w) / 2, pos.1 - (size as i32) / 3), font.clone()))?;
+            x += w;
+        }
+    }
+    Ok(())
+}
+
 /// Width and height of every figure, pixels.
 pub const SIZE: (u32, u32) = (1000, 560);
 
@@ -19,6 +47,8 @@ pub enum Style {
     Points,
     /// Larger, outlined markers (a highlighted point).
     Marker,
+    /// A short tick at the bottom of the plot at each x (a rug: where the events are).
+    Rug,
 }
 
 #[derive(Debug, Clone)]
@@ -42,10 +72,18 @@ pub struct Chart {
     pub x_label: String,
     pub y_label: String,
     pub series: Vec<Series>,
-    /// Vertical lines at x, with a label (e.g. the bound 2·Tc).
-    pub vlines: Vec<(f64, String)>,
+    /// Vertical dashed lines, each labelled on the plot (e.g. the bound 2·Tc).
+    pub vlines: Vec<VLine>,
     /// Fixed y range; computed from the data when None.
     pub y_range: Option<(f64, f64)>,
+}
+
+/// A vertical marker line: its x, its label (written beside it, at the top), its colour.
+#[derive(Debug, Clone)]
+pub struct VLine {
+    pub x: f64,
+    pub label: String,
+    pub colour: RGBColor,
 }
 
 /// Why a chart could not be written.
@@ -93,9 +131,9 @@ impl Chart {
         if !x0.is_finite() {
             return None;
         }
-        for (x, _) in &self.vlines {
-            x0 = x0.min(*x);
-            x1 = x1.max(*x);
+        for v in &self.vlines {
+            x0 = x0.min(v.x);
+            x1 = x1.max(v.x);
         }
         let x = (x0, if x1 > x0 { x1 } else { x0 + 1.0 });
         Some((x, self.y_range.unwrap_or_else(|| padded(y0, y1))))
@@ -108,8 +146,11 @@ impl Chart {
         let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
         let ((x0, x1), (y0, y1)) = self.ranges().ok_or("no finite data")?;
         root.fill(&WHITE).map_err(e)?;
-        let mut builder = ChartBuilder::on(root);
-        builder.caption(&self.title, ("sans-serif", 24)).margin(16).x_label_area_size(48).y_label_area_size(72);
+        // The title is drawn here, not as plotters' caption, so that θ̂ gets its hat.
+        let (title_area, plot_area) = root.split_vertically(44);
+        draw_text(&title_area, &self.title, 24, (16, 10)).map_err(e)?;
+        let mut builder = ChartBuilder::on(&plot_area);
+        builder.margin(16).x_label_area_size(48).y_label_area_size(72);
         let mut chart = builder.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?;
         chart
             .configure_mesh()
@@ -133,12 +174,19 @@ impl Chart {
         y0: f64,
         y1: f64,
     ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
-        for (x, label) in &self.vlines {
-            let (x, label) = (*x, label.clone());
+        for v in &self.vlines {
+            let (x, c) = (v.x, v.colour);
             chart
-                .draw_series(LineSeries::new([(x, y0), (x, y1)], GREY.stroke_width(2)))?
-                .label(label)
-                .legend(|(lx, ly)| PathElement::new([(lx, ly), (lx + 20, ly)], GREY.stroke_width(2)));
+                .draw_series(DashedLineSeries::new([(x, y0), (x, y1)], 8, 5, c.stroke_width(2)))?
+                .label(v.label.clone())
+                .legend(move |(lx, ly)| PathElement::new([(lx, ly), (lx + 20, ly)], c.stroke_width(2)));
+            // The label on the plot too, beside the line near the top.
+            let at = (x, y1 - 0.04 * (y1 - y0));
+            chart.draw_series(std::iter::once(Text::new(
+                format!(" {}", v.label),
+                at,
+                ("sans-serif", 15).into_font().color(&c),
+            )))?;
         }
         for s in &self.series {
             let c = s.colour;
@@ -159,6 +207,10 @@ impl Chart {
                 }
                 Style::Points => chart.draw_series(pts.map(|p| Circle::new(p, 3, c.filled())))?,
                 Style::Marker => chart.draw_series(pts.map(|p| Circle::new(p, 9, c.stroke_width(3))))?,
+                Style::Rug => {
+                    let h = 0.05 * (y1 - y0);
+                    chart.draw_series(pts.map(|(x, _)| PathElement::new([(x, y0), (x, y0 + h)], c.stroke_width(1))))?
+                }
             };
             anno.label(s.name.clone())
                 .legend(move |(lx, ly)| Rectangle::new([(lx, ly - 5), (lx + 20, ly + 5)], c.filled()));

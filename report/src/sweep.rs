@@ -41,10 +41,18 @@ impl Param {
             Param::RBar1 => "r_bar1",
         }
     }
+    /// The unit, as written on charts.
+    pub fn unit(self) -> &'static str {
+        match self {
+            Param::Nu => "(dimensionless)",
+            Param::R1 | Param::M | Param::RBar1 => "N·m",
+            Param::Tc => "s",
+        }
+    }
     /// The column name, with the unit.
     pub fn column(self) -> &'static str {
         match self {
-            Param::Nu => "nu",
+            Param::Nu => "nu_dimensionless",
             Param::R1 => "r1_nm",
             Param::M => "m_nm",
             Param::Tc => "tc_s",

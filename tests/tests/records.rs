@@ -60,3 +60,29 @@ fn csv_times_and_intervals_are_exact_decimals_from_ticks() {
     }
     stack.assert_clean();
 }
+
+/// docs/foxglove-layout.json plots fields of run.mcap: every topic and field it names is
+/// in a real run's file, so the layout cannot drift from the records.
+#[test]
+fn the_foxglove_layout_names_only_what_run_mcap_holds() {
+    let stack = Stack::new("layout").unwrap().builtin_plant().args(["--clock", "stepped", "--duration", "0.5"]);
+    stack.run(Duration::from_secs(60)).unwrap().outcome.expect_code(0, "a stepped run");
+    let layout: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(root().join("docs/foxglove-layout.json")).unwrap()).unwrap();
+    let mcap = stack.out.path().join("run.mcap");
+    let mut checked = 0;
+    for panel in layout["configById"].as_object().unwrap().values() {
+        for path in panel["paths"].as_array().unwrap() {
+            let value = path["value"].as_str().unwrap();
+            // "topic".field
+            let (topic, field) = value.trim_start_matches('"').split_once("\".").expect("a quoted topic and a field");
+            let messages = tests::mcap_messages(&mcap, topic).unwrap();
+            // The first event has no interval: look at a later message.
+            let m = messages.get(1).unwrap_or_else(|| panic!("{topic}: fewer than two messages"));
+            assert!(m.get(field).is_some_and(|v| v.is_number()), "{topic} has no number {field}: {m}");
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 6);
+    stack.assert_clean();
+}

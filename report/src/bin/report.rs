@@ -10,10 +10,12 @@ use clap::Parser;
 use monitor::records::TickRecord;
 use monitor::Summary;
 use protocol::{Overrides, Scenario};
-use report::chart::{Chart, Series, Style, BLUE, GREEN, GREY, ORANGE, PURPLE, RED};
+use report::chart::{Chart, Series, Style, VLine, BLUE, GREEN, GREY, ORANGE, PURPLE, RED};
 
 struct Run {
     label: &'static str,
+    /// The scenario file, as found.
+    path: PathBuf,
     scenario: Scenario,
     summary: Summary,
     ticks: Vec<TickRecord>,
@@ -22,6 +24,15 @@ struct Run {
 impl Run {
     fn series(&self, f: impl Fn(&TickRecord) -> f64) -> Vec<(f64, f64)> {
         self.ticks.iter().map(|r| (r.t_s, f(r))).collect()
+    }
+    /// (t_k, k + 1): the count of events sent up to each event, and at the end.
+    fn cumulative_events(&self) -> Vec<(f64, f64)> {
+        let mut v: Vec<(f64, f64)> =
+            self.ticks.iter().filter(|r| r.event == 1).enumerate().map(|(i, r)| (r.t_s, (i + 1) as f64)).collect();
+        if let (Some(last), Some(&(_, n))) = (self.ticks.last(), v.last()) {
+            v.push((last.t_s, n));
+        }
+        v
     }
     /// (t_k, t_k+1 − t_k) at each event but the last.
     fn intervals(&self) -> Vec<(f64, f64)> {
@@ -41,8 +52,13 @@ fn main() {
 fn run(args: &Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating --out {}", args.out.display()))?;
     let mut runs = Vec::new();
-    for (label, file) in [("tc3", "paper-tc3.toml"), ("tc6", "paper-tc6.toml"), ("fixed", "fixed-threshold.toml")] {
-        let path = args.config_dir.join(file);
+    for (label, file) in [
+        ("tc3", "paper-tc3.toml"),
+        ("tc6", "paper-tc6.toml"),
+        ("fixed", "fixed-threshold.toml"),
+        ("periodic", "periodic.toml"),
+    ] {
+        let path = protocol::config::find(&args.config_dir.join(file))?;
         let scenario = Scenario::load(&path, &args.overrides)?;
         let mut ticks = Vec::with_capacity(scenario.ticks() as usize);
         let dir = args.out.join(label);
@@ -53,18 +69,19 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 .with_context(|| format!("recording {label} in {}", dir.display()))?
         };
         eprintln!("report: ran {} ({} ticks, {} events)", scenario.name(), summary.ticks, summary.events);
-        runs.push(Run { label, scenario, summary, ticks });
+        runs.push(Run { label, path, scenario, summary, ticks });
     }
-    let [tc3, tc6, fixed] = &runs[..] else { unreachable!("three scenarios") };
-    let figures = draw(&args.out, tc3, tc6, fixed)?;
-    let text = report_md(&args.out, !args.no_records, tc3, tc6, fixed, &figures);
+    let [tc3, tc6, fixed, periodic] = &runs[..] else { unreachable!("four scenarios") };
+    let figures = draw(&args.out, tc3, tc6, fixed, periodic)?;
+    let mut text = report_md(&args.out, !args.no_records, tc3, tc6, fixed, &figures);
+    text.push_str(&reproduce_md(&runs));
     let path = args.out.join("REPORT.md");
     std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
     println!("report: wrote {} and {} figures (PNG and SVG) in {}", path.display(), figures.len(), args.out.display());
     Ok(())
 }
 
-fn draw(out: &Path, tc3: &Run, tc6: &Run, fixed: &Run) -> anyhow::Result<Vec<(&'static str, String)>> {
+fn draw(out: &Path, tc3: &Run, tc6: &Run, fixed: &Run, periodic: &Run) -> anyhow::Result<Vec<(&'static str, String)>> {
     // The same quantity for Tc = 3 s and Tc = 6 s, as the paper's Figs. 3 and 7 show it.
     let both = |f: fn(&TickRecord) -> f64| {
         vec![
@@ -72,10 +89,13 @@ fn draw(out: &Path, tc3: &Run, tc6: &Run, fixed: &Run) -> anyhow::Result<Vec<(&'
             Series::new("Tc = 6 s", tc6.series(f), Style::Line, ORANGE),
         ]
     };
-    let bounds = vec![
-        (tc3.scenario.settling_bound_s(), format!("2·Tc = {} s", tc3.scenario.settling_bound_s())),
-        (tc6.scenario.settling_bound_s(), format!("2·Tc = {} s", tc6.scenario.settling_bound_s())),
-    ];
+    // Each bound in its run's colour, labelled on the plot.
+    let bound = |r: &Run, colour| VLine {
+        x: r.scenario.settling_bound_s(),
+        label: format!("2·Tc = {} s (Tc = {} s)", r.scenario.settling_bound_s(), r.scenario.controller().tc_s),
+        colour,
+    };
+    let bounds = vec![bound(tc3, BLUE), bound(tc6, ORANGE)];
     let figs: Vec<(&'static str, Chart)> = vec![
         (
             "fig3_z1",
@@ -136,6 +156,12 @@ fn draw(out: &Path, tc3: &Run, tc6: &Run, fixed: &Run) -> anyhow::Result<Vec<(&'
                 series: vec![
                     Series::new("ψ (continuous)", tc3.series(|r| r.psi_nm), Style::Line, GREY),
                     Series::new("u (held between events)", tc3.series(|r| r.u_nm), Style::Step, RED),
+                    Series::new(
+                        format!("events ({}): where u changes", tc3.summary.events),
+                        tc3.ticks.iter().filter(|r| r.event == 1).map(|r| (r.t_s, 0.0)).collect(),
+                        Style::Rug,
+                        BLUE,
+                    ),
                 ],
                 ..Default::default()
             },
@@ -145,7 +171,7 @@ fn draw(out: &Path, tc3: &Run, tc6: &Run, fixed: &Run) -> anyhow::Result<Vec<(&'
             Chart {
                 title: "Fig. 7: adaptive parameter θ̂".into(),
                 x_label: "t (s)".into(),
-                y_label: "θ̂ (dimensionless)".into(),
+                y_label: "estimate of θ (dimensionless)".into(),
                 series: both(|r| r.theta_hat),
                 ..Default::default()
             },
@@ -200,6 +226,26 @@ fn draw(out: &Path, tc3: &Run, tc6: &Run, fixed: &Run) -> anyhow::Result<Vec<(&'
                 ..Default::default()
             },
         ),
+        (
+            "fig10_cumulative_events",
+            Chart {
+                title: "Events so far against time: relative, fixed and periodic rules (Tc = 3 s)".into(),
+                x_label: "t (s)".into(),
+                y_label: "events sent (count)".into(),
+                series: [(tc3, GREEN, "relative"), (fixed, PURPLE, "fixed"), (periodic, GREY, "periodic")]
+                    .into_iter()
+                    .map(|(r, colour, rule)| {
+                        Series::new(
+                            format!("{rule} ({} events)", r.summary.events),
+                            r.cumulative_events(),
+                            Style::Step,
+                            colour,
+                        )
+                    })
+                    .collect(),
+                ..Default::default()
+            },
+        ),
     ];
     let mut written = Vec::new();
     for (stem, chart) in figs {
@@ -231,11 +277,8 @@ fn report_md(out: &Path, records: bool, tc3: &Run, tc6: &Run, fixed: &Run, figur
     let rms = |s: &Summary| s.z1_after_2tc_deg.rms.map_or("n/a".into(), |v| format!("{v:.4}°"));
     let mut o = String::new();
     let _ = writeln!(o, "# The paper's Section 3, reproduced by the in-process reference run\n");
-    let _ = writeln!(
-        o,
-        "Generated by `cargo run --release -p report -- --out {}`. Every number below was computed by",
-        out.display()
-    );
+    let _ = writeln!(o, "Generated by `{}`. Every number below was computed by", command_line());
+    let _ = out;
     let _ = writeln!(
         o,
         "that command from `config/paper-tc3.toml`, `config/paper-tc6.toml` and `config/fixed-threshold.toml`"
@@ -329,6 +372,36 @@ fn report_md(out: &Path, records: bool, tc3: &Run, tc6: &Run, fixed: &Run, figur
     let _ = writeln!(o, "## Figures\n");
     for (stem, title) in figures {
         let _ = writeln!(o, "### {title}\n\n![{title}]({stem}.png)\n\n([SVG]({stem}.svg))\n");
+    }
+    o
+}
+
+/// The command this report was made with, as run (shell-quoted where needed).
+fn command_line() -> String {
+    std::env::args()
+        .map(|a| {
+            if a.is_empty() || a.contains(|c: char| c.is_whitespace() || "'\"$`\\".contains(c)) {
+                format!("'{}'", a.replace('\'', "'\\''"))
+            } else {
+                a
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// The scenario files as they were, so the report can be reproduced from itself.
+fn reproduce_md(runs: &[Run]) -> String {
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
+        "## Reproducing this report
+"
+    );
+    let _ = writeln!(o, "The command: `{}`, with these scenario files as they were read:\n", command_line());
+    for r in runs {
+        let text = std::fs::read_to_string(&r.path).unwrap_or_else(|e| format!("# could not read it again: {e}\n"));
+        let _ = writeln!(o, "`{}`:\n\n```toml\n{}```\n", r.path.display(), text);
     }
     o
 }

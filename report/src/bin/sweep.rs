@@ -26,7 +26,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     if axes.len() == 2 && axes[0].param == axes[1].param {
         anyhow::bail!("--param: the two parameters must differ");
     }
-    let mut base = RawScenario::from_file(&args.config)?;
+    let mut base = RawScenario::from_file(&protocol::config::find(&args.config)?)?;
     base.apply(&args.overrides);
 
     let bar = ProgressBar::new(sweep::grid_size(&axes) as u64 + 1);
@@ -74,7 +74,13 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let xy = |r: &sweep::PointResult| (r.events as f64, r.rms_after_2tc_deg);
     let mut front: Vec<(f64, f64)> = results.iter().filter(|r| r.on_front).map(xy).collect();
     front.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let names: Vec<&str> = axes.iter().map(|a| a.param.name()).collect();
+    let names: Vec<String> = axes
+        .iter()
+        .map(|a| {
+            let (lo, hi) = a.values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));
+            format!("{} {lo}–{hi} {}", a.param.name(), a.param.unit())
+        })
+        .collect();
     let chart = Chart {
         title: format!("Events against tracking error, sweep over {}", names.join(" × ")),
         x_label: "events in the run".into(),
@@ -114,8 +120,9 @@ struct Args {
     config: PathBuf,
     #[command(flatten)]
     overrides: protocol::Overrides,
-    /// NAME=START:END:COUNT or NAME=V1,V2,... with NAME one of nu, r1, m (fixed
-    /// threshold, N·m; use with --rule fixed), tc (s), r_bar1 (N·m). Once or twice.
+    /// NAME=START:END:COUNT or NAME=V1,V2,... with NAME one of nu (ν, the relative
+    /// threshold's slope, dimensionless), r1 (its offset, N·m), m (the fixed threshold,
+    /// N·m; use with --rule fixed), tc (Tc, s), r_bar1 (r̄1, N·m). Once or twice.
     #[arg(long, required = true, value_name = "SPEC")]
     param: Vec<String>,
     /// Directory for sweep.csv, sweep.png and sweep.svg
