@@ -63,6 +63,7 @@ fn report_writes_figures_records_and_the_comparison() {
         "fig7_theta",
         "fig8_intervals",
         "fig9_fixed_vs_relative",
+        "fig10_cumulative_events",
     ] {
         let (w, h, colours) = png_info(&dir.path().join(format!("{fig}.png")));
         assert_eq!((w, h), report::chart::SIZE, "{fig}");
@@ -71,16 +72,17 @@ fn report_writes_figures_records_and_the_comparison() {
         assert!(svg.contains("<svg") && svg.contains("</svg>"), "{fig}.svg");
         assert!(md.contains(&format!("({fig}.png)")), "REPORT.md does not show {fig}");
     }
-    for run in ["tc3", "tc6", "fixed"] {
+    for run in ["tc3", "tc6", "fixed", "periodic"] {
         let d = dir.path().join(run);
         let summary: monitor::Summary =
             serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
         assert_eq!(summary.ticks, 13_000);
         let counts = mcap_counts(&d.join("run.mcap"));
-        assert_eq!(counts.len(), 3, "{run}: channels {counts:?}");
+        assert_eq!(counts.len(), 4, "{run}: channels {counts:?}");
         assert_eq!(counts["arm/plant/state"], summary.ticks);
         assert_eq!(counts["arm/controller/command"], summary.ticks);
         assert_eq!(counts["arm/gate/actuation"], summary.events);
+        assert_eq!(counts["arm/records/events"], summary.events);
         let events = csv::Reader::from_path(d.join("events.csv")).unwrap().records().count() as u64;
         assert_eq!(events, summary.events, "{run}: events.csv rows");
         let trace = csv::Reader::from_path(d.join("trace.csv")).unwrap().records().count() as u64;
