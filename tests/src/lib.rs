@@ -398,14 +398,16 @@ pub fn reference(args: &[&str]) -> Result<(Summary, String)> {
 }
 
 /// Messages per topic in an MCAP file, read back with the `mcap` crate; every message
-/// must be a JSON object.
+/// must be a JSON object, and every sample of a service (not the recorder's derived
+/// `arm/records/*` channels) must carry its `seq`.
 pub fn mcap_counts(path: &Path) -> Result<std::collections::BTreeMap<String, u64>> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut counts = std::collections::BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes).map_err(|e| format!("{}: {e}", path.display()))? {
         let m = m.map_err(|e| format!("{}: {e}", path.display()))?;
         let v: serde_json::Value = serde_json::from_slice(&m.data).map_err(|e| format!("message not JSON: {e}"))?;
-        if !v.is_object() || v.get("seq").is_none() {
+        let derived = m.channel.topic.starts_with("arm/records/");
+        if !v.is_object() || (!derived && v.get("seq").is_none()) {
             return Err(format!("message on {} without seq: {v}", m.channel.topic));
         }
         if m.channel.schema.as_ref().is_none_or(|s| s.encoding != "jsonschema") {

@@ -109,3 +109,19 @@ fn a_killed_driver_leaves_the_servo_to_its_watchdog() {
     assert!(out.stderr.contains("plant died (killed by signal 9"), "{}", out.stderr);
     stack.assert_clean();
 }
+
+/// Ctrl-C mid-run: the driver's safe stop turns the torque off over the bus, so the
+/// servo is not left to its watchdog.
+#[test]
+fn an_interrupted_run_turns_the_torque_off() {
+    let stack = servo_stack("dxlint", "", "10");
+    let mut running = stack.spawn().unwrap();
+    running.wait_for_stderr("monitor: t", BOUND).unwrap();
+    running.signal(libc::SIGINT);
+    let out = running.wait(BOUND).unwrap();
+    out.expect_code(130, "an interrupted run");
+    assert!(out.stderr.contains("dxl-emulator: the driver exited"), "{}", out.stderr);
+    assert!(!out.stderr.contains("WARNING"), "the torque stayed on:\n{}", out.stderr);
+    assert!(!out.stderr.contains("the Bus Watchdog stopped"), "the driver did not stop it:\n{}", out.stderr);
+    stack.assert_clean();
+}
