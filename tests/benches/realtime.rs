@@ -1,0 +1,195 @@
+//! The stack's timing against what the machine allows, measured side by side in one
+//! invocation, in alternating rounds (the machine is shared; only ratios measured
+//! together hold):
+//!
+//! - cyclictest (rt-tests) on the loop's CPU at the plant's policy and priority: the
+//!   wake-up lateness anchor for the tick jitter;
+//! - `arm-ring` paced at 1 ms: three processes pass a sample A → B → C → A over the
+//!   stack's services and QoS with no control work, at the stack's placement and
+//!   priorities: the anchor for state → plant latency;
+//! - `arm-ring` unpaced: the anchor for the stepped clock's time per tick;
+//! - the stack, realtime (10 s) and stepped (20 s), at launch.sh's defaults.
+//!
+//! `cargo bench -p tests --bench realtime` (ARM_RT_ROUNDS, default 3)
+
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use tests::{binaries, unique_domain, Stack};
+
+#[derive(Debug, Default, Clone)]
+struct Round {
+    cyclic: Option<(f64, f64, f64, u64)>, // p50, p99, max µs, over 500 µs
+    ring_paced: Option<(f64, f64, f64)>,  // latency p50, p99, max µs
+    ring_unpaced_us: Option<f64>,
+    stack_jitter: Option<(f64, f64, u64)>, // p50, p99 µs, missed
+    stack_latency: Option<(f64, f64)>,     // state → plant p50, p99 µs
+    stepped_us: Option<f64>,
+}
+
+const TICKS: u64 = 10_000;
+
+fn cyclictest() -> Option<(f64, f64, f64, u64)> {
+    let out = Command::new("cyclictest")
+        .args(["-m", "-p", "50", "-i", "1000", "-a", "1", "-l", &TICKS.to_string(), "-q", "-h", "2000"])
+        .output()
+        .ok()?;
+    if !out.status.success() {
+        return None;
+    }
+    // Histogram lines: "<µs> <count>"; then "# Histogram Overflows: n" and "# Max Latencies: m".
+    let text = String::from_utf8_lossy(&out.stdout);
+    let mut bins: Vec<(u64, u64)> = Vec::new();
+    let (mut overflow, mut max) = (0u64, 0f64);
+    for line in text.lines() {
+        if let Some(rest) = line.strip_prefix("# Histogram Overflows:") {
+            overflow = rest.split_whitespace().next().and_then(|v| v.parse().ok()).unwrap_or(0);
+        } else if let Some(rest) = line.strip_prefix("# Max Latencies:") {
+            max = rest.split_whitespace().next().and_then(|v| v.parse().ok()).unwrap_or(0.0);
+        } else if !line.starts_with('#') {
+            let mut f = line.split_whitespace();
+            if let (Some(a), Some(b)) = (f.next().and_then(|v| v.parse().ok()), f.next().and_then(|v| v.parse().ok())) {
+                bins.push((a, b));
+            }
+        }
+    }
+    let total: u64 = bins.iter().map(|b| b.1).sum::<u64>() + overflow;
+    let at = |q: f64| {
+        let want = (total as f64 * q).ceil() as u64;
+        let mut seen = 0;
+        for &(us, n) in &bins {
+            seen += n;
+            if seen >= want {
+                return us as f64;
+            }
+        }
+        max
+    };
+    let over_half_period: u64 = bins.iter().filter(|b| b.0 > 500).map(|b| b.1).sum::<u64>() + overflow;
+    Some((at(0.5), at(0.99), max, over_half_period))
+}
+
+fn spawn(cmd: &mut Command) -> Option<Child> {
+    cmd.stdout(Stdio::piped()).stderr(Stdio::null()).spawn().ok()
+}
+
+/// One ring run at the stack's placement: A on CPU 1 at FIFO 50, B 51, C 52.
+fn ring(period_us: u64, rounds: u64) -> Option<Vec<(String, String)>> {
+    let bin = binaries().ok()?.join("arm-ring");
+    let domain = unique_domain("ring");
+    let role = |r: &str, prio: &str| {
+        let mut c = Command::new("taskset");
+        c.args(["-c", "1", "chrt", "-f", prio]).arg(&bin).args(["--domain", &domain, "--role", r]);
+        c
+    };
+    let b = spawn(&mut role("b", "51"))?;
+    let c = spawn(&mut role("c", "52"))?;
+    let a = role("a", "50").args(["--rounds", &rounds.to_string(), "--period-us", &period_us.to_string()]).output().ok();
+    for mut child in [b, c] {
+        let _ = child.wait();
+    }
+    // The domain's management file is the launcher's to remove; here it is ours.
+    if let Ok(entries) = std::fs::read_dir("/dev/shm") {
+        for e in entries.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&format!("{domain}_")) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+    let a = a?;
+    if !a.status.success() {
+        return None;
+    }
+    Some(
+        String::from_utf8_lossy(&a.stdout)
+            .lines()
+            .filter_map(|l| l.split_once(' ').map(|(k, v)| (k.to_owned(), v.to_owned())))
+            .collect(),
+    )
+}
+
+fn three(v: &str) -> Option<(f64, f64, f64)> {
+    let f: Vec<f64> = v.split_whitespace().filter_map(|x| x.parse().ok()).collect();
+    (f.len() == 3).then(|| (f[0], f[1], f[2]))
+}
+
+fn stack_realtime() -> Option<((f64, f64, u64), (f64, f64))> {
+    let stack = Stack::new("rtbench").ok()?.builtin_plant().args(["--duration", &(TICKS as f64 / 1000.0).to_string()]);
+    let run = stack.run(Duration::from_secs(120)).ok()?;
+    let rt = run.summary?.realtime?;
+    let j = rt.tick_jitter_us;
+    let l = rt.latency_state_to_plant_us;
+    Some(((j.p50_us?, j.p99_us?, rt.missed_deadlines), (l.p50_us?, l.p99_us?)))
+}
+
+fn stack_stepped() -> Option<f64> {
+    let stack = Stack::new("stbench").ok()?.builtin_plant().args(["--clock", "stepped", "--duration", "20"]);
+    let run = stack.run(Duration::from_secs(120)).ok()?;
+    let line = run.outcome.stderr.lines().find(|l| l.contains("ticks published in"))?.to_owned();
+    let ms: f64 = line.split("published in ").nth(1)?.split(" ms").next()?.parse().ok()?;
+    Some(ms * 1e3 / 20_000.0)
+}
+
+fn spread(v: Vec<f64>) -> String {
+    let mut v: Vec<f64> = v.into_iter().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return "-".into();
+    }
+    v.sort_by(f64::total_cmp);
+    format!("{:.1} / {:.1} / {:.1}", v[0], v[v.len() / 2], v[v.len() - 1])
+}
+
+fn main() {
+    let rounds: usize = std::env::var("ARM_RT_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(3);
+    binaries().expect("build the release binaries");
+    let have_cyclictest = Command::new("cyclictest").arg("--help").output().is_ok();
+    if !have_cyclictest {
+        println!("note: cyclictest (Debian package rt-tests) is not installed: its rows are skipped");
+    }
+    let mut all = Vec::new();
+    for r in 0..rounds {
+        let mut round = Round::default();
+        if have_cyclictest {
+            round.cyclic = cyclictest();
+        }
+        if let Some(kv) = ring(1000, TICKS) {
+            round.ring_paced = kv.iter().find(|(k, _)| k == "latency_us").and_then(|(_, v)| three(v));
+        }
+        if let Some(kv) = ring(0, 2 * TICKS) {
+            round.ring_unpaced_us = kv.iter().find(|(k, _)| k == "round_us_mean").and_then(|(_, v)| v.parse().ok());
+        }
+        if let Some((j, l)) = stack_realtime() {
+            round.stack_jitter = Some(j);
+            round.stack_latency = Some(l);
+        }
+        round.stepped_us = stack_stepped();
+        eprintln!("round {r}: {round:?}");
+        all.push(round);
+    }
+    let col = |f: &dyn Fn(&Round) -> Option<f64>| spread(all.iter().filter_map(f).collect());
+    println!("timing against the anchors, {rounds} alternating rounds, 1 kHz, {TICKS} ticks a run (min / median / max)");
+    println!("{:<52} {}", "cyclictest wake-up lateness p50, µs", col(&|r| r.cyclic.map(|c| c.0)));
+    println!("{:<52} {}", "cyclictest p99, µs", col(&|r| r.cyclic.map(|c| c.1)));
+    println!("{:<52} {}", "cyclictest late by more than h/2, per 10 000", col(&|r| r.cyclic.map(|c| c.3 as f64)));
+    println!("{:<52} {}", "stack tick jitter p50, µs", col(&|r| r.stack_jitter.map(|s| s.0)));
+    println!("{:<52} {}", "stack tick jitter p99, µs", col(&|r| r.stack_jitter.map(|s| s.1)));
+    println!("{:<52} {}", "stack missed deadlines (> h/2), per 10 000", col(&|r| r.stack_jitter.map(|s| s.2 as f64)));
+    println!("{:<52} {}", "raw ring paced, state → back p50, µs", col(&|r| r.ring_paced.map(|p| p.0)));
+    println!("{:<52} {}", "raw ring paced p99, µs", col(&|r| r.ring_paced.map(|p| p.1)));
+    println!("{:<52} {}", "stack state → plant receives p50, µs", col(&|r| r.stack_latency.map(|l| l.0)));
+    println!("{:<52} {}", "stack state → plant receives p99, µs", col(&|r| r.stack_latency.map(|l| l.1)));
+    println!("{:<52} {}", "raw ring unpaced, µs per round", col(&|r| r.ring_unpaced_us));
+    println!("{:<52} {}", "stack stepped, µs per tick", col(&|r| r.stepped_us));
+    println!("ratios, each from one round's own measurements:");
+    println!(
+        "{:<52} {}",
+        "tick jitter p99 / cyclictest p99 (target ≤ 1.5)",
+        col(&|r| Some(r.stack_jitter?.1 / r.cyclic?.1))
+    );
+    println!(
+        "{:<52} {}",
+        "state → plant p99 / paced ring p99 (target ≤ 1.2)",
+        col(&|r| Some(r.stack_latency?.1 / r.ring_paced?.1))
+    );
+    println!("{:<52} {}", "stepped per tick / unpaced ring per round", col(&|r| Some(r.stepped_us? / r.ring_unpaced_us?)));
+}
