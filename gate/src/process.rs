@@ -49,6 +49,7 @@ pub fn run(scenario: &Scenario, domain: &str, clock: Clock) -> Result<LoopEnd, S
     let mut gate = Gate::new(scenario);
     let safety = *scenario.safety();
     let theta_hat0 = scenario.controller().theta_hat0;
+    let mut writers_before_loss = 1u64;
     let (mut rejected, mut consecutive, mut safe_actions) = (0u64, 0u32, 0u64);
     let mut restart = if safety.restart_wait_s > 0.0 && clock == Clock::Realtime {
         Some(Restart {
@@ -64,7 +65,11 @@ pub fn run(scenario: &Scenario, domain: &str, clock: Clock) -> Result<LoopEnd, S
     };
     react(&[&wake], Some(WATCH_EVERY), || -> Result<Option<LoopEnd>, StackError> {
         while let Some(c) = commands.take()? {
-            if let Some(r) = restart.as_mut().filter(|r| r.waiting_since.is_some()) {
+            // A new controller is the first command of a new writer (the lost one's last
+            // commands may still be queued when the loss is seen).
+            let new_writer = commands.writers() > writers_before_loss;
+            if let Some(r) = restart.as_mut().filter(|r| r.waiting_since.is_some() && new_writer) {
+                writers_before_loss = commands.writers();
                 let lost_for = r.waiting_since.map_or(0.0, |t| t.elapsed().as_secs_f64());
                 eprintln!(
                     "gate: a new controller is sending (tick {}, {:.3} s after the loss): the next command is an event",
@@ -72,6 +77,9 @@ pub fn run(scenario: &Scenario, domain: &str, clock: Clock) -> Result<LoopEnd, S
                 );
                 r.waiting_since = None;
                 r.resume_pending = true;
+                // Whatever the lost controller's queued commands made it hold: the first
+                // decision for the new one is an event.
+                gate.restart();
                 watch.rewatch(NODE_CONTROLLER);
             }
             if c.is_end() {

@@ -210,6 +210,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     let h_s = scenario.h_s();
     let mut last_command_tick: Option<u64> = None;
     let mut awaiting: Option<Option<FaultSummary>> = None;
+    let mut writers_before_loss = 1u64;
     let mut restarts: Vec<RestartSummary> = Vec::new();
     // A silent plant (realtime): reported, and the run goes on when it does.
     // At least three drains: the monitor sees states in batches, one per drain.
@@ -278,7 +279,10 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
             record(Record::State(s));
         }
         while let Some(c) = r.command.take()? {
-            if let (Some(notice), false) = (awaiting.as_ref(), c.is_end()) {
+            // The resume is the first command of a new writer: the lost controller's last
+            // commands may still be queued when the loss is seen.
+            let new_writer = r.command.writers() > writers_before_loss;
+            if let (Some(notice), false, true) = (awaiting.as_ref(), c.is_end(), new_writer) {
                 let last = last_command_tick.unwrap_or(0);
                 let gap_ticks = c.tick.saturating_sub(last + 1);
                 eprintln!(
@@ -293,6 +297,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
                     plant_notice: notice.clone(),
                 });
                 awaiting = None;
+                writers_before_loss = r.command.writers();
                 watch.rewatch(NODE_CONTROLLER);
             }
             if !c.is_end() {

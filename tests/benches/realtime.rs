@@ -84,7 +84,8 @@ fn ring(period_us: u64, rounds: u64) -> Option<Vec<(String, String)>> {
     };
     let b = spawn(&mut role("b", "51"))?;
     let c = spawn(&mut role("c", "52"))?;
-    let a = role("a", "50").args(["--rounds", &rounds.to_string(), "--period-us", &period_us.to_string()]).output().ok();
+    let a =
+        role("a", "50").args(["--rounds", &rounds.to_string(), "--period-us", &period_us.to_string()]).output().ok();
     for mut child in [b, c] {
         let _ = child.wait();
     }
@@ -167,7 +168,9 @@ fn main() {
         all.push(round);
     }
     let col = |f: &dyn Fn(&Round) -> Option<f64>| spread(all.iter().filter_map(f).collect());
-    println!("timing against the anchors, {rounds} alternating rounds, 1 kHz, {TICKS} ticks a run (min / median / max)");
+    println!(
+        "timing against the anchors, {rounds} alternating rounds, 1 kHz, {TICKS} ticks a run (min / median / max)"
+    );
     println!("{:<52} {}", "cyclictest wake-up lateness p50, µs", col(&|r| r.cyclic.map(|c| c.0)));
     println!("{:<52} {}", "cyclictest p99, µs", col(&|r| r.cyclic.map(|c| c.1)));
     println!("{:<52} {}", "cyclictest late by more than h/2, per 10 000", col(&|r| r.cyclic.map(|c| c.3 as f64)));
@@ -191,5 +194,9 @@ fn main() {
         "state → plant p99 / paced ring p99 (target ≤ 1.2)",
         col(&|r| Some(r.stack_latency?.1 / r.ring_paced?.1))
     );
-    println!("{:<52} {}", "stepped per tick / unpaced ring per round", col(&|r| Some(r.stepped_us? / r.ring_unpaced_us?)));
+    println!(
+        "{:<52} {}",
+        "stepped per tick / unpaced ring per round",
+        col(&|r| Some(r.stepped_us? / r.ring_unpaced_us?))
+    );
 }

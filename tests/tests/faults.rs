@@ -199,15 +199,21 @@ fn a_killed_controller_is_restarted_and_resumes_from_its_theta_hat() {
             .unwrap_or_else(|| panic!("no command at tick {tick}"))
     };
     assert_eq!(theta_at(r.resumed_at_tick), theta_at(r.last_command_tick));
-    // The plant held the safe torque (0, hold_s = 0) from its notice until the resume.
+    // Between the lost controller's last command and the resume, the actuator held the
+    // last torque (until the plant noticed: the stall and death bounds), then the safe
+    // torque (0, hold_s = 0); nothing else. The resume may come at the notice itself.
     let states = tests::mcap_messages(&mcap, "arm/plant/state").unwrap();
     let torque = |v: &serde_json::Value| v["torque_applied_nm"].as_f64().unwrap_or(f64::NAN);
-    let gap: Vec<f64> = states
+    let between: Vec<(u64, f64)> = states
         .iter()
-        .filter(|v| (notice.tick + 1..=r.resumed_at_tick).contains(&tests::field(v, "tick")))
-        .map(torque)
+        .map(|v| (tests::field(v, "tick"), torque(v)))
+        .filter(|(k, _)| (r.last_command_tick + 1..=r.resumed_at_tick).contains(k))
         .collect();
-    assert!(!gap.is_empty() && gap.iter().all(|&u| u == 0.0), "torques in the gap: {gap:?}");
+    assert!(!between.is_empty());
+    for &(k, u) in &between {
+        let allowed = if k <= notice.tick { u == notice.torque_held_nm } else { u == 0.0 };
+        assert!(allowed, "tick {k}: torque {u} (notice at {}: {notice:?})\n{}", notice.tick, run.outcome.stderr);
+    }
     // The gate's first decision for the new controller is an event.
     let events = tests::events_rows(&stack.out.path().join("events.csv")).unwrap();
     assert!(events.iter().any(|e| e.tick == r.resumed_at_tick), "no event at tick {}", r.resumed_at_tick);

@@ -79,7 +79,8 @@ fn forward<In: Sample, Out: Sample>(domain: &str, name: &str, make: fn(&In) -> O
 fn sleep_until(deadline_ns: u64) {
     let ts = libc::timespec { tv_sec: (deadline_ns / 1_000_000_000) as _, tv_nsec: (deadline_ns % 1_000_000_000) as _ };
     // SAFETY: a valid timespec; a null remainder is allowed with TIMER_ABSTIME.
-    while unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) } != 0 {}
+    while unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) } != 0 {
+    }
 }
 
 fn percentiles(mut v: Vec<u64>) -> String {
