@@ -114,7 +114,10 @@ fn three(v: &str) -> Option<(f64, f64, f64)> {
     (f.len() == 3).then(|| (f[0], f[1], f[2]))
 }
 
-fn stack_realtime() -> Option<((f64, f64, u64), (f64, f64))> {
+/// (tick jitter p50, p99 µs, missed), (state → plant p50, p99 µs).
+type RealtimeFigures = ((f64, f64, u64), (f64, f64));
+
+fn stack_realtime() -> Option<RealtimeFigures> {
     let stack = Stack::new("rtbench").ok()?.builtin_plant().args(["--duration", &(TICKS as f64 / 1000.0).to_string()]);
     let run = stack.run(Duration::from_secs(120)).ok()?;
     let rt = run.summary?.realtime?;
