@@ -235,6 +235,39 @@ pub struct Watch {
     every: Duration,
     last_check: Option<Instant>,
     last_list: Option<Instant>,
+    lister: Option<Lister>,
+}
+
+/// Lists the domain's nodes on a thread of its own, at SCHED_OTHER: a realtime loop
+/// process (SCHED_FIFO on the loop's CPU) must not spend a millisecond in `Node::list`,
+/// which would hold the plant's tick off that CPU.
+struct Lister {
+    ask: std::sync::mpsc::Sender<()>,
+    answers: std::sync::mpsc::Receiver<Result<NodeTable, StackError>>,
+    pending: bool,
+}
+
+impl Lister {
+    fn start(config: iceoryx2::config::Config) -> Option<Self> {
+        let (ask, asked) = std::sync::mpsc::channel::<()>();
+        let (answer, answers) = std::sync::mpsc::channel();
+        std::thread::Builder::new()
+            .name("node-list".into())
+            .spawn(move || {
+                // SAFETY: sched_setscheduler on the calling thread with a valid parameter.
+                unsafe {
+                    let param = libc::sched_param { sched_priority: 0 };
+                    libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
+                }
+                while asked.recv().is_ok() {
+                    if answer.send(NodeTable::read_config(&config)).is_err() {
+                        return;
+                    }
+                }
+            })
+            .ok()?;
+        Some(Self { ask, answers, pending: false })
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -278,6 +311,7 @@ impl Watch {
             every,
             last_check: None,
             last_list: None,
+            lister: None,
         }
     }
 
@@ -320,9 +354,24 @@ impl Watch {
         }
         self.last_check = Some(Instant::now());
         let unseen = self.peers.iter().any(|p| p.pid.is_none() && !p.ended);
+        // The list is read off the loop (see [`Lister`]); its answer is taken at a later look.
+        if let Some(table) = self.lister.as_mut().and_then(|l| l.answers.try_recv().ok()) {
+            if let Some(l) = self.lister.as_mut() {
+                l.pending = false;
+            }
+            self.learn(&table?);
+        }
         if unseen && self.last_list.is_none_or(|t| t.elapsed() >= LIST_EVERY) {
             self.last_list = Some(Instant::now());
-            self.learn(&NodeTable::read(stack)?);
+            if self.lister.is_none() {
+                self.lister = Lister::start(stack.config.clone());
+            }
+            match self.lister.as_mut() {
+                Some(l) if !l.pending => l.pending = l.ask.send(()).is_ok(),
+                Some(_) => {}
+                // No thread: list here.
+                None => self.learn(&NodeTable::read(stack)?),
+            }
         }
         for p in &self.peers {
             if let (Some(pid), false) = (p.pid, p.ended) {

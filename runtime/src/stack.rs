@@ -12,6 +12,26 @@ use crate::ports::{Reader, Writer};
 
 pub use protocol::services::StackError;
 
+/// Realtime loop processes lock their memory (`mlockall`, current and future pages, as
+/// cyclictest's `-m`), before they map any shared memory: no tick then waits on a page
+/// fault, the first ones included. `ARM_MLOCK=0` turns it off (to measure what it buys).
+/// Once per process; a refusal (no CAP_IPC_LOCK, a low RLIMIT_MEMLOCK) is a warning.
+fn lock_memory(name: &str) {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        if std::env::var("ARM_MLOCK").is_ok_and(|v| v == "0") {
+            return;
+        }
+        // SAFETY: mlockall has no memory-safety preconditions.
+        if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+            eprintln!(
+                "{name}: warning: mlockall failed ({}): ticks may wait on page faults",
+                std::io::Error::last_os_error()
+            );
+        }
+    });
+}
+
 /// One process's node in a domain, with the stack's clock (which sets the QoS).
 pub struct Stack {
     pub node: Node<ipc::Service>,
@@ -27,6 +47,11 @@ impl Stack {
         // iceoryx2 warns when it cleans up after a peer that has just exited; our own
         // errors say what failed. IOX2_LOG_LEVEL=Info (or Debug) shows its messages again.
         set_log_level_from_env_or(LogLevel::Error);
+        if clock == Clock::Realtime
+            && [services::NODE_PLANT, services::NODE_CONTROLLER, services::NODE_GATE].contains(&name)
+        {
+            lock_memory(name);
+        }
         let config = domain_config(domain)?;
         let node_name: NodeName = name.try_into().map_err(StackError::on(format!("node name {name:?}")))?;
         let node = NodeBuilder::new()
