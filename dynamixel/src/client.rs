@@ -36,6 +36,8 @@ pub struct BusStats {
     pub packets_read: u64,
     pub bytes_read: u64,
     pub retries: u64,
+    /// Attempts without their reply in time: silence, or only a late reply to an
+    /// earlier attempt.
     pub timeouts: u64,
     pub crc_errors: u64,
     /// Status packets with an error number (the instruction was refused).
@@ -143,6 +145,18 @@ impl Servo {
                     let (error, alert, reply) = (status.error(), status.alert(), status.parameters().to_vec());
                     self.stats.packets_read += 1;
                     self.stats.bytes_read += status_bytes(reply.len());
+                    // A status with fewer parameters than this instruction's reply is the late
+                    // answer to an earlier attempt (status packets do not say what they
+                    // answer): not this reply. Counted with the timeouts, and retried.
+                    if StatusError::from_byte(error).is_none() && reply.len() < reply_params {
+                        self.stats.timeouts += 1;
+                        timeouts += 1;
+                        last = format!(
+                            "a late reply to an earlier attempt ({} bytes, {reply_params} expected)",
+                            reply.len()
+                        );
+                        continue;
+                    }
                     let _ = self.stats.round_trip_us.record(start.elapsed().as_micros().max(1) as u64);
                     if let Some(e) = StatusError::from_byte(error) {
                         self.stats.status_errors += 1;
