@@ -44,6 +44,7 @@ pub struct DynamixelArm {
     limit_units: i16,
     zero_pulse: i64,
     torque_on: bool,
+    watchdog_ms: u32,
 }
 
 /// A bus error in words (the host names the driver: "dynamixel id 1 on /dev/ttyUSB0").
@@ -95,6 +96,7 @@ impl DynamixelArm {
             limit_units: limit_units as i16,
             zero_pulse: p.zero_position_pulse,
             torque_on: false,
+            watchdog_ms: p.watchdog_ms,
         };
         arm.read_state()?;
         let e = |what: &'static str| fail(what, port, id);
@@ -151,11 +153,22 @@ impl Driver for DynamixelArm {
         if clamped {
             self.servo.stats.clamped += 1;
         }
-        self.servo.write(Kind::GoalWrite, table::GOAL_CURRENT, &units.to_le_bytes()).map_err(fail(
-            "writing Goal Current",
-            &self.port,
-            self.servo.id,
-        ))
+        match self.servo.write(Kind::GoalWrite, table::GOAL_CURRENT, &units.to_le_bytes()) {
+            // Goal Current refuses writes after the Bus Watchdog fired: say that.
+            Err(BusError::Refused(e)) if e == table::StatusError::DataRangeError.name() => {
+                let fired = self.servo.read_u8(table::BUS_WATCHDOG).is_ok_and(|w| w == 255);
+                Err(DriverError(if fired {
+                    format!(
+                        "writing Goal Current: the servo's Bus Watchdog has stopped it: no packet reached it for \
+                         longer than dynamixel.watchdog_ms = {} ms (the host stalled)",
+                        self.watchdog_ms
+                    )
+                } else {
+                    format!("writing Goal Current {units}: the servo refused it: {e}")
+                }))
+            }
+            other => other.map_err(fail("writing Goal Current", &self.port, self.servo.id)),
+        }
     }
 
     fn safe_stop(&mut self, reason: &StopReason) {

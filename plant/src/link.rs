@@ -33,7 +33,9 @@ pub struct StackLink {
     intake: Option<IntakeThread>,
     watch: Watch,
     restart_controller: bool,
-    bus: Option<Writer<protocol::messages::PlantBus>>,
+    /// Opened before tick 0 (opening ports mid-run would hold a tick up), used only by
+    /// drivers with a bus.
+    bus: Writer<protocol::messages::PlantBus>,
     last: Option<PlantState>,
 }
 
@@ -45,6 +47,7 @@ impl StackLink {
         let stack = Stack::join(domain, NODE_PLANT, clock)?;
         let state = stack.writer::<PlantState>()?;
         let fault = stack.writer::<PlantFault>()?;
+        let stack_bus = stack.writer::<protocol::messages::PlantBus>()?;
         let tick_done = stack.listener(GATE_TICK_DONE)?;
         // Stepped: the tick loop drains actuations itself, after the gate's tick-done, so
         // the run is deterministic.
@@ -61,7 +64,7 @@ impl StackLink {
             intake: None,
             watch: Watch::new(&LOOP_PEERS, WATCH_EVERY),
             restart_controller,
-            bus: None,
+            bus: stack_bus,
             last: None,
         })
     }
@@ -210,12 +213,7 @@ impl Link for StackLink {
     }
 
     fn publish_bus(&mut self, bus: protocol::messages::PlantBus) -> Result<(), HostError> {
-        if self.bus.is_none() {
-            self.bus = Some(self.stack.writer::<protocol::messages::PlantBus>()?);
-        }
-        if let Some(w) = &mut self.bus {
-            w.send(bus)?;
-        }
+        self.bus.send(bus)?;
         Ok(())
     }
 }

@@ -128,3 +128,24 @@ fn an_interrupted_run_turns_the_torque_off() {
     assert!(!out.stderr.contains("the Bus Watchdog stopped"), "the driver did not stop it:\n{}", out.stderr);
     stack.assert_clean();
 }
+
+/// A driver stopped for longer than the Bus Watchdog (SIGSTOP, 300 ms against 100 ms):
+/// the servo stops by itself, and when the driver comes back its next Goal Current is
+/// refused, which it names as the watchdog's doing; the run ends on the fault.
+#[test]
+fn a_stalled_driver_is_stopped_by_the_servo_watchdog_and_says_so() {
+    let stack = servo_stack("dxlstall", "", "6");
+    let mut running = stack.spawn().unwrap();
+    running.wait_for_stderr("monitor: t", BOUND).unwrap();
+    let driver = tests::pid_of(&stack.domain, "plant-dynamixel").expect("the driver runs");
+    // SAFETY: kill(2) on a process this test's stack started.
+    unsafe { libc::kill(driver, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(300)); // the stall itself is what is tested
+    unsafe { libc::kill(driver, libc::SIGCONT) };
+    let out = running.wait(BOUND).unwrap();
+    out.expect_code(1, "a run whose servo's watchdog fired");
+    assert!(out.stderr.contains("the servo's Bus Watchdog has stopped it"), "{}", out.stderr);
+    let f = stack.finish(out).summary.expect("summary").fault.expect("the fault record");
+    assert_eq!(f.kind, "driver-failed");
+    stack.assert_clean();
+}
