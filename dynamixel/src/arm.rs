@@ -47,8 +47,9 @@ pub struct DynamixelArm {
     watchdog_ms: u32,
 }
 
-/// A bus error in words (the host names the driver: "dynamixel id 1 on /dev/ttyUSB0").
-fn fail<'a>(what: &'a str, _port: &'a str, _id: u8) -> impl Fn(BusError) -> DriverError + 'a {
+/// A bus error in words, saying what was being done (the host names the driver:
+/// "dynamixel id 1 on /dev/ttyUSB0").
+fn fail(what: &str) -> impl Fn(BusError) -> DriverError + '_ {
     move |e| DriverError(format!("{what}: {e}"))
 }
 
@@ -58,7 +59,10 @@ impl DynamixelArm {
     /// reads the first state, arms the Bus Watchdog, and only then enables torque.
     pub fn open(p: &DynamixelParams, port: &str) -> Result<Self, DriverError> {
         let id = p.id;
-        let e = |what: &'static str| fail(what, port, id);
+        // Before tick 0 nothing names the driver yet: these errors name the servo.
+        let e = |what: &'static str| {
+            move |err: BusError| DriverError(format!("dynamixel id {id} on {port}: {what}: {err}"))
+        };
         let mut servo =
             Servo::open(port, p.baud_rate, id, Duration::from_secs_f64(p.reply_timeout_ms / 1e3), p.retries)
                 .map_err(e("opening the port"))?;
@@ -99,7 +103,6 @@ impl DynamixelArm {
             watchdog_ms: p.watchdog_ms,
         };
         arm.read_state()?;
-        let e = |what: &'static str| fail(what, port, id);
         arm.servo.write(Kind::Other, table::GOAL_CURRENT, &0i16.to_le_bytes()).map_err(e("zero Goal Current"))?;
         let units = (p.watchdog_ms / table::WATCHDOG_UNIT_MS) as u8;
         arm.servo.write(Kind::Other, table::BUS_WATCHDOG, &[units]).map_err(e("arming the Bus Watchdog"))?;
@@ -110,11 +113,7 @@ impl DynamixelArm {
 
     fn read_state(&mut self) -> Result<JointState, DriverError> {
         let (address, len) = table::STATE_BLOCK;
-        let b = self.servo.read(Kind::StateRead, address, len).map_err(fail(
-            "reading the state",
-            &self.port,
-            self.servo.id,
-        ))?;
+        let b = self.servo.read(Kind::StateRead, address, len).map_err(fail("reading the state"))?;
         let velocity = i32::from_le_bytes([b[2], b[3], b[4], b[5]]);
         let position = i32::from_le_bytes([b[6], b[7], b[8], b[9]]);
         Ok(JointState {
@@ -151,7 +150,7 @@ impl Driver for DynamixelArm {
     fn write(&mut self, torque_nm: f64) -> Result<(), DriverError> {
         let (units, clamped) = self.goal_units(torque_nm);
         if clamped {
-            self.servo.stats.clamped += 1;
+            self.servo.stats.counts.clamped += 1;
         }
         match self.servo.write(Kind::GoalWrite, table::GOAL_CURRENT, &units.to_le_bytes()) {
             // Goal Current refuses writes after the Bus Watchdog fired: say that.
@@ -167,7 +166,7 @@ impl Driver for DynamixelArm {
                     format!("writing Goal Current {units}: the servo refused it: {e}")
                 }))
             }
-            other => other.map_err(fail("writing Goal Current", &self.port, self.servo.id)),
+            other => other.map_err(fail("writing Goal Current")),
         }
     }
 
@@ -198,7 +197,7 @@ impl Driver for DynamixelArm {
     }
 
     fn bus_stats(&self) -> Option<protocol::messages::PlantBus> {
-        Some(crate::bus_sample(&self.servo.stats))
+        Some(self.servo.stats.sample())
     }
 }
 

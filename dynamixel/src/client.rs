@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 use dynamixel2::{Bus, InvalidMessage, ReadError};
 use hdrhistogram::Histogram;
+use protocol::messages::PlantBus;
 
 use crate::table::{self, instruction, HardwareError, StatusError, ALERT};
 
@@ -26,42 +27,44 @@ pub enum Kind {
     Other,
 }
 
-/// The bus traffic of a run.
+/// The bus traffic of a run: the counters as the plant publishes them (`ArmPlantBus`:
+/// answered transactions per [`Kind`], packets and bytes each way, retries, timeouts,
+/// CRC errors, refusals, clamps), and the round trip of each answered transaction, µs.
 #[derive(Debug, Clone)]
 pub struct BusStats {
-    /// Transactions that got their reply, per [`Kind`] (state reads, goal writes, others).
-    pub done: [u64; 3],
-    pub packets_written: u64,
-    pub bytes_written: u64,
-    pub packets_read: u64,
-    pub bytes_read: u64,
-    pub retries: u64,
-    /// Attempts without their reply in time: silence, or only a late reply to an
-    /// earlier attempt.
-    pub timeouts: u64,
-    pub crc_errors: u64,
-    /// Status packets with an error number (the instruction was refused).
-    pub status_errors: u64,
-    /// Goal currents clamped to the Current Limit.
-    pub clamped: u64,
-    /// Round trip of each answered transaction, µs.
+    pub counts: PlantBus,
     pub round_trip_us: Histogram<u64>,
 }
 
 impl Default for BusStats {
     fn default() -> Self {
         Self {
-            done: [0; 3],
-            packets_written: 0,
-            bytes_written: 0,
-            packets_read: 0,
-            bytes_read: 0,
-            retries: 0,
-            timeouts: 0,
-            crc_errors: 0,
-            status_errors: 0,
-            clamped: 0,
-            round_trip_us: Histogram::new_with_bounds(1, 10_000_000, 3).unwrap_or_else(|_| Histogram::new(3).unwrap()),
+            counts: PlantBus::default(),
+            // Constant, valid bounds: 1 µs to 10 s at 3 significant digits.
+            round_trip_us: Histogram::new_with_bounds(1, 10_000_000, 3).expect("valid histogram bounds"),
+        }
+    }
+}
+
+impl BusStats {
+    fn answered(&mut self, kind: Kind) {
+        let c = &mut self.counts;
+        match kind {
+            Kind::StateRead => c.state_reads += 1,
+            Kind::GoalWrite => c.goal_writes += 1,
+            Kind::Other => c.other += 1,
+        }
+    }
+
+    /// The counters with the round-trip percentiles, as the plant publishes them.
+    pub fn sample(&self) -> PlantBus {
+        let h = &self.round_trip_us;
+        let q = |p: f64| if h.is_empty() { 0.0 } else { h.value_at_quantile(p) as f64 };
+        PlantBus {
+            round_trip_p50_us: q(0.5),
+            round_trip_p99_us: q(0.99),
+            round_trip_max_us: if h.is_empty() { 0.0 } else { h.max() as f64 },
+            ..self.counts
         }
     }
 }
@@ -132,24 +135,24 @@ impl Servo {
         let mut last = String::new();
         for attempt in 0..=self.retries {
             if attempt > 0 {
-                self.stats.retries += 1;
+                self.stats.counts.retries += 1;
             }
             let start = Instant::now();
             self.bus
                 .write_instruction(self.id, instr, params.len(), |buf| buf.copy_from_slice(params))
                 .map_err(|e| BusError::Io(format!("writing to the bus: {e}")))?;
-            self.stats.packets_written += 1;
-            self.stats.bytes_written += instruction_bytes(params.len());
+            self.stats.counts.packets_written += 1;
+            self.stats.counts.bytes_written += instruction_bytes(params.len());
             match self.bus.read_status_response_deadline(start + wait) {
                 Ok(status) => {
                     let (error, alert, reply) = (status.error(), status.alert(), status.parameters().to_vec());
-                    self.stats.packets_read += 1;
-                    self.stats.bytes_read += status_bytes(reply.len());
+                    self.stats.counts.packets_read += 1;
+                    self.stats.counts.bytes_read += status_bytes(reply.len());
                     // A status with fewer parameters than this instruction's reply is the late
                     // answer to an earlier attempt (status packets do not say what they
                     // answer): not this reply. Counted with the timeouts, and retried.
                     if StatusError::from_byte(error).is_none() && reply.len() < reply_params {
-                        self.stats.timeouts += 1;
+                        self.stats.counts.timeouts += 1;
                         timeouts += 1;
                         last = format!(
                             "a late reply to an earlier attempt ({} bytes, {reply_params} expected)",
@@ -159,30 +162,30 @@ impl Servo {
                     }
                     let _ = self.stats.round_trip_us.record(start.elapsed().as_micros().max(1) as u64);
                     if let Some(e) = StatusError::from_byte(error) {
-                        self.stats.status_errors += 1;
+                        self.stats.counts.status_errors += 1;
                         return Err(BusError::Refused(e.name()));
                     }
-                    self.stats.done[kind as usize] += 1;
+                    self.stats.answered(kind);
                     if alert {
                         return Err(BusError::Hardware(self.hardware_error()));
                     }
                     return Ok(reply);
                 }
                 Err(ReadError::Io(e)) if e.kind() == std::io::ErrorKind::TimedOut => {
-                    self.stats.timeouts += 1;
+                    self.stats.counts.timeouts += 1;
                     timeouts += 1;
                     last = format!("timed out after {} µs", wait.as_micros());
                 }
                 Err(ReadError::InvalidMessage(InvalidMessage::InvalidChecksum(e))) => {
-                    self.stats.packets_read += 1;
-                    self.stats.crc_errors += 1;
+                    self.stats.counts.packets_read += 1;
+                    self.stats.counts.crc_errors += 1;
                     crc += 1;
                     last = format!("CRC error ({e})");
                 }
                 Err(ReadError::MotorError(e)) => {
                     // dynamixel2 checks the error number itself (not the alert bit).
-                    self.stats.packets_read += 1;
-                    self.stats.status_errors += 1;
+                    self.stats.counts.packets_read += 1;
+                    self.stats.counts.status_errors += 1;
                     if has_alert(e.raw) {
                         return Err(BusError::Hardware(self.hardware_error()));
                     }

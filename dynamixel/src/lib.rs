@@ -10,30 +10,6 @@ pub mod table;
 
 pub use arm::DynamixelArm;
 
-/// The bus statistics as the sample the plant publishes.
-pub fn bus_sample(s: &client::BusStats) -> protocol::messages::PlantBus {
-    let h = &s.round_trip_us;
-    let q = |p: f64| if h.is_empty() { 0.0 } else { h.value_at_quantile(p) as f64 };
-    protocol::messages::PlantBus {
-        state_reads: s.done[client::Kind::StateRead as usize],
-        goal_writes: s.done[client::Kind::GoalWrite as usize],
-        other: s.done[client::Kind::Other as usize],
-        packets_written: s.packets_written,
-        bytes_written: s.bytes_written,
-        packets_read: s.packets_read,
-        bytes_read: s.bytes_read,
-        retries: s.retries,
-        timeouts: s.timeouts,
-        crc_errors: s.crc_errors,
-        status_errors: s.status_errors,
-        clamped: s.clamped,
-        round_trip_p50_us: q(0.5),
-        round_trip_p99_us: q(0.99),
-        round_trip_max_us: if h.is_empty() { 0.0 } else { h.max() as f64 },
-        ..Default::default()
-    }
-}
-
 /// A USB serial adapter's latency timer above 1 ms (FTDI's default is 16 ms, the U2D2's
 /// too) holds every reply that long: a 1 kHz loop needs 1. The kernel shows it at
 /// /sys/bus/usb-serial/devices/<tty>/latency_timer; None when it is 1 or not exposed.

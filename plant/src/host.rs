@@ -227,6 +227,24 @@ pub struct Fault {
     pub message: String,
 }
 
+impl Fault {
+    /// The record of this fault on arm/plant/fault: detected at run time `t_s`, the
+    /// torque `held` until the safe torque `safe_nm`.
+    fn record(&self, t_s: f64, held: f64, safe_nm: f64, flags: u32) -> PlantFault {
+        PlantFault {
+            tick: self.tick,
+            t_s,
+            detected_after_ns: self.detected_after_ns,
+            torque_held_nm: held,
+            safe_torque_nm: safe_nm,
+            kind: self.kind as u32,
+            process: fault_process_code(self.process),
+            flags,
+            ..Default::default()
+        }
+    }
+}
+
 /// What a finished host run reports.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HostReport {
@@ -326,15 +344,8 @@ fn driver_fault<L: Link>(
         "plant: FAULT at tick {} (t = {:.3} s): {message}; the safe torque {} N·m and the driver's safe stop follow",
         last.tick, last.t_s, safety.safe_torque_nm
     );
-    let record = PlantFault {
-        tick: last.tick,
-        t_s: last.t_s,
-        torque_held_nm: act.torque_nm,
-        safe_torque_nm: safety.safe_torque_nm,
-        kind: FaultKind::DriverFailed as u32,
-        process: fault_process_code(None),
-        ..Default::default()
-    };
+    let fault = Fault { kind: FaultKind::DriverFailed, process: None, tick: last.tick, detected_after_ns: 0, message };
+    let record = fault.record(last.t_s, act.torque_nm, safety.safe_torque_nm, 0);
     if let Err(e) = link.publish_fault(record).and_then(|()| link.publish_end(last)) {
         eprintln!("plant: publishing the fault failed: {e}");
     }
@@ -345,13 +356,7 @@ fn driver_fault<L: Link>(
         actuations_rejected: act.rejected,
         actuations_clamped: act.clamped,
         missed_deadlines: last.missed_deadlines,
-        fault: Some(Fault {
-            kind: FaultKind::DriverFailed,
-            process: None,
-            tick: last.tick,
-            detected_after_ns: 0,
-            message,
-        }),
+        fault: Some(fault),
         restarts: 0,
     }
 }
@@ -543,16 +548,7 @@ fn run_loop<D: Driver + 'static, L: Link>(
                                  safe torque {} N·m, and waiting up to {} s (safety.restart_wait_s) for a restarted controller",
                                 f.message, safety.hold_s, safety.safe_torque_nm, safety.restart_wait_s
                             );
-                            link.publish_fault(PlantFault {
-                                tick: k,
-                                t_s: t,
-                                torque_held_nm: held,
-                                safe_torque_nm: safety.safe_torque_nm,
-                                kind: f.kind as u32,
-                                process: fault_process_code(f.process),
-                                flags: FLAG_AWAITING_RESTART,
-                                ..Default::default()
-                            })?;
+                            link.publish_fault(f.record(t, held, safety.safe_torque_nm, FLAG_AWAITING_RESTART))?;
                             recovery = Some(Recovery {
                                 lost,
                                 tick: k,
@@ -642,16 +638,7 @@ fn run_loop<D: Driver + 'static, L: Link>(
             safety.hold_s,
             safety.safe_torque_nm
         );
-        link.publish_fault(PlantFault {
-            tick: f.tick,
-            t_s: scenario.time_of_tick(f.tick),
-            detected_after_ns: f.detected_after_ns,
-            torque_held_nm: held,
-            safe_torque_nm: safety.safe_torque_nm,
-            kind: f.kind as u32,
-            process: fault_process_code(f.process),
-            ..Default::default()
-        })?;
+        link.publish_fault(f.record(scenario.time_of_tick(f.tick), held, safety.safe_torque_nm, 0))?;
     } else if clock == Clock::Realtime && n > 0 {
         // Count the last tick's actuation too: wait (bounded) until the gate has decided it.
         let wake = link.wait_tick_done(true, options.step_timeout)?;

@@ -6,7 +6,7 @@ use gate::Gate;
 use monitor::records::TickRecord;
 use monitor::summary::FinalState;
 use monitor::{RunStats, Summary};
-use plant::Arm;
+use plant::{Arm, ArmState};
 use protocol::Scenario;
 
 /// Runs `scenario` to the end, handing every tick's record to `on_tick`.
@@ -18,7 +18,20 @@ pub fn run(scenario: &Scenario, mut on_tick: impl FnMut(&TickRecord)) -> Summary
 }
 
 /// [`run`], stopping early after the first tick for which `on_tick` returns false.
-pub fn run_while(scenario: &Scenario, mut on_tick: impl FnMut(&TickRecord) -> bool) -> Summary {
+pub fn run_while(scenario: &Scenario, on_tick: impl FnMut(&TickRecord) -> bool) -> Summary {
+    run_through(scenario, |x| x, |u| u, on_tick)
+}
+
+/// The reference loop with a sensor and an actuator between the law and the arm:
+/// `sense` turns the arm's state into what the law reads (a device's resolution, say),
+/// `actuate` the gate's torque into what the arm gets (a saturation). [`run_while`] is
+/// this loop with both the identity.
+pub fn run_through(
+    scenario: &Scenario,
+    mut sense: impl FnMut(ArmState) -> ArmState,
+    mut actuate: impl FnMut(f64) -> f64,
+    mut on_tick: impl FnMut(&TickRecord) -> bool,
+) -> Summary {
     let h = scenario.h_s();
     let mut arm = Arm::new(scenario);
     let mut ctrl = Controller::new(scenario);
@@ -27,7 +40,7 @@ pub fn run_while(scenario: &Scenario, mut on_tick: impl FnMut(&TickRecord) -> bo
     for k in 0..scenario.ticks() {
         let t = scenario.time_of_tick(k);
         // 1. the plant reports x(t)
-        let x = arm.state();
+        let x = sense(arm.state());
         // 2. + 5. the controller computes ψ from x(t) with its current θ̂, then updates θ̂
         let c = ctrl.step(t, x.q_rad, x.q_dot_rad_s);
         // 3. the gate decides
@@ -51,7 +64,7 @@ pub fn run_while(scenario: &Scenario, mut on_tick: impl FnMut(&TickRecord) -> bo
             event: d.event as u8,
         });
         // 4. the plant integrates [t, t + h] with u held
-        arm.step(t, h, d.u_nm);
+        arm.step(t, h, actuate(d.u_nm));
         if !go_on {
             break;
         }
