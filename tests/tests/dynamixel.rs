@@ -8,12 +8,18 @@ use tests::{dynamixel_plant_cmd, Stack};
 
 const BOUND: Duration = Duration::from_secs(60);
 
+/// Without SCHED_FIFO: bytes written to a pseudo-terminal reach the other end through a
+/// kernel worker at SCHED_OTHER, which the loop's FIFO threads can hold off on a loaded
+/// 2-core machine, so the emulated servo's replies arrive late for reasons a real bus
+/// does not have. These tests are about what the driver does, not about timing.
 fn servo_stack(tag: &str, emulator_args: &str, seconds: &str) -> Stack {
     Stack::new(tag).unwrap().plant(dynamixel_plant_cmd(emulator_args).unwrap()).args([
         "--config",
         "config/dynamixel-xm540.toml",
         "--duration",
         seconds,
+        "--rt-priority",
+        "none",
     ])
 }
 
