@@ -443,11 +443,12 @@ pub fn field(v: &serde_json::Value, key: &str) -> u64 {
 }
 
 /// The Dynamixel backend over an emulated servo on a pseudo-terminal: `dxl-emulator`
-/// with `emulator_args`, running `plant-dynamixel`, as a plant command for launch.sh.
-pub fn dynamixel_plant_cmd(emulator_args: &str) -> Result<String> {
+/// with `emulator_args`, running `plant-dynamixel` with `driver_args`, as a plant command
+/// for launch.sh.
+pub fn dynamixel_plant_cmd(emulator_args: &str, driver_args: &str) -> Result<String> {
     let bin = binaries()?;
     Ok(format!(
-        "{} {emulator_args} --run {}",
+        "{} {emulator_args} --run {} {driver_args}",
         bin.join("dxl-emulator").display(),
         bin.join("plant-dynamixel").display()
     ))

@@ -12,8 +12,15 @@ const BOUND: Duration = Duration::from_secs(60);
 /// kernel worker at SCHED_OTHER, which the loop's FIFO threads can hold off on a loaded
 /// 2-core machine, so the emulated servo's replies arrive late for reasons a real bus
 /// does not have. These tests are about what the driver does, not about timing.
+///
+/// For the same reason the driver gets a wider bus budget than the scenario's 1 ms × 3
+/// attempts: 10 ms × 5 attempts (52 ms with the transfer times, inside the 100 ms Bus
+/// Watchdog). A 40 ms hold-up of the pty path on a loaded CI machine once used up the
+/// scenario's 4 ms budget and ended a run on a "dead bus" 1 300 reads early.
+const DRIVER_ARGS: &str = "--reply-timeout-ms 10 --retries 4";
+
 fn servo_stack(tag: &str, emulator_args: &str, seconds: &str) -> Stack {
-    Stack::new(tag).unwrap().plant(dynamixel_plant_cmd(emulator_args).unwrap()).args([
+    Stack::new(tag).unwrap().plant(dynamixel_plant_cmd(emulator_args, DRIVER_ARGS).unwrap()).args([
         "--config",
         "config/dynamixel-xm540.toml",
         "--duration",
@@ -78,7 +85,7 @@ fn a_dead_bus_is_a_fault_and_the_watchdog_stops_the_servo() {
     let run = stack.run(BOUND).unwrap();
     run.outcome.expect_code(1, "a run whose bus died");
     let err = &run.outcome.stderr;
-    assert!(err.contains("no valid reply after 3 attempts"), "{err}");
+    assert!(err.contains("no valid reply after 5 attempts"), "{err}");
     assert!(err.contains("the Bus Watchdog stopped the servo"), "{err}");
     let f = run.summary.expect("summary").fault.expect("the fault record");
     assert_eq!((f.kind.as_str(), f.process.as_str()), ("driver-failed", "plant"));

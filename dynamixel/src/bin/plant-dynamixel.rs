@@ -14,6 +14,21 @@ struct Args {
     /// Serial port of the bus, e.g. /dev/ttyUSB0 (overrides dynamixel.port)
     #[arg(long)]
     port: Option<String>,
+    /// How long to wait for a status packet beyond its transfer time, ms, in (0, 1000]
+    /// (overrides dynamixel.reply_timeout_ms: a slow USB adapter or a loaded host)
+    #[arg(long, value_name = "MS", value_parser = reply_timeout_ms)]
+    reply_timeout_ms: Option<f64>,
+    /// Retries of a transaction before the plant stops on the fault, 0–10 (overrides
+    /// dynamixel.retries)
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(0..=10))]
+    retries: Option<u32>,
+}
+
+fn reply_timeout_ms(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= 1000.0 => Ok(v),
+        _ => Err(format!("{s}: must be a number of ms in (0, 1000]")),
+    }
 }
 
 const ABOUT: &str = "A Dynamixel X-series servo in current control as the plant of the stack: reads \
@@ -23,14 +38,16 @@ const ABOUT: &str = "A Dynamixel X-series servo in current control as the plant 
 fn main() {
     let args = Args::from_arg_matches(&Args::command().about(ABOUT).get_matches()).unwrap_or_else(|e| e.exit());
     let outcome = plant::cli::run(&args.plant, |scenario, _| {
-        let d = scenario.dynamixel();
+        let mut d = scenario.dynamixel().clone();
+        d.reply_timeout_ms = args.reply_timeout_ms.unwrap_or(d.reply_timeout_ms);
+        d.retries = args.retries.unwrap_or(d.retries);
         let port = args.port.clone().or_else(|| d.port.clone()).ok_or_else(|| {
             DriverError("no serial port: pass --port (e.g. /dev/ttyUSB0) or set dynamixel.port in the scenario".into())
         })?;
         if let Some(warning) = dynamixel::latency_timer_warning(&port) {
             eprintln!("plant: warning: {warning}");
         }
-        DynamixelArm::open(d, &port)
+        DynamixelArm::open(&d, &port)
     });
     runtime::cli::exit("plant", outcome);
 }
