@@ -172,7 +172,7 @@ pub fn run(scenario: &Scenario, domain: &str, clock: Clock) -> Result<LoopEnd, S
                     r.checkpoint.connect_new_readers()?;
                     Ok(None)
                 }
-                Some(_) => Ok(Some(LoopEnd::PeerLost(Lost { peer: NODE_CONTROLLER, state: PeerState::Dead }))),
+                Some(_) => Ok(Some(LoopEnd::PeerLost(Lost::here(NODE_CONTROLLER, PeerState::Dead)))),
                 None => Ok(None),
             },
         }

@@ -136,6 +136,7 @@ struct Odd {
 struct Readers {
     fault: Reader<PlantFault>,
     bus: Reader<PlantBus>,
+    link: Reader<protocol::messages::BridgeTraffic>,
     state: Reader<PlantState>,
     command: Reader<ControllerCommand>,
     actuation: Reader<GateActuation>,
@@ -174,6 +175,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     let mut r = Readers {
         fault: stack.reader(MAX_READER_BUFFER)?,
         bus: stack.reader(16)?,
+        link: stack.reader(16)?,
         state: stack.reader(MAX_READER_BUFFER)?,
         command: stack.reader(MAX_READER_BUFFER)?,
         actuation: stack.reader(MAX_READER_BUFFER)?,
@@ -205,6 +207,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     };
     let mut fault = None;
     let mut bus: Option<PlantBus> = None;
+    let mut link: Option<protocol::messages::BridgeTraffic> = None;
     // A controller loss the run may go on through (`safety.restart_wait_s`, realtime).
     let restart_allowed = scenario.safety().restart_wait_s > 0.0 && clock == Clock::Realtime;
     let h_s = scenario.h_s();
@@ -226,6 +229,9 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     let end = react(&[], Some(Duration::from_secs_f64(args.poll_ms / 1e3)), || -> anyhow::Result<Option<LoopEnd>> {
         while let Some(b) = r.bus.take()? {
             bus = Some(b);
+        }
+        while let Some(l) = r.link.take()? {
+            link = Some(l);
         }
         while let Some(f) = r.fault.take()? {
             if f.is_end() {
@@ -410,6 +416,11 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         bus = Some(b);
     }
     summary.bus = bus;
+    // A bridge's last count goes out just before the end marker it hands on.
+    while let Ok(Some(l)) = r.link.take() {
+        link = Some(l);
+    }
+    summary.link = link;
     if let (Some(mut st), Some((_, at))) = (plant_stall, last_state) {
         st.lasted_ms = at.elapsed().as_secs_f64() * 1e3;
         plant_stalls.push(st);

@@ -190,6 +190,28 @@ pub fn render(s: &Summary) -> String {
             b.retries, b.timeouts, b.crc_errors, b.status_errors, b.clamped, b.round_trip_p50_us, b.round_trip_p99_us, b.round_trip_max_us
         );
     }
+    if let Some(l) = &s.link {
+        let _ = writeln!(o, "link         the network hop (bridge, Zenoh; lease {} ms): messages and payload bytes each way", l.lease_ms);
+        for (i, name) in protocol::messages::LINK_CHANNELS.iter().enumerate() {
+            if l.sent_messages[i] + l.received_messages[i] > 0 {
+                let _ = writeln!(
+                    o,
+                    "             {name:<19} out {:>7} ({:>9} B)   in {:>7} ({:>9} B)",
+                    l.sent_messages[i], l.sent_bytes[i], l.received_messages[i], l.received_bytes[i]
+                );
+            }
+        }
+        let state = l.received_messages[0].max(l.sent_messages[0]);
+        let actuation = l.received_messages[4].max(l.sent_messages[4]);
+        if state > 0 {
+            let _ = writeln!(
+                o,
+                "             actuations over the link {actuation} of {state} states ({:.1} % not sent){}",
+                100.0 * (1.0 - actuation as f64 / state as f64),
+                if l.refused > 0 { format!("; REFUSED {} malformed messages", l.refused) } else { String::new() }
+            );
+        }
+    }
     if let Some(rt) = &s.realtime {
         let p = |x: &crate::traffic::Percentiles| {
             format!(

@@ -110,6 +110,11 @@ pub struct Summary {
     /// The device bus of a plant that has one (the Dynamixel backend), as it last reported.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bus: Option<protocol::messages::PlantBus>,
+    /// What crossed the network link, when the plant is beyond a bridge (`bridge`), as
+    /// the bridge on this host last reported: per channel of
+    /// `protocol::messages::LINK_CHANNELS`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link: Option<protocol::messages::BridgeTraffic>,
 }
 
 /// A stretch in which the plant published no state for longer than `safety.stall_s`.
@@ -350,6 +355,7 @@ impl RunStats {
             restarts: Vec::new(),
             plant_stalls: Vec::new(),
             bus: None,
+            link: None,
         }
     }
 }

@@ -513,7 +513,7 @@ fn run_loop<D: Driver + 'static, L: Link>(
                         // run out before the watch reports the death: a controller that may
                         // be restarted is asked directly.
                         if lost.is_none() && restart_ns > 0 && link.peer_gone(NODE_CONTROLLER) {
-                            lost = Some(Lost { peer: NODE_CONTROLLER, state: runtime::peers::PeerState::Dead });
+                            lost = Some(Lost::here(NODE_CONTROLLER, runtime::peers::PeerState::Dead));
                         }
                     }
                     if let (None, Some(since)) = (&lost, unanswered_since.filter(|&s| now.saturating_sub(s) > stall_ns))
@@ -839,7 +839,7 @@ mod tests {
         fn wait_tick_done(&mut self, _last_only: bool, _timeout: Duration) -> Result<Wake, HostError> {
             let tick = self.states.last().map_or(0, |s| s.tick);
             if self.lose_gate_at == Some(tick) {
-                return Ok(Wake::Lost(Lost { peer: "gate", state: PeerState::Dead }));
+                return Ok(Wake::Lost(Lost::here("gate", PeerState::Dead)));
             }
             Ok(Wake::Ready)
         }
@@ -880,9 +880,9 @@ mod tests {
         fn lost_peer(&mut self) -> Result<Option<Lost>, HostError> {
             let tick = self.states.last().map_or(0, |s| s.tick);
             if self.lose_controller_at == Some(tick) {
-                return Ok(Some(Lost { peer: NODE_CONTROLLER, state: PeerState::Dead }));
+                return Ok(Some(Lost::here(NODE_CONTROLLER, PeerState::Dead)));
             }
-            Ok((self.lose_gate_at == Some(tick)).then_some(Lost { peer: "gate", state: PeerState::Absent }))
+            Ok((self.lose_gate_at == Some(tick)).then_some(Lost::here("gate", PeerState::Absent)))
         }
         fn progress(&mut self) -> Result<bool, HostError> {
             // Called at the start of tick k: did the gate answer tick k - 1?

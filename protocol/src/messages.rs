@@ -78,6 +78,7 @@ sample!(ControllerCommand, crate::services::CONTROLLER_COMMAND, crate::services:
 sample!(GateActuation, crate::services::GATE_ACTUATION, crate::services::GATE_ACTUATION_NOTIFY);
 sample!(PlantFault, crate::services::PLANT_FAULT, crate::services::PLANT_FAULT_NOTIFY);
 sample!(PlantBus, crate::services::PLANT_BUS, crate::services::PLANT_BUS_NOTIFY);
+sample!(BridgeTraffic, crate::services::BRIDGE_TRAFFIC, crate::services::BRIDGE_TRAFFIC_NOTIFY);
 sample!(
     ControllerCheckpoint,
     crate::services::GATE_CHECKPOINT,
@@ -358,6 +359,39 @@ pub struct PlantBus {
     pub _reserved: u32,
 }
 
+/// The link channels a bridge counts, in this order in [`BridgeTraffic`]'s arrays:
+/// state, fault, bus, command, actuation, tick-done.
+pub const LINK_CHANNELS: [&str; 6] = ["plant/state", "plant/fault", "plant/bus", "controller/command", "gate/actuation", "gate/tick-done"];
+
+/// Published by a bridge (`bridge`, a local iceoryx2 domain joined to a Zenoh session) on
+/// [`crate::services::BRIDGE_TRAFFIC`] about once a second and before it hands the last
+/// end marker on: what crossed the network link, per channel ([`LINK_CHANNELS`]), data
+/// samples and tick-done events only (end markers are not counted, as on the services).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
+#[repr(C)]
+#[type_name("ArmBridgeTraffic")]
+pub struct BridgeTraffic {
+    pub seq: u64,
+    /// Messages this bridge put on the link, per channel.
+    pub sent_messages: [u64; 6],
+    /// Their payload bytes (the samples' `repr(C)` bytes; 8 per tick-done).
+    pub sent_bytes: [u64; 6],
+    /// Messages this bridge took from the link, per channel.
+    pub received_messages: [u64; 6],
+    pub received_bytes: [u64; 6],
+    /// Messages from the link refused: a payload whose size is not its type's.
+    pub refused: u64,
+    /// The Zenoh link lease, ms: a dead link or far bridge is noticed within it.
+    pub lease_ms: u64,
+    /// CLOCK_MONOTONIC time of publication, ns.
+    pub publish_ns: u64,
+    pub flags: u32,
+    #[serde(skip)]
+    pub _reserved: u32,
+}
+
 /// Wire sizes, for the monitor's byte counts.
 pub const PLANT_STATE_BYTES: u64 = std::mem::size_of::<PlantState>() as u64;
 pub const CONTROLLER_COMMAND_BYTES: u64 = std::mem::size_of::<ControllerCommand>() as u64;
@@ -428,6 +462,7 @@ mod tests {
     #[test]
     fn plant_bus_layout() {
         assert_eq!(size_of::<PlantBus>(), 144);
+        assert_eq!(size_of::<BridgeTraffic>(), 8 + 4 * 48 + 3 * 8 + 8);
         assert_eq!(offset_of!(PlantBus, round_trip_p50_us), 104);
         assert_eq!(offset_of!(PlantBus, flags), 136);
     }

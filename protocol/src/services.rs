@@ -13,6 +13,7 @@
 //! | [`GATE_TICK_DONE`] | event | gate | plant | after the gate has decided a tick (id 2, id 3 for the last): the plant's sign of the loop's progress |
 //! | [`PLANT_FAULT`] | pub-sub [`PlantFault`] | plant | monitor | once, when the plant stops the run on a fault (or waits at the safe action for a restarted controller) |
 //! | [`PLANT_BUS`] | pub-sub [`PlantBus`] | plant (a bus driver) | monitor | about once a second and before the end marker |
+//! | [`BRIDGE_TRAFFIC`] | pub-sub [`BridgeTraffic`] | bridge | monitor | about once a second and before the last end marker it hands on |
 //! | [`GATE_CHECKPOINT`] | pub-sub [`ControllerCheckpoint`], history 1 | gate | a restarted controller | once per controller loss, only when restarts are allowed (`safety.restart_wait_s` > 0) |
 //!
 //! The monitor wakes on a short interval and drains its queues instead of waking per
@@ -25,6 +26,7 @@
 //! [`PlantFault`]: crate::messages::PlantFault
 //! [`ControllerCheckpoint`]: crate::messages::ControllerCheckpoint
 //! [`PlantBus`]: crate::messages::PlantBus
+//! [`BridgeTraffic`]: crate::messages::BridgeTraffic
 
 use iceoryx2::config::Config;
 use iceoryx2::port::event_id::EventId;
@@ -42,6 +44,8 @@ pub const PLANT_FAULT: &str = "arm/plant/fault";
 pub const PLANT_FAULT_NOTIFY: &str = "arm/plant/fault/notify";
 pub const PLANT_BUS: &str = "arm/plant/bus";
 pub const PLANT_BUS_NOTIFY: &str = "arm/plant/bus/notify";
+pub const BRIDGE_TRAFFIC: &str = "arm/bridge/traffic";
+pub const BRIDGE_TRAFFIC_NOTIFY: &str = "arm/bridge/traffic/notify";
 pub const GATE_CHECKPOINT: &str = "arm/gate/checkpoint";
 pub const GATE_CHECKPOINT_NOTIFY: &str = "arm/gate/checkpoint/notify";
 
@@ -79,6 +83,16 @@ pub const NODE_PLANT: &str = "plant";
 pub const NODE_CONTROLLER: &str = "controller";
 pub const NODE_GATE: &str = "gate";
 pub const NODE_MONITOR: &str = "monitor";
+/// The node of a bridge to another host (`bridge`), which owns its ports.
+pub const NODE_BRIDGE: &str = "bridge";
+
+/// The node by which a bridge says it carries `process`, which runs on the far side: a
+/// process of the stack that is not running here while this node is, is beyond the
+/// bridge. The plant's start-up wait is then met by the bridge's ports (which it opens
+/// only once the far side is ready), and a watch on that process watches the bridge.
+pub fn bridge_for(process: &str) -> String {
+    format!("bridge-for-{process}")
+}
 
 /// Exit status of a process whose run finished (its end marker sent or received).
 pub const EXIT_FINISHED: i32 = 0;
@@ -87,6 +101,9 @@ pub const EXIT_FAILED: i32 = 1;
 /// Exit status of a plant that stopped the run on a fault and took the safe action (the
 /// fault is on its stderr and on [`PLANT_FAULT`]).
 pub const EXIT_FAULT: i32 = 7;
+/// Exit status of a bridge whose far side was lost mid-run (the link went down or the far
+/// bridge died: its liveliness token was gone past the link lease).
+pub const EXIT_LINK_LOST: i32 = 8;
 /// Exit status of a process stopped by SIGINT/SIGTERM (128 + SIGINT, the shell's convention).
 pub const EXIT_INTERRUPTED: i32 = 130;
 
@@ -231,6 +248,8 @@ mod tests {
             GATE_TICK_DONE,
             PLANT_FAULT,
             PLANT_FAULT_NOTIFY,
+            BRIDGE_TRAFFIC,
+            BRIDGE_TRAFFIC_NOTIFY,
         ];
         let set: std::collections::HashSet<_> = names.iter().collect();
         assert_eq!(set.len(), names.len());

@@ -13,7 +13,8 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
 use protocol::messages::{ControllerCommand, GateActuation, PlantFault, PlantState};
 use protocol::services::{
-    StackError, CONTROLLER_COMMAND_NOTIFY, GATE_TICK_DONE, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, PLANT_STATE_NOTIFY,
+    bridge_for, StackError, CONTROLLER_COMMAND_NOTIFY, GATE_TICK_DONE, NODE_BRIDGE, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR,
+    PLANT_STATE_NOTIFY,
 };
 
 use crate::stack::Stack;
@@ -137,16 +138,23 @@ impl StartupCheck {
     /// hands back the node table it read, so the caller can learn its peers' processes.
     pub fn missing(&self, stack: &Stack) -> Result<(Vec<String>, NodeTable), StackError> {
         let nodes = NodeTable::read(stack)?;
-        Ok((missing_peers(&nodes, self), nodes))
+        Ok((missing_peers(&nodes, self, &[NODE_CONTROLLER, NODE_GATE, NODE_MONITOR], true), nodes))
+    }
+
+    /// What `processes` (some of controller, gate and monitor) still lack, on a host
+    /// where they run and the plant does not (a bridge's wait for its side of the loop).
+    pub fn missing_of(&self, stack: &Stack, processes: &[&str]) -> Result<Vec<String>, StackError> {
+        let nodes = NodeTable::read(stack)?;
+        Ok(missing_peers(&nodes, self, processes, false))
     }
 }
 
-fn missing_peers(nodes: &NodeTable, services: &StartupCheck) -> Vec<String> {
+fn missing_peers(nodes: &NodeTable, services: &StartupCheck, processes: &[&str], for_plant: bool) -> Vec<String> {
     let StartupCheck { state, command, actuation, state_notify, command_notify, tick_done, fault } = services;
 
     let mut have: Vec<(&'static str, &'static str)> = Vec::new();
     let owners = |ids: Vec<u128>, what: &'static str, have: &mut Vec<(&'static str, &'static str)>| {
-        for process in [NODE_CONTROLLER, NODE_GATE, NODE_MONITOR] {
+        for process in [NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_BRIDGE] {
             if ids.iter().any(|&id| nodes.owns(process, id)) {
                 have.push((process, what));
             }
@@ -186,9 +194,38 @@ fn missing_peers(nodes: &NodeTable, services: &StartupCheck) -> Vec<String> {
         Need { process: NODE_MONITOR, what: "reader of arm/gate/actuation" },
         Need { process: NODE_MONITOR, what: "reader of arm/plant/fault" },
     ];
+    // A bridge carries the loop to another host: it reads the state and the faults, and
+    // writes the actuations and the tick-done events, for the processes beyond it. It
+    // opens these ports only once the far side is ready, so they are its "ready".
+    let bridge_ports = [
+        "reader of arm/plant/state",
+        "listener on arm/plant/state/notify",
+        "reader of arm/plant/fault",
+        "writer of arm/gate/actuation",
+        "notifier on arm/gate/tick-done",
+    ];
+    let bridge_alive = nodes.state(NODE_BRIDGE) == PeerState::Alive;
+    let bridge_open = |w: &str| have.contains(&(NODE_BRIDGE, w));
+    let bridge_reads = bridge_open(bridge_ports[0]);
+    let bridge_ready = bridge_ports.iter().all(|w| bridge_open(w));
+    let carried = |process: &str| bridge_alive && nodes.state(&bridge_for(process)) == PeerState::Alive;
     let mut missing = Vec::new();
-    for process in [NODE_CONTROLLER, NODE_GATE, NODE_MONITOR] {
+    if for_plant && bridge_alive && !bridge_reads {
+        // A bridge that only mirrors the run to a remote monitor must be reading too.
+        missing.push(format!("{NODE_BRIDGE}: running, but has not opened its reader of arm/plant/state yet (it waits for its far side)"));
+    }
+    for &process in [NODE_CONTROLLER, NODE_GATE, NODE_MONITOR].iter().filter(|p| processes.contains(p)) {
         match nodes.state(process) {
+            PeerState::Absent if carried(process) && bridge_ready => {} // beyond the bridge, ready
+            PeerState::Absent if carried(process) => {
+                let open: Vec<&str> = bridge_ports.iter().copied().filter(|w| !bridge_open(w)).collect();
+                if bridge_reads {
+                    missing.push(format!(
+                        "{process}: not here, and the bridge that would carry it has not opened its {} yet",
+                        open.join(", ")
+                    ));
+                }
+            }
             PeerState::Alive => {
                 let open: Vec<&str> = needs
                     .iter()
@@ -211,10 +248,27 @@ fn missing_peers(nodes: &NodeTable, services: &StartupCheck) -> Vec<String> {
 pub struct Lost {
     pub peer: &'static str,
     pub state: PeerState,
+    /// The peer runs on another host; what was lost is the bridge that carried it.
+    pub beyond_bridge: bool,
+}
+
+impl Lost {
+    /// A peer of this host lost.
+    pub fn here(peer: &'static str, state: PeerState) -> Self {
+        Self { peer, state, beyond_bridge: false }
+    }
 }
 
 impl std::fmt::Display for Lost {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.beyond_bridge {
+            let how = if self.state == PeerState::Dead { "died" } else { "left" };
+            return write!(
+                f,
+                "the {} is beyond a bridge, and the bridge {how} before the end-of-run marker (the link or the far side is gone; the bridge's message says which)",
+                self.peer
+            );
+        }
         match self.state {
             PeerState::Dead => write!(f, "the {} died without its end-of-run marker", self.peer),
             _ => write!(f, "the {} left the stack without its end-of-run marker", self.peer),
@@ -275,6 +329,8 @@ struct Peer {
     name: &'static str,
     pid: Option<i32>,
     ended: bool,
+    /// Not running here: the bridge that carries it is watched instead.
+    beyond_bridge: bool,
 }
 
 /// How often a process looks at its peers by default: a lost peer is noticed within this
@@ -307,7 +363,7 @@ impl Watch {
 
     pub fn new(peers: &[&'static str], every: Duration) -> Self {
         Self {
-            peers: peers.iter().map(|&name| Peer { name, pid: None, ended: false }).collect(),
+            peers: peers.iter().map(|&name| Peer { name, pid: None, ended: false, beyond_bridge: false }).collect(),
             every,
             last_check: None,
             last_list: None,
@@ -376,21 +432,34 @@ impl Watch {
         for p in &self.peers {
             if let (Some(pid), false) = (p.pid, p.ended) {
                 if !process_exists(pid) {
-                    let state = NodeTable::read(stack)?.state(p.name);
+                    let name = if p.beyond_bridge { bridge_for(p.name) } else { p.name.to_owned() };
+                    let state = NodeTable::read(stack)?.state(&name);
                     let state = if state == PeerState::Alive { PeerState::Absent } else { state };
-                    return Ok(Some(Lost { peer: p.name, state }));
+                    return Ok(Some(Lost { peer: p.name, state, beyond_bridge: p.beyond_bridge }));
                 }
             }
         }
         Ok(None)
     }
 
-    /// Takes the process ids of the peers that `nodes` shows alive.
+    /// Takes the process ids of the peers that `nodes` shows alive; a peer that is not
+    /// here while a bridge carries it ([`bridge_for`]) is beyond the bridge: the bridge's
+    /// process is watched.
     pub fn learn(&mut self, nodes: &NodeTable) {
         for p in &mut self.peers {
             if p.pid.is_none() {
                 p.pid = nodes.pids(p.name).first().copied();
+                p.beyond_bridge = false;
+                if p.pid.is_none() && nodes.state(p.name) == PeerState::Absent {
+                    p.pid = nodes.pids(&bridge_for(p.name)).first().copied();
+                    p.beyond_bridge = p.pid.is_some();
+                }
             }
         }
+    }
+
+    /// Whether `peer` was found beyond a bridge (not running here).
+    pub fn beyond_bridge(&self, peer: &str) -> bool {
+        self.peers.iter().any(|p| p.name == peer && p.beyond_bridge)
     }
 }
