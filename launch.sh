@@ -55,6 +55,22 @@ Options:
   --plant-cmd CMD      run CMD instead of the simulated plant (a hardware driver);
                        it gets the same arguments as the plant
                        (docs/driver-contract.md)
+  --side SIDE          across two hosts over Zenoh (README, "Across machines"): run
+                       only this host's part, with a bridge to the other's. SIDE:
+                       plant       the plant (or --plant-cmd) and the bridge
+                       controller  controller, gate, monitor and the bridge
+                       publish     the whole loop, mirrored to a remote monitor
+                       observe     a remote monitor of a `publish` host
+                       Both hosts take the same --config, --clock, --duration and
+                       --arm; each its own --domain
+  --listen ENDPOINT    with --side: Zenoh endpoint to listen on, tcp/ADDR:PORT
+  --connect ENDPOINT   with --side: the far bridge's endpoint, tcp/HOST:PORT
+                       (either host may listen; one listens, the other connects)
+  --arm NAME           with --side: the arm's name in the Zenoh keys, the same on
+                       both hosts (default: arm)
+  --lease-ms MS        with --side: the link lease, ms (default 500): a dead link
+                       or far bridge ends the run on a fault within it
+  --zenoh-config FILE  with --side: a Zenoh config file (JSON5) for the rest
   --no-build           do not run `cargo build --release` first
   --version            the stack's version
   -h, --help           this text
@@ -80,6 +96,10 @@ restart_wait=""
 build=1
 common=()
 plant_only=()
+side=""
+bridge_args=()
+arm=arm
+wait_readers=""
 
 need() { [ "$#" -ge 2 ] || { echo "launch.sh: $1 needs a value (see --help)" >&2; exit 2; }; }
 while [ "$#" -gt 0 ]; do
@@ -95,7 +115,7 @@ while [ "$#" -gt 0 ]; do
     --substeps) need "$@"; common+=(--substeps "$2"); shift 2 ;;
     --q0) need "$@"; common+=(--q0 "$2"); shift 2 ;;
     --q-dot0) need "$@"; common+=(--q-dot0 "$2"); shift 2 ;;
-    --wait-readers-s) need "$@"; plant_only+=(--wait-readers-s "$2"); shift 2 ;;
+    --wait-readers-s) need "$@"; wait_readers="$2"; shift 2 ;;
     --step-timeout-s) need "$@"; plant_only+=(--step-timeout-s "$2"); shift 2 ;;
     --version) echo "launch.sh (arm-etc) $(sed -n 's/^version = "\(.*\)"/\1/p' "$root/Cargo.toml" | head -n 1)"; exit 0 ;;
     --out) need "$@"; out="$2"; shift 2 ;;
@@ -106,6 +126,9 @@ while [ "$#" -gt 0 ]; do
     --restart) need "$@"; restart="$2"; shift 2 ;;
     --max-restarts) need "$@"; max_restarts="$2"; shift 2 ;;
     --restart-wait-s) need "$@"; restart_wait="$2"; common+=(--restart-wait-s "$2"); shift 2 ;;
+    --side) need "$@"; side="$2"; shift 2 ;;
+    --listen|--connect|--lease-ms|--zenoh-config) need "$@"; bridge_args+=("$1" "$2"); shift 2 ;;
+    --arm) need "$@"; arm="$2"; shift 2 ;;
     --no-build) build=0; shift ;;
     *) echo "launch.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
@@ -128,6 +151,16 @@ case "$restart" in
     fi ;;
   *) echo "launch.sh: --restart takes 'controller' (the process that can take its state from the gate), not '$restart'" >&2; exit 2 ;;
 esac
+case "$side" in
+  "") [ "${#bridge_args[@]}" = 0 ] || { echo "launch.sh: ${bridge_args[0]} needs --side (plant, controller, publish or observe)" >&2; exit 2; } ;;
+  plant|controller|publish|observe)
+    [ "${#bridge_args[@]}" -gt 0 ] || { echo "launch.sh: --side $side needs --listen or --connect (tcp/HOST:PORT): the bridge never guesses its far side" >&2; exit 2; }
+    [ -z "$restart" ] || { echo "launch.sh: --restart is for a stack on one host, not with --side" >&2; exit 2; }
+    # The other host may start later: wait longer for it than for processes here.
+    [ -n "$wait_readers" ] || wait_readers=60 ;;
+  *) echo "launch.sh: --side must be plant, controller, publish or observe, not '$side'" >&2; exit 2 ;;
+esac
+[ -z "$wait_readers" ] || plant_only+=(--wait-readers-s "$wait_readers")
 [[ "$domain" =~ ^[A-Za-z0-9_-]{1,40}$ ]] || { echo "launch.sh: --domain must be 1-40 of A-Z a-z 0-9 _ -" >&2; exit 2; }
 [ -n "$out" ] || out="$root/out/$domain"
 mkdir -p "$out" || exit 2
@@ -136,7 +169,7 @@ if [ "$build" = 1 ]; then
   (cd "$root" && cargo build --release --quiet --bins) || { echo "launch.sh: build failed" >&2; exit 1; }
 fi
 bin="$root/target/release"
-for b in plant controller gate monitor sim arm-domain recover; do
+for b in plant controller gate monitor sim arm-domain recover bridge; do
   [ -x "$bin/$b" ] || { echo "launch.sh: $bin/$b is missing: run without --no-build" >&2; exit 1; }
 done
 
@@ -188,7 +221,7 @@ if [ "$rt_priority" = none ]; then rt_words="no SCHED_FIFO"; else rt_words="SCHE
 # One stack per domain: a second one would join the first one's services and mix data.
 # Outside readers (any other node name) may wait for a run; the stack's own may not.
 in_use=$("$bin/arm-domain" nodes "$domain") || exit 2
-in_use=$(echo "$in_use" | grep -E '^(plant|controller|gate|monitor) ' || true)
+in_use=$(echo "$in_use" | grep -E '^(plant|controller|gate|monitor|bridge) ' || true)
 if [ -n "$in_use" ]; then
   echo "launch.sh: --domain $domain is in use by live processes (name pid): $(echo "$in_use" | paste -sd, -)" >&2
   echo "launch.sh: choose another --domain, or stop that stack first" >&2
@@ -247,19 +280,42 @@ EOF_CFG
 
 echo "launch.sh: domain $domain, clock $clock, config $config, pinned to CPU(s) $pin, $rt_words, records in $out" >&2
 echo "launch.sh: to watch from outside: cd $out && iox2 service list   (iceoryx2 config: $out/config/iceoryx2.toml)" >&2
-"${monitor_prefix[@]}" "$bin/monitor" "${args[@]}" --out "$out" &
-pids[monitor]=$!
-"${prefix[@]}" "${gate_rt[@]}" "$bin/gate" "${args[@]}" &
-pids[gate]=$!
-"${prefix[@]}" "${controller_rt[@]}" "$bin/controller" "${args[@]}" &
-pids[controller]=$!
-if [ -n "$plant_cmd" ]; then
-  # shellcheck disable=SC2086 # the driver command is a command line
-  "${prefix[@]}" "${plant_rt[@]}" $plant_cmd "${args[@]}" "${plant_only[@]}" &
-else
-  "${prefix[@]}" "${plant_rt[@]}" "$bin/plant" "${args[@]}" "${plant_only[@]}" &
+here() { [ -z "$side" ] || case "$side:$1" in plant:plant|controller:controller|controller:gate|controller:monitor|publish:*|observe:monitor) true ;; *) false ;; esac; }
+if [ -n "$side" ]; then
+  # The bridge first, and its node up before the others start, so the plant's start-up
+  # wait cannot pass before the bridge (and the far side behind it) is ready. Off the
+  # loop's CPU and at SCHED_OTHER: its Zenoh threads wake on the network.
+  echo "launch.sh: --side $side, arm $arm: this host runs $(for p in plant controller gate monitor; do here "$p" && printf '%s ' "$p"; done)and the bridge" >&2
+  "${monitor_prefix[@]}" "$bin/bridge" --domain "$domain" --clock "$clock" --side "$side" --arm "$arm" \
+    --ready-wait-s "$wait_readers" "${bridge_args[@]}" &
+  pids[bridge]=$!
+  for _ in $(seq 100); do
+    "$bin/arm-domain" nodes "$domain" 2>/dev/null | grep -q '^bridge ' && break
+    kill -0 "${pids[bridge]}" 2>/dev/null || break
+    sleep 0.05
+  done
 fi
-pids[plant]=$!
+if here monitor; then
+  "${monitor_prefix[@]}" "$bin/monitor" "${args[@]}" --out "$out" &
+  pids[monitor]=$!
+fi
+if here gate; then
+  "${prefix[@]}" "${gate_rt[@]}" "$bin/gate" "${args[@]}" &
+  pids[gate]=$!
+fi
+if here controller; then
+  "${prefix[@]}" "${controller_rt[@]}" "$bin/controller" "${args[@]}" &
+  pids[controller]=$!
+fi
+if here plant; then
+  if [ -n "$plant_cmd" ]; then
+    # shellcheck disable=SC2086 # the driver command is a command line
+    "${prefix[@]}" "${plant_rt[@]}" $plant_cmd "${args[@]}" "${plant_only[@]}" &
+  else
+    "${prefix[@]}" "${plant_rt[@]}" "$bin/plant" "${args[@]}" "${plant_only[@]}" &
+  fi
+  pids[plant]=$!
+fi
 
 describe() { # exit status -> words
   local rc="$1"
@@ -273,6 +329,7 @@ lost_peer() { # exit status -> the peer whose loss it reports (protocol::service
 }
 
 failed=""
+link_lost=""
 restarts=0
 incomplete=""
 fault=""
@@ -305,8 +362,11 @@ while [ "${#pids[@]}" -gt 0 ]; do
         echo "launch.sh: the controller died ($(describe "$rc")) and --max-restarts $max_restarts is used up" >&2
       fi
       peer=$(lost_peer "$rc")
-      if { [ -n "$peer" ] || [ "$rc" = 7 ]; } && [ "$interrupted" = 0 ]; then
-        if [ "$rc" = 7 ]; then
+      if { [ -n "$peer" ] || [ "$rc" = 7 ] || [ "$rc" = 8 ]; } && [ "$interrupted" = 0 ]; then
+        if [ "$rc" = 8 ]; then
+          link_lost=1
+          echo "launch.sh: the bridge lost the far host (its message is above): this host's processes fail safe" >&2
+        elif [ "$rc" = 7 ]; then
           [ -n "$fault" ] || fault="$name"
           echo "launch.sh: the $name stopped the run on a FAULT and took the safe action (its message is above)" >&2
         elif [ -z "$fault" ]; then
@@ -351,11 +411,19 @@ if [ -n "$fault" ]; then
   echo "launch.sh: run stopped on a FAULT (see the plant's message and the monitor's report); records in $out" >&2
   exit 1
 fi
+if [ -n "$link_lost" ]; then
+  echo "launch.sh: run stopped: the link to the far host was lost; records in $out" >&2
+  exit 1
+fi
 if [ -n "$incomplete" ]; then
   echo "launch.sh: run INCOMPLETE: the $incomplete left the run without its end-of-run marker; records in $out" >&2
   exit 1
 fi
 if [ "$interrupted" = 1 ]; then exit 130; fi
 [ "$restarts" = 0 ] || echo "launch.sh: the controller was restarted $restarts time(s); the report lists each gap" >&2
-echo "launch.sh: run complete; records in $out (summary.json, trace.csv, events.csv, run.mcap)" >&2
+if here monitor; then
+  echo "launch.sh: run complete; records in $out (summary.json, trace.csv, events.csv, run.mcap)" >&2
+else
+  echo "launch.sh: run complete on this host; the monitor's report and records are on the other host" >&2
+fi
 exit 0
