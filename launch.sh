@@ -328,6 +328,15 @@ lost_peer() { # exit status -> the peer whose loss it reports (protocol::service
   case "$1" in 3) echo plant ;; 4) echo controller ;; 5) echo gate ;; 6) echo monitor ;; *) echo "" ;; esac
 }
 
+# After a stop that the others notice by themselves: stop whoever is still there after
+# 1 s (a stopped process needs SIGKILL).
+start_reaper() {
+  [ -z "$reaper" ] || return 0
+  ( sleep 1; for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null; done
+    sleep 0.5; for p in "${pids[@]}"; do kill -KILL "$p" 2>/dev/null; done ) &
+  reaper=$!
+  reaper_at=${EPOCHREALTIME/./}
+}
 failed=""
 link_lost=""
 restarts=0
@@ -376,15 +385,16 @@ while [ "${#pids[@]}" -gt 0 ]; do
         # The others notice by themselves (within ~50 ms) and the monitor writes what it
         # has (it drains every 10 ms); stop whoever is still there after 1 s (a stopped
         # process needs SIGKILL).
-        if [ -z "$reaper" ]; then
-          ( sleep 1; for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null; done
-            sleep 0.5; for p in "${pids[@]}"; do kill -KILL "$p" 2>/dev/null; done ) &
-          reaper=$!
-          reaper_at=${EPOCHREALTIME/./}
-        fi
+        start_reaper
       elif [ "$rc" != 0 ] && [ "$interrupted" = 0 ] && [ -z "$failed" ] && [ -n "$reaper" ] \
            && [ $(( ${EPOCHREALTIME/./} - reaper_at )) -ge 900000 ] && { [ "$rc" = 137 ] || [ "$rc" = 143 ]; }; then
         echo "launch.sh: $name did not end by itself after the run stopped: the launcher stopped it" >&2
+      elif [ "$rc" != 0 ] && [ "$interrupted" = 0 ] && [ -z "$failed" ] && [ "$name" = bridge ]; then
+        # The processes it stood for are gone with it: the ones here notice by themselves
+        # (their watch, within ~20 ms), fail safe and record why; stop whoever is left.
+        failed="$name"
+        echo "launch.sh: the bridge died ($(describe "$rc")): this host's processes lose the far side and fail safe" >&2
+        start_reaper
       elif [ "$rc" != 0 ] && [ "$interrupted" = 0 ] && [ -z "$failed" ]; then
         failed="$name"
         echo "launch.sh: $name died ($(describe "$rc")): stopping the others" >&2

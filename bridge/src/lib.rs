@@ -176,7 +176,8 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
             .map_err(zerr(format!("subscribing to {}", wire::key(&arm, c))))?;
         subscribers.push(sub);
     }
-    drop(tx);
+    // Kept, so a side with nothing incoming waits on an empty queue, not a closed one.
+    let _tx = tx;
     let mut publishers = Vec::new();
     for &c in side.outgoing() {
         let p = session
@@ -213,6 +214,39 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
             }
         }
     }
+    // The ports. On the plant's (or a publishing loop's) host they open only once the far
+    // side is ready: the plant waits for them, so it starts when nothing it sends can be
+    // lost. On the other host they open before its token: a token seen means every
+    // sample that crosses has a reader here (the gate's first actuation comes within a
+    // millisecond of the first state).
+    let threads = Threads { domain: args.domain.clone(), clock: args.clock, side, flags: flags.clone(), counters: counters.clone(), lease_ms };
+    let open_ports = move || -> Result<_, BridgeError> {
+        let (ready_tx, ready_rx) = mpsc::channel::<Result<(), StackError>>();
+        let incoming = {
+            let t = threads.clone();
+            let ready = ready_tx.clone();
+            std::thread::Builder::new()
+                .name("from-link".into())
+                .spawn(move || t.incoming(rx, ready))
+                .map_err(|e| BridgeError::Refused(format!("starting a thread: {e}")))?
+        };
+        ready_rx.recv().map_err(|_| BridgeError::Refused("the from-link thread ended at start".into()))??;
+        let outgoing = {
+            let t = threads.clone();
+            std::thread::Builder::new()
+                .name("to-link".into())
+                .spawn(move || t.outgoing(publishers, ready_tx))
+                .map_err(|e| BridgeError::Refused(format!("starting a thread: {e}")))?
+        };
+        ready_rx.recv().map_err(|_| BridgeError::Refused("the to-link thread ended at start".into()))??;
+        Ok((incoming, outgoing))
+    };
+    let opens_first = matches!(side, Side::Controller | Side::Observe);
+    let mut open_ports = Some(open_ports);
+    let mut ports = None;
+    if opens_first {
+        ports = open_ports.take().map(|f| f()).transpose()?;
+    }
     let _token = session
         .liveliness()
         .declare_token(format!("arm/{arm}/bridge/{}", side.name()))
@@ -244,27 +278,12 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
         start.elapsed().as_secs_f64() * 1e3
     );
 
-    // The ports: opened now that both sides are ready, so a plant waiting for them
-    // starts only when nothing it sends can be lost.
-    let (ready_tx, ready_rx) = mpsc::channel::<Result<(), StackError>>();
-    let threads = Threads { domain: args.domain.clone(), clock: args.clock, side, flags: flags.clone(), counters: counters.clone(), lease_ms };
-    let incoming = {
-        let t = threads.clone();
-        let ready = ready_tx.clone();
-        std::thread::Builder::new()
-            .name("from-link".into())
-            .spawn(move || t.incoming(rx, ready))
-            .map_err(|e| BridgeError::Refused(format!("starting a thread: {e}")))?
+    if let Some(f) = open_ports.take() {
+        ports = Some(f()?);
+    }
+    let Some((incoming, outgoing)) = ports else {
+        return Err(BridgeError::Refused("the ports were not opened".into()));
     };
-    ready_rx.recv().map_err(|_| BridgeError::Refused("the from-link thread ended at start".into()))??;
-    let outgoing = {
-        let t = threads.clone();
-        std::thread::Builder::new()
-            .name("to-link".into())
-            .spawn(move || t.outgoing(publishers, ready_tx))
-            .map_err(|e| BridgeError::Refused(format!("starting a thread: {e}")))?
-    };
-    ready_rx.recv().map_err(|_| BridgeError::Refused("the to-link thread ended at start".into()))??;
 
     // Watch: the far side, this host's processes, the run's end, signals. The plant's
     // end-of-run marker on arm/plant/state is the run's end, whichever way it crossed:
@@ -314,10 +333,19 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
             let since = *locals_gone_at.get_or_insert_with(Instant::now);
             let done = flags.out_done.load(Ordering::Acquire) && flags.in_done.load(Ordering::Acquire);
             if done || flags.far_lost.load(Ordering::Acquire) || since.elapsed() >= AFTER_END {
+                if !flags.in_done.load(Ordering::Acquire) && side.incoming().iter().any(|c| c.has_end() || *c == Channel::TickDone) {
+                    eprintln!(
+                        "bridge: the far side (--side {}) had not ended its streams {} ms after the end here: \
+                         the run here ended on its own fault, or the link is down",
+                        far.name(),
+                        since.elapsed().as_millis()
+                    );
+                }
                 break EXIT_FINISHED;
             }
         }
         if outgoing.is_finished() || incoming.is_finished() {
+            eprintln!("bridge: its {} thread stopped before the end", if outgoing.is_finished() { "to-link" } else { "from-link" });
             break EXIT_FAILED;
         }
     };
@@ -476,7 +504,11 @@ impl Threads {
         let setup = || -> Result<_, StackError> {
             let stack = Stack::join(&self.domain, NODE_BRIDGE, self.clock)?;
             let mut r = Readers::default();
-            for &c in self.side.outgoing() {
+            // The state reader last: the plant starts once it exists, and every other
+            // reader must be there by then.
+            let mut order: Vec<Channel> = self.side.outgoing().to_vec();
+            order.sort_by_key(|c| *c == Channel::State);
+            for c in order {
                 match c {
                     Channel::State => r.state = Some(RawIn::open(&stack)?),
                     Channel::Fault => r.fault = Some(RawIn::open(&stack)?),
@@ -601,6 +633,9 @@ impl Threads {
         let needs_end: Vec<Channel> =
             self.side.incoming().iter().copied().filter(|c| c.has_end() || *c == Channel::TickDone).collect();
         let mut ended = [false; 6];
+        if needs_end.is_empty() {
+            self.flags.in_done.store(true, Ordering::Release);
+        }
         let mut last_report = Instant::now();
         let report = |traffic: &mut Option<Writer<BridgeTraffic>>| -> Result<(), StackError> {
             if let Some(t) = traffic {

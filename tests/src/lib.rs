@@ -296,6 +296,8 @@ pub struct Stack {
     pub out: tempfile::TempDir,
     args: Vec<String>,
     plant: Option<String>,
+    /// A command the launcher runs under (`ip netns exec NS`: one "host" of a test).
+    within: Vec<String>,
 }
 
 /// A finished stack run.
@@ -313,7 +315,14 @@ impl Stack {
             out: tempfile::tempdir().map_err(|e| format!("making a temp dir: {e}"))?,
             args: Vec::new(),
             plant: plant_cmd(),
+            within: Vec::new(),
         })
+    }
+
+    /// Runs the launcher under `prefix` (e.g. `ip netns exec NS`, from [`net::Hosts`]).
+    pub fn within(mut self, prefix: Vec<String>) -> Self {
+        self.within = prefix;
+        self
     }
 
     /// Runs the built-in simulated plant whatever `ARM_PLANT_CMD` says: for checks of the
@@ -336,7 +345,14 @@ impl Stack {
     }
 
     fn command(&self) -> Command {
-        let mut cmd = Command::new(root().join("launch.sh"));
+        let mut cmd = match self.within.split_first() {
+            Some((program, rest)) => {
+                let mut c = Command::new(program);
+                c.args(rest).arg(root().join("launch.sh"));
+                c
+            }
+            None => Command::new(root().join("launch.sh")),
+        };
         cmd.arg("--no-build").arg("--domain").arg(&self.domain).arg("--out").arg(self.out.path());
         if let Some(plant) = &self.plant {
             cmd.arg("--plant-cmd").arg(plant);
@@ -371,6 +387,8 @@ impl Stack {
         assert!(files.is_empty(), "iceoryx2 files left for {}: {files:?}", self.domain);
     }
 }
+
+pub mod net;
 
 /// Runs the in-process reference `sim` with `args`; returns its summary and CSV trace.
 pub fn reference(args: &[&str]) -> Result<(Summary, String)> {

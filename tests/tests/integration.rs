@@ -14,3 +14,5 @@ mod faults;
 mod dynamixel;
 // the records through independent readers
 mod records;
+// the loop split across two hosts over Zenoh (network namespaces), and a remote monitor
+mod network;
