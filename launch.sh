@@ -71,6 +71,9 @@ Options:
   --lease-ms MS        with --side: the link lease, ms (default 500): a dead link
                        or far bridge ends the run on a fault within it
   --zenoh-config FILE  with --side: a Zenoh config file (JSON5) for the rest
+  --zenoh-mode MODE    with --side: peer (default: the bridges talk directly) or
+                       client (through a Zenoh router at --connect, e.g.
+                       target/release/zenoh-router for a lab of arms)
   --no-build           do not run `cargo build --release` first
   --version            the stack's version
   -h, --help           this text
@@ -128,6 +131,7 @@ while [ "$#" -gt 0 ]; do
     --restart-wait-s) need "$@"; restart_wait="$2"; common+=(--restart-wait-s "$2"); shift 2 ;;
     --side) need "$@"; side="$2"; shift 2 ;;
     --listen|--connect|--lease-ms|--zenoh-config) need "$@"; bridge_args+=("$1" "$2"); shift 2 ;;
+    --zenoh-mode) need "$@"; bridge_args+=(--mode "$2"); shift 2 ;;
     --arm) need "$@"; arm="$2"; shift 2 ;;
     --no-build) build=0; shift ;;
     *) echo "launch.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;

@@ -124,6 +124,7 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
     if !(args.ready_wait_s.is_finite() && args.ready_wait_s > 0.0 && args.ready_wait_s <= 3600.0) {
         return Err(session::ConfigError { parameter: "--ready-wait-s".into(), rule: "must be in (0, 3600] s".into() }.into());
     }
+    let begun = Instant::now();
     let side = args.side;
     let config = args.link.config()?;
     let ready_wait = Duration::from_secs_f64(args.ready_wait_s);
@@ -364,7 +365,7 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
             Err(_) => code = EXIT_FAILED,
         }
     }
-    eprintln!("bridge: {}", traffic_line(&counters.snapshot(lease_ms)));
+    eprintln!("bridge: {}; {}", traffic_line(&counters.snapshot(lease_ms)), cpu_line(begun.elapsed()));
     let _ = session.close().wait();
     Ok(code)
 }
@@ -385,6 +386,23 @@ fn ask_hello(session: &zenoh::Session, arm: &str, far: Side) -> Result<Hello, Br
         }
     }
     Err(BridgeError::Refused(format!("the far bridge did not answer {key} within 5 s")))
+}
+
+/// The process's CPU time (all threads, Zenoh's included) against the time it ran.
+fn cpu_line(ran: Duration) -> String {
+    // SAFETY: getrusage fills the zeroed struct it is given.
+    let usage = unsafe {
+        let mut u: libc::rusage = std::mem::zeroed();
+        libc::getrusage(libc::RUSAGE_SELF, &mut u);
+        u
+    };
+    let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 / 1e6;
+    let cpu = secs(usage.ru_utime) + secs(usage.ru_stime);
+    format!(
+        "cpu {:.1} % of one core ({cpu:.2} s in {:.1} s)",
+        100.0 * cpu / ran.as_secs_f64().max(1e-3),
+        ran.as_secs_f64()
+    )
 }
 
 /// One line of what crossed the link, for stderr.

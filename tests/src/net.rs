@@ -65,6 +65,11 @@ impl Hosts {
         }
     }
 
+    /// Both "hosts" on this machine's loopback, the far side listening on `port`.
+    pub fn loopback(port: u16) -> Self {
+        Self { ns: None, dev_a: String::new(), addr_a: "127.0.0.1".into(), addr_b: "127.0.0.1".into(), port }
+    }
+
     /// Whether the hosts are namespaces joined by a veth pair (a link that can go down).
     pub fn has_link(&self) -> bool {
         self.ns.is_some()
