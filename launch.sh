@@ -71,6 +71,9 @@ Options:
   --lease-ms MS        with --side: the link lease, ms (default 500): a dead link
                        or far bridge ends the run on a fault within it
   --zenoh-config FILE  with --side: a Zenoh config file (JSON5) for the rest
+  --progress-every-ms MS  with --side controller, realtime: send the gate's
+                       tick-done (the plant's sign of progress) over the link at
+                       most once per MS (default 5; 0: every tick)
   --zenoh-mode MODE    with --side: peer (default: the bridges talk directly) or
                        client (through a Zenoh router at --connect, e.g.
                        target/release/zenoh-router for a lab of arms)
@@ -130,7 +133,7 @@ while [ "$#" -gt 0 ]; do
     --max-restarts) need "$@"; max_restarts="$2"; shift 2 ;;
     --restart-wait-s) need "$@"; restart_wait="$2"; common+=(--restart-wait-s "$2"); shift 2 ;;
     --side) need "$@"; side="$2"; shift 2 ;;
-    --listen|--connect|--lease-ms|--zenoh-config) need "$@"; bridge_args+=("$1" "$2"); shift 2 ;;
+    --listen|--connect|--lease-ms|--zenoh-config|--progress-every-ms) need "$@"; bridge_args+=("$1" "$2"); shift 2 ;;
     --zenoh-mode) need "$@"; bridge_args+=(--mode "$2"); shift 2 ;;
     --arm) need "$@"; arm="$2"; shift 2 ;;
     --no-build) build=0; shift ;;

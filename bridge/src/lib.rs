@@ -63,6 +63,12 @@ pub struct BridgeArgs {
     /// How long to wait for this host's processes and for the far bridge, s
     #[arg(long, value_name = "S", default_value_t = 30.0)]
     pub ready_wait_s: f64,
+    /// Realtime clock, controller's side: hand the gate's tick-done (the plant's sign of
+    /// the loop's progress, not control traffic) on at most once per this many ms, and
+    /// the last one at once. Keep it well under safety.stall_s (20 ms); 0 hands on every
+    /// one. The stepped clock hands on every one: the plant waits for each
+    #[arg(long, value_name = "MS", default_value_t = 5.0)]
+    pub progress_every_ms: f64,
     #[command(flatten)]
     pub link: session::LinkArgs,
 }
@@ -121,6 +127,9 @@ struct Flags {
 pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
     let arm = args.arm.clone().unwrap_or_else(|| args.domain.clone());
     check_arm(&arm)?;
+    if !(args.progress_every_ms.is_finite() && (0.0..=1000.0).contains(&args.progress_every_ms)) {
+        return Err(session::ConfigError { parameter: "--progress-every-ms".into(), rule: "must be in [0, 1000] ms".into() }.into());
+    }
     if !(args.ready_wait_s.is_finite() && args.ready_wait_s > 0.0 && args.ready_wait_s <= 3600.0) {
         return Err(session::ConfigError { parameter: "--ready-wait-s".into(), rule: "must be in (0, 3600] s".into() }.into());
     }
@@ -220,7 +229,19 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
     // lost. On the other host they open before its token: a token seen means every
     // sample that crosses has a reader here (the gate's first actuation comes within a
     // millisecond of the first state).
-    let threads = Threads { domain: args.domain.clone(), clock: args.clock, side, flags: flags.clone(), counters: counters.clone(), lease_ms };
+    let progress_every = match args.clock {
+        Clock::Realtime => Duration::from_secs_f64(args.progress_every_ms / 1e3),
+        Clock::Stepped => Duration::ZERO,
+    };
+    let threads = Threads {
+        domain: args.domain.clone(),
+        clock: args.clock,
+        side,
+        flags: flags.clone(),
+        counters: counters.clone(),
+        lease_ms,
+        progress_every,
+    };
     let open_ports = move || -> Result<_, BridgeError> {
         let (ready_tx, ready_rx) = mpsc::channel::<Result<(), StackError>>();
         let incoming = {
@@ -435,6 +456,8 @@ struct Threads {
     flags: Arc<Flags>,
     counters: Arc<Counters>,
     lease_ms: u64,
+    /// The least time between two tick-done events handed on (realtime); zero: every one.
+    progress_every: Duration,
 }
 
 /// A subscriber that hands on every sample as it is (the bridge does not renumber).
@@ -566,6 +589,7 @@ impl Threads {
         let needs_end: Vec<Channel> =
             self.side.outgoing().iter().copied().filter(|c| c.has_end() || *c == Channel::TickDone).collect();
         let mut ticks: Vec<u64> = Vec::new();
+        let mut last_progress: Option<Instant> = None;
         loop {
             ticks.clear();
             let stop = self.flags.stop.load(Ordering::Acquire);
@@ -598,7 +622,13 @@ impl Threads {
             hand_on!(r.command, Channel::Command);
             hand_on!(r.actuation, Channel::Actuation);
             if self.side.outgoing().contains(&Channel::TickDone) {
+                let last = EVENT_LAST_TICK_DONE.as_value() as u64;
                 for &id in &ticks {
+                    // Realtime: progress, not one event per tick, is what the plant reads.
+                    if id != last && last_progress.is_some_and(|t: Instant| t.elapsed() < self.progress_every) {
+                        continue;
+                    }
+                    last_progress = Some(Instant::now());
                     put(Channel::TickDone, &id.to_le_bytes())?;
                     self.counters.sent(Channel::TickDone, 8);
                     if id == EVENT_LAST_TICK_DONE.as_value() as u64 {

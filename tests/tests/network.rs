@@ -91,6 +91,10 @@ fn a_split_realtime_run_loses_nothing_and_reports_the_hop() {
     let link = s.link.expect("link report");
     assert_eq!(link.received_messages[0], 5000);
     assert_eq!(link.sent_messages[4], s.events);
+    // The gate's tick-done crosses at most once per 5 ms (--progress-every-ms), enough
+    // for the plant's 20 ms stall bound, which never fired (both hosts exited 0).
+    let progress = link.sent_messages[5];
+    assert!((5000 / 20..=5000 / 5 + 1).contains(&progress), "{progress} tick-done messages over the link");
     let rt = s.realtime.expect("realtime figures");
     let p50 = rt.latency_state_to_plant_us.p50_us.expect("a latency through the hop");
     assert!(p50 > 0.0 && p50 < 1e6, "state → plant p50 {p50} µs");
