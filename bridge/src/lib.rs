@@ -30,13 +30,10 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use protocol::messages::{
-    BridgeTraffic, ControllerCommand, GateActuation, PlantBus, PlantFault, PlantState, Sample,
-};
+use protocol::messages::{BridgeTraffic, ControllerCommand, GateActuation, PlantBus, PlantFault, PlantState, Sample};
 use protocol::services::{
-    bridge_for, exit_peer_lost, Clock, StackError, EVENT_LAST_TICK_DONE, EVENT_NEW_SAMPLE, EXIT_FAILED,
-    EXIT_FINISHED, EXIT_INTERRUPTED, EXIT_LINK_LOST, GATE_TICK_DONE, LOOP_READER_BUFFER, NODE_BRIDGE,
-    PLANT_STATE_NOTIFY,
+    bridge_for, exit_peer_lost, Clock, StackError, EVENT_LAST_TICK_DONE, EVENT_NEW_SAMPLE, EXIT_FAILED, EXIT_FINISHED,
+    EXIT_INTERRUPTED, EXIT_LINK_LOST, GATE_TICK_DONE, LOOP_READER_BUFFER, NODE_BRIDGE, PLANT_STATE_NOTIFY,
 };
 use runtime::peers::{process_exists, NodeTable, StartupCheck};
 use runtime::{termination_requested, Stack, Writer};
@@ -100,7 +97,8 @@ const AFTER_END: Duration = Duration::from_millis(500);
 
 /// Checks the arm name: it becomes one chunk of every key.
 pub fn check_arm(arm: &str) -> Result<(), session::ConfigError> {
-    let ok = !arm.is_empty() && arm.len() <= 64 && arm.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+    let ok =
+        !arm.is_empty() && arm.len() <= 64 && arm.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
     if ok {
         Ok(())
     } else {
@@ -128,10 +126,16 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
     let arm = args.arm.clone().unwrap_or_else(|| args.domain.clone());
     check_arm(&arm)?;
     if !(args.progress_every_ms.is_finite() && (0.0..=1000.0).contains(&args.progress_every_ms)) {
-        return Err(session::ConfigError { parameter: "--progress-every-ms".into(), rule: "must be in [0, 1000] ms".into() }.into());
+        return Err(session::ConfigError {
+            parameter: "--progress-every-ms".into(),
+            rule: "must be in [0, 1000] ms".into(),
+        }
+        .into());
     }
     if !(args.ready_wait_s.is_finite() && args.ready_wait_s > 0.0 && args.ready_wait_s <= 3600.0) {
-        return Err(session::ConfigError { parameter: "--ready-wait-s".into(), rule: "must be in (0, 3600] s".into() }.into());
+        return Err(
+            session::ConfigError { parameter: "--ready-wait-s".into(), rule: "must be in (0, 3600] s".into() }.into()
+        );
     }
     let begun = Instant::now();
     let side = args.side;
@@ -142,8 +146,11 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
     // The node that owns nothing but says "a bridge is here", and one per process it
     // stands in for: local processes take those to be beyond the link.
     let stack = Stack::join(&args.domain, NODE_BRIDGE, args.clock)?;
-    let _stand_ins: Vec<Stack> =
-        side.carries().iter().map(|p| Stack::join(&args.domain, &bridge_for(p), args.clock)).collect::<Result<_, _>>()?;
+    let _stand_ins: Vec<Stack> = side
+        .carries()
+        .iter()
+        .map(|p| Stack::join(&args.domain, &bridge_for(p), args.clock))
+        .collect::<Result<_, _>>()?;
 
     let session = zenoh::open(config).wait().map_err(zerr("opening the session"))?;
     let flags = Arc::new(Flags::default());
@@ -203,7 +210,8 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
     // This host's processes first: what arrives before their readers exist is lost.
     let start = Instant::now();
     let waiting_for = |what: &str| eprintln!("bridge: waiting for {what} (--ready-wait-s {})", args.ready_wait_s);
-    let local_needs: Vec<&str> = side.local().iter().copied().filter(|p| *p != protocol::services::NODE_PLANT).collect();
+    let local_needs: Vec<&str> =
+        side.local().iter().copied().filter(|p| *p != protocol::services::NODE_PLANT).collect();
     if matches!(side, Side::Controller | Side::Observe) {
         let check = StartupCheck::open(&stack)?;
         let mut said = false;
@@ -339,7 +347,11 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
                 }
             }
             if local.is_empty() && linked.elapsed() >= ready_wait {
-                eprintln!("bridge: no {} started on this host within --ready-wait-s {} s", side.local().join(", "), args.ready_wait_s);
+                eprintln!(
+                    "bridge: no {} started on this host within --ready-wait-s {} s",
+                    side.local().join(", "),
+                    args.ready_wait_s
+                );
                 break EXIT_FAILED;
             }
         }
@@ -355,7 +367,9 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
             let since = *locals_gone_at.get_or_insert_with(Instant::now);
             let done = flags.out_done.load(Ordering::Acquire) && flags.in_done.load(Ordering::Acquire);
             if done || flags.far_lost.load(Ordering::Acquire) || since.elapsed() >= AFTER_END {
-                if !flags.in_done.load(Ordering::Acquire) && side.incoming().iter().any(|c| c.has_end() || *c == Channel::TickDone) {
+                if !flags.in_done.load(Ordering::Acquire)
+                    && side.incoming().iter().any(|c| c.has_end() || *c == Channel::TickDone)
+                {
                     eprintln!(
                         "bridge: the far side (--side {}) had not ended its streams {} ms after the end here: \
                          the run here ended on its own fault, or the link is down",
@@ -367,7 +381,10 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
             }
         }
         if outgoing.is_finished() || incoming.is_finished() {
-            eprintln!("bridge: its {} thread stopped before the end", if outgoing.is_finished() { "to-link" } else { "from-link" });
+            eprintln!(
+                "bridge: its {} thread stopped before the end",
+                if outgoing.is_finished() { "to-link" } else { "from-link" }
+            );
             break EXIT_FAILED;
         }
     };
@@ -494,8 +511,10 @@ impl<T: Sample> RawOut<T> {
     fn open(stack: &Stack) -> Result<Self, StackError> {
         let svc = stack.pubsub::<T>()?;
         let notify = stack.event(T::NOTIFY)?;
-        let publisher =
-            svc.publisher_builder().create().map_err(StackError::on(format!("creating the {} publisher", T::SERVICE)))?;
+        let publisher = svc
+            .publisher_builder()
+            .create()
+            .map_err(StackError::on(format!("creating the {} publisher", T::SERVICE)))?;
         let notifier = notify
             .notifier_builder()
             .default_event_id(EVENT_NEW_SAMPLE)
@@ -579,9 +598,10 @@ impl Threads {
         let put = |c: Channel, bytes: &[u8]| -> Result<(), StackError> {
             let p = publishers.iter().find(|(pc, _)| *pc == c).map(|(_, p)| p);
             if let Some(p) = p {
-                p.put(bytes.to_vec())
-                    .wait()
-                    .map_err(|e| StackError { what: format!("putting {} on the link", c.suffix()), detail: e.to_string() })?;
+                p.put(bytes.to_vec()).wait().map_err(|e| StackError {
+                    what: format!("putting {} on the link", c.suffix()),
+                    detail: e.to_string(),
+                })?;
             }
             Ok(())
         };
@@ -646,7 +666,11 @@ impl Threads {
     }
 
     /// Link → local: each message written into its local service as it came.
-    fn incoming(self, rx: mpsc::Receiver<(Channel, Vec<u8>)>, ready: mpsc::Sender<Result<(), StackError>>) -> Result<(), StackError> {
+    fn incoming(
+        self,
+        rx: mpsc::Receiver<(Channel, Vec<u8>)>,
+        ready: mpsc::Sender<Result<(), StackError>>,
+    ) -> Result<(), StackError> {
         let setup = || -> Result<_, StackError> {
             let stack = Stack::join(&self.domain, NODE_BRIDGE, self.clock)?;
             let mut w = Writers::default();

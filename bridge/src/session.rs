@@ -49,9 +49,13 @@ fn bad(parameter: impl Into<String>, rule: impl std::fmt::Display) -> ConfigErro
 /// Checks an endpoint: this build carries Zenoh's TCP transport only.
 pub fn check_endpoint(option: &str, endpoint: &str) -> Result<(), ConfigError> {
     let rest = endpoint.strip_prefix("tcp/").ok_or_else(|| {
-        bad(format!("{option} {endpoint}"), "must be a TCP endpoint, tcp/HOST:PORT (the bridge is built with Zenoh's TCP transport only)")
+        bad(
+            format!("{option} {endpoint}"),
+            "must be a TCP endpoint, tcp/HOST:PORT (the bridge is built with Zenoh's TCP transport only)",
+        )
     })?;
-    let (host, port) = rest.rsplit_once(':').ok_or_else(|| bad(format!("{option} {endpoint}"), "needs a port: tcp/HOST:PORT"))?;
+    let (host, port) =
+        rest.rsplit_once(':').ok_or_else(|| bad(format!("{option} {endpoint}"), "needs a port: tcp/HOST:PORT"))?;
     if host.is_empty() || port.parse::<u16>().map_or(true, |p| p == 0) {
         return Err(bad(format!("{option} {endpoint}"), "needs a host and a port 1-65535: tcp/HOST:PORT"));
     }
@@ -62,7 +66,10 @@ impl LinkArgs {
     /// The Zenoh configuration these options make.
     pub fn config(&self) -> Result<zenoh::Config, ConfigError> {
         if self.connect.is_empty() && self.listen.is_empty() {
-            return Err(bad("--connect / --listen", "give at least one endpoint (scouting is off: the far bridge is never guessed)"));
+            return Err(bad(
+                "--connect / --listen",
+                "give at least one endpoint (scouting is off: the far bridge is never guessed)",
+            ));
         }
         if self.mode == Mode::Client && self.connect.is_empty() {
             return Err(bad("--mode client", "needs --connect (the router to go through)"));
@@ -95,7 +102,10 @@ impl LinkArgs {
             // Try for 100 ms, then keep trying in the background: the far host may start later.
             ("connect/timeout_ms", "100".to_owned()),
             ("connect/exit_on_failure", "false".to_owned()),
-            ("connect/retry", r#"{"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}"#.to_owned()),
+            (
+                "connect/retry",
+                r#"{"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}"#.to_owned(),
+            ),
             ("transport/link/tx/lease", self.lease_ms.to_string()),
             ("transport/link/tx/keep_alive", "4".to_owned()),
         ];

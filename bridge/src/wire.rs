@@ -286,7 +286,8 @@ mod tests {
 
     #[test]
     fn samples_cross_as_their_bytes_and_wrong_lengths_are_refused() {
-        let s = PlantState { seq: 41, tick: 41, t_s: 0.041, q_rad: -0.25, publish_ns: 7, flags: 1, ..Default::default() };
+        let s =
+            PlantState { seq: 41, tick: 41, t_s: 0.041, q_rad: -0.25, publish_ns: 7, flags: 1, ..Default::default() };
         let bytes = to_bytes(&s);
         assert_eq!(bytes.len(), 112);
         assert_eq!(&bytes[0..8], &41u64.to_le_bytes(), "seq first, little-endian");
@@ -306,7 +307,10 @@ mod tests {
             }
             for c in side.incoming() {
                 assert!(side.far().outgoing().contains(c), "{side:?} waits for {c:?} that its far side never sends");
-                assert!(side.carries().contains(&c.producer()), "{side:?} writes {c:?} without standing in for its producer");
+                assert!(
+                    side.carries().contains(&c.producer()),
+                    "{side:?} writes {c:?} without standing in for its producer"
+                );
             }
         }
     }

@@ -191,7 +191,11 @@ pub fn render(s: &Summary) -> String {
         );
     }
     if let Some(l) = &s.link {
-        let _ = writeln!(o, "link         the network hop (bridge, Zenoh; lease {} ms): messages and payload bytes each way", l.lease_ms);
+        let _ = writeln!(
+            o,
+            "link         the network hop (bridge, Zenoh; lease {} ms): messages and payload bytes each way",
+            l.lease_ms
+        );
         for (i, name) in protocol::messages::LINK_CHANNELS.iter().enumerate() {
             if l.sent_messages[i] + l.received_messages[i] > 0 {
                 let _ = writeln!(

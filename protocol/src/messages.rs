@@ -361,7 +361,8 @@ pub struct PlantBus {
 
 /// The link channels a bridge counts, in this order in [`BridgeTraffic`]'s arrays:
 /// state, fault, bus, command, actuation, tick-done.
-pub const LINK_CHANNELS: [&str; 6] = ["plant/state", "plant/fault", "plant/bus", "controller/command", "gate/actuation", "gate/tick-done"];
+pub const LINK_CHANNELS: [&str; 6] =
+    ["plant/state", "plant/fault", "plant/bus", "controller/command", "gate/actuation", "gate/tick-done"];
 
 /// Published by a bridge (`bridge`, a local iceoryx2 domain joined to a Zenoh session) on
 /// [`crate::services::BRIDGE_TRAFFIC`] about once a second and before it hands the last

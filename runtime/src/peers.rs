@@ -13,8 +13,8 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
 use protocol::messages::{ControllerCommand, GateActuation, PlantFault, PlantState};
 use protocol::services::{
-    bridge_for, StackError, CONTROLLER_COMMAND_NOTIFY, GATE_TICK_DONE, NODE_BRIDGE, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR,
-    PLANT_STATE_NOTIFY,
+    bridge_for, StackError, CONTROLLER_COMMAND_NOTIFY, GATE_TICK_DONE, NODE_BRIDGE, NODE_CONTROLLER, NODE_GATE,
+    NODE_MONITOR, PLANT_STATE_NOTIFY,
 };
 
 use crate::stack::Stack;
@@ -212,7 +212,9 @@ fn missing_peers(nodes: &NodeTable, services: &StartupCheck, processes: &[&str],
     let mut missing = Vec::new();
     if for_plant && bridge_alive && !bridge_reads {
         // A bridge that only mirrors the run to a remote monitor must be reading too.
-        missing.push(format!("{NODE_BRIDGE}: running, but has not opened its reader of arm/plant/state yet (it waits for its far side)"));
+        missing.push(format!(
+            "{NODE_BRIDGE}: running, but has not opened its reader of arm/plant/state yet (it waits for its far side)"
+        ));
     }
     for &process in [NODE_CONTROLLER, NODE_GATE, NODE_MONITOR].iter().filter(|p| processes.contains(p)) {
         match nodes.state(process) {

@@ -193,8 +193,13 @@ fn main() {
         periodics.extend(split(&hosts, &["--rule", "periodic"]));
     }
     println!("min / median / max over rounds");
-    println!("raw zenoh one-way (rtt/2), 112 B @ 1 kHz  p50 {}  p99 {} µs", spread(pings.iter().map(|p| p.0)), spread(pings.iter().map(|p| p.1)));
-    for (name, runs) in [("one host", &locals), ("split, relative rule", &splits), ("split, periodic rule", &periodics)] {
+    println!(
+        "raw zenoh one-way (rtt/2), 112 B @ 1 kHz  p50 {}  p99 {} µs",
+        spread(pings.iter().map(|p| p.0)),
+        spread(pings.iter().map(|p| p.1))
+    );
+    for (name, runs) in [("one host", &locals), ("split, relative rule", &splits), ("split, periodic rule", &periodics)]
+    {
         println!(
             "{name:<22} state → plant p50 {}  p99 {} µs; tick jitter p99 {} µs; missed {}; events = actuations taken: {}",
             spread(runs.iter().map(|r| r.lat_p50)),

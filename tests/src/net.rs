@@ -54,7 +54,9 @@ impl Hosts {
             Ok::<(), String>(())
         })();
         match made {
-            Ok(()) => Ok(Self { ns: Some((na, nb)), dev_a: va, addr_a: ADDR_A.into(), addr_b: ADDR_B.into(), port: 7447 }),
+            Ok(()) => {
+                Ok(Self { ns: Some((na, nb)), dev_a: va, addr_a: ADDR_A.into(), addr_b: ADDR_B.into(), port: 7447 })
+            }
             Err(why) => {
                 let _ = ip(&["netns", "del", &na]);
                 let _ = ip(&["netns", "del", &nb]);
@@ -92,7 +94,7 @@ impl Hosts {
     /// Takes the link down (`up = false`, a pulled cable) or brings it back, on host a's end.
     pub fn set_link(&self, up: bool) -> Result<()> {
         let (a, _) = self.ns.as_ref().ok_or("no link to take down on loopback")?;
-        ip(&["-n", a, "link", "set", &self.dev_a, if up { "up" } else { "down" }]).map_err(Into::into)
+        ip(&["-n", a, "link", "set", &self.dev_a, if up { "up" } else { "down" }])
     }
 }
 

@@ -62,7 +62,12 @@ fn a_split_stepped_run_equals_the_reference_and_sends_actuations_only_on_events(
     assert_eq!(link.sent_bytes[actuation], expected.events * 64);
     assert_eq!(link.sent_messages[tick_done], expected.ticks);
     assert_eq!((link.received_messages[fault], link.sent_messages[command], link.refused), (0, 0, 0));
-    assert!(expected.events * 10 < expected.ticks, "the trigger saves on the link: {} of {}", expected.events, expected.ticks);
+    assert!(
+        expected.events * 10 < expected.ticks,
+        "the trigger saves on the link: {} of {}",
+        expected.events,
+        expected.ticks
+    );
     // The plant's host reports the same from its end.
     assert!(
         ra.stderr.contains(&format!("plant/state out {} ({} B)", expected.ticks, expected.ticks * 112)),
@@ -151,7 +156,8 @@ fn a_pulled_link_ends_both_hosts_at_the_safe_action_within_the_lease() {
     let fault = pa.wait_for_stderr("plant: FAULT", BOUND).unwrap();
     let plant_safe = pulled.elapsed();
     // The plant's host ended on the plant's own fault; its bridge notes the far side's silence.
-    let silent = pa.wait_for_stderr("bridge: the far side (--side controller) had not ended its streams", BOUND).unwrap();
+    let silent =
+        pa.wait_for_stderr("bridge: the far side (--side controller) had not ended its streams", BOUND).unwrap();
     let lost_b = pb.wait_for_stderr("bridge: FAULT: the far bridge", BOUND).unwrap();
     let bridge_b_knew = pulled.elapsed();
     let (ra, rb) = (pa.wait(BOUND).unwrap(), pb.wait(BOUND).unwrap());
@@ -197,14 +203,20 @@ fn a_remote_monitor_counts_what_the_local_one_counts() {
         .within(hosts.on('a'))
         .args(["--side", "publish", "--listen", &hosts.endpoint()])
         .args(common);
-    let b = Stack::new("netrmb").unwrap().within(hosts.on('b')).args(["--side", "observe", "--connect", &hosts.endpoint()]).args(common);
+    let b = Stack::new("netrmb")
+        .unwrap()
+        .within(hosts.on('b'))
+        .args(["--side", "observe", "--connect", &hosts.endpoint()])
+        .args(common);
     let (pa, pb) = both(&a, &b);
     let (ra, rb) = (pa.wait(BOUND).unwrap(), pb.wait(BOUND).unwrap());
     ra.expect_code(0, "the loop's host");
     rb.expect_code(0, "the remote monitor's host");
     let (local, remote) = (a.finish(ra).summary.expect("local summary"), b.finish(rb).summary.expect("remote summary"));
-    let (l, r) = (local.services.clone().unwrap(), remote.services.clone().unwrap());
-    for (what, x, y) in [("state", l.state, r.state), ("command", l.command, r.command), ("actuation", l.actuation, r.actuation)] {
+    let (l, r) = (local.services.unwrap(), remote.services.unwrap());
+    for (what, x, y) in
+        [("state", l.state, r.state), ("command", l.command, r.command), ("actuation", l.actuation, r.actuation)]
+    {
         assert_eq!((x.sent, x.received, x.lost), (y.sent, y.received, y.lost), "{what}: local vs remote");
     }
     assert_eq!(l.state.sent, 3000);

@@ -86,7 +86,10 @@ fn run(args: &Args) -> Result<(), String> {
         }
         let t = Instant::now();
         publisher.put(payload.clone()).wait().map_err(|e| e.to_string())?;
-        subscriber.recv_timeout(Duration::from_secs(5)).map_err(|e| e.to_string())?.ok_or("a pong did not come back within 5 s")?;
+        subscriber
+            .recv_timeout(Duration::from_secs(5))
+            .map_err(|e| e.to_string())?
+            .ok_or("a pong did not come back within 5 s")?;
         rtt_us.push(t.elapsed().as_secs_f64() * 1e6);
     }
     rtt_us.sort_by(f64::total_cmp);
