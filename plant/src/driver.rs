@@ -85,19 +85,75 @@ pub trait Driver: Send {
 }
 
 /// The simulated arm of SPEC §1 as a driver: [`Arm`] with the torque it holds.
+///
+/// Stepped clock: each interval is integrated when it starts, with the torque the gate
+/// decided for it (the reference's zero-order hold, bit for bit). Realtime clock
+/// ([`SimulatedArm::switching_on_arrival`]): an actuation arrives during the interval,
+/// some 100 µs after the sample, not at its start; so the interval is integrated when it
+/// ends, with the torque switched at the instant each actuation arrived (CLOCK_MONOTONIC,
+/// measured from the sample), as a real arm would feel it.
 #[derive(Debug, Clone)]
 pub struct SimulatedArm {
     arm: Arm,
     torque_nm: f64,
+    on_arrival: bool,
+    /// Realtime: when the current interval's sample was taken, ns.
+    sampled_ns: Option<u64>,
+    /// Realtime: the interval advanced but not yet integrated, and the torque switches
+    /// that arrived during it.
+    pending: Option<Pending>,
+}
+
+#[derive(Debug, Clone)]
+struct Pending {
+    t_s: f64,
+    h_s: f64,
+    start_ns: u64,
+    torque_at_start_nm: f64,
+    switches: Vec<(u64, f64)>,
 }
 
 impl SimulatedArm {
     pub fn new(scenario: &Scenario) -> Self {
-        Self { arm: Arm::new(scenario), torque_nm: 0.0 }
+        Self { arm: Arm::new(scenario), torque_nm: 0.0, on_arrival: false, sampled_ns: None, pending: None }
+    }
+
+    /// Switches each torque at the instant it arrived within the interval (the realtime
+    /// clock), instead of holding it from the next interval on.
+    pub fn switching_on_arrival(mut self) -> Self {
+        self.on_arrival = true;
+        self
     }
 
     pub fn torque_nm(&self) -> f64 {
         self.torque_nm
+    }
+
+    /// The torque `torque_nm`, arrived at `at_ns` (CLOCK_MONOTONIC).
+    fn write_at(&mut self, torque_nm: f64, at_ns: u64) {
+        if let Some(p) = &mut self.pending {
+            p.switches.push((at_ns, torque_nm));
+        }
+        self.torque_nm = torque_nm;
+    }
+
+    /// Integrates the pending interval: one RK4 run (with the arm's sub-steps) per stretch
+    /// between switches; a switch past the interval's end takes effect from the next one.
+    fn settle(&mut self) {
+        let Some(p) = self.pending.take() else { return };
+        let mut at = 0.0;
+        let mut torque = p.torque_at_start_nm;
+        for (arrived_ns, u) in p.switches {
+            let offset = (arrived_ns.saturating_sub(p.start_ns) as f64 / 1e9).min(p.h_s);
+            if offset > at {
+                self.arm.step(p.t_s + at, offset - at, torque);
+                at = offset;
+            }
+            torque = u;
+        }
+        if p.h_s > at {
+            self.arm.step(p.t_s + at, p.h_s - at, torque);
+        }
     }
 }
 
@@ -106,16 +162,93 @@ impl Driver for SimulatedArm {
         "simulated arm".into()
     }
     fn read(&mut self, _t_s: f64) -> Result<JointState, DriverError> {
+        if self.on_arrival {
+            self.settle();
+            self.sampled_ns = Some(protocol::messages::monotonic_ns());
+        }
         Ok(self.arm.state().into())
     }
     fn write(&mut self, torque_nm: f64) -> Result<(), DriverError> {
-        self.torque_nm = torque_nm;
+        self.write_at(torque_nm, protocol::messages::monotonic_ns());
         Ok(())
     }
     fn advance(&mut self, t_s: f64, h_s: f64) -> Result<(), DriverError> {
-        self.arm.step(t_s, h_s, self.torque_nm);
+        if !self.on_arrival {
+            self.arm.step(t_s, h_s, self.torque_nm);
+            return Ok(());
+        }
+        self.settle();
+        let start_ns = self.sampled_ns.take().unwrap_or_else(protocol::messages::monotonic_ns);
+        self.pending = Some(Pending { t_s, h_s, start_ns, torque_at_start_nm: self.torque_nm, switches: Vec::new() });
         Ok(())
     }
     /// The simulated arm has no torque-off: it keeps the safe torque the host wrote.
     fn safe_stop(&mut self, _reason: &StopReason) {}
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn arms() -> (SimulatedArm, SimulatedArm) {
+        let s = Scenario::paper();
+        (SimulatedArm::new(&s), SimulatedArm::new(&s).switching_on_arrival())
+    }
+
+    /// Starts interval k on the realtime arm with its sample taken at `start_ns`.
+    fn begin(arm: &mut SimulatedArm, t: f64, h: f64, start_ns: u64) {
+        arm.read(t).unwrap();
+        arm.sampled_ns = Some(start_ns);
+        arm.advance(t, h).unwrap();
+    }
+
+    #[test]
+    fn without_a_switch_the_realtime_arm_is_the_stepped_arm_bit_for_bit() {
+        let (mut stepped, mut realtime) = arms();
+        let h = 0.001;
+        for k in 0..50 {
+            let t = k as f64 * h;
+            if k == 0 {
+                // An actuation before the interval starts: both hold it for the whole of it.
+                stepped.write(3.0).unwrap();
+                realtime.write(3.0).unwrap();
+            }
+            let a = stepped.read(t).unwrap();
+            stepped.advance(t, h).unwrap();
+            begin(&mut realtime, t, h, 1_000_000 * k);
+            assert_eq!(realtime.arm.state(), stepped_state(a), "tick {k}");
+        }
+    }
+
+    fn stepped_state(j: JointState) -> crate::arm::ArmState {
+        crate::arm::ArmState { q_rad: j.q_rad, q_dot_rad_s: j.q_dot_rad_s }
+    }
+
+    #[test]
+    fn a_torque_acts_from_the_instant_it_arrived() {
+        let h = 0.001;
+        let s = Scenario::paper();
+        let x0 = Arm::new(&s).state();
+        // By hand: 0 N·m for the first 300 µs, then 20 N·m for the remaining 700 µs.
+        let mut by_hand = Arm::new(&s);
+        by_hand.step(0.0, 0.0003, 0.0);
+        by_hand.step(0.0003, 0.0007, 20.0);
+        let (_, mut realtime) = arms();
+        begin(&mut realtime, 0.0, h, 5_000);
+        realtime.write_at(20.0, 5_000 + 300_000);
+        let got = realtime.read(h).unwrap();
+        assert_eq!(stepped_state(got), by_hand.state());
+        // Between holding 0 N·m and holding 20 N·m over the whole interval.
+        let (mut none, mut all) = (Arm::new(&s), Arm::new(&s));
+        none.step(0.0, h, 0.0);
+        all.step(0.0, h, 20.0);
+        assert!(none.state().q_dot_rad_s < got.q_dot_rad_s && got.q_dot_rad_s < all.state().q_dot_rad_s);
+        assert_ne!(got.q_dot_rad_s, x0.q_dot_rad_s);
+        // One that arrives after the interval's end acts from the next one only.
+        let (_, mut late) = arms();
+        begin(&mut late, 0.0, h, 5_000);
+        late.write_at(20.0, 5_000 + 2_000_000);
+        assert_eq!(stepped_state(late.read(h).unwrap()), none.state());
+        assert_eq!(late.torque_nm(), 20.0);
+    }
 }

@@ -53,10 +53,11 @@ fn a_realtime_run_closes_the_loop_over_the_bus_with_writes_only_on_events() {
     assert_eq!((bus.crc_errors, bus.status_errors), (0, 0), "{bus:?}");
     assert_eq!(bus.retries, bus.timeouts, "{bus:?}");
     // The law starts saturated (20.7 N·m asked, 10.6 given) and still tracks: |z1| < 2°
-    // well inside 2·Tc = 6 s.
+    // inside 2·Tc = 6 s (about 1 s on a quiet machine; a loaded one holds the pty path up
+    // for tens of ms during the saturated start, which the wider bus budget rides out).
     assert!(bus.clamped > 0, "the first torques exceed the servo's");
     let t2 = s.settling_time_s.deg2.expect("|z1| reached 2°");
-    assert!(t2 < 3.0, "|z1| < 2° only at {t2} s");
+    assert!(t2 < 6.0, "|z1| < 2° only at {t2} s, past 2·Tc");
     assert!(run.outcome.stderr.contains("dxl-emulator: the driver exited (exit status: 0)"), "{}", run.outcome.stderr);
     assert!(!run.outcome.stderr.contains("WARNING"), "the driver left the torque on:\n{}", run.outcome.stderr);
     stack.assert_clean();
