@@ -28,11 +28,27 @@ pub fn run_while(scenario: &Scenario, on_tick: impl FnMut(&TickRecord) -> bool) 
 /// this loop with both the identity.
 pub fn run_through(
     scenario: &Scenario,
+    sense: impl FnMut(ArmState) -> ArmState,
+    actuate: impl FnMut(f64) -> f64,
+    on_tick: impl FnMut(&TickRecord) -> bool,
+) -> Summary {
+    run_delayed(scenario, 0.0, sense, actuate, on_tick)
+}
+
+/// [`run_through`] with a transport delay: each event's torque acts `delay_s` into its
+/// interval (the one before it until then), as on a realtime stack whose actuation
+/// arrives that long after the sample. `delay_s` = 0 is the reference itself, bit for
+/// bit; `delay_s` ≥ h holds each torque from the next interval on.
+pub fn run_delayed(
+    scenario: &Scenario,
+    delay_s: f64,
     mut sense: impl FnMut(ArmState) -> ArmState,
     mut actuate: impl FnMut(f64) -> f64,
     mut on_tick: impl FnMut(&TickRecord) -> bool,
 ) -> Summary {
     let h = scenario.h_s();
+    let delay_s = delay_s.clamp(0.0, h);
+    let mut held = 0.0;
     let mut arm = Arm::new(scenario);
     let mut ctrl = Controller::new(scenario);
     let mut gate = Gate::new(scenario);
@@ -63,8 +79,16 @@ pub fn run_through(
             theta_hat: c.theta_hat,
             event: d.event as u8,
         });
-        // 4. the plant integrates [t, t + h] with u held
-        arm.step(t, h, actuate(d.u_nm));
+        // 4. the plant integrates [t, t + h] with u held (from `delay_s` on, after an event)
+        if d.event && delay_s > 0.0 {
+            arm.step(t, delay_s, actuate(held));
+            if delay_s < h {
+                arm.step(t + delay_s, h - delay_s, actuate(d.u_nm));
+            }
+        } else {
+            arm.step(t, h, actuate(d.u_nm));
+        }
+        held = d.u_nm;
         if !go_on {
             break;
         }
@@ -280,5 +304,31 @@ mod tests {
         assert_eq!(a, b);
         assert_eq!(a.ticks, 1000);
         assert_eq!(a.rule, "fixed");
+    }
+
+    #[test]
+    fn a_transport_delay_of_zero_is_the_reference_and_one_of_h_the_next_sample_hold() {
+        let s = scenario("paper-tc3.toml", Overrides { duration: Some(2.0), ..Default::default() });
+        let reference = run(&s, |_| {});
+        assert_eq!(run_delayed(&s, 0.0, |x| x, |u| u, |_| true), reference, "delay 0 is the reference");
+        let short = run_delayed(&s, 1e-4, |x| x, |u| u, |_| true);
+        let full = run_delayed(&s, s.h_s(), |x| x, |u| u, |_| true);
+        assert_ne!(short, reference, "a delay changes the trajectory");
+        // A delay of h is the torque held from the next sample: the realtime arm before
+        // it switched on arrival (840-860 events per 20 s).
+        let mut held = 0.0;
+        let mut arm = plant::Arm::new(&s);
+        let mut ctrl = controller::Controller::new(&s);
+        let mut gate = gate::Gate::new(&s);
+        let mut events = 0;
+        for k in 0..s.ticks() {
+            let t = s.time_of_tick(k);
+            let x = arm.state();
+            let d = gate.decide(ctrl.step(t, x.q_rad, x.q_dot_rad_s).psi_nm);
+            events += u64::from(d.event);
+            arm.step(t, s.h_s(), held);
+            held = d.u_nm;
+        }
+        assert_eq!(full.events, events);
     }
 }

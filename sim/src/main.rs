@@ -19,6 +19,12 @@ fn main() {
 
 fn run(args: &Args) -> anyhow::Result<()> {
     let scenario = Scenario::load(&args.config, &args.overrides)?;
+    if !(args.actuation_delay_us.is_finite() && args.actuation_delay_us >= 0.0) {
+        anyhow::bail!("--actuation-delay-us = {}: must be a delay of 0 µs or more", args.actuation_delay_us);
+    }
+    if args.actuation_delay_us > 0.0 && args.out.is_some() {
+        anyhow::bail!("--actuation-delay-us: not with --out (the records are the reference's); use --csv or --json");
+    }
     if args.check {
         sim::check_finite(&scenario)?;
         return Ok(());
@@ -43,6 +49,16 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let summary = match &args.out {
         Some(dir) => sim::run_recorded(&scenario, dir, &mut on_tick)
             .with_context(|| format!("writing the records in --out {}", dir.display()))?,
+        None if args.actuation_delay_us > 0.0 => sim::run_delayed(
+            &scenario,
+            args.actuation_delay_us / 1e6,
+            |x| x,
+            |u| u,
+            |r| {
+                on_tick(r);
+                true
+            },
+        ),
         None => sim::run(&scenario, &mut on_tick),
     };
     let elapsed = start.elapsed();
@@ -94,4 +110,9 @@ struct Args {
     /// 200 000 ticks in-process to check that the loop stays finite, then exit
     #[arg(long)]
     check: bool,
+    /// A transport delay, µs: each event's torque acts this long into its interval, as on
+    /// a realtime stack (whose simulated arm switches the torque when the actuation
+    /// arrives). 0: the reference, whose torque holds from the sample (stepped)
+    #[arg(long, value_name = "US", default_value_t = 0.0)]
+    actuation_delay_us: f64,
 }

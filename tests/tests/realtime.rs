@@ -22,13 +22,49 @@ fn realtime_counts_every_sample_and_tracks() {
     assert_eq!(sv.actuation.received, sv.actuation.sent);
     assert_eq!(sv.state.lost + sv.command.lost + sv.actuation.lost, 0);
     assert!(s.events > 10 && s.events < 1000, "{} events", s.events);
-    // |z1| settles as in the reference (the realtime plant applies u one sample later).
+    // |z1| settles as in the reference (the realtime plant applies u ~0.1 ms later).
     let (r, _) = reference(&["--duration", "5"]).unwrap();
     let (ours, theirs) = (s.settling_time_s.deg2.unwrap(), r.settling_time_s.deg2.unwrap());
     assert!(ours < 6.0 && (ours - theirs).abs() < 0.2, "settled into 2° at {ours} s, reference {theirs} s");
     let rt = s.realtime.expect("realtime figures");
     assert_eq!(rt.tick_jitter_us.samples, 5000);
     assert_eq!(rt.latency_state_to_actuation_us.samples, s.events);
+    stack.assert_clean();
+}
+
+/// The realtime simulated arm switches each torque when its actuation arrives, so a
+/// realtime run is the reference with the transport delay it measured: the in-process
+/// run with that delay (`sim --actuation-delay-us`, the run's own state → plant p50) has
+/// the same events and settling, and the one-sample hold (1 000 µs, what a zero-order
+/// hold from the next tick would give) is far off.
+#[test]
+fn a_realtime_run_is_the_reference_with_its_measured_delay() {
+    let stack = Stack::new("rtdelay").unwrap().builtin_plant().args(["--duration", "5"]);
+    let run = stack.run(BOUND).unwrap();
+    run.outcome.expect_code(0, "realtime stack");
+    let s = run.summary.unwrap();
+    let p50 = s.realtime.as_ref().and_then(|r| r.latency_state_to_plant_us.p50_us).expect("a measured delay");
+    let delayed = |us: f64| reference(&["--duration", "5", "--actuation-delay-us", &format!("{us:.1}")]).unwrap().0;
+    let (measured, one_sample) = (delayed(p50), delayed(1000.0));
+    let off = |r: &tests::Summary| (s.events as f64 - r.events as f64).abs();
+    assert!(
+        off(&measured) <= 0.04 * measured.events as f64,
+        "{} events; the reference with {p50:.0} µs of delay {}",
+        s.events,
+        measured.events
+    );
+    assert!(
+        off(&measured) * 2.0 < off(&one_sample),
+        "{} events: the {p50:.0} µs reference has {}, the one-sample one {}",
+        s.events,
+        measured.events,
+        one_sample.events
+    );
+    let (a, b) = (s.settling_time_s, measured.settling_time_s);
+    for (band, x, y) in [("2°", a.deg2, b.deg2), ("1°", a.deg1, b.deg1)] {
+        let (x, y) = (x.expect("settled"), y.expect("settled"));
+        assert!((x - y).abs() <= 0.01, "|z1| < {band} at {x} s, the reference with the measured delay at {y} s");
+    }
     stack.assert_clean();
 }
 
