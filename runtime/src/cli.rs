@@ -35,6 +35,7 @@ impl StackArgs {
 /// stderr and by the code), 7 when the plant stopped the run on a fault, 1 with the
 /// error and its causes on stderr.
 pub fn exit<E: std::fmt::Display>(process: &str, outcome: Result<LoopEnd, E>) -> ! {
+    eprintln!("{process}: cpu {:.3} s", cpu_seconds());
     match outcome {
         Ok(LoopEnd::Finished) => std::process::exit(EXIT_FINISHED),
         Ok(LoopEnd::Interrupted) => std::process::exit(EXIT_INTERRUPTED),
@@ -48,6 +49,19 @@ pub fn exit<E: std::fmt::Display>(process: &str, outcome: Result<LoopEnd, E>) ->
             std::process::exit(EXIT_FAILED);
         }
     }
+}
+
+/// CPU time this process has used so far (all its threads, user and system), s: each
+/// process says it at exit, so a benchmark can put the stack's cost beside the run's length.
+pub fn cpu_seconds() -> f64 {
+    // SAFETY: getrusage fills the zeroed struct it is given.
+    let u = unsafe {
+        let mut u: libc::rusage = std::mem::zeroed();
+        libc::getrusage(libc::RUSAGE_SELF, &mut u);
+        u
+    };
+    let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 / 1e6;
+    secs(u.ru_utime) + secs(u.ru_stime)
 }
 
 /// The command line of a process that takes only the stack's arguments.

@@ -10,6 +10,10 @@
 //! - `arm-ring` unpaced: the anchor for the stepped clock's time per tick;
 //! - the stack, realtime (10 s) and stepped (20 s), at launch.sh's defaults.
 //!
+//! Then, once each: the processes' CPU at 1 kHz; loop rates of 2, 5 and 10 kHz beside the
+//! ring at the same pace (ARM_RT_RATES=0 skips); 1, 2, 4 and 8 stacks at once, at the
+//! launch defaults and spread over both CPUs (ARM_RT_ARMS=0 skips).
+//!
 //! `cargo bench -p tests --bench realtime` (ARM_RT_ROUNDS, default 3)
 
 use std::process::{Child, Command, Stdio};
@@ -126,6 +130,108 @@ fn stack_realtime() -> Option<RealtimeFigures> {
     Some(((j.p50_us?, j.p99_us?, rt.missed_deadlines), (l.p50_us?, l.p99_us?)))
 }
 
+/// CPU seconds each process said at exit ("<name>: cpu S s"), summed per name.
+fn cpu_by_process(stderr: &str) -> Vec<(String, f64)> {
+    let mut v: Vec<(String, f64)> = Vec::new();
+    for line in stderr.lines() {
+        let Some((name, rest)) = line.split_once(": cpu ") else { continue };
+        let Some(secs) = rest.strip_suffix(" s").and_then(|x| x.parse::<f64>().ok()) else { continue };
+        match v.iter_mut().find(|(n, _)| n == name) {
+            Some(e) => e.1 += secs,
+            None => v.push((name.to_owned(), secs)),
+        }
+    }
+    v
+}
+
+/// One realtime run of `seconds` with `args`: (summary, CPU per process in % of one core
+/// over the run's length).
+fn realtime_run(tag: &str, seconds: f64, args: &[&str]) -> Option<(tests::Summary, Vec<(String, f64)>)> {
+    let stack =
+        Stack::new(tag).ok()?.builtin_plant().args(["--duration", &seconds.to_string()]).args(args.iter().copied());
+    let run = stack.run(Duration::from_secs(300)).ok()?;
+    let cpu = cpu_by_process(&run.outcome.stderr).into_iter().map(|(n, s)| (n, 100.0 * s / seconds)).collect();
+    Some((run.summary?, cpu))
+}
+
+fn cpu_words(cpu: &[(String, f64)]) -> String {
+    let total: f64 = cpu.iter().map(|c| c.1).sum();
+    let each: Vec<String> = cpu.iter().map(|(n, p)| format!("{n} {p:.1}")).collect();
+    format!("{} = {total:.1} %", each.join(" + "))
+}
+
+/// Loop rates beside the ring at the same pace.
+fn rates() {
+    println!("loop rates (one 5 s run each, ring paced at the same period; launch defaults):");
+    println!(
+        "{:<8} {:>14} {:>22} {:>22} CPU, % of one core",
+        "rate", "missed", "state → plant p50/p99", "ring p50/p99"
+    );
+    for (khz, h) in [(1.0, "0.001"), (2.0, "0.0005"), (5.0, "0.0002"), (10.0, "0.0001")] {
+        let period_us = (1000.0 / khz) as u64;
+        let ticks = (5000.0 * khz) as u64;
+        let ring = ring(period_us, ticks)
+            .and_then(|kv| kv.iter().find(|(k, _)| k == "latency_us").and_then(|(_, v)| three(v)));
+        let Some((s, cpu)) = realtime_run("rate", 5.0, &["--sample-period", h]) else {
+            println!("{khz:>4} kHz  the run failed");
+            continue;
+        };
+        let rt = s.realtime.unwrap_or_default();
+        let l = rt.latency_state_to_plant_us;
+        println!(
+            "{:>4} kHz {:>7} ({:.2} %) {:>9.0} / {:<10.0} {:>9} {}",
+            khz,
+            rt.missed_deadlines,
+            100.0 * rt.missed_deadlines as f64 / s.ticks.max(1) as f64,
+            l.p50_us.unwrap_or(f64::NAN),
+            l.p99_us.unwrap_or(f64::NAN),
+            ring.map_or("-".into(), |r| format!("{:.0} / {:.0}", r.0, r.1)),
+            cpu_words(&cpu)
+        );
+    }
+}
+
+/// N stacks at once in their own domains, 5 s realtime each.
+fn arms() {
+    println!("many arms (N stacks at once, 5 s realtime each; per stack: min / median / max):");
+    for spread_out in [false, true] {
+        for n in [1usize, 2, 4, 8] {
+            let mut running = Vec::new();
+            for i in 0..n {
+                let mut args = vec!["--duration".to_owned(), "5".to_owned()];
+                if spread_out {
+                    // Half the stacks' loops on each CPU, each monitor on the other one.
+                    args.extend(["--pin".to_owned(), (i % 2).to_string()]);
+                }
+                let Some(stack) = Stack::new("arms").ok().map(|s| s.builtin_plant().args(args)) else { continue };
+                if let Ok(p) = stack.spawn() {
+                    running.push((stack, p));
+                }
+            }
+            let mut figures = Vec::new();
+            for (stack, p) in running {
+                let Ok(out) = p.wait(Duration::from_secs(300)) else { continue };
+                let cpu: f64 = cpu_by_process(&out.stderr).iter().map(|c| c.1).sum::<f64>() * 100.0 / 5.0;
+                if let Some(rt) = stack.finish(out).summary.and_then(|s| s.realtime) {
+                    figures.push((
+                        rt.missed_deadlines as f64,
+                        rt.latency_state_to_plant_us.p99_us.unwrap_or(f64::NAN),
+                        cpu,
+                    ));
+                }
+            }
+            println!(
+                "{:<22} {n} stacks: {} finished; missed per 5 000 ticks {}; state → plant p99 {} µs; CPU per stack {} % of one core",
+                if spread_out { "spread over both CPUs" } else { "launch defaults" },
+                figures.len(),
+                spread(figures.iter().map(|f| f.0).collect()),
+                spread(figures.iter().map(|f| f.1).collect()),
+                spread(figures.iter().map(|f| f.2).collect())
+            );
+        }
+    }
+}
+
 fn stack_stepped() -> Option<f64> {
     let stack = Stack::new("stbench").ok()?.builtin_plant().args(["--clock", "stepped", "--duration", "20"]);
     let run = stack.run(Duration::from_secs(120)).ok()?;
@@ -202,4 +308,16 @@ fn main() {
         "stepped per tick / unpaced ring per round",
         col(&|r| Some(r.stepped_us? / r.ring_unpaced_us?))
     );
+    match realtime_run("cpu", 10.0, &[]) {
+        Some((_, cpu)) => {
+            println!("CPU at 1 kHz over a 10 s run, % of one core (target ≤ 5 % all four): {}", cpu_words(&cpu))
+        }
+        None => println!("CPU at 1 kHz: the run failed"),
+    }
+    if std::env::var("ARM_RT_RATES").map_or(true, |v| v != "0") {
+        rates();
+    }
+    if std::env::var("ARM_RT_ARMS").map_or(true, |v| v != "0") {
+        arms();
+    }
 }
