@@ -27,6 +27,11 @@ Options:
                        tick 0, s (default 10)
   --step-timeout-s S   how long the plant waits for the gate to finish a tick
                        (stepped) or confirm the last one, s (default 10)
+  --spin-us US         realtime: the plant wakes US before each tick and
+                       busy-waits to the deadline (default 0: sleeps to it).
+                       Costs US per period of one core's CPU; trims the
+                       timer's wake-up lateness (README, "Against the
+                       machine's own limits")
   --out DIR            write the run's records there (default out/<domain>):
                        summary.json, trace.csv, events.csv, run.mcap, and
                        config/iceoryx2.toml, the domain's iceoryx2 config for
@@ -42,6 +47,15 @@ Options:
                        SCHED_FIFO priorities P, P+1, P+2 (P in 1-97), `auto`
                        (default: 50 when permitted, else none) or `none`. The
                        monitor stays SCHED_OTHER: it is off the control loop
+  --cpu-latency-us US  realtime clock: hold a PM QoS request on /dev/cpu_dma_latency
+                       for the run, so no CPU enters an idle state slower than US
+                       µs to leave (0: they poll when idle, as cyclictest does by
+                       default). `auto` (default): 0 when the file is writable,
+                       else none; `none` leaves idle states alone. The request
+                       ends with the launcher. Halves the loop's wake-up
+                       lateness on the machines measured, and keeps every
+                       CPU busy while idle (README, "Against the machine's own
+                       limits")
   --restart controller realtime clock: when the controller dies (a crash, kill -9),
                        start a new one that takes θ̂ from the gate's checkpoint and
                        resumes the loop; the plant holds the last torque for
@@ -95,6 +109,7 @@ domain="arm$$_$(date +%s%N | tail -c 7)"
 out=""
 pin=auto
 rt_priority=auto
+cpu_latency=auto
 plant_cmd=""
 restart=""
 max_restarts=3
@@ -122,12 +137,15 @@ while [ "$#" -gt 0 ]; do
     --q0) need "$@"; common+=(--q0 "$2"); shift 2 ;;
     --q-dot0) need "$@"; common+=(--q-dot0 "$2"); shift 2 ;;
     --wait-readers-s) need "$@"; wait_readers="$2"; shift 2 ;;
+    --spin-us) need "$@"; [[ "$2" =~ ^[0-9]{1,7}$ ]] || { echo "launch.sh: --spin-us must be a whole number of µs below the sample period, not '$2'" >&2; exit 2; }
+      plant_only+=(--spin-us "$2"); shift 2 ;;
     --step-timeout-s) need "$@"; plant_only+=(--step-timeout-s "$2"); shift 2 ;;
     --version) echo "launch.sh (arm-etc) $(sed -n 's/^version = "\(.*\)"/\1/p' "$root/Cargo.toml" | head -n 1)"; exit 0 ;;
     --out) need "$@"; out="$2"; shift 2 ;;
     --domain) need "$@"; domain="$2"; shift 2 ;;
     --pin) need "$@"; pin="$2"; shift 2 ;;
     --rt-priority) need "$@"; rt_priority="$2"; shift 2 ;;
+    --cpu-latency-us) need "$@"; cpu_latency="$2"; shift 2 ;;
     --plant-cmd) need "$@"; plant_cmd="$2"; shift 2 ;;
     --restart) need "$@"; restart="$2"; shift 2 ;;
     --max-restarts) need "$@"; max_restarts="$2"; shift 2 ;;
@@ -221,6 +239,26 @@ else
 fi
 
 if [ "$rt_priority" = none ]; then rt_words="no SCHED_FIFO"; else rt_words="SCHED_FIFO $rt_priority/$((rt_priority + 1))/$((rt_priority + 2)) (plant/controller/gate)"; fi
+
+# CPU idle states: the loop sleeps ~90 % of each period, and leaving a halted CPU is most
+# of its wake-up lateness. A PM QoS request lasts as long as its file stays open; the
+# launcher holds it, so it ends with the run, however the run ends.
+if [ "$clock" = realtime ] && [ "$cpu_latency" != none ]; then
+  if [ "$cpu_latency" = auto ]; then
+    if [ -w /dev/cpu_dma_latency ]; then cpu_latency=0; else cpu_latency=none; fi
+  elif ! [[ "$cpu_latency" =~ ^[0-9]{1,7}$ ]]; then
+    echo "launch.sh: --cpu-latency-us must be a whole number of µs, auto or none, not '$cpu_latency'" >&2; exit 2
+  elif ! [ -w /dev/cpu_dma_latency ]; then
+    echo "launch.sh: --cpu-latency-us $cpu_latency: /dev/cpu_dma_latency is not writable here (needs root)" >&2; exit 2
+  fi
+else
+  cpu_latency=none
+fi
+if [ "$cpu_latency" != none ]; then
+  exec {qos_fd}>/dev/cpu_dma_latency && printf '%x' "$cpu_latency" >&"$qos_fd" \
+    || { echo "launch.sh: --cpu-latency-us $cpu_latency: writing /dev/cpu_dma_latency failed" >&2; exit 2; }
+  rt_words="$rt_words, CPU idle exit ≤ $cpu_latency µs"
+fi
 
 # Check the scenario once, here, so a bad value is one clear message, not four.
 "$bin/sim" --config "$config" "${common[@]}" --check || exit 2

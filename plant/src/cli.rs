@@ -27,6 +27,11 @@ pub struct PlantArgs {
     /// Realtime clock: a tick that starts later than this fraction of the period is a missed deadline
     #[arg(long, default_value_t = 0.5, value_name = "FRACTION")]
     pub deadline_tolerance: f64,
+    /// Realtime clock: wake this long before each tick's deadline and busy-wait the rest, µs
+    /// (0: sleep to the deadline). Trades CPU (spin ÷ period of one core) for the timer's
+    /// wake-up lateness; must stay below the period
+    #[arg(long, default_value_t = 0, value_name = "US")]
+    pub spin_us: u64,
 }
 
 /// Why a plant process failed before or while running.
@@ -34,6 +39,8 @@ pub struct PlantArgs {
 pub enum PlantError {
     #[error("{flag} = {value}: must be a positive number below 1e6")]
     BadOption { flag: &'static str, value: f64 },
+    #[error("--spin-us = {spin_us}: must be below the sample period h = {period_us} µs")]
+    SpinTooLong { spin_us: u64, period_us: f64 },
     #[error(transparent)]
     Config(#[from] protocol::ConfigError),
     #[error(transparent)]
@@ -82,7 +89,11 @@ pub fn run<D: Driver + 'static>(
     let options = args.options()?;
     let scenario = args.stack.scenario()?;
     let restart = scenario.safety().restart_wait_s > 0.0 && args.stack.clock == protocol::Clock::Realtime;
-    let mut link = StackLink::open(&args.stack.domain, args.stack.clock, restart)?;
+    let spin_ns = args.spin_us * 1000;
+    if spin_ns >= (scenario.h_s() * 1e9) as u64 && args.stack.clock == protocol::Clock::Realtime {
+        return Err(PlantError::SpinTooLong { spin_us: args.spin_us, period_us: scenario.h_s() * 1e6 });
+    }
+    let mut link = StackLink::open(&args.stack.domain, args.stack.clock, restart)?.spinning(spin_ns);
     let driver = make(&scenario, args)?;
     let started = std::time::Instant::now();
     let (result, _) = host::run(&scenario, driver, &mut link, options);

@@ -37,6 +37,8 @@ pub struct StackLink {
     /// drivers with a bus.
     bus: Writer<protocol::messages::PlantBus>,
     last: Option<PlantState>,
+    /// Realtime: how long before each deadline the sleep ends and a busy-wait takes over, ns.
+    spin_ns: u64,
 }
 
 impl StackLink {
@@ -45,6 +47,12 @@ impl StackLink {
     /// resumes the loop.
     pub fn open(domain: &str, clock: Clock, restart_controller: bool) -> Result<Self, StackError> {
         let stack = Stack::join(domain, NODE_PLANT, clock)?;
+        if clock == Clock::Realtime {
+            // A SCHED_OTHER thread's timed sleeps end up to its timer slack late (50 µs by
+            // default); SCHED_FIFO ones have none. 1 ns makes the two the same.
+            // SAFETY: PR_SET_TIMERSLACK takes one integer argument and touches no memory.
+            unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong) };
+        }
         let state = stack.writer::<PlantState>()?;
         let fault = stack.writer::<PlantFault>()?;
         let stack_bus = stack.writer::<protocol::messages::PlantBus>()?;
@@ -66,7 +74,15 @@ impl StackLink {
             restart_controller,
             bus: stack_bus,
             last: None,
+            spin_ns: 0,
         })
+    }
+
+    /// Ends each realtime sleep `spin_ns` before its deadline and busy-waits the rest, so
+    /// the tick starts at the deadline however late the timer's wake-up is, up to `spin_ns`.
+    pub fn spinning(mut self, spin_ns: u64) -> Self {
+        self.spin_ns = spin_ns;
+        self
     }
 
     fn lost(&mut self) -> Result<Option<Lost>, HostError> {
@@ -161,8 +177,8 @@ impl Link for StackLink {
     }
 
     fn sleep_until(&mut self, deadline_ns: u64) -> Wake {
-        let ts =
-            libc::timespec { tv_sec: (deadline_ns / 1_000_000_000) as _, tv_nsec: (deadline_ns % 1_000_000_000) as _ };
+        let wake_ns = deadline_ns.saturating_sub(self.spin_ns);
+        let ts = libc::timespec { tv_sec: (wake_ns / 1_000_000_000) as _, tv_nsec: (wake_ns % 1_000_000_000) as _ };
         loop {
             if termination_requested() {
                 return Wake::Interrupted;
@@ -171,6 +187,9 @@ impl Link for StackLink {
             let rc =
                 unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
             if rc == 0 {
+                while self.spin_ns > 0 && monotonic_ns() < deadline_ns {
+                    std::hint::spin_loop();
+                }
                 return Wake::Ready;
             }
             // EINTR: a signal; SIGINT/SIGTERM show up as the flag, anything else sleeps on.

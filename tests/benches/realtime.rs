@@ -10,7 +10,8 @@
 //! - `arm-ring` unpaced: the anchor for the stepped clock's time per tick;
 //! - the stack, realtime (10 s) and stepped (20 s), at launch.sh's defaults.
 //!
-//! Then, once each: the processes' CPU at 1 kHz; loop rates of 2, 5 and 10 kHz beside the
+//! Then the levers, each alone against the defaults in alternating rounds (ARM_RT_LEVERS=0
+//! skips; ARM_RT_LEVER_ROUNDS rounds, default ARM_RT_ROUNDS); once each: the processes' CPU at 1 kHz; loop rates of 2, 5 and 10 kHz beside the
 //! ring at the same pace (ARM_RT_RATES=0 skips); 1, 2, 4 and 8 stacks at once, at the
 //! launch defaults and spread over both CPUs (ARM_RT_ARMS=0 skips).
 //!
@@ -33,9 +34,17 @@ struct Round {
 
 const TICKS: u64 = 10_000;
 
+/// cyclictest on the loop's CPU at the plant's policy and priority. By default it holds
+/// /dev/cpu_dma_latency at 0 (no CPU idle state but polling), as launch.sh does;
+/// `--laptop` leaves the idle states alone.
 fn cyclictest() -> Option<(f64, f64, f64, u64)> {
+    cyclictest_with(&[])
+}
+
+fn cyclictest_with(extra: &[&str]) -> Option<(f64, f64, f64, u64)> {
     let out = Command::new("cyclictest")
         .args(["-m", "-p", "50", "-i", "1000", "-a", "1", "-l", &TICKS.to_string(), "-q", "-h", "2000"])
+        .args(extra)
         .output()
         .ok()?;
     if !out.status.success() {
@@ -147,8 +156,22 @@ fn cpu_by_process(stderr: &str) -> Vec<(String, f64)> {
 /// One realtime run of `seconds` with `args`: (summary, CPU per process in % of one core
 /// over the run's length).
 fn realtime_run(tag: &str, seconds: f64, args: &[&str]) -> Option<(tests::Summary, Vec<(String, f64)>)> {
-    let stack =
-        Stack::new(tag).ok()?.builtin_plant().args(["--duration", &seconds.to_string()]).args(args.iter().copied());
+    realtime_run_within(tag, seconds, &[], args)
+}
+
+/// [`realtime_run`] with the launcher run under `prefix` (e.g. `env ARM_MLOCK=0`).
+fn realtime_run_within(
+    tag: &str,
+    seconds: f64,
+    prefix: &[&str],
+    args: &[&str],
+) -> Option<(tests::Summary, Vec<(String, f64)>)> {
+    let stack = Stack::new(tag)
+        .ok()?
+        .builtin_plant()
+        .within(prefix.iter().map(|p| p.to_string()).collect())
+        .args(["--duration", &seconds.to_string()])
+        .args(args.iter().copied());
     let run = stack.run(Duration::from_secs(300)).ok()?;
     let cpu = cpu_by_process(&run.outcome.stderr).into_iter().map(|(n, s)| (n, 100.0 * s / seconds)).collect();
     Some((run.summary?, cpu))
@@ -158,6 +181,75 @@ fn cpu_words(cpu: &[(String, f64)]) -> String {
     let total: f64 = cpu.iter().map(|c| c.1).sum();
     let each: Vec<String> = cpu.iter().map(|(n, p)| format!("{n} {p:.1}")).collect();
     format!("{} = {total:.1} %", each.join(" + "))
+}
+
+/// The levers, each alone against the launch defaults, in alternating rounds beside
+/// cyclictest: (name, launcher prefix, launch.sh arguments).
+const LEVERS: [(&str, &[&str], &[&str]); 5] = [
+    ("launch defaults", &[], &[]),
+    ("CPU idle states allowed", &[], &["--cpu-latency-us", "none"]),
+    ("plant spins the last 50 µs", &[], &["--spin-us", "50"]),
+    ("no mlockall (ARM_MLOCK=0)", &["env", "ARM_MLOCK=0"], &[]),
+    ("no SCHED_FIFO (timer slack 1 ns)", &[], &["--rt-priority", "none"]),
+];
+
+/// One lever run: jitter p50, p99 µs, missed per 10 000, state → plant p99 µs, CPU of all
+/// four processes in % of one core.
+type LeverFigures = (f64, f64, f64, f64, f64);
+
+fn levers(rounds: usize, have_cyclictest: bool) {
+    let mut figures: Vec<Vec<LeverFigures>> = vec![Vec::new(); LEVERS.len()];
+    let (mut cyclic, mut cyclic_idle) = (Vec::new(), Vec::new());
+    for _ in 0..rounds {
+        if have_cyclictest {
+            cyclic.extend(cyclictest());
+            cyclic_idle.extend(cyclictest_with(&["--laptop"]));
+        }
+        for (i, (_, prefix, args)) in LEVERS.iter().enumerate() {
+            let Some((s, cpu)) = realtime_run_within("lever", TICKS as f64 / 1000.0, prefix, args) else { continue };
+            let Some(rt) = s.realtime else { continue };
+            let per_10k = 1e4 * rt.missed_deadlines as f64 / s.ticks.max(1) as f64;
+            figures[i].push((
+                rt.tick_jitter_us.p50_us.unwrap_or(f64::NAN),
+                rt.tick_jitter_us.p99_us.unwrap_or(f64::NAN),
+                per_10k,
+                rt.latency_state_to_plant_us.p99_us.unwrap_or(f64::NAN),
+                cpu.iter().map(|c| c.1).sum(),
+            ));
+        }
+    }
+    println!("levers, each alone, {rounds} alternating rounds of {TICKS} ticks at 1 kHz (min / median / max):");
+    println!(
+        "{:<36} {:>24} {:>24} {:>20} {:>24} {:>24}",
+        "",
+        "tick jitter p50, µs",
+        "tick jitter p99, µs",
+        "missed per 10 000",
+        "state → plant p99, µs",
+        "CPU, all four, %"
+    );
+    for (name, c) in [("cyclictest beside them", &cyclic), ("cyclictest --laptop (idle states)", &cyclic_idle)] {
+        if !c.is_empty() {
+            println!(
+                "{:<36} {:>24} {:>24} {:>20}",
+                name,
+                spread(c.iter().map(|c| c.0).collect()),
+                spread(c.iter().map(|c| c.1).collect()),
+                spread(c.iter().map(|c| c.3 as f64).collect())
+            );
+        }
+    }
+    for ((name, _, _), f) in LEVERS.iter().zip(&figures) {
+        println!(
+            "{:<36} {:>24} {:>24} {:>20} {:>24} {:>24}",
+            name,
+            spread(f.iter().map(|x| x.0).collect()),
+            spread(f.iter().map(|x| x.1).collect()),
+            spread(f.iter().map(|x| x.2).collect()),
+            spread(f.iter().map(|x| x.3).collect()),
+            spread(f.iter().map(|x| x.4).collect())
+        );
+    }
 }
 
 /// Loop rates beside the ring at the same pace.
@@ -313,6 +405,10 @@ fn main() {
             println!("CPU at 1 kHz over a 10 s run, % of one core (target ≤ 5 % all four): {}", cpu_words(&cpu))
         }
         None => println!("CPU at 1 kHz: the run failed"),
+    }
+    if std::env::var("ARM_RT_LEVERS").map_or(true, |v| v != "0") {
+        let lever_rounds = std::env::var("ARM_RT_LEVER_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(rounds);
+        levers(lever_rounds, have_cyclictest);
     }
     if std::env::var("ARM_RT_RATES").map_or(true, |v| v != "0") {
         rates();
