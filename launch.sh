@@ -47,15 +47,15 @@ Options:
                        SCHED_FIFO priorities P, P+1, P+2 (P in 1-97), `auto`
                        (default: 50 when permitted, else none) or `none`. The
                        monitor stays SCHED_OTHER: it is off the control loop
-  --cpu-latency-us US  realtime clock: hold a PM QoS request on /dev/cpu_dma_latency
-                       for the run, so no CPU enters an idle state slower than US
-                       µs to leave (0: they poll when idle, as cyclictest does by
-                       default). `auto` (default): 0 when the file is writable,
-                       else none; `none` leaves idle states alone. The request
-                       ends with the launcher. Halves the loop's wake-up
-                       lateness on the machines measured, and keeps every
-                       CPU busy while idle (README, "Against the machine's own
-                       limits")
+  --cpu-latency-us US  realtime clock: for the run, the loop's CPUs (--pin; all
+                       when unpinned) enter no idle state slower than US µs to
+                       leave (0: they poll when idle). A per-CPU PM QoS limit
+                       in sysfs, restored when the last launcher using the CPU
+                       exits. `auto` (default): 0 when permitted (root), else
+                       none; `none` leaves idle states alone. Halves the loop's
+                       wake-up lateness on the machines measured, and keeps
+                       those CPUs busy while idle (README, "Against the
+                       machine's own limits")
   --restart controller realtime clock: when the controller dies (a crash, kill -9),
                        start a new one that takes θ̂ from the gate's checkpoint and
                        resumes the loop; the plant holds the last torque for
@@ -241,24 +241,74 @@ fi
 if [ "$rt_priority" = none ]; then rt_words="no SCHED_FIFO"; else rt_words="SCHED_FIFO $rt_priority/$((rt_priority + 1))/$((rt_priority + 2)) (plant/controller/gate)"; fi
 
 # CPU idle states: the loop sleeps ~90 % of each period, and leaving a halted CPU is most
-# of its wake-up lateness. A PM QoS request lasts as long as its file stays open; the
-# launcher holds it, so it ends with the run, however the run ends.
+# of its wake-up lateness. The loop's CPUs get a PM QoS resume-latency limit (sysfs, per
+# CPU); the others keep their idle states, so a virtual machine's host does not see every
+# vCPU busy (holding all CPUs with /dev/cpu_dma_latency cost 27-47 missed deadlines per
+# 10 000 ticks in stolen time here, the loop's CPU alone 0-2).
+qos_file() { echo "/sys/devices/system/cpu/cpu$1/power/pm_qos_resume_latency_us"; }
+expand_cpus() { # a taskset list (1,3-5) -> words
+  local part a b c out=()
+  IFS=, read -ra parts <<< "$1"
+  for part in "${parts[@]}"; do
+    if [[ "$part" == *-* ]]; then a=${part%-*}; b=${part#*-}; for ((c = a; c <= b; c++)); do out+=("$c"); done
+    else out+=("$part"); fi
+  done
+  echo "${out[@]}"
+}
+if [ "$pin" = none ]; then loop_cpus=$(expand_cpus "$(cat /sys/devices/system/cpu/online 2>/dev/null || echo 0)")
+else loop_cpus=$(expand_cpus "$pin"); fi
+qos_writable() { local c; for c in $loop_cpus; do [ -w "$(qos_file "$c")" ] || return 1; done; }
 if [ "$clock" = realtime ] && [ "$cpu_latency" != none ]; then
   if [ "$cpu_latency" = auto ]; then
-    if [ -w /dev/cpu_dma_latency ]; then cpu_latency=0; else cpu_latency=none; fi
+    if qos_writable; then cpu_latency=0; else cpu_latency=none; fi
   elif ! [[ "$cpu_latency" =~ ^[0-9]{1,7}$ ]]; then
     echo "launch.sh: --cpu-latency-us must be a whole number of µs, auto or none, not '$cpu_latency'" >&2; exit 2
-  elif ! [ -w /dev/cpu_dma_latency ]; then
-    echo "launch.sh: --cpu-latency-us $cpu_latency: /dev/cpu_dma_latency is not writable here (needs root)" >&2; exit 2
+  elif ! qos_writable; then
+    echo "launch.sh: --cpu-latency-us $cpu_latency: $(qos_file "${loop_cpus%% *}") is not writable here (needs root)" >&2; exit 2
   fi
 else
   cpu_latency=none
 fi
-if [ "$cpu_latency" != none ]; then
-  exec {qos_fd}>/dev/cpu_dma_latency && printf '%x' "$cpu_latency" >&"$qos_fd" \
-    || { echo "launch.sh: --cpu-latency-us $cpu_latency: writing /dev/cpu_dma_latency failed" >&2; exit 2; }
-  rt_words="$rt_words, CPU idle exit ≤ $cpu_latency µs"
-fi
+[ "$cpu_latency" = none ] || rt_words="$rt_words, CPU $(echo "$loop_cpus" | tr ' ' ,) idle exit ≤ $cpu_latency µs"
+
+# Several launchers may hold the same CPU: each leaves a holder file, the first saves the
+# CPU's own value and the last restores it. A killed launcher's holder is stale (its pid is
+# gone) and the saved value waits for the next launcher to restore it.
+idle_dir=/run/arm-cpu-idle
+idle_held=""
+live_holder() { # CPU -> whether a launcher other than this one holds it
+  local h
+  for h in "$idle_dir/cpu$1".holder.*; do
+    [ -e "$h" ] || continue
+    if [ "${h##*.}" != "$$" ] && kill -0 "${h##*.}" 2>/dev/null; then return 0; fi
+    [ "${h##*.}" = "$$" ] || rm -f "$h"
+  done
+  return 1
+}
+hold_idle_states() {
+  local c value=$cpu_latency
+  [ "$value" != 0 ] || value=n/a   # in this file 0 means "no limit", n/a "no idle state"
+  mkdir -p "$idle_dir" && exec {idle_lock_fd}>"$idle_dir/lock" && flock "$idle_lock_fd" || return 1
+  for c in $loop_cpus; do
+    [ -f "$idle_dir/cpu$c.orig" ] || cat "$(qos_file "$c")" > "$idle_dir/cpu$c.orig" || return 1
+    : > "$idle_dir/cpu$c.holder.$$" && echo "$value" > "$(qos_file "$c")" || return 1
+  done
+  flock -u "$idle_lock_fd"
+  idle_held=1
+}
+release_idle_states() {
+  local c
+  [ -n "$idle_held" ] || return 0
+  flock "$idle_lock_fd"
+  for c in $loop_cpus; do
+    rm -f "$idle_dir/cpu$c.holder.$$"
+    if ! live_holder "$c" && [ -f "$idle_dir/cpu$c.orig" ]; then
+      cat "$idle_dir/cpu$c.orig" > "$(qos_file "$c")" && rm -f "$idle_dir/cpu$c.orig"
+    fi
+  done
+  flock -u "$idle_lock_fd"
+  idle_held=""
+}
 
 # Check the scenario once, here, so a bad value is one clear message, not four.
 "$bin/sim" --config "$config" "${common[@]}" --check || exit 2
@@ -282,7 +332,10 @@ if ! flock -n "$lock_fd"; then
   exit 2
 fi
 echo "$$" > "$lock_file"
-trap 'rm -f "$lock_file"' EXIT
+trap 'release_idle_states; rm -f "$lock_file"' EXIT
+if [ "$cpu_latency" != none ]; then
+  hold_idle_states || { echo "launch.sh: --cpu-latency-us $cpu_latency: setting the loop's CPUs' PM QoS in $idle_dir and sysfs failed" >&2; exit 2; }
+fi
 
 declare -A pids=()
 cleanup_shm() {
