@@ -19,6 +19,28 @@ use crate::host::{HostError, Intake, Link, Wake};
 /// The peers whose loss stops the plant: without them no torque reaches the arm.
 const LOOP_PEERS: [&str; 2] = [NODE_CONTROLLER, NODE_GATE];
 
+/// Under SCHED_FIFO (launch.sh: plant P, controller P + 1, gate P + 2) the calling thread
+/// goes to P + 3, above the gate: an actuation is taken the moment the gate notifies it,
+/// not when the gate has finished its tick and sleeps. The thread does little per wake (it
+/// takes the sample and stamps its arrival). `ARM_INTAKE_BOOST=0` leaves it at P (to
+/// measure what it buys).
+fn above_the_gate() {
+    if std::env::var("ARM_INTAKE_BOOST").is_ok_and(|v| v == "0") {
+        return;
+    }
+    // SAFETY: plain scheduler calls on the calling thread (id 0) with a valid sched_param.
+    unsafe {
+        if libc::sched_getscheduler(0) != libc::SCHED_FIFO {
+            return;
+        }
+        let mut param: libc::sched_param = std::mem::zeroed();
+        if libc::sched_getparam(0, &mut param) == 0 {
+            param.sched_priority = (param.sched_priority + 3).min(libc::sched_get_priority_max(libc::SCHED_FIFO));
+            libc::sched_setscheduler(0, libc::SCHED_FIFO, &param);
+        }
+    }
+}
+
 /// How long one blocking wait lasts before the host looks at signals and peers again.
 const WAIT_SLICE: Duration = Duration::from_millis(20);
 
@@ -294,6 +316,9 @@ impl IntakeThread {
                         return Ok(());
                     }
                 };
+                if clock == Clock::Realtime {
+                    above_the_gate();
+                }
                 let mut watch = Watch::new(&LOOP_PEERS, WATCH_EVERY);
                 loop {
                     let stopping = thread_stop.load(Ordering::Acquire);

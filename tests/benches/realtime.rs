@@ -6,13 +6,14 @@
 //!   wake-up lateness anchor for the tick jitter;
 //! - `arm-ring` paced at 1 ms: three processes pass a sample A → B → C → A over the
 //!   stack's services and QoS with no control work, at the stack's placement and
-//!   priorities: the anchor for state → plant latency;
+//!   priorities, and with CPU 1 kept out of its idle states as launch.sh keeps the
+//!   loop's CPU when permitted: the anchor for state → plant latency;
 //! - `arm-ring` unpaced: the anchor for the stepped clock's time per tick;
 //! - the stack, realtime (10 s) and stepped (20 s), at launch.sh's defaults.
 //!
 //! Then the levers, each alone against the defaults in alternating rounds (ARM_RT_LEVERS=0
-//! skips; ARM_RT_LEVER_ROUNDS rounds, default ARM_RT_ROUNDS); once each: the processes' CPU at 1 kHz; loop rates of 2, 5 and 10 kHz beside the
-//! ring at the same pace (ARM_RT_RATES=0 skips); 1, 2, 4 and 8 stacks at once, at the
+//! skips; ARM_RT_LEVER_ROUNDS rounds, default ARM_RT_ROUNDS); once each: the processes'
+//! CPU at 1 kHz; loop rates of 2, 5 and 10 kHz beside the ring at the same pace (ARM_RT_RATES=0 skips); 1, 2, 4 and 8 stacks at once, at the
 //! launch defaults and spread over both CPUs (ARM_RT_ARMS=0 skips).
 //!
 //! `cargo bench -p tests --bench realtime` (ARM_RT_ROUNDS, default 3)
@@ -87,8 +88,32 @@ fn spawn(cmd: &mut Command) -> Option<Child> {
 }
 
 /// One ring run at the stack's placement: A on CPU 1 at FIFO 50, B 51, C 52.
+/// CPU 1 kept out of its idle states while it lives, as launch.sh keeps the loop's CPU
+/// (`--cpu-latency-us`, default 0 when permitted), so the ring runs as the stack does.
+struct IdleHold {
+    file: &'static str,
+    saved: String,
+}
+
+impl IdleHold {
+    const FILE: &'static str = "/sys/devices/system/cpu/cpu1/power/pm_qos_resume_latency_us";
+
+    fn loop_cpu() -> Option<Self> {
+        let saved = std::fs::read_to_string(Self::FILE).ok()?;
+        std::fs::write(Self::FILE, "n/a").ok()?;
+        Some(Self { file: Self::FILE, saved })
+    }
+}
+
+impl Drop for IdleHold {
+    fn drop(&mut self) {
+        let _ = std::fs::write(self.file, self.saved.trim());
+    }
+}
+
 fn ring(period_us: u64, rounds: u64) -> Option<Vec<(String, String)>> {
     let bin = binaries().ok()?.join("arm-ring");
+    let _idle = IdleHold::loop_cpu();
     let domain = unique_domain("ring");
     let role = |r: &str, prio: &str| {
         let mut c = Command::new("taskset");
@@ -185,12 +210,13 @@ fn cpu_words(cpu: &[(String, f64)]) -> String {
 
 /// The levers, each alone against the launch defaults, in alternating rounds beside
 /// cyclictest: (name, launcher prefix, launch.sh arguments).
-const LEVERS: [(&str, &[&str], &[&str]); 5] = [
+const LEVERS: [(&str, &[&str], &[&str]); 6] = [
     ("launch defaults", &[], &[]),
     ("CPU idle states allowed", &[], &["--cpu-latency-us", "none"]),
     ("plant spins the last 50 µs", &[], &["--spin-us", "50"]),
     ("no mlockall (ARM_MLOCK=0)", &["env", "ARM_MLOCK=0"], &[]),
     ("no SCHED_FIFO (timer slack 1 ns)", &[], &["--rt-priority", "none"]),
+    ("actuation thread not above the gate", &["env", "ARM_INTAKE_BOOST=0"], &[]),
 ];
 
 /// One lever run: jitter p50, p99 µs, missed per 10 000, state → plant p99 µs, CPU of all

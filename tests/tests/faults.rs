@@ -128,10 +128,22 @@ fn a_duplicate_state_is_dropped_and_counted() {
 fn a_killed_monitor_leaves_readable_records() {
     let stack = Stack::new("killmon").unwrap().args(["--duration", "6"]);
     let mut running = stack.spawn().unwrap();
-    // Two live lines (one a second): the monitor has run two seconds, so at least one
-    // flush (every second) is on disk.
-    running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
-    running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
+    // Live lines until the monitor has received 2 500 ticks: it flushes every second of
+    // its own time and holds messages 100 ms, so at least ~1 400 ticks are on disk
+    // whenever the run started (a monitor that waited long for its peers counts its
+    // seconds from before tick 0).
+    loop {
+        let line = running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
+        let ticks: u64 = line
+            .split("ticks")
+            .nth(1)
+            .and_then(|rest| rest.trim_start().split_whitespace().next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("a live line with a tick count: {line}"));
+        if ticks >= 2500 {
+            break;
+        }
+    }
     let monitor = pid_of(&stack, "monitor");
     // SAFETY: kill(2) on a process this test's stack started.
     unsafe { libc::kill(monitor, libc::SIGKILL) };
