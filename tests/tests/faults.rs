@@ -137,7 +137,7 @@ fn a_killed_monitor_leaves_readable_records() {
         let ticks: u64 = line
             .split("ticks")
             .nth(1)
-            .and_then(|rest| rest.trim_start().split_whitespace().next())
+            .and_then(|rest| rest.split_whitespace().next())
             .and_then(|n| n.parse().ok())
             .unwrap_or_else(|| panic!("a live line with a tick count: {line}"));
         if ticks >= 2500 {
