@@ -495,7 +495,7 @@ impl<T: Sample> RawIn<T> {
     }
 
     fn next(&self) -> Result<Option<T>, StackError> {
-        Ok(self.sub.receive().map_err(StackError::on(format!("receiving {}", T::SERVICE)))?.map(|s| *s))
+        Ok(self.sub.receive().map_err(StackError::on_with(|| format!("receiving {}", T::SERVICE)))?.map(|s| *s))
     }
 }
 
@@ -524,9 +524,10 @@ impl<T: Sample> RawOut<T> {
     }
 
     fn send(&self, sample: T) -> Result<(), StackError> {
-        let slot = self.publisher.loan_uninit().map_err(StackError::on(format!("loaning a {} sample", T::SERVICE)))?;
-        slot.write_payload(sample).send().map_err(StackError::on(format!("sending {}", T::SERVICE)))?;
-        self.notifier.notify().map_err(StackError::on(format!("notifying {}", T::NOTIFY)))?;
+        let slot =
+            self.publisher.loan_uninit().map_err(StackError::on_with(|| format!("loaning a {} sample", T::SERVICE)))?;
+        slot.write_payload(sample).send().map_err(StackError::on_with(|| format!("sending {}", T::SERVICE)))?;
+        self.notifier.notify().map_err(StackError::on_with(|| format!("notifying {}", T::NOTIFY)))?;
         Ok(())
     }
 }
@@ -766,7 +767,7 @@ impl Threads {
                             ended[c.index()] = true;
                         }
                         n.notify_with_custom_event_id(iceoryx2::port::event_id::EventId::new(id as usize))
-                            .map_err(StackError::on(format!("notifying {GATE_TICK_DONE}")))?;
+                            .map_err(StackError::on_with(|| format!("notifying {GATE_TICK_DONE}")))?;
                     }
                     _ => {
                         self.counters.refused.fetch_add(1, Ordering::Relaxed);

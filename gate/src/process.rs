@@ -43,7 +43,7 @@ pub fn run(scenario: &Scenario, domain: &str, clock: Clock) -> Result<LoopEnd, S
         tick_done
             .notify_with_custom_event_id(id)
             .map(|_| ())
-            .map_err(StackError::on(format!("notifying {GATE_TICK_DONE}")))
+            .map_err(StackError::on_with(|| format!("notifying {GATE_TICK_DONE}")))
     };
     let mut watch = Watch::new(&[NODE_PLANT, NODE_CONTROLLER], WATCH_EVERY);
     let mut gate = Gate::new(scenario);

@@ -156,7 +156,7 @@ impl Link for StackLink {
                     WAIT_SLICE,
                 )
                 .or_else(interrupted_is_a_wake)
-                .map_err(StackError::on(format!("waiting on {GATE_TICK_DONE}")))?;
+                .map_err(StackError::on_with(|| format!("waiting on {GATE_TICK_DONE}")))?;
             if done {
                 return Ok(Wake::Ready);
             }
@@ -231,7 +231,7 @@ impl Link for StackLink {
         self.tick_done
             .try_wait(|e| seen |= e.id == EVENT_TICK_DONE || e.id == EVENT_LAST_TICK_DONE)
             .or_else(interrupted_is_a_wake)
-            .map_err(StackError::on(format!("reading {GATE_TICK_DONE}")))?;
+            .map_err(StackError::on_with(|| format!("reading {GATE_TICK_DONE}")))?;
         Ok(seen)
     }
 
@@ -327,7 +327,7 @@ impl IntakeThread {
                     listener
                         .timed_wait(|_| {}, WAIT_SLICE)
                         .or_else(interrupted_is_a_wake)
-                        .map_err(StackError::on(format!("waiting on {}", GateActuation::NOTIFY)))?;
+                        .map_err(StackError::on_with(|| format!("waiting on {}", GateActuation::NOTIFY)))?;
                     while let Some(a) = reader.take()? {
                         if !a.is_end() {
                             intake(&a, monotonic_ns());

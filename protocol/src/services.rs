@@ -168,6 +168,13 @@ impl StackError {
         let what = what.into();
         move |e| StackError { what, detail: format!("{e:?}") }
     }
+
+    /// [`StackError::on`] for calls made every tick: the words are formed only when the
+    /// call fails, so the loop allocates nothing on success.
+    /// `.map_err(StackError::on_with(|| format!("sending {}", T::SERVICE)))`.
+    pub fn on_with<E: std::fmt::Debug, S: Into<String>>(what: impl FnOnce() -> S) -> impl FnOnce(E) -> StackError {
+        move |e| StackError { what: what().into(), detail: format!("{e:?}") }
+    }
 }
 
 /// Checks a domain name: 1–40 of `[A-Za-z0-9_-]`, because it becomes a file-name prefix.

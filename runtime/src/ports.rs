@@ -61,14 +61,17 @@ impl<T: Sample> Writer<T> {
     /// history (iceoryx2 does this on a publish; a writer that publishes rarely calls it
     /// while it waits for a reader).
     pub fn connect_new_readers(&self) -> Result<(), StackError> {
-        self.publisher.update_connections().map_err(StackError::on(format!("connecting new readers of {}", T::SERVICE)))
+        self.publisher
+            .update_connections()
+            .map_err(StackError::on_with(|| format!("connecting new readers of {}", T::SERVICE)))
     }
 
     fn publish(&self, mut sample: T, seq: u64) -> Result<(), StackError> {
         sample.stamp(seq, monotonic_ns());
-        let slot = self.publisher.loan_uninit().map_err(StackError::on(format!("loaning a {} sample", T::SERVICE)))?;
-        slot.write_payload(sample).send().map_err(StackError::on(format!("sending {}", T::SERVICE)))?;
-        self.notifier.notify().map_err(StackError::on(format!("notifying {}", T::NOTIFY)))?;
+        let slot =
+            self.publisher.loan_uninit().map_err(StackError::on_with(|| format!("loaning a {} sample", T::SERVICE)))?;
+        slot.write_payload(sample).send().map_err(StackError::on_with(|| format!("sending {}", T::SERVICE)))?;
+        self.notifier.notify().map_err(StackError::on_with(|| format!("notifying {}", T::NOTIFY)))?;
         Ok(())
     }
 }
@@ -198,7 +201,7 @@ impl<T: Sample> Reader<T> {
     pub fn take(&mut self) -> Result<Option<T>, StackError> {
         loop {
             let Some(sample) =
-                self.subscriber.receive().map_err(StackError::on(format!("receiving {}", T::SERVICE)))?
+                self.subscriber.receive().map_err(StackError::on_with(|| format!("receiving {}", T::SERVICE)))?
             else {
                 return Ok(None);
             };
