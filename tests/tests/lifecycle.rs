@@ -16,6 +16,31 @@ fn launcher_rejects_bad_parameters() {
     stack.assert_clean();
 }
 
+/// The realtime timing options are checked: the launcher's before anything starts, the
+/// plant's spin against the sample period before it joins the stack.
+#[test]
+fn launcher_rejects_bad_timing_options() {
+    for (args, needle) in [
+        (["--spin-us", "ten"], "--spin-us must be a whole number"),
+        (["--cpu-latency-us", "-1"], "--cpu-latency-us must be a whole number"),
+    ] {
+        let stack = Stack::new("badtiming").unwrap().builtin_plant().args(args);
+        let run = stack.run(Duration::from_secs(30)).unwrap();
+        run.outcome.expect_code(2, needle);
+        assert!(run.outcome.stderr.contains(needle), "{}", run.outcome.stderr);
+        stack.assert_clean();
+    }
+    let stack = Stack::new("longspin").unwrap().builtin_plant().args(["--spin-us", "1000", "--duration", "1"]);
+    let run = stack.run(Duration::from_secs(60)).unwrap();
+    run.outcome.expect_code(1, "a spin as long as the period");
+    assert!(
+        run.outcome.stderr.contains("--spin-us = 1000: must be below the sample period h = 1000 µs"),
+        "{}",
+        run.outcome.stderr
+    );
+    stack.assert_clean();
+}
+
 fn rogue_plant(mode: &str, tick: u32) -> String {
     format!("{} {} {mode} {tick}", python().unwrap().display(), root().join("tests/fixtures/rogue_plant.py").display())
 }
