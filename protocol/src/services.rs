@@ -166,7 +166,7 @@ impl StackError {
     /// `.map_err(StackError::on("sending arm/plant/state"))`.
     pub fn on<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> StackError {
         let what = what.into();
-        move |e| StackError { what, detail: format!("{e:?}") }
+        Self::on_with(move || what)
     }
 
     /// [`StackError::on`] for calls made every tick: the words are formed only when the
