@@ -289,12 +289,12 @@ hold_idle_states() {
   local c value=$cpu_latency
   [ "$value" != 0 ] || value=n/a   # in this file 0 means "no limit", n/a "no idle state"
   mkdir -p "$idle_dir" && exec {idle_lock_fd}>"$idle_dir/lock" && flock "$idle_lock_fd" || return 1
+  idle_held=1   # from here on, release undoes whatever part of the hold was made
   for c in $loop_cpus; do
     [ -f "$idle_dir/cpu$c.orig" ] || cat "$(qos_file "$c")" > "$idle_dir/cpu$c.orig" || return 1
     : > "$idle_dir/cpu$c.holder.$$" && echo "$value" > "$(qos_file "$c")" || return 1
   done
   flock -u "$idle_lock_fd"
-  idle_held=1
 }
 release_idle_states() {
   local c

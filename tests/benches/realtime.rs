@@ -147,6 +147,11 @@ fn ring(period_us: u64, rounds: u64) -> Option<Vec<(String, String)>> {
     )
 }
 
+/// The paced ring's "latency_us" line: p50, p99, max µs.
+fn ring_latency(period_us: u64, rounds: u64) -> Option<(f64, f64, f64)> {
+    ring(period_us, rounds)?.iter().find(|(k, _)| k == "latency_us").and_then(|(_, v)| three(v))
+}
+
 fn three(v: &str) -> Option<(f64, f64, f64)> {
     let f: Vec<f64> = v.split_whitespace().filter_map(|x| x.parse().ok()).collect();
     (f.len() == 3).then(|| (f[0], f[1], f[2]))
@@ -156,9 +161,8 @@ fn three(v: &str) -> Option<(f64, f64, f64)> {
 type RealtimeFigures = ((f64, f64, u64), (f64, f64));
 
 fn stack_realtime() -> Option<RealtimeFigures> {
-    let stack = Stack::new("rtbench").ok()?.builtin_plant().args(["--duration", &(TICKS as f64 / 1000.0).to_string()]);
-    let run = stack.run(Duration::from_secs(120)).ok()?;
-    let rt = run.summary?.realtime?;
+    let (summary, _) = realtime_run("rtbench", TICKS as f64 / 1000.0, &[])?;
+    let rt = summary.realtime?;
     let j = rt.tick_jitter_us;
     let l = rt.latency_state_to_plant_us;
     Some(((j.p50_us?, j.p99_us?, rt.missed_deadlines), (l.p50_us?, l.p99_us?)))
@@ -288,8 +292,7 @@ fn rates() {
     for (khz, h) in [(1.0, "0.001"), (2.0, "0.0005"), (5.0, "0.0002"), (10.0, "0.0001")] {
         let period_us = (1000.0 / khz) as u64;
         let ticks = (5000.0 * khz) as u64;
-        let ring = ring(period_us, ticks)
-            .and_then(|kv| kv.iter().find(|(k, _)| k == "latency_us").and_then(|(_, v)| three(v)));
+        let ring = ring_latency(period_us, ticks);
         let Some((s, cpu)) = realtime_run("rate", 5.0, &["--sample-period", h]) else {
             println!("{khz:>4} kHz  the run failed");
             continue;
@@ -380,9 +383,7 @@ fn main() {
         if have_cyclictest {
             round.cyclic = cyclictest();
         }
-        if let Some(kv) = ring(1000, TICKS) {
-            round.ring_paced = kv.iter().find(|(k, _)| k == "latency_us").and_then(|(_, v)| three(v));
-        }
+        round.ring_paced = ring_latency(1000, TICKS);
         if let Some(kv) = ring(0, 2 * TICKS) {
             round.ring_unpaced_us = kv.iter().find(|(k, _)| k == "round_us_mean").and_then(|(_, v)| v.parse().ok());
         }
