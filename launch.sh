@@ -348,8 +348,14 @@ cleanup_shm() {
     echo "launch.sh: left domain $domain's shared memory alone: still used by $(echo "$live" | paste -sd, -)" >&2
     return
   fi
+  # A process killed before its own cleanup (SIGKILL, a stopped one) leaves its node's
+  # directory, named by the node's id and holding files with the domain's prefix: remove
+  # the files, then those directories once empty.
+  local node_dirs
+  node_dirs=$(find /tmp/iceoryx2/nodes -mindepth 2 -maxdepth 2 -name "${domain}_*" -printf '%h\n' 2>/dev/null | sort -u)
   rm -f /dev/shm/"${domain}"_* 2>/dev/null
   find /tmp/iceoryx2 -name "${domain}_*" -exec rm -rf {} + 2>/dev/null
+  [ -z "$node_dirs" ] || echo "$node_dirs" | xargs -d '\n' rmdir 2>/dev/null
   true
 }
 stop_all() { # signal, then wait at most ~1 s before SIGKILL

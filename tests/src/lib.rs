@@ -116,11 +116,20 @@ pub fn unique_domain(tag: &str) -> String {
     format!("t{}_{}_{}", tag, std::process::id(), N.fetch_add(1, Ordering::Relaxed))
 }
 
-/// Files iceoryx2 left for `domain` in /dev/shm and /tmp/iceoryx2.
+/// iceoryx2's directory of node directories (one per node, named by the node's id, holding
+/// its tag files, which carry the domain's prefix).
+const NODE_DIRS: &str = "/tmp/iceoryx2/nodes";
+
+/// Files iceoryx2 left for `domain` in /dev/shm and /tmp/iceoryx2, the nodes' own
+/// directories included.
 pub fn shm_leftovers(domain: &str) -> Vec<String> {
     let prefix = format!("{domain}_");
     let mut found = Vec::new();
-    for dir in ["/dev/shm", "/tmp/iceoryx2", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
+    let node_dirs = std::fs::read_dir(NODE_DIRS)
+        .map(|d| d.flatten().filter(|e| e.path().is_dir()).map(|e| e.path()).collect::<Vec<_>>())
+        .unwrap_or_default();
+    let dirs = ["/dev/shm", "/tmp/iceoryx2", NODE_DIRS, "/tmp/iceoryx2/services"].map(PathBuf::from);
+    for dir in dirs.iter().chain(&node_dirs) {
         let Ok(entries) = std::fs::read_dir(dir) else { continue };
         for e in entries.flatten() {
             if e.file_name().to_string_lossy().starts_with(&prefix) {
@@ -129,6 +138,22 @@ pub fn shm_leftovers(domain: &str) -> Vec<String> {
         }
     }
     found
+}
+
+/// The node directories that hold a file of `domain`: the nodes of that domain's live
+/// processes (and of dead ones not yet cleaned up).
+pub fn node_dirs_of(domain: &str) -> Vec<PathBuf> {
+    let prefix = format!("{domain}_");
+    let Ok(entries) = std::fs::read_dir(NODE_DIRS) else { return Vec::new() };
+    entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|dir| {
+            std::fs::read_dir(dir)
+                .map(|mut files| files.flatten().any(|f| f.file_name().to_string_lossy().starts_with(&prefix)))
+                .unwrap_or(false)
+        })
+        .collect()
 }
 
 /// Processes whose command line names `--domain <domain>`.
@@ -298,6 +323,9 @@ pub struct Stack {
     plant: Option<String>,
     /// A command the launcher runs under (`ip netns exec NS`: one "host" of a test).
     within: Vec<String>,
+    /// The domain's node directories seen while it ran ([`Stack::note_nodes`]); each
+    /// must be gone at [`Stack::assert_clean`], an emptied one too.
+    nodes_seen: std::sync::Mutex<Vec<PathBuf>>,
 }
 
 /// A finished stack run.
@@ -316,7 +344,21 @@ impl Stack {
             args: Vec::new(),
             plant: plant_cmd(),
             within: Vec::new(),
+            nodes_seen: std::sync::Mutex::new(Vec::new()),
         })
+    }
+
+    /// Notes the node directories of the running stack's processes, so that
+    /// [`Stack::assert_clean`] checks that they went with them: a process killed
+    /// before its own cleanup leaves its node's directory to whoever cleans up after it.
+    /// Returns how many it noted.
+    pub fn note_nodes(&self) -> usize {
+        let dirs = node_dirs_of(&self.domain);
+        let n = dirs.len();
+        if let Ok(mut seen) = self.nodes_seen.lock() {
+            seen.extend(dirs);
+        }
+        n
     }
 
     /// Runs the launcher under `prefix` (e.g. `ip netns exec NS`, from [`net::Hosts`]).
@@ -385,6 +427,9 @@ impl Stack {
         assert!(procs.is_empty(), "processes left running in {}: {procs:?}", self.domain);
         let files = shm_leftovers(&self.domain);
         assert!(files.is_empty(), "iceoryx2 files left for {}: {files:?}", self.domain);
+        let seen = self.nodes_seen.lock().map(|s| s.clone()).unwrap_or_default();
+        let left: Vec<_> = seen.iter().filter(|d| d.exists()).collect();
+        assert!(left.is_empty(), "node directories of {} left behind: {left:?}", self.domain);
     }
 }
 

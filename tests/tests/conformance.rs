@@ -86,6 +86,7 @@ fn conformance_ctrl_c_stops_everything_and_leaves_nothing() {
         assert!(tests::pid_of(&stack.domain, binary).is_some(), "no {binary} among {running_now:?}");
     }
     assert!(running_now.len() >= 4, "all four processes run: {running_now:?}");
+    stack.note_nodes();
     let stopped = Instant::now();
     running.signal(libc::SIGINT);
     let out = running.wait(Duration::from_secs(10)).unwrap();
@@ -105,6 +106,7 @@ fn a_dead_peer_stops_the_stack(tag: &str, binary: &str) {
     let mut running = stack.spawn().unwrap();
     running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
     let pid = tests::pid_of(&stack.domain, binary).expect("runs");
+    stack.note_nodes();
     // SAFETY: kill(2) on a process this test's stack started.
     unsafe { libc::kill(pid, libc::SIGKILL) };
     let out = running.wait(Duration::from_secs(10)).unwrap();

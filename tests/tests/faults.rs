@@ -24,6 +24,9 @@ fn a_stalled_controller_ends_at_the_safe_torque_with_a_fault_record() {
     let mut running = stack.spawn().unwrap();
     running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
     let controller = pid_of(&stack, "controller");
+    // The stopped controller is SIGKILLed in the end: its node's directory is the
+    // launcher's to remove.
+    assert!(stack.note_nodes() >= 4, "the four processes' node directories");
     // SAFETY: kill(2) on a process this test's stack started.
     unsafe { libc::kill(controller, libc::SIGSTOP) };
     let out = running.wait(Duration::from_secs(30)).unwrap();
