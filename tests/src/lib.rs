@@ -120,40 +120,35 @@ pub fn unique_domain(tag: &str) -> String {
 /// its tag files, which carry the domain's prefix).
 const NODE_DIRS: &str = "/tmp/iceoryx2/nodes";
 
+/// The entries of `dir` whose names start with `prefix`.
+fn entries_with_prefix(dir: &Path, prefix: &str) -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir(dir) else { return Vec::new() };
+    entries.flatten().filter(|e| e.file_name().to_string_lossy().starts_with(prefix)).map(|e| e.path()).collect()
+}
+
+/// Every node's directory in [`NODE_DIRS`].
+fn node_dirs() -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir(NODE_DIRS) else { return Vec::new() };
+    entries.flatten().map(|e| e.path()).filter(|p| p.is_dir()).collect()
+}
+
 /// Files iceoryx2 left for `domain` in /dev/shm and /tmp/iceoryx2, the nodes' own
 /// directories included.
 pub fn shm_leftovers(domain: &str) -> Vec<String> {
     let prefix = format!("{domain}_");
-    let mut found = Vec::new();
-    let node_dirs = std::fs::read_dir(NODE_DIRS)
-        .map(|d| d.flatten().filter(|e| e.path().is_dir()).map(|e| e.path()).collect::<Vec<_>>())
-        .unwrap_or_default();
     let dirs = ["/dev/shm", "/tmp/iceoryx2", NODE_DIRS, "/tmp/iceoryx2/services"].map(PathBuf::from);
-    for dir in dirs.iter().chain(&node_dirs) {
-        let Ok(entries) = std::fs::read_dir(dir) else { continue };
-        for e in entries.flatten() {
-            if e.file_name().to_string_lossy().starts_with(&prefix) {
-                found.push(e.path().display().to_string());
-            }
-        }
-    }
-    found
+    dirs.into_iter()
+        .chain(node_dirs())
+        .flat_map(|dir| entries_with_prefix(&dir, &prefix))
+        .map(|p| p.display().to_string())
+        .collect()
 }
 
 /// The node directories that hold a file of `domain`: the nodes of that domain's live
 /// processes (and of dead ones not yet cleaned up).
 pub fn node_dirs_of(domain: &str) -> Vec<PathBuf> {
     let prefix = format!("{domain}_");
-    let Ok(entries) = std::fs::read_dir(NODE_DIRS) else { return Vec::new() };
-    entries
-        .flatten()
-        .map(|e| e.path())
-        .filter(|dir| {
-            std::fs::read_dir(dir)
-                .map(|mut files| files.flatten().any(|f| f.file_name().to_string_lossy().starts_with(&prefix)))
-                .unwrap_or(false)
-        })
-        .collect()
+    node_dirs().into_iter().filter(|dir| !entries_with_prefix(dir, &prefix).is_empty()).collect()
 }
 
 /// Processes whose command line names `--domain <domain>`.
