@@ -361,7 +361,7 @@ cleanup_shm() {
 stop_all() { # signal, then wait at most ~1 s before SIGKILL
   local sig="$1" name
   # The monitor first: once its signal is queued, a peer that leaves for the same stop
-  # reads to it as the stop (an interrupted run), not as a peer lost mid-run.
+  # is no loss to it (runtime::peers::Watch::check), and its report says INTERRUPTED.
   [ -z "${pids[monitor]:-}" ] || kill -"$sig" "${pids[monitor]}" 2>/dev/null
   for name in "${!pids[@]}"; do [ "$name" = monitor ] || kill -"$sig" "${pids[$name]}" 2>/dev/null; done
   for _ in $(seq 20); do

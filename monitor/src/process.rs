@@ -390,10 +390,6 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
                 awaiting.get_or_insert(None);
                 Ok(None)
             }
-            // A peer that leaves while this monitor is being stopped too (Ctrl-C reaches
-            // the whole process group; the launcher signals the monitor first) left
-            // because of the same stop: the run was interrupted, not cut by a fault.
-            Some(_) if runtime::termination_requested() => Ok(Some(LoopEnd::Interrupted)),
             other => Ok(other.map(LoopEnd::PeerLost)),
         }
     })?;

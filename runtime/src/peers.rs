@@ -405,7 +405,10 @@ impl Watch {
         self.last_list = None;
     }
 
-    /// Looks at the peers if `every` has passed since the last look.
+    /// Looks at the peers if `every` has passed since the last look. A peer that leaves
+    /// once this process has a termination request of its own (Ctrl-C reaches the whole
+    /// process group; the launcher stops them all) left for the same stop: no loss, and the
+    /// caller's loop ends on the request at its next wait (SIGINT/SIGTERM end every wait).
     pub fn check(&mut self, stack: &Stack) -> Result<Option<Lost>, StackError> {
         if self.last_check.is_some_and(|t| t.elapsed() < self.every) {
             return Ok(None);
@@ -434,6 +437,9 @@ impl Watch {
         for p in &self.peers {
             if let (Some(pid), false) = (p.pid, p.ended) {
                 if !process_exists(pid) {
+                    if crate::termination_requested() {
+                        return Ok(None);
+                    }
                     let name = if p.beyond_bridge { bridge_for(p.name) } else { p.name.to_owned() };
                     let state = NodeTable::read(stack)?.state(&name);
                     let state = if state == PeerState::Alive { PeerState::Absent } else { state };
