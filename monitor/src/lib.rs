@@ -9,6 +9,7 @@ pub mod join;
 pub mod process;
 pub mod records;
 pub mod report;
+pub mod silence;
 pub mod summary;
 pub mod traffic;
 

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use protocol::messages::{
-    ControllerCommand, GateActuation, PlantBus, PlantFault, PlantState, Sample, CONTROLLER_COMMAND_BYTES,
+    monotonic_ns, ControllerCommand, GateActuation, PlantBus, PlantFault, PlantState, Sample, CONTROLLER_COMMAND_BYTES,
     FLAG_AWAITING_RESTART, FLAG_LAST_TICK, FLAG_REJECTED, FLAG_SAFE_ACTION, GATE_ACTUATION_BYTES, PLANT_STATE_BYTES,
 };
 use protocol::services::{Clock, MAX_READER_BUFFER, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_PLANT};
@@ -18,7 +18,8 @@ use runtime::{react, LoopEnd, Reader, Stack};
 
 use crate::join::TraceJoin;
 use crate::records::{RecordError, RunRecorder, TickRecord};
-use crate::summary::{FaultSummary, FinalState, PlantStall, RestartSummary};
+use crate::silence::{Notice, SilenceWatch};
+use crate::summary::{FaultSummary, FinalState, RestartSummary};
 use crate::traffic::{Latency, RealtimeFigures, ServiceCount, Services};
 use crate::RunStats;
 
@@ -56,6 +57,10 @@ enum Record {
     /// One drain of every service is over: the recorder may write what is old enough.
     Batch,
 }
+
+/// How long the monitor waits to learn its peers' processes before it opens its last
+/// reader (which the plant waits for) anyway: the plant's own default wait.
+const PEERS_WAIT: Duration = Duration::from_secs(10);
 
 /// How often the records reach the disk.
 const FLUSH_EVERY: Duration = Duration::from_secs(1);
@@ -134,7 +139,10 @@ struct Odd {
 
 /// The monitor's readers.
 struct Readers {
-    fault: Reader<PlantFault>,
+    /// Opened once the watch knows every peer's process ([`PEERS_WAIT`]): the plant
+    /// waits for this reader before tick 0, so no peer can leave before the monitor
+    /// could see it go.
+    fault: Option<Reader<PlantFault>>,
     bus: Reader<PlantBus>,
     link: Reader<protocol::messages::BridgeTraffic>,
     state: Reader<PlantState>,
@@ -173,7 +181,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     let clock = args.stack.clock;
     let stack = Stack::join(&args.stack.domain, NODE_MONITOR, clock)?;
     let mut r = Readers {
-        fault: stack.reader(MAX_READER_BUFFER)?,
+        fault: None,
         bus: stack.reader(16)?,
         link: stack.reader(16)?,
         state: stack.reader(MAX_READER_BUFFER)?,
@@ -218,11 +226,10 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     // A silent plant (realtime): reported, and the run goes on when it does.
     // At least three drains: the monitor sees states in batches, one per drain.
     let stall_after = Duration::from_secs_f64(scenario.safety().stall_s.max(3.0 * args.poll_ms / 1e3));
-    let mut last_state: Option<(u64, Instant)> = None;
-    let mut plant_stall: Option<PlantStall> = None;
-    let mut plant_stalls: Vec<PlantStall> = Vec::new();
+    let mut silences = SilenceWatch::new(stall_after.as_nanos() as u64, (h_s * 1e9).round() as u64);
     let mut odd = Odd::default();
-    let mut watch = Watch::new(&[NODE_PLANT, NODE_CONTROLLER, NODE_GATE], WATCH_EVERY);
+    let mut watch = Watch::new(&[NODE_PLANT, NODE_CONTROLLER, NODE_GATE], WATCH_EVERY).listing_every(WATCH_EVERY);
+    let started = Instant::now();
     let mut last_live = Instant::now();
     let live_every = Duration::from_secs_f64(args.live_every_s.clamp(0.05, 1e6));
 
@@ -233,7 +240,17 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         while let Some(l) = r.link.take()? {
             link = Some(l);
         }
-        while let Some(f) = r.fault.take()? {
+        if r.fault.is_none() && (watch.all_seen() || started.elapsed() >= PEERS_WAIT) {
+            if !watch.all_seen() {
+                eprintln!(
+                    "monitor: warning: the {} not seen within {} s: a peer that leaves before it is seen is noticed only once a sample of the run arrives",
+                    watch.unseen().join(", "),
+                    PEERS_WAIT.as_secs()
+                );
+            }
+            r.fault = Some(stack.reader(MAX_READER_BUFFER)?);
+        }
+        while let Some(f) = r.fault.as_mut().map(Reader::take).transpose()?.flatten() {
             if f.is_end() {
                 continue;
             }
@@ -253,16 +270,25 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
                 fault = Some(FaultSummary::of(&f));
             }
         }
+        // Silences are measured between drains, each timed as it starts.
+        let drain_ns = monotonic_ns();
+        let mut got_state = false;
         while let Some(s) = r.state.take()? {
-            if let (Some(mut st), Some((_, at))) = (plant_stall.take(), last_state) {
-                st.lasted_ms = at.elapsed().as_secs_f64() * 1e3;
-                st.resumed = true;
-                eprintln!("monitor: the plant is back after {:.1} ms", st.lasted_ms);
-                plant_stalls.push(st);
+            got_state = true;
+            watch.heard(NODE_PLANT);
+            if clock == Clock::Realtime && !s.is_end() {
+                let last_tick = s.flags & FLAG_LAST_TICK != 0;
+                match silences.on_state(s.tick, s.publish_ns, s.lateness_ns, drain_ns, last_tick) {
+                    Some(Notice::PlantStalled(st)) => {
+                        eprintln!("monitor: the plant is back after {:.1} ms (its own stamps)", st.lasted_ms)
+                    }
+                    Some(Notice::MonitorLate(l)) => eprintln!(
+                        "monitor: no state reached the monitor for {:.1} ms after tick {}, but the plant published on time: the monitor was late",
+                        l.lasted_ms, l.after_tick
+                    ),
+                    _ => {}
+                }
             }
-            // After the last data tick the plant confirms it and stops its intake before
-            // the end marker: a silence that is no stall.
-            last_state = (s.flags & FLAG_LAST_TICK == 0).then(|| (s.tick, Instant::now()));
             if s.is_end() {
                 t.final_state = Some(FinalState { x1_rad: s.q_rad, x2_rad_s: s.q_dot_rad_s });
                 t.plant_received = Some(s.actuations_received);
@@ -285,6 +311,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
             record(Record::State(s));
         }
         while let Some(c) = r.command.take()? {
+            watch.heard(NODE_CONTROLLER);
             // The resume is the first command of a new writer: the lost controller's last
             // commands may still be queued when the loss is seen.
             let new_writer = r.command.writers() > writers_before_loss;
@@ -326,6 +353,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
             record(Record::Command(c));
         }
         while let Some(a) = r.actuation.take()? {
+            watch.heard(NODE_GATE);
             if a.is_end() {
                 watch.ended(NODE_GATE);
                 join.end_actuations();
@@ -361,18 +389,15 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
                 t.missed
             );
         }
-        if let (Clock::Realtime, None, Some((tick, at)), false) =
-            (clock, &plant_stall, last_state, r.state.counts().ended)
-        {
-            if at.elapsed() > stall_after {
-                let stopped = watch.pid(NODE_PLANT).is_some_and(process_stopped);
+        if clock == Clock::Realtime && !got_state && !r.state.counts().ended {
+            let stopped = || watch.pid(NODE_PLANT).is_some_and(process_stopped);
+            if let Some(Notice::Silent { after_tick, for_ns, stopped }) = silences.on_silence(drain_ns, stopped) {
                 eprintln!(
-                    "monitor: no state from the plant for {:.1} ms after tick {tick}{} (safety.stall_s = {} s)",
-                    at.elapsed().as_secs_f64() * 1e3,
+                    "monitor: no state from the plant for {:.1} ms after tick {after_tick}{} (safety.stall_s = {} s)",
+                    for_ns as f64 / 1e6,
                     if stopped { ": its process is stopped" } else { "" },
                     scenario.safety().stall_s
                 );
-                plant_stall = Some(PlantStall { after_tick: tick, lasted_ms: 0.0, stopped, resumed: false });
             }
         }
         // The plant ended the run while the controller was lost: no command end will come.
@@ -421,11 +446,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         link = Some(l);
     }
     summary.link = link;
-    if let (Some(mut st), Some((_, at))) = (plant_stall, last_state) {
-        st.lasted_ms = at.elapsed().as_secs_f64() * 1e3;
-        plant_stalls.push(st);
-    }
-    summary.plant_stalls = plant_stalls;
+    (summary.plant_stalls, summary.monitor_late) = silences.finish(monotonic_ns());
     if let LoopEnd::PeerLost(lost) = end {
         summary.incomplete = Some(lost.to_string());
     }

@@ -78,6 +78,13 @@ pub fn render(s: &Summary) -> String {
             if st.resumed { "; the run went on" } else { "; it did not come back" }
         );
     }
+    for l in &s.monitor_late {
+        let _ = writeln!(
+            o,
+            "LATE         the monitor received no state for {:.1} ms after tick {}; the plant published on time (its gap {:.1} ms): the monitor was late, not the plant",
+            l.lasted_ms, l.after_tick, l.plant_gap_ms
+        );
+    }
     if let Some(why) = &s.incomplete {
         let _ = writeln!(o, "             INCOMPLETE: {why}; figures cover what ran");
     }

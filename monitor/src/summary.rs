@@ -103,10 +103,15 @@ pub struct Summary {
     /// controller`); absent when none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub restarts: Vec<RestartSummary>,
-    /// Silences of the plant longer than `safety.stall_s` (monitor, realtime clock): the
-    /// run goes on when the plant does; absent when none.
+    /// Silences of the plant longer than `safety.stall_s` (monitor, realtime clock), as
+    /// the plant's own stamps show them: the run goes on when the plant does; absent
+    /// when none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub plant_stalls: Vec<PlantStall>,
+    /// Silences longer than `safety.stall_s` that were the monitor's own: no state
+    /// reached it, while the plant's stamps show it published on time (realtime clock).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub monitor_late: Vec<MonitorLate>,
     /// The device bus of a plant that has one (the Dynamixel backend), as it last reported.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bus: Option<protocol::messages::PlantBus>,
@@ -122,12 +127,30 @@ pub struct Summary {
 pub struct PlantStall {
     /// The last state before the silence.
     pub after_tick: u64,
-    /// How long no state came, ms (to the end of the run if it never came back).
+    /// How long the plant published nothing, ms, from its own `publish_ns` stamps (to the
+    /// end of the run, as the monitor saw it, if it never came back).
     pub lasted_ms: f64,
-    /// Whether the plant's process was seen stopped (SIGSTOP, a debugger).
+    /// Whether the plant's process was seen stopped (SIGSTOP, a debugger) while it lasted.
     pub stopped: bool,
     /// Whether states came again.
     pub resumed: bool,
+    /// How late the first state after the silence was against its tick's deadline, ms
+    /// (the plant's `lateness_ns`); absent if none came.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub late_ms: Option<f64>,
+}
+
+/// A stretch in which no state reached the monitor for longer than `safety.stall_s`,
+/// though the plant published on time: the monitor itself was late (preempted, paused).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MonitorLate {
+    /// The last state the monitor had received before it.
+    pub after_tick: u64,
+    /// How long the monitor received nothing, ms.
+    pub lasted_ms: f64,
+    /// The plant's own gap across it, from its `publish_ns` stamps, ms (beyond the
+    /// nominal pace of any ticks the monitor lost in between).
+    pub plant_gap_ms: f64,
 }
 
 /// One controller loss that a restarted controller resumed from.
@@ -354,6 +377,7 @@ impl RunStats {
             fault: None,
             restarts: Vec::new(),
             plant_stalls: Vec::new(),
+            monitor_late: Vec::new(),
             bus: None,
             link: None,
         }

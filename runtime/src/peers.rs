@@ -291,6 +291,7 @@ pub struct Watch {
     every: Duration,
     last_check: Option<Instant>,
     last_list: Option<Instant>,
+    list_every: Duration,
     lister: Option<Lister>,
 }
 
@@ -301,6 +302,8 @@ struct Lister {
     ask: std::sync::mpsc::Sender<()>,
     answers: std::sync::mpsc::Receiver<Result<NodeTable, StackError>>,
     pending: bool,
+    /// The pending answer was asked for before a [`Watch::rewatch`]: it is dropped.
+    stale: bool,
 }
 
 impl Lister {
@@ -322,7 +325,7 @@ impl Lister {
                 }
             })
             .ok()?;
-        Some(Self { ask, answers, pending: false })
+        Some(Self { ask, answers, pending: false, stale: false })
     }
 }
 
@@ -331,6 +334,8 @@ struct Peer {
     name: &'static str,
     pid: Option<i32>,
     ended: bool,
+    /// A sample of its own reached this process.
+    heard: bool,
     /// Not running here: the bridge that carries it is watched instead.
     beyond_bridge: bool,
 }
@@ -365,12 +370,57 @@ impl Watch {
 
     pub fn new(peers: &[&'static str], every: Duration) -> Self {
         Self {
-            peers: peers.iter().map(|&name| Peer { name, pid: None, ended: false, beyond_bridge: false }).collect(),
+            peers: peers
+                .iter()
+                .map(|&name| Peer { name, pid: None, ended: false, heard: false, beyond_bridge: false })
+                .collect(),
             every,
             last_check: None,
             last_list: None,
+            list_every: LIST_EVERY,
             lister: None,
         }
+    }
+
+    /// Reads the node list every `every` (instead of [`LIST_EVERY`]) while a peer has
+    /// not been seen: for a process off the loop that must learn its peers quickly.
+    pub fn listing_every(mut self, every: Duration) -> Self {
+        self.list_every = every;
+        self
+    }
+
+    /// A sample of `peer`'s own (data or end marker) reached this process: the run has
+    /// begun, so every peer was there (tick 0 goes out only when all are), and one that
+    /// is not in the node list any more has left, even if the watch never saw its process.
+    pub fn heard(&mut self, peer: &str) {
+        for p in &mut self.peers {
+            if p.name == peer {
+                p.heard = true;
+            }
+        }
+    }
+
+    /// Whether the watch knows every peer's process (or has its end marker).
+    pub fn all_seen(&self) -> bool {
+        self.peers.iter().all(|p| p.pid.is_some() || p.ended)
+    }
+
+    /// The peers whose process the watch does not know yet.
+    pub fn unseen(&self) -> Vec<&'static str> {
+        self.peers.iter().filter(|p| p.pid.is_none() && !p.ended).map(|p| p.name).collect()
+    }
+
+    /// A peer never seen here, not ended, and gone from `nodes` (itself and any bridge
+    /// that would carry it), once the run has begun (something was heard).
+    fn gone_unseen(&self, nodes: &NodeTable) -> Option<Lost> {
+        if !self.peers.iter().any(|p| p.heard) {
+            return None;
+        }
+        self.peers
+            .iter()
+            .filter(|p| p.pid.is_none() && !p.ended)
+            .find(|p| nodes.state(p.name) != PeerState::Alive && nodes.state(&bridge_for(p.name)) != PeerState::Alive)
+            .map(|p| Lost::here(p.name, nodes.state(p.name)))
     }
 
     /// The peer's run is over (its end marker arrived): its leaving is no loss.
@@ -403,6 +453,10 @@ impl Watch {
             }
         }
         self.last_list = None;
+        // A list asked for before the new process was there must not count it gone.
+        if let Some(l) = self.lister.as_mut() {
+            l.stale |= l.pending;
+        }
     }
 
     /// Looks at the peers if `every` has passed since the last look. A peer that leaves
@@ -416,13 +470,23 @@ impl Watch {
         self.last_check = Some(Instant::now());
         let unseen = self.peers.iter().any(|p| p.pid.is_none() && !p.ended);
         // The list is read off the loop (see [`Lister`]); its answer is taken at a later look.
-        if let Some(table) = self.lister.as_mut().and_then(|l| l.answers.try_recv().ok()) {
-            if let Some(l) = self.lister.as_mut() {
-                l.pending = false;
+        let answer = self.lister.as_mut().and_then(|l| {
+            let table = l.answers.try_recv().ok()?;
+            l.pending = false;
+            // Dropped if stale; asked again below.
+            (!std::mem::take(&mut l.stale)).then_some(table)
+        });
+        if let Some(table) = answer {
+            let table = table?;
+            self.learn(&table);
+            if let Some(lost) = self.gone_unseen(&table) {
+                if crate::termination_requested() {
+                    return Ok(None);
+                }
+                return Ok(Some(lost));
             }
-            self.learn(&table?);
         }
-        if unseen && self.last_list.is_none_or(|t| t.elapsed() >= LIST_EVERY) {
+        if unseen && self.last_list.is_none_or(|t| t.elapsed() >= self.list_every) {
             self.last_list = Some(Instant::now());
             if self.lister.is_none() {
                 self.lister = Lister::start(stack.config.clone());
@@ -431,7 +495,13 @@ impl Watch {
                 Some(l) if !l.pending => l.pending = l.ask.send(()).is_ok(),
                 Some(_) => {}
                 // No thread: list here.
-                None => self.learn(&NodeTable::read(stack)?),
+                None => {
+                    let table = NodeTable::read(stack)?;
+                    self.learn(&table);
+                    if let Some(lost) = self.gone_unseen(&table) {
+                        return Ok((!crate::termination_requested()).then_some(lost));
+                    }
+                }
             }
         }
         for p in &self.peers {

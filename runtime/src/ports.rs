@@ -1,7 +1,11 @@
 //! Typed ports: the loan → write → send → notify sequence written once, and the reader's
 //! sequence check.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
 use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::{DegradationAction, DegradationCause};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
@@ -160,6 +164,12 @@ impl SeqCheck {
 /// be replaced ([`Reader::accept_new_writer`]).
 pub struct Reader<T: Sample> {
     subscriber: Subscriber<ipc::Service, T, ()>,
+    buffer: usize,
+    /// Connections to a writer that iceoryx2 failed to make (its degradation handler
+    /// counts them): such a subscriber would never receive from that writer.
+    failed: Arc<AtomicU64>,
+    /// Failures already answered by a new subscriber.
+    answered: u64,
     check: SeqCheck,
     writer: Option<u128>,
     may_switch: bool,
@@ -170,19 +180,57 @@ pub struct Reader<T: Sample> {
 impl<T: Sample> Reader<T> {
     pub(crate) fn open(stack: &Stack, buffer: usize) -> Result<Self, StackError> {
         let service = stack.pubsub::<T>()?;
-        let subscriber = service
-            .subscriber_builder()
-            .buffer_size(buffer)
-            .create()
-            .map_err(StackError::on(format!("subscribing to {}", T::SERVICE)))?;
+        let failed = Arc::new(AtomicU64::new(0));
+        let subscriber = Self::subscribe(&service, buffer, &failed)?;
         Ok(Self {
             subscriber,
+            buffer,
+            failed,
+            answered: 0,
             check: SeqCheck::default(),
             writer: None,
             may_switch: false,
             writers: 0,
             _service: service,
         })
+    }
+
+    fn subscribe(
+        service: &pubsub_factory::PortFactory<ipc::Service, T, ()>,
+        buffer: usize,
+        failed: &Arc<AtomicU64>,
+    ) -> Result<Subscriber<ipc::Service, T, ()>, StackError> {
+        let count = failed.clone();
+        service
+            .subscriber_builder()
+            .buffer_size(buffer)
+            .set_degradation_handler(move |cause, _info| {
+                if matches!(cause, DegradationCause::FailedToEstablishConnection) {
+                    count.fetch_add(1, Ordering::Relaxed);
+                }
+                DegradationAction::Ignore
+            })
+            .create()
+            .map_err(StackError::on(format!("subscribing to {}", T::SERVICE)))
+    }
+
+    /// A connection to a writer that could not be made is not retried by iceoryx2 until
+    /// the service's writers change: a new subscriber connects afresh to every writer.
+    /// What was sent to the old one meanwhile is lost, and counted from `seq`.
+    fn reconnect_if_failed(&mut self) -> Result<(), StackError> {
+        let failed = self.failed.load(Ordering::Relaxed);
+        if failed == self.answered {
+            return Ok(());
+        }
+        self.answered = failed;
+        eprintln!("warning: a connection to the writer of {} failed: subscribing afresh", T::SERVICE);
+        self.subscriber = Self::subscribe(&self._service, self.buffer, &self.failed)?;
+        Ok(())
+    }
+
+    /// Connections to a writer that failed so far (each answered by a new subscriber).
+    pub fn failed_connections(&self) -> u64 {
+        self.failed.load(Ordering::Relaxed)
     }
 
     /// The writer is gone (its process died): the next sample from another publisher
@@ -199,6 +247,7 @@ impl<T: Sample> Reader<T> {
     /// The next fresh sample or end marker, skipping (and counting) stale ones; None when
     /// the queue is empty.
     pub fn take(&mut self) -> Result<Option<T>, StackError> {
+        self.reconnect_if_failed()?;
         loop {
             let Some(sample) =
                 self.subscriber.receive().map_err(StackError::on_with(|| format!("receiving {}", T::SERVICE)))?
