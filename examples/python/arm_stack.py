@@ -20,6 +20,7 @@ CONTROLLER_COMMAND_NOTIFY = "arm/controller/command/notify"
 GATE_ACTUATION = "arm/gate/actuation"
 GATE_ACTUATION_NOTIFY = "arm/gate/actuation/notify"
 GATE_TICK_DONE = "arm/gate/tick-done"
+PLANT_FAULT = "arm/plant/fault"
 
 # Event ids.
 EVENT_NEW_SAMPLE = 1
@@ -121,6 +122,28 @@ class GateActuation(ctypes.Structure):
 
 assert ctypes.sizeof(PlantState) == 112 and ctypes.sizeof(ControllerCommand) == 104
 assert ctypes.sizeof(GateActuation) == 64
+
+
+class PlantFault(ctypes.Structure):
+    """arm/plant/fault, 72 bytes, align 8, native byte order."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("tick", ctypes.c_uint64),
+        ("t_s", ctypes.c_double),
+        ("detected_after_ns", ctypes.c_uint64),
+        ("torque_held_nm", ctypes.c_double),
+        ("safe_torque_nm", ctypes.c_double),
+        ("publish_ns", ctypes.c_uint64),
+        ("kind", ctypes.c_uint32),
+        ("process", ctypes.c_uint32),
+        ("flags", ctypes.c_uint32),
+        ("_reserved", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "ArmPlantFault"
 
 
 def domain_config(domain):

@@ -126,6 +126,8 @@ class Plant:
             ("writer of arm/gate/actuation (gate)", actuation.number_of_publishers, 1),
             ("readers of arm/gate/actuation (plant, monitor)", actuation.number_of_subscribers, 2),
             ("notifier on arm/gate/tick-done (gate)", s.event(arm.GATE_TICK_DONE).dynamic_config.number_of_notifiers, 1),
+            # The monitor opens it last, once it knows every peer's process.
+            ("reader of arm/plant/fault (monitor)", s.pubsub(arm.PLANT_FAULT, arm.PlantFault).dynamic_config.number_of_subscribers, 1),
         ]
         missing += [f"{what}: {have} of {need}" for what, have, need in counts if have < need]
         if not missing:

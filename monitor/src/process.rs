@@ -163,6 +163,20 @@ impl Readers {
         }
     }
 
+    /// The streams whose end marker has not arrived, with what did.
+    fn missing_ends(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        let mut missing = |c: runtime::ReaderCounts, service: &str, what: &str| {
+            if !c.ended {
+                v.push(format!("the end marker of {service} ({} {what} received)", c.received));
+            }
+        };
+        missing(self.state.counts(), PlantState::SERVICE, "states");
+        missing(self.command.counts(), ControllerCommand::SERVICE, "commands");
+        missing(self.actuation.counts(), GateActuation::SERVICE, "actuations");
+        v
+    }
+
     fn all_ended(&self) -> bool {
         self.state.counts().ended && self.command.counts().ended && self.actuation.counts().ended
     }
@@ -448,7 +462,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     summary.link = link;
     (summary.plant_stalls, summary.monitor_late) = silences.finish(monotonic_ns());
     if let LoopEnd::PeerLost(lost) = end {
-        summary.incomplete = Some(lost.to_string());
+        summary.incomplete = Some(format!("{lost}; never received: {}", r.missing_ends().join(", ")));
     }
     if let Some(w) = records {
         w.finish(&summary).context("writing the records in --out")?;

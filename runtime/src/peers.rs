@@ -293,6 +293,8 @@ pub struct Watch {
     last_list: Option<Instant>,
     list_every: Duration,
     lister: Option<Lister>,
+    /// When a peer's sample first reached this process.
+    first_heard: Option<Instant>,
 }
 
 /// Lists the domain's nodes on a thread of its own, at SCHED_OTHER: a realtime loop
@@ -304,6 +306,8 @@ struct Lister {
     pending: bool,
     /// The pending answer was asked for before a [`Watch::rewatch`]: it is dropped.
     stale: bool,
+    /// When the pending answer was asked for.
+    asked_at: Option<Instant>,
 }
 
 impl Lister {
@@ -325,7 +329,7 @@ impl Lister {
                 }
             })
             .ok()?;
-        Some(Self { ask, answers, pending: false, stale: false })
+        Some(Self { ask, answers, pending: false, stale: false, asked_at: None })
     }
 }
 
@@ -379,6 +383,7 @@ impl Watch {
             last_list: None,
             list_every: LIST_EVERY,
             lister: None,
+            first_heard: None,
         }
     }
 
@@ -393,6 +398,7 @@ impl Watch {
     /// begun, so every peer was there (tick 0 goes out only when all are), and one that
     /// is not in the node list any more has left, even if the watch never saw its process.
     pub fn heard(&mut self, peer: &str) {
+        self.first_heard.get_or_insert_with(Instant::now);
         for p in &mut self.peers {
             if p.name == peer {
                 p.heard = true;
@@ -411,9 +417,10 @@ impl Watch {
     }
 
     /// A peer never seen here, not ended, and gone from `nodes` (itself and any bridge
-    /// that would carry it), once the run has begun (something was heard).
-    fn gone_unseen(&self, nodes: &NodeTable) -> Option<Lost> {
-        if !self.peers.iter().any(|p| p.heard) {
+    /// that would carry it), once the run has begun: `nodes` was read after a sample was
+    /// heard (`listed_at`), so a peer missing from it is not one that had yet to start.
+    fn gone_unseen(&self, nodes: &NodeTable, listed_at: Instant) -> Option<Lost> {
+        if !self.first_heard.is_some_and(|h| h <= listed_at) {
             return None;
         }
         self.peers
@@ -473,13 +480,14 @@ impl Watch {
         let answer = self.lister.as_mut().and_then(|l| {
             let table = l.answers.try_recv().ok()?;
             l.pending = false;
+            let asked_at = l.asked_at.take()?;
             // Dropped if stale; asked again below.
-            (!std::mem::take(&mut l.stale)).then_some(table)
+            (!std::mem::take(&mut l.stale)).then_some((table, asked_at))
         });
-        if let Some(table) = answer {
+        if let Some((table, asked_at)) = answer {
             let table = table?;
             self.learn(&table);
-            if let Some(lost) = self.gone_unseen(&table) {
+            if let Some(lost) = self.gone_unseen(&table, asked_at) {
                 if crate::termination_requested() {
                     return Ok(None);
                 }
@@ -492,13 +500,17 @@ impl Watch {
                 self.lister = Lister::start(stack.config.clone());
             }
             match self.lister.as_mut() {
-                Some(l) if !l.pending => l.pending = l.ask.send(()).is_ok(),
+                Some(l) if !l.pending => {
+                    l.asked_at = Some(Instant::now());
+                    l.pending = l.ask.send(()).is_ok();
+                }
                 Some(_) => {}
                 // No thread: list here.
                 None => {
+                    let listed_at = Instant::now();
                     let table = NodeTable::read(stack)?;
                     self.learn(&table);
-                    if let Some(lost) = self.gone_unseen(&table) {
+                    if let Some(lost) = self.gone_unseen(&table, listed_at) {
                         return Ok((!crate::termination_requested()).then_some(lost));
                     }
                 }
@@ -539,5 +551,59 @@ impl Watch {
     /// Whether `peer` was found beyond a bridge (not running here).
     pub fn beyond_bridge(&self, peer: &str) -> bool {
         self.peers.iter().any(|p| p.name == peer && p.beyond_bridge)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn table(alive: &[(&str, i32)]) -> NodeTable {
+        let mut t = NodeTable::default();
+        for (i, &(name, pid)) in alive.iter().enumerate() {
+            t.alive.entry(name.to_owned()).or_default().push(i as u128);
+            t.pids.entry(name.to_owned()).or_default().push(pid);
+        }
+        t
+    }
+
+    const PEERS: [&str; 3] = [NODE_CONTROLLER, NODE_GATE, "plant"];
+
+    #[test]
+    fn a_peer_never_seen_is_lost_only_once_the_run_has_begun() {
+        let mut w = Watch::new(&PEERS, WATCH_EVERY);
+        let before = Instant::now();
+        // Nothing heard: an absent peer may not have started yet.
+        assert_eq!(w.gone_unseen(&table(&[]), before), None);
+        w.heard(NODE_GATE);
+        // A list read before the first sample cannot tell "gone" from "not yet".
+        assert_eq!(w.gone_unseen(&table(&[]), before), None);
+        let after = Instant::now();
+        w.learn(&table(&[(NODE_GATE, 11)]));
+        let lost = w.gone_unseen(&table(&[(NODE_GATE, 11)]), after).expect("the controller left");
+        assert_eq!((lost.peer, lost.state), (NODE_CONTROLLER, PeerState::Absent));
+    }
+
+    #[test]
+    fn an_ended_or_carried_peer_is_not_lost_unseen() {
+        let mut w = Watch::new(&PEERS, WATCH_EVERY);
+        w.heard("plant");
+        w.ended(NODE_CONTROLLER);
+        w.ended("plant");
+        let now = Instant::now();
+        // The gate is beyond a bridge that is still here.
+        let carried = table(&[(&bridge_for(NODE_GATE), 12)]);
+        assert_eq!(w.gone_unseen(&carried, now), None);
+        assert_eq!(w.gone_unseen(&table(&[]), now).map(|l| l.peer), Some(NODE_GATE));
+    }
+
+    #[test]
+    fn every_peer_learned_is_all_seen() {
+        let mut w = Watch::new(&PEERS, WATCH_EVERY);
+        assert!(!w.all_seen());
+        w.learn(&table(&[(NODE_CONTROLLER, 1), (NODE_GATE, 2)]));
+        assert_eq!(w.unseen(), vec!["plant"]);
+        w.learn(&table(&[("plant", 3)]));
+        assert!(w.all_seen() && w.unseen().is_empty());
     }
 }

@@ -47,7 +47,9 @@ fn a_stalled_controller_ends_at_the_safe_torque_with_a_fault_record() {
 }
 
 /// SIGSTOP and SIGCONT of the monitor (off the loop) for a second: the run goes on and
-/// completes; nothing is lost (its queue holds two seconds).
+/// completes; nothing is lost (its queue holds two seconds). The monitor saw no state for
+/// as long, but the plant's stamps show it published on time: no plant stall, one late
+/// monitor.
 #[test]
 fn a_stopped_and_resumed_monitor_does_not_end_the_run() {
     let stack = Stack::new("stopmon").unwrap().args(["--duration", "4"]);
@@ -60,7 +62,10 @@ fn a_stopped_and_resumed_monitor_does_not_end_the_run() {
     unsafe { libc::kill(monitor, libc::SIGCONT) };
     let out = running.wait(BOUND).unwrap();
     out.expect_code(0, "a run whose monitor was stopped for 1 s");
+    assert!(out.stdout.contains("LATE"), "{}", out.stdout);
     let s = stack.finish(out).summary.unwrap();
+    assert!(s.plant_stalls.iter().all(|st| !st.stopped), "{:?}", s.plant_stalls);
+    assert!(s.monitor_late.iter().any(|l| l.lasted_ms >= 900.0 && l.plant_gap_ms < 20.0), "{:?}", s.monitor_late);
     let sv = s.services.unwrap();
     assert_eq!((sv.state.received, sv.state.lost), (4000, 0));
     stack.assert_clean();
@@ -243,10 +248,12 @@ fn a_stopped_and_resumed_plant_is_reported_and_the_run_goes_on() {
     let mut running = stack.spawn().unwrap();
     running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
     let plant = pid_of(&stack, "plant");
+    let stopped_at = std::time::Instant::now();
     // SAFETY: kill(2) on a process this test's stack started.
     unsafe { libc::kill(plant, libc::SIGSTOP) };
     let seen = running.wait_for_stderr("no state from the plant", Duration::from_secs(10));
     unsafe { libc::kill(plant, libc::SIGCONT) };
+    let stopped_ms = stopped_at.elapsed().as_secs_f64() * 1e3;
     let line = seen.unwrap();
     assert!(line.contains("its process is stopped"), "{line}");
     let out = running.wait(BOUND).unwrap();
@@ -254,9 +261,18 @@ fn a_stopped_and_resumed_plant_is_reported_and_the_run_goes_on() {
     assert!(out.stdout.contains("STALL"), "{}", out.stdout);
     let s = stack.finish(out).summary.unwrap();
     assert!(s.fault.is_none(), "{:?}", s.fault);
-    assert_eq!(s.plant_stalls.len(), 1, "{:?}", s.plant_stalls);
-    let st = &s.plant_stalls[0];
-    assert!(st.stopped && st.resumed && st.lasted_ms >= 20.0, "{st:?}");
+    // The stop is found, with its length as the plant's own stamps show it. A loaded
+    // machine may add silences of its own: each is accounted for (a plant stall the
+    // stamps show, or a late monitor), none is the stop counted twice.
+    let stops: Vec<_> = s.plant_stalls.iter().filter(|st| st.stopped).collect();
+    assert_eq!(stops.len(), 1, "{:?}", s.plant_stalls);
+    let st = stops[0];
+    assert!(st.resumed && st.lasted_ms >= 20.0, "{st:?}");
+    assert!(st.lasted_ms >= stopped_ms - 2.0, "the stall {st:?} is shorter than the {stopped_ms:.1} ms stop");
+    assert!(st.late_ms.is_some_and(|l| l >= 20.0), "the first tick after the stop was late: {st:?}");
+    for other in s.plant_stalls.iter().filter(|st| !st.stopped) {
+        assert!(other.lasted_ms > 20.0 && other.resumed, "{other:?}");
+    }
     let sv = s.services.unwrap();
     assert_eq!((sv.state.sent, sv.state.received, sv.command.received), (3000, 3000, 3000));
     stack.assert_clean();

@@ -66,6 +66,23 @@ fn a_plant_without_end_marker_makes_the_run_incomplete() {
     stack.assert_clean();
 }
 
+/// Peers that are gone within milliseconds, before a slow watch would have seen their
+/// processes: a stepped plant that runs 3 ticks and leaves without its end marker, a
+/// controller and a gate that stop on its loss. The monitor still ends within the watch
+/// bound, the run INCOMPLETE, naming the plant and the end markers it never received.
+#[test]
+fn a_monitor_whose_peers_are_all_gone_at_once_ends_and_says_what_it_missed() {
+    let stack = Stack::new("gone").unwrap().plant(rogue_plant("no-end-marker", 3)).args(["--clock", "stepped", "--duration", "1"]);
+    let run = stack.run(Duration::from_secs(60)).unwrap();
+    run.outcome.expect_code(1, "launcher after a plant that left at once");
+    let s = run.summary.expect("the monitor writes its summary");
+    let why = s.incomplete.as_deref().unwrap_or_default();
+    assert!(why.contains("plant") && why.contains("never received"), "{why}");
+    assert!(why.contains("arm/plant/state"), "names the stream without its end marker: {why}");
+    assert_eq!(s.ticks, 3, "every tick the plant ran reached the monitor");
+    stack.assert_clean();
+}
+
 /// A plant that dies mid-run: the launcher names it and exits 1 within seconds.
 #[test]
 fn a_plant_dying_mid_run_is_named() {

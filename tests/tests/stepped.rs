@@ -87,3 +87,31 @@ fn sim_plant_two_domains_do_not_cross_talk() {
     a.assert_clean();
     b.assert_clean();
 }
+
+/// The start-up cannot lose a reader's samples: many short stepped runs, two at a time
+/// (the start-up race between a new writer and a waiting reader is likeliest when the
+/// run is over in milliseconds), and in every one each state, command and actuation the
+/// writers sent reached the monitor, end markers included.
+#[test]
+fn many_short_stepped_runs_deliver_every_sample_to_the_monitor() {
+    const RUNS: usize = 16;
+    let one = |i: usize| {
+        let stack = Stack::new(&format!("short{i}")).unwrap().builtin_plant().args(["--clock", "stepped", "--duration", "0.2"]);
+        let run = stack.run(BOUND).unwrap();
+        run.outcome.expect_code(0, &format!("short stepped run {i}"));
+        let s = run.summary.expect("the monitor wrote summary.json");
+        let sv = s.services.expect("the monitor reports its services");
+        assert!(s.incomplete.is_none(), "run {i}: {:?}", s.incomplete);
+        assert_eq!((sv.state.sent, sv.state.received), (200, 200), "run {i}: states {:?}", sv.state);
+        assert_eq!((sv.command.sent, sv.command.received), (200, 200), "run {i}: commands {:?}", sv.command);
+        assert_eq!(sv.actuation.received, sv.actuation.sent, "run {i}: actuations {:?}", sv.actuation);
+        assert_eq!(sv.actuation_received_by_plant, Some(sv.actuation.sent), "run {i}: the plant's end marker");
+        assert_eq!(sv.state.lost + sv.command.lost + sv.actuation.lost, 0, "run {i}");
+        stack.assert_clean();
+    };
+    std::thread::scope(|scope| {
+        for lane in 0..2 {
+            scope.spawn(move || (lane..RUNS).step_by(2).for_each(one));
+        }
+    });
+}
