@@ -248,12 +248,16 @@ fn a_stopped_and_resumed_plant_is_reported_and_the_run_goes_on() {
     let mut running = stack.spawn().unwrap();
     running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
     let plant = pid_of(&stack, "plant");
-    let stopped_at = std::time::Instant::now();
+    // The stop lasted at least from the return of kill(SIGSTOP) to the call of
+    // kill(SIGCONT), and at most from just before the one to just after the other.
+    let before_stop = std::time::Instant::now();
     // SAFETY: kill(2) on a process this test's stack started.
     unsafe { libc::kill(plant, libc::SIGSTOP) };
+    let after_stop = std::time::Instant::now();
     let seen = running.wait_for_stderr("no state from the plant", Duration::from_secs(10));
+    let at_least_ms = after_stop.elapsed().as_secs_f64() * 1e3;
     unsafe { libc::kill(plant, libc::SIGCONT) };
-    let stopped_ms = stopped_at.elapsed().as_secs_f64() * 1e3;
+    let at_most_ms = before_stop.elapsed().as_secs_f64() * 1e3;
     let line = seen.unwrap();
     assert!(line.contains("its process is stopped"), "{line}");
     let out = running.wait(BOUND).unwrap();
@@ -268,8 +272,13 @@ fn a_stopped_and_resumed_plant_is_reported_and_the_run_goes_on() {
     assert_eq!(stops.len(), 1, "{:?}", s.plant_stalls);
     let st = stops[0];
     assert!(st.resumed && st.lasted_ms >= 20.0, "{st:?}");
-    assert!(st.lasted_ms >= stopped_ms - 2.0, "the stall {st:?} is shorter than the {stopped_ms:.1} ms stop");
-    assert!(st.late_ms.is_some_and(|l| l >= 20.0), "the first tick after the stop was late: {st:?}");
+    // The plant's own stamps: the gap covers the stop (a tick of slack), and not much more.
+    assert!(
+        st.lasted_ms >= at_least_ms - 1.0 && st.lasted_ms <= at_most_ms + 5.0,
+        "the stall {st:?} against a stop of {at_least_ms:.1}..{at_most_ms:.1} ms"
+    );
+    // The first tick after it was late by the stall, less the tick it had in hand.
+    assert!(st.late_ms.is_some_and(|l| (st.lasted_ms - l).abs() <= 2.0), "{st:?}");
     for other in s.plant_stalls.iter().filter(|st| !st.stopped) {
         assert!(other.lasted_ms > 20.0 && other.resumed, "{other:?}");
     }
