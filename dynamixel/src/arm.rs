@@ -48,20 +48,31 @@ pub struct DynamixelArm {
 }
 
 /// A bus error in words, saying what was being done (the host names the driver:
-/// "dynamixel id 1 on /dev/ttyUSB0").
+/// "dynamixel id 1 on /dev/ttyUSB0"), of the kind that says what the host must do.
 fn fail(what: &str) -> impl Fn(BusError) -> DriverError + '_ {
-    move |e| DriverError(format!("{what}: {e}"))
+    move |e| driver_error(&e, format!("{what}: {e}"))
+}
+
+/// A servo that reports a hardware error has shut itself down: it takes no further
+/// command until rebooted. Any other bus failure (no reply within the retry budget, a
+/// refusal, the port) stops the run at the safe action.
+fn driver_error(e: &BusError, message: String) -> DriverError {
+    match e {
+        BusError::Hardware(_) => DriverError::deactivate(message),
+        _ => DriverError::stop(message),
+    }
 }
 
 impl DynamixelArm {
-    /// Opens the bus and brings the servo up: checks the model, clears a watchdog error,
-    /// sets current control, the Current Limit and the Return Delay Time (torque off),
-    /// reads the first state, arms the Bus Watchdog, and only then enables torque.
+    /// Configures the servo: opens the bus, checks the model, clears a watchdog error,
+    /// sets current control, the Current Limit and the Return Delay Time, reads the first
+    /// state and zeroes Goal Current, all with the torque off. The torque comes on, with
+    /// the Bus Watchdog armed, only at [`Driver::activate`], right before tick 0.
     pub fn open(p: &DynamixelParams, port: &str) -> Result<Self, DriverError> {
         let id = p.id;
         // Before tick 0 nothing names the driver yet: these errors name the servo.
         let e = |what: &'static str| {
-            move |err: BusError| DriverError(format!("dynamixel id {id} on {port}: {what}: {err}"))
+            move |err: BusError| driver_error(&err, format!("dynamixel id {id} on {port}: {what}: {err}"))
         };
         let mut servo =
             Servo::open(port, p.baud_rate, id, Duration::from_secs_f64(p.reply_timeout_ms / 1e3), p.retries)
@@ -70,7 +81,7 @@ impl DynamixelArm {
         servo.set_return_delay(Duration::from_micros(508));
         let model = servo.ping().map_err(e("ping"))?;
         if model != p.model {
-            return Err(DriverError(format!(
+            return Err(DriverError::stop(format!(
                 "dynamixel id {id} on {port}: Model Number {model}, but the scenario expects {} (dynamixel.model)",
                 p.model
             )));
@@ -78,7 +89,7 @@ impl DynamixelArm {
         servo.write(Kind::Other, table::TORQUE_ENABLE, &[0]).map_err(e("torque off"))?;
         let hw = servo.read_u8(table::HARDWARE_ERROR_STATUS).map_err(e("reading Hardware Error Status"))?;
         if hw != 0 {
-            return Err(DriverError(format!(
+            return Err(DriverError::stop(format!(
                 "dynamixel id {id} on {port}: {}: fix the cause, then reboot the servo (power or the Reboot instruction)",
                 HardwareError(hw)
             )));
@@ -104,10 +115,6 @@ impl DynamixelArm {
         };
         arm.read_state()?;
         arm.servo.write(Kind::Other, table::GOAL_CURRENT, &0i16.to_le_bytes()).map_err(e("zero Goal Current"))?;
-        let units = (p.watchdog_ms / table::WATCHDOG_UNIT_MS) as u8;
-        arm.servo.write(Kind::Other, table::BUS_WATCHDOG, &[units]).map_err(e("arming the Bus Watchdog"))?;
-        arm.servo.write(Kind::Other, table::TORQUE_ENABLE, &[1]).map_err(e("torque on"))?;
-        arm.torque_on = true;
         Ok(arm)
     }
 
@@ -143,6 +150,16 @@ impl Driver for DynamixelArm {
         format!("dynamixel id {} on {}", self.servo.id, self.port)
     }
 
+    /// Arms the Bus Watchdog, then enables the torque (Goal Current is 0): from here on
+    /// a host that stops talking for `dynamixel.watchdog_ms` is stopped by the servo.
+    fn activate(&mut self) -> Result<(), DriverError> {
+        let units = (self.watchdog_ms / table::WATCHDOG_UNIT_MS) as u8;
+        self.servo.write(Kind::Other, table::BUS_WATCHDOG, &[units]).map_err(fail("arming the Bus Watchdog"))?;
+        self.servo.write(Kind::Other, table::TORQUE_ENABLE, &[1]).map_err(fail("torque on"))?;
+        self.torque_on = true;
+        Ok(())
+    }
+
     fn read(&mut self, _t_s: f64) -> Result<JointState, DriverError> {
         self.read_state()
     }
@@ -156,15 +173,15 @@ impl Driver for DynamixelArm {
             // Goal Current refuses writes after the Bus Watchdog fired: say that.
             Err(BusError::Refused(e)) if e == table::StatusError::DataRangeError.name() => {
                 let fired = self.servo.read_u8(table::BUS_WATCHDOG).is_ok_and(|w| w == 255);
-                Err(DriverError(if fired {
-                    format!(
+                Err(if fired {
+                    DriverError::deactivate(format!(
                         "writing Goal Current: the servo's Bus Watchdog has stopped it: no packet reached it for \
                          longer than dynamixel.watchdog_ms = {} ms (the host stalled)",
                         self.watchdog_ms
-                    )
+                    ))
                 } else {
-                    format!("writing Goal Current {units}: the servo refused it: {e}")
-                }))
+                    DriverError::stop(format!("writing Goal Current {units}: the servo refused it: {e}"))
+                })
             }
             other => other.map_err(fail("writing Goal Current")),
         }

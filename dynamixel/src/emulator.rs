@@ -53,6 +53,9 @@ pub struct EmulatorCounts {
     pub injected_drops: u64,
     pub injected_delays: u64,
     pub watchdog_expiries: u64,
+    /// The longest the torque was on with no packet arriving, µs: a driver that enables
+    /// the torque only at tick 0 keeps it at about a tick.
+    pub torque_on_silence_max_us: u64,
 }
 
 /// The servo.
@@ -210,6 +213,10 @@ impl EmulatedServo {
                     // The cable is cut: nothing arrives, nothing goes back.
                     self.counts.injected_drops += 1;
                     return None;
+                }
+                if self.torque_enabled() {
+                    let silence = now.saturating_duration_since(self.last_packet).as_micros() as u64;
+                    self.counts.torque_on_silence_max_us = self.counts.torque_on_silence_max_us.max(silence);
                 }
                 // Any instruction packet feeds the watchdog.
                 self.last_packet = now;

@@ -35,6 +35,10 @@ class SimulatedArm:
     def name(self):
         return "python simulated arm"
 
+    def activate(self):
+        """Tick 0 is next: a real joint enables its torque and arms its watchdog here,
+        never before (the start-up wait may last a minute). The model has neither."""
+
     def read(self, t_s):
         return self.q, self.w
 
@@ -210,6 +214,8 @@ class Plant:
 
     def run(self):
         self.wait_for_peers()
+        # Only now, right before tick 0, may the actuator hold torque.
+        self.driver.activate()
         n, h = self.n, self.h
         period_ns = round(h * 1e9)
         tolerance_ns = int(self.args.deadline_tolerance * h * 1e9)

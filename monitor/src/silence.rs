@@ -59,7 +59,14 @@ impl SilenceWatch {
     /// A data state taken by the drain that started at `drain_ns` (the monitor's
     /// CLOCK_MONOTONIC). After the last data tick the plant stops before its end marker:
     /// no silence is counted from it.
-    pub fn on_state(&mut self, tick: u64, publish_ns: u64, lateness_ns: u64, drain_ns: u64, last_tick: bool) -> Option<Notice> {
+    pub fn on_state(
+        &mut self,
+        tick: u64,
+        publish_ns: u64,
+        lateness_ns: u64,
+        drain_ns: u64,
+        last_tick: bool,
+    ) -> Option<Notice> {
         let prev = self.last.take();
         if !last_tick {
             self.last = Some(Last { tick, publish_ns, received_ns: drain_ns });
@@ -82,7 +89,8 @@ impl SilenceWatch {
             self.stalls.push(st.clone());
             Some(Notice::PlantStalled(st))
         } else if received_gap_ns > self.bound_ns {
-            let l = MonitorLate { after_tick: prev.tick, lasted_ms: ms(received_gap_ns), plant_gap_ms: ms(plant_gap_ns) };
+            let l =
+                MonitorLate { after_tick: prev.tick, lasted_ms: ms(received_gap_ns), plant_gap_ms: ms(plant_gap_ns) };
             self.late.push(l.clone());
             Some(Notice::MonitorLate(l))
         } else {

@@ -21,10 +21,45 @@ impl From<ArmState> for JointState {
     }
 }
 
-/// A driver's failure, in its own words (which device, what it said).
+/// What the host must do about a driver's failure: decided by the kind, never by the
+/// words (as ros2_control's `read`/`write` return OK, ERROR or DEACTIVATE).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FailureKind {
+    /// Transient (a reply lost on the bus after the driver's own retries): the host makes
+    /// the same call once more within the tick; a second failure stops the run.
+    Retry,
+    /// The run must stop: the host takes the safe action (the scenario's safe torque,
+    /// then the driver's safe stop) and publishes the fault.
+    Stop,
+    /// The device has stopped itself or refuses commands (its watchdog fired, a hardware
+    /// error): the host writes nothing more to it and goes straight to its safe stop.
+    Deactivate,
+}
+
+/// A driver's failure: its kind, and in its own words which device and what it said.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{0}")]
-pub struct DriverError(pub String);
+#[error("{message}")]
+pub struct DriverError {
+    pub kind: FailureKind,
+    pub message: String,
+}
+
+impl DriverError {
+    /// A failure that ends the run at the safe action.
+    pub fn stop(message: impl Into<String>) -> Self {
+        Self { kind: FailureKind::Stop, message: message.into() }
+    }
+
+    /// A transient failure the host may retry once.
+    pub fn retry(message: impl Into<String>) -> Self {
+        Self { kind: FailureKind::Retry, message: message.into() }
+    }
+
+    /// A device that has stopped itself: no further command may be sent.
+    pub fn deactivate(message: impl Into<String>) -> Self {
+        Self { kind: FailureKind::Deactivate, message: message.into() }
+    }
+}
 
 /// Why the host stops the actuator.
 #[derive(Debug, Clone, PartialEq)]
@@ -53,9 +88,17 @@ impl std::fmt::Display for StopReason {
     }
 }
 
-/// One joint's hardware (or its model). The host calls, per tick k at t = k·h:
-/// [`Driver::read`], then (when the gate sent a new torque) [`Driver::write`], then
-/// [`Driver::advance`]; and [`Driver::safe_stop`] once on every way out.
+/// One joint's hardware (or its model), with the lifecycle of ros2_control's hardware
+/// interfaces:
+/// - **configure**: making the driver (its constructor) opens the device, checks it,
+///   sets it up and leaves the torque off;
+/// - **activate**: [`Driver::activate`], called by the host once, after the start-up wait
+///   and right before tick 0: only now may the actuator hold torque or a device watchdog
+///   run, so a wait of any length (10 s, 60 s across hosts) holds no torque and trips
+///   nothing;
+/// - **run**: per tick k at t = k·h, [`Driver::read`], then (when the gate sent a new
+///   torque) [`Driver::write`], then [`Driver::advance`];
+/// - **deactivate**: [`Driver::safe_stop`], once on every way out, activated or not.
 ///
 /// In the realtime clock `write` is called the moment an actuation arrives (from the
 /// host's receiving thread, so a driver must be `Send`); in the stepped clock, within the
@@ -63,6 +106,11 @@ impl std::fmt::Display for StopReason {
 pub trait Driver: Send {
     /// What to call it in messages ("simulated arm", "servo 1 on /dev/ttyUSB0").
     fn name(&self) -> String;
+    /// Tick 0 is next: enable the torque and arm the device's watchdog. Called once,
+    /// after the start-up wait; a failure ends the run before any state is published.
+    fn activate(&mut self) -> Result<(), DriverError> {
+        Ok(())
+    }
     /// The joint state now, at the start of the tick at `t_s`.
     fn read(&mut self, t_s: f64) -> Result<JointState, DriverError>;
     /// Applies `torque_nm`, N·m. Hardware commands it at once; the simulated arm holds it

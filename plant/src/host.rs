@@ -18,7 +18,7 @@ use protocol::Scenario;
 use runtime::peers::Lost;
 use runtime::{LoopEnd, StackError};
 
-use crate::driver::{Driver, DriverError, StopReason};
+use crate::driver::{Driver, DriverError, FailureKind, StopReason};
 
 /// Why the host failed.
 #[derive(Debug, thiserror::Error)]
@@ -150,6 +150,19 @@ struct Core<D: Driver> {
     /// Set while the plant waits at the safe action for a restarted controller: only the
     /// gate's resume ([`FLAG_RESUME`]) reaches the driver, and clears it.
     paused: bool,
+    /// The driver was activated (tick 0 came): before it, no torque is ever written.
+    activated: bool,
+}
+
+/// Makes a driver call, and once more if it failed with [`FailureKind::Retry`].
+fn retry_once<D: Driver, T>(
+    driver: &mut D,
+    mut call: impl FnMut(&mut D) -> Result<T, DriverError>,
+) -> Result<T, DriverError> {
+    match call(driver) {
+        Err(e) if e.kind == FailureKind::Retry => call(driver),
+        other => other,
+    }
 }
 
 impl<D: Driver> Core<D> {
@@ -170,7 +183,7 @@ impl<D: Driver> Core<D> {
             }
             _ => a.u_nm,
         };
-        if let Err(e) = self.driver.write(u) {
+        if let Err(e) = retry_once(&mut self.driver, |d| d.write(u)) {
             self.failure.get_or_insert(e);
             return;
         }
@@ -193,7 +206,7 @@ impl<D: Driver> Core<D> {
             return Err(e);
         }
         let t_s = scenario.time_of_tick(tick);
-        let x = self.driver.read(t_s)?;
+        let x = retry_once(&mut self.driver, |d| d.read(t_s))?;
         let (received_ns, answers_ns) = self.act.fresh.take().unwrap_or((0, 0));
         Ok(PlantState {
             tick,
@@ -276,10 +289,14 @@ pub fn run<D: Driver + 'static, L: Link>(
         torque_limit_nm: scenario.safety().torque_limit_nm,
         faulted: false,
         paused: false,
+        activated: false,
     }));
     let result = run_loop(scenario, &core, link, options, &name);
     // The intake may still hold the core: stop it before taking the driver back.
     let stopped = link.stop_intake();
+    // A device that stopped itself takes no more commands: straight to its safe stop.
+    let may_write = lock(&core).activated
+        && !matches!(&result, Err(HostError::Driver { source, .. }) if source.kind == FailureKind::Deactivate);
     let result = match result {
         Err(HostError::Driver { driver, source }) if link.last_published().is_some() => {
             let (act, bus) = {
@@ -309,7 +326,9 @@ pub fn run<D: Driver + 'static, L: Link>(
         // shared core, and say so.
         Err(shared) => {
             let mut c = lock(&shared);
-            let _ = c.driver.write(safe_torque_nm);
+            if may_write {
+                let _ = c.driver.write(safe_torque_nm);
+            }
             c.driver.safe_stop(&reason);
             let e = HostError::Intake("the link kept the actuation intake after stopping it".into());
             return (Err(e), None);
@@ -318,7 +337,9 @@ pub fn run<D: Driver + 'static, L: Link>(
     let mut driver = core.driver;
     // Every way out: the safe torque first (a failing driver may refuse it; its safe
     // stop still runs), then the driver's own safe stop.
-    let _ = driver.write(safe_torque_nm);
+    if may_write {
+        let _ = driver.write(safe_torque_nm);
+    }
     driver.safe_stop(&reason);
     let result = match (result, stopped) {
         (Ok(r), Ok(())) => Ok(r),
@@ -416,6 +437,11 @@ fn run_loop<D: Driver + 'static, L: Link>(
             missing: missing.join("; "),
         });
     }
+    // Activate: only now, right before tick 0, may the actuator hold torque.
+    let mut c = lock(core);
+    c.driver.activate().map_err(drive)?;
+    c.activated = true;
+    drop(c);
 
     let h = scenario.h_s();
     let n = scenario.ticks();
@@ -581,7 +607,7 @@ fn run_loop<D: Driver + 'static, L: Link>(
                         stop_at_tick = k + 1 + hold_ticks;
                     }
                 }
-                c.driver.advance(t, h).map_err(drive)?;
+                retry_once(&mut c.driver, |d| d.advance(t, h)).map_err(drive)?;
             }
             Clock::Stepped => {
                 let state = lock(core).sample(scenario, k, 0, 0, last).map_err(drive)?;
@@ -609,7 +635,7 @@ fn run_loop<D: Driver + 'static, L: Link>(
                 if let Some(e) = c.failure.take() {
                     return Err(drive(e));
                 }
-                c.driver.advance(t, h).map_err(drive)?;
+                retry_once(&mut c.driver, |d| d.advance(t, h)).map_err(drive)?;
             }
         }
     }
@@ -706,6 +732,7 @@ mod tests {
     /// What the fake joint was asked to do, in order.
     #[derive(Debug, Clone, PartialEq)]
     enum Call {
+        Activate,
         Read,
         Write(f64),
         Advance(f64),
@@ -719,6 +746,9 @@ mod tests {
         advances: u64,
         torque_nm: f64,
         fail_read_at: Option<u64>,
+        /// The kind of the failure at `fail_read_at`, and how many reads in a row fail.
+        fail_kind: FailureKind,
+        fail_times: u32,
         /// rad per interval: small enough to stay inside the joint limits unless a test
         /// wants out.
         q_per_advance: f64,
@@ -726,7 +756,15 @@ mod tests {
 
     impl Default for FakeJoint {
         fn default() -> Self {
-            Self { calls: Arc::default(), advances: 0, torque_nm: 0.0, fail_read_at: None, q_per_advance: 0.125 }
+            Self {
+                calls: Arc::default(),
+                advances: 0,
+                torque_nm: 0.0,
+                fail_read_at: None,
+                fail_kind: FailureKind::Stop,
+                fail_times: u32::MAX,
+                q_per_advance: 0.125,
+            }
         }
     }
 
@@ -734,10 +772,15 @@ mod tests {
         fn name(&self) -> String {
             "fake joint".into()
         }
+        fn activate(&mut self) -> Result<(), DriverError> {
+            self.calls.lock().unwrap().push(Call::Activate);
+            Ok(())
+        }
         fn read(&mut self, _t_s: f64) -> Result<crate::driver::JointState, DriverError> {
             self.calls.lock().unwrap().push(Call::Read);
-            if self.fail_read_at == Some(self.advances) {
-                return Err(DriverError("encoder unplugged".into()));
+            if self.fail_read_at == Some(self.advances) && self.fail_times > 0 {
+                self.fail_times -= 1;
+                return Err(DriverError { kind: self.fail_kind, message: "encoder unplugged".into() });
             }
             Ok(crate::driver::JointState {
                 q_rad: self.q_per_advance * self.advances as f64,
@@ -969,7 +1012,9 @@ mod tests {
         assert_eq!(link.states[4].actuation_seq_applied, 1);
         assert_eq!(link.states[0].actuation_seq_applied, u64::MAX, "nothing applied before the first event");
         // Read, then the decision's write, then the advance, every tick.
-        assert_eq!(&log[..4], &[Call::Read, Call::Write(10.0), Call::Advance(0.0), Call::Read]);
+        // Activated once, right before tick 0's read.
+        assert_eq!(&log[..5], &[Call::Activate, Call::Read, Call::Write(10.0), Call::Advance(0.0), Call::Read]);
+        assert_eq!(log.iter().filter(|c| **c == Call::Activate).count(), 1);
         // The end marker: the final state after the 10th interval, the count of actuations.
         let end = link.end.expect("end marker");
         assert_eq!((end.tick, end.q_rad, end.actuations_received), (10, 1.25, 4));
@@ -1143,6 +1188,7 @@ mod tests {
             torque_limit_nm: s.safety().torque_limit_nm,
             faulted: false,
             paused: false,
+            activated: true,
         });
         let mut c = lock(&core);
         for u in [f64::NAN, f64::INFINITY, -f64::INFINITY, 20.0, -30.0, 3.0] {
@@ -1188,6 +1234,57 @@ mod tests {
         assert!(e.contains("encoder unplugged"), "{e}");
         assert!(link.faults.is_empty() && link.end.is_none());
         assert!(matches!(&stops(&log)[..], [StopReason::Failed(_)]));
+    }
+
+    #[test]
+    fn a_wait_that_times_out_never_activates_the_driver() {
+        let mut link = FakeLink { peers_missing: true, ..Default::default() };
+        let (result, log) = run_fake(Clock::Stepped, &mut link, FakeJoint::default());
+        assert!(result.is_err());
+        assert!(!log.contains(&Call::Activate), "{log:?}");
+        assert!(!log.iter().any(|c| matches!(c, Call::Write(_))), "no torque before activation: {log:?}");
+    }
+
+    #[test]
+    fn a_retryable_failure_is_retried_once_within_the_tick() {
+        let mut link = FakeLink::default();
+        let joint =
+            FakeJoint { fail_read_at: Some(3), fail_kind: FailureKind::Retry, fail_times: 1, ..Default::default() };
+        let (result, log) = run_fake(Clock::Stepped, &mut link, joint);
+        let r = result.unwrap();
+        assert_eq!((r.end, r.fault), (LoopEnd::Finished, None));
+        assert_eq!(link.states.len(), 10);
+        assert_eq!(
+            log.iter().filter(|c| **c == Call::Read).count(),
+            10 + 1 + 1,
+            "ten ticks, the end marker, one retry"
+        );
+        // Twice in a row is a failure: the run stops at the safe action.
+        let mut link = FakeLink::default();
+        let joint =
+            FakeJoint { fail_read_at: Some(3), fail_kind: FailureKind::Retry, fail_times: 2, ..Default::default() };
+        let (result, _) = run_fake(Clock::Stepped, &mut link, joint);
+        assert_eq!(result.unwrap().fault.map(|f| f.kind), Some(FaultKind::DriverFailed));
+    }
+
+    #[test]
+    fn a_device_that_deactivated_itself_gets_no_more_writes() {
+        let mut link = FakeLink::default();
+        let joint = FakeJoint { fail_read_at: Some(3), fail_kind: FailureKind::Deactivate, ..Default::default() };
+        let (result, log) = run_fake(Clock::Stepped, &mut link, joint);
+        assert_eq!(result.unwrap().fault.map(|f| f.kind), Some(FaultKind::DriverFailed));
+        let failed_at = log.iter().rposition(|c| *c == Call::Read).unwrap();
+        assert!(
+            !log[failed_at..].iter().any(|c| matches!(c, Call::Write(_))),
+            "a write after the device stopped: {log:?}"
+        );
+        assert!(matches!(log.last(), Some(Call::SafeStop(StopReason::Fault(_)))), "{log:?}");
+        // A failure that only stops the run still gets the safe torque first.
+        let mut link = FakeLink::default();
+        let joint = FakeJoint { fail_read_at: Some(3), ..Default::default() };
+        let (_, log) = run_fake(Clock::Stepped, &mut link, joint);
+        let n = log.len();
+        assert!(matches!(&log[n - 2..], [Call::Write(t), Call::SafeStop(_)] if *t == 0.0), "{log:?}");
     }
 
     #[test]

@@ -163,3 +163,47 @@ fn a_stalled_driver_is_stopped_by_the_servo_watchdog_and_says_so() {
     assert_eq!(f.kind, "driver-failed");
     stack.assert_clean();
 }
+
+/// The driver's lifecycle across hosts: the plant's host (the emulated servo) starts, and
+/// the controller's host only 3 s later. The servo's torque comes on at tick 0, after the
+/// wait, never during it: the Bus Watchdog (100 ms) never fires, the run completes with
+/// no FAULT on either host, and the servo never held torque without traffic for longer
+/// than a watchdog period.
+#[test]
+fn a_servo_whose_controller_host_comes_3_s_later_holds_no_torque_meanwhile() {
+    let hosts = tests::net::Hosts::new("dxl").unwrap();
+    let arm = tests::unique_domain("netdxl");
+    let common = ["--config", "config/dynamixel-xm540.toml", "--duration", "2", "--rt-priority", "none"];
+    let a = Stack::new("netdxla")
+        .unwrap()
+        .plant(dynamixel_plant_cmd("", DRIVER_ARGS).unwrap())
+        .within(hosts.on('a'))
+        .args(["--side", "plant", "--arm", &arm, "--listen", &hosts.endpoint()])
+        .args(common);
+    let b = Stack::new("netdxlb")
+        .unwrap()
+        .within(hosts.on('b'))
+        .args(["--side", "controller", "--arm", &arm, "--connect", &hosts.endpoint()])
+        .args(common);
+    let plant_host = a.spawn().unwrap();
+    // The delay is the stimulus: the plant's host waits for its far side meanwhile.
+    std::thread::sleep(Duration::from_secs(3));
+    let controller_host = b.spawn().unwrap();
+    let (ra, rb) = (plant_host.wait(BOUND).unwrap(), controller_host.wait(BOUND).unwrap());
+    ra.expect_code(0, "the servo's host");
+    rb.expect_code(0, "the controller's host");
+    assert!(!ra.stderr.contains("FAULT") && !rb.stderr.contains("FAULT"), "{}\n{}", ra.stderr, rb.stderr);
+    let line = ra.stderr.lines().find(|l| l.contains("dxl-emulator: the driver exited")).expect("the emulator's count");
+    assert!(line.contains("watchdog expiries 0"), "{line}");
+    let silence_ms: f64 = line
+        .rsplit("longest silence with torque on ")
+        .next()
+        .and_then(|t| t.trim_end_matches(" ms").parse().ok())
+        .unwrap_or_else(|| panic!("no silence figure in {line}"));
+    assert!(silence_ms < 100.0, "the torque was on {silence_ms} ms without traffic: {line}");
+    let s = b.finish(rb).summary.expect("the monitor's summary on the controller's host");
+    assert!(s.fault.is_none() && s.incomplete.is_none(), "{:?} {:?}", s.fault, s.incomplete);
+    assert_eq!(s.ticks, 2000);
+    a.assert_clean();
+    b.assert_clean();
+}

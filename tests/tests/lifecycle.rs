@@ -72,7 +72,12 @@ fn a_plant_without_end_marker_makes_the_run_incomplete() {
 /// bound, the run INCOMPLETE, naming the plant and the end markers it never received.
 #[test]
 fn a_monitor_whose_peers_are_all_gone_at_once_ends_and_says_what_it_missed() {
-    let stack = Stack::new("gone").unwrap().plant(rogue_plant("no-end-marker", 3)).args(["--clock", "stepped", "--duration", "1"]);
+    let stack = Stack::new("gone").unwrap().plant(rogue_plant("no-end-marker", 3)).args([
+        "--clock",
+        "stepped",
+        "--duration",
+        "1",
+    ]);
     let run = stack.run(Duration::from_secs(60)).unwrap();
     run.outcome.expect_code(1, "launcher after a plant that left at once");
     let s = run.summary.expect("the monitor writes its summary");

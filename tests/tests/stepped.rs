@@ -96,7 +96,8 @@ fn sim_plant_two_domains_do_not_cross_talk() {
 fn many_short_stepped_runs_deliver_every_sample_to_the_monitor() {
     const RUNS: usize = 16;
     let one = |i: usize| {
-        let stack = Stack::new(&format!("short{i}")).unwrap().builtin_plant().args(["--clock", "stepped", "--duration", "0.2"]);
+        let stack =
+            Stack::new(&format!("short{i}")).unwrap().builtin_plant().args(["--clock", "stepped", "--duration", "0.2"]);
         let run = stack.run(BOUND).unwrap();
         run.outcome.expect_code(0, &format!("short stepped run {i}"));
         let s = run.summary.expect("the monitor wrote summary.json");

@@ -225,8 +225,17 @@ fn move_off_the_loop() {
 fn counts_line(s: &EmulatedServo) -> String {
     let c = &s.counts;
     format!(
-        "{} packets ({} state reads, {} goal writes), {} replies, {} bad CRC in; injected: {} CRC errors, {} drops, {} delays; watchdog expiries {}",
-        c.packets, c.state_reads, c.goal_writes, c.replies, c.bad_crc_in, c.injected_crc, c.injected_drops, c.injected_delays, c.watchdog_expiries
+        "{} packets ({} state reads, {} goal writes), {} replies, {} bad CRC in; injected: {} CRC errors, {} drops, {} delays; watchdog expiries {}; longest silence with torque on {:.1} ms",
+        c.packets,
+        c.state_reads,
+        c.goal_writes,
+        c.replies,
+        c.bad_crc_in,
+        c.injected_crc,
+        c.injected_drops,
+        c.injected_delays,
+        c.watchdog_expiries,
+        c.torque_on_silence_max_us as f64 / 1e3
     )
 }
 

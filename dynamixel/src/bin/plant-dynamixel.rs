@@ -42,7 +42,7 @@ fn main() {
         d.reply_timeout_ms = args.reply_timeout_ms.unwrap_or(d.reply_timeout_ms);
         d.retries = args.retries.unwrap_or(d.retries);
         let port = args.port.clone().or_else(|| d.port.clone()).ok_or_else(|| {
-            DriverError("no serial port: pass --port (e.g. /dev/ttyUSB0) or set dynamixel.port in the scenario".into())
+            DriverError::stop("no serial port: pass --port (e.g. /dev/ttyUSB0) or set dynamixel.port in the scenario")
         })?;
         if let Some(warning) = dynamixel::latency_timer_warning(&port) {
             eprintln!("plant: warning: {warning}");
