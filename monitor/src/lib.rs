@@ -8,6 +8,7 @@
 pub mod join;
 pub mod process;
 pub mod records;
+pub mod recover;
 pub mod report;
 pub mod silence;
 pub mod summary;

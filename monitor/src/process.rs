@@ -8,8 +8,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use protocol::messages::{
-    monotonic_ns, ControllerCommand, GateActuation, PlantBus, PlantFault, PlantState, Sample, CONTROLLER_COMMAND_BYTES,
-    FLAG_AWAITING_RESTART, FLAG_LAST_TICK, FLAG_REJECTED, FLAG_SAFE_ACTION, GATE_ACTUATION_BYTES, PLANT_STATE_BYTES,
+    monotonic_ns, ControllerCommand, FaultKind, GateActuation, PlantBus, PlantFault, PlantState, Sample,
+    CONTROLLER_COMMAND_BYTES, FLAG_AWAITING_RESTART, FLAG_LAST_TICK, FLAG_REJECTED, FLAG_SAFE_ACTION,
+    GATE_ACTUATION_BYTES, PLANT_STATE_BYTES,
 };
 use protocol::services::{Clock, MAX_READER_BUFFER, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_PLANT};
 use runtime::cli::StackArgs;
@@ -228,6 +229,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         last_z1: 0.0,
     };
     let mut fault = None;
+    let mut fault_kind: Option<FaultKind> = None;
     let mut bus: Option<PlantBus> = None;
     let mut link: Option<protocol::messages::BridgeTraffic> = None;
     // A controller loss the run may go on through (`safety.restart_wait_s`, realtime).
@@ -282,6 +284,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
             } else {
                 eprintln!("monitor: the plant reports a FAULT at tick {}", f.tick);
                 fault = Some(FaultSummary::of(&f));
+                fault_kind = FaultKind::from_code(f.kind).or(Some(FaultKind::DriverFailed));
             }
         }
         // Silences are measured between drains, each timed as it starts.
@@ -473,5 +476,10 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     }
     print!("{}", crate::report::render(&summary));
     println!("clock        {clock}, domain {}", args.stack.domain);
-    Ok(end)
+    // A run that ended on the plant's fault ends the monitor on it too: its host's
+    // launcher reports the FAULT and exits non-zero, whichever host the plant is on.
+    Ok(match (end, fault_kind) {
+        (LoopEnd::Finished, Some(kind)) => LoopEnd::Fault(kind),
+        (end, _) => end,
+    })
 }

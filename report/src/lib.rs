@@ -3,4 +3,6 @@
 
 pub mod chart;
 pub mod pareto;
+pub mod report_cli;
 pub mod sweep;
+pub mod sweep_cli;

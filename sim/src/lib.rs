@@ -1,6 +1,7 @@
 //! The in-process reference run: plant, controller and gate composed in lockstep exactly
 //! as SPEC §5 describes. The multi-process stack in stepped mode must equal it bit for bit.
 
+pub mod cli;
 use controller::Controller;
 use gate::Gate;
 use monitor::records::TickRecord;

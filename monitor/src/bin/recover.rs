@@ -1,36 +1,6 @@
-//! `recover`: finishes the records of a run whose monitor died (the launcher runs it).
+//! `recover`: finishes a killed monitor's records (also `arm recover`; the code is
+//! `monitor::recover`).
 
-use std::path::PathBuf;
-
-use clap::Parser;
-
-/// Finishes the records in DIR after the monitor died: drops a row cut in the middle,
-/// rewrites run.mcap so a standard reader opens it, and writes summary.json from the
-/// rows, marked incomplete.
-#[derive(Debug, Parser)]
-#[command(version)]
-struct Args {
-    /// The run's records directory (launch.sh --out)
-    #[arg(long, value_name = "DIR")]
-    out: PathBuf,
-    /// The run's scenario file, for the statistics' bounds (Tc, h)
-    #[arg(long, default_value = "config/paper-tc3.toml")]
-    config: PathBuf,
-    #[command(flatten)]
-    overrides: protocol::Overrides,
-}
-
-fn main() -> anyhow::Result<()> {
-    let args = Args::parse();
-    let scenario = protocol::Scenario::load(&args.config, &args.overrides)?;
-    let got = monitor::records::recover(&args.out, &scenario)?;
-    eprintln!(
-        "recover: {}: {} ticks and {} events from the rows, {} MCAP messages kept, {} cut row(s) dropped; summary.json marked incomplete",
-        args.out.display(),
-        got.summary.ticks,
-        got.summary.events,
-        got.mcap_messages,
-        got.cut_rows
-    );
-    Ok(())
+fn main() {
+    monitor::recover::main()
 }

@@ -1,0 +1,11 @@
+//! The `arm` command: one tool for the stack. `arm run` launches and supervises a stack
+//! (the supervisor's policy is a pure value, [`supervise::Supervisor`]); the other
+//! subcommands are the stack's tools, each the same code as its own binary.
+
+pub mod domain;
+pub mod idle;
+pub mod options;
+pub mod placement;
+pub mod run;
+pub mod signals;
+pub mod supervise;

@@ -1,0 +1,89 @@
+//! `arm`: the stack's one command.
+
+use std::process::ExitCode;
+
+use clap::{CommandFactory, Parser, Subcommand};
+
+/// A zero-copy multi-process control stack for a single-link arm: plant, controller,
+/// trigger gate and monitor as separate processes over iceoryx2 shared memory.
+#[derive(Debug, Parser)]
+#[command(name = "arm", version)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Debug, Subcommand)]
+enum Cmd {
+    /// Launch and supervise a stack (what ./launch.sh runs)
+    #[command(args_override_self = true)]
+    Run(launcher::options::RunArgs),
+    /// Check a scenario: validation, then the reference run stays finite
+    Check(CheckArgs),
+    /// The in-process reference run of a scenario (the stepped stack equals it bit for bit)
+    Sim(sim::cli::Args),
+    /// The paper's figures and the comparison report
+    Report(report::report_cli::Args),
+    /// A trade-off sweep of the law's parameters
+    Sweep(report::sweep_cli::Args),
+    /// Finish the records of a run whose monitor died
+    Recover(monitor::recover::Args),
+    /// The live iceoryx2 nodes of a domain, one `name pid` per line
+    Nodes {
+        /// The domain
+        domain: String,
+    },
+    /// Shell completions for bash, zsh, fish, elvish or powershell, on stdout
+    Completions { shell: clap_complete::Shell },
+}
+
+#[derive(Debug, clap::Args)]
+struct CheckArgs {
+    /// Scenario file
+    #[arg(long, default_value = "config/paper-tc3.toml", value_name = "FILE")]
+    config: std::path::PathBuf,
+    #[command(flatten)]
+    overrides: protocol::Overrides,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let code = match cli.command {
+        Cmd::Run(args) => launcher::run::run(args),
+        Cmd::Check(a) => report_err("arm check", check(&a)),
+        Cmd::Sim(a) => report_err("arm sim", sim::cli::run(&a)),
+        Cmd::Report(a) => report_err("arm report", report::report_cli::run(&a)),
+        Cmd::Sweep(a) => report_err("arm sweep", report::sweep_cli::run(&a)),
+        Cmd::Recover(a) => report_err("arm recover", monitor::recover::run(&a)),
+        Cmd::Nodes { domain } => report_err("arm nodes", nodes(&domain)),
+        Cmd::Completions { shell } => {
+            clap_complete::generate(shell, &mut Cli::command(), "arm", &mut std::io::stdout());
+            0
+        }
+    };
+    ExitCode::from(code as u8)
+}
+
+fn report_err(what: &str, r: anyhow::Result<()>) -> i32 {
+    match r {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("{what}: error: {e:#}");
+            1
+        }
+    }
+}
+
+fn check(a: &CheckArgs) -> anyhow::Result<()> {
+    let scenario = protocol::Scenario::load(&a.config, &a.overrides)?;
+    sim::check_finite(&scenario)?;
+    eprintln!("arm check: {}: valid, and the reference run stays finite", a.config.display());
+    Ok(())
+}
+
+fn nodes(domain: &str) -> anyhow::Result<()> {
+    for (name, pid) in launcher::domain::live_nodes(domain)? {
+        println!("{name} {pid}");
+    }
+    Ok(())
+}

@@ -1,0 +1,384 @@
+//! `arm run`: the supervisor. Starts the stack's processes in their places, waits for
+//! their ends, carries out what the [`Supervisor`] decides, and cleans up after the run:
+//! the records (`recover` when the monitor died), the idle-state hold, the domain's files.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+use protocol::services::{Clock, NODE_BRIDGE, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_PLANT};
+
+use crate::domain::{self, DomainLock};
+use crate::idle::IdleHold;
+use crate::options::{override_args, Plan, Refused, RunArgs};
+use crate::placement::Placement;
+use crate::signals::{Signals, Wake};
+use crate::supervise::{Action, Ended, Outcome, Supervisor, REAP_AFTER};
+
+/// Which processes run on this host for a `--side`.
+fn here(side: Option<&str>, process: &str) -> bool {
+    match side {
+        None => true,
+        Some("plant") => process == NODE_PLANT,
+        Some("controller") => [NODE_CONTROLLER, NODE_GATE, NODE_MONITOR].contains(&process),
+        Some("publish") => true,
+        Some("observe") => process == NODE_MONITOR,
+        Some(_) => false,
+    }
+}
+
+/// The running processes, by name.
+struct Children {
+    bin: PathBuf,
+    plan: Plan,
+    common: Vec<String>,
+    running: BTreeMap<&'static str, Child>,
+}
+
+impl Children {
+    fn command(&self, process: &'static str) -> Command {
+        let path = |b: &str| self.bin.join(b);
+        let mut cmd = match (process, &self.plan.args.plant_cmd) {
+            (NODE_PLANT, Some(line)) => {
+                // The driver command is a command line, split on blanks as the shell would.
+                let mut words = line.split_whitespace();
+                let mut c = Command::new(words.next().unwrap_or("false"));
+                c.args(words);
+                c
+            }
+            _ => Command::new(path(process)),
+        };
+        cmd.args(&self.common);
+        let a = &self.plan.args;
+        match process {
+            NODE_MONITOR => {
+                cmd.arg("--out").arg(&self.plan.out);
+            }
+            NODE_PLANT => {
+                for (flag, v) in [
+                    ("--spin-us", a.spin_us.clone()),
+                    ("--step-timeout-s", a.step_timeout_s.map(|s| s.to_string())),
+                    ("--wait-readers-s", self.plan.wait_readers_s.map(|s| s.to_string())),
+                ] {
+                    if let Some(v) = v {
+                        cmd.args([flag, &v]);
+                    }
+                }
+            }
+            _ => {}
+        }
+        self.place(process).apply(&mut cmd);
+        cmd
+    }
+
+    /// Priorities rise along the pipeline (plant < controller < gate): each stage
+    /// preempts the one that fed it. The monitor and the bridge stay off the loop.
+    fn place(&self, process: &str) -> Placement {
+        let rt = |offset| self.plan.rt.map(|p| p + offset);
+        match process {
+            NODE_PLANT => Placement { fifo: rt(0), ..self.plan.loop_place.clone() },
+            NODE_CONTROLLER => Placement { fifo: rt(1), ..self.plan.loop_place.clone() },
+            NODE_GATE => Placement { fifo: rt(2), ..self.plan.loop_place.clone() },
+            _ => self.plan.monitor_place.clone(),
+        }
+    }
+
+    fn start(&mut self, process: &'static str, extra: &[&str]) -> anyhow::Result<()> {
+        let mut cmd = self.command(process);
+        cmd.args(extra);
+        let child =
+            cmd.spawn().map_err(|e| anyhow::anyhow!("starting the {process} ({:?}): {e}", cmd.get_program()))?;
+        self.running.insert(process, child);
+        Ok(())
+    }
+
+    fn start_bridge(&mut self) -> anyhow::Result<()> {
+        let a = &self.plan.args;
+        let mut cmd = Command::new(self.bin.join("bridge"));
+        cmd.args(["--domain", &self.plan.domain, "--clock", &self.plan.args.clock.to_string()]);
+        cmd.args(["--side", a.side.as_deref().unwrap_or_default(), "--arm", &a.arm]);
+        cmd.args(["--ready-wait-s", &self.plan.wait_readers_s.unwrap_or(60.0).to_string()]);
+        for (flag, v) in [
+            ("--listen", &a.listen),
+            ("--connect", &a.connect),
+            ("--lease-ms", &a.lease_ms),
+            ("--zenoh-config", &a.zenoh_config),
+            ("--progress-every-ms", &a.progress_every_ms),
+            ("--mode", &a.zenoh_mode),
+        ] {
+            if let Some(v) = v {
+                cmd.args([flag, v]);
+            }
+        }
+        self.plan.monitor_place.apply(&mut cmd);
+        let child = cmd.spawn().map_err(|e| anyhow::anyhow!("starting the bridge: {e}"))?;
+        self.running.insert(NODE_BRIDGE, child);
+        // Its node up before the others start, so the plant's wait cannot pass before
+        // the bridge (and the far side behind it) is ready.
+        let until = Instant::now() + Duration::from_secs(5);
+        while Instant::now() < until {
+            let up = domain::live_nodes(&self.plan.domain).is_ok_and(|n| n.iter().any(|(name, _)| name == NODE_BRIDGE));
+            let gone = self.running.get_mut(NODE_BRIDGE).is_none_or(|c| c.try_wait().ok().flatten().is_some());
+            if up || gone {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Ok(())
+    }
+
+    /// Reaps every child that has ended.
+    fn ended(&mut self) -> Vec<(&'static str, Ended)> {
+        let mut done = Vec::new();
+        for (&name, child) in self.running.iter_mut() {
+            if let Ok(Some(status)) = child.try_wait() {
+                use std::os::unix::process::ExitStatusExt;
+                let end = match (status.code(), status.signal()) {
+                    (Some(c), _) => Ended::Code(c),
+                    (None, Some(s)) => Ended::Signal(s),
+                    (None, None) => Ended::Code(1),
+                };
+                done.push((name, end));
+            }
+        }
+        for (name, _) in &done {
+            self.running.remove(name);
+        }
+        done
+    }
+
+    fn signal_all(&self, signal: i32) {
+        // The monitor first: once its signal is queued, a peer that leaves for the same
+        // stop is no loss to it, and its report says INTERRUPTED.
+        let order = self
+            .running
+            .iter()
+            .filter(|(n, _)| **n == NODE_MONITOR)
+            .chain(self.running.iter().filter(|(n, _)| **n != NODE_MONITOR));
+        for (_, child) in order {
+            // SAFETY: kill(2) on a child of ours that has not been reaped.
+            unsafe { libc::kill(child.id() as i32, signal) };
+        }
+    }
+}
+
+/// Runs a stack; returns the launcher's exit status.
+pub fn run(args: RunArgs) -> i32 {
+    let plan = match args.plan() {
+        Ok(p) => p,
+        Err(Refused(why)) => {
+            eprintln!("arm run: {why}");
+            return 2;
+        }
+    };
+    match supervise(plan) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("arm run: {e:#}");
+            2
+        }
+    }
+}
+
+fn supervise(plan: Plan) -> anyhow::Result<i32> {
+    let bin = std::env::current_exe()?.parent().map(Path::to_path_buf).unwrap_or_default();
+    let in_use = domain::stack_nodes(&domain::live_nodes(&plan.domain)?);
+    if !in_use.is_empty() {
+        eprintln!("arm run: --domain {} is in use by live processes (name pid): {}", plan.domain, in_use.join(", "));
+        eprintln!("arm run: choose another --domain, or stop that stack first");
+        return Ok(2);
+    }
+    let _lock = match DomainLock::take(&plan.domain) {
+        Ok(l) => l,
+        Err(why) => {
+            eprintln!("arm run: {why}");
+            return Ok(2);
+        }
+    };
+    std::fs::create_dir_all(&plan.out).map_err(|e| anyhow::anyhow!("--out {}: {e}", plan.out.display()))?;
+    let _idle = match plan.cpu_latency_us {
+        Some(us) => Some(
+            IdleHold::take(&plan.loop_cpus, us)
+                .map_err(|e| anyhow::anyhow!("--cpu-latency-us {us}: setting the loop's CPUs' PM QoS failed: {e}"))?,
+        ),
+        None => None,
+    };
+    let config_file = domain::write_config_file(&plan.domain, &plan.out)?;
+    announce(&plan, &config_file);
+    let signals = Signals::block()?;
+    let mut common =
+        vec!["--config".to_owned(), plan.config.display().to_string(), "--clock".into(), plan.args.clock.to_string()];
+    common.extend(["--domain".to_owned(), plan.domain.clone()]);
+    common.extend(override_args(&plan.args.overrides));
+    if let Some(w) = plan.restart_wait_s {
+        common.extend(["--restart-wait-s".to_owned(), w.to_string()]);
+    }
+    let mut children = Children { bin, plan: plan.clone(), common, running: BTreeMap::new() };
+    let side = plan.args.side.as_deref();
+    let started = start_all(&mut children, side);
+    let mut sup = Supervisor::new(plan.args.restart.is_some(), plan.args.max_restarts);
+    if let Err(e) = started {
+        eprintln!("arm run: {e:#}: stopping the others");
+        stop_all(&mut children, &signals);
+    } else {
+        watch(&mut children, &mut sup, &signals);
+    }
+    finish(&plan, &sup, side)
+}
+
+fn announce(plan: &Plan, config_file: &Path) {
+    let rt_words = match plan.rt {
+        None => "no SCHED_FIFO".to_owned(),
+        Some(p) => format!("SCHED_FIFO {p}/{}/{} (plant/controller/gate)", p + 1, p + 2),
+    };
+    let idle = plan.cpu_latency_us.map_or(String::new(), |us| {
+        let cpus: Vec<String> = plan.loop_cpus.iter().map(usize::to_string).collect();
+        format!(", CPU {} idle exit ≤ {us} µs", cpus.join(","))
+    });
+    eprintln!(
+        "arm run: domain {}, clock {}, config {}, pinned to CPU(s) {}, {rt_words}{idle}, records in {}",
+        plan.domain,
+        plan.args.clock,
+        plan.config.display(),
+        plan.pin_words,
+        plan.out.display()
+    );
+    eprintln!(
+        "arm run: to watch from outside: cd {} && iox2 service list   (iceoryx2 config: {})",
+        plan.out.display(),
+        config_file.display()
+    );
+}
+
+fn start_all(children: &mut Children, side: Option<&str>) -> anyhow::Result<()> {
+    if let Some(s) = side {
+        let runs: Vec<&str> =
+            [NODE_PLANT, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR].into_iter().filter(|p| here(side, p)).collect();
+        eprintln!(
+            "arm run: --side {s}, arm {}: this host runs {} and the bridge",
+            children.plan.args.arm,
+            runs.join(" ")
+        );
+        children.start_bridge()?;
+    }
+    for p in [NODE_MONITOR, NODE_GATE, NODE_CONTROLLER, NODE_PLANT] {
+        if here(side, p) {
+            children.start(p, &[])?;
+        }
+    }
+    Ok(())
+}
+
+/// Waits for the processes' ends and carries out the supervisor's decisions.
+fn watch(children: &mut Children, sup: &mut Supervisor, signals: &Signals) {
+    let mut reap_at: Option<Instant> = None;
+    let mut killed_at: Option<Instant> = None;
+    while !children.running.is_empty() {
+        for (name, end) in children.ended() {
+            let late = killed_at.is_some();
+            let (action, words) = sup.on_exit(name, end, late);
+            if let Some(w) = words {
+                eprintln!("arm run: {w}");
+            }
+            match action {
+                Action::Continue => {}
+                Action::Restart => {
+                    if let Err(e) = children.start(NODE_CONTROLLER, &["--resume"]) {
+                        eprintln!("arm run: {e:#}");
+                    }
+                }
+                Action::Reap => {
+                    reap_at.get_or_insert(Instant::now() + REAP_AFTER);
+                }
+                Action::StopAll => {
+                    stop_all(children, signals);
+                    return;
+                }
+            }
+        }
+        if children.running.is_empty() {
+            return;
+        }
+        // After a stop the others notice by themselves; whoever is still there after
+        // REAP_AFTER gets SIGTERM, and SIGKILL half a second later (a stopped process).
+        let now = Instant::now();
+        if reap_at.is_some_and(|t| now >= t) && killed_at.is_none() {
+            children.signal_all(libc::SIGTERM);
+            killed_at = Some(now);
+        }
+        if killed_at.is_some_and(|t| now >= t + Duration::from_millis(500)) {
+            children.signal_all(libc::SIGKILL);
+        }
+        let next = [reap_at, killed_at.map(|t| t + Duration::from_millis(500))]
+            .into_iter()
+            .flatten()
+            .filter(|t| *t > now)
+            .min()
+            .map_or(Duration::from_millis(200), |t| t - now);
+        if signals.wait(next) == Wake::Stop {
+            eprintln!("arm run: interrupted: stopping every process");
+            sup.interrupt();
+            stop_all(children, signals);
+            return;
+        }
+    }
+}
+
+/// SIGTERM to everyone (the monitor first), SIGKILL to whoever is left after a second.
+fn stop_all(children: &mut Children, signals: &Signals) {
+    children.signal_all(libc::SIGTERM);
+    let until = Instant::now() + Duration::from_secs(1);
+    while !children.running.is_empty() && Instant::now() < until {
+        let _ = children.ended();
+        let _ = signals.wait(Duration::from_millis(50));
+    }
+    children.signal_all(libc::SIGKILL);
+    for (_, mut c) in std::mem::take(&mut children.running) {
+        let _ = c.wait();
+    }
+}
+
+fn finish(plan: &Plan, sup: &Supervisor, side: Option<&str>) -> anyhow::Result<i32> {
+    if let Err(why) = domain::clean_up(&plan.domain) {
+        eprintln!("arm run: {why}");
+    }
+    let out = plan.out.display();
+    // A monitor that died wrote no summary: finish its records from what is on disk
+    // (every row and message up to its last flush, at most a second old).
+    if here(side, NODE_MONITOR) && !plan.out.join("summary.json").exists() && plan.out.join("trace.csv").exists() {
+        eprintln!("arm run: the monitor left no summary: recovering the records in {out}");
+        let args = monitor::recover::Args {
+            out: plan.out.clone(),
+            config: plan.config.clone(),
+            overrides: plan.args.overrides.clone(),
+        };
+        if let Err(e) = monitor::recover::run(&args) {
+            eprintln!("arm run: recovering the records failed: {e:#}");
+        }
+    }
+    let outcome = sup.outcome();
+    match &outcome {
+        Outcome::Failed(_) => {}
+        Outcome::Fault(_) => eprintln!(
+            "arm run: run stopped on a FAULT (see the plant's message and the monitor's report); records in {out}"
+        ),
+        Outcome::LinkLost => eprintln!("arm run: run stopped: the link to the far host was lost; records in {out}"),
+        Outcome::Incomplete(p) => {
+            eprintln!("arm run: run INCOMPLETE: the {p} left the run without its end-of-run marker; records in {out}")
+        }
+        Outcome::Interrupted => {}
+        Outcome::Complete { restarts } => {
+            if *restarts > 0 {
+                eprintln!("arm run: the controller was restarted {restarts} time(s); the report lists each gap");
+            }
+            if here(side, NODE_MONITOR) {
+                eprintln!("arm run: run complete; records in {out} (summary.json, trace.csv, events.csv, run.mcap)");
+            } else {
+                eprintln!("arm run: run complete on this host; the monitor's report and records are on the other host");
+            }
+        }
+    }
+    let _ = Clock::Realtime;
+    Ok(outcome.status())
+}

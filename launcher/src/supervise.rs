@@ -1,0 +1,357 @@
+//! The supervisor's policy as a value: fed the end of each process (and the user's
+//! stop), it says what the launcher does next, and at the end how the run went, in the
+//! words of `protocol`'s exit table. No processes here: [`crate::run`] carries the
+//! actions out.
+
+use protocol::services::{
+    lost_peer_of_exit, EXIT_FAULT, EXIT_INTERRUPTED, EXIT_LINK_LOST, NODE_BRIDGE, NODE_CONTROLLER, NODE_MONITOR,
+};
+
+/// How a process ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ended {
+    /// It exited with this status.
+    Code(i32),
+    /// A signal killed it.
+    Signal(i32),
+}
+
+impl Ended {
+    /// The shell's convention: 128 + the signal.
+    pub fn status(self) -> i32 {
+        match self {
+            Ended::Code(c) => c,
+            Ended::Signal(s) => 128 + s,
+        }
+    }
+
+    /// The signal that ended it: its own, or the one a wrapper that passes its child's
+    /// end on as 128 + the signal reports (a plant behind an emulated device).
+    fn signal(self) -> Option<i32> {
+        match self {
+            Ended::Signal(s) => Some(s),
+            Ended::Code(c) if c > 128 && c <= 128 + 64 && c != EXIT_INTERRUPTED => Some(c - 128),
+            Ended::Code(_) => None,
+        }
+    }
+
+    fn killed(self) -> bool {
+        matches!(self.signal(), Some(libc::SIGKILL) | Some(libc::SIGTERM))
+    }
+}
+
+impl std::fmt::Display for Ended {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match (self.signal(), self) {
+            (Some(s), _) => write!(f, "killed by signal {s} ({})", signal_name(s)),
+            (None, Ended::Code(c)) => write!(f, "exit status {c}"),
+            (None, Ended::Signal(_)) => Ok(()),
+        }
+    }
+}
+
+fn signal_name(s: i32) -> &'static str {
+    match s {
+        libc::SIGHUP => "HUP",
+        libc::SIGINT => "INT",
+        libc::SIGQUIT => "QUIT",
+        libc::SIGABRT => "ABRT",
+        libc::SIGKILL => "KILL",
+        libc::SIGSEGV => "SEGV",
+        libc::SIGPIPE => "PIPE",
+        libc::SIGTERM => "TERM",
+        libc::SIGBUS => "BUS",
+        _ => "?",
+    }
+}
+
+/// What the launcher does after a process ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Action {
+    /// Nothing: the others go on (or are ending by themselves).
+    Continue,
+    /// Start a new controller that resumes from the gate's checkpoint.
+    Restart,
+    /// The others notice by themselves and fail safe: stop whoever is still there after
+    /// [`REAP_AFTER`].
+    Reap,
+    /// Stop everyone now, the monitor first.
+    StopAll,
+}
+
+/// How long the others have to end by themselves after a loss or a fault (they notice
+/// within ~50 ms; the monitor writes what it has).
+pub const REAP_AFTER: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// How a finished run went.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Outcome {
+    /// Every process finished its run (`restarts` controller restarts on the way).
+    Complete {
+        restarts: u32,
+    },
+    Interrupted,
+    /// A process failed or died; its message was printed when it did.
+    Failed(&'static str),
+    /// The run stopped on a FAULT (the process that reported it first).
+    Fault(&'static str),
+    /// The bridge lost the far host.
+    LinkLost,
+    /// This peer left the run without its end-of-run marker.
+    Incomplete(&'static str),
+}
+
+impl Outcome {
+    /// The launcher's exit status.
+    pub fn status(&self) -> i32 {
+        match self {
+            Outcome::Complete { .. } => 0,
+            Outcome::Interrupted => EXIT_INTERRUPTED,
+            _ => 1,
+        }
+    }
+}
+
+/// The policy's state.
+#[derive(Debug, Default)]
+pub struct Supervisor {
+    restart_controller: bool,
+    max_restarts: u32,
+    restarts: u32,
+    interrupted: bool,
+    failed: Option<&'static str>,
+    fault: Option<&'static str>,
+    incomplete: Option<&'static str>,
+    link_lost: bool,
+    /// The run has stopped (a loss, a fault): the reaper's clock runs.
+    reaping: bool,
+}
+
+impl Supervisor {
+    /// `restart_controller`: a controller that crashes is replaced, at most `max_restarts` times.
+    pub fn new(restart_controller: bool, max_restarts: u32) -> Self {
+        Self { restart_controller, max_restarts, ..Self::default() }
+    }
+
+    /// SIGINT or SIGTERM reached the launcher.
+    pub fn interrupt(&mut self) -> Action {
+        self.interrupted = true;
+        Action::StopAll
+    }
+
+    pub fn interrupted(&self) -> bool {
+        self.interrupted
+    }
+
+    /// `name` ended as `end`; `reaped_late` says the reaper had to stop it. Returns what
+    /// to do, and what to say.
+    pub fn on_exit(&mut self, name: &'static str, end: Ended, reaped_late: bool) -> (Action, Option<String>) {
+        let rc = end.status();
+        let peer = lost_peer_of_exit(rc);
+        // After a stop of ours, or a failure already named, nothing is a second cause.
+        if self.interrupted || self.failed.is_some() {
+            return (Action::Continue, None);
+        }
+        if name == NODE_CONTROLLER && self.may_restart(rc, peer) {
+            if self.restarts < self.max_restarts {
+                self.restarts += 1;
+                let words = format!(
+                    "the controller died ({end}): starting a new one (restart {} of {}); the plant holds the safe action meanwhile",
+                    self.restarts, self.max_restarts
+                );
+                return (Action::Restart, Some(words));
+            }
+            let words = format!("the controller died ({end}) and --max-restarts {} is used up", self.max_restarts);
+            self.failed = Some(name);
+            return (Action::StopAll, Some(words));
+        }
+        if rc == EXIT_LINK_LOST {
+            self.link_lost = true;
+            return self
+                .reap("the bridge lost the far host (its message is above): this host's processes fail safe".into());
+        }
+        if rc == EXIT_FAULT {
+            let first = self.fault.is_none();
+            self.fault.get_or_insert(name);
+            let words = match name {
+                NODE_MONITOR if !first => return (Action::Continue, None),
+                NODE_MONITOR => {
+                    "the monitor's records show the run stopped on a FAULT (the plant's message is on its host)"
+                        .to_owned()
+                }
+                _ => format!("the {name} stopped the run on a FAULT and took the safe action (its message is above)"),
+            };
+            return self.reap(words);
+        }
+        if let Some(peer) = peer {
+            if self.fault.is_some() {
+                return self.reap_quietly();
+            }
+            self.incomplete.get_or_insert(peer);
+            return self.reap(format!("{name} stopped: the {peer} left the run without its end-of-run marker"));
+        }
+        if rc == 0 {
+            return (Action::Continue, None);
+        }
+        if self.reaping && reaped_late && end.killed() {
+            return (
+                Action::Continue,
+                Some(format!("{name} did not end by itself after the run stopped: the launcher stopped it")),
+            );
+        }
+        self.failed = Some(name);
+        if name == NODE_BRIDGE {
+            // The processes it stood for are gone with it: the ones here notice by
+            // themselves, fail safe and record why.
+            return self
+                .reap(format!("the bridge died ({end}): this host's processes lose the far side and fail safe"));
+        }
+        (Action::StopAll, Some(format!("{name} died ({end}): stopping the others")))
+    }
+
+    /// A controller that crashed (not one that stopped for a peer, a fault or a signal
+    /// of ours) may be replaced.
+    fn may_restart(&self, rc: i32, peer: Option<&str>) -> bool {
+        self.restart_controller
+            && self.fault.is_none()
+            && self.failed.is_none()
+            && !self.reaping
+            && rc != 0
+            && rc != EXIT_INTERRUPTED
+            && rc != EXIT_FAULT
+            && peer.is_none()
+    }
+
+    fn reap(&mut self, words: String) -> (Action, Option<String>) {
+        let first = !self.reaping;
+        self.reaping = true;
+        (if first { Action::Reap } else { Action::Continue }, Some(words))
+    }
+
+    fn reap_quietly(&mut self) -> (Action, Option<String>) {
+        let (action, _) = self.reap(String::new());
+        (action, None)
+    }
+
+    /// How the run went, once every process has ended.
+    pub fn outcome(&self) -> Outcome {
+        if let Some(name) = self.failed {
+            Outcome::Failed(name)
+        } else if let Some(name) = self.fault {
+            Outcome::Fault(name)
+        } else if self.link_lost {
+            Outcome::LinkLost
+        } else if let Some(peer) = self.incomplete {
+            Outcome::Incomplete(peer)
+        } else if self.interrupted {
+            Outcome::Interrupted
+        } else {
+            Outcome::Complete { restarts: self.restarts }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::services::{exit_peer_lost, NODE_GATE, NODE_PLANT};
+
+    #[test]
+    fn an_end_is_said_in_the_shells_words() {
+        assert_eq!(Ended::Code(1).to_string(), "exit status 1");
+        assert_eq!(Ended::Signal(9).to_string(), "killed by signal 9 (KILL)");
+        // A wrapper (the emulated servo) passes its driver's death on as 128 + 9.
+        assert_eq!(Ended::Code(137).to_string(), "killed by signal 9 (KILL)");
+        assert_eq!(Ended::Code(EXIT_INTERRUPTED).to_string(), "exit status 130");
+    }
+
+    #[test]
+    fn a_clean_run_is_complete() {
+        let mut s = Supervisor::new(false, 3);
+        for p in [NODE_PLANT, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR] {
+            assert_eq!(s.on_exit(p, Ended::Code(0), false), (Action::Continue, None));
+        }
+        assert_eq!(s.outcome(), Outcome::Complete { restarts: 0 });
+        assert_eq!(s.outcome().status(), 0);
+    }
+
+    #[test]
+    fn a_killed_process_stops_the_others_and_is_named() {
+        let mut s = Supervisor::new(false, 3);
+        let (a, words) = s.on_exit(NODE_GATE, Ended::Signal(9), false);
+        assert_eq!(a, Action::StopAll);
+        assert_eq!(words.as_deref(), Some("gate died (killed by signal 9 (KILL)): stopping the others"));
+        // What the others do after that is no second cause.
+        assert_eq!(s.on_exit(NODE_PLANT, Ended::Code(exit_peer_lost(NODE_GATE)), false), (Action::Continue, None));
+        assert_eq!(s.outcome(), Outcome::Failed(NODE_GATE));
+    }
+
+    #[test]
+    fn a_lost_peer_is_the_first_reported_and_the_others_are_reaped() {
+        let mut s = Supervisor::new(false, 3);
+        let (a, w) = s.on_exit(NODE_CONTROLLER, Ended::Code(exit_peer_lost(NODE_PLANT)), false);
+        assert_eq!(a, Action::Reap);
+        assert!(w.unwrap().contains("the plant left the run without its end-of-run marker"));
+        let (a, _) = s.on_exit(NODE_MONITOR, Ended::Code(exit_peer_lost(NODE_GATE)), false);
+        assert_eq!(a, Action::Continue, "one reaper");
+        assert_eq!(s.outcome(), Outcome::Incomplete(NODE_PLANT));
+        // A process the reaper had to stop is said so, and is no failure.
+        let (_, w) = s.on_exit(NODE_GATE, Ended::Signal(libc::SIGTERM), true);
+        assert!(w.unwrap().contains("did not end by itself"));
+        assert_eq!(s.outcome(), Outcome::Incomplete(NODE_PLANT));
+    }
+
+    #[test]
+    fn a_fault_outranks_the_losses_it_causes_and_a_monitor_reports_a_remote_one() {
+        let mut s = Supervisor::new(false, 3);
+        assert_eq!(s.on_exit(NODE_PLANT, Ended::Code(EXIT_FAULT), false).0, Action::Reap);
+        assert_eq!(s.on_exit(NODE_MONITOR, Ended::Code(EXIT_FAULT), false), (Action::Continue, None));
+        assert_eq!(s.on_exit(NODE_GATE, Ended::Code(exit_peer_lost(NODE_CONTROLLER)), false), (Action::Continue, None));
+        assert_eq!(s.outcome(), Outcome::Fault(NODE_PLANT));
+        // On the controller's host the plant is remote: the monitor's exit says it.
+        let mut s = Supervisor::new(false, 3);
+        let (a, w) = s.on_exit(NODE_MONITOR, Ended::Code(EXIT_FAULT), false);
+        assert_eq!(a, Action::Reap);
+        assert!(w.unwrap().contains("FAULT"));
+        assert_eq!(s.outcome().status(), 1);
+    }
+
+    #[test]
+    fn a_crashed_controller_is_restarted_up_to_the_limit() {
+        let mut s = Supervisor::new(true, 2);
+        let (a, w) = s.on_exit(NODE_CONTROLLER, Ended::Signal(9), false);
+        assert_eq!(a, Action::Restart);
+        assert!(w.unwrap().contains("starting a new one (restart 1 of 2)"));
+        assert_eq!(s.on_exit(NODE_CONTROLLER, Ended::Signal(9), false).0, Action::Restart);
+        let (a, w) = s.on_exit(NODE_CONTROLLER, Ended::Signal(9), false);
+        assert_eq!(a, Action::StopAll);
+        assert!(w.unwrap().contains("--max-restarts 2 is used up"));
+        // One that stopped for a lost peer or was interrupted is not a crash.
+        let mut s = Supervisor::new(true, 2);
+        assert_ne!(s.on_exit(NODE_CONTROLLER, Ended::Code(exit_peer_lost(NODE_GATE)), false).0, Action::Restart);
+        let mut s = Supervisor::new(true, 2);
+        assert_ne!(s.on_exit(NODE_CONTROLLER, Ended::Code(EXIT_INTERRUPTED), false).0, Action::Restart);
+    }
+
+    #[test]
+    fn after_an_interrupt_nothing_is_a_cause() {
+        let mut s = Supervisor::new(true, 2);
+        assert_eq!(s.interrupt(), Action::StopAll);
+        assert_eq!(s.on_exit(NODE_CONTROLLER, Ended::Signal(9), false), (Action::Continue, None));
+        assert_eq!(s.on_exit(NODE_PLANT, Ended::Code(EXIT_FAULT), false), (Action::Continue, None));
+        assert_eq!(s.outcome(), Outcome::Interrupted);
+        assert_eq!(s.outcome().status(), 130);
+    }
+
+    #[test]
+    fn a_dead_bridge_and_a_lost_link_are_reaped() {
+        let mut s = Supervisor::new(false, 3);
+        let (a, w) = s.on_exit(NODE_BRIDGE, Ended::Code(EXIT_LINK_LOST), false);
+        assert_eq!(a, Action::Reap);
+        assert!(w.unwrap().contains("lost the far host"));
+        assert_eq!(s.outcome(), Outcome::LinkLost);
+        let mut s = Supervisor::new(false, 3);
+        assert_eq!(s.on_exit(NODE_BRIDGE, Ended::Signal(9), false).0, Action::Reap);
+        assert_eq!(s.outcome(), Outcome::Failed(NODE_BRIDGE));
+    }
+}

@@ -1,0 +1,43 @@
+//! `recover`: finishes the records of a run whose monitor died (the launcher runs it).
+
+use std::path::PathBuf;
+
+use clap::Parser;
+
+/// Finishes the records in DIR after the monitor died: drops a row cut in the middle,
+/// rewrites run.mcap so a standard reader opens it, and writes summary.json from the
+/// rows, marked incomplete.
+#[derive(Debug, Parser)]
+#[command(version)]
+pub struct Args {
+    /// The run's records directory (launch.sh --out)
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// The run's scenario file, for the statistics' bounds (Tc, h)
+    #[arg(long, default_value = "config/paper-tc3.toml")]
+    pub config: PathBuf,
+    #[command(flatten)]
+    pub overrides: protocol::Overrides,
+}
+
+pub fn main() {
+    if let Err(e) = run(&Args::parse()) {
+        eprintln!("recover: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+/// Finishes the records `args` names.
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    let scenario = protocol::Scenario::load(&args.config, &args.overrides)?;
+    let got = crate::records::recover(&args.out, &scenario)?;
+    eprintln!(
+        "recover: {}: {} ticks and {} events from the rows, {} MCAP messages kept, {} cut row(s) dropped; summary.json marked incomplete",
+        args.out.display(),
+        got.summary.ticks,
+        got.summary.events,
+        got.mcap_messages,
+        got.cut_rows
+    );
+    Ok(())
+}
