@@ -7,7 +7,7 @@ use clap::{CommandFactory, Parser, Subcommand};
 /// A zero-copy multi-process control stack for a single-link arm: plant, controller,
 /// trigger gate and monitor as separate processes over iceoryx2 shared memory.
 #[derive(Debug, Parser)]
-#[command(name = "arm", version)]
+#[command(name = "arm", version, propagate_version = true)]
 struct Cli {
     #[command(subcommand)]
     command: Cmd,
@@ -86,4 +86,53 @@ fn nodes(domain: &str) -> anyhow::Result<()> {
         println!("{name} {pid}");
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The options of every `./launch.sh …` and `arm run …` command line written in the
+    /// README and docs/ (up to the end of its code span or line).
+    fn documented_options() -> Vec<(String, String)> {
+        let root = protocol::config::workspace_root();
+        let mut files = vec![root.join("README.md")];
+        if let Ok(entries) = std::fs::read_dir(root.join("docs")) {
+            files.extend(entries.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "md")));
+        }
+        let mut found = Vec::new();
+        for f in files {
+            let text = std::fs::read_to_string(&f).unwrap_or_default();
+            for start in ["./launch.sh", "arm run"] {
+                for (i, _) in text.match_indices(start) {
+                    let rest = &text[i + start.len()..];
+                    let line = rest.split(['`', '\n']).next().unwrap_or_default();
+                    for word in line.split_whitespace().filter(|w| w.starts_with("--")) {
+                        let opt = word.trim_start_matches('-').split(['=', ',', ')', '.']).next().unwrap_or_default();
+                        found.push((opt.to_owned(), f.display().to_string()));
+                    }
+                }
+            }
+        }
+        found
+    }
+
+    #[test]
+    fn every_option_the_docs_give_a_launch_exists() {
+        let cli = Cli::command();
+        let run = cli.find_subcommand("run").expect("arm run");
+        let mut known: Vec<String> = run.get_arguments().filter_map(|a| a.get_long().map(str::to_owned)).collect();
+        // launch.sh's own, and clap's.
+        known.extend(["no-build", "help", "version"].map(str::to_owned));
+        let found = documented_options();
+        assert!(found.len() >= 5, "the docs name launch options: {found:?}");
+        for (opt, file) in &found {
+            assert!(known.contains(opt), "{file} gives `--{opt}` to a launch, but `arm run --help` has no such option");
+        }
+    }
+
+    #[test]
+    fn the_command_line_is_well_formed() {
+        Cli::command().debug_assert();
+    }
 }

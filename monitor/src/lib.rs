@@ -11,6 +11,7 @@ pub mod records;
 pub mod recover;
 pub mod report;
 pub mod silence;
+pub mod state;
 pub mod summary;
 pub mod traffic;
 

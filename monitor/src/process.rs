@@ -8,8 +8,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use protocol::messages::{
-    monotonic_ns, ControllerCommand, FaultKind, GateActuation, PlantBus, PlantFault, PlantState, Sample,
-    CONTROLLER_COMMAND_BYTES, FLAG_AWAITING_RESTART, FLAG_LAST_TICK, FLAG_REJECTED, FLAG_SAFE_ACTION,
+    monotonic_ns, ControllerCommand, GateActuation, PlantBus, PlantFault, PlantState, Sample, CONTROLLER_COMMAND_BYTES,
     GATE_ACTUATION_BYTES, PLANT_STATE_BYTES,
 };
 use protocol::services::{Clock, MAX_READER_BUFFER, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_PLANT};
@@ -17,12 +16,9 @@ use runtime::cli::StackArgs;
 use runtime::peers::{process_stopped, Watch, WATCH_EVERY};
 use runtime::{react, LoopEnd, Reader, Stack};
 
-use crate::join::TraceJoin;
-use crate::records::{RecordError, RunRecorder, TickRecord};
-use crate::silence::{Notice, SilenceWatch};
-use crate::summary::{FaultSummary, FinalState, RestartSummary};
-use crate::traffic::{Latency, RealtimeFigures, ServiceCount, Services};
-use crate::RunStats;
+use crate::records::{RecordError, RunRecorder};
+use crate::state::{Effects, MonitorState, Odd, Record};
+use crate::traffic::{ServiceCount, Services};
 
 /// The stack's monitor: counts every service's samples, computes the trigger and tracking
 /// statistics (the same code as `sim`), prints a live line and a final report.
@@ -47,16 +43,6 @@ pub struct MonitorArgs {
     /// No live lines
     #[arg(long, short)]
     pub quiet: bool,
-}
-
-/// What the monitor hands its record writer.
-enum Record {
-    State(PlantState),
-    Command(ControllerCommand),
-    Actuation(GateActuation),
-    Row(TickRecord),
-    /// One drain of every service is over: the recorder may write what is old enough.
-    Batch,
 }
 
 /// How long the monitor waits to learn its peers' processes before it opens its last
@@ -116,28 +102,6 @@ impl Records {
     }
 }
 
-/// Everything the monitor accumulates.
-struct Tally {
-    stats: RunStats,
-    to_gate: Latency,
-    to_plant: Latency,
-    jitter: Latency,
-    missed: u64,
-    final_state: Option<FinalState>,
-    theta_final: Option<f64>,
-    plant_received: Option<u64>,
-    last_t_s: f64,
-    last_z1: f64,
-}
-
-/// What the monitor counts apart from the figures: samples that are not control data.
-#[derive(Debug, Default)]
-struct Odd {
-    commands_rejected: u64,
-    safe_actions: u64,
-    non_finite_states: u64,
-}
-
 /// The monitor's readers.
 struct Readers {
     /// Opened once the watch knows every peer's process ([`PEERS_WAIT`]): the plant
@@ -149,9 +113,82 @@ struct Readers {
     state: Reader<PlantState>,
     command: Reader<ControllerCommand>,
     actuation: Reader<GateActuation>,
+    bus_last: Option<PlantBus>,
+    link_last: Option<protocol::messages::BridgeTraffic>,
+    /// Command writers the reader had taken before the controller was lost.
+    writers_before_loss: u64,
+    /// When the last drain started (CLOCK_MONOTONIC ns): silences are measured between
+    /// drains, each timed as it starts.
+    drain_ns: u64,
 }
 
 impl Readers {
+    /// The plant waits for the fault reader before tick 0: it opens once the watch knows
+    /// every peer's process, so no peer can leave before the monitor could see it go.
+    fn open_fault_reader_once_peers_are_known(
+        &mut self,
+        stack: &Stack,
+        watch: &Watch,
+        started: Instant,
+    ) -> anyhow::Result<()> {
+        if self.fault.is_some() || !(watch.all_seen() || started.elapsed() >= PEERS_WAIT) {
+            return Ok(());
+        }
+        if !watch.all_seen() {
+            eprintln!(
+                "monitor: warning: the {} not seen within {} s: a peer that leaves before it is seen is noticed only once a sample of the run arrives",
+                watch.unseen().join(", "),
+                PEERS_WAIT.as_secs()
+            );
+        }
+        self.fault = Some(stack.reader(MAX_READER_BUFFER)?);
+        Ok(())
+    }
+
+    /// Takes everything queued into `m`; whether a state came.
+    fn drain(&mut self, m: &mut MonitorState, fx: &mut Effects) -> anyhow::Result<bool> {
+        while let Some(b) = self.bus.take()? {
+            self.bus_last = Some(b);
+        }
+        while let Some(l) = self.link.take()? {
+            self.link_last = Some(l);
+        }
+        while let Some(f) = self.fault.as_mut().map(Reader::take).transpose()?.flatten() {
+            m.on_fault(&f, fx);
+        }
+        self.drain_ns = monotonic_ns();
+        let mut got_state = false;
+        while let Some(s) = self.state.take()? {
+            got_state = true;
+            m.on_state(&s, self.drain_ns, fx);
+        }
+        while let Some(c) = self.command.take()? {
+            let new_writer = self.command.writers() > self.writers_before_loss;
+            m.on_command(&c, new_writer, fx);
+        }
+        while let Some(a) = self.actuation.take()? {
+            m.on_actuation(&a, fx);
+        }
+        Ok(got_state)
+    }
+
+    /// The run is over: the last bus and link reports (they go out just before the end
+    /// markers), the traffic, and what never came.
+    fn close(&mut self, summary: &mut crate::Summary, end: LoopEnd) {
+        while let Ok(Some(b)) = self.bus.take() {
+            self.bus_last = Some(b);
+        }
+        while let Ok(Some(l)) = self.link.take() {
+            self.link_last = Some(l);
+        }
+        summary.bus = self.bus_last;
+        summary.link = self.link_last;
+        summary.interrupted = end == LoopEnd::Interrupted;
+        if let LoopEnd::PeerLost(lost) = end {
+            summary.incomplete = Some(format!("{lost}; never received: {}", self.missing_ends().join(", ")));
+        }
+    }
+
     fn services(&self, plant_received: Option<u64>, odd: &Odd) -> Services {
         Services {
             commands_rejected: odd.commands_rejected,
@@ -202,6 +239,10 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         state: stack.reader(MAX_READER_BUFFER)?,
         command: stack.reader(MAX_READER_BUFFER)?,
         actuation: stack.reader(MAX_READER_BUFFER)?,
+        bus_last: None,
+        link_last: None,
+        writers_before_loss: 1,
+        drain_ns: 0,
     };
     let records = match &args.out {
         Some(dir) => Some(
@@ -210,263 +251,33 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         ),
         None => None,
     };
-    let record = |rec: Record| {
-        if let Some(w) = &records {
-            w.send(rec);
-        }
-    };
-    let mut join = TraceJoin::default();
-    let mut t = Tally {
-        stats: RunStats::new(&scenario),
-        to_gate: Latency::default(),
-        to_plant: Latency::default(),
-        jitter: Latency::default(),
-        missed: 0,
-        final_state: None,
-        theta_final: None,
-        plant_received: None,
-        last_t_s: 0.0,
-        last_z1: 0.0,
-    };
-    let mut fault = None;
-    let mut fault_kind: Option<FaultKind> = None;
-    let mut bus: Option<PlantBus> = None;
-    let mut link: Option<protocol::messages::BridgeTraffic> = None;
-    // A controller loss the run may go on through (`safety.restart_wait_s`, realtime).
-    let restart_allowed = scenario.safety().restart_wait_s > 0.0 && clock == Clock::Realtime;
-    let h_s = scenario.h_s();
-    let mut last_command_tick: Option<u64> = None;
-    let mut awaiting: Option<Option<FaultSummary>> = None;
-    let mut writers_before_loss = 1u64;
-    let mut restarts: Vec<RestartSummary> = Vec::new();
     // A silent plant (realtime): reported, and the run goes on when it does.
     // At least three drains: the monitor sees states in batches, one per drain.
     let stall_after = Duration::from_secs_f64(scenario.safety().stall_s.max(3.0 * args.poll_ms / 1e3));
-    let mut silences = SilenceWatch::new(stall_after.as_nanos() as u64, (h_s * 1e9).round() as u64);
-    let mut odd = Odd::default();
-    let mut watch = Watch::new(&[NODE_PLANT, NODE_CONTROLLER, NODE_GATE], WATCH_EVERY).listing_every(WATCH_EVERY);
-    let started = Instant::now();
-    let mut last_live = Instant::now();
-    let live_every = Duration::from_secs_f64(args.live_every_s.clamp(0.05, 1e6));
-
-    let end = react(&[], Some(Duration::from_secs_f64(args.poll_ms / 1e3)), || -> anyhow::Result<Option<LoopEnd>> {
-        while let Some(b) = r.bus.take()? {
-            bus = Some(b);
-        }
-        while let Some(l) = r.link.take()? {
-            link = Some(l);
-        }
-        if r.fault.is_none() && (watch.all_seen() || started.elapsed() >= PEERS_WAIT) {
-            if !watch.all_seen() {
-                eprintln!(
-                    "monitor: warning: the {} not seen within {} s: a peer that leaves before it is seen is noticed only once a sample of the run arrives",
-                    watch.unseen().join(", "),
-                    PEERS_WAIT.as_secs()
-                );
-            }
-            r.fault = Some(stack.reader(MAX_READER_BUFFER)?);
-        }
-        while let Some(f) = r.fault.as_mut().map(Reader::take).transpose()?.flatten() {
-            if f.is_end() {
-                continue;
-            }
-            if f.flags & FLAG_AWAITING_RESTART != 0 {
-                eprintln!(
-                    "monitor: the plant lost the controller at tick {}: it holds the safe action and waits for a restarted one",
-                    f.tick
-                );
-                if awaiting.is_none() {
-                    // The plant's notice can come before the monitor's own watch sees it.
-                    watch.forget(NODE_CONTROLLER);
-                    r.command.accept_new_writer();
-                }
-                awaiting = Some(Some(FaultSummary::of(&f)));
-            } else {
-                eprintln!("monitor: the plant reports a FAULT at tick {}", f.tick);
-                fault = Some(FaultSummary::of(&f));
-                fault_kind = FaultKind::from_code(f.kind).or(Some(FaultKind::DriverFailed));
-            }
-        }
-        // Silences are measured between drains, each timed as it starts.
-        let drain_ns = monotonic_ns();
-        let mut got_state = false;
-        while let Some(s) = r.state.take()? {
-            got_state = true;
-            watch.heard(NODE_PLANT);
-            if clock == Clock::Realtime && !s.is_end() {
-                let last_tick = s.flags & FLAG_LAST_TICK != 0;
-                match silences.on_state(s.tick, s.publish_ns, s.lateness_ns, drain_ns, last_tick) {
-                    Some(Notice::PlantStalled(st)) => {
-                        eprintln!("monitor: the plant is back after {:.1} ms (its own stamps)", st.lasted_ms)
-                    }
-                    Some(Notice::MonitorLate(l)) => eprintln!(
-                        "monitor: no state reached the monitor for {:.1} ms after tick {}, but the plant published on time: the monitor was late",
-                        l.lasted_ms, l.after_tick
-                    ),
-                    _ => {}
-                }
-            }
-            if s.is_end() {
-                t.final_state = Some(FinalState { x1_rad: s.q_rad, x2_rad_s: s.q_dot_rad_s });
-                t.plant_received = Some(s.actuations_received);
-                t.missed = s.missed_deadlines;
-                watch.ended(NODE_PLANT);
-                join.end_states();
-                continue;
-            }
-            if !(s.q_rad.is_finite() && s.q_dot_rad_s.is_finite()) {
-                odd.non_finite_states += 1;
-            }
-            if clock == Clock::Realtime {
-                t.jitter.record(s.lateness_ns);
-                if s.actuation_received_ns != 0 {
-                    t.to_plant.record(s.actuation_received_ns.saturating_sub(s.actuation_answers_ns));
-                }
-                t.missed = s.missed_deadlines;
-            }
-            join.push_state(&s);
-            record(Record::State(s));
-        }
-        while let Some(c) = r.command.take()? {
-            watch.heard(NODE_CONTROLLER);
-            // The resume is the first command of a new writer: the lost controller's last
-            // commands may still be queued when the loss is seen.
-            let new_writer = r.command.writers() > writers_before_loss;
-            if let (Some(notice), false, true) = (awaiting.as_ref(), c.is_end(), new_writer) {
-                let last = last_command_tick.unwrap_or(0);
-                let gap_ticks = c.tick.saturating_sub(last + 1);
-                eprintln!(
-                    "monitor: a restarted controller resumed at tick {} ({gap_ticks} ticks without a command)",
-                    c.tick
-                );
-                restarts.push(RestartSummary {
-                    last_command_tick: last,
-                    resumed_at_tick: c.tick,
-                    gap_ticks,
-                    gap_s: gap_ticks as f64 * h_s,
-                    plant_notice: notice.clone(),
-                });
-                awaiting = None;
-                writers_before_loss = r.command.writers();
-                watch.rewatch(NODE_CONTROLLER);
-            }
-            if !c.is_end() {
-                last_command_tick = Some(c.tick);
-            }
-            if c.is_end() {
-                t.theta_final = Some(c.theta_hat);
-                watch.ended(NODE_CONTROLLER);
-                continue;
-            }
-            if c.flags & FLAG_REJECTED != 0 {
-                // ψ = 0 by contract, not a value of the law: counted, kept out of the figures.
-                odd.commands_rejected += 1;
-            } else {
-                t.stats.record_tick(c.t_s, c.z1_rad, c.theta_hat);
-            }
-            t.last_t_s = c.t_s;
-            t.last_z1 = c.z1_rad;
-            join.push_command(&c);
-            record(Record::Command(c));
-        }
-        while let Some(a) = r.actuation.take()? {
-            watch.heard(NODE_GATE);
-            if a.is_end() {
-                watch.ended(NODE_GATE);
-                join.end_actuations();
-                continue;
-            }
-            if a.flags & FLAG_SAFE_ACTION != 0 {
-                odd.safe_actions += 1;
-            } else {
-                t.stats.record_event(a.tick, a.u_nm);
-            }
-            if clock == Clock::Realtime {
-                t.to_gate.record(a.publish_ns.saturating_sub(a.state_publish_ns));
-            }
-            join.push_event(a.tick, a.u_nm);
-            record(Record::Actuation(a));
-        }
-        join.drain_ready(|row| record(Record::Row(*row)));
-        record(Record::Batch);
-        if last_live.elapsed() >= live_every && !args.quiet {
-            last_live = Instant::now();
-            let sv = r.services(None, &odd);
-            let ticks = t.stats.ticks();
-            let events = t.stats.events();
-            eprintln!(
-                "monitor: t {:7.3} s | ticks {:6} | events {:5} (saving {:5.1} %) | z1 {:+8.4}° | lost {} | stale {} | missed {}",
-                t.last_t_s,
-                ticks,
-                events,
-                if ticks > 0 { 100.0 * (1.0 - events as f64 / ticks as f64) } else { 0.0 },
-                t.last_z1.to_degrees(),
-                sv.state.lost + sv.command.lost + sv.actuation.lost,
-                sv.state.stale + sv.command.stale + sv.actuation.stale,
-                t.missed
-            );
-        }
-        if clock == Clock::Realtime && !got_state && !r.state.counts().ended {
-            let stopped = || watch.pid(NODE_PLANT).is_some_and(process_stopped);
-            if let Some(Notice::Silent { after_tick, for_ns, stopped }) = silences.on_silence(drain_ns, stopped) {
-                eprintln!(
-                    "monitor: no state from the plant for {:.1} ms after tick {after_tick}{} (safety.stall_s = {} s)",
-                    for_ns as f64 / 1e6,
-                    if stopped { ": its process is stopped" } else { "" },
-                    scenario.safety().stall_s
-                );
-            }
-        }
-        // The plant ended the run while the controller was lost: no command end will come.
-        if r.all_ended() || (awaiting.is_some() && r.state.counts().ended) {
-            return Ok(Some(LoopEnd::Finished));
-        }
-        match watch.check(&stack)? {
-            Some(lost) if lost.peer == NODE_CONTROLLER && restart_allowed => {
-                // The plant waits for a restarted controller: so does the monitor, whose
-                // command reader takes the new one's stream from seq 0. If none comes,
-                // the plant ends the run on the fault and its end marker ends ours.
-                eprintln!("monitor: {lost}; the run may go on with a restarted controller");
-                watch.forget(NODE_CONTROLLER);
-                r.command.accept_new_writer();
-                awaiting.get_or_insert(None);
-                Ok(None)
-            }
-            other => Ok(other.map(LoopEnd::PeerLost)),
-        }
+    let mut m = MonitorState::new(&scenario, clock, stall_after.as_nanos() as u64);
+    let mut lp = Loop {
+        watch: Watch::new(&[NODE_PLANT, NODE_CONTROLLER, NODE_GATE], WATCH_EVERY).listing_every(WATCH_EVERY),
+        started: Instant::now(),
+        last_live: Instant::now(),
+        live_every: Duration::from_secs_f64(args.live_every_s.clamp(0.05, 1e6)),
+        quiet: args.quiet,
+        stall_s: scenario.safety().stall_s,
+        // A controller loss the run may go on through (`safety.restart_wait_s`, realtime).
+        restart_allowed: scenario.safety().restart_wait_s > 0.0 && clock == Clock::Realtime,
+    };
+    let end = react(&[], Some(Duration::from_secs_f64(args.poll_ms / 1e3)), || {
+        let mut fx = Effects::default();
+        let step = lp.step(&stack, &mut r, &mut m, &mut fx);
+        carry_out(fx, &mut lp.watch, &mut r, records.as_ref());
+        step
     })?;
 
-    // What is still waiting had no event (or state) that reached us.
-    join.end_actuations();
-    join.end_states();
-    join.drain_ready(|row| record(Record::Row(*row)));
-    let mut summary = t.stats.summary(t.theta_final, t.final_state);
-    summary.services = Some(r.services(t.plant_received, &odd));
-    if clock == Clock::Realtime {
-        summary.realtime = Some(RealtimeFigures {
-            latency_state_to_actuation_us: t.to_gate.percentiles(),
-            latency_state_to_plant_us: t.to_plant.percentiles(),
-            tick_jitter_us: t.jitter.percentiles(),
-            missed_deadlines: t.missed,
-        });
-    }
-    summary.interrupted = end == LoopEnd::Interrupted;
-    summary.fault = fault;
-    summary.restarts = restarts;
-    // The plant's last bus report may still be queued (it goes out before the end marker).
-    while let Ok(Some(b)) = r.bus.take() {
-        bus = Some(b);
-    }
-    summary.bus = bus;
-    // A bridge's last count goes out just before the end marker it hands on.
-    while let Ok(Some(l)) = r.link.take() {
-        link = Some(l);
-    }
-    summary.link = link;
-    (summary.plant_stalls, summary.monitor_late) = silences.finish(monotonic_ns());
-    if let LoopEnd::PeerLost(lost) = end {
-        summary.incomplete = Some(format!("{lost}; never received: {}", r.missing_ends().join(", ")));
-    }
+    let mut fx = Effects::default();
+    let (plant_received, odd) = (m.plant_received, m.odd);
+    let (mut summary, fault_kind) = m.finish(monotonic_ns(), &mut fx);
+    carry_out(fx, &mut lp.watch, &mut r, records.as_ref());
+    summary.services = Some(r.services(plant_received, &odd));
+    r.close(&mut summary, end);
     if let Some(w) = records {
         w.finish(&summary).context("writing the records in --out")?;
     }
@@ -482,4 +293,95 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         (LoopEnd::Finished, Some(kind)) => LoopEnd::Fault(kind),
         (end, _) => end,
     })
+}
+
+/// The monitor loop's own state: the peer watch and the live line.
+struct Loop {
+    watch: Watch,
+    started: Instant,
+    last_live: Instant,
+    live_every: Duration,
+    quiet: bool,
+    stall_s: f64,
+    restart_allowed: bool,
+}
+
+impl Loop {
+    /// One wake: drain every reader into the state, say the live line, judge the silence
+    /// and the peers.
+    fn step(
+        &mut self,
+        stack: &Stack,
+        r: &mut Readers,
+        m: &mut MonitorState,
+        fx: &mut Effects,
+    ) -> anyhow::Result<Option<LoopEnd>> {
+        r.open_fault_reader_once_peers_are_known(stack, &self.watch, self.started)?;
+        let got_state = r.drain(m, fx)?;
+        m.end_of_batch(fx);
+        // The watch learns of this drain's end markers before it looks at the peers.
+        watch_effects(fx, &mut self.watch, r);
+        if self.last_live.elapsed() >= self.live_every && !self.quiet {
+            self.last_live = Instant::now();
+            let sv = r.services(None, &m.odd);
+            let (t, ticks, events, saving, z1_deg, missed) = m.live();
+            fx.lines.push(format!(
+                "t {t:7.3} s | ticks {ticks:6} | events {events:5} (saving {saving:5.1} %) | z1 {z1_deg:+8.4}° | lost {} | stale {} | missed {missed}",
+                sv.state.lost + sv.command.lost + sv.actuation.lost,
+                sv.state.stale + sv.command.stale + sv.actuation.stale,
+            ));
+        }
+        if !got_state && !r.state.counts().ended {
+            let watch = &self.watch;
+            let stopped = || watch.pid(NODE_PLANT).is_some_and(process_stopped);
+            fx.lines.extend(m.on_silence(r.drain_ns, self.stall_s, stopped));
+        }
+        // The plant ended the run while the controller was lost: no command end will come.
+        if r.all_ended() || (m.awaiting_restart() && r.state.counts().ended) {
+            return Ok(Some(LoopEnd::Finished));
+        }
+        match self.watch.check(stack)? {
+            Some(lost) if lost.peer == NODE_CONTROLLER && self.restart_allowed => {
+                // The plant waits for a restarted controller: so does the monitor, whose
+                // command reader takes the new one's stream from seq 0. If none comes,
+                // the plant ends the run on the fault and its end marker ends ours.
+                fx.lines.push(format!("{lost}; the run may go on with a restarted controller"));
+                fx.await_new_controller = true;
+                m.on_controller_lost();
+                Ok(None)
+            }
+            other => Ok(other.map(LoopEnd::PeerLost)),
+        }
+    }
+}
+
+/// Carries out what the state asked of the peer watch and the command reader.
+fn watch_effects(fx: &mut Effects, watch: &mut Watch, r: &mut Readers) {
+    for p in fx.heard.drain(..) {
+        watch.heard(p);
+    }
+    for p in fx.ended.drain(..) {
+        watch.ended(p);
+    }
+    if std::mem::take(&mut fx.await_new_controller) {
+        watch.forget(NODE_CONTROLLER);
+        r.command.accept_new_writer();
+    }
+    if std::mem::take(&mut fx.rewatch_controller) {
+        r.writers_before_loss = r.command.writers();
+        watch.rewatch(NODE_CONTROLLER);
+    }
+}
+
+/// Carries out what the state asked for.
+fn carry_out(mut fx: Effects, watch: &mut Watch, r: &mut Readers, records: Option<&Records>) {
+    for line in fx.lines.drain(..) {
+        eprintln!("monitor: {line}");
+    }
+    watch_effects(&mut fx, watch, r);
+    if let Some(w) = records {
+        for rec in fx.records {
+            w.send(rec);
+        }
+    }
 }
