@@ -50,7 +50,7 @@ pub struct BridgeArgs {
     /// The stack's clock (both hosts must use the same)
     #[arg(long, value_enum, default_value_t = Clock::Realtime)]
     pub clock: Clock,
-    /// Which part of the stack runs on this host (see the README, "Across machines")
+    /// Which part of the stack runs on this host (docs/across-machines.md)
     #[arg(long, value_enum)]
     pub side: Side,
     /// The arm's name in the Zenoh keys (arm/<ARM>/plant/state, …): the same on both

@@ -21,7 +21,7 @@ pub fn latency_timer_warning(port: &str) -> Option<String> {
     (ms > 1).then(|| {
         format!(
             "{port}: the USB serial latency timer is {ms} ms ({path}); every reply waits that long. \
-             Set it to 1: echo 1 > {path} (or a udev rule, README \"Running on a Dynamixel\")"
+             Set it to 1: echo 1 > {path} (or a udev rule, docs/dynamixel.md)"
         )
     })
 }
