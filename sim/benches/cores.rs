@@ -25,7 +25,7 @@ fn cores(c: &mut Criterion) {
     c.bench_function("plant step (10 RK4 substeps)", |b| {
         b.iter(|| black_box(arm.step(black_box(1.0), 1e-3, black_box(2.0))))
     });
-    let mut gate = gate::Gate::new(&s);
+    let mut gate = trigger::Gate::new(&s);
     c.bench_function("gate decide", |b| b.iter(|| black_box(gate.decide(black_box(1.0)))));
     let mut group = c.benchmark_group("reference run");
     group.sample_size(20);

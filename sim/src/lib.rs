@@ -3,7 +3,7 @@
 
 pub mod cli;
 use controller::Controller;
-use gate::Gate;
+use trigger::Gate;
 use monitor::records::TickRecord;
 use monitor::summary::FinalState;
 use monitor::{RunStats, Summary};
@@ -320,7 +320,7 @@ mod tests {
         let mut held = 0.0;
         let mut arm = plant::Arm::new(&s);
         let mut ctrl = controller::Controller::new(&s);
-        let mut gate = gate::Gate::new(&s);
+        let mut gate = trigger::Gate::new(&s);
         let mut events = 0;
         for k in 0..s.ticks() {
             let t = s.time_of_tick(k);

@@ -6,6 +6,6 @@ fn main() {
         "gate",
         "The event gate (trigger rules eq. 34–35, fixed, periodic) as a stack process: reads ψ on \
          arm/controller/command and publishes arm/gate/actuation only on events.",
-        |scenario, stack| -> anyhow::Result<_> { Ok(gate::process::run(scenario, &stack.domain, stack.clock)?) },
+        |scenario, stack| -> anyhow::Result<_> { Ok(trigger::process::run(scenario, &stack.domain, stack.clock)?) },
     )
 }
