@@ -19,6 +19,7 @@ use runtime::peers::Lost;
 use runtime::{LoopEnd, StackError};
 
 use crate::driver::{Driver, DriverError, FailureKind, StopReason};
+use crate::health::{LoopHealth, Observation, Verdict};
 
 /// Why the host failed.
 #[derive(Debug, thiserror::Error)]
@@ -386,6 +387,18 @@ fn lock<D: Driver>(core: &Mutex<Core<D>>) -> MutexGuard<'_, Core<D>> {
     core.lock().unwrap_or_else(|p| p.into_inner())
 }
 
+/// The fault a stalled loop makes: `process` is the one seen stopped, if any.
+fn stall_fault(process: Option<&'static str>, tick: u64, for_ns: u64, stall_s: f64) -> Fault {
+    let who = process.map_or("the controller or the gate".to_owned(), |p| format!("the {p} (its process is stopped)"));
+    Fault {
+        kind: FaultKind::PeerStalled,
+        process: Some(process.unwrap_or("controller or gate")),
+        tick,
+        detected_after_ns: for_ns,
+        message: format!("no progress from {who} for {:.1} ms (safety.stall_s = {stall_s} s)", for_ns as f64 / 1e6),
+    }
+}
+
 /// The fault a lost peer makes.
 fn lost_fault(lost: Lost, tick: u64) -> Fault {
     let kind = if lost.state == runtime::peers::PeerState::Dead { FaultKind::PeerDied } else { FaultKind::PeerLeft };
@@ -453,8 +466,7 @@ fn run_loop<D: Driver + 'static, L: Link>(
     // Realtime: a dead controller may be replaced (`safety.restart_wait_s`).
     let restart_ns = if clock == Clock::Realtime { (safety.restart_wait_s * 1e9) as u64 } else { 0 };
     let mut recovery: Option<Recovery> = None;
-    // The publication time of the oldest state the gate has not answered yet.
-    let mut unanswered_since: Option<u64> = None;
+    let mut health = LoopHealth::new(stall_ns, restart_ns > 0);
     let mut fault: Option<Fault> = None;
     let mut stop_at_tick = n;
     // A bus driver's statistics go out about once a second (and before the end marker).
@@ -493,7 +505,7 @@ fn run_loop<D: Driver + 'static, L: Link>(
                             (now - rec.since_ns) as f64 / 1e9
                         );
                         recovery = None;
-                        unanswered_since = None;
+                        health.reset();
                         let _ = link.progress()?;
                     } else if now.saturating_sub(rec.since_ns) > restart_ns {
                         drop(c);
@@ -527,41 +539,18 @@ fn run_loop<D: Driver + 'static, L: Link>(
                     // Liveness without control traffic: the gate's tick-done, which costs
                     // no wake-up here, is the loop's progress; silence on the actuation
                     // service is normal under an event trigger and proves nothing.
-                    let mut lost = link.lost_peer()?;
-                    if link.progress()? {
-                        unanswered_since = None;
-                    } else if lateness_ns > stall_ns {
-                        // The plant itself was stopped (SIGSTOP, a long preemption): the
-                        // silence is its own, so the peers' time starts again now.
-                        unanswered_since = unanswered_since.map(|_| now);
-                    } else if unanswered_since.is_some_and(|s| now.saturating_sub(s) > stall_ns) {
-                        // A dead controller stops the progress too, and the stall bound may
-                        // run out before the watch reports the death: a controller that may
-                        // be restarted is asked directly.
-                        if lost.is_none() && restart_ns > 0 && link.peer_gone(NODE_CONTROLLER) {
-                            lost = Some(Lost::here(NODE_CONTROLLER, runtime::peers::PeerState::Dead));
+                    let seen = Observation { now_ns: now, lateness_ns, progress: link.progress()?, lost: link.lost_peer()? };
+                    let verdict = health.observe(seen, || link.peer_gone(NODE_CONTROLLER), || link.stopped_peer());
+                    let lost = match verdict {
+                        Verdict::Go => None,
+                        Verdict::Lost(l) | Verdict::AwaitRestart(l) => Some(l),
+                        Verdict::Stalled { process, for_ns } => {
+                            fault = Some(stall_fault(process, k, for_ns, safety.stall_s));
+                            None
                         }
-                    }
-                    if let (None, Some(since)) = (&lost, unanswered_since.filter(|&s| now.saturating_sub(s) > stall_ns))
-                    {
-                        let process = link.stopped_peer();
-                        let who = process.map_or("the controller or the gate".to_owned(), |p| {
-                            format!("the {p} (its process is stopped)")
-                        });
-                        fault = Some(Fault {
-                            kind: FaultKind::PeerStalled,
-                            process: Some(process.unwrap_or("controller or gate")),
-                            tick: k,
-                            detected_after_ns: now - since,
-                            message: format!(
-                                "no progress from {who} for {:.1} ms (safety.stall_s = {} s)",
-                                (now - since) as f64 / 1e6,
-                                safety.stall_s
-                            ),
-                        });
-                    }
+                    };
                     match (&fault, lost) {
-                        (None, Some(lost)) if lost.peer == NODE_CONTROLLER && restart_ns > 0 => {
+                        (None, Some(lost)) if matches!(verdict, Verdict::AwaitRestart(_)) => {
                             // Hold, then the safe torque, and wait for a restarted
                             // controller: the run goes on if the gate resumes it in time.
                             let mut c = lock(core);
@@ -598,7 +587,7 @@ fn run_loop<D: Driver + 'static, L: Link>(
                 link.publish(state)?;
                 tally.published += 1;
                 if recovery.is_none() {
-                    unanswered_since.get_or_insert(link.now_ns());
+                    health.published(link.now_ns());
                 }
                 if fault.is_none() {
                     if let Some(f) = out_of_limits(&state, &safety) {

@@ -14,6 +14,7 @@
 pub mod arm;
 pub mod cli;
 pub mod driver;
+pub mod health;
 pub mod host;
 pub mod link;
 

@@ -1,0 +1,160 @@
+//! The plant's loop health (realtime clock) as a pure value: fed what one tick shows,
+//! it says whether the loop goes on, stalled, lost a peer, or may wait for a restarted
+//! controller. The host gathers the inputs and carries the verdict out.
+
+use runtime::peers::{Lost, PeerState};
+
+use protocol::services::NODE_CONTROLLER;
+
+/// What one tick shows about the loop.
+#[derive(Debug, Clone, Copy)]
+pub struct Observation {
+    /// CLOCK_MONOTONIC now, ns.
+    pub now_ns: u64,
+    /// How late this tick woke against its deadline, ns.
+    pub lateness_ns: u64,
+    /// Whether the gate finished a tick since the last look (its tick-done).
+    pub progress: bool,
+    /// A peer the watch reports lost.
+    pub lost: Option<Lost>,
+}
+
+/// What the host does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    Go,
+    /// No progress for longer than the bound: `process` is the one seen stopped, if any.
+    Stalled { process: Option<&'static str>, for_ns: u64 },
+    /// A peer left or died: the run stops at the safe action.
+    Lost(Lost),
+    /// The controller is lost and may be replaced: hold, then the safe torque, and wait.
+    AwaitRestart(Lost),
+}
+
+/// The loop's health: when the oldest state the gate has not answered went out.
+#[derive(Debug, Clone)]
+pub struct LoopHealth {
+    stall_ns: u64,
+    restart_allowed: bool,
+    unanswered_since: Option<u64>,
+}
+
+impl LoopHealth {
+    /// A stall is no progress for longer than `stall_ns`; `restart_allowed` when a dead
+    /// controller may be replaced (`safety.restart_wait_s` > 0, realtime).
+    pub fn new(stall_ns: u64, restart_allowed: bool) -> Self {
+        Self { stall_ns, restart_allowed, unanswered_since: None }
+    }
+
+    /// A state went out at `now_ns`: the gate owes an answer from then on.
+    pub fn published(&mut self, now_ns: u64) {
+        self.unanswered_since.get_or_insert(now_ns);
+    }
+
+    /// The loop starts afresh (a restarted controller resumed it).
+    pub fn reset(&mut self) {
+        self.unanswered_since = None;
+    }
+
+    /// Judges one tick. `controller_gone` asks whether the controller's process is gone
+    /// (only when a stall could be its death and it may be restarted); `stopped_peer`
+    /// names a loop peer whose process is stopped (only for a stall).
+    pub fn observe(
+        &mut self,
+        o: Observation,
+        controller_gone: impl FnOnce() -> bool,
+        stopped_peer: impl FnOnce() -> Option<&'static str>,
+    ) -> Verdict {
+        let mut lost = o.lost;
+        let overdue = |since: &u64| o.now_ns.saturating_sub(*since) > self.stall_ns;
+        if o.progress {
+            self.unanswered_since = None;
+        } else if o.lateness_ns > self.stall_ns {
+            // The plant itself was stopped (SIGSTOP, a long preemption): the silence is
+            // its own, so the peers' time starts again now.
+            self.unanswered_since = self.unanswered_since.map(|_| o.now_ns);
+        } else if self.unanswered_since.as_ref().is_some_and(overdue) && lost.is_none() && self.restart_allowed {
+            // A dead controller stops the progress too, and the stall bound may run out
+            // before the watch reports the death: a controller that may be restarted is
+            // asked directly.
+            if controller_gone() {
+                lost = Some(Lost::here(NODE_CONTROLLER, PeerState::Dead));
+            }
+        }
+        match (lost, self.unanswered_since.filter(overdue)) {
+            (Some(l), _) if l.peer == NODE_CONTROLLER && self.restart_allowed => Verdict::AwaitRestart(l),
+            (Some(l), _) => Verdict::Lost(l),
+            (None, Some(since)) => Verdict::Stalled { process: stopped_peer(), for_ns: o.now_ns - since },
+            (None, None) => Verdict::Go,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::services::NODE_GATE;
+
+    const MS: u64 = 1_000_000;
+
+    fn at(now_ns: u64) -> Observation {
+        Observation { now_ns, lateness_ns: 0, progress: false, lost: None }
+    }
+
+    fn never() -> bool {
+        panic!("not asked")
+    }
+
+    #[test]
+    fn a_stall_is_past_the_bound_not_at_it() {
+        let mut h = LoopHealth::new(20 * MS, false);
+        h.published(0);
+        assert_eq!(h.observe(at(20 * MS), never, || panic!("no stall")), Verdict::Go);
+        let v = h.observe(at(20 * MS + 1), never, || Some(NODE_GATE));
+        assert_eq!(v, Verdict::Stalled { process: Some(NODE_GATE), for_ns: 20 * MS + 1 });
+    }
+
+    #[test]
+    fn progress_clears_the_clock_and_a_late_plant_restarts_it() {
+        let mut h = LoopHealth::new(20 * MS, false);
+        h.published(0);
+        assert_eq!(h.observe(Observation { progress: true, ..at(30 * MS) }, never, || None), Verdict::Go);
+        h.published(31 * MS);
+        // The plant itself woke 40 ms late: the silence is its own.
+        assert_eq!(h.observe(Observation { lateness_ns: 40 * MS, ..at(71 * MS) }, never, || None), Verdict::Go);
+        assert_eq!(h.observe(at(90 * MS), never, || None), Verdict::Go);
+        assert!(matches!(h.observe(at(92 * MS), never, || None), Verdict::Stalled { for_ns, .. } if for_ns == 21 * MS));
+    }
+
+    #[test]
+    fn a_lost_peer_outranks_a_stall_and_a_lost_controller_may_be_awaited() {
+        let gate = Lost::here(NODE_GATE, PeerState::Dead);
+        let controller = Lost::here(NODE_CONTROLLER, PeerState::Dead);
+        let mut h = LoopHealth::new(20 * MS, true);
+        h.published(0);
+        assert_eq!(h.observe(Observation { lost: Some(gate), ..at(50 * MS) }, never, never_peer), Verdict::Lost(gate));
+        assert_eq!(h.observe(Observation { lost: Some(controller), ..at(50 * MS) }, never, never_peer), Verdict::AwaitRestart(controller));
+        let mut h = LoopHealth::new(20 * MS, false);
+        assert_eq!(h.observe(Observation { lost: Some(controller), ..at(0) }, never, never_peer), Verdict::Lost(controller));
+    }
+
+    fn never_peer() -> Option<&'static str> {
+        panic!("not asked")
+    }
+
+    #[test]
+    fn a_stalled_loop_whose_controller_is_dead_awaits_a_restart_when_allowed() {
+        let mut h = LoopHealth::new(20 * MS, true);
+        h.published(0);
+        let v = h.observe(at(25 * MS), || true, never_peer);
+        assert_eq!(v, Verdict::AwaitRestart(Lost::here(NODE_CONTROLLER, PeerState::Dead)));
+        // A live controller: the stall it is.
+        let mut h = LoopHealth::new(20 * MS, true);
+        h.published(0);
+        assert!(matches!(h.observe(at(25 * MS), || false, || None), Verdict::Stalled { process: None, .. }));
+        // Without restarts the controller is not asked.
+        let mut h = LoopHealth::new(20 * MS, false);
+        h.published(0);
+        assert!(matches!(h.observe(at(25 * MS), never, || None), Verdict::Stalled { .. }));
+    }
+}
