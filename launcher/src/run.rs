@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
-use protocol::services::{Clock, NODE_BRIDGE, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_PLANT};
+use protocol::services::{NODE_BRIDGE, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_PLANT};
 
 use crate::domain::{self, DomainLock};
 use crate::idle::IdleHold;
@@ -218,12 +218,13 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
     let side = plan.args.side.as_deref();
     let started = start_all(&mut children, side);
     let mut sup = Supervisor::new(plan.args.restart.is_some(), plan.args.max_restarts);
-    if let Err(e) = started {
+    if let Err((process, e)) = started {
         eprintln!("arm run: {e:#}: stopping the others");
+        sup.failed_to_start(process);
         stop_all(&mut children, &signals);
-    } else {
-        watch(&mut children, &mut sup, &signals);
+        return finish(&plan, &sup, side);
     }
+    watch(&mut children, &mut sup, &signals);
     finish(&plan, &sup, side)
 }
 
@@ -251,7 +252,8 @@ fn announce(plan: &Plan, config_file: &Path) {
     );
 }
 
-fn start_all(children: &mut Children, side: Option<&str>) -> anyhow::Result<()> {
+/// Starts this host's processes; the one that could not be started, if one could not.
+fn start_all(children: &mut Children, side: Option<&str>) -> Result<(), (&'static str, anyhow::Error)> {
     if let Some(s) = side {
         let runs: Vec<&str> =
             [NODE_PLANT, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR].into_iter().filter(|p| here(side, p)).collect();
@@ -260,11 +262,11 @@ fn start_all(children: &mut Children, side: Option<&str>) -> anyhow::Result<()> 
             children.plan.args.arm,
             runs.join(" ")
         );
-        children.start_bridge()?;
+        children.start_bridge().map_err(|e| (NODE_BRIDGE, e))?;
     }
     for p in [NODE_MONITOR, NODE_GATE, NODE_CONTROLLER, NODE_PLANT] {
         if here(side, p) {
-            children.start(p, &[])?;
+            children.start(p, &[]).map_err(|e| (p, e))?;
         }
     }
     Ok(())
@@ -379,6 +381,5 @@ fn finish(plan: &Plan, sup: &Supervisor, side: Option<&str>) -> anyhow::Result<i
             }
         }
     }
-    let _ = Clock::Realtime;
     Ok(outcome.status())
 }

@@ -143,6 +143,11 @@ impl Supervisor {
         self.interrupted
     }
 
+    /// `process` could not be started: the run fails on it.
+    pub fn failed_to_start(&mut self, process: &'static str) {
+        self.failed.get_or_insert(process);
+    }
+
     /// `name` ended as `end`; `reaped_late` says the reaper had to stop it. Returns what
     /// to do, and what to say.
     pub fn on_exit(&mut self, name: &'static str, end: Ended, reaped_late: bool) -> (Action, Option<String>) {
@@ -263,6 +268,14 @@ mod tests {
         // A wrapper (the emulated servo) passes its driver's death on as 128 + 9.
         assert_eq!(Ended::Code(137).to_string(), "killed by signal 9 (KILL)");
         assert_eq!(Ended::Code(EXIT_INTERRUPTED).to_string(), "exit status 130");
+    }
+
+    #[test]
+    fn a_process_that_cannot_start_fails_the_run() {
+        let mut s = Supervisor::new(false, 3);
+        s.failed_to_start(NODE_PLANT);
+        assert_eq!(s.on_exit(NODE_MONITOR, Ended::Signal(libc::SIGTERM), false), (Action::Continue, None));
+        assert_eq!((s.outcome(), s.outcome().status()), (Outcome::Failed(NODE_PLANT), 1));
     }
 
     #[test]

@@ -24,7 +24,10 @@ pub struct Observation {
 pub enum Verdict {
     Go,
     /// No progress for longer than the bound: `process` is the one seen stopped, if any.
-    Stalled { process: Option<&'static str>, for_ns: u64 },
+    Stalled {
+        process: Option<&'static str>,
+        for_ns: u64,
+    },
     /// A peer left or died: the run stops at the safe action.
     Lost(Lost),
     /// The controller is lost and may be replaced: hold, then the safe torque, and wait.
@@ -133,9 +136,15 @@ mod tests {
         let mut h = LoopHealth::new(20 * MS, true);
         h.published(0);
         assert_eq!(h.observe(Observation { lost: Some(gate), ..at(50 * MS) }, never, never_peer), Verdict::Lost(gate));
-        assert_eq!(h.observe(Observation { lost: Some(controller), ..at(50 * MS) }, never, never_peer), Verdict::AwaitRestart(controller));
+        assert_eq!(
+            h.observe(Observation { lost: Some(controller), ..at(50 * MS) }, never, never_peer),
+            Verdict::AwaitRestart(controller)
+        );
         let mut h = LoopHealth::new(20 * MS, false);
-        assert_eq!(h.observe(Observation { lost: Some(controller), ..at(0) }, never, never_peer), Verdict::Lost(controller));
+        assert_eq!(
+            h.observe(Observation { lost: Some(controller), ..at(0) }, never, never_peer),
+            Verdict::Lost(controller)
+        );
     }
 
     fn never_peer() -> Option<&'static str> {

@@ -539,7 +539,8 @@ fn run_loop<D: Driver + 'static, L: Link>(
                     // Liveness without control traffic: the gate's tick-done, which costs
                     // no wake-up here, is the loop's progress; silence on the actuation
                     // service is normal under an event trigger and proves nothing.
-                    let seen = Observation { now_ns: now, lateness_ns, progress: link.progress()?, lost: link.lost_peer()? };
+                    let seen =
+                        Observation { now_ns: now, lateness_ns, progress: link.progress()?, lost: link.lost_peer()? };
                     let verdict = health.observe(seen, || link.peer_gone(NODE_CONTROLLER), || link.stopped_peer());
                     let lost = match verdict {
                         Verdict::Go => None,

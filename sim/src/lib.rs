@@ -3,12 +3,12 @@
 
 pub mod cli;
 use controller::Controller;
-use trigger::Gate;
 use monitor::records::TickRecord;
 use monitor::summary::FinalState;
 use monitor::{RunStats, Summary};
 use plant::{Arm, ArmState};
 use protocol::Scenario;
+use trigger::Gate;
 
 /// Runs `scenario` to the end, handing every tick's record to `on_tick`.
 pub fn run(scenario: &Scenario, mut on_tick: impl FnMut(&TickRecord)) -> Summary {
