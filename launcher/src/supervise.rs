@@ -178,15 +178,22 @@ impl Supervisor {
         if rc == EXIT_FAULT {
             let first = self.fault.is_none();
             self.fault.get_or_insert(name);
-            let words = match name {
-                NODE_MONITOR if !first => return (Action::Continue, None),
-                NODE_MONITOR => {
-                    "the monitor's records show the run stopped on a FAULT (the plant's message is on its host)"
-                        .to_owned()
-                }
-                _ => format!("the {name} stopped the run on a FAULT and took the safe action (its message is above)"),
+            return match name {
+                // The monitor ended on the plant's end marker after the fault record: the
+                // others end by themselves too (a bridge within its link lease), so
+                // nobody is reaped for it.
+                NODE_MONITOR if first => (
+                    Action::Continue,
+                    Some(
+                        "the monitor's records show the run stopped on a FAULT (the plant's message is on its host)"
+                            .into(),
+                    ),
+                ),
+                NODE_MONITOR => (Action::Continue, None),
+                _ => self.reap(format!(
+                    "the {name} stopped the run on a FAULT and took the safe action (its message is above)"
+                )),
             };
-            return self.reap(words);
         }
         if let Some(peer) = peer {
             if self.fault.is_some() {
@@ -324,7 +331,7 @@ mod tests {
         // On the controller's host the plant is remote: the monitor's exit says it.
         let mut s = Supervisor::new(false, 3);
         let (a, w) = s.on_exit(NODE_MONITOR, Ended::Code(EXIT_FAULT), false);
-        assert_eq!(a, Action::Reap);
+        assert_eq!(a, Action::Continue, "the others end by themselves: no reaper");
         assert!(w.unwrap().contains("FAULT"));
         assert_eq!(s.outcome().status(), 1);
     }

@@ -131,8 +131,20 @@ impl Readers {
         watch: &Watch,
         started: Instant,
     ) -> anyhow::Result<()> {
-        if self.fault.is_some() || !(watch.all_seen() || started.elapsed() >= PEERS_WAIT) {
+        // Across hosts the bridge here is the writer, and opens its ports only once this
+        // host's side (this reader among it) is ready: it cannot be waited for.
+        let bridged = [NODE_PLANT, NODE_CONTROLLER, NODE_GATE].iter().any(|p| watch.beyond_bridge(p));
+        let writers = bridged || (self.state.has_writer() && self.command.has_writer() && self.actuation.has_writer());
+        if self.fault.is_some() || !((watch.all_seen() && writers) || started.elapsed() >= PEERS_WAIT) {
             return Ok(());
+        }
+        // Made again now that every writer is there, and before the plant may start (it
+        // waits for the fault reader below): a reader made while its writer was being
+        // made was seen to receive nothing from it at all (about 1 short run in 100).
+        if !bridged {
+            self.state.resubscribe()?;
+            self.command.resubscribe()?;
+            self.actuation.resubscribe()?;
         }
         if !watch.all_seen() {
             eprintln!(

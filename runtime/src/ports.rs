@@ -228,6 +228,19 @@ impl<T: Sample> Reader<T> {
         Ok(())
     }
 
+    /// Whether a writer of the service is there (registered with the service).
+    pub fn has_writer(&self) -> bool {
+        self._service.dynamic_config().number_of_publishers() > 0
+    }
+
+    /// Subscribes afresh, before any sample of the run was sent: a subscriber made after
+    /// its writers registered connects to each of them as it is created, instead of
+    /// through a connection update that races with the writer's own creation.
+    pub fn resubscribe(&mut self) -> Result<(), StackError> {
+        self.subscriber = Self::subscribe(&self._service, self.buffer, &self.failed)?;
+        Ok(())
+    }
+
     /// Connections to a writer that failed so far (each answered by a new subscriber).
     pub fn failed_connections(&self) -> u64 {
         self.failed.load(Ordering::Relaxed)
