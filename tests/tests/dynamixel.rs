@@ -8,12 +8,14 @@ use tests::{dynamixel_plant_cmd, Stack};
 
 const BOUND: Duration = Duration::from_secs(60);
 
-/// Without SCHED_FIFO: bytes written to a pseudo-terminal reach the other end through a
-/// kernel worker at SCHED_OTHER, which the loop's FIFO threads can hold off on a loaded
-/// 2-core machine, so the emulated servo's replies arrive late for reasons a real bus
-/// does not have. These tests are about what the driver does, not about timing.
+/// At the stack's own priorities (SCHED_FIFO, `--rt-priority auto`), with the emulated
+/// servo above the loop's priority on the other CPU, as a real servo's own controller is
+/// never held off by the host. At SCHED_OTHER beside a CPU hog on each core the whole
+/// serial path was starved for 200 ms at a time and the Bus Watchdog fired (the stack
+/// then failed safe, as it must, but these tests are about what the driver does).
 ///
-/// For the same reason the driver gets a wider bus budget than the scenario's 1 ms × 3
+/// Bytes written to a pseudo-terminal still cross a kernel worker at SCHED_OTHER, which a
+/// real bus does not have, so the driver gets a wider bus budget than the scenario's 1 ms × 3
 /// attempts: 10 ms × 5 attempts (52 ms with the transfer times, inside the 100 ms Bus
 /// Watchdog). A 40 ms hold-up of the pty path on a loaded CI machine once used up the
 /// scenario's 4 ms budget and ended a run on a "dead bus" 1 300 reads early.
@@ -25,8 +27,6 @@ fn servo_stack(tag: &str, emulator_args: &str, seconds: &str) -> Stack {
         "config/dynamixel-xm540.toml",
         "--duration",
         seconds,
-        "--rt-priority",
-        "none",
     ])
 }
 
@@ -173,7 +173,7 @@ fn a_stalled_driver_is_stopped_by_the_servo_watchdog_and_says_so() {
 fn a_servo_whose_controller_host_comes_3_s_later_holds_no_torque_meanwhile() {
     let hosts = tests::net::Hosts::new("dxl").unwrap();
     let arm = tests::unique_domain("netdxl");
-    let common = ["--config", "config/dynamixel-xm540.toml", "--duration", "2", "--rt-priority", "none"];
+    let common = ["--config", "config/dynamixel-xm540.toml", "--duration", "2"];
     let a = Stack::new("netdxla")
         .unwrap()
         .plant(dynamixel_plant_cmd("", DRIVER_ARGS).unwrap())
