@@ -32,11 +32,11 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use protocol::messages::{BridgeTraffic, ControllerCommand, GateActuation, PlantBus, PlantFault, PlantState, Sample};
 use protocol::services::{
-    bridge_for, exit_peer_lost, Clock, StackError, EVENT_LAST_TICK_DONE, EVENT_NEW_SAMPLE, EXIT_FAILED, EXIT_FINISHED,
+    bridge_for, exit_peer_lost, Clock, EVENT_LAST_TICK_DONE, EVENT_NEW_SAMPLE, EXIT_FAILED, EXIT_FINISHED,
     EXIT_INTERRUPTED, EXIT_LINK_LOST, GATE_TICK_DONE, LOOP_READER_BUFFER, NODE_BRIDGE, PLANT_STATE_NOTIFY,
 };
 use runtime::peers::{process_exists, NodeTable, StartupCheck};
-use runtime::{termination_requested, Stack, Writer};
+use runtime::{termination_requested, Stack, StackError, Writer};
 use zenoh::Wait;
 
 pub use wire::{Channel, Counters, Hello, Side};
@@ -48,7 +48,7 @@ pub struct BridgeArgs {
     #[arg(long)]
     pub domain: String,
     /// The stack's clock (both hosts must use the same)
-    #[arg(long, value_enum, default_value_t = Clock::Realtime)]
+    #[arg(long, value_parser = runtime::cli::one_of::<Clock>(&Clock::NAMES), default_value_t = Clock::Realtime)]
     pub clock: Clock,
     /// Which part of the stack runs on this host (docs/across-machines.md)
     #[arg(long, value_enum)]

@@ -7,7 +7,8 @@
 
 use dynamixel::table;
 use plant::ArmState;
-use protocol::{Overrides, Scenario};
+use protocol::Scenario;
+use runtime::cli::Overrides;
 
 /// Events and max |z1| after 2·Tc (°) of the reference loop ([`sim::run_through`]) with
 /// the state quantised as the servo reports it, and the torque saturated.
@@ -28,7 +29,7 @@ fn events(s: &Scenario, quantise_q: bool, quantise_w: bool, saturate: bool) -> (
 
 fn main() -> anyhow::Result<()> {
     let path = std::env::args().nth(1).unwrap_or_else(|| "config/dynamixel-xm540.toml".into());
-    let s = Scenario::load(std::path::Path::new(&path), &Overrides::default())?;
+    let s = Overrides::default().load(std::path::Path::new(&path))?;
     println!("{path}: {} ticks", s.ticks());
     println!("{:<44} {:>7} {:>20}", "state the law sees", "events", "max |z1| after 2Tc, °");
     for (label, q, w, sat) in [

@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use plant::{Driver, DriverError, JointState, StopReason};
-use protocol::config::DynamixelParams;
+use crate::params::DynamixelParams;
 
 use crate::client::{BusError, BusStats, Kind, Servo};
 use crate::table::{self, HardwareError};

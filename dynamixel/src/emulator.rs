@@ -21,6 +21,7 @@ use std::time::{Duration, Instant};
 use plant::{Arm, ArmState};
 use protocol::Scenario;
 
+use crate::params::DynamixelParams;
 use crate::packet::{status_packet, Packet, Parsed};
 use crate::table::{self, instruction, HardwareError, StatusError, ALERT};
 
@@ -88,8 +89,7 @@ const INTEGRATION_STEP_S: f64 = 1e-4;
 impl EmulatedServo {
     /// A servo with id `id` driving the arm of `scenario` (from its initial state, with
     /// q = 0 at position 0), with the XM540-W270's defaults in its control table.
-    pub fn new(scenario: &Scenario, faults: Faults) -> Self {
-        let d = scenario.dynamixel();
+    pub fn new(scenario: &Scenario, d: &DynamixelParams, faults: Faults) -> Self {
         let mut ram = [0u8; 256];
         ram[table::MODEL_NUMBER as usize..][..2].copy_from_slice(&d.model.to_le_bytes());
         ram[6] = 52; // firmware version
@@ -335,7 +335,7 @@ mod tests {
     use crate::packet::{instruction_packet, Parser};
 
     fn servo() -> EmulatedServo {
-        EmulatedServo::new(&Scenario::paper(), Faults::default())
+        EmulatedServo::new(&Scenario::paper(), &DynamixelParams::default(), Faults::default())
     }
 
     fn ask(s: &mut EmulatedServo, instr: u8, params: &[u8], now: Instant) -> Packet {
@@ -390,7 +390,7 @@ mod tests {
     #[test]
     fn an_overload_raises_the_alert_and_only_a_reboot_clears_it() {
         let faults = Faults { overload_at_read: Some(2), ..Default::default() };
-        let mut s = EmulatedServo::new(&Scenario::paper(), faults);
+        let mut s = EmulatedServo::new(&Scenario::paper(), &DynamixelParams::default(), faults);
         let t = Instant::now();
         ask(&mut s, instruction::WRITE, &write(64, &[1]), t);
         let block = [126u16.to_le_bytes(), 10u16.to_le_bytes()].concat();
@@ -434,7 +434,7 @@ mod tests {
         s.advance_to(t + Duration::from_millis(200));
         let mut arm = Arm::new(&scenario);
         arm.step(0.0, start, 0.0);
-        let torque = scenario.dynamixel().torque_constant_nm_a * f64::from(units) * table::CURRENT_UNIT_A;
+        let torque = DynamixelParams::default().torque_constant_nm_a * f64::from(units) * table::CURRENT_UNIT_A;
         let mut tt = start;
         while tt + 1e-12 < s.t_s {
             let h = (s.t_s - tt).min(INTEGRATION_STEP_S);

@@ -6,9 +6,11 @@ pub mod arm;
 pub mod client;
 pub mod emulator;
 pub mod packet;
+pub mod params;
 pub mod table;
 
 pub use arm::DynamixelArm;
+pub use params::DynamixelParams;
 
 /// A USB serial adapter's latency timer above 1 ms (FTDI's default is 16 ms, the U2D2's
 /// too) holds every reply that long: a 1 kHz loop needs 1. The kernel shows it at

@@ -6,10 +6,9 @@ use std::fs::{self, File};
 use std::os::fd::AsRawFd;
 use std::path::{Path, PathBuf};
 
-use protocol::services::{
-    domain_config, domain_config_file, NODE_BRIDGE, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_PLANT,
-};
+use protocol::services::{NODE_BRIDGE, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_PLANT};
 use runtime::peers::NodeTable;
+use runtime::{domain_config, domain_config_file};
 
 /// The live nodes of `domain`, as (name, pid).
 pub fn live_nodes(domain: &str) -> anyhow::Result<Vec<(String, i32)>> {

@@ -43,7 +43,7 @@ struct CheckArgs {
     #[arg(long, default_value = "config/paper-tc3.toml", value_name = "FILE")]
     config: std::path::PathBuf,
     #[command(flatten)]
-    overrides: protocol::Overrides,
+    overrides: runtime::cli::Overrides,
 }
 
 fn main() -> ExitCode {
@@ -75,8 +75,12 @@ fn report_err(what: &str, r: anyhow::Result<()>) -> i32 {
 }
 
 fn check(a: &CheckArgs) -> anyhow::Result<()> {
-    let scenario = protocol::Scenario::load(&a.config, &a.overrides)?;
+    let scenario = a.overrides.load(&a.config)?;
     sim::check_finite(&scenario)?;
+    // The device settings are typed by the crate of their device, not by the contract.
+    if scenario.dynamixel().is_some() {
+        dynamixel::DynamixelParams::from_scenario(&scenario)?;
+    }
     eprintln!("arm check: {}: valid, and the reference run stays finite", a.config.display());
     Ok(())
 }
@@ -95,7 +99,7 @@ mod tests {
     /// The options of every `./launch.sh …` and `arm run …` command line written in the
     /// README and docs/ (up to the end of its code span or line).
     fn documented_options() -> Vec<(String, String)> {
-        let root = protocol::config::workspace_root();
+        let root = runtime::cli::workspace_root();
         let mut files = vec![root.join("README.md")];
         if let Ok(entries) = std::fs::read_dir(root.join("docs")) {
             files.extend(entries.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "md")));

@@ -4,7 +4,8 @@
 use std::path::PathBuf;
 
 use protocol::services::Clock;
-use protocol::{Overrides, Scenario};
+use protocol::Scenario;
+use runtime::cli::{one_of, Overrides};
 
 use crate::placement::{fifo_permitted, online_cpus, Cpus, Placement};
 
@@ -23,7 +24,7 @@ pub struct RunArgs {
     pub config: PathBuf,
     /// realtime (wall-clock ticks) or stepped (lockstep, bit-identical to `arm sim`, as
     /// fast as the processes go)
-    #[arg(long, value_enum, default_value_t = Clock::Realtime)]
+    #[arg(long, value_parser = one_of::<Clock>(&Clock::NAMES), default_value_t = Clock::Realtime)]
     pub clock: Clock,
     #[command(flatten)]
     pub overrides: Overrides,
@@ -130,8 +131,8 @@ fn refuse<T>(msg: impl Into<String>) -> Result<T, Refused> {
 impl RunArgs {
     /// Checks every option and reads the scenario with the project's loader.
     pub fn plan(self) -> Result<Plan, Refused> {
-        let config = protocol::config::find(&self.config).map_err(|e| Refused(format!("--config: {e}")))?;
-        let scenario = Scenario::load(&config, &self.overrides).map_err(|e| Refused(e.to_string()))?;
+        let config = runtime::cli::find(&self.config).map_err(|e| Refused(format!("--config: {e}")))?;
+        let scenario = self.overrides.load(&config).map_err(|e| Refused(e.to_string()))?;
         sim::check_finite(&scenario).map_err(|e| Refused(format!("{e:#}")))?;
         let restart_wait_s = self.check_restart(&scenario)?;
         let wait_readers_s = self.check_side()?;
@@ -149,7 +150,7 @@ impl RunArgs {
         {
             return refuse("--domain must be 1-40 of A-Z a-z 0-9 _ -");
         }
-        let out = self.out.clone().unwrap_or_else(|| protocol::config::workspace_root().join("out").join(&domain));
+        let out = self.out.clone().unwrap_or_else(|| runtime::cli::workspace_root().join("out").join(&domain));
         let (loop_cpus, loop_place_cpus, monitor_cpus, pin_words) = self.check_pin()?;
         let rt = self.check_rt()?;
         let cpu_latency_us = self.check_cpu_latency(&loop_cpus)?;

@@ -17,7 +17,7 @@ pub struct Args {
     #[arg(long, default_value = "config/paper-tc3.toml")]
     pub config: PathBuf,
     #[command(flatten)]
-    pub overrides: protocol::Overrides,
+    pub overrides: runtime::cli::Overrides,
 }
 
 pub fn main() {
@@ -29,7 +29,7 @@ pub fn main() {
 
 /// Finishes the records `args` names.
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let scenario = protocol::Scenario::load(&args.config, &args.overrides)?;
+    let scenario = args.overrides.load(&args.config)?;
     let got = crate::records::recover(&args.out, &scenario)?;
     eprintln!(
         "recover: {}: {} ticks and {} events from the rows, {} MCAP messages kept, {} cut row(s) dropped; summary.json marked incomplete",

@@ -284,10 +284,8 @@ impl MonitorState {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use protocol::config::Overrides;
 
     fn state_value(clock: Clock) -> MonitorState {
-        let _ = Overrides::default();
         MonitorState::new(&Scenario::paper(), clock, 20_000_000)
     }
 

@@ -715,7 +715,6 @@ fn report<D: Driver>(end: LoopEnd, tally: &Tally, core: &Mutex<Core<D>>, fault: 
 mod tests {
     //! The host's duties, with a fake joint and an in-memory stack: no processes.
     use super::*;
-    use protocol::config::Overrides;
     use protocol::messages::FLAG_END;
     use runtime::peers::PeerState;
 
@@ -944,7 +943,7 @@ mod tests {
     /// The paper's scenario with `ticks` ticks and extra TOML (a `[safety]` section).
     fn scenario_with(ticks: u32, extra: &str) -> Scenario {
         let mut raw = protocol::RawScenario::from_toml(&format!("name = \"host test\"\n{extra}")).unwrap();
-        raw.apply(&Overrides { duration: Some(ticks as f64 * 1e-3), ..Default::default() });
+        raw.simulation.duration_s = ticks as f64 * 1e-3;
         raw.validate().unwrap()
     }
 

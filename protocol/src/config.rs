@@ -22,6 +22,10 @@ pub enum ConfigError {
     /// The scenario file is not valid TOML or has unknown keys / wrong types.
     #[error("parsing scenario file {path}: {message}")]
     Parse { path: PathBuf, message: String },
+    /// A table passed through to the crate that reads it (`[dynamixel]`) is not what that
+    /// crate expects: an unknown key, a wrong type.
+    #[error("scenario table [{table}]: {message}")]
+    Table { table: &'static str, message: String },
     /// A parameter breaks one of the rules of SPEC §3 or an obvious physical rule.
     #[error("invalid scenario: `{key}` = {value} breaks the rule: {rule}")]
     Invalid {
@@ -35,7 +39,7 @@ pub enum ConfigError {
 }
 
 /// Which event rule the gate applies (SPEC §3).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum TriggerRule {
     /// Time-varying threshold, eq. (35): |e| ≥ ν|u| + r1.
@@ -44,6 +48,23 @@ pub enum TriggerRule {
     Fixed,
     /// Every sample is sent (the baseline).
     Periodic,
+}
+
+impl TriggerRule {
+    /// Every rule, as the file and the command line name it.
+    pub const NAMES: [&'static str; 3] = ["relative", "fixed", "periodic"];
+}
+
+impl std::str::FromStr for TriggerRule {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "relative" => Ok(TriggerRule::Relative),
+            "fixed" => Ok(TriggerRule::Fixed),
+            "periodic" => Ok(TriggerRule::Periodic),
+            _ => Err(format!("'{s}' is not an event rule: one of {}", Self::NAMES.join(", "))),
+        }
+    }
 }
 
 impl std::fmt::Display for TriggerRule {
@@ -277,60 +298,6 @@ impl Default for SafetyParams {
     }
 }
 
-/// The Dynamixel backend's device settings (`[dynamixel]`; the `plant-dynamixel` driver
-/// and the emulated servo read them; the simulated plant ignores them).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct DynamixelParams {
-    /// Serial port (`--port` overrides), e.g. /dev/ttyUSB0.
-    pub port: Option<String>,
-    /// Baud rate, bit/s (the servo's own Baud Rate (8) must match).
-    pub baud_rate: u32,
-    /// The servo's id on the bus.
-    pub id: u8,
-    /// The expected Model Number (1120: XM540-W270); a different servo is refused.
-    pub model: u16,
-    /// Torque per ampere at the output, N·m/A: the linear map torque → Goal Current.
-    pub torque_constant_nm_a: f64,
-    /// Optional calibration, pairs [torque N·m, current A] rising in both, replacing the
-    /// linear map (interpolated between points, the end slopes beyond them).
-    pub calibration: Option<Vec<[f64; 2]>>,
-    /// Written to Current Limit (38) at start: |current| is clamped to it (each clamp
-    /// counted), A.
-    pub current_limit_a: f64,
-    /// The Present Position that is q = 0, pulses (q = (position − zero) · 2π/4096).
-    pub zero_position_pulse: i64,
-    /// Bus Watchdog (98): the servo stops by itself when no packet came for this long, ms
-    /// (a multiple of 20, 20–2540).
-    pub watchdog_ms: u32,
-    /// Written to Return Delay Time (9), µs (even, 0–508).
-    pub return_delay_us: u32,
-    /// How long to wait for a status packet beyond its transfer time, ms.
-    pub reply_timeout_ms: f64,
-    /// Retries of a transaction that timed out or came back corrupted, before the
-    /// driver gives up and the plant stops on the fault.
-    pub retries: u32,
-}
-
-impl Default for DynamixelParams {
-    fn default() -> Self {
-        Self {
-            port: None,
-            baud_rate: 1_000_000,
-            id: 1,
-            model: 1120,
-            torque_constant_nm_a: 10.6 / 4.4,
-            calibration: None,
-            current_limit_a: 4.4,
-            zero_position_pulse: 0,
-            watchdog_ms: 100,
-            return_delay_us: 0,
-            reply_timeout_ms: 1.0,
-            retries: 2,
-        }
-    }
-}
-
 /// A scenario as the file says it, before validation. Every section and key may be
 /// omitted; what is omitted takes the paper's value.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -347,41 +314,10 @@ pub struct RawScenario {
     pub trigger: TriggerParams,
     pub simulation: SimulationParams,
     pub safety: SafetyParams,
-    pub dynamixel: DynamixelParams,
-}
-
-/// Command-line overrides shared by `sim` and every process of the stack, so one flag
-/// means the same thing everywhere.
-#[derive(Debug, Clone, Default, clap::Args)]
-pub struct Overrides {
-    /// Predefined-time constant Tc, s (settling bound 2·Tc) [file: controller.tc_s]
-    #[arg(long, value_name = "S", allow_hyphen_values = true)]
-    pub tc: Option<f64>,
-    /// Event rule [file: trigger.rule]
-    #[arg(long, value_enum)]
-    pub rule: Option<TriggerRule>,
-    /// Fixed-rule threshold m, N·m [file: trigger.fixed_threshold_nm]
-    #[arg(long, value_name = "NM", allow_hyphen_values = true)]
-    pub threshold: Option<f64>,
-    /// Run length, s [file: simulation.duration_s]
-    #[arg(long, value_name = "S", allow_hyphen_values = true)]
-    pub duration: Option<f64>,
-    /// Sample period h, s [file: simulation.sample_period_s]
-    #[arg(long, value_name = "S", allow_hyphen_values = true)]
-    pub sample_period: Option<f64>,
-    /// RK4 sub-steps per sample [file: simulation.rk4_substeps]
-    #[arg(long, value_name = "N")]
-    pub substeps: Option<u32>,
-    /// Initial joint angle q(0), rad [file: initial.q_rad]
-    #[arg(long, value_name = "RAD", allow_hyphen_values = true)]
-    pub q0: Option<f64>,
-    /// Initial joint velocity q'(0), rad/s [file: initial.q_dot_rad_s]
-    #[arg(long, value_name = "RAD_S", allow_hyphen_values = true)]
-    pub q_dot0: Option<f64>,
-    /// How long the plant waits at the safe action for a restarted controller, s; 0: a
-    /// lost controller ends the run [file: safety.restart_wait_s]
-    #[arg(long, value_name = "S", allow_hyphen_values = true)]
-    pub restart_wait_s: Option<f64>,
+    /// The `[dynamixel]` table, passed through as written: the device settings of the
+    /// Dynamixel backend, read and checked by the `dynamixel` crate (the simulated plant
+    /// ignores them).
+    pub dynamixel: Option<toml::Table>,
 }
 
 impl RawScenario {
@@ -402,37 +338,6 @@ impl RawScenario {
                 .into());
         }
         table.try_into().map_err(|e: toml::de::Error| e.to_string())
-    }
-
-    /// Applies the command-line overrides on top of the file's values.
-    pub fn apply(&mut self, o: &Overrides) {
-        if let Some(v) = o.tc {
-            self.controller.tc_s = v;
-        }
-        if let Some(v) = o.rule {
-            self.trigger.rule = v;
-        }
-        if let Some(v) = o.threshold {
-            self.trigger.fixed_threshold_nm = v;
-        }
-        if let Some(v) = o.duration {
-            self.simulation.duration_s = v;
-        }
-        if let Some(v) = o.sample_period {
-            self.simulation.sample_period_s = v;
-        }
-        if let Some(v) = o.substeps {
-            self.simulation.rk4_substeps = v;
-        }
-        if let Some(v) = o.q0 {
-            self.initial.q_rad = v;
-        }
-        if let Some(v) = o.q_dot0 {
-            self.initial.q_dot_rad_s = v;
-        }
-        if let Some(v) = o.restart_wait_s {
-            self.safety.restart_wait_s = v;
-        }
     }
 
     /// Checks every rule once; the result is the configuration the cores use.
@@ -598,56 +503,6 @@ impl RawScenario {
             });
         }
 
-        let d = &self.dynamixel;
-        require(
-            d.baud_rate >= 9600 && d.baud_rate <= 10_500_000,
-            "dynamixel.baud_rate",
-            d.baud_rate as f64,
-            "must be 9600–10.5 M bit/s",
-        )?;
-        require(d.id <= 252, "dynamixel.id", d.id as f64, "must be 0–252 (253 and up are reserved, 254 is broadcast)")?;
-        require(
-            d.torque_constant_nm_a.is_finite() && d.torque_constant_nm_a > 0.0,
-            "dynamixel.torque_constant_nm_a",
-            d.torque_constant_nm_a,
-            "must be a positive number",
-        )?;
-        require(
-            d.current_limit_a.is_finite() && d.current_limit_a > 0.0 && d.current_limit_a <= 2047.0 * 2.69e-3,
-            "dynamixel.current_limit_a",
-            d.current_limit_a,
-            "must be in (0, 5.506] A (Current Limit is at most 2047 × 2.69 mA)",
-        )?;
-        require(
-            d.watchdog_ms >= 20 && d.watchdog_ms <= 2540 && d.watchdog_ms.is_multiple_of(20),
-            "dynamixel.watchdog_ms",
-            d.watchdog_ms as f64,
-            "must be a multiple of 20 ms in 20–2540 (Bus Watchdog counts 20 ms units, 1–127)",
-        )?;
-        require(
-            d.return_delay_us <= 508 && d.return_delay_us.is_multiple_of(2),
-            "dynamixel.return_delay_us",
-            d.return_delay_us as f64,
-            "must be even, 0–508 µs (Return Delay Time counts 2 µs units)",
-        )?;
-        require(
-            d.reply_timeout_ms.is_finite() && d.reply_timeout_ms > 0.0 && d.reply_timeout_ms <= 1000.0,
-            "dynamixel.reply_timeout_ms",
-            d.reply_timeout_ms,
-            "must be in (0, 1000] ms",
-        )?;
-        require(d.retries <= 10, "dynamixel.retries", d.retries as f64, "must be 0–10")?;
-        if let Some(table) = &d.calibration {
-            let rising = table.windows(2).all(|w| w[1][0] > w[0][0] && w[1][1] > w[0][1]);
-            let finite = table.iter().flatten().all(|v| v.is_finite());
-            require(
-                table.len() >= 2 && rising && finite,
-                "dynamixel.calibration",
-                table.len() as f64,
-                "needs at least 2 finite [torque N·m, current A] pairs, rising in both",
-            )?;
-        }
-
         let s = &self.simulation;
         if s.rk4_substeps == 0 {
             return Err(ConfigError::Invalid {
@@ -684,33 +539,13 @@ impl RawScenario {
 /// exact in f64 and a typo in a duration cannot start a run of years.
 pub const MAX_TICKS: u64 = 100_000_000;
 
-fn require(ok: bool, key: &'static str, value: f64, rule: &str) -> Result<(), ConfigError> {
+/// `Ok` when `ok`, else the [`ConfigError::Invalid`] naming `key`, `value` and `rule`.
+pub fn require(ok: bool, key: &'static str, value: f64, rule: &str) -> Result<(), ConfigError> {
     if ok {
         Ok(())
     } else {
         Err(ConfigError::Invalid { key, value: value.to_string(), rule: rule.to_owned() })
     }
-}
-
-/// The workspace these binaries were built from: relative scenario paths (the default
-/// `config/paper-tc3.toml`) are found from there when they are not in the current
-/// directory, so a binary run from elsewhere still finds the shipped scenarios.
-pub fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
-}
-
-/// `path` as given if it exists or is absolute; else the same relative path in the
-/// workspace; else an error that says where it looked.
-pub fn find(path: &Path) -> Result<PathBuf, ConfigError> {
-    if path.exists() || path.is_absolute() {
-        return Ok(path.to_owned());
-    }
-    let in_workspace = workspace_root().join(path);
-    if in_workspace.exists() {
-        return Ok(in_workspace);
-    }
-    let here = std::env::current_dir().map(|d| d.join(path)).unwrap_or_else(|_| path.to_owned());
-    Err(ConfigError::NotFound { path: path.to_owned(), looked: vec![here, in_workspace] })
 }
 
 /// A validated scenario: every rule of SPEC §3 holds. Built only by [`RawScenario::validate`].
@@ -721,11 +556,9 @@ pub struct Scenario {
 }
 
 impl Scenario {
-    /// Reads `path`, applies `overrides`, validates.
-    pub fn load(path: &Path, overrides: &Overrides) -> Result<Self, ConfigError> {
-        let mut raw = RawScenario::from_file(&find(path)?)?;
-        raw.apply(overrides);
-        raw.validate()
+    /// Reads the scenario file at `path` (as given) and validates it.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        RawScenario::from_file(path)?.validate()
     }
 
     /// The paper's scenario (every default), validated.
@@ -762,8 +595,9 @@ impl Scenario {
     pub fn simulation(&self) -> &SimulationParams {
         &self.raw.simulation
     }
-    pub fn dynamixel(&self) -> &DynamixelParams {
-        &self.raw.dynamixel
+    /// The `[dynamixel]` table as written, if the file has one.
+    pub fn dynamixel(&self) -> Option<&toml::Table> {
+        self.raw.dynamixel.as_ref()
     }
 
     pub fn safety(&self) -> &SafetyParams {
@@ -831,29 +665,12 @@ mod tests {
             ("fixed-threshold.toml", 3.0, TriggerRule::Fixed),
             ("periodic.toml", 3.0, TriggerRule::Periodic),
         ] {
-            let s = Scenario::load(&dir.join(file), &Overrides::default()).unwrap_or_else(|e| panic!("{file}: {e}"));
+            let s = Scenario::load(&dir.join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
             assert_eq!(s.controller().tc_s, tc, "{file}");
             assert_eq!(s.trigger().rule, rule, "{file}");
             // Every shipped file spells out the paper's parameters.
             assert_eq!(s.controller().beta, 4.0 / 9.0, "{file}");
         }
-    }
-
-    #[test]
-    fn overrides_win_over_the_file() {
-        let mut raw = RawScenario::default();
-        raw.apply(&Overrides {
-            tc: Some(6.0),
-            rule: Some(TriggerRule::Periodic),
-            duration: Some(1.0),
-            q0: Some(-0.5),
-            ..Default::default()
-        });
-        let s = raw.validate().unwrap();
-        assert_eq!(s.controller().tc_s, 6.0);
-        assert_eq!(s.trigger().rule, TriggerRule::Periodic);
-        assert_eq!(s.ticks(), 1000);
-        assert_eq!(s.initial().q_rad, -0.5);
     }
 
     #[test]
@@ -927,11 +744,6 @@ mod tests {
             ),
             ("[safety]\nmax_rejects = 0", "safety.max_rejects", "at least 1"),
             ("[safety]\nrestart_wait_s = -1.0", "safety.restart_wait_s", "between 0"),
-            ("[dynamixel]\nwatchdog_ms = 30", "dynamixel.watchdog_ms", "multiple of 20"),
-            ("[dynamixel]\nreturn_delay_us = 3", "dynamixel.return_delay_us", "even"),
-            ("[dynamixel]\ncurrent_limit_a = 6.0", "dynamixel.current_limit_a", "2047"),
-            ("[dynamixel]\ncalibration = [[1.0, 2.0], [0.5, 3.0]]", "dynamixel.calibration", "rising"),
-            ("[dynamixel]\nid = 254", "dynamixel.id", "broadcast"),
             ("[initial]\nq_rad = 7.0", "initial.q_rad", "inside safety.q_limit_rad"),
         ] {
             let msg = raw_err_message(toml);

@@ -9,5 +9,5 @@ pub mod config;
 pub mod messages;
 pub mod services;
 
-pub use config::{ConfigError, Overrides, RawScenario, Scenario, TriggerRule};
+pub use config::{ConfigError, RawScenario, Scenario, TriggerRule};
 pub use services::Clock;

@@ -28,10 +28,7 @@
 //! [`PlantBus`]: crate::messages::PlantBus
 //! [`BridgeTraffic`]: crate::messages::BridgeTraffic
 
-use iceoryx2::config::Config;
 use iceoryx2::port::event_id::EventId;
-use iceoryx2::prelude::SemanticString;
-use iceoryx2_bb_system_types::file_name::FileName;
 
 pub const PLANT_STATE: &str = "arm/plant/state";
 pub const PLANT_STATE_NOTIFY: &str = "arm/plant/state/notify";
@@ -132,7 +129,7 @@ pub fn lost_peer_of_exit(code: i32) -> Option<&'static str> {
 }
 
 /// How the plant's tick advances.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Clock {
     /// Tick k+1 starts when the gate has finished tick k: reproducible, as fast as the
@@ -144,6 +141,22 @@ pub enum Clock {
     Realtime,
 }
 
+impl Clock {
+    /// Both clocks, as the command line names them.
+    pub const NAMES: [&'static str; 2] = ["stepped", "realtime"];
+}
+
+impl std::str::FromStr for Clock {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "stepped" => Ok(Clock::Stepped),
+            "realtime" => Ok(Clock::Realtime),
+            _ => Err(format!("'{s}' is not a clock: stepped or realtime")),
+        }
+    }
+}
+
 impl std::fmt::Display for Clock {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
@@ -153,64 +166,28 @@ impl std::fmt::Display for Clock {
     }
 }
 
-/// Why joining a stack failed: what was being done, and iceoryx2's reason.
-#[derive(Debug, thiserror::Error)]
-#[error("{what}: {detail}")]
-pub struct StackError {
-    pub what: String,
-    pub detail: String,
-}
-
-impl StackError {
-    /// A `map_err` adapter that keeps what was being done and iceoryx2's reason:
-    /// `.map_err(StackError::on("sending arm/plant/state"))`.
-    pub fn on<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> StackError {
-        let what = what.into();
-        Self::on_with(move || what)
-    }
-
-    /// [`StackError::on`] for calls made every tick: the words are formed only when the
-    /// call fails, so the loop allocates nothing on success.
-    /// `.map_err(StackError::on_with(|| format!("sending {}", T::SERVICE)))`.
-    pub fn on_with<E: std::fmt::Debug, S: Into<String>>(what: impl FnOnce() -> S) -> impl FnOnce(E) -> StackError {
-        move |e| StackError { what: what().into(), detail: format!("{e:?}") }
-    }
+/// A domain name that breaks the rule of [`validate_domain`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("--domain {domain:?}: a domain is 1 to 40 characters of A-Z, a-z, 0-9, '_' or '-'")]
+pub struct DomainError {
+    pub domain: String,
 }
 
 /// Checks a domain name: 1–40 of `[A-Za-z0-9_-]`, because it becomes a file-name prefix.
-pub fn validate_domain(domain: &str) -> Result<(), StackError> {
+pub fn validate_domain(domain: &str) -> Result<(), DomainError> {
     let ok = !domain.is_empty()
         && domain.len() <= 40
         && domain.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
     if ok {
         Ok(())
     } else {
-        Err(StackError {
-            what: format!("--domain {domain:?}"),
-            detail: "a domain is 1 to 40 characters of A-Z, a-z, 0-9, '_' or '-'".into(),
-        })
+        Err(DomainError { domain: domain.to_owned() })
     }
 }
 
 /// The file-name prefix of a domain's shared memory (`/dev/shm/<prefix>*`).
 pub fn domain_prefix(domain: &str) -> String {
     format!("{domain}_")
-}
-
-/// An iceoryx2 configuration isolated to `domain`: same service names, separate memory.
-pub fn domain_config(domain: &str) -> Result<Config, StackError> {
-    validate_domain(domain)?;
-    let mut cfg = Config::default();
-    cfg.global.prefix =
-        FileName::new(domain_prefix(domain).as_bytes()).map_err(StackError::on(format!("--domain {domain:?}")))?;
-    Ok(cfg)
-}
-
-/// The iceoryx2 configuration file of `domain` (TOML), for outside readers: `iox2` and
-/// the Python bindings see the stack's services only with the domain's prefix.
-pub fn domain_config_file(domain: &str) -> Result<String, StackError> {
-    let cfg = domain_config(domain)?;
-    toml::to_string(&cfg).map_err(StackError::on(format!("writing the iceoryx2 config of domain {domain:?}")))
 }
 
 #[cfg(test)]
@@ -224,13 +201,6 @@ mod tests {
         }
         assert_eq!(lost_peer_of_exit(EXIT_FAILED), None);
         assert_eq!(lost_peer_of_exit(EXIT_INTERRUPTED), None);
-    }
-
-    #[test]
-    fn the_config_file_carries_the_prefix() {
-        let text = domain_config_file("run7").unwrap();
-        let back: Config = toml::from_str(&text).unwrap();
-        assert_eq!(back.global.prefix.as_bytes(), b"run7_");
     }
 
     #[test]

@@ -10,7 +10,8 @@ use anyhow::Context;
 use clap::Parser;
 use monitor::records::TickRecord;
 use monitor::Summary;
-use protocol::{Overrides, Scenario};
+use protocol::Scenario;
+use runtime::cli::Overrides;
 
 struct Run {
     label: &'static str,
@@ -58,8 +59,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         ("fixed", "fixed-threshold.toml"),
         ("periodic", "periodic.toml"),
     ] {
-        let path = protocol::config::find(&args.config_dir.join(file))?;
-        let scenario = Scenario::load(&path, &args.overrides)?;
+        let path = runtime::cli::find(&args.config_dir.join(file))?;
+        let scenario = args.overrides.load(&path)?;
         let mut ticks = Vec::with_capacity(scenario.ticks() as usize);
         let dir = args.out.join(label);
         let summary = if args.no_records {

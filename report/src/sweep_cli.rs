@@ -26,8 +26,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if axes.len() == 2 && axes[0].param == axes[1].param {
         anyhow::bail!("--param: the two parameters must differ");
     }
-    let mut base = RawScenario::from_file(&protocol::config::find(&args.config)?)?;
-    base.apply(&args.overrides);
+    let mut base = RawScenario::from_file(&runtime::cli::find(&args.config)?)?;
+    args.overrides.apply(&mut base);
 
     let bar = ProgressBar::new(sweep::grid_size(&axes) as u64 + 1);
     bar.set_style(
@@ -119,7 +119,7 @@ pub struct Args {
     #[arg(long, default_value = "config/paper-tc3.toml")]
     config: PathBuf,
     #[command(flatten)]
-    overrides: protocol::Overrides,
+    overrides: runtime::cli::Overrides,
     /// NAME=START:END:COUNT or NAME=V1,V2,... with NAME one of nu (ν, the relative
     /// threshold's slope, dimensionless), r1 (its offset, N·m), m (the fixed threshold,
     /// N·m; use with --rule fixed), tc (Tc, s), r_bar1 (r̄1, N·m). Once or twice.

@@ -1,9 +1,9 @@
 //! The arguments every process of the stack takes, so one flag means the same everywhere,
 //! and the exit convention the launcher reads.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use protocol::config::{ConfigError, Overrides, Scenario};
+use protocol::config::{ConfigError, RawScenario, Scenario, TriggerRule};
 use protocol::services::{exit_peer_lost, Clock, EXIT_FAILED, EXIT_FAULT, EXIT_FINISHED, EXIT_INTERRUPTED};
 
 use crate::react::LoopEnd;
@@ -20,14 +20,122 @@ pub struct StackArgs {
     #[arg(long, default_value = "arm")]
     pub domain: String,
     /// stepped: reproducible lockstep, bit-identical to `sim`; realtime: wall-clock ticks
-    #[arg(long, value_enum, default_value_t = Clock::Realtime)]
+    #[arg(long, value_parser = one_of::<Clock>(&Clock::NAMES), default_value_t = Clock::Realtime)]
     pub clock: Clock,
 }
 
 impl StackArgs {
     pub fn scenario(&self) -> Result<Scenario, ConfigError> {
-        Scenario::load(&self.config, &self.overrides)
+        self.overrides.load(&self.config)
     }
+}
+
+/// Command-line overrides shared by `sim` and every process of the stack, so one flag
+/// means the same thing everywhere.
+#[derive(Debug, Clone, Default, PartialEq, clap::Args)]
+pub struct Overrides {
+    /// Predefined-time constant Tc, s (settling bound 2·Tc) [file: controller.tc_s]
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
+    pub tc: Option<f64>,
+    /// Event rule [file: trigger.rule]
+    #[arg(long, value_parser = one_of::<TriggerRule>(&TriggerRule::NAMES))]
+    pub rule: Option<TriggerRule>,
+    /// Fixed-rule threshold m, N·m [file: trigger.fixed_threshold_nm]
+    #[arg(long, value_name = "NM", allow_hyphen_values = true)]
+    pub threshold: Option<f64>,
+    /// Run length, s [file: simulation.duration_s]
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
+    pub duration: Option<f64>,
+    /// Sample period h, s [file: simulation.sample_period_s]
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
+    pub sample_period: Option<f64>,
+    /// RK4 sub-steps per sample [file: simulation.rk4_substeps]
+    #[arg(long, value_name = "N")]
+    pub substeps: Option<u32>,
+    /// Initial joint angle q(0), rad [file: initial.q_rad]
+    #[arg(long, value_name = "RAD", allow_hyphen_values = true)]
+    pub q0: Option<f64>,
+    /// Initial joint velocity q'(0), rad/s [file: initial.q_dot_rad_s]
+    #[arg(long, value_name = "RAD_S", allow_hyphen_values = true)]
+    pub q_dot0: Option<f64>,
+    /// How long the plant waits at the safe action for a restarted controller, s; 0: a
+    /// lost controller ends the run [file: safety.restart_wait_s]
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
+    pub restart_wait_s: Option<f64>,
+}
+
+
+impl Overrides {
+    /// Applies the command-line overrides on top of the file's values.
+    pub fn apply(&self, raw: &mut RawScenario) {
+        let o = self;
+        if let Some(v) = o.tc {
+            raw.controller.tc_s = v;
+        }
+        if let Some(v) = o.rule {
+            raw.trigger.rule = v;
+        }
+        if let Some(v) = o.threshold {
+            raw.trigger.fixed_threshold_nm = v;
+        }
+        if let Some(v) = o.duration {
+            raw.simulation.duration_s = v;
+        }
+        if let Some(v) = o.sample_period {
+            raw.simulation.sample_period_s = v;
+        }
+        if let Some(v) = o.substeps {
+            raw.simulation.rk4_substeps = v;
+        }
+        if let Some(v) = o.q0 {
+            raw.initial.q_rad = v;
+        }
+        if let Some(v) = o.q_dot0 {
+            raw.initial.q_dot_rad_s = v;
+        }
+        if let Some(v) = o.restart_wait_s {
+            raw.safety.restart_wait_s = v;
+        }
+    }
+
+    /// Reads the scenario file `path` (found by [`find`]), applies these overrides on
+    /// top of the file's values, validates.
+    pub fn load(&self, path: &Path) -> Result<Scenario, ConfigError> {
+        let mut raw = RawScenario::from_file(&find(path)?)?;
+        self.apply(&mut raw);
+        raw.validate()
+    }
+}
+
+/// The workspace these binaries were built from: relative scenario paths (the default
+/// `config/paper-tc3.toml`) are found from there when they are not in the current
+/// directory, so a binary run from elsewhere still finds the shipped scenarios.
+pub fn workspace_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
+}
+
+/// `path` as given if it exists or is absolute; else the same relative path in the
+/// workspace; else an error that says where it looked.
+pub fn find(path: &Path) -> Result<PathBuf, ConfigError> {
+    if path.exists() || path.is_absolute() {
+        return Ok(path.to_owned());
+    }
+    let in_workspace = workspace_root().join(path);
+    if in_workspace.exists() {
+        return Ok(in_workspace);
+    }
+    let here = std::env::current_dir().map(|d| d.join(path)).unwrap_or_else(|_| path.to_owned());
+    Err(ConfigError::NotFound { path: path.to_owned(), looked: vec![here, in_workspace] })
+}
+
+/// A clap value parser for one of `protocol`'s named enums (a [`Clock`], a
+/// [`TriggerRule`]): `--help` lists `names`, the value is the enum's `FromStr`.
+pub fn one_of<T>(names: &'static [&'static str]) -> impl clap::builder::TypedValueParser<Value = T>
+where
+    T: std::str::FromStr<Err = String> + Clone + Send + Sync + 'static,
+{
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(names.iter().copied()).try_map(|s: String| s.parse::<T>())
 }
 
 /// Ends a process by the stack's convention: 0 when its run finished, 130 on
@@ -91,4 +199,42 @@ where
     };
     let outcome = args.stack.scenario().map_err(E::from).and_then(|scenario| body(&scenario, &args.stack));
     exit(process, outcome)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overrides_win_over_the_file() {
+        let mut raw = RawScenario::default();
+        Overrides {
+            tc: Some(6.0),
+            rule: Some(TriggerRule::Periodic),
+            duration: Some(1.0),
+            q0: Some(-0.5),
+            ..Default::default()
+        }
+        .apply(&mut raw);
+        let s = raw.validate().unwrap();
+        assert_eq!(s.controller().tc_s, 6.0);
+        assert_eq!(s.trigger().rule, TriggerRule::Periodic);
+        assert_eq!(s.ticks(), 1000);
+        assert_eq!(s.initial().q_rad, -0.5);
+    }
+
+    #[test]
+    fn named_values_parse_and_others_are_refused() {
+        use clap::Parser;
+        #[derive(clap::Parser)]
+        struct A {
+            #[command(flatten)]
+            stack: StackArgs,
+        }
+        let a = A::try_parse_from(["p", "--clock", "stepped", "--rule", "fixed"]).unwrap();
+        assert_eq!((a.stack.clock, a.stack.overrides.rule), (Clock::Stepped, Some(TriggerRule::Fixed)));
+        assert_eq!(A::try_parse_from(["p"]).unwrap().stack.clock, Clock::Realtime);
+        let e = A::try_parse_from(["p", "--clock", "wall"]).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("stepped") && e.contains("realtime"), "{e}");
+    }
 }

@@ -16,7 +16,7 @@ mod stack;
 
 pub use ports::{Reader, ReaderCounts, SeqCheck, SeqVerdict, Writer};
 pub use react::{react, LoopEnd};
-pub use stack::{Stack, StackError};
+pub use stack::{domain_config, domain_config_file, Stack, StackError};
 
 pub use iceoryx2_bb_posix::signal::SignalHandler;
 

@@ -13,9 +13,10 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
 use protocol::messages::{ControllerCommand, GateActuation, PlantFault, PlantState};
 use protocol::services::{
-    bridge_for, StackError, CONTROLLER_COMMAND_NOTIFY, GATE_TICK_DONE, NODE_BRIDGE, NODE_CONTROLLER, NODE_GATE,
+    bridge_for, CONTROLLER_COMMAND_NOTIFY, GATE_TICK_DONE, NODE_BRIDGE, NODE_CONTROLLER, NODE_GATE,
     NODE_MONITOR, PLANT_STATE_NOTIFY,
 };
+use crate::StackError;
 
 use crate::stack::Stack;
 

@@ -12,7 +12,9 @@ use iceoryx2::port::{DegradationAction, DegradationCause};
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
 use protocol::messages::{monotonic_ns, Sample};
-use protocol::services::{StackError, EVENT_NEW_SAMPLE};
+use protocol::services::EVENT_NEW_SAMPLE;
+
+use crate::StackError;
 
 use crate::stack::Stack;
 

@@ -6,7 +6,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use iceoryx2_bb_posix::signal::SignalHandler;
-use protocol::services::StackError;
+use crate::StackError;
 
 use crate::peers::Lost;
 

@@ -6,11 +6,56 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
 use protocol::messages::Sample;
-use protocol::services::{self, domain_config, Clock};
+use iceoryx2_bb_system_types::file_name::FileName;
+use protocol::services::{self, Clock};
 
 use crate::ports::{Reader, Writer};
 
-pub use protocol::services::StackError;
+/// Why joining a stack failed: what was being done, and iceoryx2's reason.
+#[derive(Debug, thiserror::Error)]
+#[error("{what}: {detail}")]
+pub struct StackError {
+    pub what: String,
+    pub detail: String,
+}
+
+impl StackError {
+    /// A `map_err` adapter that keeps what was being done and iceoryx2's reason:
+    /// `.map_err(StackError::on("sending arm/plant/state"))`.
+    pub fn on<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> StackError {
+        let what = what.into();
+        Self::on_with(move || what)
+    }
+
+    /// [`StackError::on`] for calls made every tick: the words are formed only when the
+    /// call fails, so the loop allocates nothing on success.
+    /// `.map_err(StackError::on_with(|| format!("sending {}", T::SERVICE)))`.
+    pub fn on_with<E: std::fmt::Debug, S: Into<String>>(what: impl FnOnce() -> S) -> impl FnOnce(E) -> StackError {
+        move |e| StackError { what: what().into(), detail: format!("{e:?}") }
+    }
+}
+
+/// An iceoryx2 configuration isolated to `domain`: same service names, separate memory.
+pub fn domain_config(domain: &str) -> Result<Config, StackError> {
+    services::validate_domain(domain).map_err(|e| StackError { what: format!("--domain {domain:?}"), detail: e.to_string() })?;
+    let mut cfg = Config::default();
+    cfg.global.prefix =
+        FileName::new(services::domain_prefix(domain).as_bytes()).map_err(StackError::on(format!("--domain {domain:?}")))?;
+    Ok(cfg)
+}
+
+/// The iceoryx2 configuration file of `domain` (TOML), for outside readers: `iox2` and
+/// the Python bindings see the stack's services only with the domain's prefix.
+pub fn domain_config_file(domain: &str) -> Result<String, StackError> {
+    let cfg = domain_config(domain)?;
+    toml::to_string(&cfg).map_err(StackError::on(format!("writing the iceoryx2 config of domain {domain:?}")))
+}
+
+impl From<services::DomainError> for StackError {
+    fn from(e: services::DomainError) -> Self {
+        StackError { what: format!("--domain {:?}", e.domain), detail: e.to_string() }
+    }
+}
 
 /// Realtime loop processes lock their memory (`mlockall`, current and future pages, as
 /// cyclictest's `-m`), before they map any shared memory: no tick then waits on a page
@@ -112,5 +157,23 @@ impl Stack {
     /// A notifier on the event service `name`.
     pub fn notifier(&self, name: &str) -> Result<Notifier<ipc::Service>, StackError> {
         self.event(name)?.notifier_builder().create().map_err(StackError::on(format!("creating the {name} notifier")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_config_file_carries_the_prefix() {
+        let text = domain_config_file("run7").unwrap();
+        let back: Config = toml::from_str(&text).unwrap();
+        assert_eq!(back.global.prefix.as_bytes(), b"run7_");
+    }
+
+    #[test]
+    fn a_bad_domain_is_refused_with_the_rule() {
+        let e = domain_config("a/b").err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("1 to 40 characters"), "{e}");
     }
 }

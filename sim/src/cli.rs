@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Parser;
 use monitor::records::TraceWriter;
-use protocol::{Overrides, Scenario};
+use runtime::cli::Overrides;
 
 pub fn main() {
     let args = Args::parse();
@@ -18,7 +18,7 @@ pub fn main() {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let scenario = Scenario::load(&args.config, &args.overrides)?;
+    let scenario = args.overrides.load(&args.config)?;
     if !(args.actuation_delay_us.is_finite() && args.actuation_delay_us >= 0.0) {
         anyhow::bail!("--actuation-delay-us = {}: must be a delay of 0 µs or more", args.actuation_delay_us);
     }

@@ -244,11 +244,12 @@ pub fn run_recorded(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use protocol::{Overrides, TriggerRule};
+    use protocol::TriggerRule;
+    use runtime::cli::Overrides;
     use std::path::Path;
 
     fn scenario(file: &str, o: Overrides) -> Scenario {
-        Scenario::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../config").join(file), &o).unwrap()
+        o.load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../config").join(file)).unwrap()
     }
 
     #[test]

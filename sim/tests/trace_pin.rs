@@ -4,12 +4,12 @@
 //! must change these digests on purpose (and say why in its commit).
 
 use monitor::records::TraceWriter;
-use protocol::{Overrides, Scenario};
+use protocol::Scenario;
 use sha2::{Digest, Sha256};
 
 fn trace_digest(file: &str) -> String {
-    let path = protocol::config::find(std::path::Path::new(file)).expect("the scenario file");
-    let scenario = Scenario::load(&path, &Overrides::default()).expect("a valid scenario");
+    let path = runtime::cli::find(std::path::Path::new(file)).expect("the scenario file");
+    let scenario = Scenario::load(&path).expect("a valid scenario");
     let mut bytes = Vec::new();
     {
         let mut w = TraceWriter::new(&mut bytes, scenario.h_s());

@@ -208,7 +208,11 @@ fn a_killed_controller_is_restarted_and_resumes_from_its_theta_hat() {
     assert_eq!(sv.command.received + r.gap_ticks, 6000, "one command per tick but the gap's");
 
     // θ̂ goes on from the checkpoint: the new controller's first command carries the θ̂ of
-    // the dead one's last (a fresh controller would start from θ̂(0) = 1).
+    // the last command of the dead one that the gate decided (a fresh controller would
+    // start from θ̂(0) = 1). The monitor's record may end a few ticks before it: what was
+    // queued for the monitor from the dead writer goes when the new controller's node
+    // removes the dead one's ports, and the monitor drains on an interval, the gate on
+    // each command. Where the record has the checkpoint's tick, its θ̂ is the same.
     let mcap = stack.out.path().join("run.mcap");
     let commands = tests::mcap_messages(&mcap, "arm/controller/command").unwrap();
     let theta_at = |tick: u64| {
@@ -218,7 +222,14 @@ fn a_killed_controller_is_restarted_and_resumes_from_its_theta_hat() {
             .and_then(|c| c["theta_hat"].as_f64())
             .unwrap_or_else(|| panic!("no command at tick {tick}"))
     };
-    assert_eq!(theta_at(r.resumed_at_tick), theta_at(r.last_command_tick));
+    let resumed_line = out_line(&run.outcome.stderr, "controller: resuming: θ̂ = ");
+    let (cp_theta, cp_tick) = checkpoint_of(&resumed_line);
+    assert_eq!(theta_at(r.resumed_at_tick), cp_theta, "{resumed_line}");
+    assert!(cp_tick < r.resumed_at_tick && cp_tick.abs_diff(r.last_command_tick) < 50, "{resumed_line} {r:?}");
+    if let Some(c) = commands.iter().find(|c| tests::field(c, "tick") == cp_tick) {
+        assert_eq!(c["theta_hat"].as_f64(), Some(cp_theta), "{resumed_line}");
+    }
+    assert_ne!(cp_theta, 1.0, "the new controller started afresh");
     // Between the lost controller's last command and the resume, the actuator held the
     // last torque (until the plant noticed: the stall and death bounds), then the safe
     // torque (0, hold_s = 0); nothing else. The resume may come at the notice itself.
@@ -285,4 +296,18 @@ fn a_stopped_and_resumed_plant_is_reported_and_the_run_goes_on() {
     let sv = s.services.unwrap();
     assert_eq!((sv.state.sent, sv.state.received, sv.command.received), (3000, 3000, 3000));
     stack.assert_clean();
+}
+
+/// The whole stderr line that contains `needle`.
+fn out_line(stderr: &str, needle: &str) -> String {
+    stderr.lines().find(|l| l.contains(needle)).unwrap_or_else(|| panic!("no line with {needle:?} in:\n{stderr}")).to_owned()
+}
+
+/// θ̂ and the tick of the checkpoint a restarted controller says it resumed from:
+/// "controller: resuming: θ̂ = V from the gate's checkpoint (last command at tick T, …)".
+fn checkpoint_of(line: &str) -> (f64, u64) {
+    let after = |key: &str| line.split(key).nth(1).and_then(|t| t.split([' ', ',']).next()).unwrap_or("");
+    let theta = after("θ̂ = ").parse().unwrap_or_else(|_| panic!("no θ̂ in {line}"));
+    let tick = after("at tick ").parse().unwrap_or_else(|_| panic!("no tick in {line}"));
+    (theta, tick)
 }

@@ -170,3 +170,27 @@ fn two_launchers_started_at_once_in_one_domain_run_one_stack() {
     assert_eq!((sv.state.sent, sv.state.received, sv.state.stale), (1000, 1000, 0), "its traffic is its own");
     a.assert_clean();
 }
+
+/// `arm check` reads the `[dynamixel]` table through the crate that types it: a rule of
+/// the servo broken is refused with its key, the shipped servo scenario passes.
+#[test]
+fn arm_check_checks_the_device_table_too() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad-servo.toml");
+    std::fs::write(&bad, "name = \"bad servo\"\n[dynamixel]\nwatchdog_ms = 30\n").unwrap();
+    let check = |file: &std::path::Path| {
+        std::process::Command::new(tests::binaries().unwrap().join("arm"))
+            .arg("check")
+            .arg("--config")
+            .arg(file)
+            .current_dir(root())
+            .output()
+            .unwrap()
+    };
+    let out = check(&bad);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("dynamixel.watchdog_ms") && err.contains("multiple of 20"), "{err}");
+    let out = check(&root().join("config/dynamixel-xm540.toml"));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}

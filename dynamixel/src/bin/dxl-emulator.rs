@@ -13,7 +13,7 @@ use anyhow::{bail, Context};
 use clap::Parser;
 use dynamixel::emulator::{EmulatedServo, Faults};
 use dynamixel::packet::Parser as PacketParser;
-use protocol::{Overrides, Scenario};
+use protocol::Scenario;
 
 /// An emulated Dynamixel X-series servo (protocol 2.0) driving the scenario's arm, on a
 /// pseudo-terminal: the real serial path without the hardware.
@@ -62,7 +62,7 @@ extern "C" fn on_signal(sig: libc::c_int) {
 fn scenario_of(args: &Args) -> anyhow::Result<Scenario> {
     let from_run = args.run.iter().position(|a| a == "--config").and_then(|i| args.run.get(i + 1)).map(PathBuf::from);
     match args.config.clone().or(from_run) {
-        Some(p) => Ok(Scenario::load(&p, &Overrides::default())?),
+        Some(p) => Ok(runtime::cli::Overrides::default().load(&p)?),
         None => Ok(Scenario::paper()),
     }
 }
@@ -99,7 +99,7 @@ fn run() -> anyhow::Result<i32> {
         overload_at_read: args.overload_at_read,
         silent_from_read: args.silent_from_read,
     };
-    let mut servo = EmulatedServo::new(&scenario, faults);
+    let mut servo = EmulatedServo::new(&scenario, &dynamixel::DynamixelParams::from_scenario(&scenario)?, faults);
     servo.byte_time_baud = args.byte_time_baud;
 
     let (mut device, host_end) = serial2::SerialPort::pair().context("opening a pseudo-terminal pair")?;

@@ -15,7 +15,7 @@ fn main() -> ExitCode {
         return ExitCode::from(2);
     }
     let listed =
-        protocol::services::domain_config(domain).and_then(|config| runtime::peers::NodeTable::read_config(&config));
+        runtime::domain_config(domain).and_then(|config| runtime::peers::NodeTable::read_config(&config));
     match listed {
         Ok(nodes) => {
             for name in nodes.alive_names() {
