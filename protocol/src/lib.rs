@@ -8,6 +8,7 @@
 pub mod config;
 pub mod messages;
 pub mod services;
+pub mod topology;
 
 pub use config::{ConfigError, RawScenario, Scenario, TriggerRule};
 pub use services::Clock;

@@ -13,12 +13,13 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
 use protocol::messages::{ControllerCommand, GateActuation, PlantFault, PlantState};
 use protocol::services::{
-    bridge_for, CONTROLLER_COMMAND_NOTIFY, GATE_TICK_DONE, NODE_BRIDGE, NODE_CONTROLLER, NODE_GATE,
-    NODE_MONITOR, PLANT_STATE_NOTIFY,
+    bridge_for, CONTROLLER_COMMAND, CONTROLLER_COMMAND_NOTIFY, GATE_ACTUATION, GATE_TICK_DONE, NODE_BRIDGE,
+    NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, PLANT_FAULT, PLANT_STATE, PLANT_STATE_NOTIFY,
 };
-use crate::StackError;
+use protocol::topology::{required_of, Port, PortKind, BRIDGE_FOR_PLANT};
 
 use crate::stack::Stack;
+use crate::StackError;
 
 /// How a peer's node stands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -101,12 +102,6 @@ impl NodeTable {
     }
 }
 
-/// A port the plant needs before tick 0, and the process that must own it.
-struct Need {
-    process: &'static str,
-    what: &'static str,
-}
-
 /// The plant's start-up check: what it still waits for before tick 0, in words, one
 /// entry per process; empty when the controller, the gate and the monitor are running
 /// and each has opened every port it uses, so no sample of the run can be lost to
@@ -150,91 +145,69 @@ impl StartupCheck {
     }
 }
 
-fn missing_peers(nodes: &NodeTable, services: &StartupCheck, processes: &[&str], for_plant: bool) -> Vec<String> {
-    let StartupCheck { state, command, actuation, state_notify, command_notify, tick_done, fault } = services;
-
-    let mut have: Vec<(&'static str, &'static str)> = Vec::new();
-    let owners = |ids: Vec<u128>, what: &'static str, have: &mut Vec<(&'static str, &'static str)>| {
-        for process in [NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_BRIDGE] {
-            if ids.iter().any(|&id| nodes.owns(process, id)) {
-                have.push((process, what));
+impl StartupCheck {
+    /// The nodes owning a port of `kind` on `service`; `None` for a port whose service the
+    /// check does not open (a port the table requires must never be one: tested).
+    fn owners(&self, kind: PortKind, service: &str) -> Option<Vec<u128>> {
+        let mut ids = Vec::new();
+        let mut push = |id: &iceoryx2::identifiers::UniqueNodeId| {
+            ids.push(node_key(id));
+            CallbackProgression::Continue
+        };
+        match (kind, service) {
+            (PortKind::Reader, PLANT_STATE) => self.state.dynamic_config().list_subscribers(|d| push(&d.node_id)),
+            (PortKind::Writer, CONTROLLER_COMMAND) => self.command.dynamic_config().list_publishers(|d| push(&d.node_id)),
+            (PortKind::Reader, CONTROLLER_COMMAND) => self.command.dynamic_config().list_subscribers(|d| push(&d.node_id)),
+            (PortKind::Writer, GATE_ACTUATION) => self.actuation.dynamic_config().list_publishers(|d| push(&d.node_id)),
+            (PortKind::Reader, GATE_ACTUATION) => self.actuation.dynamic_config().list_subscribers(|d| push(&d.node_id)),
+            (PortKind::Reader, PLANT_FAULT) => self.fault.dynamic_config().list_subscribers(|d| push(&d.node_id)),
+            (PortKind::Listener, PLANT_STATE_NOTIFY) => {
+                self.state_notify.dynamic_config().list_listeners(|d| push(&d.node_id))
             }
-        }
-    };
-    // The node that owns each port of a kind on a service.
-    macro_rules! ids {
-        ($service:expr, $list:ident) => {{
-            let mut ids = Vec::new();
-            $service.dynamic_config().$list(|d| {
-                ids.push(node_key(&d.node_id));
-                CallbackProgression::Continue
-            });
-            ids
-        }};
+            (PortKind::Listener, CONTROLLER_COMMAND_NOTIFY) => {
+                self.command_notify.dynamic_config().list_listeners(|d| push(&d.node_id))
+            }
+            (PortKind::Notifier, GATE_TICK_DONE) => self.tick_done.dynamic_config().list_notifiers(|d| push(&d.node_id)),
+            _ => return None,
+        };
+        Some(ids)
     }
-    owners(ids!(state, list_subscribers), "reader of arm/plant/state", &mut have);
-    owners(ids!(state_notify, list_listeners), "listener on arm/plant/state/notify", &mut have);
-    owners(ids!(command, list_publishers), "writer of arm/controller/command", &mut have);
-    owners(ids!(command, list_subscribers), "reader of arm/controller/command", &mut have);
-    owners(ids!(command_notify, list_listeners), "listener on arm/controller/command/notify", &mut have);
-    owners(ids!(actuation, list_publishers), "writer of arm/gate/actuation", &mut have);
-    owners(ids!(actuation, list_subscribers), "reader of arm/gate/actuation", &mut have);
-    owners(ids!(tick_done, list_notifiers), "notifier on arm/gate/tick-done", &mut have);
-    owners(ids!(fault, list_subscribers), "reader of arm/plant/fault", &mut have);
 
-    let needs = [
-        Need { process: NODE_CONTROLLER, what: "reader of arm/plant/state" },
-        Need { process: NODE_CONTROLLER, what: "listener on arm/plant/state/notify" },
-        Need { process: NODE_CONTROLLER, what: "writer of arm/controller/command" },
-        Need { process: NODE_GATE, what: "reader of arm/controller/command" },
-        Need { process: NODE_GATE, what: "listener on arm/controller/command/notify" },
-        Need { process: NODE_GATE, what: "writer of arm/gate/actuation" },
-        Need { process: NODE_GATE, what: "notifier on arm/gate/tick-done" },
-        Need { process: NODE_MONITOR, what: "reader of arm/plant/state" },
-        Need { process: NODE_MONITOR, what: "reader of arm/controller/command" },
-        Need { process: NODE_MONITOR, what: "reader of arm/gate/actuation" },
-        Need { process: NODE_MONITOR, what: "reader of arm/plant/fault" },
-    ];
-    // A bridge carries the loop to another host: it reads the state and the faults, and
-    // writes the actuations and the tick-done events, for the processes beyond it. It
-    // opens these ports only once the far side is ready, so they are its "ready".
-    let bridge_ports = [
-        "reader of arm/plant/state",
-        "listener on arm/plant/state/notify",
-        "reader of arm/plant/fault",
-        "writer of arm/gate/actuation",
-        "notifier on arm/gate/tick-done",
-    ];
+    /// Whether `port` is open by its process.
+    fn is_open(&self, nodes: &NodeTable, port: &Port) -> bool {
+        self.owners(port.kind, port.service).is_some_and(|ids| ids.iter().any(|&id| nodes.owns(port.process, id)))
+    }
+}
+
+fn missing_peers(nodes: &NodeTable, services: &StartupCheck, processes: &[&str], for_plant: bool) -> Vec<String> {
+    let not_open = |ports: &mut dyn Iterator<Item = &Port>| -> Vec<String> {
+        ports.filter(|p| !services.is_open(nodes, p)).map(Port::describe).collect()
+    };
     let bridge_alive = nodes.state(NODE_BRIDGE) == PeerState::Alive;
-    let bridge_open = |w: &str| have.contains(&(NODE_BRIDGE, w));
-    let bridge_reads = bridge_open(bridge_ports[0]);
-    let bridge_ready = bridge_ports.iter().all(|w| bridge_open(w));
+    let bridge_closed = not_open(&mut BRIDGE_FOR_PLANT.iter());
+    let bridge_reads = services.is_open(nodes, &BRIDGE_FOR_PLANT[0]);
     let carried = |process: &str| bridge_alive && nodes.state(&bridge_for(process)) == PeerState::Alive;
     let mut missing = Vec::new();
     if for_plant && bridge_alive && !bridge_reads {
         // A bridge that only mirrors the run to a remote monitor must be reading too.
         missing.push(format!(
-            "{NODE_BRIDGE}: running, but has not opened its reader of arm/plant/state yet (it waits for its far side)"
+            "{NODE_BRIDGE}: running, but has not opened its {} yet (it waits for its far side)",
+            BRIDGE_FOR_PLANT[0].describe()
         ));
     }
     for &process in [NODE_CONTROLLER, NODE_GATE, NODE_MONITOR].iter().filter(|p| processes.contains(p)) {
         match nodes.state(process) {
-            PeerState::Absent if carried(process) && bridge_ready => {} // beyond the bridge, ready
+            PeerState::Absent if carried(process) && bridge_closed.is_empty() => {} // beyond the bridge, ready
             PeerState::Absent if carried(process) => {
-                let open: Vec<&str> = bridge_ports.iter().copied().filter(|w| !bridge_open(w)).collect();
                 if bridge_reads {
                     missing.push(format!(
                         "{process}: not here, and the bridge that would carry it has not opened its {} yet",
-                        open.join(", ")
+                        bridge_closed.join(", ")
                     ));
                 }
             }
             PeerState::Alive => {
-                let open: Vec<&str> = needs
-                    .iter()
-                    .filter(|n| n.process == process && !have.contains(&(process, n.what)))
-                    .map(|n| n.what)
-                    .collect();
+                let open = not_open(&mut required_of(process));
                 if !open.is_empty() {
                     missing.push(format!("{process}: running, but has not opened its {} yet", open.join(", ")));
                 }
@@ -558,6 +531,37 @@ impl Watch {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The table's ports are the ones the check looks at: a controller that has opened
+    /// nothing is missing exactly its three, and opening one takes it off the list.
+    #[test]
+    fn the_wait_reads_the_topology_table() {
+        use protocol::topology::PORTS;
+        let domain = format!("rtpeers{}", std::process::id());
+        let plant = Stack::join(&domain, protocol::services::NODE_PLANT, protocol::Clock::Stepped).unwrap();
+        let check = StartupCheck::open(&plant).unwrap();
+        for p in PORTS.iter().filter(|p| p.before_tick0).chain(BRIDGE_FOR_PLANT.iter()) {
+            assert!(check.owners(p.kind, p.service).is_some(), "the wait does not look at the {}", p.describe());
+        }
+        let controller = Stack::join(&domain, NODE_CONTROLLER, protocol::Clock::Stepped).unwrap();
+        let missing = check.missing_of(&plant, &[NODE_CONTROLLER]).unwrap();
+        assert_eq!(
+            missing,
+            ["controller: running, but has not opened its reader of arm/plant/state, listener on \
+              arm/plant/state/notify, writer of arm/controller/command yet"]
+        );
+        let _reader = controller.reader::<PlantState>(1).unwrap();
+        let missing = check.missing_of(&plant, &[NODE_CONTROLLER]).unwrap();
+        assert!(missing[0].contains("its listener on arm/plant/state/notify, writer of"), "{missing:?}");
+        drop((_reader, controller, check, plant));
+        // The domain's management segment outlives its nodes (the launcher removes it).
+        let prefix = protocol::services::domain_prefix(&domain);
+        for e in std::fs::read_dir("/dev/shm").into_iter().flatten().flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
 
     fn table(alive: &[(&str, i32)]) -> NodeTable {
         let mut t = NodeTable::default();
