@@ -130,13 +130,10 @@ fn trial(process: &str, action: Action, delay_ms: u64, row: &mut Row) {
     }
 }
 
-fn spread(v: &[f64]) -> String {
-    if v.is_empty() {
-        return "-".into();
-    }
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    format!("{:.0} / {:.0} / {:.0}", s[0], s[s.len() / 2], s[s.len() - 1])
+
+/// min / median / max, 0 decimal(s).
+fn spread<I: IntoIterator<Item = T>, T: std::borrow::Borrow<f64>>(v: I) -> String {
+    tests::spread(v.into_iter().map(|x| *x.borrow()), 0)
 }
 
 fn main() {

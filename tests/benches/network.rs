@@ -167,13 +167,10 @@ fn fleet(n: usize, port: u16) -> Option<Vec<Run>> {
     Some(runs)
 }
 
-fn spread(v: impl IntoIterator<Item = f64>) -> String {
-    let mut v: Vec<f64> = v.into_iter().filter(|x| x.is_finite()).collect();
-    if v.is_empty() {
-        return "-".into();
-    }
-    v.sort_by(f64::total_cmp);
-    format!("{:.1} / {:.1} / {:.1}", v[0], v[v.len() / 2], v[v.len() - 1])
+
+/// min / median / max, 1 decimal(s).
+fn spread<I: IntoIterator<Item = T>, T: std::borrow::Borrow<f64>>(v: I) -> String {
+    tests::spread(v.into_iter().map(|x| *x.borrow()), 1)
 }
 
 fn main() {

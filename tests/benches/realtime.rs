@@ -263,9 +263,9 @@ fn levers(rounds: usize, have_cyclictest: bool) {
             println!(
                 "{:<36} {:>24} {:>24} {:>20}",
                 name,
-                spread(c.iter().map(|c| c.0).collect()),
-                spread(c.iter().map(|c| c.1).collect()),
-                spread(c.iter().map(|c| c.3 as f64).collect())
+                spread(c.iter().map(|c| c.0)),
+                spread(c.iter().map(|c| c.1)),
+                spread(c.iter().map(|c| c.3 as f64))
             );
         }
     }
@@ -273,11 +273,11 @@ fn levers(rounds: usize, have_cyclictest: bool) {
         println!(
             "{:<36} {:>24} {:>24} {:>20} {:>24} {:>24}",
             name,
-            spread(f.iter().map(|x| x.0).collect()),
-            spread(f.iter().map(|x| x.1).collect()),
-            spread(f.iter().map(|x| x.2).collect()),
-            spread(f.iter().map(|x| x.3).collect()),
-            spread(f.iter().map(|x| x.4).collect())
+            spread(f.iter().map(|x| x.0)),
+            spread(f.iter().map(|x| x.1)),
+            spread(f.iter().map(|x| x.2)),
+            spread(f.iter().map(|x| x.3)),
+            spread(f.iter().map(|x| x.4))
         );
     }
 }
@@ -345,9 +345,9 @@ fn arms() {
                 "{:<22} {n} stacks: {} finished; missed per 5 000 ticks {}; state → plant p99 {} µs; CPU per stack {} % of one core",
                 if spread_out { "spread over both CPUs" } else { "launch defaults" },
                 figures.len(),
-                spread(figures.iter().map(|f| f.0).collect()),
-                spread(figures.iter().map(|f| f.1).collect()),
-                spread(figures.iter().map(|f| f.2).collect())
+                spread(figures.iter().map(|f| f.0)),
+                spread(figures.iter().map(|f| f.1)),
+                spread(figures.iter().map(|f| f.2))
             );
         }
     }
@@ -361,13 +361,10 @@ fn stack_stepped() -> Option<f64> {
     Some(ms * 1e3 / 20_000.0)
 }
 
-fn spread(v: Vec<f64>) -> String {
-    let mut v: Vec<f64> = v.into_iter().filter(|x| x.is_finite()).collect();
-    if v.is_empty() {
-        return "-".into();
-    }
-    v.sort_by(f64::total_cmp);
-    format!("{:.1} / {:.1} / {:.1}", v[0], v[v.len() / 2], v[v.len() - 1])
+
+/// min / median / max, 1 decimal(s).
+fn spread<I: IntoIterator<Item = T>, T: std::borrow::Borrow<f64>>(v: I) -> String {
+    tests::spread(v.into_iter().map(|x| *x.borrow()), 1)
 }
 
 fn main() {
@@ -395,7 +392,7 @@ fn main() {
         eprintln!("round {r}: {round:?}");
         all.push(round);
     }
-    let col = |f: &dyn Fn(&Round) -> Option<f64>| spread(all.iter().filter_map(f).collect());
+    let col = |f: &dyn Fn(&Round) -> Option<f64>| spread(all.iter().filter_map(f));
     println!(
         "timing against the anchors, {rounds} alternating rounds, 1 kHz, {TICKS} ticks a run (min / median / max)"
     );

@@ -511,3 +511,14 @@ pub fn dynamixel_plant_cmd(emulator_args: &str, driver_args: &str) -> Result<Str
         bin.join("plant-dynamixel").display()
     ))
 }
+
+/// "min / median / max" of the finite values in `v`, with `decimals` digits; "-" when
+/// there is none: how the benches print a figure measured over several rounds.
+pub fn spread(v: impl IntoIterator<Item = f64>, decimals: usize) -> String {
+    let mut v: Vec<f64> = v.into_iter().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return "-".into();
+    }
+    v.sort_by(f64::total_cmp);
+    format!("{:.decimals$} / {:.decimals$} / {:.decimals$}", v[0], v[v.len() / 2], v[v.len() - 1])
+}
