@@ -39,11 +39,8 @@ enum Cmd {
 
 #[derive(Debug, clap::Args)]
 struct CheckArgs {
-    /// Scenario file
-    #[arg(long, default_value = "config/paper-tc3.toml", value_name = "FILE")]
-    config: std::path::PathBuf,
     #[command(flatten)]
-    overrides: runtime::cli::Overrides,
+    scenario: runtime::cli::ScenarioArgs,
 }
 
 fn main() -> ExitCode {
@@ -75,13 +72,13 @@ fn report_err(what: &str, r: anyhow::Result<()>) -> i32 {
 }
 
 fn check(a: &CheckArgs) -> anyhow::Result<()> {
-    let scenario = a.overrides.load(&a.config)?;
+    let scenario = a.scenario.load()?;
     sim::check_finite(&scenario)?;
     // The device settings are typed by the crate of their device, not by the contract.
     if scenario.dynamixel().is_some() {
         dynamixel::DynamixelParams::from_scenario(&scenario)?;
     }
-    eprintln!("arm check: {}: valid, and the reference run stays finite", a.config.display());
+    eprintln!("arm check: {}: valid, and the reference run stays finite", a.scenario.config.display());
     Ok(())
 }
 

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use protocol::services::Clock;
 use protocol::Scenario;
-use runtime::cli::{one_of, Overrides};
+use runtime::cli::{one_of, Overrides, ScenarioArgs};
 
 use crate::placement::{fifo_permitted, online_cpus, Cpus, Placement};
 
@@ -19,15 +19,12 @@ use crate::placement::{fifo_permitted, online_cpus, Cpus, Placement};
 /// 2 for a bad option.
 #[derive(Debug, Clone, clap::Args)]
 pub struct RunArgs {
-    /// Scenario file
-    #[arg(long, default_value = "config/paper-tc3.toml", value_name = "FILE")]
-    pub config: PathBuf,
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
     /// realtime (wall-clock ticks) or stepped (lockstep, bit-identical to `arm sim`, as
     /// fast as the processes go)
     #[arg(long, value_parser = one_of::<Clock>(&Clock::NAMES), default_value_t = Clock::Realtime)]
     pub clock: Clock,
-    #[command(flatten)]
-    pub overrides: Overrides,
     /// How long the plant waits for the other processes before tick 0, s (default 10;
     /// 60 with --side, where the other host may start later)
     #[arg(long, value_name = "S")]
@@ -131,8 +128,8 @@ fn refuse<T>(msg: impl Into<String>) -> Result<T, Refused> {
 impl RunArgs {
     /// Checks every option and reads the scenario with the project's loader.
     pub fn plan(self) -> Result<Plan, Refused> {
-        let config = runtime::cli::find(&self.config).map_err(|e| Refused(format!("--config: {e}")))?;
-        let scenario = self.overrides.load(&config).map_err(|e| Refused(e.to_string()))?;
+        let config = runtime::cli::find(&self.scenario.config).map_err(|e| Refused(format!("--config: {e}")))?;
+        let scenario = self.scenario.load().map_err(|e| Refused(e.to_string()))?;
         sim::check_finite(&scenario).map_err(|e| Refused(format!("{e:#}")))?;
         let restart_wait_s = self.check_restart(&scenario)?;
         let wait_readers_s = self.check_side()?;

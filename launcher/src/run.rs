@@ -210,7 +210,7 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
     let mut common =
         vec!["--config".to_owned(), plan.config.display().to_string(), "--clock".into(), plan.args.clock.to_string()];
     common.extend(["--domain".to_owned(), plan.domain.clone()]);
-    common.extend(override_args(&plan.args.overrides));
+    common.extend(override_args(&plan.args.scenario.overrides));
     if let Some(w) = plan.restart_wait_s {
         common.extend(["--restart-wait-s".to_owned(), w.to_string()]);
     }
@@ -352,8 +352,10 @@ fn finish(plan: &Plan, sup: &Supervisor, side: Option<&str>) -> anyhow::Result<i
         eprintln!("arm run: the monitor left no summary: recovering the records in {out}");
         let args = monitor::recover::Args {
             out: plan.out.clone(),
-            config: plan.config.clone(),
-            overrides: plan.args.overrides.clone(),
+            scenario: runtime::cli::ScenarioArgs {
+                config: plan.config.clone(),
+                overrides: plan.args.scenario.overrides.clone(),
+            },
         };
         if let Err(e) = monitor::recover::run(&args) {
             eprintln!("arm run: recovering the records failed: {e:#}");

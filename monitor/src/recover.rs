@@ -13,11 +13,9 @@ pub struct Args {
     /// The run's records directory (launch.sh --out)
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// The run's scenario file, for the statistics' bounds (Tc, h)
-    #[arg(long, default_value = "config/paper-tc3.toml")]
-    pub config: PathBuf,
+    /// The run's scenario, for the statistics' bounds (Tc, h)
     #[command(flatten)]
-    pub overrides: runtime::cli::Overrides,
+    pub scenario: runtime::cli::ScenarioArgs,
 }
 
 pub fn main() {
@@ -29,7 +27,7 @@ pub fn main() {
 
 /// Finishes the records `args` names.
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let scenario = args.overrides.load(&args.config)?;
+    let scenario = args.scenario.load()?;
     let got = crate::records::recover(&args.out, &scenario)?;
     eprintln!(
         "recover: {}: {} ticks and {} events from the rows, {} MCAP messages kept, {} cut row(s) dropped; summary.json marked incomplete",

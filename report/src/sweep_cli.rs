@@ -7,7 +7,6 @@ use crate::sweep::{self, Axis};
 use anyhow::Context;
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
-use protocol::config::RawScenario;
 
 pub fn main() {
     let args = Args::parse();
@@ -26,8 +25,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if axes.len() == 2 && axes[0].param == axes[1].param {
         anyhow::bail!("--param: the two parameters must differ");
     }
-    let mut base = RawScenario::from_file(&runtime::cli::find(&args.config)?)?;
-    args.overrides.apply(&mut base);
+    let base = args.scenario.raw()?;
 
     let bar = ProgressBar::new(sweep::grid_size(&axes) as u64 + 1);
     bar.set_style(
@@ -115,11 +113,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 #[derive(Debug, Parser)]
 #[command(version)]
 pub struct Args {
-    /// Base scenario (TOML)
-    #[arg(long, default_value = "config/paper-tc3.toml")]
-    config: PathBuf,
+    /// The base scenario, which the sweep varies
     #[command(flatten)]
-    overrides: runtime::cli::Overrides,
+    scenario: runtime::cli::ScenarioArgs,
     /// NAME=START:END:COUNT or NAME=V1,V2,... with NAME one of nu (ν, the relative
     /// threshold's slope, dimensionless), r1 (its offset, N·m), m (the fixed threshold,
     /// N·m; use with --rule fixed), tc (Tc, s), r_bar1 (r̄1, N·m). Once or twice.

@@ -8,14 +8,38 @@ use protocol::services::{exit_peer_lost, Clock, EXIT_FAILED, EXIT_FAULT, EXIT_FI
 
 use crate::react::LoopEnd;
 
-#[derive(Debug, Clone, clap::Args)]
-pub struct StackArgs {
+/// Which scenario, and what the command line changes in it: the arguments of every
+/// command that runs one (the stack's processes, `arm run`, `arm check`, `arm sim`,
+/// `arm sweep`'s base, `arm recover`).
+#[derive(Debug, Clone, Default, PartialEq, clap::Args)]
+pub struct ScenarioArgs {
     /// Scenario file (TOML; see config/). A relative path is looked up in the current
     /// directory, then in the workspace the binary was built from
-    #[arg(long, default_value = "config/paper-tc3.toml")]
+    #[arg(long, default_value = "config/paper-tc3.toml", value_name = "FILE")]
     pub config: PathBuf,
     #[command(flatten)]
     pub overrides: Overrides,
+}
+
+impl ScenarioArgs {
+    /// The scenario file found ([`find`]) and read, with the overrides applied, not yet
+    /// validated (a sweep changes it further).
+    pub fn raw(&self) -> Result<RawScenario, ConfigError> {
+        let mut raw = RawScenario::from_file(&find(&self.config)?)?;
+        self.overrides.apply(&mut raw);
+        Ok(raw)
+    }
+
+    /// The validated scenario.
+    pub fn load(&self) -> Result<Scenario, ConfigError> {
+        self.raw()?.validate()
+    }
+}
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct StackArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
     /// iceoryx2 domain (shared-memory prefix): stacks in different domains never see each other
     #[arg(long, default_value = "arm")]
     pub domain: String,
@@ -26,7 +50,7 @@ pub struct StackArgs {
 
 impl StackArgs {
     pub fn scenario(&self) -> Result<Scenario, ConfigError> {
-        self.overrides.load(&self.config)
+        self.scenario.load()
     }
 }
 
@@ -232,7 +256,7 @@ mod tests {
             stack: StackArgs,
         }
         let a = A::try_parse_from(["p", "--clock", "stepped", "--rule", "fixed"]).unwrap();
-        assert_eq!((a.stack.clock, a.stack.overrides.rule), (Clock::Stepped, Some(TriggerRule::Fixed)));
+        assert_eq!((a.stack.clock, a.stack.scenario.overrides.rule), (Clock::Stepped, Some(TriggerRule::Fixed)));
         assert_eq!(A::try_parse_from(["p"]).unwrap().stack.clock, Clock::Realtime);
         let e = A::try_parse_from(["p", "--clock", "wall"]).err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("stepped") && e.contains("realtime"), "{e}");

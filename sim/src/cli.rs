@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Parser;
 use monitor::records::TraceWriter;
-use runtime::cli::Overrides;
+use runtime::cli::ScenarioArgs;
 
 pub fn main() {
     let args = Args::parse();
@@ -18,7 +18,7 @@ pub fn main() {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let scenario = args.overrides.load(&args.config)?;
+    let scenario = args.scenario.load()?;
     if !(args.actuation_delay_us.is_finite() && args.actuation_delay_us >= 0.0) {
         anyhow::bail!("--actuation-delay-us = {}: must be a delay of 0 µs or more", args.actuation_delay_us);
     }
@@ -88,11 +88,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 #[derive(Debug, Parser)]
 #[command(version)]
 pub struct Args {
-    /// Scenario file (TOML; see config/)
-    #[arg(long, default_value = "config/paper-tc3.toml")]
-    config: PathBuf,
     #[command(flatten)]
-    overrides: Overrides,
+    scenario: ScenarioArgs,
     /// Write one CSV row per tick here
     #[arg(long, value_name = "FILE")]
     csv: Option<PathBuf>,
