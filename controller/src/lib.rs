@@ -6,6 +6,7 @@ pub mod process;
 
 use nalgebra::{DVector, Matrix4xX, Vector4};
 use protocol::config::{Reference, Scenario};
+use protocol::messages::ControllerCommand;
 
 /// sig^a(z) = |z|^a · sign(z). Odd, and 0 at z = 0 for a > 0 (no NaN from 0^a).
 pub fn sig(z: f64, a: f64) -> f64 {
@@ -131,6 +132,26 @@ pub struct ControlOutput {
     pub theta_hat: f64,
     /// θ̂' from eq. (32) at this tick, 1/s.
     pub theta_hat_dot: f64,
+}
+
+impl ControlOutput {
+    /// The command that carries this output at `tick`, `t_s` (the fields a trace row and
+    /// the monitor read; the caller adds the stamps and flags): the one place an output
+    /// becomes a command, for the controller process and the in-process reference alike.
+    pub fn command(&self, tick: u64, t_s: f64) -> ControllerCommand {
+        ControllerCommand {
+            tick,
+            t_s,
+            psi_nm: self.psi_nm,
+            z1_rad: self.z1_rad,
+            z2_rad_s: self.z2_rad_s,
+            alpha1_rad_s: self.alpha1_rad_s,
+            theta_hat: self.theta_hat,
+            yd_rad: self.yd_rad,
+            yd_dot_rad_s: self.yd_dot_rad_s,
+            ..Default::default()
+        }
+    }
 }
 
 /// The controller: law constants, the RBF network and the adaptive state θ̂.

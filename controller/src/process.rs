@@ -44,20 +44,7 @@ fn command_for(law: &mut Controller, s: &PlantState, safety: &SafetyParams) -> C
     let Some(o) = law.try_step(s.t_s, s.q_rad, s.q_dot_rad_s) else {
         return rejected(RejectReason::NonFiniteLaw);
     };
-    ControllerCommand {
-        tick: s.tick,
-        t_s: s.t_s,
-        psi_nm: o.psi_nm,
-        z1_rad: o.z1_rad,
-        z2_rad_s: o.z2_rad_s,
-        alpha1_rad_s: o.alpha1_rad_s,
-        theta_hat: o.theta_hat,
-        yd_rad: o.yd_rad,
-        yd_dot_rad_s: o.yd_dot_rad_s,
-        state_publish_ns: s.publish_ns,
-        flags: s.flags & FLAG_LAST_TICK,
-        ..Default::default()
-    }
+    ControllerCommand { state_publish_ns: s.publish_ns, flags: s.flags & FLAG_LAST_TICK, ..o.command(s.tick, s.t_s) }
 }
 
 /// The controller's command line: the stack's arguments and the restart.

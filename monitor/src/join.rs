@@ -49,23 +49,7 @@ impl TraceJoin {
                 None => break,
             };
             self.commands.pop_front();
-            self.rows.push_back((
-                c.tick,
-                TickRecord {
-                    t_s: c.t_s,
-                    x1_rad: x1,
-                    x2_rad_s: x2,
-                    yd_rad: c.yd_rad,
-                    yd_dot_rad_s: c.yd_dot_rad_s,
-                    z1_rad: c.z1_rad,
-                    z2_rad_s: c.z2_rad_s,
-                    alpha1_rad_s: c.alpha1_rad_s,
-                    psi_nm: c.psi_nm,
-                    u_nm: f64::NAN,
-                    theta_hat: c.theta_hat,
-                    event: 0,
-                },
-            ));
+            self.rows.push_back((c.tick, TickRecord::new((x1, x2), &c, f64::NAN, false)));
         }
     }
 

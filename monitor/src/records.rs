@@ -37,6 +37,28 @@ pub struct TickRecord {
     pub event: u8,
 }
 
+impl TickRecord {
+    /// The row of one tick: the state `x` the command answered, the command's values, the
+    /// torque held after the gate's decision. The one constructor of a row, for the
+    /// monitor's join and the in-process reference alike.
+    pub fn new(x: (f64, f64), c: &ControllerCommand, u_nm: f64, event: bool) -> Self {
+        Self {
+            t_s: c.t_s,
+            x1_rad: x.0,
+            x2_rad_s: x.1,
+            yd_rad: c.yd_rad,
+            yd_dot_rad_s: c.yd_dot_rad_s,
+            z1_rad: c.z1_rad,
+            z2_rad_s: c.z2_rad_s,
+            alpha1_rad_s: c.alpha1_rad_s,
+            psi_nm: c.psi_nm,
+            u_nm,
+            theta_hat: c.theta_hat,
+            event: event as u8,
+        }
+    }
+}
+
 /// Decimals that write every multiple of `h_s` exactly: 3 for 1 ms, 5 for 0.25 ms (at
 /// most 9, a nanosecond).
 pub fn time_decimals(h_s: f64) -> usize {

@@ -66,20 +66,7 @@ pub fn run_delayed(
         if d.event {
             stats.record_event(k, d.u_nm);
         }
-        let go_on = on_tick(&TickRecord {
-            t_s: t,
-            x1_rad: x.q_rad,
-            x2_rad_s: x.q_dot_rad_s,
-            yd_rad: c.yd_rad,
-            yd_dot_rad_s: c.yd_dot_rad_s,
-            z1_rad: c.z1_rad,
-            z2_rad_s: c.z2_rad_s,
-            alpha1_rad_s: c.alpha1_rad_s,
-            psi_nm: c.psi_nm,
-            u_nm: d.u_nm,
-            theta_hat: c.theta_hat,
-            event: d.event as u8,
-        });
+        let go_on = on_tick(&TickRecord::new((x.q_rad, x.q_dot_rad_s), &c.command(k, t), d.u_nm, d.event));
         // 4. the plant integrates [t, t + h] with u held (from `delay_s` on, after an event)
         if d.event && delay_s > 0.0 {
             arm.step(t, delay_s, actuate(held));
