@@ -166,17 +166,30 @@ fn a_stalled_driver_is_stopped_by_the_servo_watchdog_and_says_so() {
 
 /// The driver's lifecycle across hosts: the plant's host (the emulated servo) starts, and
 /// the controller's host only 3 s later. The servo's torque comes on at tick 0, after the
-/// wait, never during it: the Bus Watchdog (100 ms) never fires, the run completes with
-/// no FAULT on either host, and the servo never held torque without traffic for longer
-/// than a watchdog period.
+/// wait, never during it: the Bus Watchdog never fires, the run completes with no FAULT
+/// on either host, and the servo never held torque without traffic for longer than a
+/// watchdog period (a torque on during the wait would be silent for 3 s).
+///
+/// This test is about the lifecycle, not timing: its scenario widens the loop's stall
+/// bound to 250 ms and the watchdog to 500 ms (with a bus budget of 20 ms × 9 attempts
+/// inside it), because beside a CPU hog on each core the Zenoh link and the pty path
+/// stalled for 20–60 ms, which the scenario's own bounds (20 ms, 100 ms) rightly turn
+/// into a FAULT and the safe torque.
 #[test]
 fn a_servo_whose_controller_host_comes_3_s_later_holds_no_torque_meanwhile() {
     let hosts = tests::net::Hosts::new("dxl").unwrap();
     let arm = tests::unique_domain("netdxl");
-    let common = ["--config", "config/dynamixel-xm540.toml", "--duration", "2"];
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("servo-lifecycle.toml");
+    let text = std::fs::read_to_string(tests::root().join("config/dynamixel-xm540.toml")).unwrap();
+    let widened = text.replace("stall_s = 0.02 ", "stall_s = 0.25 ").replace("watchdog_ms = 100 ", "watchdog_ms = 500 ");
+    assert!(widened.contains("stall_s = 0.25") && widened.contains("watchdog_ms = 500"), "the shipped file changed");
+    std::fs::write(&scenario, widened).unwrap();
+    let scenario = scenario.to_string_lossy().into_owned();
+    let common = ["--config", scenario.as_str(), "--duration", "2"];
     let a = Stack::new("netdxla")
         .unwrap()
-        .plant(dynamixel_plant_cmd("", DRIVER_ARGS).unwrap())
+        .plant(dynamixel_plant_cmd("", "--reply-timeout-ms 20 --retries 8").unwrap())
         .within(hosts.on('a'))
         .args(["--side", "plant", "--arm", &arm, "--listen", &hosts.endpoint()])
         .args(common);
@@ -200,7 +213,7 @@ fn a_servo_whose_controller_host_comes_3_s_later_holds_no_torque_meanwhile() {
         .next()
         .and_then(|t| t.trim_end_matches(" ms").parse().ok())
         .unwrap_or_else(|| panic!("no silence figure in {line}"));
-    assert!(silence_ms < 100.0, "the torque was on {silence_ms} ms without traffic: {line}");
+    assert!(silence_ms < 500.0, "the torque was on {silence_ms} ms without traffic: {line}");
     let s = b.finish(rb).summary.expect("the monitor's summary on the controller's host");
     assert!(s.fault.is_none() && s.incomplete.is_none(), "{:?} {:?}", s.fault, s.incomplete);
     assert_eq!(s.ticks, 2000);
