@@ -324,20 +324,28 @@ pub const WATCH_EVERY: Duration = Duration::from_millis(20);
 /// How often the node list is read while a peer has not been seen yet.
 pub const LIST_EVERY: Duration = Duration::from_millis(200);
 
-/// Whether process `pid` exists (a zombie counts until its parent reaps it).
+/// Whether process `pid` is alive: it exists and is not a zombie. A zombie has died and
+/// waits only for its parent to reap it (a loaded or killed launcher reaps late or
+/// never); `kill(pid, 0)` still answers for it, so its state in `/proc/<pid>/stat` is
+/// read as well.
 pub fn process_exists(pid: i32) -> bool {
     // SAFETY: kill(2) with signal 0 only checks that the process exists.
     let rc = unsafe { libc::kill(pid, 0) };
-    rc == 0 || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH)
+    let exists = rc == 0 || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH);
+    exists && !matches!(process_state(pid).as_deref(), Some("Z") | Some("X"))
 }
 
 /// Whether process `pid` is stopped (SIGSTOP, a debugger): state `T` or `t` in
 /// `/proc/<pid>/stat`. A stopped process's node stays `Alive`; only its progress tells.
 pub fn process_stopped(pid: i32) -> bool {
-    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else { return false };
+    matches!(process_state(pid).as_deref(), Some("T") | Some("t"))
+}
+
+/// The state letter of process `pid` in `/proc/<pid>/stat`, if it can be read.
+fn process_state(pid: i32) -> Option<String> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // The state follows the command name, which is in parentheses and may hold spaces.
-    let state = stat.rfind(')').and_then(|i| stat[i + 1..].split_whitespace().next());
-    matches!(state, Some("T") | Some("t"))
+    stat.rfind(')').and_then(|i| stat[i + 1..].split_whitespace().next()).map(str::to_owned)
 }
 
 impl Watch {
@@ -531,6 +539,26 @@ impl Watch {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A child that has exited but is not reaped yet is a zombie: gone to the watch,
+    /// though `kill(pid, 0)` still answers for it.
+    #[test]
+    fn a_zombie_is_not_alive() {
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let pid = child.id() as i32;
+        // Wait for the exit without reaping it (WNOWAIT leaves the zombie in place).
+        // SAFETY: waitid on our own child with a zeroed siginfo to fill.
+        let rc = unsafe {
+            let mut info: libc::siginfo_t = std::mem::zeroed();
+            libc::waitid(libc::P_PID, pid as libc::id_t, &mut info, libc::WEXITED | libc::WNOWAIT)
+        };
+        assert_eq!(rc, 0);
+        assert_eq!(process_state(pid).as_deref(), Some("Z"));
+        assert!(!process_exists(pid), "a zombie counted as alive");
+        child.wait().unwrap();
+        assert!(!process_exists(pid));
+        assert!(process_exists(std::process::id() as i32));
+    }
 
     /// The table's ports are the ones the check looks at: a controller that has opened
     /// nothing is missing exactly its three, and opening one takes it off the list.

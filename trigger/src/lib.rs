@@ -2,6 +2,7 @@
 //! [t_k, t_k+1), and a new u is sent only when the error e = ψ − u reaches the threshold.
 //! A pure value with a `decide`; no clock, no I/O.
 
+pub mod policy;
 pub mod process;
 
 use protocol::config::{Scenario, TriggerParams, TriggerRule};
