@@ -116,7 +116,7 @@ struct Readers {
     bus_last: Option<PlantBus>,
     link_last: Option<protocol::messages::BridgeTraffic>,
     /// Command writers the reader had taken before the controller was lost.
-    writers_before_loss: u64,
+
     /// When the last drain started (CLOCK_MONOTONIC ns): silences are measured between
     /// drains, each timed as it starts.
     drain_ns: u64,
@@ -175,8 +175,7 @@ impl Readers {
             m.on_state(&s, self.drain_ns, fx);
         }
         while let Some(c) = self.command.take()? {
-            let new_writer = self.command.writers() > self.writers_before_loss;
-            m.on_command(&c, new_writer, fx);
+            m.on_command(&c, self.command.writers(), fx);
         }
         while let Some(a) = self.actuation.take()? {
             m.on_actuation(&a, fx);
@@ -253,7 +252,6 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         actuation: stack.reader(MAX_READER_BUFFER)?,
         bus_last: None,
         link_last: None,
-        writers_before_loss: 1,
         drain_ns: 0,
     };
     let records = match &args.out {
@@ -380,7 +378,6 @@ fn watch_effects(fx: &mut Effects, watch: &mut Watch, r: &mut Readers) {
         r.command.accept_new_writer();
     }
     if std::mem::take(&mut fx.rewatch_controller) {
-        r.writers_before_loss = r.command.writers();
         watch.rewatch(NODE_CONTROLLER);
     }
 }

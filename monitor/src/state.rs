@@ -74,6 +74,8 @@ pub struct MonitorState {
     /// Waiting for a restarted controller (with the plant's notice, once it came).
     awaiting: Option<Option<FaultSummary>>,
     last_command_tick: Option<u64>,
+    /// The command writers taken so far (1 for the first controller, one more per restart).
+    command_writers: u64,
     restarts: Vec<RestartSummary>,
 }
 
@@ -101,6 +103,7 @@ impl MonitorState {
             fault_kind: None,
             awaiting: None,
             last_command_tick: None,
+            command_writers: 1,
             restarts: Vec::new(),
         }
     }
@@ -120,6 +123,12 @@ impl MonitorState {
                 "the plant lost the controller at tick {}: it holds the safe action and waits for a restarted one",
                 f.tick
             ));
+            // The restarted controller's first command can come before this notice: the
+            // notice then belongs to that restart.
+            if let Some(r) = self.restarts.last_mut().filter(|r| r.plant_notice.is_none() && r.resumed_at_tick > f.tick) {
+                r.plant_notice = Some(FaultSummary::of(f));
+                return;
+            }
             // The plant's notice can come before the monitor's own watch sees the loss.
             fx.await_new_controller |= self.awaiting.is_none();
             self.awaiting = Some(Some(FaultSummary::of(f)));
@@ -185,13 +194,17 @@ impl MonitorState {
         }
     }
 
-    /// A command; `new_writer` says it is the first of a writer the reader had not taken
+    /// A command from the `writer`-th writer the reader took (1, then 2 after a restart…)
     /// before (a restarted controller).
-    pub fn on_command(&mut self, c: &ControllerCommand, new_writer: bool, fx: &mut Effects) {
+    pub fn on_command(&mut self, c: &ControllerCommand, writer: u64, fx: &mut Effects) {
         fx.heard.push(NODE_CONTROLLER);
         // The resume is the first command of a new writer: the lost controller's last
         // commands may still be queued when the loss is seen.
-        if let (Some(notice), false, true) = (self.awaiting.as_ref(), c.is_end(), new_writer) {
+        // It may also come before the plant's notice of the loss, which is attached when
+        // it arrives (`on_fault`).
+        if !c.is_end() && writer > self.command_writers {
+            self.command_writers = writer;
+            let notice = self.awaiting.take().flatten();
             let last = self.last_command_tick.unwrap_or(0);
             let gap_ticks = c.tick.saturating_sub(last + 1);
             fx.lines.push(format!(
@@ -203,9 +216,8 @@ impl MonitorState {
                 resumed_at_tick: c.tick,
                 gap_ticks,
                 gap_s: gap_ticks as f64 * self.h_s,
-                plant_notice: notice.clone(),
+                plant_notice: notice,
             });
-            self.awaiting = None;
             fx.rewatch_controller = true;
         }
         if c.is_end() {
@@ -297,7 +309,7 @@ mod tests {
             m.on_state(&PlantState { tick: k, t_s: k as f64 * 1e-3, ..Default::default() }, 0, &mut fx);
             m.on_command(
                 &ControllerCommand { tick: k, t_s: k as f64 * 1e-3, theta_hat: 0.5, ..Default::default() },
-                false,
+                1,
                 &mut fx,
             );
         }
@@ -323,7 +335,7 @@ mod tests {
     fn a_rejected_command_is_counted_not_a_figure_and_a_fault_is_kept() {
         let mut m = state_value(Clock::Stepped);
         let mut fx = Effects::default();
-        m.on_command(&ControllerCommand { flags: FLAG_REJECTED, ..Default::default() }, false, &mut fx);
+        m.on_command(&ControllerCommand { flags: FLAG_REJECTED, ..Default::default() }, 1, &mut fx);
         assert_eq!((m.odd.commands_rejected, m.live().1), (1, 0));
         m.on_fault(&PlantFault { tick: 7, kind: FaultKind::PeerStalled as u32, ..Default::default() }, &mut fx);
         let (s, kind) = m.finish(0, &mut fx);
@@ -336,15 +348,16 @@ mod tests {
         let mut m = state_value(Clock::Realtime);
         let mut fx = Effects::default();
         for k in 0..10u64 {
-            m.on_command(&ControllerCommand { tick: k, ..Default::default() }, false, &mut fx);
+            m.on_command(&ControllerCommand { tick: k, ..Default::default() }, 1, &mut fx);
         }
         m.on_fault(&PlantFault { tick: 10, flags: FLAG_AWAITING_RESTART, ..Default::default() }, &mut fx);
         assert!(fx.await_new_controller && m.awaiting_restart());
         // The lost controller's last queued command is no resume; the new writer's is.
-        m.on_command(&ControllerCommand { tick: 10, ..Default::default() }, false, &mut fx);
+        m.on_command(&ControllerCommand { tick: 10, ..Default::default() }, 1, &mut fx);
         assert!(m.awaiting_restart());
-        m.on_command(&ControllerCommand { tick: 60, ..Default::default() }, true, &mut fx);
+        m.on_command(&ControllerCommand { tick: 60, ..Default::default() }, 2, &mut fx);
         assert!(!m.awaiting_restart() && fx.rewatch_controller);
+        m.on_command(&ControllerCommand { tick: 61, ..Default::default() }, 2, &mut fx);
         let (s, _) = m.finish(0, &mut fx);
         assert_eq!(s.restarts.len(), 1);
         assert_eq!(
@@ -352,5 +365,24 @@ mod tests {
             (10, 60, 49)
         );
         assert!(s.restarts[0].plant_notice.is_some());
+    }
+
+    /// The restarted controller's first command may reach the monitor before the plant's
+    /// notice of the loss: it is the restart all the same, and the notice joins it.
+    #[test]
+    fn a_restart_seen_before_the_plants_notice_gets_the_notice() {
+        let mut m = state_value(Clock::Realtime);
+        let mut fx = Effects::default();
+        for k in 0..10u64 {
+            m.on_command(&ControllerCommand { tick: k, ..Default::default() }, 1, &mut fx);
+        }
+        m.on_command(&ControllerCommand { tick: 40, ..Default::default() }, 2, &mut fx);
+        m.on_fault(&PlantFault { tick: 30, flags: FLAG_AWAITING_RESTART, ..Default::default() }, &mut fx);
+        assert!(!m.awaiting_restart() && !fx.await_new_controller, "the restart already came");
+        let (s, kind) = m.finish(0, &mut fx);
+        assert_eq!(kind, None);
+        assert_eq!(s.restarts.len(), 1);
+        assert_eq!((s.restarts[0].resumed_at_tick, s.restarts[0].gap_ticks), (40, 30));
+        assert_eq!(s.restarts[0].plant_notice.as_ref().map(|n| n.tick), Some(30));
     }
 }

@@ -254,6 +254,20 @@ impl<T: Sample> Reader<T> {
         self.may_switch = true;
     }
 
+    /// Whether the publisher `id` is still registered with the service.
+    fn publisher_registered(&self, id: u128) -> bool {
+        let mut found = false;
+        self._service.dynamic_config().list_publishers(|p| {
+            found |= p.publisher_id.value() == id;
+            if found {
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
+        });
+        found
+    }
+
     /// Writers whose samples this reader has taken (more than 1 after a restart).
     pub fn writers(&self) -> u64 {
         self.writers
@@ -273,7 +287,11 @@ impl<T: Sample> Reader<T> {
             let from = sample.header().publisher_id().value();
             match self.writer {
                 Some(w) if w == from => {}
-                Some(_) if !self.may_switch => {
+                // Another publisher while ours is still registered: a rogue or stray
+                // writer. Once ours is gone from the service (a dead writer's ports are
+                // removed when its replacement's node is made), the new one is its
+                // successor even before this process's watch has seen the loss.
+                Some(w) if !self.may_switch && (self.check.counts().ended || self.publisher_registered(w)) => {
                     self.check.reject();
                     continue;
                 }

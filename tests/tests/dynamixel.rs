@@ -88,9 +88,15 @@ fn a_dead_bus_is_a_fault_and_the_watchdog_stops_the_servo() {
     let err = &run.outcome.stderr;
     assert!(err.contains("no valid reply after 5 attempts"), "{err}");
     assert!(err.contains("the Bus Watchdog stopped the servo"), "{err}");
-    let f = run.summary.expect("summary").fault.expect("the fault record");
+    let s = run.summary.expect("summary");
+    let f = s.fault.expect("the fault record");
     assert_eq!((f.kind.as_str(), f.process.as_str()), ("driver-failed", "plant"));
-    assert!((1495..1500).contains(&f.tick), "at tick {}", f.tick);
+    // The emulator counts the read packets it answers: a read retried on a loaded machine
+    // (late past its bound) uses one more, so the silence begins that many ticks sooner.
+    // The dead bus's own read took 4 retries (5 attempts).
+    let bus = s.bus.expect("the plant's bus report");
+    let retried_before = bus.retries.saturating_sub(4);
+    assert!((1495..1500).contains(&(f.tick + retried_before)), "at tick {}, {bus:?}", f.tick);
     stack.assert_clean();
 }
 

@@ -204,8 +204,11 @@ fn a_killed_controller_is_restarted_and_resumes_from_its_theta_hat() {
     // (iceoryx2 removes dead nodes when a node is created) came first.
     assert!(matches!(notice.kind.as_str(), "peer-died" | "peer-left") && notice.process == "controller", "{notice:?}");
     let sv = s.services.unwrap();
-    assert_eq!((sv.state.sent, sv.state.received), (6000, 6000), "the plant ran to the end");
-    assert_eq!(sv.command.received + r.gap_ticks, 6000, "one command per tick but the gap's");
+    // A realtime monitor that falls behind loses its oldest samples (counted by seq): on a
+    // loaded machine some may be lost, and each is accounted for.
+    assert_eq!(sv.state.sent, 6000, "the plant ran to the end");
+    assert_eq!(sv.state.received + sv.state.lost, 6000, "{:?}", sv.state);
+    assert_eq!(sv.command.received + sv.command.lost + r.gap_ticks, 6000, "one command per tick but the gap's");
 
     // θ̂ goes on from the checkpoint: the new controller's first command carries the θ̂ of
     // the last command of the dead one that the gate decided (a fresh controller would
