@@ -27,16 +27,14 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use protocol::messages::{BridgeTraffic, ControllerCommand, GateActuation, PlantBus, PlantFault, PlantState, Sample};
 use protocol::services::{
-    bridge_for, exit_peer_lost, Clock, EVENT_LAST_TICK_DONE, EVENT_NEW_SAMPLE, EXIT_FAILED, EXIT_FINISHED,
-    EXIT_INTERRUPTED, EXIT_LINK_LOST, GATE_TICK_DONE, LOOP_READER_BUFFER, NODE_BRIDGE, PLANT_STATE_NOTIFY,
+    bridge_for, exit_peer_lost, Clock, EVENT_LAST_TICK_DONE, EXIT_FAILED, EXIT_FINISHED, EXIT_INTERRUPTED,
+    EXIT_LINK_LOST, GATE_TICK_DONE, LOOP_READER_BUFFER, NODE_BRIDGE, PLANT_STATE_NOTIFY,
 };
 use runtime::peers::{process_exists, NodeTable, StartupCheck};
-use runtime::{termination_requested, Stack, StackError, Writer};
+use runtime::{termination_requested, Reader, Stack, StackError, Writer};
 use zenoh::Wait;
 
 pub use wire::{Channel, Counters, Hello, Side};
@@ -121,28 +119,30 @@ struct Flags {
     state_ended: AtomicBool,
 }
 
+/// The Zenoh side of the bridge: the session, the far side's watch and hello, and the
+/// keys of both directions.
+struct LinkEnds {
+    session: zenoh::Session,
+    _far_watch: zenoh::pubsub::Subscriber<()>,
+    _hello: zenoh::query::Queryable<()>,
+    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    /// Incoming: one callback per key, all into one queue, in the order the link
+    /// delivers them (so a gate's actuation stays ahead of its tick-done).
+    rx: mpsc::Receiver<(Channel, Vec<u8>)>,
+    /// Kept, so a side with nothing incoming waits on an empty queue, not a closed one.
+    _tx: mpsc::Sender<(Channel, Vec<u8>)>,
+    publishers: Vec<(Channel, zenoh::pubsub::Publisher<'static>)>,
+}
+
+/// The two forwarding threads, once started: from the link, to the link.
+type Ports = (std::thread::JoinHandle<Result<(), StackError>>, std::thread::JoinHandle<Result<(), StackError>>);
+
 /// Runs the bridge; returns its exit status.
 pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
     let arm = args.arm.clone().unwrap_or_else(|| args.domain.clone());
-    check_arm(&arm)?;
-    if !(args.progress_every_ms.is_finite() && (0.0..=1000.0).contains(&args.progress_every_ms)) {
-        return Err(session::ConfigError {
-            parameter: "--progress-every-ms".into(),
-            rule: "must be in [0, 1000] ms".into(),
-        }
-        .into());
-    }
-    if !(args.ready_wait_s.is_finite() && args.ready_wait_s > 0.0 && args.ready_wait_s <= 3600.0) {
-        return Err(
-            session::ConfigError { parameter: "--ready-wait-s".into(), rule: "must be in (0, 3600] s".into() }.into()
-        );
-    }
+    check_args(args, &arm)?;
     let begun = Instant::now();
-    let side = args.side;
-    let config = args.link.config()?;
-    let ready_wait = Duration::from_secs_f64(args.ready_wait_s);
-    let lease_ms = args.link.lease_ms;
-
+    let (side, lease_ms) = (args.side, args.link.lease_ms);
     // The node that owns nothing but says "a bridge is here", and one per process it
     // stands in for: local processes take those to be beyond the link.
     let stack = Stack::join(&args.domain, NODE_BRIDGE, args.clock)?;
@@ -151,92 +151,14 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
         .iter()
         .map(|p| Stack::join(&args.domain, &bridge_for(p), args.clock))
         .collect::<Result<_, _>>()?;
-
-    let session = zenoh::open(config).wait().map_err(zerr("opening the session"))?;
     let flags = Arc::new(Flags::default());
     let counters = Arc::new(Counters::default());
-
-    let far = side.far();
-    let far_token = format!("arm/{arm}/bridge/{}", far.name());
-    let f = flags.clone();
-    let _far_watch = session
-        .liveliness()
-        .declare_subscriber(&far_token)
-        .history(true)
-        .callback(move |s| match s.kind() {
-            zenoh::sample::SampleKind::Put => f.far_seen.store(true, Ordering::Release),
-            zenoh::sample::SampleKind::Delete => f.far_lost.store(true, Ordering::Release),
-        })
-        .wait()
-        .map_err(zerr(format!("watching {far_token}")))?;
-    let hello = serde_json::to_vec(&Hello::of(side)).unwrap_or_default();
-    let _hello = session
-        .declare_queryable(format!("arm/{arm}/bridge/{}/hello", side.name()))
-        .callback(move |q| {
-            let _ = q.reply(q.key_expr().clone(), hello.clone()).wait();
-        })
-        .wait()
-        .map_err(zerr("declaring the hello"))?;
-
-    // Incoming: one callback per key, all into one queue, in the order the link
-    // delivers them (so a gate's actuation stays ahead of its tick-done).
-    let (tx, rx) = mpsc::channel::<(Channel, Vec<u8>)>();
-    let mut subscribers = Vec::new();
-    for &c in side.incoming() {
-        let tx = tx.clone();
-        let sub = session
-            .declare_subscriber(wire::key(&arm, c))
-            .callback(move |s| {
-                let _ = tx.send((c, s.payload().to_bytes().into_owned()));
-            })
-            .wait()
-            .map_err(zerr(format!("subscribing to {}", wire::key(&arm, c))))?;
-        subscribers.push(sub);
-    }
-    // Kept, so a side with nothing incoming waits on an empty queue, not a closed one.
-    let _tx = tx;
-    let mut publishers = Vec::new();
-    for &c in side.outgoing() {
-        let p = session
-            .declare_publisher(wire::key(&arm, c))
-            .express(true)
-            .priority(zenoh::qos::Priority::RealTime)
-            .congestion_control(zenoh::qos::CongestionControl::Block)
-            .wait()
-            .map_err(zerr(format!("declaring {}", wire::key(&arm, c))))?;
-        publishers.push((c, p));
-    }
-
+    let link = open_link(args, &arm, &flags)?;
     // This host's processes first: what arrives before their readers exist is lost.
     let start = Instant::now();
-    let waiting_for = |what: &str| eprintln!("bridge: waiting for {what} (--ready-wait-s {})", args.ready_wait_s);
-    let local_needs: Vec<&str> =
-        side.local().iter().copied().filter(|p| *p != protocol::services::NODE_PLANT).collect();
-    if matches!(side, Side::Controller | Side::Observe) {
-        let check = StartupCheck::open(&stack)?;
-        let mut said = false;
-        loop {
-            let missing = check.missing_of(&stack, &local_needs)?;
-            if missing.is_empty() {
-                break;
-            }
-            if !said {
-                waiting_for(&format!("this host's {}", local_needs.join(", ")));
-                said = true;
-            }
-            if start.elapsed() >= ready_wait {
-                return Err(BridgeError::Refused(format!("this host's side is not ready: {}", missing.join("; "))));
-            }
-            if interrupted(&stack) {
-                return Ok(EXIT_INTERRUPTED);
-            }
-        }
+    if let Some(code) = wait_local(&stack, args, start)? {
+        return Ok(code);
     }
-    // The ports. On the plant's (or a publishing loop's) host they open only once the far
-    // side is ready: the plant waits for them, so it starts when nothing it sends can be
-    // lost. On the other host they open before its token: a token seen means every
-    // sample that crosses has a reader here (the gate's first actuation comes within a
-    // millisecond of the first state).
     let progress_every = match args.clock {
         Clock::Realtime => Duration::from_secs_f64(args.progress_every_ms / 1e3),
         Clock::Stepped => Duration::ZERO,
@@ -250,31 +172,15 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
         lease_ms,
         progress_every,
     };
-    let open_ports = move || -> Result<_, BridgeError> {
-        let (ready_tx, ready_rx) = mpsc::channel::<Result<(), StackError>>();
-        let incoming = {
-            let t = threads.clone();
-            let ready = ready_tx.clone();
-            std::thread::Builder::new()
-                .name("from-link".into())
-                .spawn(move || t.incoming(rx, ready))
-                .map_err(|e| BridgeError::Refused(format!("starting a thread: {e}")))?
-        };
-        ready_rx.recv().map_err(|_| BridgeError::Refused("the from-link thread ended at start".into()))??;
-        let outgoing = {
-            let t = threads.clone();
-            std::thread::Builder::new()
-                .name("to-link".into())
-                .spawn(move || t.outgoing(publishers, ready_tx))
-                .map_err(|e| BridgeError::Refused(format!("starting a thread: {e}")))?
-        };
-        ready_rx.recv().map_err(|_| BridgeError::Refused("the to-link thread ended at start".into()))??;
-        Ok((incoming, outgoing))
-    };
-    let opens_first = matches!(side, Side::Controller | Side::Observe);
-    let mut open_ports = Some(open_ports);
+    let LinkEnds { session, _far_watch, _hello, _subscribers, rx, _tx, publishers } = link;
+    let mut open_ports = Some(move || threads.start(rx, publishers));
+    // The ports. On the plant's (or a publishing loop's) host they open only once the far
+    // side is ready: the plant waits for them, so it starts when nothing it sends can be
+    // lost. On the other host they open before its token: a token seen means every
+    // sample that crosses has a reader here (the gate's first actuation comes within a
+    // millisecond of the first state).
     let mut ports = None;
-    if opens_first {
+    if matches!(side, Side::Controller | Side::Observe) {
         ports = open_ports.take().map(|f| f()).transpose()?;
     }
     let _token = session
@@ -282,116 +188,159 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
         .declare_token(format!("arm/{arm}/bridge/{}", side.name()))
         .wait()
         .map_err(zerr("declaring the liveliness token"))?;
+    if let Some(code) = wait_far(&stack, &session, args, &arm, &flags, start)? {
+        return Ok(code);
+    }
+    if let Some(f) = open_ports.take() {
+        ports = Some(f()?);
+    }
+    let Some(ports) = ports else { return Err(BridgeError::Refused("the ports were not opened".into())) };
+    let code = Watch { stack: &stack, args, arm: &arm, flags: &flags, ports: &ports }.until_done()?;
+    flags.stop.store(true, Ordering::Release);
+    let code = join(code, ports);
+    eprintln!("bridge: {}; {}", traffic_line(&counters.snapshot(lease_ms)), cpu_line(begun.elapsed()));
+    let _ = session.close().wait();
+    Ok(code)
+}
+
+fn check_args(args: &BridgeArgs, arm: &str) -> Result<(), BridgeError> {
+    check_arm(arm)?;
+    if !(args.progress_every_ms.is_finite() && (0.0..=1000.0).contains(&args.progress_every_ms)) {
+        let rule = "must be in [0, 1000] ms".into();
+        return Err(session::ConfigError { parameter: "--progress-every-ms".into(), rule }.into());
+    }
+    if !(args.ready_wait_s.is_finite() && args.ready_wait_s > 0.0 && args.ready_wait_s <= 3600.0) {
+        let rule = "must be in (0, 3600] s".into();
+        return Err(session::ConfigError { parameter: "--ready-wait-s".into(), rule }.into());
+    }
+    Ok(())
+}
+
+/// Opens the session, watches the far bridge's token, answers its hello, and declares the
+/// keys of both directions.
+fn open_link(args: &BridgeArgs, arm: &str, flags: &Arc<Flags>) -> Result<LinkEnds, BridgeError> {
+    let side = args.side;
+    let session = zenoh::open(args.link.config()?).wait().map_err(zerr("opening the session"))?;
+    let far_token = format!("arm/{arm}/bridge/{}", side.far().name());
+    let f = flags.clone();
+    let far_watch = session
+        .liveliness()
+        .declare_subscriber(&far_token)
+        .history(true)
+        .callback(move |s| match s.kind() {
+            zenoh::sample::SampleKind::Put => f.far_seen.store(true, Ordering::Release),
+            zenoh::sample::SampleKind::Delete => f.far_lost.store(true, Ordering::Release),
+        })
+        .wait()
+        .map_err(zerr(format!("watching {far_token}")))?;
+    let hello = serde_json::to_vec(&Hello::of(side)).unwrap_or_default();
+    let hello = session
+        .declare_queryable(format!("arm/{arm}/bridge/{}/hello", side.name()))
+        .callback(move |q| {
+            let _ = q.reply(q.key_expr().clone(), hello.clone()).wait();
+        })
+        .wait()
+        .map_err(zerr("declaring the hello"))?;
+    let (tx, rx) = mpsc::channel::<(Channel, Vec<u8>)>();
+    let mut subscribers = Vec::new();
+    for &c in side.incoming() {
+        let tx = tx.clone();
+        let sub = session
+            .declare_subscriber(wire::key(arm, c))
+            .callback(move |s| {
+                let _ = tx.send((c, s.payload().to_bytes().into_owned()));
+            })
+            .wait()
+            .map_err(zerr(format!("subscribing to {}", wire::key(arm, c))))?;
+        subscribers.push(sub);
+    }
+    let mut publishers = Vec::new();
+    for &c in side.outgoing() {
+        let p = session
+            .declare_publisher(wire::key(arm, c))
+            .express(true)
+            .priority(zenoh::qos::Priority::RealTime)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .wait()
+            .map_err(zerr(format!("declaring {}", wire::key(arm, c))))?;
+        publishers.push((c, p));
+    }
+    Ok(LinkEnds { session, _far_watch: far_watch, _hello: hello, _subscribers: subscribers, rx, _tx: tx, publishers })
+}
+
+fn waiting_for(args: &BridgeArgs, what: &str) {
+    eprintln!("bridge: waiting for {what} (--ready-wait-s {})", args.ready_wait_s);
+}
+
+/// On the controller's (or an observer's) host: waits until this host's processes have
+/// opened their ports. `Some(exit status)` when interrupted.
+fn wait_local(stack: &Stack, args: &BridgeArgs, start: Instant) -> Result<Option<i32>, BridgeError> {
+    if !matches!(args.side, Side::Controller | Side::Observe) {
+        return Ok(None);
+    }
+    let needs: Vec<&str> = args.side.local().iter().copied().filter(|p| *p != protocol::services::NODE_PLANT).collect();
+    let check = StartupCheck::open(stack)?;
+    let mut said = false;
+    loop {
+        let missing = check.missing_of(stack, &needs)?;
+        if missing.is_empty() {
+            return Ok(None);
+        }
+        if !std::mem::replace(&mut said, true) {
+            waiting_for(args, &format!("this host's {}", needs.join(", ")));
+        }
+        if start.elapsed().as_secs_f64() >= args.ready_wait_s {
+            return Err(BridgeError::Refused(format!("this host's side is not ready: {}", missing.join("; "))));
+        }
+        if interrupted(stack) {
+            return Ok(Some(EXIT_INTERRUPTED));
+        }
+    }
+}
+
+/// Waits for the far bridge's token and checks its hello. `Some(exit status)` when
+/// interrupted.
+fn wait_far(
+    stack: &Stack,
+    session: &zenoh::Session,
+    args: &BridgeArgs,
+    arm: &str,
+    flags: &Flags,
+    start: Instant,
+) -> Result<Option<i32>, BridgeError> {
+    let far = args.side.far();
     if !flags.far_seen.load(Ordering::Acquire) {
-        waiting_for(&format!("the far bridge (--side {}, arm {arm})", far.name()));
+        waiting_for(args, &format!("the far bridge (--side {}, arm {arm})", far.name()));
     }
     while !flags.far_seen.load(Ordering::Acquire) {
-        if start.elapsed() >= ready_wait {
+        if start.elapsed().as_secs_f64() >= args.ready_wait_s {
             return Err(BridgeError::Refused(format!(
                 "no far bridge (--side {}, arm {arm}) within --ready-wait-s {} s: is it running, and are --connect/--listen right?",
                 far.name(),
                 args.ready_wait_s
             )));
         }
-        if interrupted(&stack) {
-            return Ok(EXIT_INTERRUPTED);
+        if interrupted(stack) {
+            return Ok(Some(EXIT_INTERRUPTED));
         }
     }
-    let far_hello = ask_hello(&session, &arm, far)?;
-    if let Some(why) = Hello::of(side).refuses(&far_hello) {
+    let far_hello = ask_hello(session, arm, far)?;
+    if let Some(why) = Hello::of(args.side).refuses(&far_hello) {
         return Err(BridgeError::Refused(format!("refusing the far bridge: {why}")));
     }
     eprintln!(
-        "bridge: --side {} linked to --side {} (arm {arm}, lease {lease_ms} ms) after {:.0} ms",
-        side.name(),
+        "bridge: --side {} linked to --side {} (arm {arm}, lease {} ms) after {:.0} ms",
+        args.side.name(),
         far.name(),
+        args.link.lease_ms,
         start.elapsed().as_secs_f64() * 1e3
     );
+    Ok(None)
+}
 
-    if let Some(f) = open_ports.take() {
-        ports = Some(f()?);
-    }
-    let Some((incoming, outgoing)) = ports else {
-        return Err(BridgeError::Refused("the ports were not opened".into()));
-    };
-
-    // Watch: the far side, this host's processes, the run's end, signals. The plant's
-    // end-of-run marker on arm/plant/state is the run's end, whichever way it crossed:
-    // before it, a process here or the far bridge that leaves is a loss; after it, the
-    // processes finish and leave, each side in its own time.
-    let linked = Instant::now();
-    let mut local: Vec<(&str, i32)> = Vec::new();
-    let mut locals_gone_at: Option<Instant> = None;
-    let code = loop {
-        if interrupted(&stack) {
-            break EXIT_INTERRUPTED;
-        }
-        let ended = flags.state_ended.load(Ordering::Acquire);
-        if flags.far_lost.load(Ordering::Acquire) && !ended {
-            eprintln!(
-                "bridge: FAULT: the far bridge (--side {}, arm {arm}) is gone before the end of the run: the link is down \
-                 or the far host's bridge died (no liveliness within the {lease_ms} ms lease); stopping, so this host's \
-                 processes fail safe",
-                far.name()
-            );
-            break EXIT_LINK_LOST;
-        }
-        if local.len() < side.local().len() {
-            // Processes that start after the bridge is ready (the plant, on its host).
-            let nodes = NodeTable::read(&stack)?;
-            for p in side.local() {
-                if !local.iter().any(|(n, _)| n == p) {
-                    if let Some(&pid) = nodes.pids(p).first() {
-                        local.push((p, pid));
-                    }
-                }
-            }
-            if local.is_empty() && linked.elapsed() >= ready_wait {
-                eprintln!(
-                    "bridge: no {} started on this host within --ready-wait-s {} s",
-                    side.local().join(", "),
-                    args.ready_wait_s
-                );
-                break EXIT_FAILED;
-            }
-        }
-        if let Some((gone, _)) = local.iter().find(|(_, pid)| !process_exists(*pid)) {
-            if !ended {
-                // A process here that left before the end: the far side must not wait.
-                eprintln!("bridge: the {gone} on this host left before the end of the run: stopping the link");
-                break exit_peer_lost(gone);
-            }
-        }
-        if ended && !local.is_empty() && local.iter().all(|(_, pid)| !process_exists(*pid)) {
-            // Whatever is still to come from the far side has no reader left here.
-            let since = *locals_gone_at.get_or_insert_with(Instant::now);
-            let done = flags.out_done.load(Ordering::Acquire) && flags.in_done.load(Ordering::Acquire);
-            if done || flags.far_lost.load(Ordering::Acquire) || since.elapsed() >= AFTER_END {
-                if !flags.in_done.load(Ordering::Acquire)
-                    && side.incoming().iter().any(|c| c.has_end() || *c == Channel::TickDone)
-                {
-                    eprintln!(
-                        "bridge: the far side (--side {}) had not ended its streams {} ms after the end here: \
-                         the run here ended on its own fault, or the link is down",
-                        far.name(),
-                        since.elapsed().as_millis()
-                    );
-                }
-                break EXIT_FINISHED;
-            }
-        }
-        if outgoing.is_finished() || incoming.is_finished() {
-            eprintln!(
-                "bridge: its {} thread stopped before the end",
-                if outgoing.is_finished() { "to-link" } else { "from-link" }
-            );
-            break EXIT_FAILED;
-        }
-    };
-    flags.stop.store(true, Ordering::Release);
-    let results = [outgoing.join(), incoming.join()];
-    let mut code = code;
-    for r in results {
+/// Joins the forwarding threads: an error of either makes a finished run a failed one.
+fn join(mut code: i32, (incoming, outgoing): Ports) -> i32 {
+    for r in [outgoing.join(), incoming.join()] {
         match r {
             Ok(Ok(())) => {}
             Ok(Err(e)) => {
@@ -403,9 +352,116 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
             Err(_) => code = EXIT_FAILED,
         }
     }
-    eprintln!("bridge: {}; {}", traffic_line(&counters.snapshot(lease_ms)), cpu_line(begun.elapsed()));
-    let _ = session.close().wait();
-    Ok(code)
+    code
+}
+
+/// Watches the far side, this host's processes, the run's end and signals. The plant's
+/// end-of-run marker on arm/plant/state is the run's end, whichever way it crossed:
+/// before it, a process here or the far bridge that leaves is a loss; after it, the
+/// processes finish and leave, each side in its own time.
+struct Watch<'a> {
+    stack: &'a Stack,
+    args: &'a BridgeArgs,
+    arm: &'a str,
+    flags: &'a Flags,
+    ports: &'a Ports,
+}
+
+impl Watch<'_> {
+    /// The bridge's exit status, once the run is over here.
+    fn until_done(&self) -> Result<i32, BridgeError> {
+        let linked = Instant::now();
+        let mut local: Vec<(&str, i32)> = Vec::new();
+        let mut locals_gone_at: Option<Instant> = None;
+        loop {
+            if interrupted(self.stack) {
+                return Ok(EXIT_INTERRUPTED);
+            }
+            let ended = self.flags.state_ended.load(Ordering::Acquire);
+            if self.flags.far_lost.load(Ordering::Acquire) && !ended {
+                eprintln!(
+                    "bridge: FAULT: the far bridge (--side {}, arm {}) is gone before the end of the run: the link is \
+                     down or the far host's bridge died (no liveliness within the {} ms lease); stopping, so this \
+                     host's processes fail safe",
+                    self.args.side.far().name(),
+                    self.arm,
+                    self.args.link.lease_ms
+                );
+                return Ok(EXIT_LINK_LOST);
+            }
+            if let Some(code) = self.learn_local(&mut local, linked)? {
+                return Ok(code);
+            }
+            if let Some((gone, _)) = local.iter().find(|(_, pid)| !process_exists(*pid)) {
+                if !ended {
+                    // A process here that left before the end: the far side must not wait.
+                    eprintln!("bridge: the {gone} on this host left before the end of the run: stopping the link");
+                    return Ok(exit_peer_lost(gone));
+                }
+            }
+            if ended && !local.is_empty() && local.iter().all(|(_, pid)| !process_exists(*pid)) {
+                let since = *locals_gone_at.get_or_insert_with(Instant::now);
+                if self.after_end(since) {
+                    return Ok(EXIT_FINISHED);
+                }
+            }
+            let (incoming, outgoing) = self.ports;
+            if outgoing.is_finished() || incoming.is_finished() {
+                let which = if outgoing.is_finished() { "to-link" } else { "from-link" };
+                eprintln!("bridge: its {which} thread stopped before the end");
+                return Ok(EXIT_FAILED);
+            }
+        }
+    }
+
+    /// Learns the processes that start after the bridge is ready (the plant, on its host).
+    fn learn_local<'s>(&self, local: &mut Vec<(&'s str, i32)>, linked: Instant) -> Result<Option<i32>, BridgeError>
+    where
+        's: 'static,
+    {
+        let side = self.args.side;
+        if local.len() >= side.local().len() {
+            return Ok(None);
+        }
+        let nodes = NodeTable::read(self.stack)?;
+        for p in side.local() {
+            if !local.iter().any(|(n, _)| n == p) {
+                if let Some(&pid) = nodes.pids(p).first() {
+                    local.push((p, pid));
+                }
+            }
+        }
+        if local.is_empty() && linked.elapsed().as_secs_f64() >= self.args.ready_wait_s {
+            eprintln!(
+                "bridge: no {} started on this host within --ready-wait-s {} s",
+                side.local().join(", "),
+                self.args.ready_wait_s
+            );
+            return Ok(Some(EXIT_FAILED));
+        }
+        Ok(None)
+    }
+
+    /// After the end, with this host's processes gone: whether to leave now. Whatever is
+    /// still to come from the far side has no reader left here.
+    fn after_end(&self, since: Instant) -> bool {
+        let f = self.flags;
+        let done = f.out_done.load(Ordering::Acquire) && f.in_done.load(Ordering::Acquire);
+        if !(done || f.far_lost.load(Ordering::Acquire) || since.elapsed() >= AFTER_END) {
+            return false;
+        }
+        if !f.in_done.load(Ordering::Acquire)
+            && self.args.side.incoming().iter().any(|c| c.has_end() || *c == Channel::TickDone)
+        {
+            eprintln!(
+                "bridge: the far side (--side {}) had not ended its streams {} ms after the end here: the run here \
+                 ended on its own fault, or the link is down",
+                self.args.side.far().name(),
+                since.elapsed().as_millis()
+            );
+        }
+        true
+    }
 }
 
 fn interrupted(stack: &Stack) -> bool {
@@ -477,83 +533,49 @@ struct Threads {
     progress_every: Duration,
 }
 
-/// A subscriber that hands on every sample as it is (the bridge does not renumber).
-struct RawIn<T: Sample> {
-    sub: Subscriber<ipc::Service, T, ()>,
-    _svc: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
-}
-
-impl<T: Sample> RawIn<T> {
-    fn open(stack: &Stack) -> Result<Self, StackError> {
-        let svc = stack.pubsub::<T>()?;
-        let sub = svc
-            .subscriber_builder()
-            .buffer_size(LOOP_READER_BUFFER)
-            .create()
-            .map_err(StackError::on(format!("subscribing to {}", T::SERVICE)))?;
-        Ok(Self { sub, _svc: svc })
-    }
-
-    fn next(&self) -> Result<Option<T>, StackError> {
-        Ok(self.sub.receive().map_err(StackError::on_with(|| format!("receiving {}", T::SERVICE)))?.map(|s| *s))
-    }
-}
-
-/// A publisher that writes samples as they came (seq and timestamps kept) and notifies.
-struct RawOut<T: Sample> {
-    publisher: Publisher<ipc::Service, T, ()>,
-    notifier: Notifier<ipc::Service>,
-    _svc: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
-    _notify: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
-}
-
-impl<T: Sample> RawOut<T> {
-    fn open(stack: &Stack) -> Result<Self, StackError> {
-        let svc = stack.pubsub::<T>()?;
-        let notify = stack.event(T::NOTIFY)?;
-        let publisher = svc
-            .publisher_builder()
-            .create()
-            .map_err(StackError::on(format!("creating the {} publisher", T::SERVICE)))?;
-        let notifier = notify
-            .notifier_builder()
-            .default_event_id(EVENT_NEW_SAMPLE)
-            .create()
-            .map_err(StackError::on(format!("creating the {} notifier", T::NOTIFY)))?;
-        Ok(Self { publisher, notifier, _svc: svc, _notify: notify })
-    }
-
-    fn send(&self, sample: T) -> Result<(), StackError> {
-        let slot =
-            self.publisher.loan_uninit().map_err(StackError::on_with(|| format!("loaning a {} sample", T::SERVICE)))?;
-        slot.write_payload(sample).send().map_err(StackError::on_with(|| format!("sending {}", T::SERVICE)))?;
-        self.notifier.notify().map_err(StackError::on_with(|| format!("notifying {}", T::NOTIFY)))?;
-        Ok(())
-    }
-}
-
 /// The local readers of the outgoing channels.
 #[derive(Default)]
 struct Readers {
-    state: Option<RawIn<PlantState>>,
-    fault: Option<RawIn<PlantFault>>,
-    bus: Option<RawIn<PlantBus>>,
-    command: Option<RawIn<ControllerCommand>>,
-    actuation: Option<RawIn<GateActuation>>,
+    state: Option<Reader<PlantState>>,
+    fault: Option<Reader<PlantFault>>,
+    bus: Option<Reader<PlantBus>>,
+    command: Option<Reader<ControllerCommand>>,
+    actuation: Option<Reader<GateActuation>>,
 }
 
 /// The local writers of the incoming channels.
 #[derive(Default)]
 struct Writers {
-    state: Option<RawOut<PlantState>>,
-    fault: Option<RawOut<PlantFault>>,
-    bus: Option<RawOut<PlantBus>>,
-    command: Option<RawOut<ControllerCommand>>,
-    actuation: Option<RawOut<GateActuation>>,
+    state: Option<Writer<PlantState>>,
+    fault: Option<Writer<PlantFault>>,
+    bus: Option<Writer<PlantBus>>,
+    command: Option<Writer<ControllerCommand>>,
+    actuation: Option<Writer<GateActuation>>,
     tick_done: Option<Notifier<ipc::Service>>,
 }
 
 impl Threads {
+    /// Starts the from-link thread, then the to-link one, each once its ports are open.
+    fn start(
+        self,
+        rx: mpsc::Receiver<(Channel, Vec<u8>)>,
+        publishers: Vec<(Channel, zenoh::pubsub::Publisher<'static>)>,
+    ) -> Result<Ports, BridgeError> {
+        let (ready_tx, ready_rx) = mpsc::channel::<Result<(), StackError>>();
+        let spawn = |name: &str, f: Box<dyn FnOnce() -> Result<(), StackError> + Send>| {
+            std::thread::Builder::new()
+                .name(name.into())
+                .spawn(f)
+                .map_err(|e| BridgeError::Refused(format!("starting a thread: {e}")))
+        };
+        let (t, ready) = (self.clone(), ready_tx.clone());
+        let incoming = spawn("from-link", Box::new(move || t.incoming(rx, ready)))?;
+        ready_rx.recv().map_err(|_| BridgeError::Refused("the from-link thread ended at start".into()))??;
+        let outgoing = spawn("to-link", Box::new(move || self.outgoing(publishers, ready_tx)))?;
+        ready_rx.recv().map_err(|_| BridgeError::Refused("the to-link thread ended at start".into()))??;
+        Ok((incoming, outgoing))
+    }
+
     /// Local → link. Wakes on the one notification that comes every tick on this side
     /// (the plant's state; on the controller's host the gate's tick-done), then hands on
     /// everything queued, the gate's actuation before its tick-done.
@@ -562,31 +584,8 @@ impl Threads {
         publishers: Vec<(Channel, zenoh::pubsub::Publisher<'static>)>,
         ready: mpsc::Sender<Result<(), StackError>>,
     ) -> Result<(), StackError> {
-        let setup = || -> Result<_, StackError> {
-            let stack = Stack::join(&self.domain, NODE_BRIDGE, self.clock)?;
-            let mut r = Readers::default();
-            // The state reader last: the plant starts once it exists, and every other
-            // reader must be there by then.
-            let mut order: Vec<Channel> = self.side.outgoing().to_vec();
-            order.sort_by_key(|c| *c == Channel::State);
-            for c in order {
-                match c {
-                    Channel::State => r.state = Some(RawIn::open(&stack)?),
-                    Channel::Fault => r.fault = Some(RawIn::open(&stack)?),
-                    Channel::Bus => r.bus = Some(RawIn::open(&stack)?),
-                    Channel::Command => r.command = Some(RawIn::open(&stack)?),
-                    Channel::Actuation => r.actuation = Some(RawIn::open(&stack)?),
-                    Channel::TickDone => {}
-                }
-            }
-            let wake = if self.side.outgoing().contains(&Channel::TickDone) {
-                stack.listener(GATE_TICK_DONE)?
-            } else {
-                stack.listener(PLANT_STATE_NOTIFY)?
-            };
-            Ok((stack, r, wake))
-        };
-        let (_stack, r, wake) = match setup() {
+        let opened = self.open_readers();
+        let (_stack, mut r, wake) = match opened {
             Ok(v) => {
                 let _ = ready.send(Ok(()));
                 v
@@ -596,21 +595,10 @@ impl Threads {
                 return Ok(());
             }
         };
-        let put = |c: Channel, bytes: &[u8]| -> Result<(), StackError> {
-            let p = publishers.iter().find(|(pc, _)| *pc == c).map(|(_, p)| p);
-            if let Some(p) = p {
-                p.put(bytes.to_vec()).wait().map_err(|e| StackError {
-                    what: format!("putting {} on the link", c.suffix()),
-                    detail: e.to_string(),
-                })?;
-            }
-            Ok(())
-        };
-        let mut ended = [false; 6];
+        let mut out = Outgoing { publishers, ended: [false; 6], last_progress: None };
         let needs_end: Vec<Channel> =
             self.side.outgoing().iter().copied().filter(|c| c.has_end() || *c == Channel::TickDone).collect();
         let mut ticks: Vec<u64> = Vec::new();
-        let mut last_progress: Option<Instant> = None;
         loop {
             ticks.clear();
             let stop = self.flags.stop.load(Ordering::Acquire);
@@ -620,44 +608,15 @@ impl Threads {
                     other => Err(other),
                 })
                 .map_err(StackError::on("waiting for the local side"))?;
-            macro_rules! hand_on {
-                ($reader:expr, $c:expr) => {
-                    if let Some(reader) = &$reader {
-                        while let Some(s) = reader.next()? {
-                            put($c, wire::to_bytes(&s))?;
-                            if s.is_end() {
-                                ended[$c.index()] = true;
-                                if $c == Channel::State {
-                                    self.flags.state_ended.store(true, Ordering::Release);
-                                }
-                            } else {
-                                self.counters.sent($c, std::mem::size_of_val(&s));
-                            }
-                        }
-                    }
-                };
-            }
-            hand_on!(r.fault, Channel::Fault);
-            hand_on!(r.bus, Channel::Bus);
-            hand_on!(r.state, Channel::State);
-            hand_on!(r.command, Channel::Command);
-            hand_on!(r.actuation, Channel::Actuation);
+            self.hand_on(&mut out, r.fault.as_mut(), Channel::Fault)?;
+            self.hand_on(&mut out, r.bus.as_mut(), Channel::Bus)?;
+            self.hand_on(&mut out, r.state.as_mut(), Channel::State)?;
+            self.hand_on(&mut out, r.command.as_mut(), Channel::Command)?;
+            self.hand_on(&mut out, r.actuation.as_mut(), Channel::Actuation)?;
             if self.side.outgoing().contains(&Channel::TickDone) {
-                let last = EVENT_LAST_TICK_DONE.as_value() as u64;
-                for &id in &ticks {
-                    // Realtime: progress, not one event per tick, is what the plant reads.
-                    if id != last && last_progress.is_some_and(|t: Instant| t.elapsed() < self.progress_every) {
-                        continue;
-                    }
-                    last_progress = Some(Instant::now());
-                    put(Channel::TickDone, &id.to_le_bytes())?;
-                    self.counters.sent(Channel::TickDone, 8);
-                    if id == EVENT_LAST_TICK_DONE.as_value() as u64 {
-                        ended[Channel::TickDone.index()] = true;
-                    }
-                }
+                self.hand_on_ticks(&mut out, &ticks)?;
             }
-            if needs_end.iter().all(|c| ended[c.index()]) {
+            if needs_end.iter().all(|c| out.ended[c.index()]) {
                 self.flags.out_done.store(true, Ordering::Release);
             }
             if stop {
@@ -666,34 +625,81 @@ impl Threads {
         }
     }
 
+    /// The readers of this side's outgoing channels, and what the to-link thread wakes on.
+    fn open_readers(&self) -> Result<(Stack, Readers, iceoryx2::port::listener::Listener<ipc::Service>), StackError> {
+        let stack = Stack::join(&self.domain, NODE_BRIDGE, self.clock)?;
+        let mut r = Readers::default();
+        // The state reader last: the plant starts once it exists, and every other reader
+        // must be there by then.
+        let mut order: Vec<Channel> = self.side.outgoing().to_vec();
+        order.sort_by_key(|c| *c == Channel::State);
+        for c in order {
+            match c {
+                Channel::State => r.state = Some(stack.reader::<PlantState>(LOOP_READER_BUFFER)?),
+                Channel::Fault => r.fault = Some(stack.reader::<PlantFault>(LOOP_READER_BUFFER)?),
+                Channel::Bus => r.bus = Some(stack.reader::<PlantBus>(LOOP_READER_BUFFER)?),
+                Channel::Command => r.command = Some(stack.reader::<ControllerCommand>(LOOP_READER_BUFFER)?),
+                Channel::Actuation => r.actuation = Some(stack.reader::<GateActuation>(LOOP_READER_BUFFER)?),
+                Channel::TickDone => {}
+            }
+        }
+        let wake = if self.side.outgoing().contains(&Channel::TickDone) {
+            stack.listener(GATE_TICK_DONE)?
+        } else {
+            stack.listener(PLANT_STATE_NOTIFY)?
+        };
+        Ok((stack, r, wake))
+    }
+
+    /// Everything queued on one reader, onto the link as it came.
+    fn hand_on<T: Sample>(
+        &self,
+        out: &mut Outgoing,
+        reader: Option<&mut Reader<T>>,
+        c: Channel,
+    ) -> Result<(), StackError> {
+        let Some(reader) = reader else { return Ok(()) };
+        while let Some(s) = reader.take_as_is()? {
+            out.put(c, wire::to_bytes(&s))?;
+            if s.is_end() {
+                out.ended[c.index()] = true;
+                if c == Channel::State {
+                    self.flags.state_ended.store(true, Ordering::Release);
+                }
+            } else {
+                self.counters.sent(c, std::mem::size_of_val(&s));
+            }
+        }
+        Ok(())
+    }
+
+    /// The gate's tick-done events of this wake: realtime, progress rather than one event
+    /// per tick is what the plant reads, so at most one per `progress_every`, and the
+    /// last at once.
+    fn hand_on_ticks(&self, out: &mut Outgoing, ticks: &[u64]) -> Result<(), StackError> {
+        let last = EVENT_LAST_TICK_DONE.as_value() as u64;
+        for &id in ticks {
+            if id != last && out.last_progress.is_some_and(|t: Instant| t.elapsed() < self.progress_every) {
+                continue;
+            }
+            out.last_progress = Some(Instant::now());
+            out.put(Channel::TickDone, &id.to_le_bytes())?;
+            self.counters.sent(Channel::TickDone, 8);
+            if id == last {
+                out.ended[Channel::TickDone.index()] = true;
+            }
+        }
+        Ok(())
+    }
+
     /// Link → local: each message written into its local service as it came.
     fn incoming(
         self,
         rx: mpsc::Receiver<(Channel, Vec<u8>)>,
         ready: mpsc::Sender<Result<(), StackError>>,
     ) -> Result<(), StackError> {
-        let setup = || -> Result<_, StackError> {
-            let stack = Stack::join(&self.domain, NODE_BRIDGE, self.clock)?;
-            let mut w = Writers::default();
-            for &c in self.side.incoming() {
-                match c {
-                    Channel::State => w.state = Some(RawOut::open(&stack)?),
-                    Channel::Fault => w.fault = Some(RawOut::open(&stack)?),
-                    Channel::Bus => w.bus = Some(RawOut::open(&stack)?),
-                    Channel::Command => w.command = Some(RawOut::open(&stack)?),
-                    Channel::Actuation => w.actuation = Some(RawOut::open(&stack)?),
-                    Channel::TickDone => w.tick_done = Some(stack.notifier(GATE_TICK_DONE)?),
-                }
-            }
-            // A monitor here reads what crossed the link.
-            let traffic = if self.side.local().contains(&protocol::services::NODE_MONITOR) {
-                Some(stack.writer::<BridgeTraffic>()?)
-            } else {
-                None
-            };
-            Ok((stack, w, traffic))
-        };
-        let (_stack, w, mut traffic) = match setup() {
+        let opened = self.open_writers();
+        let (_stack, w, mut traffic) = match opened {
             Ok(v) => {
                 let _ = ready.send(Ok(()));
                 v
@@ -710,12 +716,6 @@ impl Threads {
             self.flags.in_done.store(true, Ordering::Release);
         }
         let mut last_report = Instant::now();
-        let report = |traffic: &mut Option<Writer<BridgeTraffic>>| -> Result<(), StackError> {
-            if let Some(t) = traffic {
-                t.send(self.counters.snapshot(self.lease_ms))?;
-            }
-            Ok(())
-        };
         loop {
             if self.flags.stop.load(Ordering::Acquire) {
                 return Ok(());
@@ -724,59 +724,120 @@ impl Threads {
                 Ok(m) => m,
                 Err(mpsc::RecvTimeoutError::Timeout) => {
                     if last_report.elapsed() >= TRAFFIC_EVERY {
-                        report(&mut traffic)?;
+                        self.report(&mut traffic)?;
                         last_report = Instant::now();
                     }
                     continue;
                 }
                 Err(mpsc::RecvTimeoutError::Disconnected) => return Ok(()),
             };
-            macro_rules! write_on {
-                ($writer:expr, $t:ty) => {{
-                    match (wire::from_bytes::<$t>(&bytes), &$writer) {
-                        (Some(s), Some(writer)) => {
-                            if s.is_end() {
-                                // The monitor's last word on the link comes before the end.
-                                report(&mut traffic)?;
-                                ended[c.index()] = true;
-                            } else {
-                                self.counters.received(c, bytes.len());
-                            }
-                            writer.send(s)?;
-                            if s.is_end() && c == Channel::State {
-                                self.flags.state_ended.store(true, Ordering::Release);
-                            }
-                        }
-                        _ => {
-                            self.counters.refused.fetch_add(1, Ordering::Relaxed);
-                        }
-                    }
-                }};
-            }
-            match c {
-                Channel::State => write_on!(w.state, PlantState),
-                Channel::Fault => write_on!(w.fault, PlantFault),
-                Channel::Bus => write_on!(w.bus, PlantBus),
-                Channel::Command => write_on!(w.command, ControllerCommand),
-                Channel::Actuation => write_on!(w.actuation, GateActuation),
-                Channel::TickDone => match (<[u8; 8]>::try_from(bytes.as_slice()), &w.tick_done) {
-                    (Ok(b), Some(n)) => {
-                        let id = u64::from_le_bytes(b);
-                        self.counters.received(c, 8);
-                        if id == EVENT_LAST_TICK_DONE.as_value() as u64 {
-                            ended[c.index()] = true;
-                        }
-                        n.notify_with_custom_event_id(iceoryx2::port::event_id::EventId::new(id as usize))
-                            .map_err(StackError::on_with(|| format!("notifying {GATE_TICK_DONE}")))?;
-                    }
-                    _ => {
-                        self.counters.refused.fetch_add(1, Ordering::Relaxed);
-                    }
-                },
+            let took = match c {
+                Channel::State => self.write_on(w.state.as_ref(), c, &bytes, &mut traffic)?,
+                Channel::Fault => self.write_on(w.fault.as_ref(), c, &bytes, &mut traffic)?,
+                Channel::Bus => self.write_on(w.bus.as_ref(), c, &bytes, &mut traffic)?,
+                Channel::Command => self.write_on(w.command.as_ref(), c, &bytes, &mut traffic)?,
+                Channel::Actuation => self.write_on(w.actuation.as_ref(), c, &bytes, &mut traffic)?,
+                Channel::TickDone => self.notify_tick_done(w.tick_done.as_ref(), &bytes)?,
+            };
+            match took {
+                Took::Refused => {
+                    self.counters.refused.fetch_add(1, Ordering::Relaxed);
+                }
+                Took::End => ended[c.index()] = true,
+                Took::Data => {}
             }
             if needs_end.iter().all(|c| ended[c.index()]) {
                 self.flags.in_done.store(true, Ordering::Release);
             }
         }
     }
+
+    /// The writers of this side's incoming channels, and the traffic writer when a
+    /// monitor here reads what crossed the link.
+    fn open_writers(&self) -> Result<(Stack, Writers, Option<Writer<BridgeTraffic>>), StackError> {
+        let stack = Stack::join(&self.domain, NODE_BRIDGE, self.clock)?;
+        let mut w = Writers::default();
+        for &c in self.side.incoming() {
+            match c {
+                Channel::State => w.state = Some(stack.writer::<PlantState>()?),
+                Channel::Fault => w.fault = Some(stack.writer::<PlantFault>()?),
+                Channel::Bus => w.bus = Some(stack.writer::<PlantBus>()?),
+                Channel::Command => w.command = Some(stack.writer::<ControllerCommand>()?),
+                Channel::Actuation => w.actuation = Some(stack.writer::<GateActuation>()?),
+                Channel::TickDone => w.tick_done = Some(stack.notifier(GATE_TICK_DONE)?),
+            }
+        }
+        let traffic = if self.side.local().contains(&protocol::services::NODE_MONITOR) {
+            Some(stack.writer::<BridgeTraffic>()?)
+        } else {
+            None
+        };
+        Ok((stack, w, traffic))
+    }
+
+    fn report(&self, traffic: &mut Option<Writer<BridgeTraffic>>) -> Result<(), StackError> {
+        if let Some(t) = traffic {
+            t.send(self.counters.snapshot(self.lease_ms))?;
+        }
+        Ok(())
+    }
+
+    /// One sample from the link into its local service, as it came.
+    fn write_on<T: Sample>(
+        &self,
+        writer: Option<&Writer<T>>,
+        c: Channel,
+        bytes: &[u8],
+        traffic: &mut Option<Writer<BridgeTraffic>>,
+    ) -> Result<Took, StackError> {
+        let (Some(s), Some(writer)) = (wire::from_bytes::<T>(bytes), writer) else { return Ok(Took::Refused) };
+        if s.is_end() {
+            // The monitor's last word on the link comes before the end.
+            self.report(traffic)?;
+        } else {
+            self.counters.received(c, bytes.len());
+        }
+        writer.forward(s)?;
+        if s.is_end() && c == Channel::State {
+            self.flags.state_ended.store(true, Ordering::Release);
+        }
+        Ok(if s.is_end() { Took::End } else { Took::Data })
+    }
+
+    /// A tick-done event from the link, notified here with its id.
+    fn notify_tick_done(&self, n: Option<&Notifier<ipc::Service>>, bytes: &[u8]) -> Result<Took, StackError> {
+        let (Ok(b), Some(n)) = (<[u8; 8]>::try_from(bytes), n) else { return Ok(Took::Refused) };
+        let id = u64::from_le_bytes(b);
+        self.counters.received(Channel::TickDone, 8);
+        n.notify_with_custom_event_id(iceoryx2::port::event_id::EventId::new(id as usize))
+            .map_err(StackError::on_with(|| format!("notifying {GATE_TICK_DONE}")))?;
+        Ok(if id == EVENT_LAST_TICK_DONE.as_value() as u64 { Took::End } else { Took::Data })
+    }
+}
+
+/// What the to-link thread keeps between wakes.
+struct Outgoing {
+    publishers: Vec<(Channel, zenoh::pubsub::Publisher<'static>)>,
+    ended: [bool; 6],
+    last_progress: Option<Instant>,
+}
+
+impl Outgoing {
+    fn put(&self, c: Channel, bytes: &[u8]) -> Result<(), StackError> {
+        if let Some((_, p)) = self.publishers.iter().find(|(pc, _)| *pc == c) {
+            p.put(bytes.to_vec()).wait().map_err(|e| StackError {
+                what: format!("putting {} on the link", c.suffix()),
+                detail: e.to_string(),
+            })?;
+        }
+        Ok(())
+    }
+}
+
+/// What became of one message from the link.
+enum Took {
+    Data,
+    End,
+    /// Not a sample of its channel, or a channel this side does not write.
+    Refused,
 }

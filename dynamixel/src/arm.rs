@@ -4,8 +4,8 @@
 
 use std::time::Duration;
 
-use plant::{Driver, DriverError, JointState, StopReason};
 use crate::params::DynamixelParams;
+use plant::{Driver, DriverError, JointState, StopReason};
 
 use crate::client::{BusError, BusStats, Kind, Servo};
 use crate::table::{self, HardwareError};

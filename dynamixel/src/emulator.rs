@@ -21,8 +21,8 @@ use std::time::{Duration, Instant};
 use plant::{Arm, ArmState};
 use protocol::Scenario;
 
-use crate::params::DynamixelParams;
 use crate::packet::{status_packet, Packet, Parsed};
+use crate::params::DynamixelParams;
 use crate::table::{self, instruction, HardwareError, StatusError, ALERT};
 
 /// Faults to inject, seeded so a run can be repeated.

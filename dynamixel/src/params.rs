@@ -66,10 +66,10 @@ impl DynamixelParams {
     /// scenario has no such table.
     pub fn from_scenario(scenario: &Scenario) -> Result<Self, ConfigError> {
         let d: Self = match scenario.dynamixel() {
-            Some(table) => table
-                .clone()
-                .try_into()
-                .map_err(|e: toml::de::Error| ConfigError::Table { table: "dynamixel", message: e.message().to_owned() })?,
+            Some(table) => table.clone().try_into().map_err(|e: toml::de::Error| ConfigError::Table {
+                table: "dynamixel",
+                message: e.message().to_owned(),
+            })?,
             None => Self::default(),
         };
         d.check()?;
@@ -78,54 +78,54 @@ impl DynamixelParams {
 
     fn check(&self) -> Result<(), ConfigError> {
         let d = self;
-    require(
-        d.baud_rate >= 9600 && d.baud_rate <= 10_500_000,
-        "dynamixel.baud_rate",
-        d.baud_rate as f64,
-        "must be 9600–10.5 M bit/s",
-    )?;
-    require(d.id <= 252, "dynamixel.id", d.id as f64, "must be 0–252 (253 and up are reserved, 254 is broadcast)")?;
-    require(
-        d.torque_constant_nm_a.is_finite() && d.torque_constant_nm_a > 0.0,
-        "dynamixel.torque_constant_nm_a",
-        d.torque_constant_nm_a,
-        "must be a positive number",
-    )?;
-    require(
-        d.current_limit_a.is_finite() && d.current_limit_a > 0.0 && d.current_limit_a <= 2047.0 * 2.69e-3,
-        "dynamixel.current_limit_a",
-        d.current_limit_a,
-        "must be in (0, 5.506] A (Current Limit is at most 2047 × 2.69 mA)",
-    )?;
-    require(
-        d.watchdog_ms >= 20 && d.watchdog_ms <= 2540 && d.watchdog_ms.is_multiple_of(20),
-        "dynamixel.watchdog_ms",
-        d.watchdog_ms as f64,
-        "must be a multiple of 20 ms in 20–2540 (Bus Watchdog counts 20 ms units, 1–127)",
-    )?;
-    require(
-        d.return_delay_us <= 508 && d.return_delay_us.is_multiple_of(2),
-        "dynamixel.return_delay_us",
-        d.return_delay_us as f64,
-        "must be even, 0–508 µs (Return Delay Time counts 2 µs units)",
-    )?;
-    require(
-        d.reply_timeout_ms.is_finite() && d.reply_timeout_ms > 0.0 && d.reply_timeout_ms <= 1000.0,
-        "dynamixel.reply_timeout_ms",
-        d.reply_timeout_ms,
-        "must be in (0, 1000] ms",
-    )?;
-    require(d.retries <= 10, "dynamixel.retries", d.retries as f64, "must be 0–10")?;
-    if let Some(table) = &d.calibration {
-        let rising = table.windows(2).all(|w| w[1][0] > w[0][0] && w[1][1] > w[0][1]);
-        let finite = table.iter().flatten().all(|v| v.is_finite());
         require(
-            table.len() >= 2 && rising && finite,
-            "dynamixel.calibration",
-            table.len() as f64,
-            "needs at least 2 finite [torque N·m, current A] pairs, rising in both",
+            d.baud_rate >= 9600 && d.baud_rate <= 10_500_000,
+            "dynamixel.baud_rate",
+            d.baud_rate as f64,
+            "must be 9600–10.5 M bit/s",
         )?;
-    }
+        require(d.id <= 252, "dynamixel.id", d.id as f64, "must be 0–252 (253 and up are reserved, 254 is broadcast)")?;
+        require(
+            d.torque_constant_nm_a.is_finite() && d.torque_constant_nm_a > 0.0,
+            "dynamixel.torque_constant_nm_a",
+            d.torque_constant_nm_a,
+            "must be a positive number",
+        )?;
+        require(
+            d.current_limit_a.is_finite() && d.current_limit_a > 0.0 && d.current_limit_a <= 2047.0 * 2.69e-3,
+            "dynamixel.current_limit_a",
+            d.current_limit_a,
+            "must be in (0, 5.506] A (Current Limit is at most 2047 × 2.69 mA)",
+        )?;
+        require(
+            d.watchdog_ms >= 20 && d.watchdog_ms <= 2540 && d.watchdog_ms.is_multiple_of(20),
+            "dynamixel.watchdog_ms",
+            d.watchdog_ms as f64,
+            "must be a multiple of 20 ms in 20–2540 (Bus Watchdog counts 20 ms units, 1–127)",
+        )?;
+        require(
+            d.return_delay_us <= 508 && d.return_delay_us.is_multiple_of(2),
+            "dynamixel.return_delay_us",
+            d.return_delay_us as f64,
+            "must be even, 0–508 µs (Return Delay Time counts 2 µs units)",
+        )?;
+        require(
+            d.reply_timeout_ms.is_finite() && d.reply_timeout_ms > 0.0 && d.reply_timeout_ms <= 1000.0,
+            "dynamixel.reply_timeout_ms",
+            d.reply_timeout_ms,
+            "must be in (0, 1000] ms",
+        )?;
+        require(d.retries <= 10, "dynamixel.retries", d.retries as f64, "must be 0–10")?;
+        if let Some(table) = &d.calibration {
+            let rising = table.windows(2).all(|w| w[1][0] > w[0][0] && w[1][1] > w[0][1]);
+            let finite = table.iter().flatten().all(|v| v.is_finite());
+            require(
+                table.len() >= 2 && rising && finite,
+                "dynamixel.calibration",
+                table.len() as f64,
+                "needs at least 2 finite [torque N·m, current A] pairs, rising in both",
+            )?;
+        }
         Ok(())
     }
 }
@@ -142,11 +142,11 @@ mod tests {
     #[test]
     fn each_rule_names_its_key() {
         for (toml, key, rule) in [
-        ("[dynamixel]\nwatchdog_ms = 30", "dynamixel.watchdog_ms", "multiple of 20"),
-        ("[dynamixel]\nreturn_delay_us = 3", "dynamixel.return_delay_us", "even"),
-        ("[dynamixel]\ncurrent_limit_a = 6.0", "dynamixel.current_limit_a", "2047"),
-        ("[dynamixel]\ncalibration = [[1.0, 2.0], [0.5, 3.0]]", "dynamixel.calibration", "rising"),
-        ("[dynamixel]\nid = 254", "dynamixel.id", "broadcast"),
+            ("[dynamixel]\nwatchdog_ms = 30", "dynamixel.watchdog_ms", "multiple of 20"),
+            ("[dynamixel]\nreturn_delay_us = 3", "dynamixel.return_delay_us", "even"),
+            ("[dynamixel]\ncurrent_limit_a = 6.0", "dynamixel.current_limit_a", "2047"),
+            ("[dynamixel]\ncalibration = [[1.0, 2.0], [0.5, 3.0]]", "dynamixel.calibration", "rising"),
+            ("[dynamixel]\nid = 254", "dynamixel.id", "broadcast"),
             ("[dynamixel]\nbaud_rate = 1200", "dynamixel.baud_rate", "9600"),
             ("[dynamixel]\nretries = 11", "dynamixel.retries", "0–10"),
             ("[dynamixel]\nreply_timeout_ms = 0.0", "dynamixel.reply_timeout_ms", "(0, 1000]"),

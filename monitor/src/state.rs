@@ -125,7 +125,8 @@ impl MonitorState {
             ));
             // The restarted controller's first command can come before this notice: the
             // notice then belongs to that restart.
-            if let Some(r) = self.restarts.last_mut().filter(|r| r.plant_notice.is_none() && r.resumed_at_tick > f.tick) {
+            if let Some(r) = self.restarts.last_mut().filter(|r| r.plant_notice.is_none() && r.resumed_at_tick > f.tick)
+            {
                 r.plant_notice = Some(FaultSummary::of(f));
                 return;
             }

@@ -8,6 +8,7 @@
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
+use protocol::config::SafetyParams;
 use protocol::messages::{
     fault_process_code, FaultKind, GateActuation, PlantFault, PlantState, FLAG_AWAITING_RESTART, FLAG_LAST_TICK,
     FLAG_RESUME,
@@ -422,6 +423,38 @@ struct Recovery {
     safe_applied: bool,
 }
 
+/// What one tick of the loop tells the loop.
+enum Next {
+    Go,
+    /// Leave the loop for the end of the run (the safe action, if faulted).
+    Leave,
+    /// The run is over now (interrupted, or the peers ended it).
+    Return(HostReport),
+}
+
+/// One run of the loop: the scenario's constants, the driver's core, the stack's link, and
+/// what the run has found so far.
+struct Run<'a, D: Driver, L: Link> {
+    scenario: &'a Scenario,
+    core: &'a Arc<Mutex<Core<D>>>,
+    link: &'a mut L,
+    options: HostOptions,
+    name: &'a str,
+    safety: SafetyParams,
+    h: f64,
+    period_ns: u64,
+    tolerance_ns: u64,
+    hold_ticks: u64,
+    /// Realtime: how long a dead controller may take to be replaced, ns (0: never).
+    restart_ns: u64,
+    start_ns: u64,
+    tally: Tally,
+    recovery: Option<Recovery>,
+    health: LoopHealth,
+    fault: Option<Fault>,
+    stop_at_tick: u64,
+}
+
 fn run_loop<D: Driver + 'static, L: Link>(
     scenario: &Scenario,
     core: &Arc<Mutex<Core<D>>>,
@@ -429,256 +462,325 @@ fn run_loop<D: Driver + 'static, L: Link>(
     options: HostOptions,
     name: &str,
 ) -> Result<HostReport, HostError> {
-    let drive = |e: DriverError| HostError::Driver { driver: name.to_owned(), source: e };
-    let clock = options.clock;
     let safety = *scenario.safety();
-    // Realtime: each actuation reaches the driver the moment it arrives. Started before
-    // the peer wait so its reader is connected when tick 0 goes out.
-    if clock == Clock::Realtime {
-        let shared = core.clone();
-        link.start_intake(Arc::new(move |a: &GateActuation, at_ns: u64| lock(&shared).actuate(a, at_ns)))?;
-    }
-    let mut tally = Tally { published: 0, missed: 0, restarts: 0 };
-    // No sample may be lost to start-up order: every peer must be connected first.
-    let (wake, missing) = link.wait_for_peers(options.wait_peers)?;
-    if let Some(end) = wake.end() {
-        return Ok(report(end, &tally, core, None));
-    }
-    if wake == Wake::TimedOut {
-        return Err(HostError::PeersMissing {
-            waited_s: options.wait_peers.as_secs_f64(),
-            missing: missing.join("; "),
-        });
-    }
-    // Activate: only now, right before tick 0, may the actuator hold torque.
-    let mut c = lock(core);
-    c.driver.activate().map_err(drive)?;
-    c.activated = true;
-    drop(c);
-
     let h = scenario.h_s();
-    let n = scenario.ticks();
-    let period_ns = (h * 1e9).round() as u64;
-    let tolerance_ns = (options.deadline_tolerance * h * 1e9) as u64;
-    let stall_ns = (safety.stall_s * 1e9) as u64;
-    let hold_ticks = (safety.hold_s / h).ceil() as u64;
-    let start_ns = link.now_ns() + period_ns;
     // Realtime: a dead controller may be replaced (`safety.restart_wait_s`).
-    let restart_ns = if clock == Clock::Realtime { (safety.restart_wait_s * 1e9) as u64 } else { 0 };
-    let mut recovery: Option<Recovery> = None;
-    let mut health = LoopHealth::new(stall_ns, restart_ns > 0);
-    let mut fault: Option<Fault> = None;
-    let mut stop_at_tick = n;
+    let restart_ns = if options.clock == Clock::Realtime { (safety.restart_wait_s * 1e9) as u64 } else { 0 };
+    let mut run = Run {
+        scenario,
+        core,
+        link,
+        options,
+        name,
+        safety,
+        h,
+        period_ns: (h * 1e9).round() as u64,
+        tolerance_ns: (options.deadline_tolerance * h * 1e9) as u64,
+        hold_ticks: (safety.hold_s / h).ceil() as u64,
+        restart_ns,
+        start_ns: 0,
+        tally: Tally { published: 0, missed: 0, restarts: 0 },
+        recovery: None,
+        health: LoopHealth::new((safety.stall_s * 1e9) as u64, restart_ns > 0),
+        fault: None,
+        stop_at_tick: scenario.ticks(),
+    };
+    if let Some(end) = run.start()? {
+        return Ok(end);
+    }
+    let n = scenario.ticks();
     // A bus driver's statistics go out about once a second (and before the end marker).
     let bus_every = ((1.0 / h).round() as u64).max(1);
     for k in 0..n {
-        if k >= stop_at_tick {
+        if k >= run.stop_at_tick {
             break;
         }
         if k > 0 && k % bus_every == 0 {
-            let bus = lock(core).driver.bus_stats();
-            if let Some(b) = bus {
-                link.publish_bus(b)?;
-            }
+            run.publish_bus()?;
         }
-        let t = scenario.time_of_tick(k);
         let last = if k + 1 == n { FLAG_LAST_TICK } else { 0 };
-        match clock {
-            Clock::Realtime => {
-                let deadline = start_ns + k * period_ns;
-                if let Some(end) = link.sleep_until(deadline).end() {
-                    return Ok(report(end, &tally, core, fault));
-                }
-                let now = link.now_ns();
-                let lateness_ns = now.saturating_sub(deadline);
-                if lateness_ns > tolerance_ns {
-                    tally.missed += 1;
-                }
-                if let (None, Some(rec)) = (&fault, recovery.as_mut()) {
-                    let mut c = lock(core);
-                    if !c.paused {
-                        drop(c);
-                        tally.restarts += 1;
-                        eprintln!(
-                            "plant: the loop resumed at tick {k} with a restarted controller, {} ticks ({:.3} s) after the loss",
-                            k - rec.tick,
-                            (now - rec.since_ns) as f64 / 1e9
-                        );
-                        recovery = None;
-                        health.reset();
-                        let _ = link.progress()?;
-                    } else if now.saturating_sub(rec.since_ns) > restart_ns {
-                        drop(c);
-                        fault = Some(Fault {
-                            message: format!(
-                                "{}, and no restarted controller resumed the loop within {} s (safety.restart_wait_s)",
-                                rec.lost, safety.restart_wait_s
-                            ),
-                            ..lost_fault(rec.lost, rec.tick)
-                        });
-                        // The safe torque is on already, or goes on now.
-                        stop_at_tick = k.max(rec.safe_from_tick);
-                    } else {
-                        if k >= rec.safe_from_tick && !rec.safe_applied {
-                            c.driver.write(safety.safe_torque_nm).map_err(drive)?;
-                            c.act.torque_nm = safety.safe_torque_nm;
-                            rec.safe_applied = true;
-                        }
-                        drop(c);
-                        // The controller's own loss is known (and may come late from the
-                        // watch, after the stall check saw it): only the gate's matters now.
-                        if let Some(lost) = link.lost_peer()?.filter(|l| l.peer != NODE_CONTROLLER) {
-                            fault = Some(lost_fault(lost, k));
-                            stop_at_tick = k + hold_ticks;
-                        }
-                    }
-                    if fault.is_some() {
-                        lock(core).faulted = true;
-                    }
-                } else if fault.is_none() {
-                    // Liveness without control traffic: the gate's tick-done, which costs
-                    // no wake-up here, is the loop's progress; silence on the actuation
-                    // service is normal under an event trigger and proves nothing.
-                    let seen =
-                        Observation { now_ns: now, lateness_ns, progress: link.progress()?, lost: link.lost_peer()? };
-                    let verdict = health.observe(seen, || link.peer_gone(NODE_CONTROLLER), || link.stopped_peer());
-                    let lost = match verdict {
-                        Verdict::Go => None,
-                        Verdict::Lost(l) | Verdict::AwaitRestart(l) => Some(l),
-                        Verdict::Stalled { process, for_ns } => {
-                            fault = Some(stall_fault(process, k, for_ns, safety.stall_s));
-                            None
-                        }
-                    };
-                    match (&fault, lost) {
-                        (None, Some(lost)) if matches!(verdict, Verdict::AwaitRestart(_)) => {
-                            // Hold, then the safe torque, and wait for a restarted
-                            // controller: the run goes on if the gate resumes it in time.
-                            let mut c = lock(core);
-                            c.paused = true;
-                            let held = c.act.torque_nm;
-                            drop(c);
-                            let f = lost_fault(lost, k);
-                            eprintln!(
-                                "plant: FAULT at tick {k} (t = {t:.3} s): {}; holding {held:.3} N·m for {} s, then the \
-                                 safe torque {} N·m, and waiting up to {} s (safety.restart_wait_s) for a restarted controller",
-                                f.message, safety.hold_s, safety.safe_torque_nm, safety.restart_wait_s
-                            );
-                            link.publish_fault(f.record(t, held, safety.safe_torque_nm, FLAG_AWAITING_RESTART))?;
-                            recovery = Some(Recovery {
-                                lost,
-                                tick: k,
-                                since_ns: now,
-                                safe_from_tick: k + hold_ticks,
-                                safe_applied: false,
-                            });
-                        }
-                        (None, Some(lost)) => fault = Some(lost_fault(lost, k)),
-                        _ => {}
-                    }
-                    if fault.is_some() {
-                        lock(core).faulted = true;
-                        stop_at_tick = k + hold_ticks;
-                    }
-                }
-                // The driver is held from the read to the advance: an actuation that
-                // arrives meanwhile is applied from the next interval on.
-                let mut c = lock(core);
-                let state = c.sample(scenario, k, lateness_ns, tally.missed, last).map_err(drive)?;
-                link.publish(state)?;
-                tally.published += 1;
-                if recovery.is_none() {
-                    health.published(link.now_ns());
-                }
-                if fault.is_none() {
-                    if let Some(f) = out_of_limits(&state, &safety) {
-                        c.faulted = true;
-                        fault = Some(f);
-                        stop_at_tick = k + 1 + hold_ticks;
-                    }
-                }
-                retry_once(&mut c.driver, |d| d.advance(t, h)).map_err(drive)?;
-            }
-            Clock::Stepped => {
-                let state = lock(core).sample(scenario, k, 0, 0, last).map_err(drive)?;
-                link.publish(state)?;
-                tally.published += 1;
-                if let Some(f) = out_of_limits(&state, &safety) {
-                    fault = Some(f);
-                    break;
-                }
-                // Tick k+1 starts only when the gate has decided tick k.
-                let wake = link.wait_tick_done(false, options.step_timeout)?;
-                match wake {
-                    Wake::Ready => {}
-                    Wake::Lost(lost) => {
-                        fault = Some(lost_fault(lost, k));
-                        break;
-                    }
-                    Wake::Interrupted => return Ok(report(LoopEnd::Interrupted, &tally, core, None)),
-                    Wake::TimedOut => {
-                        return Err(HostError::TickTimeout { tick: k, timeout_s: options.step_timeout.as_secs_f64() })
-                    }
-                }
-                let mut c = lock(core);
-                link.take_actuations(&mut |a, at_ns| c.actuate(a, at_ns))?;
-                if let Some(e) = c.failure.take() {
-                    return Err(drive(e));
-                }
-                retry_once(&mut c.driver, |d| d.advance(t, h)).map_err(drive)?;
-            }
+        let next = match options.clock {
+            Clock::Realtime => run.realtime_tick(k, last)?,
+            Clock::Stepped => run.stepped_tick(k, last)?,
+        };
+        match next {
+            Next::Go => {}
+            Next::Leave => break,
+            Next::Return(report) => return Ok(report),
         }
+    }
+    run.finish()
+}
+
+impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
+    fn drive(&self) -> impl Fn(DriverError) -> HostError + '_ {
+        |e| HostError::Driver { driver: self.name.to_owned(), source: e }
     }
 
-    if let (None, Some(rec)) = (&fault, &recovery) {
-        fault = Some(Fault {
-            message: format!("{}, and the run ended before a restarted controller resumed it", rec.lost),
-            ..lost_fault(rec.lost, rec.tick)
-        });
+    fn report(&mut self, end: LoopEnd) -> HostReport {
+        report(end, &self.tally, self.core, self.fault.take())
     }
-    if let Some(f) = &fault {
-        // The safe action: the last torque was held for `hold_s`; now the safe torque,
-        // the fault on its service, and the end marker, so every peer still alive ends.
-        let mut c = lock(core);
+
+    /// The intake, the peer wait and the driver's activation: `Some` when the run ends
+    /// before tick 0.
+    fn start(&mut self) -> Result<Option<HostReport>, HostError> {
+        // Realtime: each actuation reaches the driver the moment it arrives. Started before
+        // the peer wait so its reader is connected when tick 0 goes out.
+        if self.options.clock == Clock::Realtime {
+            let shared = self.core.clone();
+            self.link.start_intake(Arc::new(move |a: &GateActuation, at_ns: u64| lock(&shared).actuate(a, at_ns)))?;
+        }
+        // No sample may be lost to start-up order: every peer must be connected first.
+        let (wake, missing) = self.link.wait_for_peers(self.options.wait_peers)?;
+        if let Some(end) = wake.end() {
+            return Ok(Some(self.report(end)));
+        }
+        if wake == Wake::TimedOut {
+            return Err(HostError::PeersMissing {
+                waited_s: self.options.wait_peers.as_secs_f64(),
+                missing: missing.join("; "),
+            });
+        }
+        // Activate: only now, right before tick 0, may the actuator hold torque.
+        let mut c = lock(self.core);
+        c.driver.activate().map_err(self.drive())?;
+        c.activated = true;
+        drop(c);
+        self.start_ns = self.link.now_ns() + self.period_ns;
+        Ok(None)
+    }
+
+    fn publish_bus(&mut self) -> Result<(), HostError> {
+        let bus = lock(self.core).driver.bus_stats();
+        if let Some(b) = bus {
+            self.link.publish_bus(b)?;
+        }
+        Ok(())
+    }
+
+    /// A realtime tick: sleep to the deadline, judge the loop (or the wait for a restart),
+    /// then sample, publish and advance.
+    fn realtime_tick(&mut self, k: u64, last: u32) -> Result<Next, HostError> {
+        let deadline = self.start_ns + k * self.period_ns;
+        if let Some(end) = self.link.sleep_until(deadline).end() {
+            return Ok(Next::Return(self.report(end)));
+        }
+        let now = self.link.now_ns();
+        let lateness_ns = now.saturating_sub(deadline);
+        if lateness_ns > self.tolerance_ns {
+            self.tally.missed += 1;
+        }
+        if self.fault.is_none() {
+            if self.recovery.is_some() {
+                self.recovering(k, now)?;
+            } else {
+                self.judge(k, now, lateness_ns)?;
+            }
+        }
+        // The driver is held from the read to the advance: an actuation that arrives
+        // meanwhile is applied from the next interval on.
+        let t = self.scenario.time_of_tick(k);
+        let mut c = lock(self.core);
+        let state = c.sample(self.scenario, k, lateness_ns, self.tally.missed, last).map_err(self.drive())?;
+        self.link.publish(state)?;
+        self.tally.published += 1;
+        if self.recovery.is_none() {
+            self.health.published(self.link.now_ns());
+        }
+        if self.fault.is_none() {
+            if let Some(f) = out_of_limits(&state, &self.safety) {
+                c.faulted = true;
+                self.fault = Some(f);
+                self.stop_at_tick = k + 1 + self.hold_ticks;
+            }
+        }
+        retry_once(&mut c.driver, |d| d.advance(t, self.h)).map_err(self.drive())?;
+        Ok(Next::Go)
+    }
+
+    /// Waiting at the safe action for a restarted controller: resumed, given up, or the
+    /// safe torque once `hold_s` has passed (and the gate's loss ends it).
+    fn recovering(&mut self, k: u64, now: u64) -> Result<(), HostError> {
+        let Some(rec) = self.recovery.as_mut() else { return Ok(()) };
+        let mut c = lock(self.core);
+        if !c.paused {
+            drop(c);
+            self.tally.restarts += 1;
+            eprintln!(
+                "plant: the loop resumed at tick {k} with a restarted controller, {} ticks ({:.3} s) after the loss",
+                k - rec.tick,
+                (now - rec.since_ns) as f64 / 1e9
+            );
+            self.recovery = None;
+            self.health.reset();
+            let _ = self.link.progress()?;
+            return Ok(());
+        }
+        if now.saturating_sub(rec.since_ns) > self.restart_ns {
+            drop(c);
+            self.fault = Some(Fault {
+                message: format!(
+                    "{}, and no restarted controller resumed the loop within {} s (safety.restart_wait_s)",
+                    rec.lost, self.safety.restart_wait_s
+                ),
+                ..lost_fault(rec.lost, rec.tick)
+            });
+            // The safe torque is on already, or goes on now.
+            self.stop_at_tick = k.max(rec.safe_from_tick);
+        } else {
+            if k >= rec.safe_from_tick && !rec.safe_applied {
+                let name = self.name;
+                c.driver
+                    .write(self.safety.safe_torque_nm)
+                    .map_err(|e| HostError::Driver { driver: name.to_owned(), source: e })?;
+                c.act.torque_nm = self.safety.safe_torque_nm;
+                rec.safe_applied = true;
+            }
+            drop(c);
+            // The controller's own loss is known (and may come late from the watch, after
+            // the stall check saw it): only the gate's matters now.
+            if let Some(lost) = self.link.lost_peer()?.filter(|l| l.peer != NODE_CONTROLLER) {
+                self.fault = Some(lost_fault(lost, k));
+                self.stop_at_tick = k + self.hold_ticks;
+            }
+        }
+        if self.fault.is_some() {
+            lock(self.core).faulted = true;
+        }
+        Ok(())
+    }
+
+    /// The loop's health at this tick, carried out: go on, a fault, or the wait for a
+    /// restarted controller.
+    fn judge(&mut self, k: u64, now: u64, lateness_ns: u64) -> Result<(), HostError> {
+        // Liveness without control traffic: the gate's tick-done, which costs no wake-up
+        // here, is the loop's progress; silence on the actuation service is normal under
+        // an event trigger and proves nothing.
+        let seen =
+            Observation { now_ns: now, lateness_ns, progress: self.link.progress()?, lost: self.link.lost_peer()? };
+        let link = &*self.link;
+        let verdict = self.health.observe(seen, || link.peer_gone(NODE_CONTROLLER), || link.stopped_peer());
+        match verdict {
+            Verdict::Go => {}
+            Verdict::Stalled { process, for_ns } => {
+                self.fault = Some(stall_fault(process, k, for_ns, self.safety.stall_s));
+            }
+            Verdict::Lost(lost) => self.fault = Some(lost_fault(lost, k)),
+            Verdict::AwaitRestart(lost) => self.await_restart(lost, k, now)?,
+        }
+        if self.fault.is_some() {
+            lock(self.core).faulted = true;
+            self.stop_at_tick = k + self.hold_ticks;
+        }
+        Ok(())
+    }
+
+    /// Hold, then the safe torque, and wait for a restarted controller: the run goes on if
+    /// the gate resumes it in time.
+    fn await_restart(&mut self, lost: Lost, k: u64, now: u64) -> Result<(), HostError> {
+        let mut c = lock(self.core);
+        c.paused = true;
+        let held = c.act.torque_nm;
+        drop(c);
+        let f = lost_fault(lost, k);
+        let (t, safety) = (self.scenario.time_of_tick(k), &self.safety);
+        eprintln!(
+            "plant: FAULT at tick {k} (t = {t:.3} s): {}; holding {held:.3} N·m for {} s, then the \
+             safe torque {} N·m, and waiting up to {} s (safety.restart_wait_s) for a restarted controller",
+            f.message, safety.hold_s, safety.safe_torque_nm, safety.restart_wait_s
+        );
+        self.link.publish_fault(f.record(t, held, safety.safe_torque_nm, FLAG_AWAITING_RESTART))?;
+        self.recovery =
+            Some(Recovery { lost, tick: k, since_ns: now, safe_from_tick: k + self.hold_ticks, safe_applied: false });
+        Ok(())
+    }
+
+    /// A stepped tick: sample and publish, wait for the gate's decision, apply what it
+    /// sent, advance.
+    fn stepped_tick(&mut self, k: u64, last: u32) -> Result<Next, HostError> {
+        let state = lock(self.core).sample(self.scenario, k, 0, 0, last).map_err(self.drive())?;
+        self.link.publish(state)?;
+        self.tally.published += 1;
+        if let Some(f) = out_of_limits(&state, &self.safety) {
+            self.fault = Some(f);
+            return Ok(Next::Leave);
+        }
+        // Tick k+1 starts only when the gate has decided tick k.
+        match self.link.wait_tick_done(false, self.options.step_timeout)? {
+            Wake::Ready => {}
+            Wake::Lost(lost) => {
+                self.fault = Some(lost_fault(lost, k));
+                return Ok(Next::Leave);
+            }
+            Wake::Interrupted => return Ok(Next::Return(report(LoopEnd::Interrupted, &self.tally, self.core, None))),
+            Wake::TimedOut => {
+                return Err(HostError::TickTimeout { tick: k, timeout_s: self.options.step_timeout.as_secs_f64() })
+            }
+        }
+        let t = self.scenario.time_of_tick(k);
+        let mut c = lock(self.core);
+        self.link.take_actuations(&mut |a, at_ns| c.actuate(a, at_ns))?;
+        if let Some(e) = c.failure.take() {
+            return Err((self.drive())(e));
+        }
+        retry_once(&mut c.driver, |d| d.advance(t, self.h)).map_err(self.drive())?;
+        Ok(Next::Go)
+    }
+
+    /// After the last tick: the safe action on a fault (or the last tick's confirmation),
+    /// the bus report, and the end marker.
+    fn finish(mut self) -> Result<HostReport, HostError> {
+        if let (None, Some(rec)) = (&self.fault, &self.recovery) {
+            self.fault = Some(Fault {
+                message: format!("{}, and the run ended before a restarted controller resumed it", rec.lost),
+                ..lost_fault(rec.lost, rec.tick)
+            });
+        }
+        let n = self.scenario.ticks();
+        if self.fault.is_some() {
+            self.safe_action()?;
+        } else if self.options.clock == Clock::Realtime && n > 0 {
+            // Count the last tick's actuation too: wait (bounded) until the gate has decided it.
+            match self.link.wait_tick_done(true, self.options.step_timeout)? {
+                Wake::Lost(lost) => self.fault = Some(lost_fault(lost, n)),
+                Wake::Interrupted => return Ok(report(LoopEnd::Interrupted, &self.tally, self.core, None)),
+                Wake::TimedOut => eprintln!(
+                    "plant: warning: the gate did not confirm the last tick within {} s",
+                    self.options.step_timeout.as_secs_f64()
+                ),
+                Wake::Ready => {}
+            }
+            self.link.stop_intake()?;
+        }
+        self.publish_bus()?;
+        // The end marker carries the final state and, as its seq, the number of data
+        // samples sent.
+        let end = lock(self.core).sample(self.scenario, self.tally.published, 0, self.tally.missed, 0);
+        let end = end.map_err(self.drive())?;
+        self.link.publish_end(end)?;
+        let end = self.fault.as_ref().map_or(LoopEnd::Finished, |f| LoopEnd::Fault(f.kind));
+        Ok(self.report(end))
+    }
+
+    /// The safe action: the last torque was held for `hold_s`; now the safe torque, the
+    /// fault on its service, and the end marker, so every peer still alive ends.
+    fn safe_action(&mut self) -> Result<(), HostError> {
+        let Some(f) = &self.fault else { return Ok(()) };
+        let safe = self.safety.safe_torque_nm;
+        let mut c = lock(self.core);
         c.faulted = true;
         let held = c.act.torque_nm;
-        c.driver.write(safety.safe_torque_nm).map_err(drive)?;
-        c.act.torque_nm = safety.safe_torque_nm;
+        c.driver.write(safe).map_err(|e| HostError::Driver { driver: self.name.to_owned(), source: e })?;
+        c.act.torque_nm = safe;
         drop(c);
+        let t = self.scenario.time_of_tick(f.tick);
         eprintln!(
-            "plant: FAULT at tick {} (t = {:.3} s): {}; held {:.3} N·m for {} s, then the safe torque {} N·m",
-            f.tick,
-            scenario.time_of_tick(f.tick),
-            f.message,
-            held,
-            safety.hold_s,
-            safety.safe_torque_nm
+            "plant: FAULT at tick {} (t = {t:.3} s): {}; held {held:.3} N·m for {} s, then the safe torque {safe} N·m",
+            f.tick, f.message, self.safety.hold_s
         );
-        link.publish_fault(f.record(scenario.time_of_tick(f.tick), held, safety.safe_torque_nm, 0))?;
-    } else if clock == Clock::Realtime && n > 0 {
-        // Count the last tick's actuation too: wait (bounded) until the gate has decided it.
-        let wake = link.wait_tick_done(true, options.step_timeout)?;
-        match wake {
-            Wake::Lost(lost) => fault = Some(lost_fault(lost, n)),
-            Wake::Interrupted => return Ok(report(LoopEnd::Interrupted, &tally, core, None)),
-            Wake::TimedOut => eprintln!(
-                "plant: warning: the gate did not confirm the last tick within {} s",
-                options.step_timeout.as_secs_f64()
-            ),
-            Wake::Ready => {}
-        }
-        link.stop_intake()?;
+        self.link.publish_fault(f.record(t, held, safe, 0))?;
+        Ok(())
     }
-    let bus = lock(core).driver.bus_stats();
-    if let Some(b) = bus {
-        link.publish_bus(b)?;
-    }
-    // The end marker carries the final state and, as its seq, the number of data
-    // samples sent.
-    let end = lock(core).sample(scenario, tally.published, 0, tally.missed, 0).map_err(drive)?;
-    link.publish_end(end)?;
-    let end = fault.as_ref().map_or(LoopEnd::Finished, |f| LoopEnd::Fault(f.kind));
-    Ok(report(end, &tally, core, fault))
 }
 
 /// A state outside the scenario's joint limits (or not finite) is a fault of the plant's own.

@@ -88,7 +88,6 @@ pub struct Overrides {
     pub restart_wait_s: Option<f64>,
 }
 
-
 impl Overrides {
     /// Applies the command-line overrides on top of the file's values.
     pub fn apply(&self, raw: &mut RawScenario) {

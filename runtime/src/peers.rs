@@ -156,10 +156,16 @@ impl StartupCheck {
         };
         match (kind, service) {
             (PortKind::Reader, PLANT_STATE) => self.state.dynamic_config().list_subscribers(|d| push(&d.node_id)),
-            (PortKind::Writer, CONTROLLER_COMMAND) => self.command.dynamic_config().list_publishers(|d| push(&d.node_id)),
-            (PortKind::Reader, CONTROLLER_COMMAND) => self.command.dynamic_config().list_subscribers(|d| push(&d.node_id)),
+            (PortKind::Writer, CONTROLLER_COMMAND) => {
+                self.command.dynamic_config().list_publishers(|d| push(&d.node_id))
+            }
+            (PortKind::Reader, CONTROLLER_COMMAND) => {
+                self.command.dynamic_config().list_subscribers(|d| push(&d.node_id))
+            }
             (PortKind::Writer, GATE_ACTUATION) => self.actuation.dynamic_config().list_publishers(|d| push(&d.node_id)),
-            (PortKind::Reader, GATE_ACTUATION) => self.actuation.dynamic_config().list_subscribers(|d| push(&d.node_id)),
+            (PortKind::Reader, GATE_ACTUATION) => {
+                self.actuation.dynamic_config().list_subscribers(|d| push(&d.node_id))
+            }
             (PortKind::Reader, PLANT_FAULT) => self.fault.dynamic_config().list_subscribers(|d| push(&d.node_id)),
             (PortKind::Listener, PLANT_STATE_NOTIFY) => {
                 self.state_notify.dynamic_config().list_listeners(|d| push(&d.node_id))
@@ -167,7 +173,9 @@ impl StartupCheck {
             (PortKind::Listener, CONTROLLER_COMMAND_NOTIFY) => {
                 self.command_notify.dynamic_config().list_listeners(|d| push(&d.node_id))
             }
-            (PortKind::Notifier, GATE_TICK_DONE) => self.tick_done.dynamic_config().list_notifiers(|d| push(&d.node_id)),
+            (PortKind::Notifier, GATE_TICK_DONE) => {
+                self.tick_done.dynamic_config().list_notifiers(|d| push(&d.node_id))
+            }
             _ => return None,
         };
         Some(ids)

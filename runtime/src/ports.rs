@@ -72,8 +72,19 @@ impl<T: Sample> Writer<T> {
             .map_err(StackError::on_with(|| format!("connecting new readers of {}", T::SERVICE)))
     }
 
+    /// Hands a sample on as it came (its `seq` and stamps kept, the end marker too), and
+    /// wakes the readers: what a bridge does with a sample from the far side, whose writer
+    /// numbered it. Does not count towards [`Writer::sent`].
+    pub fn forward(&self, sample: T) -> Result<(), StackError> {
+        self.send_as_is(sample)
+    }
+
     fn publish(&self, mut sample: T, seq: u64) -> Result<(), StackError> {
         sample.stamp(seq, monotonic_ns());
+        self.send_as_is(sample)
+    }
+
+    fn send_as_is(&self, sample: T) -> Result<(), StackError> {
         let slot =
             self.publisher.loan_uninit().map_err(StackError::on_with(|| format!("loaning a {} sample", T::SERVICE)))?;
         slot.write_payload(sample).send().map_err(StackError::on_with(|| format!("sending {}", T::SERVICE)))?;
@@ -271,6 +282,14 @@ impl<T: Sample> Reader<T> {
     /// Writers whose samples this reader has taken (more than 1 after a restart).
     pub fn writers(&self) -> u64 {
         self.writers
+    }
+
+    /// The next sample as it came, whoever wrote it and whatever its `seq`: what a bridge
+    /// hands on to the far side, whose readers check it. None when the queue is empty.
+    pub fn take_as_is(&mut self) -> Result<Option<T>, StackError> {
+        self.reconnect_if_failed()?;
+        let sample = self.subscriber.receive().map_err(StackError::on_with(|| format!("receiving {}", T::SERVICE)))?;
+        Ok(sample.map(|s| *s))
     }
 
     /// The next fresh sample or end marker, skipping (and counting) stale ones; None when

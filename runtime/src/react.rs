@@ -2,11 +2,11 @@
 
 use std::time::Duration;
 
+use crate::StackError;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use iceoryx2_bb_posix::signal::SignalHandler;
-use crate::StackError;
 
 use crate::peers::Lost;
 

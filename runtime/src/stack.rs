@@ -5,8 +5,8 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
-use protocol::messages::Sample;
 use iceoryx2_bb_system_types::file_name::FileName;
+use protocol::messages::Sample;
 use protocol::services::{self, Clock};
 
 use crate::ports::{Reader, Writer};
@@ -37,10 +37,11 @@ impl StackError {
 
 /// An iceoryx2 configuration isolated to `domain`: same service names, separate memory.
 pub fn domain_config(domain: &str) -> Result<Config, StackError> {
-    services::validate_domain(domain).map_err(|e| StackError { what: format!("--domain {domain:?}"), detail: e.to_string() })?;
+    services::validate_domain(domain)
+        .map_err(|e| StackError { what: format!("--domain {domain:?}"), detail: e.to_string() })?;
     let mut cfg = Config::default();
-    cfg.global.prefix =
-        FileName::new(services::domain_prefix(domain).as_bytes()).map_err(StackError::on(format!("--domain {domain:?}")))?;
+    cfg.global.prefix = FileName::new(services::domain_prefix(domain).as_bytes())
+        .map_err(StackError::on(format!("--domain {domain:?}")))?;
     Ok(cfg)
 }
 

@@ -130,7 +130,6 @@ fn trial(process: &str, action: Action, delay_ms: u64, row: &mut Row) {
     }
 }
 
-
 /// min / median / max, 0 decimal(s).
 fn spread<I: IntoIterator<Item = T>, T: std::borrow::Borrow<f64>>(v: I) -> String {
     tests::spread(v.into_iter().map(|x| *x.borrow()), 0)

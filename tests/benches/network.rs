@@ -167,7 +167,6 @@ fn fleet(n: usize, port: u16) -> Option<Vec<Run>> {
     Some(runs)
 }
 
-
 /// min / median / max, 1 decimal(s).
 fn spread<I: IntoIterator<Item = T>, T: std::borrow::Borrow<f64>>(v: I) -> String {
     tests::spread(v.into_iter().map(|x| *x.borrow()), 1)

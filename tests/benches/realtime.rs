@@ -361,7 +361,6 @@ fn stack_stepped() -> Option<f64> {
     Some(ms * 1e3 / 20_000.0)
 }
 
-
 /// min / median / max, 1 decimal(s).
 fn spread<I: IntoIterator<Item = T>, T: std::borrow::Borrow<f64>>(v: I) -> String {
     tests::spread(v.into_iter().map(|x| *x.borrow()), 1)

@@ -166,6 +166,5 @@ fn main() {
 }
 
 fn protocol_paper() -> protocol::Scenario {
-    protocol::Scenario::load(&root().join("config/paper-tc3.toml"))
-        .expect("config/paper-tc3.toml")
+    protocol::Scenario::load(&root().join("config/paper-tc3.toml")).expect("config/paper-tc3.toml")
 }

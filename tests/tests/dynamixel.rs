@@ -188,7 +188,8 @@ fn a_servo_whose_controller_host_comes_3_s_later_holds_no_torque_meanwhile() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = dir.path().join("servo-lifecycle.toml");
     let text = std::fs::read_to_string(tests::root().join("config/dynamixel-xm540.toml")).unwrap();
-    let widened = text.replace("stall_s = 0.02 ", "stall_s = 0.25 ").replace("watchdog_ms = 100 ", "watchdog_ms = 500 ");
+    let widened =
+        text.replace("stall_s = 0.02 ", "stall_s = 0.25 ").replace("watchdog_ms = 100 ", "watchdog_ms = 500 ");
     assert!(widened.contains("stall_s = 0.25") && widened.contains("watchdog_ms = 500"), "the shipped file changed");
     std::fs::write(&scenario, widened).unwrap();
     let scenario = scenario.to_string_lossy().into_owned();

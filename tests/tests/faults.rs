@@ -303,7 +303,11 @@ fn a_stopped_and_resumed_plant_is_reported_and_the_run_goes_on() {
 
 /// The whole stderr line that contains `needle`.
 fn out_line(stderr: &str, needle: &str) -> String {
-    stderr.lines().find(|l| l.contains(needle)).unwrap_or_else(|| panic!("no line with {needle:?} in:\n{stderr}")).to_owned()
+    stderr
+        .lines()
+        .find(|l| l.contains(needle))
+        .unwrap_or_else(|| panic!("no line with {needle:?} in:\n{stderr}"))
+        .to_owned()
 }
 
 /// θ̂ and the tick of the checkpoint a restarted controller says it resumed from:

@@ -3,6 +3,9 @@
 
 use std::time::{Duration, Instant};
 
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::ipc;
+use protocol::config::SafetyParams;
 use protocol::messages::{
     ControllerCheckpoint, ControllerCommand, GateActuation, Sample, FLAG_LAST_TICK, FLAG_RESUME, FLAG_SAFE_ACTION,
 };
@@ -10,9 +13,6 @@ use protocol::services::{
     Clock, EVENT_LAST_TICK_DONE, EVENT_TICK_DONE, GATE_TICK_DONE, LOOP_READER_BUFFER, NODE_CONTROLLER, NODE_GATE,
     NODE_PLANT,
 };
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::prelude::ipc;
-use protocol::config::SafetyParams;
 use protocol::Scenario;
 use runtime::peers::{Lost, PeerState, Watch, WATCH_EVERY};
 use runtime::{react, LoopEnd, Reader, Stack, StackError, Writer};
@@ -87,7 +87,10 @@ impl GateProcess<'_> {
         }
         if c.is_end() {
             if self.rejects.rejected > 0 {
-                eprintln!("gate: {} rejected commands, {} safe actions", self.rejects.rejected, self.rejects.safe_actions);
+                eprintln!(
+                    "gate: {} rejected commands, {} safe actions",
+                    self.rejects.rejected, self.rejects.safe_actions
+                );
             }
             self.actuations.send_end(GateActuation { tick: c.tick, t_s: c.t_s, ..Default::default() })?;
             return Ok(Some(LoopEnd::Finished));

@@ -38,7 +38,8 @@ const ABOUT: &str = "A Dynamixel X-series servo in current control as the plant 
 fn main() {
     let args = Args::from_arg_matches(&Args::command().about(ABOUT).get_matches()).unwrap_or_else(|e| e.exit());
     let outcome = plant::cli::run(&args.plant, |scenario, _| {
-        let mut d = dynamixel::DynamixelParams::from_scenario(scenario).map_err(|e| DriverError::stop(e.to_string()))?;
+        let mut d =
+            dynamixel::DynamixelParams::from_scenario(scenario).map_err(|e| DriverError::stop(e.to_string()))?;
         d.reply_timeout_ms = args.reply_timeout_ms.unwrap_or(d.reply_timeout_ms);
         d.retries = args.retries.unwrap_or(d.retries);
         let port = args.port.clone().or_else(|| d.port.clone()).ok_or_else(|| {

@@ -14,8 +14,7 @@ fn main() -> ExitCode {
         eprintln!("arm-domain: unknown command {cmd:?} (usage: arm-domain nodes DOMAIN)");
         return ExitCode::from(2);
     }
-    let listed =
-        runtime::domain_config(domain).and_then(|config| runtime::peers::NodeTable::read_config(&config));
+    let listed = runtime::domain_config(domain).and_then(|config| runtime::peers::NodeTable::read_config(&config));
     match listed {
         Ok(nodes) => {
             for name in nodes.alive_names() {
