@@ -679,10 +679,11 @@ impl Threads {
     fn hand_on_ticks(&self, out: &mut Outgoing, ticks: &[u64]) -> Result<(), StackError> {
         let last = EVENT_LAST_TICK_DONE.as_value() as u64;
         for &id in ticks {
-            if id != last && out.last_progress.is_some_and(|t: Instant| t.elapsed() < self.progress_every) {
+            let now = Instant::now();
+            if !progress_due(id, out.last_progress, now, self.progress_every) {
                 continue;
             }
-            out.last_progress = Some(Instant::now());
+            out.last_progress = Some(now);
             out.put(Channel::TickDone, &id.to_le_bytes())?;
             self.counters.sent(Channel::TickDone, 8);
             if id == last {
@@ -815,6 +816,12 @@ impl Threads {
     }
 }
 
+/// Whether the gate's tick-done `id` goes on the link at `now`: the last tick's always;
+/// another only when none went for `every` (since `last_sent`).
+fn progress_due(id: u64, last_sent: Option<Instant>, now: Instant, every: Duration) -> bool {
+    id == EVENT_LAST_TICK_DONE.as_value() as u64 || last_sent.is_none_or(|t| now.saturating_duration_since(t) >= every)
+}
+
 /// What the to-link thread keeps between wakes.
 struct Outgoing {
     publishers: Vec<(Channel, zenoh::pubsub::Publisher<'static>)>,
@@ -840,4 +847,22 @@ enum Took {
     End,
     /// Not a sample of its channel, or a channel this side does not write.
     Refused,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::services::EVENT_TICK_DONE;
+
+    #[test]
+    fn tick_done_goes_on_at_most_once_per_interval_and_the_last_at_once() {
+        let (tick, last) = (EVENT_TICK_DONE.as_value() as u64, EVENT_LAST_TICK_DONE.as_value() as u64);
+        let t0 = Instant::now();
+        let every = Duration::from_millis(5);
+        assert!(progress_due(tick, None, t0, every), "the first one");
+        assert!(!progress_due(tick, Some(t0), t0 + Duration::from_millis(4), every));
+        assert!(progress_due(tick, Some(t0), t0 + every, every), "at the interval exactly");
+        assert!(progress_due(last, Some(t0), t0, every), "the last tick's at once");
+        assert!(progress_due(tick, Some(t0), t0, Duration::ZERO), "every one when the interval is 0");
+    }
 }
