@@ -38,36 +38,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let elapsed = start.elapsed();
 
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating --out {}", args.out.display()))?;
-    let csv_path = args.out.join("sweep.csv");
-    let mut w = csv::Writer::from_path(&csv_path).with_context(|| format!("creating {}", csv_path.display()))?;
-    let mut header: Vec<String> = axes.iter().map(|a| a.param.column().to_owned()).collect();
-    header.extend(
-        [
-            "events",
-            "saving_vs_periodic",
-            "rms_after_2tc_deg",
-            "max_after_2tc_deg",
-            "settling_deg2_s",
-            "on_front",
-            "is_base",
-        ]
-        .map(String::from),
-    );
-    w.write_record(&header)?;
-    for r in &results {
-        let mut row: Vec<String> = r.at.iter().map(|(_, v)| v.to_string()).collect();
-        row.extend([
-            r.events.to_string(),
-            r.saving_vs_periodic.to_string(),
-            r.rms_after_2tc_deg.to_string(),
-            r.max_after_2tc_deg.to_string(),
-            r.settling_deg2_s.to_string(),
-            (r.on_front as u8).to_string(),
-            (r.is_base as u8).to_string(),
-        ]);
-        w.write_record(&row)?;
-    }
-    w.flush()?;
+    let csv_path = write_csv(&args.out.join("sweep.csv"), &axes, &results)?;
 
     let xy = |r: &sweep::PointResult| (r.events as f64, r.rms_after_2tc_deg);
     let mut front: Vec<(f64, f64)> = results.iter().filter(|r| r.on_front).map(xy).collect();
@@ -105,6 +76,45 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
     println!("sweep: wrote {}, {}, {}", csv_path.display(), png.display(), svg.display());
     Ok(())
+}
+
+/// One row per point: the swept values, the events and the error figures, and whether the
+/// point is on the Pareto front or is the scenario file's own.
+fn write_csv(
+    csv_path: &std::path::Path,
+    axes: &[Axis],
+    results: &[sweep::PointResult],
+) -> anyhow::Result<std::path::PathBuf> {
+    let mut w = csv::Writer::from_path(&csv_path).with_context(|| format!("creating {}", csv_path.display()))?;
+    let mut header: Vec<String> = axes.iter().map(|a| a.param.column().to_owned()).collect();
+    header.extend(
+        [
+            "events",
+            "saving_vs_periodic",
+            "rms_after_2tc_deg",
+            "max_after_2tc_deg",
+            "settling_deg2_s",
+            "on_front",
+            "is_base",
+        ]
+        .map(String::from),
+    );
+    w.write_record(&header)?;
+    for r in results {
+        let mut row: Vec<String> = r.at.iter().map(|(_, v)| v.to_string()).collect();
+        row.extend([
+            r.events.to_string(),
+            r.saving_vs_periodic.to_string(),
+            r.rms_after_2tc_deg.to_string(),
+            r.max_after_2tc_deg.to_string(),
+            r.settling_deg2_s.to_string(),
+            (r.on_front as u8).to_string(),
+            (r.is_base as u8).to_string(),
+        ]);
+        w.write_record(&row)?;
+    }
+    w.flush()?;
+    Ok(csv_path.to_owned())
 }
 
 /// Sweeps one or two parameters with the in-process reference (in parallel on every
