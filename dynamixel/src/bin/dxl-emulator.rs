@@ -5,7 +5,7 @@
 use std::io::Write;
 use std::os::fd::AsRawFd;
 use std::path::PathBuf;
-use std::process::{Command, ExitStatus};
+use std::process::{Child, Command, ExitStatus};
 use std::sync::atomic::{AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 
@@ -79,26 +79,8 @@ fn main() {
 
 fn run() -> anyhow::Result<i32> {
     let args = Args::parse();
-    for (flag, p) in
-        [("--crc-error-rate", args.crc_error_rate), ("--drop-rate", args.drop_rate), ("--delay-rate", args.delay_rate)]
-    {
-        if !(0.0..=1.0).contains(&p) {
-            bail!("{flag} = {p}: a probability must be in [0, 1]");
-        }
-    }
-    if !(args.delay_ms.is_finite() && (0.0..=10_000.0).contains(&args.delay_ms)) {
-        bail!("--delay-ms = {}: must be 0–10000 ms", args.delay_ms);
-    }
+    let faults = faults_of(&args)?;
     let scenario = scenario_of(&args)?;
-    let faults = Faults {
-        seed: args.seed,
-        crc_error_rate: args.crc_error_rate,
-        drop_rate: args.drop_rate,
-        delay_rate: args.delay_rate,
-        delay: Duration::from_secs_f64(args.delay_ms / 1e3),
-        overload_at_read: args.overload_at_read,
-        silent_from_read: args.silent_from_read,
-    };
     let mut servo = EmulatedServo::new(&scenario, &dynamixel::DynamixelParams::from_scenario(&scenario)?, faults);
     servo.byte_time_baud = args.byte_time_baud;
 
@@ -128,6 +110,39 @@ fn run() -> anyhow::Result<i32> {
     }
     eprintln!("dxl-emulator: servo id {} on {}", servo.id(), port.display());
 
+    serve(&mut device, &mut servo, child.as_mut())
+}
+
+/// The probabilities and times of `args`' injected faults, checked.
+fn faults_of(args: &Args) -> anyhow::Result<Faults> {
+    for (flag, p) in
+        [("--crc-error-rate", args.crc_error_rate), ("--drop-rate", args.drop_rate), ("--delay-rate", args.delay_rate)]
+    {
+        if !(0.0..=1.0).contains(&p) {
+            bail!("{flag} = {p}: a probability must be in [0, 1]");
+        }
+    }
+    if !(args.delay_ms.is_finite() && (0.0..=10_000.0).contains(&args.delay_ms)) {
+        bail!("--delay-ms = {}: must be 0–10000 ms", args.delay_ms);
+    }
+    Ok(Faults {
+        seed: args.seed,
+        crc_error_rate: args.crc_error_rate,
+        drop_rate: args.drop_rate,
+        delay_rate: args.delay_rate,
+        delay: Duration::from_secs_f64(args.delay_ms / 1e3),
+        overload_at_read: args.overload_at_read,
+        silent_from_read: args.silent_from_read,
+    })
+}
+
+/// Serves the bus until a signal (alone) or the driver's exit (with `child`); the exit
+/// status.
+fn serve(
+    device: &mut serial2::SerialPort,
+    servo: &mut EmulatedServo,
+    mut child: Option<&mut Child>,
+) -> anyhow::Result<i32> {
     let mut parser = PacketParser::default();
     let mut buf = [0u8; 512];
     let mut ended: Option<(ExitStatus, Instant)> = None;
@@ -144,22 +159,11 @@ fn run() -> anyhow::Result<i32> {
             Err(e) if e.raw_os_error() == Some(libc::EIO) => std::thread::sleep(Duration::from_millis(1)),
             Err(e) => return Err(e).context("reading the pseudo-terminal"),
         }
-        while let Some(p) = parser.next_packet() {
-            let now = Instant::now();
-            if let Some(reply) = servo.on_parsed(p, now) {
-                let due = now + reply.after;
-                while Instant::now() < due {
-                    std::hint::spin_loop();
-                }
-                if !reply.bytes.is_empty() {
-                    device.write_all(&reply.bytes).context("writing the pseudo-terminal")?;
-                }
-            }
-        }
+        answer(device, servo, &mut parser)?;
         servo.advance_to(Instant::now());
 
         let sig = SIGNAL.swap(0, Ordering::SeqCst);
-        match &mut child {
+        match child.as_deref_mut() {
             None if sig != 0 => break,
             None => {}
             Some(c) => {
@@ -181,13 +185,34 @@ fn run() -> anyhow::Result<i32> {
             // line of defence. Serve on until it fired (or half a second).
             let torque_on = servo.counts.watchdog_expiries == 0 && servo.driving();
             if !torque_on || at.elapsed() > Duration::from_millis(500) {
-                report_end(&servo, status);
+                report_end(servo, status);
                 return Ok(exit_code(status));
             }
         }
     }
-    eprintln!("dxl-emulator: stopped; {}", counts_line(&servo));
+    eprintln!("dxl-emulator: stopped; {}", counts_line(servo));
     Ok(0)
+}
+
+/// Answers every whole packet received so far, each after its reply's delay.
+fn answer(
+    device: &mut serial2::SerialPort,
+    servo: &mut EmulatedServo,
+    parser: &mut PacketParser,
+) -> anyhow::Result<()> {
+    while let Some(p) = parser.next_packet() {
+        let now = Instant::now();
+        if let Some(reply) = servo.on_parsed(p, now) {
+            let due = now + reply.after;
+            while Instant::now() < due {
+                std::hint::spin_loop();
+            }
+            if !reply.bytes.is_empty() {
+                device.write_all(&reply.bytes).context("writing the pseudo-terminal")?;
+            }
+        }
+    }
+    Ok(())
 }
 
 /// A servo has its own processor: the emulator must not compete with the driver it
