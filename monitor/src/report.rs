@@ -44,6 +44,15 @@ pub fn render(s: &Summary) -> String {
         s.ticks,
         s.duration_s
     );
+    faults(&mut o, s);
+    tracking(&mut o, s);
+    traffic(&mut o, s);
+    timing(&mut o, s);
+    o
+}
+
+/// How the run ended: interrupted, a fault, restarts, stalls, a late monitor, what never came.
+fn faults(o: &mut String, s: &Summary) {
     if s.interrupted {
         let _ = writeln!(o, "             INTERRUPTED before the last tick: figures cover what ran");
     }
@@ -88,6 +97,10 @@ pub fn render(s: &Summary) -> String {
     if let Some(why) = &s.incomplete {
         let _ = writeln!(o, "             INCOMPLETE: {why}; figures cover what ran");
     }
+}
+
+/// The trigger and the tracking: events, settling, the error after 2·Tc, θ̂, the paper's figures.
+fn tracking(o: &mut String, s: &Summary) {
     let i = &s.inter_event_s;
     let _ = writeln!(
         o,
@@ -159,6 +172,10 @@ pub fn render(s: &Summary) -> String {
         );
         let _ = writeln!(o, "             (the paper gives neither its integrator, its step nor its fixed threshold m, so its counts are a reference, not a target)");
     }
+}
+
+/// What each service carried, the bus and the link.
+fn traffic(o: &mut String, s: &Summary) {
     if let Some(sv) = &s.services {
         let _ = writeln!(o, "traffic      service     sent   received   lost  stale      bytes");
         for (name, c) in [("state", sv.state), ("command", sv.command), ("actuation", sv.actuation)] {
@@ -223,6 +240,10 @@ pub fn render(s: &Summary) -> String {
             );
         }
     }
+}
+
+/// Latency, jitter and deadlines (realtime).
+fn timing(o: &mut String, s: &Summary) {
     if let Some(rt) = &s.realtime {
         let p = |x: &crate::traffic::Percentiles| {
             format!(
@@ -238,7 +259,6 @@ pub fn render(s: &Summary) -> String {
         let _ = writeln!(o, "tick jitter  {}", p(&rt.tick_jitter_us));
         let _ = writeln!(o, "deadlines    {} missed", rt.missed_deadlines);
     }
-    o
 }
 
 #[cfg(test)]
