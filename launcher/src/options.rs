@@ -49,8 +49,8 @@ pub struct RunArgs {
     #[arg(long, default_value = "auto", value_name = "CPUS")]
     pub pin: String,
     /// Realtime: plant, controller and gate under SCHED_FIFO priorities P, P+1, P+2 (P in
-    /// 1-97), `auto` (50 when permitted, else none) or `none`; the monitor stays
-    /// SCHED_OTHER, off the loop
+    /// 1-97), `auto` (50 when permitted, else none) or `none`; a split run's bridge at
+    /// P-1 (at least 1), the monitor SCHED_OTHER, both off the loop's CPU
     #[arg(long, default_value = "auto", value_name = "P")]
     pub rt_priority: String,
     /// Realtime: the loop's CPUs enter no idle state slower than US µs to leave (0: they

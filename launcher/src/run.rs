@@ -73,13 +73,16 @@ impl Children {
     }
 
     /// Priorities rise along the pipeline (plant < controller < gate): each stage
-    /// preempts the one that fed it. The monitor and the bridge stay off the loop.
+    /// preempts the one that fed it. The monitor and the bridge stay off the loop's CPU;
+    /// the bridge carries the loop across hosts, so it runs at SCHED_FIFO one below the
+    /// plant (a busy SCHED_OTHER process beside it cannot starve the link into a stall).
     fn place(&self, process: &str) -> Placement {
         let rt = |offset| self.plan.rt.map(|p| p + offset);
         match process {
             NODE_PLANT => Placement { fifo: rt(0), ..self.plan.loop_place.clone() },
             NODE_CONTROLLER => Placement { fifo: rt(1), ..self.plan.loop_place.clone() },
             NODE_GATE => Placement { fifo: rt(2), ..self.plan.loop_place.clone() },
+            NODE_BRIDGE => Placement { fifo: rt(-1).map(|p| p.max(1)), ..self.plan.monitor_place.clone() },
             _ => self.plan.monitor_place.clone(),
         }
     }
@@ -111,7 +114,7 @@ impl Children {
                 cmd.args([flag, v]);
             }
         }
-        self.plan.monitor_place.apply(&mut cmd);
+        self.place(NODE_BRIDGE).apply(&mut cmd);
         let child = cmd.spawn().map_err(|e| anyhow::anyhow!("starting the bridge: {e}"))?;
         self.running.insert(NODE_BRIDGE, child);
         // Its node up before the others start, so the plant's wait cannot pass before
