@@ -404,6 +404,7 @@ pub fn recover(dir: &Path, scenario: &protocol::Scenario) -> Result<Recovered, R
     for row in csv::Reader::from_path(&trace_path).map_err(csv_err(trace_path.clone()))?.deserialize() {
         let r: TickRecord = row.map_err(csv_err(trace_path.clone()))?;
         stats.record_tick(r.t_s, r.z1_rad, r.theta_hat);
+        stats.record_psi(r.psi_nm);
         last = Some(r);
     }
     let events_path = dir.join(EVENTS_CSV);

@@ -150,6 +150,13 @@ fn tracking(o: &mut String, s: &Summary) {
         opt(t.max, 1.0, 4),
         opt(t.last, 1.0, 4)
     );
+    if let Some(sat) = s.saturation {
+        let _ = writeln!(
+            o,
+            "saturation   ψ beyond ±{} N·m (safety.torque_limit_nm) on {} of {} ticks: the actuator held the limit",
+            sat.limit_nm, sat.saturated_ticks, s.ticks
+        );
+    }
     if let Some(f) = s.final_state {
         let _ = writeln!(o, "final state  x1 = {:.6} rad, x2 = {:.6} rad/s", f.x1_rad, f.x2_rad_s);
     }

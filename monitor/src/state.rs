@@ -232,6 +232,7 @@ impl MonitorState {
             self.odd.commands_rejected += 1;
         } else {
             self.stats.record_tick(c.t_s, c.z1_rad, c.theta_hat);
+            self.stats.record_psi(c.psi_nm);
         }
         self.last_t_s = c.t_s;
         self.last_z1 = c.z1_rad;

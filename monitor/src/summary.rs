@@ -112,6 +112,9 @@ pub struct Summary {
     /// reached it, while the plant's stamps show it published on time (realtime clock).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub monitor_late: Vec<MonitorLate>,
+    /// The actuator's saturation, when the scenario sets `safety.torque_limit_nm`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub saturation: Option<Saturation>,
     /// The device bus of a plant that has one (the Dynamixel backend), as it last reported.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bus: Option<protocol::messages::PlantBus>,
@@ -120,6 +123,16 @@ pub struct Summary {
     /// `protocol::messages::LINK_CHANNELS`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub link: Option<protocol::messages::BridgeTraffic>,
+}
+
+/// How often the control signal lay beyond the actuator's torque limit.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Saturation {
+    /// `safety.torque_limit_nm`, N·m.
+    pub limit_nm: f64,
+    /// Ticks whose ψ lay beyond ±limit: the gate decided on, and the actuator held, the
+    /// limit instead.
+    pub saturated_ticks: u64,
 }
 
 /// A stretch in which the plant published no state for longer than `safety.stall_s`.
@@ -232,6 +245,8 @@ pub struct RunStats {
     interval_max: u64,
     interval_sum: u64,
     max_abs_u: f64,
+    torque_limit_nm: Option<f64>,
+    saturated: u64,
 }
 
 impl RunStats {
@@ -258,6 +273,15 @@ impl RunStats {
             interval_max: 0,
             interval_sum: 0,
             max_abs_u: 0.0,
+            torque_limit_nm: s.safety().torque_limit_nm,
+            saturated: 0,
+        }
+    }
+
+    /// One tick's control signal ψ, N·m: counted when it lies beyond the torque limit.
+    pub fn record_psi(&mut self, psi_nm: f64) {
+        if self.torque_limit_nm.is_some_and(|limit| psi_nm.abs() > limit) {
+            self.saturated += 1;
         }
     }
 
@@ -378,6 +402,7 @@ impl RunStats {
             restarts: Vec::new(),
             plant_stalls: Vec::new(),
             monitor_late: Vec::new(),
+            saturation: self.torque_limit_nm.map(|limit_nm| Saturation { limit_nm, saturated_ticks: self.saturated }),
             bus: None,
             link: None,
         }

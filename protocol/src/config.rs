@@ -26,6 +26,9 @@ pub enum ConfigError {
     /// crate expects: an unknown key, a wrong type.
     #[error("scenario table [{table}]: {message}")]
     Table { table: &'static str, message: String },
+    /// The scenario file is larger than [`MAX_SCENARIO_BYTES`].
+    #[error("scenario file {path} is {bytes} bytes: a scenario is at most {MAX_SCENARIO_BYTES} bytes (1 MiB)")]
+    TooLarge { path: PathBuf, bytes: u64 },
     /// A parameter breaks one of the rules of SPEC §3 or an obvious physical rule.
     #[error("invalid scenario: `{key}` = {value} breaks the rule: {rule}")]
     Invalid {
@@ -324,7 +327,16 @@ impl RawScenario {
     /// Reads a TOML scenario file (unknown keys are an error: a typo must not silently
     /// fall back to a default).
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|cause| ConfigError::Read { path: path.to_owned(), cause })?;
+        use std::io::Read;
+        let read = |cause| ConfigError::Read { path: path.to_owned(), cause };
+        let file = std::fs::File::open(path).map_err(read)?;
+        // Read one byte past the limit, so a file that grows while it is read is caught too.
+        let mut text = String::new();
+        file.take(MAX_SCENARIO_BYTES + 1).read_to_string(&mut text).map_err(read)?;
+        if text.len() as u64 > MAX_SCENARIO_BYTES {
+            let bytes = std::fs::metadata(path).map_or(text.len() as u64, |m| m.len());
+            return Err(ConfigError::TooLarge { path: path.to_owned(), bytes });
+        }
         Self::from_toml(&text).map_err(|message| ConfigError::Parse { path: path.to_owned(), message })
     }
 
@@ -453,55 +465,6 @@ impl RawScenario {
             "the inertia 4/3 m l² must be ≥ 1e-12 kg·m²",
         )?;
 
-        let f = &self.safety;
-        for (key, value) in [
-            ("safety.stall_s", f.stall_s),
-            ("safety.q_limit_rad", f.q_limit_rad),
-            ("safety.q_dot_limit_rad_s", f.q_dot_limit_rad_s),
-        ] {
-            require(value.is_finite() && value > 0.0, key, value, "must be a positive number")?;
-        }
-        require(
-            f.stall_s >= 2.0 * h,
-            "safety.stall_s",
-            f.stall_s,
-            "the stall bound must be at least 2 sample periods",
-        )?;
-        require(f.hold_s.is_finite() && f.hold_s >= 0.0, "safety.hold_s", f.hold_s, "must be ≥ 0 s")?;
-        require(
-            f.restart_wait_s.is_finite() && (0.0..=3600.0).contains(&f.restart_wait_s),
-            "safety.restart_wait_s",
-            f.restart_wait_s,
-            "must be between 0 (no restart) and 3600 s",
-        )?;
-        require(f.safe_torque_nm.is_finite(), "safety.safe_torque_nm", f.safe_torque_nm, "must be a finite number")?;
-        if let Some(limit) = f.torque_limit_nm {
-            require(
-                limit.is_finite() && limit > 0.0,
-                "safety.torque_limit_nm",
-                limit,
-                "must be a positive number (omit it for no limit)",
-            )?;
-            require(
-                f.safe_torque_nm.abs() <= limit,
-                "safety.safe_torque_nm",
-                f.safe_torque_nm,
-                "the safe torque must be within the torque limit",
-            )?;
-        }
-        require(
-            self.initial.q_rad.abs() < f.q_limit_rad,
-            "initial.q_rad",
-            self.initial.q_rad,
-            "the initial angle must be inside safety.q_limit_rad",
-        )?;
-        if f.max_rejects == 0 {
-            return Err(ConfigError::Invalid {
-                key: "safety.max_rejects",
-                value: "0".into(),
-                rule: "at least 1 rejected sample before the safe action".into(),
-            });
-        }
 
         let s = &self.simulation;
         if s.rk4_substeps == 0 {
@@ -531,9 +494,107 @@ impl RawScenario {
                 ),
             });
         }
+        self.validate_safety(h)?;
         Ok(Scenario { raw: self, ticks: ticks_f as u64 })
     }
+
+    /// The `[safety]` rules: every bound positive, finite and within its documented
+    /// maximum, the run's start inside the limits it is held to.
+    fn validate_safety(&self, h: f64) -> Result<(), ConfigError> {
+        let f = &self.safety;
+        for (key, value) in [
+            ("safety.stall_s", f.stall_s),
+            ("safety.q_limit_rad", f.q_limit_rad),
+            ("safety.q_dot_limit_rad_s", f.q_dot_limit_rad_s),
+        ] {
+            require(value.is_finite() && value > 0.0, key, value, "must be a positive number")?;
+        }
+        require(f.stall_s >= 2.0 * h, "safety.stall_s", f.stall_s, "the stall bound must be at least 2 sample periods")?;
+        let max_stall = MAX_STALL_S.max(10.0 * h);
+        require(
+            f.stall_s <= max_stall,
+            "safety.stall_s",
+            f.stall_s,
+            &format!("the stall bound is at most {max_stall} s (1 s, or 10 sample periods when longer): a longer silence is not a control loop"),
+        )?;
+        require(f.hold_s.is_finite() && f.hold_s >= 0.0, "safety.hold_s", f.hold_s, "must be ≥ 0 s")?;
+        require(
+            f.hold_s <= MAX_HOLD_S,
+            "safety.hold_s",
+            f.hold_s,
+            &format!("the last torque is held at most {MAX_HOLD_S} s after a fault before the safe torque"),
+        )?;
+        // The hold must end inside the run. The stall bound is not held to the run: the
+        // default 20 ms must not refuse a 10-tick run; its maximum bounds it instead.
+        let duration = self.simulation.duration_s;
+        require(
+            f.hold_s <= duration,
+            "safety.hold_s",
+            f.hold_s,
+            &format!("must be within the run (simulation.duration_s = {duration} s)"),
+        )?;
+        require(
+            f.restart_wait_s.is_finite() && (0.0..=3600.0).contains(&f.restart_wait_s),
+            "safety.restart_wait_s",
+            f.restart_wait_s,
+            "must be between 0 (no restart) and 3600 s",
+        )?;
+        require(f.safe_torque_nm.is_finite(), "safety.safe_torque_nm", f.safe_torque_nm, "must be a finite number")?;
+        if let Some(limit) = f.torque_limit_nm {
+            let (lo, hi) = TORQUE_LIMIT_RANGE_NM;
+            require(
+                limit.is_finite() && limit > 0.0,
+                "safety.torque_limit_nm",
+                limit,
+                "must be a positive number (omit it for no limit)",
+            )?;
+            require(
+                (lo..=hi).contains(&limit),
+                "safety.torque_limit_nm",
+                limit,
+                &format!("must be within [{lo:e}, {hi:e}] N·m (omit it for no limit)"),
+            )?;
+            require(
+                f.safe_torque_nm.abs() <= limit,
+                "safety.safe_torque_nm",
+                f.safe_torque_nm,
+                "the safe torque must be within the torque limit",
+            )?;
+        }
+        require(
+            self.initial.q_rad.abs() < f.q_limit_rad,
+            "initial.q_rad",
+            self.initial.q_rad,
+            "the initial angle must be inside safety.q_limit_rad",
+        )?;
+        require(
+            self.initial.q_dot_rad_s.abs() < f.q_dot_limit_rad_s,
+            "initial.q_dot_rad_s",
+            self.initial.q_dot_rad_s,
+            "the initial velocity must be inside safety.q_dot_limit_rad_s",
+        )?;
+        if f.max_rejects == 0 {
+            return Err(ConfigError::Invalid {
+                key: "safety.max_rejects",
+                value: "0".into(),
+                rule: "at least 1 rejected sample before the safe action".into(),
+            });
+        }
+        Ok(())
+    }
 }
+
+/// The largest scenario file read: 1 MiB (the shipped ones are a few kB).
+pub const MAX_SCENARIO_BYTES: u64 = 1 << 20;
+
+/// The longest stall bound, s, for sample periods up to 0.1 s (longer periods allow 10 of them).
+pub const MAX_STALL_S: f64 = 1.0;
+
+/// The longest the last torque is held after a fault, s.
+pub const MAX_HOLD_S: f64 = 1.0;
+
+/// The torque limits accepted, N·m: from a micro servo to a large industrial joint.
+pub const TORQUE_LIMIT_RANGE_NM: (f64, f64) = (1e-3, 1e5);
 
 /// The most ticks a run may have: 1e8 (28 hours at 1 kHz), so counts and times stay
 /// exact in f64 and a typo in a duration cannot start a run of years.
@@ -745,11 +806,51 @@ mod tests {
             ("[safety]\nmax_rejects = 0", "safety.max_rejects", "at least 1"),
             ("[safety]\nrestart_wait_s = -1.0", "safety.restart_wait_s", "between 0"),
             ("[initial]\nq_rad = 7.0", "initial.q_rad", "inside safety.q_limit_rad"),
+            ("[initial]\nq_dot_rad_s = 150.0", "initial.q_dot_rad_s", "inside safety.q_dot_limit_rad_s"),
+            ("[initial]\nq_dot_rad_s = -100.0", "initial.q_dot_rad_s", "inside safety.q_dot_limit_rad_s"),
+            ("[safety]\nstall_s = 1e9", "safety.stall_s", "at most 1 s"),
+            ("[safety]\nstall_s = 1.5", "safety.stall_s", "at most 1 s"),
+            ("[safety]\nhold_s = 1e9", "safety.hold_s", "at most 1 s"),
+            ("[safety]\nhold_s = 0.5\n[simulation]\nduration_s = 0.2", "safety.hold_s", "within the run"),
+            ("[safety]\ntorque_limit_nm = 1e-300", "safety.torque_limit_nm", "within [1e-3, 1e5]"),
+            ("[safety]\ntorque_limit_nm = 1e6", "safety.torque_limit_nm", "within [1e-3, 1e5]"),
         ] {
             let msg = raw_err_message(toml);
             assert!(msg.contains(key) && msg.contains(rule), "{toml:?}: {msg}");
         }
-        // The paper's own values stay accepted.
+        // The paper's own values stay accepted, and each bound's edge with them.
         assert!(RawScenario::from_toml("name = \"paper\"").unwrap().validate().is_ok());
+        for edge in [
+            "[safety]\nstall_s = 1.0\nhold_s = 1.0",
+            "[safety]\ntorque_limit_nm = 1e-3",
+            "[safety]\ntorque_limit_nm = 1e5",
+            "[initial]\nq_dot_rad_s = 99.9",
+            "[safety]\nstall_s = 20.0\n[simulation]\nsample_period_s = 2.0\nduration_s = 40.0\n[controller]\ntc_s = 20.0",
+        ] {
+            let r = RawScenario::from_toml(edge).unwrap().validate();
+            assert!(r.is_ok(), "{edge:?}: {r:?}");
+        }
+    }
+
+    #[test]
+    fn a_scenario_file_over_a_mebibyte_is_refused_unread() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("big.toml");
+        let mut text = String::from("name = \"big\"\n");
+        while text.len() as u64 <= MAX_SCENARIO_BYTES {
+            text.push_str("# padding padding padding padding padding padding padding padding\n");
+        }
+        std::fs::write(&path, &text).unwrap();
+        match RawScenario::from_file(&path) {
+            Err(e @ ConfigError::TooLarge { .. }) => {
+                let msg = e.to_string();
+                assert!(msg.contains(&text.len().to_string()) && msg.contains("1 MiB"), "{msg}");
+            }
+            other => panic!("a {} byte file: {other:?}", text.len()),
+        }
+        // Just under the limit is read.
+        text.truncate(MAX_SCENARIO_BYTES as usize - 100);
+        std::fs::write(&path, &text).unwrap();
+        assert!(RawScenario::from_file(&path).is_ok());
     }
 }

@@ -63,6 +63,7 @@ pub fn run_delayed(
         // 3. the gate decides
         let d = gate.decide(c.psi_nm);
         stats.record_tick(t, c.z1_rad, c.theta_hat);
+        stats.record_psi(c.psi_nm);
         if d.event {
             stats.record_event(k, d.u_nm);
         }

@@ -2,9 +2,12 @@
 //! scenario they reject is named with the reason, and every scenario they accept runs
 //! without a non-finite value anywhere in the loop. Validation's rules alone do not get
 //! there (this property found arms and gains whose sampled loop diverges inside every
-//! bound), so the check also runs the reference ([`sim::check_finite`]).
+//! bound), so the check also runs the reference ([`sim::check_finite`]). The `[safety]`
+//! keys are drawn too: an accepted scenario's bounds lie inside their documented maxima,
+//! and with a torque limit no torque the gate sends lies beyond it.
 
 use proptest::prelude::*;
+use protocol::config::{MAX_HOLD_S, MAX_STALL_S, TORQUE_LIMIT_RANGE_NM};
 use protocol::RawScenario;
 
 /// A value from a range the rules allow, or one of the values that broke runs before.
@@ -40,6 +43,10 @@ proptest! {
         nu in value(0.0, 1.0),
         r1 in value(1e-3, 5.0),
         zeta in value(1e-3, 10.0),
+        stall in value(1e-3, 3.0),
+        hold in value(0.0, 3.0),
+        limit in prop::option::of(value(1e-4, 2e5)),
+        q_dot_limit in value(1.0, 200.0),
     ) {
         let mut raw = RawScenario::default();
         raw.plant.mass_kg = mass;
@@ -55,7 +62,19 @@ proptest! {
         raw.trigger.nu = nu;
         raw.trigger.r1_nm = r1;
         raw.trigger.r_bar1_nm = r1 / (1.0 - nu.clamp(0.0, 0.99)) + 1.0;
+        raw.safety.stall_s = stall;
+        raw.safety.hold_s = hold;
+        raw.safety.torque_limit_nm = limit;
+        raw.safety.q_dot_limit_rad_s = q_dot_limit;
+        let duration = raw.simulation.duration_s;
         let Ok(scenario) = raw.validate() else { return Ok(()) };
+        let f = scenario.safety();
+        prop_assert!(f.stall_s <= MAX_STALL_S.max(10.0 * h), "stall_s {}", f.stall_s);
+        prop_assert!(f.hold_s <= MAX_HOLD_S && f.hold_s <= duration, "hold_s {}", f.hold_s);
+        prop_assert!(scenario.initial().q_dot_rad_s.abs() < f.q_dot_limit_rad_s);
+        if let Some(l) = f.torque_limit_nm {
+            prop_assert!((TORQUE_LIMIT_RANGE_NM.0..=TORQUE_LIMIT_RANGE_NM.1).contains(&l), "torque limit {l}");
+        }
         match sim::check_finite(&scenario) {
             Err(e) => {
                 // The tick it names really is the first non-finite one.
@@ -73,13 +92,20 @@ proptest! {
             }
             Ok(()) => {
                 let mut bad = None;
-                sim::run(&scenario, |r| {
+                let (mut beyond_limit, mut saturated) = (0u64, 0u64);
+                let summary = sim::run(&scenario, |r| {
                     let values = [r.x1_rad, r.x2_rad_s, r.psi_nm, r.u_nm, r.theta_hat, r.z1_rad, r.z2_rad_s];
                     if bad.is_none() && values.iter().any(|v| !v.is_finite()) {
                         bad = Some(*r);
                     }
+                    if let Some(l) = f.torque_limit_nm {
+                        beyond_limit += u64::from(r.u_nm.abs() > l);
+                        saturated += u64::from(r.psi_nm.abs() > l);
+                    }
                 });
                 prop_assert!(bad.is_none(), "accepted scenario went non-finite: {}\nat {:?}", scenario.to_toml(), bad);
+                prop_assert_eq!(beyond_limit, 0, "a torque beyond the limit was held");
+                prop_assert_eq!(summary.saturation.map(|s| s.saturated_ticks), f.torque_limit_nm.map(|_| saturated));
             }
         }
     }

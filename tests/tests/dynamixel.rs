@@ -55,7 +55,9 @@ fn a_realtime_run_closes_the_loop_over_the_bus_with_writes_only_on_events() {
     // The law starts saturated (20.7 N·m asked, 10.6 given) and still tracks: |z1| < 2°
     // inside 2·Tc = 6 s (about 1 s on a quiet machine; a loaded one holds the pty path up
     // for tens of ms during the saturated start, which the wider bus budget rides out).
-    assert!(bus.clamped > 0, "the first torques exceed the servo's");
+    // The gate saturates at safety.torque_limit_nm, so it sends the servo's own limit.
+    let sat = s.saturation.expect("the scenario's torque limit is reported");
+    assert!(sat.saturated_ticks > 0, "the first torques exceed the servo's: {sat:?}");
     let t2 = s.settling_time_s.deg2.expect("|z1| reached 2°");
     assert!(t2 < 6.0, "|z1| < 2° only at {t2} s, past 2·Tc");
     assert!(run.outcome.stderr.contains("dxl-emulator: the driver exited (exit status: 0)"), "{}", run.outcome.stderr);

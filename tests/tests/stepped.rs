@@ -6,7 +6,7 @@ const BOUND: Duration = Duration::from_secs(120);
 
 /// The stepped stack's trace and summary must be the `sim` reference's, bit for bit: a
 /// check of the simulated arm, so it always runs the built-in plant (`sim_plant_*`).
-fn equals_reference(tag: &str, config: &str, extra: &[&str]) {
+fn equals_reference(tag: &str, config: &str, extra: &[&str]) -> (tests::Summary, String) {
     let mut args = vec!["--config", config];
     args.extend_from_slice(extra);
     let (expected, expected_trace) = reference(&args).unwrap();
@@ -41,11 +41,41 @@ fn equals_reference(tag: &str, config: &str, extra: &[&str]) {
     assert_eq!(events.len() as u64, expected.events);
     assert!(events.iter().enumerate().all(|(i, e)| e.event_index == i as u64));
     stack.assert_clean();
+    (expected, expected_trace)
 }
 
 #[test]
 fn sim_plant_tc3_equals_the_reference() {
-    equals_reference("steptc3", "config/paper-tc3.toml", &[]);
+    let (s, _) = equals_reference("steptc3", "config/paper-tc3.toml", &[]);
+    assert_eq!(s.saturation, None, "the paper's actuator has no limit");
+}
+
+/// With a torque limit (the XM540 scenario's 10.6 N·m, started at q = 2 rad so ψ lies
+/// beyond it for a while), the stack still equals the reference, the gate sends only
+/// torques the actuator can hold, and the summary counts the saturated ticks.
+#[test]
+fn sim_plant_saturated_at_the_torque_limit_equals_the_reference() {
+    let (s, trace) = equals_reference("stepsat", "config/dynamixel-xm540.toml", &["--duration", "3", "--q0", "2.0"]);
+    let sat = s.saturation.expect("a torque limit is reported");
+    assert_eq!(sat.limit_nm, 10.6);
+    let mut rows = csv::Reader::from_reader(trace.as_bytes());
+    let header = rows.headers().unwrap().clone();
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let (psi, u, event) = (col("psi_nm"), col("u_nm"), col("event"));
+    let (mut beyond, mut pinned_events) = (0, 0);
+    for row in rows.records() {
+        let row = row.unwrap();
+        let (p, u, e): (f64, f64, bool) = (row[psi].parse().unwrap(), row[u].parse().unwrap(), &row[event] == "1");
+        assert!(u.abs() <= 10.6, "u = {u} N·m beyond the limit");
+        if p.abs() > 10.6 {
+            beyond += 1;
+            pinned_events += u64::from(e);
+        }
+    }
+    assert_eq!(sat.saturated_ticks, beyond, "every tick with |ψ| beyond the limit is counted");
+    assert!(beyond > 100, "the scenario saturates: {beyond} ticks");
+    // Pinned at the limit, the gate does not fire every tick: an event changes the actuator.
+    assert!(pinned_events * 10 < beyond, "{pinned_events} events in {beyond} saturated ticks");
 }
 
 #[test]

@@ -1,6 +1,13 @@
 //! The event-triggered mechanism, eq. (34)–(35): the actuator holds u(t) = ψ(t_k) on
 //! [t_k, t_k+1), and a new u is sent only when the error e = ψ − u reaches the threshold.
 //! A pure value with a `decide`; no clock, no I/O.
+//!
+//! Saturation (`safety.torque_limit_nm` = ū; the paper has none): the gate decides on
+//! what the actuator can hold. With sat(ψ) = clamp(ψ, −ū, ū), an event fires when
+//! |sat(ψ) − u| ≥ threshold(u), and the torque sent is sat(ψ). So an event always
+//! changes the actuator, a ψ beyond the limit does not fire every tick, and the threshold
+//! is computed from a torque the actuator really holds. Without a limit sat is the
+//! identity: eq. (34)–(35) as written.
 
 pub mod policy;
 pub mod process;
@@ -44,28 +51,41 @@ pub struct Decision {
     pub event: bool,
     /// The torque held after the decision, N·m.
     pub u_nm: f64,
+    /// Whether ψ lay beyond the torque limit this sample (the gate decided on the limit).
+    pub saturated: bool,
 }
 
 /// The trigger gate: the rule and the value the actuator holds.
 #[derive(Debug, Clone)]
 pub struct Gate {
     rule: Rule,
+    /// The actuator's torque limit ū, N·m (None: no saturation, the paper's case).
+    limit_nm: Option<f64>,
     held_nm: Option<f64>,
     events: u64,
 }
 
 impl Gate {
     pub fn new(scenario: &Scenario) -> Self {
-        Self::with_rule(Rule::from_params(scenario.trigger()))
+        Self::with_rule(Rule::from_params(scenario.trigger())).saturating_at(scenario.safety().torque_limit_nm)
     }
 
     pub fn with_rule(rule: Rule) -> Self {
-        Self { rule, held_nm: None, events: 0 }
+        Self { rule, limit_nm: None, held_nm: None, events: 0 }
     }
 
-    /// Applies the rule to ψ(t). The first sample is always an event (t = 0: the actuator
-    /// holds nothing yet).
+    /// The gate for an actuator that saturates at ±`limit_nm` (None: none).
+    pub fn saturating_at(self, limit_nm: Option<f64>) -> Self {
+        Self { limit_nm, ..self }
+    }
+
+    /// Applies the rule to sat(ψ(t)). The first sample is always an event (t = 0: the
+    /// actuator holds nothing yet).
     pub fn decide(&mut self, psi_nm: f64) -> Decision {
+        let (psi_nm, saturated) = match self.limit_nm {
+            Some(limit) if psi_nm.abs() > limit => (limit.copysign(psi_nm), true),
+            _ => (psi_nm, false),
+        };
         let event = match (self.rule, self.held_nm) {
             (_, None) | (Rule::Periodic, _) => true,
             (rule, Some(u)) => (psi_nm - u).abs() >= rule.threshold_nm(u),
@@ -75,7 +95,7 @@ impl Gate {
             self.events += 1;
         }
         // After the first sample something is always held.
-        Decision { event, u_nm: self.held_nm.unwrap_or(psi_nm) }
+        Decision { event, u_nm: self.held_nm.unwrap_or(psi_nm), saturated }
     }
 
     /// Makes the actuator's torque `u_nm` without an event (the safe action): the rule
@@ -180,5 +200,61 @@ mod tests {
         }
         assert_eq!(g.events(), 1);
         assert_eq!(g.held_nm(), Some(3.0));
+    }
+
+    /// The saturation rule at its edges: the gate decides on sat(ψ) against the clamped
+    /// torque it holds, so an event changes the actuator and ψ beyond the limit is quiet.
+    #[test]
+    fn a_saturated_gate_decides_on_what_the_actuator_holds() {
+        let mut g = Gate::with_rule(RELATIVE).saturating_at(Some(5.0));
+        let d = g.decide(100.0);
+        assert_eq!((d.event, d.u_nm, d.saturated), (true, 5.0, true));
+        // Beyond the limit and growing: unclamped, |200 − 100| ≥ 20.5 would fire; the
+        // actuator already holds 5, so nothing changes and nothing is sent.
+        for psi in [200.0, 1e6, 5.000_000_1] {
+            let d = g.decide(psi);
+            assert_eq!((d.event, d.u_nm, d.saturated), (false, 5.0, true), "ψ = {psi}");
+        }
+        // Exactly at the limit: not saturated, no change.
+        assert_eq!(g.decide(5.0), Decision { event: false, u_nm: 5.0, saturated: false });
+        // The threshold is the held clamped torque's: 0.2·5 + 0.5 = 1.5.
+        assert!(!g.decide(3.500_000_1).event);
+        let d = g.decide(3.5);
+        assert_eq!((d.event, d.u_nm, d.saturated), (true, 3.5, false), "|e| = 1.5 fires (≥)");
+        // To the other side: −100 is held as −5.
+        let d = g.decide(-100.0);
+        assert_eq!((d.event, d.u_nm, d.saturated), (true, -5.0, true));
+        assert_eq!(g.events(), 3);
+    }
+
+    #[test]
+    fn saturated_periodic_and_fixed_rules_send_only_reachable_torques() {
+        let mut p = Gate::with_rule(Rule::Periodic).saturating_at(Some(2.0));
+        for psi in [-3.0, 1.0, 9.0] {
+            assert_eq!(p.decide(psi).u_nm, psi.clamp(-2.0, 2.0));
+        }
+        assert_eq!(p.events(), 3);
+        // A fixed threshold on a ψ pinned beyond the limit fires once, not every tick.
+        let mut f = Gate::with_rule(Rule::Fixed { m_nm: 0.1 }).saturating_at(Some(2.0));
+        for k in 0..1000 {
+            f.decide(50.0 + k as f64);
+        }
+        assert_eq!((f.events(), f.held_nm()), (1, Some(2.0)));
+    }
+
+    /// Without a limit (the paper), sat is the identity: the same decisions bit for bit.
+    #[test]
+    fn no_limit_is_the_papers_rule_bit_for_bit() {
+        let mut plain = Gate::with_rule(RELATIVE);
+        let mut none = Gate::with_rule(RELATIVE).saturating_at(None);
+        let mut wide = Gate::with_rule(RELATIVE).saturating_at(Some(1e5));
+        for k in 0..10_000 {
+            let psi = 30.0 * (k as f64 * 0.013).sin() + (k as f64 * 0.7).cos();
+            let (a, b, c) = (plain.decide(psi), none.decide(psi), wide.decide(psi));
+            assert_eq!(a, b);
+            assert_eq!((a.event, a.u_nm.to_bits()), (c.event, c.u_nm.to_bits()));
+            assert!(!a.saturated && !c.saturated);
+        }
+        assert!(plain.events() > 100);
     }
 }
