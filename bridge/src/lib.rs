@@ -33,7 +33,7 @@ use protocol::services::{
     bridge_for, exit_peer_lost, Clock, EVENT_LAST_TICK_DONE, EXIT_FAILED, EXIT_FINISHED, EXIT_INTERRUPTED,
     EXIT_LINK_LOST, GATE_TICK_DONE, LOOP_READER_BUFFER, NODE_BRIDGE, PLANT_STATE_NOTIFY,
 };
-use runtime::peers::{process_exists, NodeTable, StartupCheck};
+use runtime::peers::{NodeTable, Process, StartupCheck};
 use runtime::{termination_requested, Reader, Stack, StackError, Writer};
 use zenoh::Wait;
 
@@ -371,7 +371,7 @@ impl Watch<'_> {
     /// The bridge's exit status, once the run is over here.
     fn until_done(&self) -> Result<i32, BridgeError> {
         let linked = Instant::now();
-        let mut local: Vec<(&str, i32)> = Vec::new();
+        let mut local: Vec<(&str, Process)> = Vec::new();
         let mut locals_gone_at: Option<Instant> = None;
         loop {
             if interrupted(self.stack) {
@@ -392,14 +392,14 @@ impl Watch<'_> {
             if let Some(code) = self.learn_local(&mut local, linked)? {
                 return Ok(code);
             }
-            if let Some((gone, _)) = local.iter().find(|(_, pid)| !process_exists(*pid)) {
+            if let Some((gone, _)) = local.iter().find(|(_, process)| !process.alive()) {
                 if !ended {
                     // A process here that left before the end: the far side must not wait.
                     eprintln!("bridge: the {gone} on this host left before the end of the run: stopping the link");
                     return Ok(exit_peer_lost(gone));
                 }
             }
-            if ended && !local.is_empty() && local.iter().all(|(_, pid)| !process_exists(*pid)) {
+            if ended && !local.is_empty() && local.iter().all(|(_, process)| !process.alive()) {
                 let since = *locals_gone_at.get_or_insert_with(Instant::now);
                 if self.after_end(since) {
                     return Ok(EXIT_FINISHED);
@@ -415,7 +415,7 @@ impl Watch<'_> {
     }
 
     /// Learns the processes that start after the bridge is ready (the plant, on its host).
-    fn learn_local<'s>(&self, local: &mut Vec<(&'s str, i32)>, linked: Instant) -> Result<Option<i32>, BridgeError>
+    fn learn_local<'s>(&self, local: &mut Vec<(&'s str, Process)>, linked: Instant) -> Result<Option<i32>, BridgeError>
     where
         's: 'static,
     {
@@ -427,7 +427,7 @@ impl Watch<'_> {
         for p in side.local() {
             if !local.iter().any(|(n, _)| n == p) {
                 if let Some(&pid) = nodes.pids(p).first() {
-                    local.push((p, pid));
+                    local.push((p, Process::of(pid)));
                 }
             }
         }

@@ -13,7 +13,7 @@ use protocol::messages::{
 };
 use protocol::services::{Clock, MAX_READER_BUFFER, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_PLANT};
 use runtime::cli::StackArgs;
-use runtime::peers::{process_stopped, Watch, WATCH_EVERY};
+use runtime::peers::{Watch, WATCH_EVERY};
 use runtime::{react, LoopEnd, Reader, Stack};
 
 use crate::records::{RecordError, RunRecorder};
@@ -343,7 +343,7 @@ impl Loop {
         }
         if !got_state && !r.state.counts().ended {
             let watch = &self.watch;
-            let stopped = || watch.pid(NODE_PLANT).is_some_and(process_stopped);
+            let stopped = || watch.process(NODE_PLANT).is_some_and(|p| p.stopped());
             fx.lines.extend(m.on_silence(r.drain_ns, self.stall_s, stopped));
         }
         // The plant ended the run while the controller was lost: no command end will come.

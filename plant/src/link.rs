@@ -1,6 +1,6 @@
 //! The plant host's ports on the stack, over iceoryx2.
 
-use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -11,7 +11,7 @@ use protocol::services::{
     Clock, EVENT_LAST_TICK_DONE, EVENT_TICK_DONE, GATE_TICK_DONE, LOOP_READER_BUFFER, NODE_CONTROLLER, NODE_GATE,
     NODE_PLANT,
 };
-use runtime::peers::{process_exists, process_stopped, Lost, StartupCheck, Watch, WATCH_EVERY};
+use runtime::peers::{Lost, Process, StartupCheck, Watch, WATCH_EVERY};
 use runtime::{termination_requested, Reader, Stack, StackError, Writer};
 
 use crate::host::{HostError, Intake, Link, Wake};
@@ -236,16 +236,16 @@ impl Link for StackLink {
     }
 
     fn stopped_peer(&self) -> Option<&'static str> {
-        LOOP_PEERS.into_iter().find(|p| self.watch.pid(p).is_some_and(process_stopped))
+        LOOP_PEERS.into_iter().find(|p| self.watch.process(p).is_some_and(|p| p.stopped()))
     }
 
     fn peer_gone(&self, peer: &str) -> bool {
         // Realtime: the intake's watch follows a restarted controller; this one does not.
-        let pid = match (&self.intake, peer) {
-            (Some(intake), NODE_CONTROLLER) => Some(intake.controller_pid.load(Ordering::Acquire)).filter(|&p| p > 0),
-            _ => self.watch.pid(peer),
+        let process = match (&self.intake, peer) {
+            (Some(intake), NODE_CONTROLLER) => *intake.controller.lock().unwrap_or_else(|p| p.into_inner()),
+            _ => self.watch.process(peer),
         };
-        pid.is_some_and(|pid| !process_exists(pid))
+        process.is_some_and(|p| !p.alive())
     }
 
     fn publish_fault(&mut self, fault: PlantFault) -> Result<(), HostError> {
@@ -275,7 +275,8 @@ struct IntakeThread {
     stop: Arc<AtomicBool>,
     lost: Arc<Mutex<Option<Lost>>>,
     /// The watched controller's process id (0 while not known).
-    controller_pid: Arc<AtomicI32>,
+    /// The controller's process as the intake's watch last knew it (a restarted one too).
+    controller: Arc<Mutex<Option<Process>>>,
     handle: Option<std::thread::JoinHandle<Result<(), StackError>>>,
 }
 
@@ -293,10 +294,10 @@ impl IntakeThread {
     fn start(domain: &str, clock: Clock, intake: Intake, restart_controller: bool) -> Result<Self, HostError> {
         let stop = Arc::new(AtomicBool::new(false));
         let lost = Arc::new(Mutex::new(None));
-        let controller_pid = Arc::new(AtomicI32::new(0));
+        let controller = Arc::new(Mutex::new(None));
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let (domain, thread_stop, thread_lost) = (domain.to_owned(), stop.clone(), lost.clone());
-        let thread_pid = controller_pid.clone();
+        let thread_controller = controller.clone();
         let handle = std::thread::Builder::new()
             .name("actuation".into())
             .spawn(move || -> Result<(), StackError> {
@@ -346,12 +347,12 @@ impl IntakeThread {
                         }
                         *thread_lost.lock().unwrap_or_else(|p| p.into_inner()) = Some(l);
                     }
-                    thread_pid.store(watch.pid(NODE_CONTROLLER).unwrap_or(0), Ordering::Release);
+                    *thread_controller.lock().unwrap_or_else(|p| p.into_inner()) = watch.process(NODE_CONTROLLER);
                 }
             })
             .map_err(|e| HostError::Intake(format!("starting the thread: {e}")))?;
         match ready_rx.recv() {
-            Ok(Ok(())) => Ok(Self { stop, lost, controller_pid, handle: Some(handle) }),
+            Ok(Ok(())) => Ok(Self { stop, lost, controller, handle: Some(handle) }),
             Ok(Err(e)) => Err(e.into()),
             Err(_) => Err(HostError::Intake("the thread ended during start-up".into())),
         }

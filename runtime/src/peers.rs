@@ -318,7 +318,7 @@ impl Lister {
 #[derive(Debug, Clone)]
 struct Peer {
     name: &'static str,
-    pid: Option<i32>,
+    process: Option<Process>,
     ended: bool,
     /// A sample of its own reached this process.
     heard: bool,
@@ -332,41 +332,89 @@ pub const WATCH_EVERY: Duration = Duration::from_millis(20);
 /// How often the node list is read while a peer has not been seen yet.
 pub const LIST_EVERY: Duration = Duration::from_millis(200);
 
-/// Whether process `pid` is alive: it exists and is not a zombie. A zombie has died and
-/// waits only for its parent to reap it (a loaded or killed launcher reaps late or
-/// never); `kill(pid, 0)` still answers for it, so its state in `/proc/<pid>/stat` is
-/// read as well.
+/// One process as the kernel knows it: its pid and its start time (clock ticks after
+/// boot, `/proc/<pid>/stat` field 22), taken when the process was first seen. A pid is a
+/// number the kernel gives again once its process is gone; the start time tells the
+/// peer from a newer process under the same number.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Process {
+    pub pid: i32,
+    /// None where `/proc` could not be read when it was seen (the pid alone then).
+    start: Option<u64>,
+}
+
+impl Process {
+    /// Process `pid` as it is now.
+    pub fn of(pid: i32) -> Self {
+        Self { pid, start: proc_stat(pid).map(|s| s.start) }
+    }
+
+    /// Whether it is alive: the pid exists, is not a zombie (a zombie has died and waits
+    /// only for its parent to reap it, late or never; `kill(pid, 0)` still answers for
+    /// it), and is still this process, not a newer one given the same pid.
+    pub fn alive(&self) -> bool {
+        // SAFETY: kill(2) with signal 0 only checks that the process exists.
+        let rc = unsafe { libc::kill(self.pid, 0) };
+        if rc != 0 && std::io::Error::last_os_error().raw_os_error() == Some(libc::ESRCH) {
+            return false;
+        }
+        match proc_stat(self.pid) {
+            Some(now) => !matches!(now.state, 'Z' | 'X') && self.start.is_none_or(|s| s == now.start),
+            // /proc unreadable (another mount namespace): the pid's existence alone.
+            None => true,
+        }
+    }
+
+    /// Whether it is stopped (SIGSTOP, a debugger): state `T` or `t`. A stopped process's
+    /// node stays `Alive`; only its progress tells.
+    pub fn stopped(&self) -> bool {
+        proc_stat(self.pid).is_some_and(|now| matches!(now.state, 'T' | 't') && self.start.is_none_or(|s| s == now.start))
+    }
+}
+
+/// Whether process `pid` is alive now (see [`Process::alive`]); for a pid learned at
+/// this moment. A pid kept for later is a [`Process`], which a reused pid cannot fool.
 pub fn process_exists(pid: i32) -> bool {
-    // SAFETY: kill(2) with signal 0 only checks that the process exists.
-    let rc = unsafe { libc::kill(pid, 0) };
-    let exists = rc == 0 || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH);
-    exists && !matches!(process_state(pid).as_deref(), Some("Z") | Some("X"))
+    Process::of(pid).alive()
 }
 
-/// Whether process `pid` is stopped (SIGSTOP, a debugger): state `T` or `t` in
-/// `/proc/<pid>/stat`. A stopped process's node stays `Alive`; only its progress tells.
+/// Whether process `pid` is stopped now (see [`Process::stopped`]).
 pub fn process_stopped(pid: i32) -> bool {
-    matches!(process_state(pid).as_deref(), Some("T") | Some("t"))
+    Process::of(pid).stopped()
 }
 
-/// The state letter of process `pid` in `/proc/<pid>/stat`, if it can be read.
-fn process_state(pid: i32) -> Option<String> {
+/// What the watch reads of `/proc/<pid>/stat`.
+struct ProcStat {
+    state: char,
+    start: u64,
+}
+
+fn proc_stat(pid: i32) -> Option<ProcStat> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // The state follows the command name, which is in parentheses and may hold spaces.
-    stat.rfind(')').and_then(|i| stat[i + 1..].split_whitespace().next()).map(str::to_owned)
+    // The fields follow the command name, which is in parentheses and may hold spaces:
+    // the state (field 3) first, the start time (field 22) 19 after it.
+    let mut fields = stat[stat.rfind(')')? + 1..].split_whitespace();
+    let state = fields.next()?.chars().next()?;
+    let start = fields.nth(18)?.parse().ok()?;
+    Some(ProcStat { state, start })
 }
 
 impl Watch {
     /// The process id of `peer`, once seen.
     pub fn pid(&self, peer: &str) -> Option<i32> {
-        self.peers.iter().find(|p| p.name == peer).and_then(|p| p.pid)
+        self.process(peer).map(|p| p.pid)
+    }
+
+    /// The process of `peer`, once seen.
+    pub fn process(&self, peer: &str) -> Option<Process> {
+        self.peers.iter().find(|p| p.name == peer).and_then(|p| p.process)
     }
 
     pub fn new(peers: &[&'static str], every: Duration) -> Self {
         Self {
             peers: peers
                 .iter()
-                .map(|&name| Peer { name, pid: None, ended: false, heard: false, beyond_bridge: false })
+                .map(|&name| Peer { name, process: None, ended: false, heard: false, beyond_bridge: false })
                 .collect(),
             every,
             last_check: None,
@@ -398,12 +446,12 @@ impl Watch {
 
     /// Whether the watch knows every peer's process (or has its end marker).
     pub fn all_seen(&self) -> bool {
-        self.peers.iter().all(|p| p.pid.is_some() || p.ended)
+        self.peers.iter().all(|p| p.process.is_some() || p.ended)
     }
 
     /// The peers whose process the watch does not know yet.
     pub fn unseen(&self) -> Vec<&'static str> {
-        self.peers.iter().filter(|p| p.pid.is_none() && !p.ended).map(|p| p.name).collect()
+        self.peers.iter().filter(|p| p.process.is_none() && !p.ended).map(|p| p.name).collect()
     }
 
     /// A peer never seen here, not ended, and gone from `nodes` (itself and any bridge
@@ -415,7 +463,7 @@ impl Watch {
         }
         self.peers
             .iter()
-            .filter(|p| p.pid.is_none() && !p.ended)
+            .filter(|p| p.process.is_none() && !p.ended)
             .find(|p| nodes.state(p.name) != PeerState::Alive && nodes.state(&bridge_for(p.name)) != PeerState::Alive)
             .map(|p| Lost::here(p.name, nodes.state(p.name)))
     }
@@ -434,7 +482,7 @@ impl Watch {
     pub fn forget(&mut self, peer: &str) {
         for p in &mut self.peers {
             if p.name == peer {
-                p.pid = None;
+                p.process = None;
                 p.ended = true;
             }
         }
@@ -445,7 +493,7 @@ impl Watch {
     pub fn rewatch(&mut self, peer: &str) {
         for p in &mut self.peers {
             if p.name == peer {
-                p.pid = None;
+                p.process = None;
                 p.ended = false;
             }
         }
@@ -465,7 +513,7 @@ impl Watch {
             return Ok(None);
         }
         self.last_check = Some(Instant::now());
-        let unseen = self.peers.iter().any(|p| p.pid.is_none() && !p.ended);
+        let unseen = self.peers.iter().any(|p| p.process.is_none() && !p.ended);
         // The list is read off the loop (see [`Lister`]); its answer is taken at a later look.
         let answer = self.lister.as_mut().and_then(|l| {
             let table = l.answers.try_recv().ok()?;
@@ -507,8 +555,8 @@ impl Watch {
             }
         }
         for p in &self.peers {
-            if let (Some(pid), false) = (p.pid, p.ended) {
-                if !process_exists(pid) {
+            if let (Some(process), false) = (p.process, p.ended) {
+                if !process.alive() {
                     if crate::termination_requested() {
                         return Ok(None);
                     }
@@ -527,12 +575,12 @@ impl Watch {
     /// process is watched.
     pub fn learn(&mut self, nodes: &NodeTable) {
         for p in &mut self.peers {
-            if p.pid.is_none() {
-                p.pid = nodes.pids(p.name).first().copied();
+            if p.process.is_none() {
+                p.process = nodes.pids(p.name).first().copied().map(Process::of);
                 p.beyond_bridge = false;
-                if p.pid.is_none() && nodes.state(p.name) == PeerState::Absent {
-                    p.pid = nodes.pids(&bridge_for(p.name)).first().copied();
-                    p.beyond_bridge = p.pid.is_some();
+                if p.process.is_none() && nodes.state(p.name) == PeerState::Absent {
+                    p.process = nodes.pids(&bridge_for(p.name)).first().copied().map(Process::of);
+                    p.beyond_bridge = p.process.is_some();
                 }
             }
         }
@@ -561,11 +609,37 @@ mod tests {
             libc::waitid(libc::P_PID, pid as libc::id_t, &mut info, libc::WEXITED | libc::WNOWAIT)
         };
         assert_eq!(rc, 0);
-        assert_eq!(process_state(pid).as_deref(), Some("Z"));
+        assert_eq!(proc_stat(pid).map(|s| s.state), Some('Z'));
         assert!(!process_exists(pid), "a zombie counted as alive");
         child.wait().unwrap();
         assert!(!process_exists(pid));
         assert!(process_exists(std::process::id() as i32));
+    }
+
+    /// A pid the kernel has given to a newer process is not the peer: the start time
+    /// kept when the peer was seen no longer matches. (The kernel cannot be made to hand
+    /// out a given pid, so the newer process is this one, seen with another start.)
+    #[test]
+    fn a_reused_pid_is_not_the_peer() {
+        let me = Process::of(std::process::id() as i32);
+        let start = me.start.expect("/proc/self/stat has a start time");
+        assert!(me.alive() && !me.stopped());
+        let earlier = Process { start: Some(start.saturating_sub(1)), ..me };
+        assert!(!earlier.alive(), "a process that started at another time took the pid over");
+        // A stopped child is stopped under its own start, not under a stale one.
+        let mut child = std::process::Command::new("sleep").arg("30").spawn().unwrap();
+        let c = Process::of(child.id() as i32);
+        // SAFETY: signals to our own child.
+        unsafe { libc::kill(c.pid, libc::SIGSTOP) };
+        let until = std::time::Instant::now() + Duration::from_secs(10);
+        while !c.stopped() && std::time::Instant::now() < until {
+            std::thread::yield_now();
+        }
+        assert!(c.stopped() && c.alive(), "a stopped child is stopped and alive");
+        assert!(!Process { start: c.start.map(|s| s + 1), ..c }.stopped());
+        child.kill().unwrap();
+        child.wait().unwrap();
+        assert!(!c.alive(), "a reaped child is gone");
     }
 
     /// The table's ports are the ones the check looks at: a controller that has opened
