@@ -5,6 +5,7 @@
 //! gate's events ([`RunStats::record_event`]) in any interleaving that keeps each stream
 //! in tick order, and [`RunStats::summary`] gives the [`Summary`] both write as JSON.
 
+pub mod cause;
 pub mod join;
 pub mod process;
 pub mod records;

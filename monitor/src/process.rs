@@ -115,6 +115,8 @@ struct Readers {
     actuation: Reader<GateActuation>,
     bus_last: Option<PlantBus>,
     link_last: Option<protocol::messages::BridgeTraffic>,
+    /// When the plant's fault record arrived, CLOCK_MONOTONIC ns.
+    fault_seen_ns: Option<u64>,
     /// Command writers the reader had taken before the controller was lost.
 
     /// When the last drain started (CLOCK_MONOTONIC ns): silences are measured between
@@ -166,6 +168,7 @@ impl Readers {
             self.link_last = Some(l);
         }
         while let Some(f) = self.fault.as_mut().map(Reader::take).transpose()?.flatten() {
+            self.fault_seen_ns.get_or_insert_with(monotonic_ns);
             m.on_fault(&f, fx);
         }
         self.drain_ns = monotonic_ns();
@@ -252,8 +255,10 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         actuation: stack.reader(MAX_READER_BUFFER)?,
         bus_last: None,
         link_last: None,
+        fault_seen_ns: None,
         drain_ns: 0,
     };
+    let started_ns = monotonic_ns();
     let records = match &args.out {
         Some(dir) => Some(
             Records::start(dir, scenario.h_s())
@@ -288,6 +293,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     carry_out(fx, &mut lp.watch, &mut r, records.as_ref());
     summary.services = Some(r.services(plant_received, &odd));
     r.close(&mut summary, end);
+    crate::cause::settle(&mut summary, witnesses(args.out.as_deref(), &end, r.fault_seen_ns, started_ns));
     if let Some(w) = records {
         w.finish(&summary).context("writing the records in --out")?;
     }
@@ -303,6 +309,26 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         (LoopEnd::Finished, Some(kind)) => LoopEnd::Fault(kind),
         (end, _) => end,
     })
+}
+
+/// What the monitor knows of the run's cause besides its summary. The launcher's account
+/// of a death is in the records directory; after a lost peer it may come a moment after
+/// the monitor's own watch saw the loss, so the monitor waits for it briefly. One from
+/// before this monitor started is a past run's.
+fn witnesses(out: Option<&Path>, end: &LoopEnd, fault_seen_ns: Option<u64>, started_ns: u64) -> crate::cause::Witnesses {
+    let lost = match end {
+        LoopEnd::PeerLost(l) => {
+            let words = l.to_string();
+            let how = words.strip_prefix(&format!("the {} ", l.peer)).unwrap_or(&words).to_owned();
+            Some((l.peer.to_owned(), how))
+        }
+        _ => None,
+    };
+    let wait = if lost.is_some() { Duration::from_millis(500) } else { Duration::ZERO };
+    let launcher = out
+        .and_then(|dir| crate::cause::LauncherCause::read(dir, wait))
+        .filter(|l| l.seen_ns >= started_ns);
+    crate::cause::Witnesses { fault_seen_ns, launcher, lost }
 }
 
 /// The monitor loop's own state: the peer watch and the live line.

@@ -34,6 +34,12 @@ fn opt(v: Option<f64>, scale: f64, digits: usize) -> String {
 /// The trigger and tracking part of the report (the monitor adds traffic and timing).
 pub fn render(s: &Summary) -> String {
     let mut o = String::new();
+    if let Some(c) = &s.cause {
+        let _ = writeln!(o, "CAUSE        {} (seen by the {})", c.words(), c.seen_by);
+        for then in &c.then {
+            let _ = writeln!(o, "             then, because of it: {then}");
+        }
+    }
     let _ = writeln!(
         o,
         "scenario     {} (rule {}, Tc = {} s, h = {} ms, {} ticks = {:.3} s)",

@@ -96,6 +96,11 @@ pub struct Summary {
     /// (null for a complete or an interrupted run).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub incomplete: Option<String>,
+    /// The run's cause: the first fault, which process and how, in the words the report's
+    /// first line and the launcher's last line use (monitor only; absent for a complete
+    /// or a user-interrupted run).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cause: Option<Cause>,
     /// The fault the plant stopped the run on (monitor only; null when none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fault: Option<FaultSummary>,
@@ -123,6 +128,46 @@ pub struct Summary {
     /// `protocol::messages::LINK_CHANNELS`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub link: Option<protocol::messages::BridgeTraffic>,
+}
+
+/// Why a run stopped before its end: the first fault. What the other processes did
+/// because of it are its consequences, not causes of their own.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Cause {
+    /// The process at fault: `plant`, `controller`, `gate`, `monitor`, `bridge`.
+    pub process: String,
+    /// What happened to it, after its name: `died (killed by signal 9 (KILL))`,
+    /// `stalled: no progress for 22.4 ms (its process was stopped)`, `left the run without
+    /// its end-of-run marker`, …
+    pub how: String,
+    /// Who saw it: `launcher` (it reaped the process), `plant` (its fault record),
+    /// `monitor` (its own watch).
+    pub seen_by: String,
+    /// What followed from it (a process that left because of it), in words.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub then: Vec<String>,
+}
+
+impl Cause {
+    /// The cause in one phrase: "the controller died (killed by signal 9 (KILL))".
+    pub fn words(&self) -> String {
+        format!("the {} {}", self.process, self.how)
+    }
+
+    /// The cause a plant's fault record names.
+    pub fn of_fault(f: &FaultSummary) -> Self {
+        let how = match f.kind.as_str() {
+            "peer-died" => "died without its end-of-run marker".to_owned(),
+            "peer-left" => "left the run without its end-of-run marker".to_owned(),
+            "peer-stalled" => format!("stalled: no progress for {:.1} ms", f.detected_after_ms),
+            "state-out-of-limits" => format!("joint left its limits at tick {}", f.tick),
+            "driver-failed" => "driver failed".to_owned(),
+            other => format!("fault {other}"),
+        };
+        // The plant's own fault (its joint, its driver) is the plant's.
+        let process = if f.process == "controller or gate" { "loop (controller or gate)".into() } else { f.process.clone() };
+        Self { process, how, seen_by: "plant".into(), then: Vec::new() }
+    }
 }
 
 /// How often the control signal lay beyond the actuator's torque limit.
@@ -398,6 +443,7 @@ impl RunStats {
             realtime: None,
             interrupted: false,
             incomplete: None,
+            cause: None,
             fault: None,
             restarts: Vec::new(),
             plant_stalls: Vec::new(),

@@ -16,10 +16,11 @@ const BOUND: Duration = Duration::from_secs(60);
 ///
 /// Bytes written to a pseudo-terminal still cross a kernel worker at SCHED_OTHER, which a
 /// real bus does not have, so the driver gets a wider bus budget than the scenario's 1 ms × 3
-/// attempts: 10 ms × 5 attempts (52 ms with the transfer times, inside the 100 ms Bus
-/// Watchdog). A 40 ms hold-up of the pty path on a loaded CI machine once used up the
-/// scenario's 4 ms budget and ended a run on a "dead bus" 1 300 reads early.
-const DRIVER_ARGS: &str = "--reply-timeout-ms 10 --retries 4";
+/// attempts: 20 ms × 8 attempts. Each attempt is a packet, which feeds the 100 ms Bus
+/// Watchdog, so the budget may exceed it. Beside a CPU hog on each core the pty path was
+/// held up for 50-70 ms at a time; the scenario's 4 ms budget, and later 10 ms × 5, ended
+/// runs on a "dead bus" that was only a slow kernel worker.
+const DRIVER_ARGS: &str = "--reply-timeout-ms 20 --retries 7";
 
 fn servo_stack(tag: &str, emulator_args: &str, seconds: &str) -> Stack {
     Stack::new(tag).unwrap().plant(dynamixel_plant_cmd(emulator_args, DRIVER_ARGS).unwrap()).args([
@@ -88,17 +89,22 @@ fn a_dead_bus_is_a_fault_and_the_watchdog_stops_the_servo() {
     let run = stack.run(BOUND).unwrap();
     run.outcome.expect_code(1, "a run whose bus died");
     let err = &run.outcome.stderr;
-    assert!(err.contains("no valid reply after 5 attempts"), "{err}");
+    assert!(err.contains("no valid reply after 8 attempts"), "{err}");
     assert!(err.contains("the Bus Watchdog stopped the servo"), "{err}");
     let s = run.summary.expect("summary");
     let f = s.fault.expect("the fault record");
     assert_eq!((f.kind.as_str(), f.process.as_str()), ("driver-failed", "plant"));
     // The emulator counts the read packets it answers: a read retried on a loaded machine
-    // (late past its bound) uses one more, so the silence begins that many ticks sooner.
-    // The dead bus's own read took 4 retries (5 attempts).
+    // (late past its bound) uses one more, so the silence begins up to that many ticks
+    // sooner (a retried Goal Current write uses no read packet, and the count of retries
+    // does not say which were reads). The dead bus's own read took 7 retries (8 attempts).
     let bus = s.bus.expect("the plant's bus report");
-    let retried_before = bus.retries.saturating_sub(4);
-    assert!((1495..1500).contains(&(f.tick + retried_before)), "at tick {}, {bus:?}", f.tick);
+    let retried_before = bus.retries.saturating_sub(7);
+    assert!(
+        f.tick < 1500 && f.tick + retried_before >= 1495,
+        "at tick {}, {retried_before} retries before the dead read, {bus:?}",
+        f.tick
+    );
     stack.assert_clean();
 }
 
