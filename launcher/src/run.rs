@@ -151,6 +151,19 @@ impl Children {
         done
     }
 
+    /// Writes down a death that is the run's cause, for the monitor's records (before the
+    /// others are stopped, so the monitor reads it when it ends on that stop).
+    fn write_cause(&self, process: &'static str, end: Ended) {
+        let cause = monitor::cause::LauncherCause {
+            process: process.to_owned(),
+            how: format!("died ({end})"),
+            seen_ns: protocol::messages::monotonic_ns(),
+        };
+        if let Err(e) = cause.write(&self.plan.out) {
+            eprintln!("arm run: writing the cause into {}: {e}", self.plan.out.display());
+        }
+    }
+
     fn signal_all(&self, signal: i32) {
         // The monitor first: once its signal is queued, a peer that leaves for the same
         // stop is no loss to it, and its report says INTERRUPTED.
@@ -200,6 +213,8 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
         }
     };
     std::fs::create_dir_all(&plan.out).map_err(|e| anyhow::anyhow!("--out {}: {e}", plan.out.display()))?;
+    // A past run's account in the same directory is not this run's.
+    let _ = std::fs::remove_file(plan.out.join(monitor::cause::LAUNCHER_CAUSE_FILE));
     let _idle = match plan.cpu_latency_us {
         Some(us) => Some(
             IdleHold::take(&plan.loop_cpus, us)
@@ -286,6 +301,9 @@ fn watch(children: &mut Children, sup: &mut Supervisor, signals: &Signals) {
             if let Some(w) = words {
                 eprintln!("arm run: {w}");
             }
+            if let Some((process, end)) = sup.take_death() {
+                children.write_cause(process, end);
+            }
             match action {
                 Action::Continue => {}
                 Action::Restart => {
@@ -365,15 +383,30 @@ fn finish(plan: &Plan, sup: &Supervisor, side: Option<&str>) -> anyhow::Result<i
         }
     }
     let outcome = sup.outcome();
+    // The cause in the monitor's words, where its summary is on this host.
+    let cause = here(side, NODE_MONITOR)
+        .then(|| std::fs::read_to_string(plan.out.join("summary.json")).ok())
+        .flatten()
+        .and_then(|text| serde_json::from_str::<monitor::Summary>(&text).ok())
+        .and_then(|s| s.cause)
+        .map(|c| c.words());
+    let said = |fallback: String| cause.clone().unwrap_or(fallback);
     match &outcome {
-        Outcome::Failed(_) => {}
-        Outcome::Fault(_) => eprintln!(
-            "arm run: run stopped on a FAULT (see the plant's message and the monitor's report); records in {out}"
-        ),
-        Outcome::LinkLost => eprintln!("arm run: run stopped: the link to the far host was lost; records in {out}"),
-        Outcome::Incomplete(p) => {
-            eprintln!("arm run: run INCOMPLETE: the {p} left the run without its end-of-run marker; records in {out}")
+        Outcome::Failed(name) => {
+            eprintln!("arm run: run stopped: {}; records in {out}", said(format!("the {name} failed (its message is above)")))
         }
+        Outcome::Fault(name) => eprintln!(
+            "arm run: run stopped on a FAULT: {}; records in {out}",
+            said(format!("the {name} reported it (see its message and the monitor's report)"))
+        ),
+        Outcome::LinkLost => eprintln!(
+            "arm run: run stopped: {}; records in {out}",
+            said("the link to the far host was lost".into())
+        ),
+        Outcome::Incomplete(p) => eprintln!(
+            "arm run: run INCOMPLETE: {}; records in {out}",
+            said(format!("the {p} left the run without its end-of-run marker"))
+        ),
         Outcome::Interrupted => {}
         Outcome::Complete { restarts } => {
             if *restarts > 0 {

@@ -34,10 +34,6 @@ impl Ended {
             Ended::Code(_) => None,
         }
     }
-
-    fn killed(self) -> bool {
-        matches!(self.signal(), Some(libc::SIGKILL) | Some(libc::SIGTERM))
-    }
 }
 
 impl std::fmt::Display for Ended {
@@ -125,6 +121,8 @@ pub struct Supervisor {
     link_lost: bool,
     /// The run has stopped (a loss, a fault): the reaper's clock runs.
     reaping: bool,
+    /// The process whose death is the run's cause, and how it ended, until taken.
+    death: Option<(&'static str, Ended)>,
 }
 
 impl Supervisor {
@@ -168,6 +166,7 @@ impl Supervisor {
             }
             let words = format!("the controller died ({end}) and --max-restarts {} is used up", self.max_restarts);
             self.failed = Some(name);
+            self.death = Some((name, end));
             return (Action::StopAll, Some(words));
         }
         if rc == EXIT_LINK_LOST {
@@ -205,13 +204,15 @@ impl Supervisor {
         if rc == 0 {
             return (Action::Continue, None);
         }
-        if self.reaping && reaped_late && end.killed() {
+        // Once the reaper has signalled, however a process ends is the reaper's doing.
+        if self.reaping && reaped_late {
             return (
                 Action::Continue,
                 Some(format!("{name} did not end by itself after the run stopped: the launcher stopped it")),
             );
         }
         self.failed = Some(name);
+        self.death = Some((name, end));
         if name == NODE_BRIDGE {
             // The processes it stood for are gone with it: the ones here notice by
             // themselves, fail safe and record why.
@@ -219,6 +220,12 @@ impl Supervisor {
                 .reap(format!("the bridge died ({end}): this host's processes lose the far side and fail safe"));
         }
         (Action::StopAll, Some(format!("{name} died ({end}): stopping the others")))
+    }
+
+    /// The death that has just become the run's cause (once): the launcher writes it
+    /// down for the monitor before it stops the others.
+    pub fn take_death(&mut self) -> Option<(&'static str, Ended)> {
+        self.death.take()
     }
 
     /// A controller that crashed (not one that stopped for a peer, a fault or a signal
@@ -301,9 +308,27 @@ mod tests {
         let (a, words) = s.on_exit(NODE_GATE, Ended::Signal(9), false);
         assert_eq!(a, Action::StopAll);
         assert_eq!(words.as_deref(), Some("gate died (killed by signal 9 (KILL)): stopping the others"));
+        assert_eq!(s.take_death(), Some((NODE_GATE, Ended::Signal(9))));
+        assert_eq!(s.take_death(), None, "written down once");
         // What the others do after that is no second cause.
         assert_eq!(s.on_exit(NODE_PLANT, Ended::Code(exit_peer_lost(NODE_GATE)), false), (Action::Continue, None));
         assert_eq!(s.outcome(), Outcome::Failed(NODE_GATE));
+        assert_eq!(s.take_death(), None);
+    }
+
+    /// SIGSTOP of the gate: the plant's fault stops the run, the reaper stops the rest,
+    /// and a monitor that then ends on the reaper's signal (exit 130, or killed by INT)
+    /// is the reaper's doing, not a death.
+    #[test]
+    fn whatever_ends_after_the_reaper_signalled_is_the_reapers_doing() {
+        for end in [Ended::Code(EXIT_INTERRUPTED), Ended::Signal(libc::SIGINT), Ended::Signal(libc::SIGKILL)] {
+            let mut s = Supervisor::new(false, 3);
+            assert_eq!(s.on_exit(NODE_PLANT, Ended::Code(EXIT_FAULT), false).0, Action::Reap);
+            let (a, w) = s.on_exit(NODE_MONITOR, end, true);
+            assert_eq!(a, Action::Continue, "{end:?}");
+            assert!(w.unwrap().contains("did not end by itself"), "{end:?}");
+            assert_eq!((s.outcome(), s.take_death()), (Outcome::Fault(NODE_PLANT), None), "{end:?}");
+        }
     }
 
     #[test]

@@ -318,3 +318,55 @@ fn checkpoint_of(line: &str) -> (f64, u64) {
     let tick = after("at tick ").parse().unwrap_or_else(|_| panic!("no tick in {line}"));
     (theta, tick)
 }
+
+/// One cause per run, the same words in `summary.json`, the report's first line and the
+/// launcher's last line: `victim` gets `signal` in a realtime run; the cause names it
+/// and says `how`, seen by `seen_by`. The launcher's stop that follows is no
+/// interruption, and what the others did because of it is no second cause.
+fn one_cause_is_named_everywhere(tag: &str, victim: &str, signal: i32, how: &str, seen_by: &str) {
+    let stack = Stack::new(tag).unwrap().builtin_plant().args(["--duration", "10"]);
+    let mut running = stack.spawn().unwrap();
+    running.wait_for_stderr("monitor: t", BOUND).unwrap();
+    // SAFETY: kill(2) on a process this test's stack started.
+    unsafe { libc::kill(pid_of(&stack, victim), signal) };
+    let out = running.wait(BOUND).unwrap();
+    out.expect_code(1, &format!("launcher after signal {signal} to the {victim}"));
+    let last = out.stderr.lines().rfind(|l| l.starts_with("arm run:")).unwrap_or_default().to_owned();
+    let first = out.stdout.lines().next().unwrap_or_default().to_owned();
+    let run = stack.finish(out);
+    let s = run.summary.expect("summary.json");
+    let c = s.cause.as_ref().unwrap_or_else(|| panic!("no cause in summary.json: {s:?}\n{}", run.outcome.stderr));
+    assert_eq!((c.process.as_str(), c.seen_by.as_str()), (victim, seen_by), "{c:?}\n{}", run.outcome.stderr);
+    assert!(c.how.starts_with(how), "{c:?}");
+    assert!(!s.interrupted, "the launcher's stop after the {victim}'s {signal} is no interruption");
+    assert_eq!(s.incomplete, None, "a consequence is not a cause: {c:?}");
+    assert_eq!(first, format!("CAUSE        {} (seen by the {})", c.words(), c.seen_by), "the report's first line");
+    assert!(last.contains(&c.words()), "the launcher's last line: {last}\n{}", run.outcome.stderr);
+    assert!(!run.outcome.stderr.contains("monitor died"), "{}", run.outcome.stderr);
+    stack.assert_clean();
+}
+
+#[test]
+fn a_killed_plant_is_the_named_cause() {
+    one_cause_is_named_everywhere("causep", "plant", libc::SIGKILL, "died (killed by signal 9 (KILL))", "launcher");
+}
+
+#[test]
+fn a_killed_controller_is_the_named_cause() {
+    one_cause_is_named_everywhere("causec", "controller", libc::SIGKILL, "died (killed by signal 9 (KILL))", "launcher");
+}
+
+#[test]
+fn a_killed_gate_is_the_named_cause() {
+    one_cause_is_named_everywhere("causeg", "gate", libc::SIGKILL, "died (killed by signal 9 (KILL))", "launcher");
+}
+
+#[test]
+fn a_stopped_controller_is_the_named_cause() {
+    one_cause_is_named_everywhere("causesc", "controller", libc::SIGSTOP, "stalled: no progress for", "plant");
+}
+
+#[test]
+fn a_stopped_gate_is_the_named_cause() {
+    one_cause_is_named_everywhere("causesg", "gate", libc::SIGSTOP, "stalled: no progress for", "plant");
+}
