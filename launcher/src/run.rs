@@ -151,12 +151,12 @@ impl Children {
         done
     }
 
-    /// Writes down a death that is the run's cause, for the monitor's records (before the
+    /// Writes down an end that is the run's cause, for the monitor's records (before the
     /// others are stopped, so the monitor reads it when it ends on that stop).
-    fn write_cause(&self, process: &'static str, end: Ended) {
+    fn write_cause(&self, process: &'static str, how: String) {
         let cause = monitor::cause::LauncherCause {
             process: process.to_owned(),
-            how: format!("died ({end})"),
+            how,
             seen_ns: protocol::messages::monotonic_ns(),
         };
         if let Err(e) = cause.write(&self.plan.out) {
@@ -301,8 +301,8 @@ fn watch(children: &mut Children, sup: &mut Supervisor, signals: &Signals) {
             if let Some(w) = words {
                 eprintln!("arm run: {w}");
             }
-            if let Some((process, end)) = sup.take_death() {
-                children.write_cause(process, end);
+            if let Some((process, how)) = sup.take_cause() {
+                children.write_cause(process, how);
             }
             match action {
                 Action::Continue => {}

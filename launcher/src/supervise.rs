@@ -121,8 +121,9 @@ pub struct Supervisor {
     link_lost: bool,
     /// The run has stopped (a loss, a fault): the reaper's clock runs.
     reaping: bool,
-    /// The process whose death is the run's cause, and how it ended, until taken.
-    death: Option<(&'static str, Ended)>,
+    /// The process whose end is the run's cause, and how it ended in words (`died
+    /// (killed by signal 9 (KILL))`), until taken.
+    cause: Option<(&'static str, String)>,
 }
 
 impl Supervisor {
@@ -166,10 +167,13 @@ impl Supervisor {
             }
             let words = format!("the controller died ({end}) and --max-restarts {} is used up", self.max_restarts);
             self.failed = Some(name);
-            self.death = Some((name, end));
+            self.cause = Some((name, format!("died ({end})")));
             return (Action::StopAll, Some(words));
         }
         if rc == EXIT_LINK_LOST {
+            if !self.link_lost && self.fault.is_none() {
+                self.cause = Some((name, "lost the link to the far host (its message is above)".into()));
+            }
             self.link_lost = true;
             return self
                 .reap("the bridge lost the far host (its message is above): this host's processes fail safe".into());
@@ -212,7 +216,7 @@ impl Supervisor {
             );
         }
         self.failed = Some(name);
-        self.death = Some((name, end));
+        self.cause = Some((name, format!("died ({end})")));
         if name == NODE_BRIDGE {
             // The processes it stood for are gone with it: the ones here notice by
             // themselves, fail safe and record why.
@@ -222,10 +226,10 @@ impl Supervisor {
         (Action::StopAll, Some(format!("{name} died ({end}): stopping the others")))
     }
 
-    /// The death that has just become the run's cause (once): the launcher writes it
-    /// down for the monitor before it stops the others.
-    pub fn take_death(&mut self) -> Option<(&'static str, Ended)> {
-        self.death.take()
+    /// The end that has just become the run's cause (once): the launcher writes it down
+    /// for the monitor before it stops the others.
+    pub fn take_cause(&mut self) -> Option<(&'static str, String)> {
+        self.cause.take()
     }
 
     /// A controller that crashed (not one that stopped for a peer, a fault or a signal
@@ -308,12 +312,12 @@ mod tests {
         let (a, words) = s.on_exit(NODE_GATE, Ended::Signal(9), false);
         assert_eq!(a, Action::StopAll);
         assert_eq!(words.as_deref(), Some("gate died (killed by signal 9 (KILL)): stopping the others"));
-        assert_eq!(s.take_death(), Some((NODE_GATE, Ended::Signal(9))));
-        assert_eq!(s.take_death(), None, "written down once");
+        assert_eq!(s.take_cause(), Some((NODE_GATE, "died (killed by signal 9 (KILL))".to_owned())));
+        assert_eq!(s.take_cause(), None, "written down once");
         // What the others do after that is no second cause.
         assert_eq!(s.on_exit(NODE_PLANT, Ended::Code(exit_peer_lost(NODE_GATE)), false), (Action::Continue, None));
         assert_eq!(s.outcome(), Outcome::Failed(NODE_GATE));
-        assert_eq!(s.take_death(), None);
+        assert_eq!(s.take_cause(), None);
     }
 
     /// SIGSTOP of the gate: the plant's fault stops the run, the reaper stops the rest,
@@ -327,7 +331,7 @@ mod tests {
             let (a, w) = s.on_exit(NODE_MONITOR, end, true);
             assert_eq!(a, Action::Continue, "{end:?}");
             assert!(w.unwrap().contains("did not end by itself"), "{end:?}");
-            assert_eq!((s.outcome(), s.take_death()), (Outcome::Fault(NODE_PLANT), None), "{end:?}");
+            assert_eq!((s.outcome(), s.take_cause()), (Outcome::Fault(NODE_PLANT), None), "{end:?}");
         }
     }
 
@@ -395,6 +399,7 @@ mod tests {
         assert_eq!(a, Action::Reap);
         assert!(w.unwrap().contains("lost the far host"));
         assert_eq!(s.outcome(), Outcome::LinkLost);
+        assert_eq!(s.take_cause().map(|(p, how)| (p, how.starts_with("lost the link"))), Some((NODE_BRIDGE, true)));
         let mut s = Supervisor::new(false, 3);
         assert_eq!(s.on_exit(NODE_BRIDGE, Ended::Signal(9), false).0, Action::Reap);
         assert_eq!(s.outcome(), Outcome::Failed(NODE_BRIDGE));

@@ -85,7 +85,7 @@ fn write_csv(
     axes: &[Axis],
     results: &[sweep::PointResult],
 ) -> anyhow::Result<std::path::PathBuf> {
-    let mut w = csv::Writer::from_path(&csv_path).with_context(|| format!("creating {}", csv_path.display()))?;
+    let mut w = csv::Writer::from_path(csv_path).with_context(|| format!("creating {}", csv_path.display()))?;
     let mut header: Vec<String> = axes.iter().map(|a| a.param.column().to_owned()).collect();
     header.extend(
         [

@@ -458,7 +458,7 @@ impl Watch {
     /// that would carry it), once the run has begun: `nodes` was read after a sample was
     /// heard (`listed_at`), so a peer missing from it is not one that had yet to start.
     fn gone_unseen(&self, nodes: &NodeTable, listed_at: Instant) -> Option<Lost> {
-        if !self.first_heard.is_some_and(|h| h <= listed_at) {
+        if self.first_heard.is_none_or(|h| h > listed_at) {
             return None;
         }
         self.peers

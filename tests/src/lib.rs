@@ -179,7 +179,7 @@ pub fn pid_of(domain: &str, binary: &str) -> Option<i32> {
 }
 
 /// What a finished process gave back.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Outcome {
     pub status: ExitStatus,
     pub stdout: String,

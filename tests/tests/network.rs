@@ -131,7 +131,12 @@ fn a_killed_far_bridge_ends_both_hosts_at_the_safe_action_and_a_relaunch_works()
     assert!(noticed < Duration::from_secs(2), "the plant's safe action came {noticed:?} after the kill");
     eprintln!("net: far bridge killed → the plant's safe action after {:.1} ms: {fault}", noticed.as_secs_f64() * 1e3);
     let s = b.finish(rb).summary.expect("the monitor wrote what it had");
-    assert!(s.incomplete.as_deref().is_some_and(|w| w.contains("beyond a bridge")), "{:?}", s.incomplete);
+    // The cause is the bridge's death, which its launcher saw; the plant the monitor then
+    // lost beyond it is a consequence.
+    let c = s.cause.expect("the run's cause");
+    assert_eq!((c.process.as_str(), c.seen_by.as_str()), ("bridge", "launcher"), "{c:?}");
+    assert!(c.how.starts_with("died (killed by signal 9"), "{c:?}");
+    assert!(c.then.iter().any(|w| w.contains("beyond a bridge")), "{c:?}");
     a.assert_clean();
     b.assert_clean();
     relaunch_works(&hosts);
@@ -166,7 +171,11 @@ fn a_pulled_link_ends_both_hosts_at_the_safe_action_within_the_lease() {
     assert!(lost_b.contains("500 ms lease"), "{lost_b}");
     ra.expect_code(1, "the plant's host after the link went down");
     rb.expect_code(1, "the controller's host after the link went down");
-    assert!(rb.stderr.contains("the link to the far host was lost"), "{}", rb.stderr);
+    // The cause on the controller's host, in its launcher's last line and its summary.
+    let last = rb.stderr.lines().rfind(|l| l.starts_with("arm run:")).unwrap_or_default().to_owned();
+    assert!(last.contains("the bridge lost the link to the far host"), "{last}\n{}", rb.stderr);
+    let sb = b.finish(rb.clone()).summary.expect("the controller host's summary");
+    assert_eq!(sb.cause.map(|c| (c.process, c.seen_by)), Some(("bridge".into(), "launcher".into())));
     // The lease is 500 ms: past it (and a keep-alive period) the link is closed.
     assert!(bridge_b_knew < Duration::from_secs(3), "the controller's host knew after {bridge_b_knew:?}");
     eprintln!(
