@@ -53,7 +53,15 @@ pub enum Wake {
     TimedOut,
     /// A peer left without its end marker.
     Lost(Lost),
+    /// A loop peer's process was seen stopped (SIGSTOP, a debugger) for
+    /// [`STOPPED_FOR`] while the wait had lasted `for_ns`: the stepped clock's stall.
+    Stalled { process: &'static str, for_ns: u64 },
 }
+
+/// How long a wait for the gate sees a loop peer's process stopped before it calls the
+/// loop stalled. The stepped clock has no deadline, so progress cannot tell a slow gate
+/// from a stopped one; the process's state can.
+pub const STOPPED_FOR: Duration = Duration::from_millis(500);
 
 impl Wake {
     /// How the run ends if a wait returned this: None to go on (ready) or on a timeout,
@@ -61,6 +69,7 @@ impl Wake {
     fn end(self) -> Option<LoopEnd> {
         match self {
             Wake::Ready | Wake::TimedOut => None,
+            Wake::Stalled { .. } => Some(LoopEnd::Fault(FaultKind::PeerStalled)),
             Wake::Interrupted => Some(LoopEnd::Interrupted),
             Wake::Lost(lost) => Some(LoopEnd::PeerLost(lost)),
         }
@@ -712,6 +721,10 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
                 self.fault = Some(lost_fault(lost, k));
                 return Ok(Next::Leave);
             }
+            Wake::Stalled { process, for_ns } => {
+                self.fault = Some(stall_fault(Some(process), k, for_ns, self.safety.stall_s));
+                return Ok(Next::Leave);
+            }
             Wake::Interrupted => return Ok(Next::Return(report(LoopEnd::Interrupted, &self.tally, self.core, None))),
             Wake::TimedOut => {
                 return Err(HostError::TickTimeout { tick: k, timeout_s: self.options.step_timeout.as_secs_f64() })
@@ -743,6 +756,9 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
             // Count the last tick's actuation too: wait (bounded) until the gate has decided it.
             match self.link.wait_tick_done(true, self.options.step_timeout)? {
                 Wake::Lost(lost) => self.fault = Some(lost_fault(lost, n)),
+                Wake::Stalled { process, for_ns } => {
+                    self.fault = Some(stall_fault(Some(process), n, for_ns, self.safety.stall_s))
+                }
                 Wake::Interrupted => return Ok(report(LoopEnd::Interrupted, &self.tally, self.core, None)),
                 Wake::TimedOut => eprintln!(
                     "plant: warning: the gate did not confirm the last tick within {} s",

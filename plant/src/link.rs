@@ -14,7 +14,7 @@ use protocol::services::{
 use runtime::peers::{Lost, Process, StartupCheck, Watch, WATCH_EVERY};
 use runtime::{termination_requested, Reader, Stack, StackError, Writer};
 
-use crate::host::{HostError, Intake, Link, Wake};
+use crate::host::{HostError, Intake, Link, Wake, STOPPED_FOR};
 
 /// The peers whose loss stops the plant: without them no torque reaches the arm.
 const LOOP_PEERS: [&str; 2] = [NODE_CONTROLLER, NODE_GATE];
@@ -147,7 +147,11 @@ impl Link for StackLink {
     }
 
     fn wait_tick_done(&mut self, last_only: bool, timeout: Duration) -> Result<Wake, HostError> {
-        let deadline = Instant::now() + timeout;
+        let started = Instant::now();
+        let deadline = started + timeout;
+        // A loop peer seen stopped, and since when: a slow gate is waited for, a stopped
+        // one is a stall.
+        let mut stopped: Option<(&'static str, Instant)> = None;
         loop {
             let mut done = false;
             self.tick_done
@@ -169,7 +173,16 @@ impl Link for StackLink {
             if let Some(lost) = self.intake.as_ref().and_then(IntakeThread::take_lost) {
                 return Ok(Wake::Lost(lost));
             }
-            if Instant::now() >= deadline {
+            let now = Instant::now();
+            stopped = match (self.stopped_peer(), stopped) {
+                (Some(p), Some((q, since))) if p == q => Some((p, since)),
+                (Some(p), _) => Some((p, now)),
+                (None, _) => None,
+            };
+            if let Some((process, _)) = stopped.filter(|(_, since)| now - *since >= STOPPED_FOR) {
+                return Ok(Wake::Stalled { process, for_ns: (now - started).as_nanos() as u64 });
+            }
+            if now >= deadline {
                 return Ok(Wake::TimedOut);
             }
         }

@@ -324,7 +324,11 @@ fn checkpoint_of(line: &str) -> (f64, u64) {
 /// and says `how`, seen by `seen_by`. The launcher's stop that follows is no
 /// interruption, and what the others did because of it is no second cause.
 fn one_cause_is_named_everywhere(tag: &str, victim: &str, signal: i32, how: &str, seen_by: &str) {
-    let stack = Stack::new(tag).unwrap().builtin_plant().args(["--duration", "10"]);
+    one_cause_in(&["--duration", "10"], tag, victim, signal, how, seen_by);
+}
+
+fn one_cause_in(args: &[&str], tag: &str, victim: &str, signal: i32, how: &str, seen_by: &str) {
+    let stack = Stack::new(tag).unwrap().builtin_plant().args(args.iter().copied());
     let mut running = stack.spawn().unwrap();
     running.wait_for_stderr("monitor: t", BOUND).unwrap();
     // SAFETY: kill(2) on a process this test's stack started.
@@ -369,4 +373,19 @@ fn a_stopped_controller_is_the_named_cause() {
 #[test]
 fn a_stopped_gate_is_the_named_cause() {
     one_cause_is_named_everywhere("causesg", "gate", libc::SIGSTOP, "stalled: no progress for", "plant");
+}
+
+/// The stepped clock has no deadline, so a slow gate is waited for; a stopped one (its
+/// process seen stopped for half a second) is a stall the plant names, with the fault
+/// record, long before the 10 s step timeout.
+#[test]
+fn a_stopped_gate_in_the_stepped_clock_is_the_named_cause() {
+    let args = ["--clock", "stepped", "--duration", "600"];
+    one_cause_in(&args, "causestg", "gate", libc::SIGSTOP, "stalled: no progress for", "plant");
+}
+
+#[test]
+fn a_stopped_controller_in_the_stepped_clock_is_the_named_cause() {
+    let args = ["--clock", "stepped", "--duration", "600"];
+    one_cause_in(&args, "causestc", "controller", libc::SIGSTOP, "stalled: no progress for", "plant");
 }
