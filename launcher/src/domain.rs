@@ -34,10 +34,26 @@ pub struct DomainLock {
     _file: File,
 }
 
+/// The lock file of `domain`: `$TMPDIR/arm-stack-DOMAIN.lock`.
+pub fn lock_path(domain: &str) -> PathBuf {
+    let dir = std::env::var_os("TMPDIR").map_or_else(|| PathBuf::from("/tmp"), PathBuf::from);
+    dir.join(format!("arm-stack-{domain}.lock"))
+}
+
+/// Removes a dead launcher's lock file, unless another launcher holds it now; whether
+/// it was removed.
+pub fn release_lock(path: &Path) -> bool {
+    let Ok(file) = File::open(path) else { return false };
+    // SAFETY: flock(2) on the file just opened; released when it closes.
+    if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        return false;
+    }
+    fs::remove_file(path).is_ok()
+}
+
 impl DomainLock {
     pub fn take(domain: &str) -> Result<Self, String> {
-        let dir = std::env::var_os("TMPDIR").map_or_else(|| PathBuf::from("/tmp"), PathBuf::from);
-        let path = dir.join(format!("arm-stack-{domain}.lock"));
+        let path = lock_path(domain);
         let file = fs::OpenOptions::new()
             .read(true)
             .write(true)

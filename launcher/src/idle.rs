@@ -78,6 +78,17 @@ impl IdleHold {
     }
 
     fn holder(&self, cpu: usize) -> PathBuf {
+        HolderOf { pid: self.pid }.holder(cpu)
+    }
+}
+
+/// The holder files of one launcher.
+struct HolderOf {
+    pid: u32,
+}
+
+impl HolderOf {
+    fn holder(&self, cpu: usize) -> PathBuf {
         Path::new(DIR).join(format!("cpu{cpu}.holder.{}", self.pid))
     }
 
@@ -92,8 +103,8 @@ impl IdleHold {
             if pid as u32 == self.pid {
                 continue;
             }
-            // SAFETY: kill(2) with signal 0 only checks that the process exists.
-            if unsafe { libc::kill(pid, 0) } == 0 {
+            // A zombie launcher holds nothing any more.
+            if runtime::peers::process_exists(pid) {
                 held = true;
             } else {
                 let _ = fs::remove_file(e.path());
@@ -105,17 +116,31 @@ impl IdleHold {
 
 impl Drop for IdleHold {
     fn drop(&mut self) {
-        let Ok(_locked) = Locked::new(&self.lock) else { return };
-        for &c in &self.cpus {
-            let _ = fs::remove_file(self.holder(c));
-            let orig = Path::new(DIR).join(format!("cpu{c}.orig"));
-            if !self.held_by_another(c) {
-                if let Ok(v) = fs::read_to_string(&orig) {
-                    if fs::write(qos_file(c), v.trim()).is_ok() {
-                        let _ = fs::remove_file(&orig);
-                    }
+        let _ = release_held(&self.lock, &self.cpus, self.pid);
+    }
+}
+
+/// Releases the hold that launcher `pid` took on `cpus` (a launcher killed before its
+/// own release ran): its holder files go, and each CPU no live launcher holds gets its
+/// own value back.
+pub fn release(cpus: &[usize], pid: u32) -> io::Result<()> {
+    let lock = File::create(Path::new(DIR).join("lock"))?;
+    release_held(&lock, cpus, pid)
+}
+
+fn release_held(lock: &File, cpus: &[usize], pid: u32) -> io::Result<()> {
+    let _locked = Locked::new(lock)?;
+    let hold = HolderOf { pid };
+    for &c in cpus {
+        let _ = fs::remove_file(hold.holder(c));
+        let orig = Path::new(DIR).join(format!("cpu{c}.orig"));
+        if !hold.held_by_another(c) {
+            if let Ok(v) = fs::read_to_string(&orig) {
+                if fs::write(qos_file(c), v.trim()).is_ok() {
+                    let _ = fs::remove_file(&orig);
                 }
             }
         }
     }
+    Ok(())
 }

@@ -4,6 +4,7 @@
 
 pub mod domain;
 pub mod idle;
+pub mod keeper;
 pub mod options;
 pub mod placement;
 pub mod run;

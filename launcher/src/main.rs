@@ -35,6 +35,10 @@ enum Cmd {
     },
     /// Shell completions for bash, zsh, fish, elvish or powershell, on stdout
     Completions { shell: clap_complete::Shell },
+    /// (started by `arm run`) Releases a killed launcher's domain, lock and idle hold
+    /// once its stack has ended
+    #[command(hide = true)]
+    Keep(launcher::keeper::KeepArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -53,6 +57,7 @@ fn main() -> ExitCode {
         Cmd::Sweep(a) => report_err("arm sweep", report::sweep_cli::run(&a)),
         Cmd::Recover(a) => report_err("arm recover", monitor::recover::run(&a)),
         Cmd::Nodes { domain } => report_err("arm nodes", nodes(&domain)),
+        Cmd::Keep(a) => launcher::keeper::keep(&a),
         Cmd::Completions { shell } => {
             clap_complete::generate(shell, &mut Cli::command(), "arm", &mut std::io::stdout());
             0

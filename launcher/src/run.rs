@@ -11,6 +11,7 @@ use protocol::services::{NODE_BRIDGE, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, 
 
 use crate::domain::{self, DomainLock};
 use crate::idle::IdleHold;
+use crate::keeper::{self, Keeper};
 use crate::options::{override_args, Plan, Refused, RunArgs};
 use crate::placement::Placement;
 use crate::signals::{Signals, Wake};
@@ -205,6 +206,12 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
         eprintln!("arm run: choose another --domain, or stop that stack first");
         return Ok(2);
     }
+    // Declared before what it guards, so it is dropped (told `done`) after them: the
+    // keeper releases the domain, the lock and the idle hold only if this launcher dies
+    // before its own clean-up.
+    let idle_cpus = if plan.cpu_latency_us.is_some() { plan.loop_cpus.clone() } else { Vec::new() };
+    let _keeper = Keeper::start(&keeper::binary(), &plan.domain, &idle_cpus)
+        .map_err(|e| anyhow::anyhow!("starting the keeper (arm keep): {e}"))?;
     let _lock = match DomainLock::take(&plan.domain) {
         Ok(l) => l,
         Err(why) => {

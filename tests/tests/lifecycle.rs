@@ -194,3 +194,35 @@ fn arm_check_checks_the_device_table_too() {
     let out = check(&root().join("config/dynamixel-xm540.toml"));
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 }
+
+/// kill -9 of the launcher mid-run: its processes do not depend on it and run to the
+/// run's end; then its keeper (`arm keep`, in a session of its own) releases what the
+/// launcher held: the domain's shared memory, the domain lock and the loop's CPU
+/// idle-state hold. Nothing is left, without waiting for another launch.
+#[test]
+fn a_killed_launcher_leaves_nothing_behind() {
+    let stack = Stack::new("killl").unwrap().builtin_plant().args(["--duration", "2"]);
+    let mut running = stack.spawn().unwrap();
+    running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
+    let launcher = running.pid();
+    running.signal(libc::SIGKILL);
+    // Stderr closes when every process that holds it has exited: the stack and the keeper.
+    let out = running.wait(Duration::from_secs(60)).unwrap();
+    assert!(out.stderr.contains("arm keep: the launcher (pid"), "{}", out.stderr);
+    assert!(out.stderr.contains("arm keep: released domain"), "{}", out.stderr);
+    let run = stack.finish(out);
+    let s = run.summary.expect("the monitor finished its records");
+    assert_eq!((s.ticks, s.interrupted, s.cause.is_none()), (2000, false, true), "the run went to its end");
+    let tmp = std::env::var_os("TMPDIR").map_or_else(|| std::path::PathBuf::from("/tmp"), Into::into);
+    let lock = tmp.join(format!("arm-stack-{}.lock", stack.domain));
+    assert!(!lock.exists(), "the domain lock {} is left", lock.display());
+    let held: Vec<String> = std::fs::read_dir("/run/arm-cpu-idle")
+        .map(|d| d.flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect())
+        .unwrap_or_default();
+    assert!(!held.iter().any(|f| f.ends_with(&format!(".holder.{launcher}"))), "the killed launcher still holds: {held:?}");
+    // With no holder left, every CPU has its own value back (its saved copy is gone).
+    if !held.iter().any(|f| f.contains(".holder.")) {
+        assert!(!held.iter().any(|f| f.ends_with(".orig")), "a CPU's PM QoS was not restored: {held:?}");
+    }
+    stack.assert_clean();
+}
