@@ -202,9 +202,15 @@ fn mcap_writer(w: BufWriter<File>) -> mcap::McapResult<mcap::Writer<BufWriter<Fi
     mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).compression_threads(0).create(w)
 }
 
+/// The rows' buffer: large enough (about 20 s of rows at 1 kHz) that rows reach the disk
+/// only when the recorder flushes, at the same moment as the MCAP file's chunk. After a
+/// crash the two files then hold the same run time, the MCAP file less only its last
+/// [`MERGE_HOLD_NS`].
+const ROWS_BUFFER_BYTES: usize = 4 << 20;
+
 fn create(dir: &Path, name: &str) -> Result<BufWriter<File>, RecordError> {
     let path = dir.join(name);
-    File::create(&path).map(BufWriter::new).map_err(|source| RecordError::Io { path, source })
+    File::create(&path).map(|f| BufWriter::with_capacity(ROWS_BUFFER_BYTES, f)).map_err(|source| RecordError::Io { path, source })
 }
 
 impl RunRecorder {
@@ -349,11 +355,13 @@ impl RunRecorder {
     /// dies next (`recover` then finishes the file).
     pub fn flush(&mut self) -> Result<(), RecordError> {
         self.end_of_batch()?;
+        // The MCAP chunk first: a crash between the two leaves the MCAP file ahead of the
+        // rows, never a flush period behind them.
+        let mcap_path = self.dir.join(RUN_MCAP);
+        self.mcap.flush().map_err(|source| RecordError::Mcap { path: mcap_path, source })?;
         let io = |path: PathBuf| move |source| RecordError::Io { path: path.clone(), source };
         self.trace.flush().map_err(io(self.dir.join(TRACE_CSV)))?;
-        self.events.flush().map_err(io(self.dir.join(EVENTS_CSV)))?;
-        let mcap_path = self.dir.join(RUN_MCAP);
-        self.mcap.flush().map_err(|source| RecordError::Mcap { path: mcap_path, source })
+        self.events.flush().map_err(io(self.dir.join(EVENTS_CSV)))
     }
 
     /// Writes `summary.json` and closes every file.
@@ -414,6 +422,14 @@ pub fn recover(dir: &Path, scenario: &protocol::Scenario) -> Result<Recovered, R
     }
     let mut summary = stats.summary(last.map(|r| r.theta_hat), None);
     summary.incomplete = Some("the monitor died: records recovered up to its last flush".into());
+    // The launcher's account of the death, when it wrote one, is the run's cause.
+    if let Some(l) = crate::cause::LauncherCause::read(dir, std::time::Duration::ZERO) {
+        crate::cause::settle(&mut summary, crate::cause::Witnesses { launcher: Some(l), ..Default::default() });
+        // The monitor's own death leaves the run incomplete, not merely a consequence.
+        if let Some(c) = summary.cause.as_mut() {
+            summary.incomplete = c.then.pop();
+        }
+    }
 
     // The MCAP file: every message a lenient streaming read gets, into a complete file.
     let mcap_path = dir.join(RUN_MCAP);

@@ -167,6 +167,20 @@ fn a_killed_monitor_leaves_readable_records() {
     assert!(counts.get("arm/plant/state").is_some_and(|&n| n >= 1000), "{counts:?}");
     let events = tests::events_rows(&stack.out.path().join("events.csv")).unwrap();
     assert_eq!(events.len() as u64, s.events);
+    // The MCAP file is as durable as the rows: both reach the disk at the same flush, the
+    // MCAP file less only the 100 ms of run time it holds back to keep time order.
+    let bytes = std::fs::read(stack.out.path().join("run.mcap")).unwrap();
+    let last_state_s = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .filter_map(|m| m.ok())
+        .filter(|m| m.channel.topic == "arm/plant/state")
+        .map(|m| m.log_time as f64 / 1e9)
+        .fold(0.0, f64::max);
+    let rows = std::fs::read_to_string(&run.trace_path).unwrap();
+    let last_row_s: f64 = rows.lines().last().and_then(|l| l.split(',').next()).and_then(|t| t.parse().ok()).unwrap();
+    assert!(last_row_s - last_state_s <= 0.2, "rows to {last_row_s} s, run.mcap to {last_state_s} s");
+    let c = s.cause.expect("the launcher's account names the death");
+    assert_eq!(c.words(), "the monitor died (killed by signal 9 (KILL))");
     stack.assert_clean();
 }
 
