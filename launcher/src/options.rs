@@ -95,6 +95,10 @@ pub struct RunArgs {
     /// With --side: peer (the bridges talk directly) or client (through a Zenoh router)
     #[arg(long, value_name = "MODE")]
     pub zenoh_mode: Option<String>,
+    /// With --side plant, realtime: the plant's stall bound is safety.stall_s plus MS for
+    /// the link (default 100)
+    #[arg(long, value_name = "MS")]
+    pub link_stall_ms: Option<String>,
 }
 
 /// The validated run: what to start, where, and how.
@@ -197,9 +201,10 @@ impl RunArgs {
             || self.lease_ms.is_some()
             || self.zenoh_config.is_some()
             || self.progress_every_ms.is_some()
-            || self.zenoh_mode.is_some();
+            || self.zenoh_mode.is_some()
+            || self.link_stall_ms.is_some();
         match self.side.as_deref() {
-            None if bridge_opts => refuse("--listen, --connect, --lease-ms, --zenoh-config, --progress-every-ms and --zenoh-mode need --side (plant, controller, publish or observe)"),
+            None if bridge_opts => refuse("--listen, --connect, --lease-ms, --zenoh-config, --progress-every-ms, --zenoh-mode and --link-stall-ms need --side (plant, controller, publish or observe)"),
             None => Ok(self.wait_readers_s),
             Some("plant" | "controller" | "publish" | "observe") => {
                 if self.listen.is_none() && self.connect.is_none() {

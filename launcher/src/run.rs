@@ -61,6 +61,7 @@ impl Children {
                     ("--spin-us", a.spin_us.clone()),
                     ("--step-timeout-s", a.step_timeout_s.map(|s| s.to_string())),
                     ("--wait-readers-s", self.plan.wait_readers_s.map(|s| s.to_string())),
+                    ("--link-stall-ms", a.link_stall_ms.clone()),
                 ] {
                     if let Some(v) = v {
                         cmd.args([flag, &v]);

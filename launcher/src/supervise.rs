@@ -183,14 +183,11 @@ impl Supervisor {
             self.fault.get_or_insert(name);
             return match name {
                 // The monitor ended on the plant's end marker after the fault record: the
-                // others end by themselves too (a bridge within its link lease), so
-                // nobody is reaped for it.
-                NODE_MONITOR if first => (
-                    Action::Continue,
-                    Some(
-                        "the monitor's records show the run stopped on a FAULT (the plant's message is on its host)"
-                            .into(),
-                    ),
+                // others end by themselves too (a bridge within its link lease), but a
+                // stopped process (the fault's cause, perhaps) never does: reaped after
+                // REAP_AFTER.
+                NODE_MONITOR if first => self.reap(
+                    "the monitor's records show the run stopped on a FAULT (the plant's message is on its host)".into(),
                 ),
                 NODE_MONITOR => (Action::Continue, None),
                 _ => self.reap(format!(
@@ -360,7 +357,7 @@ mod tests {
         // On the controller's host the plant is remote: the monitor's exit says it.
         let mut s = Supervisor::new(false, 3);
         let (a, w) = s.on_exit(NODE_MONITOR, Ended::Code(EXIT_FAULT), false);
-        assert_eq!(a, Action::Continue, "the others end by themselves: no reaper");
+        assert_eq!(a, Action::Reap, "the others have REAP_AFTER to end by themselves");
         assert!(w.unwrap().contains("FAULT"));
         assert_eq!(s.outcome().status(), 1);
     }

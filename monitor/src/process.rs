@@ -49,6 +49,10 @@ pub struct MonitorArgs {
 /// reader (which the plant waits for) anyway: the plant's own default wait.
 const PEERS_WAIT: Duration = Duration::from_secs(10);
 
+/// After the plant ended the run on a fault, how long the monitor waits for the other
+/// end markers.
+const FAULT_GRACE: Duration = Duration::from_secs(1);
+
 /// How often the records reach the disk.
 const FLUSH_EVERY: Duration = Duration::from_secs(1);
 
@@ -279,6 +283,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         stall_s: scenario.safety().stall_s,
         // A controller loss the run may go on through (`safety.restart_wait_s`, realtime).
         restart_allowed: scenario.safety().restart_wait_s > 0.0 && clock == Clock::Realtime,
+        fault_ended_at: None,
     };
     let end = react(&[], Some(Duration::from_secs_f64(args.poll_ms / 1e3)), || {
         let mut fx = Effects::default();
@@ -340,6 +345,8 @@ struct Loop {
     quiet: bool,
     stall_s: f64,
     restart_allowed: bool,
+    /// When the plant's end marker came after its fault record.
+    fault_ended_at: Option<Instant>,
 }
 
 impl Loop {
@@ -375,6 +382,19 @@ impl Loop {
         // The plant ended the run while the controller was lost: no command end will come.
         if r.all_ended() || (m.awaiting_restart() && r.state.counts().ended) {
             return Ok(Some(LoopEnd::Finished));
+        }
+        // The plant ended the run on its fault: a stopped controller or gate (the fault's
+        // own cause, perhaps on another host) may never send its end marker.
+        if r.fault_seen_ns.is_some() && r.state.counts().ended {
+            let since = *self.fault_ended_at.get_or_insert_with(Instant::now);
+            if since.elapsed() >= FAULT_GRACE {
+                fx.lines.push(format!(
+                    "the plant ended the run on its fault; {} did not come within {} s: finishing with what arrived",
+                    r.missing_ends().join(", "),
+                    FAULT_GRACE.as_secs_f64()
+                ));
+                return Ok(Some(LoopEnd::Finished));
+            }
         }
         match self.watch.check(stack)? {
             Some(lost) if lost.peer == NODE_CONTROLLER && self.restart_allowed => {

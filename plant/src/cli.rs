@@ -32,12 +32,17 @@ pub struct PlantArgs {
     /// wake-up lateness; must stay below the period
     #[arg(long, default_value_t = 0, value_name = "US")]
     pub spin_us: u64,
+    /// Realtime, when the gate is beyond a bridge (a split run): the stall bound is
+    /// safety.stall_s plus this allowance for the link (its jitter, the gate's progress
+    /// period across it), ms
+    #[arg(long, default_value_t = 100.0, value_name = "MS")]
+    pub link_stall_ms: f64,
 }
 
 /// Why a plant process failed before or while running.
 #[derive(Debug, thiserror::Error)]
 pub enum PlantError {
-    #[error("{flag} = {value}: must be a positive number below 1e6")]
+    #[error("{flag} = {value}: must be a positive number below 1e6 (--link-stall-ms may be 0)")]
     BadOption { flag: &'static str, value: f64 },
     #[error("--spin-us = {spin_us}: must be below the sample period h = {period_us} µs")]
     SpinTooLong { spin_us: u64, period_us: f64 },
@@ -63,11 +68,15 @@ impl PlantArgs {
                 return Err(PlantError::BadOption { flag, value });
             }
         }
+        if !(self.link_stall_ms.is_finite() && (0.0..1e6).contains(&self.link_stall_ms)) {
+            return Err(PlantError::BadOption { flag: "--link-stall-ms", value: self.link_stall_ms });
+        }
         Ok(HostOptions {
             clock: self.stack.clock,
             wait_peers: Duration::from_secs_f64(self.wait_readers_s),
             step_timeout: Duration::from_secs_f64(self.step_timeout_s),
             deadline_tolerance: self.deadline_tolerance,
+            link_allowance: Duration::from_secs_f64(self.link_stall_ms / 1e3),
         })
     }
 }

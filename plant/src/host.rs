@@ -119,6 +119,11 @@ pub trait Link {
     fn publish_bus(&mut self, _bus: protocol::messages::PlantBus) -> Result<(), HostError> {
         Ok(())
     }
+    /// Whether the gate runs on another host, its tick-done carried by a bridge (known
+    /// once the peers are there).
+    fn gate_beyond_bridge(&self) -> bool {
+        false
+    }
 }
 
 /// The host's bounds and tolerances (the plant's command-line options).
@@ -131,6 +136,9 @@ pub struct HostOptions {
     pub step_timeout: Duration,
     /// Realtime: a tick later than this fraction of the period is a missed deadline.
     pub deadline_tolerance: f64,
+    /// Realtime, when the gate is beyond a bridge (a split run): what the stall bound
+    /// adds to `safety.stall_s` for the link (its jitter, its progress period).
+    pub link_allowance: Duration,
 }
 
 /// What the plant knows about the actuations it has taken.
@@ -549,6 +557,17 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
                 waited_s: self.options.wait_peers.as_secs_f64(),
                 missing: missing.join("; "),
             });
+        }
+        // Across a link the gate's progress comes through the bridges: the bound covers it.
+        if self.options.clock == Clock::Realtime && self.link.gate_beyond_bridge() {
+            let bound = self.safety.stall_s + self.options.link_allowance.as_secs_f64();
+            eprintln!(
+                "plant: the gate is beyond a bridge: stall bound {:.0} ms (safety.stall_s {:.0} ms + {:.0} ms for the link, --link-stall-ms)",
+                bound * 1e3,
+                self.safety.stall_s * 1e3,
+                self.options.link_allowance.as_secs_f64() * 1e3
+            );
+            self.health = LoopHealth::new((bound * 1e9) as u64, self.restart_ns > 0);
         }
         // Activate: only now, right before tick 0, may the actuator hold torque.
         let mut c = lock(self.core);
@@ -1070,6 +1089,7 @@ mod tests {
             clock,
             wait_peers: Duration::from_secs(1),
             step_timeout: Duration::from_secs(1),
+            link_allowance: Duration::ZERO,
             deadline_tolerance: 0.5,
         }
     }

@@ -248,6 +248,10 @@ impl Link for StackLink {
         Ok(seen)
     }
 
+    fn gate_beyond_bridge(&self) -> bool {
+        self.watch.beyond_bridge(NODE_GATE)
+    }
+
     fn stopped_peer(&self) -> Option<&'static str> {
         LOOP_PEERS.into_iter().find(|p| self.watch.process(p).is_some_and(|p| p.stopped()))
     }

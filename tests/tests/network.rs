@@ -96,10 +96,12 @@ fn a_split_realtime_run_loses_nothing_and_reports_the_hop() {
     let link = s.link.expect("link report");
     assert_eq!(link.received_messages[0], 5000);
     assert_eq!(link.sent_messages[4], s.events);
-    // The gate's tick-done crosses at most once per 5 ms (--progress-every-ms), enough
-    // for the plant's 20 ms stall bound, which never fired (both hosts exited 0).
+    // The gate's tick-done crosses at most once per 5 ms (--progress-every-ms); the
+    // plant's stall bound covers the link (20 ms + 100 ms, said at start) and never fired
+    // (both hosts exited 0).
     let progress = link.sent_messages[5];
     assert!((5000 / 20..=5000 / 5 + 1).contains(&progress), "{progress} tick-done messages over the link");
+    assert!(ra.stderr.contains("plant: the gate is beyond a bridge: stall bound 120 ms"), "{}", ra.stderr);
     let rt = s.realtime.expect("realtime figures");
     let p50 = rt.latency_state_to_plant_us.p50_us.expect("a latency through the hop");
     assert!(p50 > 0.0 && p50 < 1e6, "state → plant p50 {p50} µs");
@@ -140,6 +142,30 @@ fn a_killed_far_bridge_ends_both_hosts_at_the_safe_action_and_a_relaunch_works()
     a.assert_clean();
     b.assert_clean();
     relaunch_works(&hosts);
+}
+
+/// A far gate stopped (SIGSTOP on the controller's host): the plant, which cannot see
+/// that host's processes, finds no progress within its link-wide bound and stops on a
+/// FAULT at the safe torque; both hosts exit 1.
+#[test]
+fn a_stopped_far_gate_is_a_fault_within_the_link_bound() {
+    let hosts = Hosts::new("sg").unwrap();
+    let (a, b) = split(&hosts, "netsg", &["--duration", "20"]);
+    let (mut pa, mut pb) = both(&a, &b);
+    pb.wait_for_stderr("monitor: t", BOUND).unwrap();
+    pa.wait_for_stderr("linked to --side controller", BOUND).unwrap();
+    let gate = tests::pid_of(&b.domain, "gate").expect("the gate runs on the controller's host");
+    // SAFETY: kill(2) on a process this test's stack started.
+    unsafe { libc::kill(gate, libc::SIGSTOP) };
+    let fault = pa.wait_for_stderr("plant: FAULT", BOUND).unwrap();
+    let (ra, rb) = (pa.wait(BOUND).unwrap(), pb.wait(BOUND).unwrap());
+    ra.expect_code(1, "the plant's host after the far gate stopped");
+    rb.expect_code(1, "the controller's host after its gate stopped");
+    assert!(fault.contains("no progress from the controller or the gate") && fault.contains("the safe torque 0 N·m"), "{fault}");
+    let s = b.finish(rb).summary.expect("the controller host's summary");
+    assert!(s.cause.is_some(), "the controller's host names a cause: {s:?}");
+    a.assert_clean();
+    b.assert_clean();
 }
 
 /// The cable pulled mid-run (the veth pair down): the plant takes the safe action within
