@@ -465,7 +465,6 @@ impl RawScenario {
             "the inertia 4/3 m l² must be ≥ 1e-12 kg·m²",
         )?;
 
-
         let s = &self.simulation;
         if s.rk4_substeps == 0 {
             return Err(ConfigError::Invalid {
@@ -509,7 +508,12 @@ impl RawScenario {
         ] {
             require(value.is_finite() && value > 0.0, key, value, "must be a positive number")?;
         }
-        require(f.stall_s >= 2.0 * h, "safety.stall_s", f.stall_s, "the stall bound must be at least 2 sample periods")?;
+        require(
+            f.stall_s >= 2.0 * h,
+            "safety.stall_s",
+            f.stall_s,
+            "the stall bound must be at least 2 sample periods",
+        )?;
         let max_stall = MAX_STALL_S.max(10.0 * h);
         require(
             f.stall_s <= max_stall,
@@ -540,27 +544,7 @@ impl RawScenario {
             "must be between 0 (no restart) and 3600 s",
         )?;
         require(f.safe_torque_nm.is_finite(), "safety.safe_torque_nm", f.safe_torque_nm, "must be a finite number")?;
-        if let Some(limit) = f.torque_limit_nm {
-            let (lo, hi) = TORQUE_LIMIT_RANGE_NM;
-            require(
-                limit.is_finite() && limit > 0.0,
-                "safety.torque_limit_nm",
-                limit,
-                "must be a positive number (omit it for no limit)",
-            )?;
-            require(
-                (lo..=hi).contains(&limit),
-                "safety.torque_limit_nm",
-                limit,
-                &format!("must be within [{lo:e}, {hi:e}] N·m (omit it for no limit)"),
-            )?;
-            require(
-                f.safe_torque_nm.abs() <= limit,
-                "safety.safe_torque_nm",
-                f.safe_torque_nm,
-                "the safe torque must be within the torque limit",
-            )?;
-        }
+        validate_torque_limit(f)?;
         require(
             self.initial.q_rad.abs() < f.q_limit_rad,
             "initial.q_rad",
@@ -582,6 +566,32 @@ impl RawScenario {
         }
         Ok(())
     }
+}
+
+/// `safety.torque_limit_nm`: absent, or inside its range with the safe torque within it.
+fn validate_torque_limit(f: &SafetyParams) -> Result<(), ConfigError> {
+    if let Some(limit) = f.torque_limit_nm {
+        let (lo, hi) = TORQUE_LIMIT_RANGE_NM;
+        require(
+            limit.is_finite() && limit > 0.0,
+            "safety.torque_limit_nm",
+            limit,
+            "must be a positive number (omit it for no limit)",
+        )?;
+        require(
+            (lo..=hi).contains(&limit),
+            "safety.torque_limit_nm",
+            limit,
+            &format!("must be within [{lo:e}, {hi:e}] N·m (omit it for no limit)"),
+        )?;
+        require(
+            f.safe_torque_nm.abs() <= limit,
+            "safety.safe_torque_nm",
+            f.safe_torque_nm,
+            "the safe torque must be within the torque limit",
+        )?;
+    }
+    Ok(())
 }
 
 /// The largest scenario file read: 1 MiB (the shipped ones are a few kB).
