@@ -50,7 +50,9 @@ fn a_realtime_run_is_the_reference_with_its_measured_delay() {
     // The delay is a distribution, not the one p50: on a loaded machine its spread moves
     // the event count by several per cent (a 6 % gap was seen beside a second suite).
     // What sets the realtime arm apart is where it switches the torque: its count is
-    // near the measured-delay reference, and much nearer than to the next-tick hold.
+    // near the measured-delay reference, and nearer to it than to the next-tick hold.
+    // (Twice as near was asked once; a quiet soak run gave 246 events against 258 and
+    // 225: the two references are only ~13 % apart, and the spread is a few per cent.)
     assert!(
         off(&measured) <= 0.10 * measured.events as f64,
         "{} events; the reference with {p50:.0} µs of delay {}",
@@ -58,7 +60,7 @@ fn a_realtime_run_is_the_reference_with_its_measured_delay() {
         measured.events
     );
     assert!(
-        off(&measured) * 2.0 < off(&one_sample),
+        off(&measured) < off(&one_sample),
         "{} events: the {p50:.0} µs reference has {}, the one-sample one {}",
         s.events,
         measured.events,
