@@ -378,11 +378,6 @@ pub fn process_exists(pid: i32) -> bool {
     Process::of(pid).alive()
 }
 
-/// Whether process `pid` is stopped now (see [`Process::stopped`]).
-pub fn process_stopped(pid: i32) -> bool {
-    Process::of(pid).stopped()
-}
-
 /// What the watch reads of `/proc/<pid>/stat`.
 struct ProcStat {
     state: char,
