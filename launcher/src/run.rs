@@ -15,7 +15,7 @@ use crate::keeper::{self, Keeper};
 use crate::options::{override_args, Plan, Refused, RunArgs};
 use crate::placement::Placement;
 use crate::signals::{Signals, Wake};
-use crate::supervise::{Action, Ended, Outcome, Supervisor, REAP_AFTER};
+use crate::supervise::{Action, Ended, Outcome, Supervisor, REAP_AFTER, STOPPED_BOUND};
 
 /// Which processes run on this host for a `--side`.
 fn here(side: Option<&str>, process: &str) -> bool {
@@ -153,6 +153,28 @@ impl Children {
         done
     }
 
+    /// The first child seen stopped (SIGSTOP, a debugger) through [`STOPPED_BOUND`], and
+    /// for how long; `since` keeps when each was first seen stopped, by the launcher's
+    /// own looks at `/proc` (a child cannot be mistaken for another: its pid is not free
+    /// until it is reaped).
+    fn stopped_past(&self, since: &mut BTreeMap<&'static str, Instant>, now: Instant) -> Option<(&'static str, Duration)> {
+        let stopped = |c: &Child| runtime::peers::Process::of(c.id() as i32).stopped();
+        since.retain(|name, _| self.running.get(name).is_some_and(stopped));
+        for (&name, child) in &self.running {
+            if stopped(child) {
+                since.entry(name).or_insert(now);
+            }
+        }
+        since.iter().map(|(&name, &t)| (name, now - t)).find(|(_, d)| *d >= STOPPED_BOUND)
+    }
+
+    /// SIGTERM to everyone, then SIGCONT: a stopped process takes its TERM too, and ends
+    /// as a running one does (a driver's safe stop, the monitor's records).
+    fn terminate_all(&self) {
+        self.signal_all(libc::SIGTERM);
+        self.signal_all(libc::SIGCONT);
+    }
+
     /// Writes down an end that is the run's cause, for the monitor's records (before the
     /// others are stopped, so the monitor reads it when it ends on that stop).
     fn write_cause(&self, process: &'static str, how: String) {
@@ -230,6 +252,7 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
         ),
         None => None,
     };
+    write_manifest(&plan, &bin);
     let config_file = domain::write_config_file(&plan.domain, &plan.out)?;
     announce(&plan, &config_file);
     let signals = Signals::block()?;
@@ -252,6 +275,41 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
     }
     watch(&mut children, &mut sup, &signals);
     finish(&plan, &sup, side)
+}
+
+/// The run's manifest in its records directory (the monitor copies it into run.mcap and
+/// summary.json): the binaries this host runs, hashed, with the build and the scenario.
+fn write_manifest(plan: &Plan, bin: &Path) {
+    let side = plan.args.side.as_deref();
+    let mut binaries: Vec<(&str, PathBuf)> = Vec::new();
+    binaries.push(("arm", std::env::current_exe().unwrap_or_default()));
+    for p in [NODE_PLANT, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR].into_iter().filter(|p| here(side, p)) {
+        let path = match (p, &plan.args.plant_cmd) {
+            // A driver command: its program, found on PATH as the shell would.
+            (NODE_PLANT, Some(line)) => program_path(line.split_whitespace().next().unwrap_or_default()),
+            _ => bin.join(p),
+        };
+        binaries.push((p, path));
+    }
+    if side.is_some() {
+        binaries.push((NODE_BRIDGE, bin.join(NODE_BRIDGE)));
+    }
+    let binaries: Vec<(&str, &Path)> = binaries.iter().map(|(n, p)| (*n, p.as_path())).collect();
+    let m = monitor::manifest::Manifest::new(&plan.scenario, &plan.config, plan.args.clock, &binaries);
+    if let Err(e) = m.write(&plan.out) {
+        eprintln!("arm run: writing the manifest into {}: {e}", plan.out.display());
+    }
+}
+
+/// `program` as a path: itself when it names a file, else the first match on PATH.
+fn program_path(program: &str) -> PathBuf {
+    let direct = PathBuf::from(program);
+    if program.contains('/') {
+        return direct;
+    }
+    std::env::var_os("PATH")
+        .and_then(|paths| std::env::split_paths(&paths).map(|d| d.join(program)).find(|p| p.is_file()))
+        .unwrap_or(direct)
 }
 
 fn announce(plan: &Plan, config_file: &Path) {
@@ -302,6 +360,7 @@ fn start_all(children: &mut Children, side: Option<&str>) -> Result<(), (&'stati
 fn watch(children: &mut Children, sup: &mut Supervisor, signals: &Signals) {
     let mut reap_at: Option<Instant> = None;
     let mut killed_at: Option<Instant> = None;
+    let mut stopped_since = BTreeMap::new();
     while !children.running.is_empty() {
         for (name, end) in children.ended() {
             let late = killed_at.is_some();
@@ -331,11 +390,24 @@ fn watch(children: &mut Children, sup: &mut Supervisor, signals: &Signals) {
         if children.running.is_empty() {
             return;
         }
-        // After a stop the others notice by themselves; whoever is still there after
-        // REAP_AFTER gets SIGTERM, and SIGKILL half a second later (a stopped process).
         let now = Instant::now();
+        if let Some((name, for_)) = children.stopped_past(&mut stopped_since, now) {
+            let (action, words) = sup.on_stopped(name, for_);
+            if let Some(w) = words {
+                eprintln!("arm run: {w}");
+            }
+            if let Some((process, how)) = sup.take_cause() {
+                children.write_cause(process, how);
+            }
+            if action == Action::StopAll {
+                stop_all(children, signals);
+                return;
+            }
+        }
+        // After a stop the others notice by themselves; whoever is still there after
+        // REAP_AFTER gets SIGTERM (and SIGCONT), and SIGKILL half a second later.
         if reap_at.is_some_and(|t| now >= t) && killed_at.is_none() {
-            children.signal_all(libc::SIGTERM);
+            children.terminate_all();
             killed_at = Some(now);
         }
         if killed_at.is_some_and(|t| now >= t + Duration::from_millis(500)) {
@@ -358,7 +430,7 @@ fn watch(children: &mut Children, sup: &mut Supervisor, signals: &Signals) {
 
 /// SIGTERM to everyone (the monitor first), SIGKILL to whoever is left after a second.
 fn stop_all(children: &mut Children, signals: &Signals) {
-    children.signal_all(libc::SIGTERM);
+    children.terminate_all();
     let until = Instant::now() + Duration::from_secs(1);
     while !children.running.is_empty() && Instant::now() < until {
         let _ = children.ended();

@@ -79,6 +79,15 @@ pub enum Action {
 /// within ~50 ms; the monitor writes what it has).
 pub const REAP_AFTER: std::time::Duration = std::time::Duration::from_secs(1);
 
+/// How long a process of this host may stay stopped (SIGSTOP, or held by a debugger:
+/// `/proc` state `T` or `t`) before the launcher names it as the run's stall and stops
+/// the run. The plant names a stopped controller or gate well within it (one `stall_s`
+/// in the realtime clock, half a second in the stepped one); this bound is for the two
+/// nobody else can judge: a stopped plant, whose actuator the stack can no longer
+/// command (the servo's own watchdog is then the arm's guard), and a stopped monitor. A
+/// shorter pause is survived.
+pub const STOPPED_BOUND: std::time::Duration = std::time::Duration::from_secs(1);
+
 /// How a finished run went.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Outcome {
@@ -221,6 +230,20 @@ impl Supervisor {
                 .reap(format!("the bridge died ({end}): this host's processes lose the far side and fail safe"));
         }
         (Action::StopAll, Some(format!("{name} died ({end}): stopping the others")))
+    }
+
+    /// `name` has been seen stopped for `for_` (at least [`STOPPED_BOUND`]): the run's
+    /// stall, unless the run already stopped on another cause (a stopped gate the plant
+    /// named, say, which the reaper is about to stop).
+    pub fn on_stopped(&mut self, name: &'static str, for_: std::time::Duration) -> (Action, Option<String>) {
+        if self.interrupted || self.failed.is_some() || self.fault.is_some() || self.reaping {
+            return (Action::Continue, None);
+        }
+        self.failed = Some(name);
+        let how = format!("stalled: stopped for {:.1} s (SIGSTOP or a debugger)", for_.as_secs_f64());
+        let words = format!("the {name} {how}: stopping the run");
+        self.cause = Some((name, how));
+        (Action::StopAll, Some(words))
     }
 
     /// The end that has just become the run's cause (once): the launcher writes it down
@@ -387,6 +410,25 @@ mod tests {
         assert_eq!(s.on_exit(NODE_PLANT, Ended::Code(EXIT_FAULT), false), (Action::Continue, None));
         assert_eq!(s.outcome(), Outcome::Interrupted);
         assert_eq!(s.outcome().status(), 130);
+    }
+
+    /// A stopped plant or monitor, which no other process judges: the launcher names it
+    /// and stops the run; a stopped process after the run already stopped is no second
+    /// cause.
+    #[test]
+    fn a_process_stopped_past_the_bound_is_the_cause_once() {
+        let mut s = Supervisor::new(false, 3);
+        let (a, w) = s.on_stopped(NODE_PLANT, STOPPED_BOUND);
+        assert_eq!(a, Action::StopAll);
+        assert_eq!(w.as_deref(), Some("the plant stalled: stopped for 1.0 s (SIGSTOP or a debugger): stopping the run"));
+        assert_eq!(s.take_cause(), Some((NODE_PLANT, "stalled: stopped for 1.0 s (SIGSTOP or a debugger)".to_owned())));
+        assert_eq!(s.on_stopped(NODE_MONITOR, STOPPED_BOUND), (Action::Continue, None));
+        assert_eq!((s.outcome(), s.outcome().status()), (Outcome::Failed(NODE_PLANT), 1));
+        // The plant named a stopped gate first: the reaper's business, not a new cause.
+        let mut s = Supervisor::new(false, 3);
+        assert_eq!(s.on_exit(NODE_PLANT, Ended::Code(EXIT_FAULT), false).0, Action::Reap);
+        assert_eq!(s.on_stopped(NODE_GATE, STOPPED_BOUND), (Action::Continue, None));
+        assert_eq!((s.outcome(), s.take_cause()), (Outcome::Fault(NODE_PLANT), None));
     }
 
     #[test]

@@ -64,13 +64,15 @@ pub struct Witnesses {
     pub launcher: Option<LauncherCause>,
     /// The peer the monitor's own watch lost, and how (`left the stack without …`).
     pub lost: Option<(String, String)>,
+    /// The controller or gate the monitor saw stopped after the plant's fault record.
+    pub stopped_here: Option<String>,
 }
 
 /// Sets `summary.cause` to the first fault, and makes the rest of the summary agree: a
 /// run that stopped on a cause is not INTERRUPTED (the launcher's stop followed it), and
 /// a process that left because of it is a consequence (`cause.then`), not INCOMPLETE.
 pub fn settle(summary: &mut Summary, w: Witnesses) {
-    let from_fault = summary.fault.as_ref().map(Cause::of_fault);
+    let from_fault = summary.fault.as_ref().map(|f| named_here(f, w.stopped_here.as_deref()));
     let from_launcher = w.launcher.as_ref().map(|l| Cause {
         process: l.process.clone(),
         how: l.how.clone(),
@@ -101,6 +103,17 @@ pub fn settle(summary: &mut Summary, w: Witnesses) {
         }
     }
     summary.cause = Some(cause);
+}
+
+/// A plant beyond a link sees no progress but not whose: it names "controller or
+/// gate". The monitor, on their host, saw which of them was stopped.
+fn named_here(fault: &crate::summary::FaultSummary, stopped_here: Option<&str>) -> Cause {
+    let mut cause = Cause::of_fault(fault);
+    if let (true, Some(p)) = (fault.process == protocol::messages::fault_process_name(5), stopped_here) {
+        cause.process = p.to_owned();
+        cause.how.push_str(" (its process was stopped: seen on the monitor's host)");
+    }
+    cause
 }
 
 #[cfg(test)]
@@ -154,15 +167,37 @@ mod tests {
         s.fault = Some(stall("controller"));
         s.interrupted = true;
         s.incomplete = Some("the gate left the stack without its end-of-run marker".into());
-        settle(&mut s, Witnesses { fault_seen_ns: Some(10), launcher: Some(died("gate", 20)), lost: None });
+        settle(&mut s, Witnesses { fault_seen_ns: Some(10), launcher: Some(died("gate", 20)), ..Witnesses::default() });
         let c = s.cause.unwrap();
         assert_eq!((c.words().as_str(), c.seen_by.as_str()), ("the controller stalled: no progress for 22.4 ms", "plant"));
         assert!(!s.interrupted && s.incomplete.is_none());
         // The other way round, the death is first.
         let mut s = summary();
         s.fault = Some(stall("controller"));
-        settle(&mut s, Witnesses { fault_seen_ns: Some(30), launcher: Some(died("controller", 20)), lost: None });
+        settle(&mut s, Witnesses { fault_seen_ns: Some(30), launcher: Some(died("controller", 20)), ..Witnesses::default() });
         assert_eq!(s.cause.unwrap().seen_by, "launcher");
+    }
+
+    /// A split run: the plant cannot see the far host's processes; the monitor there saw
+    /// the gate stopped, and the cause names it. Without that, the plant's words stand.
+    #[test]
+    fn a_stall_beyond_the_link_is_named_by_what_the_monitor_saw_stopped() {
+        let mut s = summary();
+        s.fault = Some(stall("controller or gate"));
+        let stopped_here = Some("gate".to_owned());
+        settle(&mut s, Witnesses { fault_seen_ns: Some(10), stopped_here, ..Witnesses::default() });
+        let c = s.cause.unwrap();
+        assert_eq!(c.words(), "the gate stalled: no progress for 22.4 ms (its process was stopped: seen on the monitor's host)");
+        assert_eq!(c.seen_by, "plant");
+        let mut s = summary();
+        s.fault = Some(stall("controller or gate"));
+        settle(&mut s, Witnesses { fault_seen_ns: Some(10), ..Witnesses::default() });
+        assert_eq!(s.cause.unwrap().process, "loop (controller or gate)");
+        // A plant that named its peer itself is not renamed.
+        let mut s = summary();
+        s.fault = Some(stall("controller"));
+        settle(&mut s, Witnesses { stopped_here: Some("gate".into()), ..Witnesses::default() });
+        assert_eq!(s.cause.unwrap().process, "controller");
     }
 
     /// With no other witness, the peer the monitor lost is the cause, and the run stays

@@ -75,9 +75,9 @@ impl Records {
                 let mut flushed = Instant::now();
                 loop {
                     match rx.recv_timeout(FLUSH_EVERY.saturating_sub(flushed.elapsed())) {
-                        Ok(Record::State(s)) => rec.state(&s)?,
-                        Ok(Record::Command(c)) => rec.command(&c)?,
-                        Ok(Record::Actuation(a)) => rec.actuation(&a)?,
+                        Ok(Record::State(s, d)) => rec.state(&s, d)?,
+                        Ok(Record::Command(c, d)) => rec.command(&c, d)?,
+                        Ok(Record::Actuation(a, d)) => rec.actuation(&a, d)?,
                         Ok(Record::Row(row)) => rec.trace_row(&row)?,
                         Ok(Record::Batch) => rec.end_of_batch()?,
                         Err(mpsc::RecvTimeoutError::Timeout) => {}
@@ -176,6 +176,7 @@ impl Readers {
             m.on_fault(&f, fx);
         }
         self.drain_ns = monotonic_ns();
+        m.begin_drain(self.drain_ns);
         let mut got_state = false;
         while let Some(s) = self.state.take()? {
             got_state = true;
@@ -284,6 +285,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         // A controller loss the run may go on through (`safety.restart_wait_s`, realtime).
         restart_allowed: scenario.safety().restart_wait_s > 0.0 && clock == Clock::Realtime,
         fault_ended_at: None,
+        stopped_here: None,
     };
     let end = react(&[], Some(Duration::from_secs_f64(args.poll_ms / 1e3)), || {
         let mut fx = Effects::default();
@@ -298,7 +300,10 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     carry_out(fx, &mut lp.watch, &mut r, records.as_ref());
     summary.services = Some(r.services(plant_received, &odd));
     r.close(&mut summary, end);
-    crate::cause::settle(&mut summary, witnesses(args.out.as_deref(), &end, r.fault_seen_ns, started_ns));
+    let mut seen = witnesses(args.out.as_deref(), &end, r.fault_seen_ns, started_ns);
+    seen.stopped_here = lp.stopped_here.map(str::to_owned);
+    crate::cause::settle(&mut summary, seen);
+    summary.manifest = args.out.as_deref().and_then(crate::manifest::Manifest::read);
     if let Some(w) = records {
         w.finish(&summary).context("writing the records in --out")?;
     }
@@ -333,7 +338,7 @@ fn witnesses(out: Option<&Path>, end: &LoopEnd, fault_seen_ns: Option<u64>, star
     let launcher = out
         .and_then(|dir| crate::cause::LauncherCause::read(dir, wait))
         .filter(|l| l.seen_ns >= started_ns);
-    crate::cause::Witnesses { fault_seen_ns, launcher, lost }
+    crate::cause::Witnesses { fault_seen_ns, launcher, lost, stopped_here: None }
 }
 
 /// The monitor loop's own state: the peer watch and the live line.
@@ -347,6 +352,9 @@ struct Loop {
     restart_allowed: bool,
     /// When the plant's end marker came after its fault record.
     fault_ended_at: Option<Instant>,
+    /// After the plant's fault record: the controller or gate of this host seen stopped
+    /// (the plant names "the controller or the gate" when the link hides which).
+    stopped_here: Option<&'static str>,
 }
 
 impl Loop {
@@ -373,6 +381,11 @@ impl Loop {
                 sv.state.lost + sv.command.lost + sv.actuation.lost,
                 sv.state.stale + sv.command.stale + sv.actuation.stale,
             ));
+        }
+        if r.fault_seen_ns.is_some() && self.stopped_here.is_none() {
+            let watch = &self.watch;
+            self.stopped_here =
+                [NODE_CONTROLLER, NODE_GATE].into_iter().find(|p| watch.process(p).is_some_and(|p| p.stopped()));
         }
         if !got_state && !r.state.counts().ended {
             let watch = &self.watch;

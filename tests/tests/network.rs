@@ -146,7 +146,8 @@ fn a_killed_far_bridge_ends_both_hosts_at_the_safe_action_and_a_relaunch_works()
 
 /// A far gate stopped (SIGSTOP on the controller's host): the plant, which cannot see
 /// that host's processes, finds no progress within its link-wide bound and stops on a
-/// FAULT at the safe torque; both hosts exit 1.
+/// FAULT at the safe torque; both hosts exit 1, and the controller host's records name
+/// the gate (its monitor saw which process was stopped).
 #[test]
 fn a_stopped_far_gate_is_a_fault_within_the_link_bound() {
     let hosts = Hosts::new("sg").unwrap();
@@ -163,7 +164,10 @@ fn a_stopped_far_gate_is_a_fault_within_the_link_bound() {
     rb.expect_code(1, "the controller's host after its gate stopped");
     assert!(fault.contains("no progress from the controller or the gate") && fault.contains("the safe torque 0 N·m"), "{fault}");
     let s = b.finish(rb).summary.expect("the controller host's summary");
-    assert!(s.cause.is_some(), "the controller's host names a cause: {s:?}");
+    // The plant cannot tell which far process stopped; the monitor beside the gate can.
+    let cause = s.cause.as_ref().unwrap_or_else(|| panic!("the controller's host names no cause: {s:?}"));
+    assert_eq!((cause.process.as_str(), cause.seen_by.as_str()), ("gate", "plant"), "{cause:?}");
+    assert!(cause.how.contains("its process was stopped"), "{cause:?}");
     a.assert_clean();
     b.assert_clean();
 }
