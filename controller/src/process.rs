@@ -27,7 +27,7 @@ pub fn check_state(s: &PlantState, safety: &SafetyParams) -> Option<RejectReason
 
 /// The command that answers one plant state: ψ and the values it came from, or a
 /// rejection (ψ = 0, θ̂ unchanged) naming why.
-fn command_for(law: &mut Controller, s: &PlantState, safety: &SafetyParams) -> ControllerCommand {
+pub fn command_for(law: &mut Controller, s: &PlantState, safety: &SafetyParams) -> ControllerCommand {
     let theta_hat = law.theta_hat();
     let rejected = |reason: RejectReason| ControllerCommand {
         tick: s.tick,

@@ -28,6 +28,8 @@ enum Cmd {
     Sweep(report::sweep_cli::Args),
     /// Finish the records of a run whose monitor died
     Recover(monitor::recover::Args),
+    /// Re-run a run's records through the controller and the gate, bit for bit; or fork it
+    Replay(replay::cli::Args),
     /// The live iceoryx2 nodes of a domain, one `name pid` per line
     Nodes {
         /// The domain
@@ -56,6 +58,7 @@ fn main() -> ExitCode {
         Cmd::Report(a) => report_err("arm report", report::report_cli::run(&a)),
         Cmd::Sweep(a) => report_err("arm sweep", report::sweep_cli::run(&a)),
         Cmd::Recover(a) => report_err("arm recover", monitor::recover::run(&a)),
+        Cmd::Replay(a) => replay::cli::run(&a),
         Cmd::Nodes { domain } => report_err("arm nodes", nodes(&domain)),
         Cmd::Keep(a) => launcher::keeper::keep(&a),
         Cmd::Completions { shell } => {

@@ -7,6 +7,7 @@
 
 pub mod cause;
 pub mod join;
+pub mod manifest;
 pub mod process;
 pub mod records;
 pub mod recover;

@@ -166,6 +166,24 @@ pub const EVENTS_CSV: &str = "events.csv";
 pub const RUN_MCAP: &str = "run.mcap";
 pub const SUMMARY_JSON: &str = "summary.json";
 
+/// How a sample reached the monitor, kept beside its bytes for a replay: when the drain
+/// that took it began (CLOCK_MONOTONIC ns), and from which writer of its service (1;
+/// 2 for the commands of a controller restarted once, and so on).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
+pub struct Delivery {
+    pub received_ns: u64,
+    pub writer: u64,
+}
+
+/// The raw channels' topics: each message is a [`Delivery`] followed by the sample's
+/// `#[repr(C)]` bytes, little-endian, as they were in shared memory (so every float,
+/// a NaN's payload too, is exact). No schema: [`RAW_ENCODING`] says how to read them.
+pub const RAW_TOPICS: [&str; 3] = ["raw/arm/plant/state", "raw/arm/controller/command", "raw/arm/gate/actuation"];
+
+/// The raw channels' message encoding.
+pub const RAW_ENCODING: &str = "arm-repr-c-le";
+
 /// Writes every record of one run into a directory.
 pub struct RunRecorder {
     dir: PathBuf,
@@ -173,8 +191,9 @@ pub struct RunRecorder {
     events: csv::Writer<BufWriter<File>>,
     h_s: f64,
     mcap: mcap::Writer<BufWriter<File>>,
-    channels: [u16; 4],
-    sequences: [u32; 4],
+    /// The JSON channels (state, command, actuation, events), then the raw ones.
+    channels: [u16; 7],
+    sequences: [u32; 7],
     last_event_tick: Option<u64>,
     /// Messages waiting to go out in log-time order (they arrive a service at a time).
     pending: BinaryHeap<Reverse<Pending>>,
@@ -220,7 +239,7 @@ impl RunRecorder {
         let mcap_path = dir.join(RUN_MCAP);
         let mcap_err = |source| RecordError::Mcap { path: mcap_path.clone(), source };
         let mut mcap = mcap_writer(create(dir, RUN_MCAP)?).map_err(mcap_err)?;
-        let mut channels = [0u16; 4];
+        let mut channels = [0u16; 7];
         let schemas = [
             (PLANT_STATE, "ArmPlantState", serde_json::to_vec(&schemars::schema_for!(PlantState))?),
             (
@@ -235,6 +254,9 @@ impl RunRecorder {
             let schema_id = mcap.add_schema(name, "jsonschema", schema).map_err(mcap_err)?;
             channels[i] = mcap.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(mcap_err)?;
         }
+        for (i, topic) in RAW_TOPICS.iter().enumerate() {
+            channels[4 + i] = mcap.add_channel(0, topic, RAW_ENCODING, &BTreeMap::new()).map_err(mcap_err)?;
+        }
         Ok(Self {
             dir: dir.to_owned(),
             trace: TraceWriter::new(create(dir, TRACE_CSV)?, h_s),
@@ -247,7 +269,7 @@ impl RunRecorder {
             h_s,
             mcap,
             channels,
-            sequences: [0; 4],
+            sequences: [0; 7],
             last_event_tick: None,
             pending: BinaryHeap::new(),
             newest: [None; 2],
@@ -273,7 +295,18 @@ impl RunRecorder {
         if i < 2 {
             self.newest[i] = Some(self.newest[i].map_or(log_time, |n| n.max(log_time)));
         }
-        let data = serde_json::to_vec(msg)?;
+        self.hold(i, log_time, publish_ns, serde_json::to_vec(msg)?);
+        Ok(())
+    }
+
+    /// A sample's bytes as delivered, on raw channel `i` (0 state, 1 command, 2 actuation).
+    fn raw<T: bytemuck::Pod>(&mut self, i: usize, t_s: f64, publish_ns: u64, d: Delivery, sample: &T) {
+        let mut data = bytemuck::bytes_of(&d).to_vec();
+        data.extend_from_slice(bytemuck::bytes_of(sample));
+        self.hold(4 + i, (t_s * 1e9).round() as u64, publish_ns, data);
+    }
+
+    fn hold(&mut self, i: usize, log_time: u64, publish_ns: u64, data: Vec<u8>) {
         self.pending.push(Reverse(Pending {
             log_time,
             channel: i,
@@ -282,7 +315,6 @@ impl RunRecorder {
             data,
         }));
         self.sequences[i] = self.sequences[i].wrapping_add(1);
-        Ok(())
     }
 
     /// The writer of the messages has handed over everything it had (the monitor: one
@@ -313,16 +345,20 @@ impl RunRecorder {
         Ok(())
     }
 
-    pub fn state(&mut self, s: &PlantState) -> Result<(), RecordError> {
+    /// A state as delivered: its JSON message and its raw bytes.
+    pub fn state(&mut self, s: &PlantState, d: Delivery) -> Result<(), RecordError> {
+        self.raw(0, s.t_s, s.publish_ns, d, s);
         self.message(0, s.t_s, s.publish_ns, s)
     }
 
-    pub fn command(&mut self, c: &ControllerCommand) -> Result<(), RecordError> {
+    pub fn command(&mut self, c: &ControllerCommand, d: Delivery) -> Result<(), RecordError> {
+        self.raw(1, c.t_s, c.publish_ns, d, c);
         self.message(1, c.t_s, c.publish_ns, c)
     }
 
-    /// An event: into the MCAP file and `events.csv`.
-    pub fn actuation(&mut self, a: &GateActuation) -> Result<(), RecordError> {
+    /// An event: into the MCAP file (JSON and raw) and `events.csv`.
+    pub fn actuation(&mut self, a: &GateActuation, d: Delivery) -> Result<(), RecordError> {
+        self.raw(2, a.t_s, a.publish_ns, d, a);
         self.message(2, a.t_s, a.publish_ns, a)?;
         // The interval from ticks, not from differences of floats.
         let d = self.trace.decimals;
@@ -371,6 +407,10 @@ impl RunRecorder {
         self.events.flush().map_err(io(self.dir.join(EVENTS_CSV)))?;
         self.write_pending(None)?;
         let mcap_path = self.dir.join(RUN_MCAP);
+        if let Some(m) = &summary.manifest {
+            let metadata = mcap::records::Metadata { name: crate::manifest::MCAP_METADATA.into(), metadata: m.metadata() };
+            self.mcap.write_metadata(&metadata).map_err(|source| RecordError::Mcap { path: mcap_path.clone(), source })?;
+        }
         self.mcap.finish().map_err(|source| RecordError::Mcap { path: mcap_path, source })?;
         let path = self.dir.join(SUMMARY_JSON);
         let text = serde_json::to_string_pretty(summary)? + "\n";
@@ -422,6 +462,7 @@ pub fn recover(dir: &Path, scenario: &protocol::Scenario) -> Result<Recovered, R
     }
     let mut summary = stats.summary(last.map(|r| r.theta_hat), None);
     summary.incomplete = Some("the monitor died: records recovered up to its last flush".into());
+    summary.manifest = crate::manifest::Manifest::read(dir);
     // The launcher's account of the death, when it wrote one, is the run's cause.
     if let Some(l) = crate::cause::LauncherCause::read(dir, std::time::Duration::ZERO) {
         crate::cause::settle(&mut summary, crate::cause::Witnesses { launcher: Some(l), ..Default::default() });
@@ -464,7 +505,7 @@ mod tests {
         let write_ticks = |rec: &mut RunRecorder, ticks: std::ops::Range<u64>| {
             for k in ticks {
                 let t = k as f64 * 1e-3;
-                rec.state(&PlantState { seq: k, tick: k, t_s: t, ..Default::default() }).unwrap();
+                rec.state(&PlantState { seq: k, tick: k, t_s: t, ..Default::default() }, Delivery::default()).unwrap();
                 rec.trace_row(&TickRecord { t_s: t, z1_rad: 0.01, theta_hat: 0.5, ..Default::default() }).unwrap();
             }
         };
@@ -479,14 +520,15 @@ mod tests {
         text.push_str("0.3000,1.0"); // half a row, as a crash leaves it
         std::fs::write(&trace, text).unwrap();
         let got = recover(&dir, &protocol::Scenario::paper()).unwrap();
-        // Up to the flush but the last 100 ms, which wait for the time order.
-        assert_eq!(got.mcap_messages, 200, "every message up to the flush but the held ones");
+        // Up to the flush but the last 100 ms, which wait for the time order: 200 states,
+        // each as JSON and as raw bytes.
+        assert_eq!(got.mcap_messages, 400, "every message up to the flush but the held ones");
         assert_eq!(got.cut_rows, 1);
         assert_eq!(got.summary.ticks, 300);
         assert!(got.summary.incomplete.is_some());
         // The rewritten file is complete: the standard (strict) reader opens it.
         let bytes = std::fs::read(dir.join(RUN_MCAP)).unwrap();
-        assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 200);
+        assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 400);
         assert!(dir.join(SUMMARY_JSON).exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }
@@ -509,8 +551,8 @@ mod tests {
         let mut rec = RunRecorder::create(&dir, 1e-3).unwrap();
         for k in 0..10u64 {
             let t = k as f64 * 1e-3;
-            rec.state(&PlantState { seq: k, tick: k, t_s: t, ..Default::default() }).unwrap();
-            rec.command(&ControllerCommand { seq: k, tick: k, t_s: t, ..Default::default() }).unwrap();
+            rec.state(&PlantState { seq: k, tick: k, t_s: t, ..Default::default() }, Delivery::default()).unwrap();
+            rec.command(&ControllerCommand { seq: k, tick: k, t_s: t, ..Default::default() }, Delivery::default()).unwrap();
             rec.trace_row(&TickRecord { t_s: t, ..Default::default() }).unwrap();
             if k % 4 == 0 {
                 rec.actuation(&GateActuation {
@@ -520,7 +562,7 @@ mod tests {
                     event_index: k / 4,
                     u_nm: 1.0,
                     ..Default::default()
-                })
+                }, Delivery::default())
                 .unwrap();
             }
         }
@@ -535,12 +577,23 @@ mod tests {
         let mut per_topic = BTreeMap::<String, usize>::new();
         for m in mcap::MessageStream::new(&bytes).unwrap() {
             let m = m.unwrap();
+            *per_topic.entry(m.channel.topic.clone()).or_default() += 1;
+            if m.channel.message_encoding == RAW_ENCODING {
+                // A delivery, then the sample's bytes: 16 + 112 for a state.
+                if m.channel.topic == RAW_TOPICS[0] {
+                    assert_eq!(m.data.len(), 16 + std::mem::size_of::<PlantState>());
+                    let s: PlantState = bytemuck::pod_read_unaligned(&m.data[16..]);
+                    assert_eq!(s.seq, s.tick);
+                }
+                continue;
+            }
             let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
             assert!(v.get("tick").is_some() && v.get("_reserved").is_none());
-            *per_topic.entry(m.channel.topic.clone()).or_default() += 1;
         }
         assert_eq!(per_topic.get(PLANT_STATE), Some(&10));
         assert_eq!(per_topic.get(GATE_ACTUATION), Some(&3));
+        assert_eq!(per_topic.get(RAW_TOPICS[0]), Some(&10));
+        assert_eq!(per_topic.get(RAW_TOPICS[2]), Some(&3));
         assert!(dir.join(SUMMARY_JSON).exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }

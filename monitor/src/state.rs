@@ -10,7 +10,7 @@ use protocol::services::{Clock, NODE_CONTROLLER, NODE_GATE, NODE_PLANT};
 use protocol::Scenario;
 
 use crate::join::TraceJoin;
-use crate::records::TickRecord;
+use crate::records::{Delivery, TickRecord};
 use crate::silence::{Notice, SilenceWatch};
 use crate::summary::{FaultSummary, FinalState, RestartSummary};
 use crate::traffic::{Latency, RealtimeFigures};
@@ -19,9 +19,9 @@ use crate::{RunStats, Summary};
 /// What the monitor hands its record writer.
 #[derive(Debug, Clone, Copy)]
 pub enum Record {
-    State(PlantState),
-    Command(ControllerCommand),
-    Actuation(GateActuation),
+    State(PlantState, Delivery),
+    Command(ControllerCommand, Delivery),
+    Actuation(GateActuation, Delivery),
     Row(TickRecord),
     /// One drain of every service is over: the recorder may write what is old enough.
     Batch,
@@ -77,6 +77,8 @@ pub struct MonitorState {
     /// The command writers taken so far (1 for the first controller, one more per restart).
     command_writers: u64,
     restarts: Vec<RestartSummary>,
+    /// When the current drain began, CLOCK_MONOTONIC ns: the samples' receive instant.
+    drain_ns: u64,
 }
 
 impl MonitorState {
@@ -105,6 +107,7 @@ impl MonitorState {
             last_command_tick: None,
             command_writers: 1,
             restarts: Vec::new(),
+            drain_ns: 0,
         }
     }
 
@@ -145,6 +148,15 @@ impl MonitorState {
         self.awaiting.get_or_insert(None);
     }
 
+    /// A drain of the services begins at `drain_ns`: what it takes was received then.
+    pub fn begin_drain(&mut self, drain_ns: u64) {
+        self.drain_ns = drain_ns;
+    }
+
+    fn delivery(&self, writer: u64) -> Delivery {
+        Delivery { received_ns: self.drain_ns, writer }
+    }
+
     /// A state taken by the drain that started at `drain_ns`.
     pub fn on_state(&mut self, s: &PlantState, drain_ns: u64, fx: &mut Effects) {
         fx.heard.push(NODE_PLANT);
@@ -176,7 +188,7 @@ impl MonitorState {
             self.missed = s.missed_deadlines;
         }
         self.join.push_state(s);
-        fx.records.push(Record::State(*s));
+        fx.records.push(Record::State(*s, Delivery { received_ns: drain_ns, writer: 1 }));
     }
 
     /// A drain that started at `drain_ns` took no state; `stopped` asks whether the
@@ -237,7 +249,7 @@ impl MonitorState {
         self.last_t_s = c.t_s;
         self.last_z1 = c.z1_rad;
         self.join.push_command(c);
-        fx.records.push(Record::Command(*c));
+        fx.records.push(Record::Command(*c, self.delivery(writer)));
     }
 
     pub fn on_actuation(&mut self, a: &GateActuation, fx: &mut Effects) {
@@ -256,7 +268,7 @@ impl MonitorState {
             self.to_gate.record(a.publish_ns.saturating_sub(a.state_publish_ns));
         }
         self.join.push_event(a.tick, a.u_nm);
-        fx.records.push(Record::Actuation(*a));
+        fx.records.push(Record::Actuation(*a, self.delivery(1)));
     }
 
     /// One drain is over: the trace rows that are complete go to the records.
@@ -324,7 +336,7 @@ mod tests {
         assert_eq!(fx.ended, vec![NODE_PLANT]);
         assert_eq!(fx.heard.iter().filter(|p| **p == NODE_CONTROLLER).count(), 3);
         assert_eq!(
-            fx.records.iter().filter(|r| matches!(r, Record::State(_))).count(),
+            fx.records.iter().filter(|r| matches!(r, Record::State(..))).count(),
             3,
             "end markers are not records"
         );

@@ -101,6 +101,10 @@ pub struct Summary {
     /// or a user-interrupted run).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cause: Option<Cause>,
+    /// What ran, built how, on which scenario (where the records directory had a
+    /// manifest: runs of `arm run` and `sim --out`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub manifest: Option<crate::manifest::Manifest>,
     /// The fault the plant stopped the run on (monitor only; null when none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fault: Option<FaultSummary>,
@@ -444,6 +448,7 @@ impl RunStats {
             interrupted: false,
             incomplete: None,
             cause: None,
+            manifest: None,
             fault: None,
             restarts: Vec::new(),
             plant_stalls: Vec::new(),

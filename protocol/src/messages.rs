@@ -136,7 +136,7 @@ pub fn fault_process_name(code: u32) -> &'static str {
 
 /// Published by the plant (simulated or a hardware driver) every tick on
 /// [`crate::services::PLANT_STATE`].
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, schemars::JsonSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable, serde::Serialize, schemars::JsonSchema)]
 #[repr(C)]
 #[type_name("ArmPlantState")]
 pub struct PlantState {
@@ -180,7 +180,7 @@ pub struct PlantState {
 
 /// Published by the controller every tick on [`crate::services::CONTROLLER_COMMAND`]:
 /// the continuous control signal ψ(t) and the values it was computed from.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, schemars::JsonSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable, serde::Serialize, schemars::JsonSchema)]
 #[repr(C)]
 #[type_name("ArmControllerCommand")]
 pub struct ControllerCommand {
@@ -242,7 +242,7 @@ impl RejectReason {
 
 /// Published by the trigger gate on [`crate::services::GATE_ACTUATION`] only on events:
 /// the new torque the actuator must hold, u = ψ(t_k).
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, schemars::JsonSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable, serde::Serialize, schemars::JsonSchema)]
 #[repr(C)]
 #[type_name("ArmGateActuation")]
 pub struct GateActuation {

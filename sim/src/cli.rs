@@ -46,6 +46,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             }
         }
     };
+    if let Some(dir) = &args.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating --out {}", dir.display()))?;
+        let config = runtime::cli::find(&args.scenario.config)?;
+        let exe = std::env::current_exe().unwrap_or_default();
+        let manifest = monitor::manifest::Manifest::new(&scenario, &config, protocol::Clock::Stepped, &[("sim", &exe)]);
+        manifest.write(dir).with_context(|| format!("writing the manifest into --out {}", dir.display()))?;
+    }
     let summary = match &args.out {
         Some(dir) => crate::run_recorded(&scenario, dir, &mut on_tick)
             .with_context(|| format!("writing the records in --out {}", dir.display()))?,

@@ -36,6 +36,31 @@ pub fn run_through(
     run_delayed(scenario, 0.0, sense, actuate, on_tick)
 }
 
+/// Where a run starts: its first tick, the arm's state there, θ̂ before that tick's
+/// update, the torque the actuator holds (None: nothing yet, so the first sample is an
+/// event), and the statistics of the ticks before it.
+#[derive(Debug, Clone)]
+pub struct Start {
+    pub tick: u64,
+    pub arm: ArmState,
+    pub theta_hat: f64,
+    pub held_nm: Option<f64>,
+    pub stats: RunStats,
+}
+
+impl Start {
+    /// Tick 0 of `scenario`: its initial state and θ̂(0).
+    pub fn of(scenario: &Scenario) -> Self {
+        Self {
+            tick: 0,
+            arm: Arm::new(scenario).state(),
+            theta_hat: scenario.controller().theta_hat0,
+            held_nm: None,
+            stats: RunStats::new(scenario),
+        }
+    }
+}
+
 /// [`run_through`] with a transport delay: each event's torque acts `delay_s` into its
 /// interval (the one before it until then), as on a realtime stack whose actuation
 /// arrives that long after the sample. `delay_s` = 0 is the reference itself, bit for
@@ -43,18 +68,36 @@ pub fn run_through(
 pub fn run_delayed(
     scenario: &Scenario,
     delay_s: f64,
+    sense: impl FnMut(ArmState) -> ArmState,
+    actuate: impl FnMut(f64) -> f64,
+    on_tick: impl FnMut(&TickRecord) -> bool,
+) -> Summary {
+    run_from(scenario, Start::of(scenario), delay_s, sense, actuate, on_tick)
+}
+
+/// The reference loop from `start` to the scenario's end (a replay's fork): the arm,
+/// the law and the gate of `scenario`, started where `start` says.
+pub fn run_from(
+    scenario: &Scenario,
+    start: Start,
+    delay_s: f64,
     mut sense: impl FnMut(ArmState) -> ArmState,
     mut actuate: impl FnMut(f64) -> f64,
     mut on_tick: impl FnMut(&TickRecord) -> bool,
 ) -> Summary {
     let h = scenario.h_s();
     let delay_s = delay_s.clamp(0.0, h);
-    let mut held = 0.0;
-    let mut arm = Arm::new(scenario);
+    let mut held = start.held_nm.unwrap_or(0.0);
+    let sim = scenario.simulation();
+    let mut arm = Arm::with(*scenario.plant(), *scenario.disturbance(), sim.rk4_substeps, start.arm);
     let mut ctrl = Controller::new(scenario);
+    ctrl.set_theta_hat(start.theta_hat);
     let mut gate = Gate::new(scenario);
-    let mut stats = RunStats::new(scenario);
-    for k in 0..scenario.ticks() {
+    if let Some(u) = start.held_nm {
+        gate.hold(u);
+    }
+    let mut stats = start.stats;
+    for k in start.tick..scenario.ticks() {
         let t = scenario.time_of_tick(k);
         // 1. the plant reports x(t)
         let x = sense(arm.state());
@@ -214,10 +257,12 @@ pub fn run_recorded(
             return;
         }
         let m = replay.next(r);
+        // Received the moment it was published (run time: the reference has no wall clock).
+        let d = monitor::records::Delivery { received_ns: m.state.publish_ns, writer: 1 };
         let result = rec
-            .state(&m.state)
-            .and_then(|_| rec.command(&m.command))
-            .and_then(|_| m.actuation.as_ref().map_or(Ok(()), |a| rec.actuation(a)))
+            .state(&m.state, d)
+            .and_then(|_| rec.command(&m.command, d))
+            .and_then(|_| m.actuation.as_ref().map_or(Ok(()), |a| rec.actuation(a, d)))
             .and_then(|_| rec.trace_row(r))
             .and_then(|_| rec.end_of_batch());
         failure = result.err();
@@ -225,6 +270,7 @@ pub fn run_recorded(
     if let Some(e) = failure {
         return Err(e);
     }
+    let summary = Summary { manifest: monitor::manifest::Manifest::read(dir), ..summary };
     rec.finish(&summary)?;
     Ok(summary)
 }

@@ -16,3 +16,5 @@ mod dynamixel;
 mod records;
 // the loop split across two hosts over Zenoh (network namespaces), and a remote monitor
 mod network;
+// record and replay: the records re-run through the law and the gate, bit for bit
+mod replays;

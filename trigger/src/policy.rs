@@ -6,7 +6,9 @@
 
 use std::time::{Duration, Instant};
 
-use protocol::messages::{ControllerCheckpoint, ControllerCommand, FLAG_REJECTED};
+use protocol::messages::{ControllerCheckpoint, ControllerCommand, FLAG_REJECTED, FLAG_SAFE_ACTION};
+
+use crate::Gate;
 
 /// What the gate does with one command before the rule.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -55,6 +57,47 @@ impl Rejects {
     /// How many in a row so far.
     pub fn in_a_row(&self) -> u32 {
         self.in_a_row
+    }
+}
+
+/// The gate's answer to one command (not the end marker): the screen, then the rule.
+/// One copy for the gate process and for a replay of its records.
+#[derive(Debug, Clone)]
+pub struct GateStep {
+    pub gate: Gate,
+    pub rejects: Rejects,
+    safe_torque_nm: f64,
+}
+
+/// A torque the gate sends: the value and its flags ([`FLAG_SAFE_ACTION`] or 0; the
+/// process adds the resume and last-tick flags).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Send {
+    pub u_nm: f64,
+    pub flags: u32,
+}
+
+impl GateStep {
+    pub fn new(scenario: &protocol::Scenario) -> Self {
+        let safety = scenario.safety();
+        Self { gate: Gate::new(scenario), rejects: Rejects::new(safety.max_rejects), safe_torque_nm: safety.safe_torque_nm }
+    }
+
+    /// What `c` makes the gate send, if anything: nothing for a skipped reject or a
+    /// decision without an event, the safe torque after `max_rejects` in a row, else the
+    /// rule's event.
+    pub fn on_command(&mut self, c: &ControllerCommand) -> Option<Send> {
+        match self.rejects.screen(c) {
+            Screen::Skip => None,
+            Screen::SafeAction => {
+                self.gate.hold(self.safe_torque_nm);
+                Some(Send { u_nm: self.safe_torque_nm, flags: FLAG_SAFE_ACTION })
+            }
+            Screen::Decide => {
+                let d = self.gate.decide(c.psi_nm);
+                d.event.then_some(Send { u_nm: d.u_nm, flags: 0 })
+            }
+        }
     }
 }
 

@@ -17,8 +17,7 @@ use protocol::Scenario;
 use runtime::peers::{Lost, PeerState, Watch, WATCH_EVERY};
 use runtime::{react, LoopEnd, Reader, Stack, StackError, Writer};
 
-use crate::policy::{Quiet, Rejects, Restarts, Screen};
-use crate::Gate;
+use crate::policy::{GateStep, Quiet, Restarts};
 
 /// The gate's ports and policies: what one pass of its loop works on.
 struct GateProcess<'a> {
@@ -27,9 +26,8 @@ struct GateProcess<'a> {
     actuations: Writer<GateActuation>,
     tick_done: Notifier<ipc::Service>,
     watch: Watch,
-    gate: Gate,
+    step: GateStep,
     safety: SafetyParams,
-    rejects: Rejects,
     /// With `safety.restart_wait_s` > 0 on the realtime clock: the restart policy and the
     /// checkpoint's writer.
     restarts: Option<(Restarts, Writer<ControllerCheckpoint>)>,
@@ -53,9 +51,8 @@ pub fn run(scenario: &Scenario, domain: &str, clock: Clock) -> Result<LoopEnd, S
         actuations: stack.writer::<GateActuation>()?,
         tick_done: stack.notifier(GATE_TICK_DONE)?,
         watch: Watch::new(&[NODE_PLANT, NODE_CONTROLLER], WATCH_EVERY),
-        gate: Gate::new(scenario),
+        step: GateStep::new(scenario),
         safety,
-        rejects: Rejects::new(safety.max_rejects),
         restarts,
     };
     let wake = stack.listener_of::<ControllerCommand>()?;
@@ -82,15 +79,13 @@ impl GateProcess<'_> {
             );
             // Whatever the lost controller's queued commands made it hold: the first
             // decision for the new one is an event.
-            self.gate.restart();
+            self.step.gate.restart();
             self.watch.rewatch(NODE_CONTROLLER);
         }
         if c.is_end() {
-            if self.rejects.rejected > 0 {
-                eprintln!(
-                    "gate: {} rejected commands, {} safe actions",
-                    self.rejects.rejected, self.rejects.safe_actions
-                );
+            let rejects = &self.step.rejects;
+            if rejects.rejected > 0 {
+                eprintln!("gate: {} rejected commands, {} safe actions", rejects.rejected, rejects.safe_actions);
             }
             self.actuations.send_end(GateActuation { tick: c.tick, t_s: c.t_s, ..Default::default() })?;
             return Ok(Some(LoopEnd::Finished));
@@ -98,10 +93,26 @@ impl GateProcess<'_> {
         // A rejected command, or a ψ that is not finite whoever sent it, never reaches
         // the rule: the actuator keeps what it holds, and after `max_rejects` in a row
         // it gets the safe torque.
-        match self.rejects.screen(c) {
-            Screen::Skip => {}
-            Screen::SafeAction => self.safe_action(c)?,
-            Screen::Decide => self.decide(c)?,
+        match self.step.on_command(c) {
+            Some(send) if send.flags & FLAG_SAFE_ACTION != 0 => {
+                eprintln!(
+                    "gate: {} rejected commands in a row (safety.max_rejects) at tick {}: sending the safe torque {} N·m",
+                    self.step.rejects.in_a_row(),
+                    c.tick,
+                    send.u_nm
+                );
+                self.send(c, send.u_nm, send.flags)?;
+            }
+            Some(send) => {
+                let resume = self.restarts.as_mut().is_some_and(|(r, _)| r.take_resume());
+                self.send(c, send.u_nm, if resume { FLAG_RESUME } else { 0 })?;
+            }
+            None => {}
+        }
+        if self.step.rejects.in_a_row() == 0 {
+            if let Some((r, _)) = self.restarts.as_mut() {
+                r.on_decided(c);
+            }
         }
         // Not control traffic: lets the stepped plant go on, tells a realtime plant the
         // last tick's actuation (if any) is out, and is the loop's sign of progress (the
@@ -111,29 +122,6 @@ impl GateProcess<'_> {
             .notify_with_custom_event_id(id)
             .map(|_| None)
             .map_err(StackError::on_with(|| format!("notifying {GATE_TICK_DONE}")))
-    }
-
-    fn safe_action(&mut self, c: &ControllerCommand) -> Result<(), StackError> {
-        let safe = self.safety.safe_torque_nm;
-        self.gate.hold(safe);
-        eprintln!(
-            "gate: {} rejected commands in a row (safety.max_rejects) at tick {}: sending the safe torque {safe} N·m",
-            self.rejects.in_a_row(),
-            c.tick
-        );
-        self.send(c, safe, FLAG_SAFE_ACTION)
-    }
-
-    fn decide(&mut self, c: &ControllerCommand) -> Result<(), StackError> {
-        let d = self.gate.decide(c.psi_nm);
-        if d.event {
-            let resume = self.restarts.as_mut().is_some_and(|(r, _)| r.take_resume());
-            self.send(c, d.u_nm, if resume { FLAG_RESUME } else { 0 })?;
-        }
-        if let Some((r, _)) = self.restarts.as_mut() {
-            r.on_decided(c);
-        }
-        Ok(())
     }
 
     /// An actuation answering `c` (the writer's seq counts events: it is the event index).
@@ -167,7 +155,7 @@ impl GateProcess<'_> {
                 );
                 self.watch.forget(NODE_CONTROLLER);
                 self.commands.accept_new_writer();
-                self.gate.restart();
+                self.step.gate.restart();
                 Ok(None)
             }
             Some(l) => Ok(Some(LoopEnd::PeerLost(l))),

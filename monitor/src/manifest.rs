@@ -1,0 +1,177 @@
+//! A run's manifest: what ran, built how, on which scenario, so that a replay can say
+//! whether it replays the same thing. The launcher (and `sim --out`) writes it into the
+//! records directory before the run; the monitor copies it into `run.mcap`'s metadata
+//! and `summary.json`.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+/// The manifest's file in a records directory.
+pub const MANIFEST_JSON: &str = "manifest.json";
+
+/// The name of the manifest's metadata record in `run.mcap`.
+pub const MCAP_METADATA: &str = "arm.manifest";
+
+/// How the records hold floats, in words.
+pub const FLOATS: &str = "raw/* channels of run.mcap: each sample's #[repr(C)] bytes, little-endian, \
+                          exact (NaN payloads too); JSON channels, trace.csv and events.csv: shortest \
+                          round-trip decimals (a non-finite float is null in JSON)";
+
+/// What this build is: the stack's version, its commit, the compiler, the target and
+/// its CPU features (no `-C target-cpu` is set: the baseline of the target, so FMA is
+/// never fused in; Rust never contracts a * b + c on its own).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Build {
+    pub version: String,
+    pub commit: String,
+    pub rustc: String,
+    pub target: String,
+    pub target_features: String,
+}
+
+impl Build {
+    /// The build of this binary.
+    pub fn this() -> Self {
+        Self {
+            version: env!("CARGO_PKG_VERSION").into(),
+            commit: env!("ARM_BUILD_COMMIT").into(),
+            rustc: env!("ARM_BUILD_RUSTC").into(),
+            target: env!("ARM_BUILD_TARGET").into(),
+            target_features: env!("ARM_BUILD_TARGET_FEATURES").into(),
+        }
+    }
+
+    /// The first field in which `other` differs from this build, as (field, this, other).
+    pub fn difference(&self, other: &Build) -> Option<(&'static str, String, String)> {
+        let pairs = [
+            ("version", &self.version, &other.version),
+            ("commit", &self.commit, &other.commit),
+            ("rustc", &self.rustc, &other.rustc),
+            ("target", &self.target, &other.target),
+            ("target_features", &self.target_features, &other.target_features),
+        ];
+        pairs.into_iter().find(|(_, a, b)| a != b).map(|(k, a, b)| (k, a.clone(), b.clone()))
+    }
+}
+
+/// A run's manifest.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub build: Build,
+    /// `stepped` or `realtime`.
+    pub clock: String,
+    /// The launcher's command line, as it was given.
+    pub command_line: Vec<String>,
+    /// The scenario file as given, its text and that text's SHA-256.
+    pub scenario_file: String,
+    pub scenario_file_text: String,
+    pub scenario_file_sha256: String,
+    /// The scenario the processes ran (the file with the command line's overrides), as
+    /// TOML, and its SHA-256: what a replay runs.
+    pub scenario_toml: String,
+    pub scenario_sha256: String,
+    /// SHA-256 of each binary that ran, by process name.
+    pub binaries: BTreeMap<String, String>,
+    pub floats: String,
+}
+
+/// The SHA-256 of `bytes`, in hex.
+pub fn sha256(bytes: &[u8]) -> String {
+    Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+}
+
+impl Manifest {
+    /// The manifest of a run of `scenario` (read from `scenario_file`) in `clock`, by
+    /// the binaries `binaries` (process name, path; one that cannot be read is hashed as
+    /// `unreadable: …`).
+    pub fn new(
+        scenario: &protocol::Scenario,
+        scenario_file: &Path,
+        clock: protocol::Clock,
+        binaries: &[(&str, &Path)],
+    ) -> Self {
+        let text = std::fs::read_to_string(scenario_file).unwrap_or_default();
+        let toml = scenario.to_toml();
+        let binaries = binaries
+            .iter()
+            .map(|(name, path)| {
+                let hash = std::fs::read(path).map_or_else(|e| format!("unreadable: {e}"), |b| sha256(&b));
+                ((*name).to_owned(), hash)
+            })
+            .collect();
+        Self {
+            build: Build::this(),
+            clock: clock.to_string(),
+            command_line: std::env::args().collect(),
+            scenario_file: scenario_file.display().to_string(),
+            scenario_file_sha256: sha256(text.as_bytes()),
+            scenario_file_text: text,
+            scenario_sha256: sha256(toml.as_bytes()),
+            scenario_toml: toml,
+            binaries,
+            floats: FLOATS.into(),
+        }
+    }
+
+    pub fn write(&self, dir: &Path) -> std::io::Result<()> {
+        let text = serde_json::to_string_pretty(self).map_err(std::io::Error::other)?;
+        std::fs::write(dir.join(MANIFEST_JSON), text + "\n")
+    }
+
+    /// The manifest in `dir`, if one is there and reads.
+    pub fn read(dir: &Path) -> Option<Self> {
+        let text = std::fs::read_to_string(dir.join(MANIFEST_JSON)).ok()?;
+        serde_json::from_str(&text).ok()
+    }
+
+    /// As MCAP metadata: flat string pairs (`build.commit`, `binary.gate`, …).
+    pub fn metadata(&self) -> BTreeMap<String, String> {
+        let b = &self.build;
+        let mut m = BTreeMap::from([
+            ("build.version".to_owned(), b.version.clone()),
+            ("build.commit".to_owned(), b.commit.clone()),
+            ("build.rustc".to_owned(), b.rustc.clone()),
+            ("build.target".to_owned(), b.target.clone()),
+            ("build.target_features".to_owned(), b.target_features.clone()),
+            ("clock".to_owned(), self.clock.clone()),
+            ("command_line".to_owned(), self.command_line.join(" ")),
+            ("scenario_file".to_owned(), self.scenario_file.clone()),
+            ("scenario_file_text".to_owned(), self.scenario_file_text.clone()),
+            ("scenario_file_sha256".to_owned(), self.scenario_file_sha256.clone()),
+            ("scenario_toml".to_owned(), self.scenario_toml.clone()),
+            ("scenario_sha256".to_owned(), self.scenario_sha256.clone()),
+            ("floats".to_owned(), self.floats.clone()),
+        ]);
+        m.extend(self.binaries.iter().map(|(k, v)| (format!("binary.{k}"), v.clone())));
+        m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_manifest_names_its_build_and_its_scenario_exactly() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("s.toml");
+        std::fs::write(&file, "[trigger]\nnu = 0.2\n").unwrap();
+        let scenario = protocol::Scenario::load(&file).unwrap();
+        let m = Manifest::new(&scenario, &file, protocol::Clock::Stepped, &[("sim", &file)]);
+        assert_eq!(m.scenario_file_sha256, sha256(b"[trigger]\nnu = 0.2\n"));
+        assert_eq!(m.binaries["sim"], m.scenario_file_sha256, "a binary is hashed by its bytes");
+        // The effective scenario reads back as itself.
+        let back = protocol::config::RawScenario::from_toml(&m.scenario_toml).unwrap().validate().unwrap();
+        assert_eq!(back, scenario);
+        m.write(dir.path()).unwrap();
+        assert_eq!(Manifest::read(dir.path()), Some(m.clone()));
+        assert_eq!(m.metadata()["binary.sim"], m.binaries["sim"]);
+        let mut other = m.build.clone();
+        other.commit = "0000".into();
+        assert_eq!(m.build.difference(&other).map(|d| d.0), Some("commit"));
+        assert_eq!(sha256(b""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+    }
+}

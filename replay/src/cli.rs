@@ -1,0 +1,170 @@
+//! `arm replay RUN_DIR`: verify a run's records, or fork it.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use monitor::manifest::{sha256, Build, Manifest};
+use protocol::config::RawScenario;
+use protocol::Scenario;
+
+use crate::records::Recorded;
+use crate::verify::Verdict;
+
+/// Exit status: every output identical.
+pub const EXIT_IDENTICAL: i32 = 0;
+/// Exit status: a divergence (printed).
+pub const EXIT_DIVERGED: i32 = 1;
+/// Exit status: refused (another build or scenario), or the records cannot be read.
+pub const EXIT_REFUSED: i32 = 2;
+/// Exit status: identical as far as the records go, but the monitor lost samples.
+pub const EXIT_INCOMPLETE: i32 = 3;
+
+/// Re-runs a run's records through the controller's law and the gate's step and compares
+/// every output with what was recorded, bit for bit (exit 0 identical, 1 a divergence,
+/// 2 refused, 3 the records lost samples); or forks the run at a time with changed
+/// parameters.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// A records directory (`arm run --out DIR`, `./launch.sh --out DIR`, `arm sim --out DIR`)
+    #[arg(value_name = "RUN_DIR")]
+    pub dir: PathBuf,
+    /// Fork instead of verifying: start the in-process loop from the recorded state at
+    /// tick ⌈T/h⌉ (the joint's state, θ̂, the held torque) and run it to the end, s
+    #[arg(long, value_name = "T")]
+    pub fork_at: Option<f64>,
+    /// With --fork-at: a scenario value changed from the fork on, as KEY=VALUE with a
+    /// dotted key of the scenario file (repeatable): --set trigger.nu=0.2
+    #[arg(long, value_name = "KEY=VALUE", requires = "fork_at")]
+    pub set: Vec<String>,
+    /// With --fork-at: where the fork's records go [default: RUN_DIR/fork-at-T]
+    #[arg(long, value_name = "DIR", requires = "fork_at")]
+    pub out: Option<PathBuf>,
+    /// Replay with this scenario file instead of the one the manifest holds; refused
+    /// unless it is the same scenario (or with --any-build)
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Replay records of another build of the stack (another commit, compiler or CPU
+    /// features) or another scenario: the result says what was compared, not that it was
+    /// the same code
+    #[arg(long)]
+    pub any_build: bool,
+}
+
+/// Runs the command; its exit status.
+pub fn run(args: &Args) -> i32 {
+    match go(args) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("arm replay: {e:#}");
+            EXIT_REFUSED
+        }
+    }
+}
+
+/// The scenario to replay: the manifest's, or `--config`'s if it is the same one.
+fn scenario(args: &Args, manifest: &Manifest) -> anyhow::Result<Scenario> {
+    let recorded = RawScenario::from_toml(&manifest.scenario_toml)
+        .map_err(|e| anyhow::anyhow!("the manifest's scenario does not parse: {e}"))?
+        .validate()
+        .context("the manifest's scenario")?;
+    if sha256(manifest.scenario_toml.as_bytes()) != manifest.scenario_sha256 {
+        anyhow::bail!("the manifest's scenario does not match its own SHA-256: the records were changed");
+    }
+    let Some(path) = &args.config else { return Ok(recorded) };
+    let given = Scenario::load(&runtime::cli::find(path)?)?;
+    let hash = sha256(given.to_toml().as_bytes());
+    if hash != manifest.scenario_sha256 && !args.any_build {
+        anyhow::bail!(
+            "--config {}: not the scenario the run ran (SHA-256 {} against the recorded {}; the run's file was {}); \
+             --any-build replays it anyway",
+            path.display(),
+            &hash[..12],
+            &manifest.scenario_sha256[..12],
+            manifest.scenario_file
+        );
+    }
+    Ok(given)
+}
+
+fn go(args: &Args) -> anyhow::Result<i32> {
+    let rec = Recorded::read(&args.dir)?;
+    let manifest = rec.manifest.clone().ok_or_else(|| {
+        anyhow::anyhow!("{}: no manifest (manifest.json, or summary.json's manifest)", args.dir.display())
+    })?;
+    if let Some((field, here, there)) = Build::this().difference(&manifest.build) {
+        if !args.any_build {
+            anyhow::bail!(
+                "the records are of another build: {field} {there} (this build: {here}); \
+                 --any-build replays them anyway"
+            );
+        }
+        eprintln!("arm replay: another build ({field} {there}, this build: {here}): replaying anyway (--any-build)");
+    }
+    let scenario = scenario(args, &manifest)?;
+    match args.fork_at {
+        Some(t) => fork(args, &rec, &scenario, t),
+        None => Ok(verify(&rec, &scenario, &manifest)),
+    }
+}
+
+fn verify(rec: &Recorded, scenario: &Scenario, manifest: &Manifest) -> i32 {
+    let started = Instant::now();
+    let verdict = crate::verify(scenario, rec);
+    let took_ms = started.elapsed().as_secs_f64() * 1e3;
+    let what = format!("{} run of {}, {} states recorded", manifest.clock, scenario.name(), rec.states.len());
+    match verdict {
+        Verdict::Identical(n) => {
+            println!(
+                "arm replay: identical: {} commands and {} actuations replayed bit for bit ({} rejected states, {} restarts); {what}; {took_ms:.0} ms",
+                n.commands, n.actuations, n.rejects, n.restarts
+            );
+            EXIT_IDENTICAL
+        }
+        Verdict::Diverged(d, n) => {
+            println!("arm replay: DIVERGED at {d}");
+            println!("arm replay: the {} commands and {} actuations before it were identical; {what}", n.commands, n.actuations);
+            EXIT_DIVERGED
+        }
+        Verdict::Incomplete(why, n) => {
+            println!(
+                "arm replay: identical as far as the records go ({} commands, {} actuations), but {why}; {what}",
+                n.commands, n.actuations
+            );
+            EXIT_INCOMPLETE
+        }
+    }
+}
+
+fn fork(args: &Args, rec: &Recorded, recorded: &Scenario, t_s: f64) -> anyhow::Result<i32> {
+    let scenario = crate::fork::with_sets(&recorded.to_toml(), &args.set)?;
+    if scenario.ticks() != recorded.ticks() || scenario.h_s().to_bits() != recorded.h_s().to_bits() {
+        anyhow::bail!("--set: a fork keeps the run's sample period and duration");
+    }
+    let k = crate::fork::fork_tick(&scenario, t_s)?;
+    let (start, prefix) = crate::fork::start_at(rec, &scenario, k)?;
+    let out = args.out.clone().unwrap_or_else(|| args.dir.join(format!("fork-at-{t_s}")));
+    let summary = crate::fork::run(&scenario, start, &prefix, &out)?;
+    let original: Option<monitor::Summary> = std::fs::read_to_string(args.dir.join(monitor::records::SUMMARY_JSON))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok());
+    println!("arm replay: forked at t = {t_s} s (tick {k}) with {}; records in {}", sets_words(&args.set), out.display());
+    println!("{:<24} {:>14} {:>14}", "", "recorded", "fork");
+    let row = |name: &str, f: &dyn Fn(&monitor::Summary) -> String| {
+        let a = original.as_ref().map_or("-".into(), f);
+        println!("{name:<24} {a:>14} {:>14}", f(&summary));
+    };
+    row("events", &|s| s.events.to_string());
+    row("saving vs periodic, %", &|s| format!("{:.1}", s.saving_vs_periodic * 100.0));
+    row("settling into 2°, s", &|s| s.settling_time_s.deg2.map_or("never".into(), |t| format!("{t:.3}")));
+    row("max |z1| after 2·Tc, °", &|s| s.z1_after_2tc_deg.max.map_or("-".into(), |z| format!("{z:.4}")));
+    Ok(0)
+}
+
+fn sets_words(sets: &[String]) -> String {
+    if sets.is_empty() {
+        "no changes".into()
+    } else {
+        sets.join(", ")
+    }
+}
