@@ -27,6 +27,12 @@ fn mcap_counts(path: &Path) -> BTreeMap<String, u64> {
     let mut counts = BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
+        // The raw channels for replay: a sample's bytes, no schema.
+        if m.channel.message_encoding == monitor::records::RAW_ENCODING {
+            assert!(m.channel.topic.starts_with("raw/") && m.channel.schema.is_none());
+            *counts.entry(m.channel.topic.clone()).or_insert(0) += 1;
+            continue;
+        }
         assert_eq!(m.channel.message_encoding, "json");
         assert_eq!(m.channel.schema.as_ref().unwrap().encoding, "jsonschema");
         let _: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
@@ -78,7 +84,9 @@ fn report_writes_figures_records_and_the_comparison() {
             serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
         assert_eq!(summary.ticks, 13_000);
         let counts = mcap_counts(&d.join("run.mcap"));
-        assert_eq!(counts.len(), 4, "{run}: channels {counts:?}");
+        assert_eq!(counts.len(), 7, "{run}: channels {counts:?}");
+        assert_eq!(counts["raw/arm/plant/state"], summary.ticks);
+        assert_eq!(counts["raw/arm/gate/actuation"], summary.events);
         assert_eq!(counts["arm/plant/state"], summary.ticks);
         assert_eq!(counts["arm/controller/command"], summary.ticks);
         assert_eq!(counts["arm/gate/actuation"], summary.events);

@@ -456,13 +456,18 @@ pub fn reference(args: &[&str]) -> Result<(Summary, String)> {
 }
 
 /// Messages per topic in an MCAP file, read back with the `mcap` crate; every message
-/// must be a JSON object, and every sample of a service (not the recorder's derived
-/// `arm/records/*` channels) must carry its `seq`.
+/// of a JSON channel must be a JSON object, and every sample of a service (not the
+/// recorder's derived `arm/records/*` channels) must carry its `seq`. The raw channels
+/// (`raw/*`, for replay) are counted as they are.
 pub fn mcap_counts(path: &Path) -> Result<std::collections::BTreeMap<String, u64>> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut counts = std::collections::BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes).map_err(|e| format!("{}: {e}", path.display()))? {
         let m = m.map_err(|e| format!("{}: {e}", path.display()))?;
+        if m.channel.message_encoding == monitor::records::RAW_ENCODING {
+            *counts.entry(m.channel.topic.clone()).or_insert(0) += 1;
+            continue;
+        }
         let v: serde_json::Value = serde_json::from_slice(&m.data).map_err(|e| format!("message not JSON: {e}"))?;
         let derived = m.channel.topic.starts_with("arm/records/");
         if !v.is_object() || (!derived && v.get("seq").is_none()) {

@@ -46,6 +46,7 @@ fn a_split_stepped_run_equals_the_reference_and_sends_actuations_only_on_events(
     let mut got = run.summary.expect("the monitor's summary on the controller's host");
     let services = got.services.take().expect("services");
     let link = got.link.take().expect("the bridge's link report");
+    assert!(got.manifest.take().is_some(), "the controller host's summary carries the run's manifest");
     assert_eq!(got, expected, "the split run differs from the sim reference");
     let trace = std::fs::read_to_string(&run.trace_path).unwrap();
     if trace != expected_trace {

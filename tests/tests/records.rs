@@ -28,6 +28,9 @@ fn run_mcap_is_zstd_in_log_time_order_and_json_safe_for_an_independent_reader() 
         assert_eq!(v["counts"]["arm/plant/state"], 2000, "{clock}: {v}");
         assert_eq!(v["counts"]["arm/controller/command"], 2000, "{clock}: {v}");
         assert_eq!(v["counts"]["arm/gate/actuation"], s.events, "{clock}: {v}");
+        // The raw channels for replay: one message per sample, in the same time order.
+        assert_eq!(v["counts"]["raw/arm/plant/state"], 2000, "{clock}: {v}");
+        assert_eq!(v["counts"]["raw/arm/gate/actuation"], s.events, "{clock}: {v}");
         assert_eq!(v["backward_steps"], 0, "{clock}: file order is log-time order: {v}");
         assert_eq!(v["compression"], serde_json::json!(["zstd"]), "{clock}: {v}");
         // Before the first actuation: null, not u64::MAX (which a double cannot hold).

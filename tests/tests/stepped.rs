@@ -19,6 +19,7 @@ fn equals_reference(tag: &str, config: &str, extra: &[&str]) -> (tests::Summary,
     run.outcome.expect_code(0, "stepped stack");
     let mut got = run.summary.expect("the monitor wrote summary.json");
     let services = got.services.take().expect("the monitor reports its services");
+    assert!(got.manifest.take().is_some_and(|m| m.clock == "stepped"), "the summary carries the run's manifest");
     assert_eq!(got, expected, "stack summary differs from the sim reference");
     let trace = std::fs::read_to_string(&run.trace_path).unwrap();
     assert_eq!(trace.lines().count() as u64, expected.ticks + 1);
@@ -111,6 +112,8 @@ fn sim_plant_two_domains_do_not_cross_talk() {
         let mut got = run.summary.unwrap();
         let services = got.services.take().unwrap();
         assert_eq!(services.state.received, expected.ticks, "{config}: a stack received another's samples");
+        // Each stack's manifest names its own scenario file.
+        assert!(got.manifest.take().is_some_and(|m| m.scenario_file == config), "{config}: the manifest");
         assert_eq!(got, expected, "{config}");
         assert_eq!(std::fs::read_to_string(&run.trace_path).unwrap(), expected_trace, "{config}");
     }
