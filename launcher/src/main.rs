@@ -57,7 +57,7 @@ fn main() -> ExitCode {
         Cmd::Sim(a) => report_err("arm sim", sim::cli::run(&a)),
         Cmd::Report(a) => report_err("arm report", report::report_cli::run(&a)),
         Cmd::Sweep(a) => report_err("arm sweep", report::sweep_cli::run(&a)),
-        Cmd::Recover(a) => report_err("arm recover", monitor::recover::run(&a)),
+        Cmd::Recover(a) => report_err("arm recover", monitor::recover::run(&a).map(|_| ())),
         Cmd::Replay(a) => replay::cli::run(&a),
         Cmd::Nodes { domain } => report_err("arm nodes", nodes(&domain)),
         Cmd::Keep(a) => launcher::keeper::keep(&a),

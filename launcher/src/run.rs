@@ -458,8 +458,10 @@ fn finish(plan: &Plan, sup: &Supervisor, side: Option<&str>) -> anyhow::Result<i
                 overrides: plan.args.scenario.overrides.clone(),
             },
         };
-        if let Err(e) = monitor::recover::run(&args) {
-            eprintln!("arm run: recovering the records failed: {e:#}");
+        match monitor::recover::run(&args) {
+            // The report the monitor did not live to print, from the recovered records.
+            Ok(summary) => print!("{}", monitor::report::render(&summary)),
+            Err(e) => eprintln!("arm run: recovering the records failed: {e:#}"),
         }
     }
     let outcome = sup.outcome();

@@ -191,6 +191,20 @@ impl Readers {
         Ok(got_state)
     }
 
+    /// Waits up to `wait` for the plant's fault record, if none came yet.
+    fn await_fault(&mut self, m: &mut MonitorState, fx: &mut Effects, wait: Duration) -> anyhow::Result<()> {
+        let until = Instant::now() + wait;
+        while self.fault_seen_ns.is_none() && Instant::now() < until {
+            if let Some(f) = self.fault.as_mut().map(Reader::take).transpose()?.flatten() {
+                self.fault_seen_ns = Some(monotonic_ns());
+                m.on_fault(&f, fx);
+                return Ok(());
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        Ok(())
+    }
+
     /// The run is over: the last bus and link reports (they go out just before the end
     /// markers), the traffic, and what never came.
     fn close(&mut self, summary: &mut crate::Summary, end: LoopEnd) {
@@ -295,6 +309,11 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     })?;
 
     let mut fx = Effects::default();
+    // A loop peer the watch saw go: the plant saw it too, and its fault record (the
+    // cause's first witness) is a moment behind.
+    if matches!(&end, LoopEnd::PeerLost(l) if l.peer != NODE_PLANT) {
+        r.await_fault(&mut m, &mut fx, FAULT_RECORD_WAIT)?;
+    }
     let (plant_received, odd) = (m.plant_received, m.odd);
     let (mut summary, fault_kind) = m.finish(monotonic_ns(), &mut fx);
     carry_out(fx, &mut lp.watch, &mut r, records.as_ref());
@@ -342,6 +361,10 @@ fn witnesses(out: Option<&Path>, end: &LoopEnd, fault_seen_ns: Option<u64>, star
 }
 
 /// The monitor loop's own state: the peer watch and the live line.
+/// How long the monitor waits for the plant's fault record after its own watch lost a
+/// loop peer: the plant sees the loss within its 20 ms watch and publishes at once.
+const FAULT_RECORD_WAIT: Duration = Duration::from_millis(200);
+
 struct Loop {
     watch: Watch,
     started: Instant,

@@ -25,8 +25,8 @@ pub fn main() {
     }
 }
 
-/// Finishes the records `args` names.
-pub fn run(args: &Args) -> anyhow::Result<()> {
+/// Finishes the records `args` names; the summary it wrote.
+pub fn run(args: &Args) -> anyhow::Result<crate::Summary> {
     let scenario = args.scenario.load()?;
     let got = crate::records::recover(&args.out, &scenario)?;
     eprintln!(
@@ -37,5 +37,5 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         got.mcap_messages,
         got.cut_rows
     );
-    Ok(())
+    Ok(got.summary)
 }

@@ -87,8 +87,8 @@ fn plan() -> Vec<Case> {
         v.push(case(clock, "launcher", Fault::KillLauncher, Expect::Complete, "keeper"));
     }
     v.push(case("realtime", "controller", Fault::KillRestart, Expect::Complete, "--restart-wait-s"));
-    v.push(case("realtime", "controller", Fault::Zombie, Expect::Cause("controller", "", ""), "stall_s 20 ms"));
-    v.push(case("realtime", "controller", Fault::ReusedPid, Expect::Cause("controller", "", ""), "on resume"));
+    v.push(case("realtime", "controller", Fault::Zombie, Expect::Cause("controller", "died without its end-of-run marker", "plant"), "stall_s 20 ms"));
+    v.push(case("realtime", "controller", Fault::ReusedPid, Expect::Cause("controller", "died without its end-of-run marker", "plant"), "on resume"));
     v
 }
 
@@ -149,6 +149,14 @@ struct Seen {
     launcher: i32,
     /// The process the launcher-less cases put under the victim's pid.
     squatter: Option<std::process::Child>,
+    /// Launcher-less cases: from the kill (the zombie) or the watchers' resume (the
+    /// reused pid) to the plant's FAULT line, ms.
+    seen_ms: Option<f64>,
+}
+
+/// Waits for the plant's FAULT line; how long it took from `since`, ms.
+fn fault_seen(running: &mut Spawned, since: Instant) -> Option<f64> {
+    running.wait_for_stderr("plant: FAULT", Duration::from_secs(10)).ok().map(|_| since.elapsed().as_secs_f64() * 1e3)
 }
 
 /// Does the row's fault to the running stack; `None` (with why in `failures`) when the
@@ -161,6 +169,7 @@ fn inflict(c: &Case, stack: &Stack, mut running: Spawned, failures: &mut Vec<Str
     };
     let signalled = Instant::now();
     let mut squatter = None;
+    let mut seen_ms = None;
     match c.fault {
         Fault::Kill | Fault::KillRestart => signal(pid, libc::SIGKILL),
         Fault::Stop => signal(pid, libc::SIGSTOP),
@@ -173,7 +182,9 @@ fn inflict(c: &Case, stack: &Stack, mut running: Spawned, failures: &mut Vec<Str
         Fault::Zombie => {
             running.signal(libc::SIGKILL);
             until_state(launcher, &['Z']);
+            let killed = Instant::now();
             signal(pid, libc::SIGKILL);
+            seen_ms = fault_seen(&mut running, killed);
         }
         Fault::ReusedPid => {
             running.signal(libc::SIGKILL);
@@ -191,13 +202,15 @@ fn inflict(c: &Case, stack: &Stack, mut running: Spawned, failures: &mut Vec<Str
             if squatter.is_none() {
                 failures.push(format!("the kernel did not give pid {pid} again"));
             }
+            let resumed = Instant::now();
             for &w in &watchers {
                 signal(w, libc::SIGCONT);
             }
+            seen_ms = fault_seen(&mut running, resumed);
         }
     }
     match running.wait(BOUND) {
-        Ok(outcome) => Some(Seen { outcome, signalled, launcher, squatter }),
+        Ok(outcome) => Some(Seen { outcome, signalled, launcher, squatter, seen_ms }),
         Err(e) => {
             failures.push(format!("no end: {}", e.lines().rev().take(3).collect::<Vec<_>>().join(" | ")));
             None
@@ -265,12 +278,15 @@ struct Row {
     detect_ms: Vec<f64>,
     gap_ms: Vec<f64>,
     failures: Vec<String>,
+    /// The causes named, in words, with how often.
+    causes: std::collections::BTreeMap<String, u32>,
 }
 
 fn trial(c: &Case, delay_ms: u64, row: &mut Row) {
     row.trials += 1;
     let Ok(stack) = Stack::new(&format!("f{}", c.process)) else { return };
-    let mut args = vec!["--clock", c.clock, "--duration", if c.clock == "stepped" { "60" } else { "4" }];
+    // A stepped run goes at the machine's pace: 120 s of run time last about 8 s here.
+    let mut args = vec!["--clock", c.clock, "--duration", if c.clock == "stepped" { "120" } else { "4" }];
     if c.fault == Fault::KillRestart {
         args.extend(["--restart", "controller"]);
     }
@@ -292,8 +308,13 @@ fn trial(c: &Case, delay_ms: u64, row: &mut Row) {
     let launcher = seen.launcher;
     let run = stack.finish(seen.outcome.clone());
     let summary = run.summary.as_ref();
-    if let Some(f) = summary.and_then(|s| s.fault.as_ref()) {
-        row.detect_ms.push(f.detected_after_ms);
+    match (seen.seen_ms, summary.and_then(|s| s.fault.as_ref())) {
+        (Some(ms), _) => row.detect_ms.push(ms),
+        (None, Some(f)) => row.detect_ms.push(f.detected_after_ms),
+        _ => {}
+    }
+    if let Some(cause) = summary.and_then(|s| s.cause.as_ref()) {
+        *row.causes.entry(format!("{} (seen by the {})", cause.words(), cause.seen_by)).or_default() += 1;
     }
     row.gap_ms.extend(summary.into_iter().flat_map(|s| s.restarts.iter().map(|r| r.gap_s * 1e3)));
     match wrong_words(c, &seen, summary) {
@@ -342,7 +363,7 @@ fn main() {
     // stays a zombie until the trial is over.
     // SAFETY: prctl(2) on this process.
     unsafe { libc::prctl(libc::PR_SET_CHILD_SUBREAPER, 1) };
-    println!("fault bench: {trials} trials per row, seed {seed}; realtime runs of 4 s at 1 kHz, stepped runs of 60 s");
+    println!("fault bench: {trials} trials per row, seed {seed}; realtime runs of 4 s at 1 kHz, stepped runs of 120 s");
     let header = ["#", "clock", "process", "fault", "trials", "cause named", "clean", "relaunch"];
     println!(
         "{:>2} {:<8} {:<10} {:<25} {:>6} {:>11} {:>5} {:>8} {:>22} {:>18} {:>16} {:>16}",
@@ -382,6 +403,9 @@ fn main() {
             c.bound,
             spread(&row.gap_ms)
         );
+        for (words, n) in &row.causes {
+            println!("    cause ({n}): {words}");
+        }
         for f in &row.failures {
             println!("    not as expected: {f}");
         }
@@ -389,5 +413,6 @@ fn main() {
     println!("(min / median / max. 'cause named': summary.json's cause names the process, how and who saw it, the");
     println!(" report's first line says the same words, the launcher (where it lives) exits 1 with them in its last");
     println!(" line; a pause, a restart and a killed launcher end complete with no cause. 'clean': no process,");
-    println!(" iceoryx2 file, domain lock or CPU idle hold left. 'detected after': the plant's fault record.)");
+    println!(" iceoryx2 file, domain lock or CPU idle hold left. 'detected after': the plant's fault record; for");
+    println!(" the zombie and the reused pid, from the kill or the watchers' resume to the plant's FAULT line.)");
 }
