@@ -83,8 +83,13 @@ pub fn settle(summary: &mut Summary, w: Witnesses) {
         (Some(f), Some(l)) => f <= l.seen_ns,
         _ => true,
     };
+    // The plant's record of a lost peer and the launcher's account of the same process's
+    // death are one event: the launcher, which reaped it, knows how it ended.
+    let same_loss = |f: &Cause, l: &Cause| {
+        f.process == l.process && summary.fault.as_ref().is_some_and(|x| matches!(x.kind.as_str(), "peer-died" | "peer-left"))
+    };
     let cause = match (from_fault, from_launcher) {
-        (Some(f), Some(l)) => Some(if fault_first { f } else { l }),
+        (Some(f), Some(l)) => Some(if fault_first && !same_loss(&f, &l) { f } else { l }),
         (f, l) => f.or(l),
     };
     let cause = cause.or_else(|| {
@@ -176,6 +181,22 @@ mod tests {
         s.fault = Some(stall("controller"));
         settle(&mut s, Witnesses { fault_seen_ns: Some(30), launcher: Some(died("controller", 20)), ..Witnesses::default() });
         assert_eq!(s.cause.unwrap().seen_by, "launcher");
+    }
+
+    /// kill -9 of the gate: the plant's record of the loss may come before the
+    /// launcher's account of the death; they are one event, said in the launcher's words.
+    #[test]
+    fn a_loss_the_plant_recorded_and_the_launcher_reaped_is_said_once_in_the_launchers_words() {
+        let mut s = summary();
+        s.fault = Some(FaultSummary { kind: "peer-left".into(), detected_after_ms: 0.0, ..stall("gate") });
+        settle(&mut s, Witnesses { fault_seen_ns: Some(10), launcher: Some(died("gate", 20)), ..Witnesses::default() });
+        let c = s.cause.unwrap();
+        assert_eq!((c.words().as_str(), c.seen_by.as_str()), ("the gate died (killed by signal 9 (KILL))", "launcher"));
+        // Another process's death is another event: the first one stands.
+        let mut s = summary();
+        s.fault = Some(FaultSummary { kind: "peer-left".into(), ..stall("controller") });
+        settle(&mut s, Witnesses { fault_seen_ns: Some(10), launcher: Some(died("gate", 20)), ..Witnesses::default() });
+        assert_eq!(s.cause.unwrap().process, "controller");
     }
 
     /// A split run: the plant cannot see the far host's processes; the monitor there saw

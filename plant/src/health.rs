@@ -59,13 +59,15 @@ impl LoopHealth {
         self.unanswered_since = None;
     }
 
-    /// Judges one tick. `controller_gone` asks whether the controller's process is gone
-    /// (only when a stall could be its death and it may be restarted); `stopped_peer`
-    /// names a loop peer whose process is stopped (only for a stall).
+    /// Judges one tick. `gone_peer` names a loop peer (the controller or the gate) whose
+    /// process is gone (asked only when a stall could be its death: a dead peer stops
+    /// the progress too, and the stall bound may run out before the watch reports the
+    /// death); `stopped_peer` names a loop peer whose process is stopped (only for a
+    /// stall).
     pub fn observe(
         &mut self,
         o: Observation,
-        controller_gone: impl FnOnce() -> bool,
+        gone_peer: impl FnOnce() -> Option<&'static str>,
         stopped_peer: impl FnOnce() -> Option<&'static str>,
     ) -> Verdict {
         let mut lost = o.lost;
@@ -76,13 +78,10 @@ impl LoopHealth {
             // The plant itself was stopped (SIGSTOP, a long preemption): the silence is
             // its own, so the peers' time starts again now.
             self.unanswered_since = self.unanswered_since.map(|_| o.now_ns);
-        } else if self.unanswered_since.as_ref().is_some_and(overdue) && lost.is_none() && self.restart_allowed {
-            // A dead controller stops the progress too, and the stall bound may run out
-            // before the watch reports the death: a controller that may be restarted is
-            // asked directly.
-            if controller_gone() {
-                lost = Some(Lost::here(NODE_CONTROLLER, PeerState::Dead));
-            }
+        } else if self.unanswered_since.as_ref().is_some_and(overdue) && lost.is_none() {
+            // A dead peer stops the progress too, and the stall bound may run out before
+            // the watch reports the death: its process is asked directly.
+            lost = gone_peer().map(|p| Lost::here(p, PeerState::Dead));
         }
         match (lost, self.unanswered_since.filter(overdue)) {
             (Some(l), _) if l.peer == NODE_CONTROLLER && self.restart_allowed => Verdict::AwaitRestart(l),
@@ -104,7 +103,7 @@ mod tests {
         Observation { now_ns, lateness_ns: 0, progress: false, lost: None }
     }
 
-    fn never() -> bool {
+    fn never() -> Option<&'static str> {
         panic!("not asked")
     }
 
@@ -113,7 +112,7 @@ mod tests {
         let mut h = LoopHealth::new(20 * MS, false);
         h.published(0);
         assert_eq!(h.observe(at(20 * MS), never, || panic!("no stall")), Verdict::Go);
-        let v = h.observe(at(20 * MS + 1), never, || Some(NODE_GATE));
+        let v = h.observe(at(20 * MS + 1), || None, || Some(NODE_GATE));
         assert_eq!(v, Verdict::Stalled { process: Some(NODE_GATE), for_ns: 20 * MS + 1 });
     }
 
@@ -126,7 +125,7 @@ mod tests {
         // The plant itself woke 40 ms late: the silence is its own.
         assert_eq!(h.observe(Observation { lateness_ns: 40 * MS, ..at(71 * MS) }, never, || None), Verdict::Go);
         assert_eq!(h.observe(at(90 * MS), never, || None), Verdict::Go);
-        assert!(matches!(h.observe(at(92 * MS), never, || None), Verdict::Stalled { for_ns, .. } if for_ns == 21 * MS));
+        assert!(matches!(h.observe(at(92 * MS), || None, || None), Verdict::Stalled { for_ns, .. } if for_ns == 21 * MS));
     }
 
     #[test]
@@ -152,18 +151,21 @@ mod tests {
     }
 
     #[test]
-    fn a_stalled_loop_whose_controller_is_dead_awaits_a_restart_when_allowed() {
+    fn a_stalled_loop_whose_peer_is_dead_is_that_peers_loss() {
         let mut h = LoopHealth::new(20 * MS, true);
         h.published(0);
-        let v = h.observe(at(25 * MS), || true, never_peer);
+        let v = h.observe(at(25 * MS), || Some(NODE_CONTROLLER), never_peer);
         assert_eq!(v, Verdict::AwaitRestart(Lost::here(NODE_CONTROLLER, PeerState::Dead)));
-        // A live controller: the stall it is.
+        // A live controller and gate: the stall it is.
         let mut h = LoopHealth::new(20 * MS, true);
         h.published(0);
-        assert!(matches!(h.observe(at(25 * MS), || false, || None), Verdict::Stalled { process: None, .. }));
-        // Without restarts the controller is not asked.
-        let mut h = LoopHealth::new(20 * MS, false);
-        h.published(0);
-        assert!(matches!(h.observe(at(25 * MS), never, || None), Verdict::Stalled { .. }));
+        assert!(matches!(h.observe(at(25 * MS), || None, || None), Verdict::Stalled { process: None, .. }));
+        // Without restarts a dead peer is its loss, not a stall of "the loop" (the plant,
+        // stopped itself while a peer died, used to blame "the controller or the gate").
+        for peer in [NODE_CONTROLLER, NODE_GATE] {
+            let mut h = LoopHealth::new(20 * MS, false);
+            h.published(0);
+            assert_eq!(h.observe(at(25 * MS), || Some(peer), never_peer), Verdict::Lost(Lost::here(peer, PeerState::Dead)));
+        }
     }
 }

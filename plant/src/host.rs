@@ -14,7 +14,7 @@ use protocol::messages::{
     FLAG_RESUME,
 };
 use protocol::services::Clock;
-use protocol::services::NODE_CONTROLLER;
+use protocol::services::{NODE_CONTROLLER, NODE_GATE};
 use protocol::Scenario;
 use runtime::peers::Lost;
 use runtime::{LoopEnd, StackError};
@@ -687,7 +687,8 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         let seen =
             Observation { now_ns: now, lateness_ns, progress: self.link.progress()?, lost: self.link.lost_peer()? };
         let link = &*self.link;
-        let verdict = self.health.observe(seen, || link.peer_gone(NODE_CONTROLLER), || link.stopped_peer());
+        let gone = || [NODE_CONTROLLER, NODE_GATE].into_iter().find(|p| link.peer_gone(p));
+        let verdict = self.health.observe(seen, gone, || link.stopped_peer());
         match verdict {
             Verdict::Go => {}
             Verdict::Stalled { process, for_ns } => {

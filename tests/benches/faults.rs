@@ -68,6 +68,9 @@ struct Case {
 const KILLED: &str = "died (killed by signal 9 (KILL))";
 const NO_PROGRESS: &str = "stalled: no progress for";
 const STOPPED: &str = "stalled: stopped for";
+/// A peer gone without its end marker, as the plant's watch words it: died (its node
+/// was left dead) or left (another process had cleaned the dead node up already).
+const GONE: &str = "died without its end-of-run marker|left the run without its end-of-run marker";
 
 fn plan() -> Vec<Case> {
     let mut v = Vec::new();
@@ -87,8 +90,8 @@ fn plan() -> Vec<Case> {
         v.push(case(clock, "launcher", Fault::KillLauncher, Expect::Complete, "keeper"));
     }
     v.push(case("realtime", "controller", Fault::KillRestart, Expect::Complete, "--restart-wait-s"));
-    v.push(case("realtime", "controller", Fault::Zombie, Expect::Cause("controller", "died without its end-of-run marker", "plant"), "stall_s 20 ms"));
-    v.push(case("realtime", "controller", Fault::ReusedPid, Expect::Cause("controller", "died without its end-of-run marker", "plant"), "on resume"));
+    v.push(case("realtime", "controller", Fault::Zombie, Expect::Cause("controller", GONE, "plant"), "stall_s 20 ms"));
+    v.push(case("realtime", "controller", Fault::ReusedPid, Expect::Cause("controller", GONE, "plant"), "on resume"));
     v
 }
 
@@ -235,7 +238,9 @@ fn wrong_words(c: &Case, seen: &Seen, summary: Option<&monitor::Summary>) -> Opt
         Expect::Cause(process, how, seen_by) => {
             let Some(cause) = s.cause.as_ref() else { return Some(format!("no cause; report: {first}")) };
             let words = cause.words();
-            if cause.process != process || !cause.how.starts_with(how) || !cause.seen_by.starts_with(seen_by) {
+            // `how` may give alternatives, split by '|'.
+            let how_fits = how.split('|').any(|h| cause.how.starts_with(h));
+            if cause.process != process || !how_fits || !cause.seen_by.starts_with(seen_by) {
                 return Some(format!("cause {words} (seen by the {})", cause.seen_by));
             }
             if first != format!("CAUSE        {words} (seen by the {})", cause.seen_by) {
@@ -314,7 +319,18 @@ fn trial(c: &Case, delay_ms: u64, row: &mut Row) {
         _ => {}
     }
     if let Some(cause) = summary.and_then(|s| s.cause.as_ref()) {
-        *row.causes.entry(format!("{} (seen by the {})", cause.words(), cause.seen_by)).or_default() += 1;
+        // Grouped by their words, the measured figures left out ("for N ms").
+        let all = cause.words();
+        let all: Vec<&str> = all.split(' ').collect();
+        let words: Vec<&str> = all
+            .iter()
+            .enumerate()
+            .map(|(i, w)| {
+                let measured = w.parse::<f64>().is_ok() && all.get(i + 1).is_some_and(|u| ["ms", "s"].contains(u));
+                if measured { "N" } else { w }
+            })
+            .collect();
+        *row.causes.entry(format!("{} (seen by the {})", words.join(" "), cause.seen_by)).or_default() += 1;
     }
     row.gap_ms.extend(summary.into_iter().flat_map(|s| s.restarts.iter().map(|r| r.gap_s * 1e3)));
     match wrong_words(c, &seen, summary) {
