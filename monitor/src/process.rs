@@ -191,6 +191,22 @@ impl Readers {
         Ok(got_state)
     }
 
+    /// The monitor's readers of every service (the fault's, once the peers are known).
+    fn open(stack: &Stack) -> anyhow::Result<Self> {
+        Ok(Readers {
+            fault: None,
+            bus: stack.reader(16)?,
+            link: stack.reader(16)?,
+            state: stack.reader(MAX_READER_BUFFER)?,
+            command: stack.reader(MAX_READER_BUFFER)?,
+            actuation: stack.reader(MAX_READER_BUFFER)?,
+            bus_last: None,
+            link_last: None,
+            fault_seen_ns: None,
+            drain_ns: 0,
+        })
+    }
+
     /// Waits up to `wait` for the plant's fault record, if none came yet.
     fn await_fault(&mut self, m: &mut MonitorState, fx: &mut Effects, wait: Duration) -> anyhow::Result<()> {
         let until = Instant::now() + wait;
@@ -265,18 +281,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     let scenario = args.stack.scenario()?;
     let clock = args.stack.clock;
     let stack = Stack::join(&args.stack.domain, NODE_MONITOR, clock)?;
-    let mut r = Readers {
-        fault: None,
-        bus: stack.reader(16)?,
-        link: stack.reader(16)?,
-        state: stack.reader(MAX_READER_BUFFER)?,
-        command: stack.reader(MAX_READER_BUFFER)?,
-        actuation: stack.reader(MAX_READER_BUFFER)?,
-        bus_last: None,
-        link_last: None,
-        fault_seen_ns: None,
-        drain_ns: 0,
-    };
+    let mut r = Readers::open(&stack)?;
     let started_ns = monotonic_ns();
     let records = match &args.out {
         Some(dir) => Some(

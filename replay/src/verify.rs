@@ -155,6 +155,40 @@ fn gap<T>(v: &[Delivered<T>], seq: impl Fn(&T) -> u64) -> Option<(usize, u64, u6
     })
 }
 
+/// The gate's answer to command `c` against the actuation recorded at its tick (with
+/// its index): whether there was one and it was identical, or the field that was not.
+/// `resume`: the next event of the rule is the first after a restart.
+fn compare_actuation(
+    c: &ControllerCommand,
+    sent: Option<trigger::policy::Send>,
+    recorded: Option<(usize, &Delivered<GateActuation>)>,
+    resume: &mut bool,
+) -> Result<bool, (&'static str, Value, Value)> {
+    match (sent, recorded) {
+        (None, None) => Ok(false),
+        (Some(s), None) => Err(("event", Value::None, Value::F64(s.u_nm))),
+        (None, Some((_, a))) => Err(("event", Value::F64(a.sample.u_nm), Value::None)),
+        (Some(s), Some((i, a))) => {
+            // The resume goes with the rule's first event after a restart.
+            let resumed = if *resume && s.flags == 0 { FLAG_RESUME } else { 0 };
+            *resume &= resumed == 0;
+            let replayed = GateActuation {
+                tick: c.tick,
+                t_s: c.t_s,
+                u_nm: s.u_nm,
+                event_index: i as u64,
+                state_publish_ns: c.state_publish_ns,
+                flags: (c.flags & FLAG_LAST_TICK) | s.flags | resumed,
+                ..a.sample
+            };
+            match first_difference(actuation_fields(&a.sample), actuation_fields(&replayed)) {
+                Some(d) => Err(d),
+                None => Ok(true),
+            }
+        }
+    }
+}
+
 /// The controller and the gate of `scenario` replayed over `rec`.
 pub fn verify(scenario: &Scenario, rec: &Recorded) -> Verdict {
     let mut n = Counts::default();
@@ -204,30 +238,12 @@ pub fn verify(scenario: &Scenario, rec: &Recorded) -> Verdict {
         n.rejects += u64::from(c.reject_reason != 0);
         let sent = gate.on_command(c);
         let recorded = actuations.next_if(|(_, a)| a.sample.tick == c.tick);
-        let diverged = |field, recorded, replayed| {
-            Verdict::Diverged(Divergence { tick: c.tick, service: GATE_ACTUATION, field, recorded, replayed }, n)
-        };
-        match (sent, recorded) {
-            (None, None) => {}
-            (Some(s), None) => return diverged("event", Value::None, Value::F64(s.u_nm)),
-            (None, Some((_, a))) => return diverged("event", Value::F64(a.sample.u_nm), Value::None),
-            (Some(s), Some((i, a))) => {
-                // The resume goes with the rule's first event after a restart.
-                let resumed = if resume && s.flags == 0 { FLAG_RESUME } else { 0 };
-                resume &= resumed == 0;
-                let replayed = GateActuation {
-                    tick: c.tick,
-                    t_s: c.t_s,
-                    u_nm: s.u_nm,
-                    event_index: i as u64,
-                    state_publish_ns: c.state_publish_ns,
-                    flags: (c.flags & FLAG_LAST_TICK) | s.flags | resumed,
-                    ..a.sample
-                };
-                if let Some((field, r, p)) = first_difference(actuation_fields(&a.sample), actuation_fields(&replayed)) {
-                    return diverged(field, r, p);
-                }
-                n.actuations += 1;
+        match compare_actuation(c, sent, recorded, &mut resume) {
+            Ok(true) => n.actuations += 1,
+            Ok(false) => {}
+            Err((field, recorded, replayed)) => {
+                let d = Divergence { tick: c.tick, service: GATE_ACTUATION, field, recorded, replayed };
+                return Verdict::Diverged(d, n);
             }
         }
     }

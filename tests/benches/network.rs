@@ -219,18 +219,26 @@ fn main() {
             spread(l.iter().map(|x| x.bridge_cpu_percent)),
         );
     }
+    // Every fleet in every round: a stack that does not finish is counted, not hidden.
     for (i, n) in [1usize, 2, 4].into_iter().enumerate() {
-        let port = 27_000 + (std::process::id() % 1000) as u16 * 10 + i as u16 * 2;
-        match fleet(n, port) {
-            Some(runs) => println!(
-                "fleet of {n} through one router: {} of {n} finished; state → plant p50 {} p99 {} µs; missed {}; events = actuations taken: {}",
-                runs.len(),
-                spread(runs.iter().map(|r| r.lat_p50)),
-                spread(runs.iter().map(|r| r.lat_p99)),
-                spread(runs.iter().map(|r| r.missed as f64)),
-                runs.iter().all(|r| r.events == r.taken)
-            ),
-            None => println!("fleet of {n}: could not be started"),
+        let mut runs = Vec::new();
+        let mut started = 0;
+        for r in 0..rounds {
+            let port = 27_000 + (std::process::id() % 500) as u16 * 20 + i as u16 * 6 + r as u16 * 2;
+            if let Some(got) = fleet(n, port) {
+                started += n;
+                runs.extend(got);
+            }
         }
+        println!(
+            "fleet of {n} through one router, {rounds} rounds: {} of {} stacks finished ({} of {rounds} rounds started); state → plant p50 {} p99 {} µs; missed {}; events = actuations taken: {}",
+            runs.len(),
+            n * rounds,
+            started / n,
+            spread(runs.iter().map(|r| r.lat_p50)),
+            spread(runs.iter().map(|r| r.lat_p99)),
+            spread(runs.iter().map(|r| r.missed as f64)),
+            runs.iter().all(|r| r.events == r.taken)
+        );
     }
 }
