@@ -389,6 +389,19 @@ fn a_stopped_gate_is_the_named_cause() {
     one_cause_is_named_everywhere("causesg", "gate", libc::SIGSTOP, "stalled: no progress for", "plant");
 }
 
+/// A plant held stopped: no other process can judge it (the controller and the gate only
+/// wait for states). The launcher, which sees its children's `/proc` state, names it after
+/// 1 s and stops the run; the plant takes its TERM once the launcher resumes it.
+#[test]
+fn a_held_plant_is_the_named_cause() {
+    one_cause_is_named_everywhere("causehp", "plant", libc::SIGSTOP, "stalled: stopped for 1.0 s", "launcher");
+}
+
+#[test]
+fn a_held_monitor_is_the_named_cause() {
+    one_cause_is_named_everywhere("causehm", "monitor", libc::SIGSTOP, "stalled: stopped for 1.0 s", "launcher");
+}
+
 /// The stepped clock has no deadline, so a slow gate is waited for; a stopped one (its
 /// process seen stopped for half a second) is a stall the plant names, with the fault
 /// record, long before the 10 s step timeout.

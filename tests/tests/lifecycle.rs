@@ -226,3 +226,40 @@ fn a_killed_launcher_leaves_nothing_behind() {
     }
     stack.assert_clean();
 }
+
+/// With its launcher killed, a controller killed in turn is a zombie nobody reaps (this
+/// test process takes the orphans and reaps them only at the end): the plant's watch reads
+/// the process's state, so the zombie is dead to it within its 20 ms watch, and the run
+/// ends on the plant's fault naming the controller, with nothing left behind.
+#[test]
+fn a_zombie_controller_is_dead_to_the_plant() {
+    // SAFETY: prctl(2) on this test's own process (nextest runs each test in its own).
+    unsafe { libc::prctl(libc::PR_SET_CHILD_SUBREAPER, 1) };
+    let stack = Stack::new("zomb").unwrap().builtin_plant().args(["--duration", "10"]);
+    let mut running = stack.spawn().unwrap();
+    running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
+    let controller = tests::pid_of(&stack.domain, "controller").expect("the controller runs");
+    running.signal(libc::SIGKILL);
+    let state = |pid: i32| std::fs::read_to_string(format!("/proc/{pid}/stat")).ok().and_then(|s| {
+        s[s.rfind(')')? + 1..].split_whitespace().next().map(str::to_owned)
+    });
+    let launcher = running.pid() as i32;
+    let until = Instant::now() + Duration::from_secs(10);
+    while state(launcher).as_deref() != Some("Z") && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    // SAFETY: kill(2) on a process this test's stack started.
+    unsafe { libc::kill(controller, libc::SIGKILL) };
+    let fault = running.wait_for_stderr("plant: FAULT", Duration::from_secs(10)).unwrap();
+    assert_eq!(state(controller).as_deref(), Some("Z"), "the controller is still an unreaped zombie");
+    let out = running.wait(Duration::from_secs(60)).unwrap();
+    // The orphans this process took: reaped now.
+    // SAFETY: waitpid(2) on any child of this test, without blocking.
+    while unsafe { libc::waitpid(-1, std::ptr::null_mut(), libc::WNOHANG) } > 0 {}
+    assert!(fault.contains("controller"), "{fault}");
+    let s = stack.finish(out).summary.expect("the monitor wrote its records");
+    let c = s.cause.expect("a cause");
+    assert_eq!((c.process.as_str(), c.seen_by.as_str()), ("controller", "plant"), "{c:?}");
+    assert!(c.how.ends_with("without its end-of-run marker"), "{c:?}");
+    stack.assert_clean();
+}

@@ -32,45 +32,71 @@ fn realtime_counts_every_sample_and_tracks() {
     stack.assert_clean();
 }
 
-/// The realtime simulated arm switches each torque when its actuation arrives, so a
-/// realtime run is the reference with the transport delay it measured: the in-process
-/// run with that delay (`sim --actuation-delay-us`, the run's own state → plant p50) has
-/// the same events and settling, and the one-sample hold (1 000 µs, what a zero-order
-/// hold from the next tick would give) is far off.
+/// For every interval [k, k+1] in which one actuation arrived: how far the recorded state
+/// at k+1 is from the arm integrated from the recorded state at k with the torque switched
+/// at the actuation's arrival (the plant's own stamps: the state's publication, the
+/// intake's receipt), and how far from the arm holding the old torque through the
+/// interval (a switch at the next tick), in x2, rad/s.
+fn switch_errors(dir: &std::path::Path) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let rec = replay::Recorded::read(dir).unwrap();
+    let m = rec.manifest.as_ref().expect("the run's manifest");
+    let scenario = protocol::config::RawScenario::from_toml(&m.scenario_toml).unwrap().validate().unwrap();
+    let (h, sim) = (scenario.h_s(), scenario.simulation());
+    let arm_at = |q_rad, q_dot_rad_s| {
+        let state = plant::ArmState { q_rad, q_dot_rad_s };
+        plant::Arm::with(*scenario.plant(), *scenario.disturbance(), sim.rk4_substeps, state)
+    };
+    let (mut at_arrival, mut held, mut offsets) = (Vec::new(), Vec::new(), Vec::new());
+    for w in rec.states.windows(2) {
+        let (a, b) = (&w[0].sample, &w[1].sample);
+        if b.tick != a.tick + 1 || b.actuations_received != a.actuations_received + 1 || b.actuation_received_ns == 0 {
+            continue;
+        }
+        let offset = (b.actuation_received_ns.saturating_sub(a.publish_ns) as f64 / 1e9).min(h);
+        let mut switched = arm_at(a.q_rad, a.q_dot_rad_s);
+        switched.step(a.t_s, offset, a.torque_applied_nm);
+        let x = switched.step(a.t_s + offset, h - offset, b.torque_applied_nm);
+        let y = arm_at(a.q_rad, a.q_dot_rad_s).step(a.t_s, h, a.torque_applied_nm);
+        at_arrival.push((x.q_dot_rad_s - b.q_dot_rad_s).abs());
+        held.push((y.q_dot_rad_s - b.q_dot_rad_s).abs());
+        offsets.push(offset * 1e6);
+    }
+    (at_arrival, held, offsets)
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+/// The realtime simulated arm switches each torque when its actuation arrives, not at the
+/// next tick: the recorded states say so. Every interval in which an actuation arrived is
+/// re-integrated from the recorded state before it (the same arm model, the scenario the
+/// manifest names) with the torque switched at the actuation's recorded arrival, and
+/// again with the old torque held through it. The first lands on the recorded state
+/// after it; the second is off by the torque's change times the interval.
+///
+/// (The event count is no test of it: it moves by 10-15 % with the delay's spread, one
+/// early or late threshold crossing shifting every later one. Nor is the in-process run
+/// with the p50 delay: the first actuation of a run, the largest torque, arrives
+/// 600-800 µs into its interval, not at the p50 of some 50 µs.)
 #[test]
 fn a_realtime_run_is_the_reference_with_its_measured_delay() {
     let stack = Stack::new("rtdelay").unwrap().builtin_plant().args(["--duration", "5"]);
     let run = stack.run(BOUND).unwrap();
     run.outcome.expect_code(0, "realtime stack");
     let s = run.summary.unwrap();
-    let p50 = s.realtime.as_ref().and_then(|r| r.latency_state_to_plant_us.p50_us).expect("a measured delay");
-    let delayed = |us: f64| reference(&["--duration", "5", "--actuation-delay-us", &format!("{us:.1}")]).unwrap().0;
-    let (measured, one_sample) = (delayed(p50), delayed(1000.0));
-    let off = |r: &tests::Summary| (s.events as f64 - r.events as f64).abs();
-    // The delay is a distribution, not the one p50: on a loaded machine its spread moves
-    // the event count by several per cent (a 6 % gap was seen beside a second suite).
-    // What sets the realtime arm apart is where it switches the torque: its count is
-    // near the measured-delay reference, and nearer to it than to the next-tick hold.
-    // (Twice as near was asked once; a quiet soak run gave 246 events against 258 and
-    // 225: the two references are only ~13 % apart, and the spread is a few per cent.)
-    assert!(
-        off(&measured) <= 0.10 * measured.events as f64,
-        "{} events; the reference with {p50:.0} µs of delay {}",
-        s.events,
-        measured.events
+    let (at_arrival, held, offsets) = switch_errors(stack.out.path());
+    assert!(at_arrival.len() as u64 >= s.events / 2, "{} intervals with one arrival, {} events", at_arrival.len(), s.events);
+    let (near, far) = (median(&at_arrival), median(&held));
+    eprintln!(
+        "{} intervals with an arrival (offset p50 {:.0} µs, first {:.0} µs): x2 off by {near:.2e} rad/s (median) switched at arrival, {far:.2e} held",
+        at_arrival.len(),
+        median(&offsets),
+        offsets.first().copied().unwrap_or(f64::NAN)
     );
-    assert!(
-        off(&measured) < off(&one_sample),
-        "{} events: the {p50:.0} µs reference has {}, the one-sample one {}",
-        s.events,
-        measured.events,
-        one_sample.events
-    );
-    let (a, b) = (s.settling_time_s, measured.settling_time_s);
-    for (band, x, y) in [("2°", a.deg2, b.deg2), ("1°", a.deg1, b.deg1)] {
-        let (x, y) = (x.expect("settled"), y.expect("settled"));
-        assert!((x - y).abs() <= 0.01, "|z1| < {band} at {x} s, the reference with the measured delay at {y} s");
-    }
+    assert!(near < 0.1 * far, "switched at arrival: {near:.2e} rad/s off the recorded states; held to the next tick: {far:.2e}");
     stack.assert_clean();
 }
 
