@@ -80,7 +80,7 @@ fn median(v: &[f64]) -> f64 {
 /// (The event count is no test of it: it moves by 10-15 % with the delay's spread, one
 /// early or late threshold crossing shifting every later one. Nor is the in-process run
 /// with the p50 delay: the first actuation of a run, the largest torque, arrives
-/// 600-800 µs into its interval, not at the p50 of some 50 µs.)
+/// 400-600 µs into its interval, not at the p50 of some 50 µs.)
 #[test]
 fn a_realtime_run_is_the_reference_with_its_measured_delay() {
     let stack = Stack::new("rtdelay").unwrap().builtin_plant().args(["--duration", "5"]);
