@@ -96,15 +96,7 @@ pub fn run(scenario: &Scenario, start: Start, prefix: &[TickRecord], out: &Path)
         if failure.is_some() {
             return;
         }
-        let m = replay.next(r);
-        let d = monitor::records::Delivery { received_ns: m.state.publish_ns, writer: 1 };
-        failure = rec
-            .state(&m.state, d)
-            .and_then(|_| rec.command(&m.command, d))
-            .and_then(|_| m.actuation.as_ref().map_or(Ok(()), |a| rec.actuation(a, d)))
-            .and_then(|_| rec.trace_row(r))
-            .and_then(|_| rec.end_of_batch())
-            .err();
+        failure = sim::write_tick(&mut rec, &mut replay, r).err();
     };
     prefix.iter().for_each(&mut write);
     let summary = sim::run_from(scenario, start, 0.0, |x| x, |u| u, |r| {

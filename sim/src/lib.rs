@@ -241,6 +241,25 @@ impl MessageReplay {
     }
 }
 
+/// Writes one tick of an in-process run into `rec`: the messages the stack's processes
+/// would have published, and the row.
+pub fn write_tick(
+    rec: &mut monitor::records::RunRecorder,
+    replay: &mut MessageReplay,
+    r: &TickRecord,
+) -> Result<(), monitor::records::RecordError> {
+    let m = replay.next(r);
+    // Received the moment it was published (run time: the reference has no wall clock).
+    let d = monitor::records::Delivery { received_ns: m.state.publish_ns, writer: 1 };
+    rec.state(&m.state, d)?;
+    rec.command(&m.command, d)?;
+    if let Some(a) = &m.actuation {
+        rec.actuation(a, d)?;
+    }
+    rec.trace_row(r)?;
+    rec.end_of_batch()
+}
+
 /// Runs `scenario` and writes every record of the run into `dir` (summary.json,
 /// trace.csv, events.csv, run.mcap), handing each tick to `on_tick` as well.
 pub fn run_recorded(
@@ -256,16 +275,7 @@ pub fn run_recorded(
         if failure.is_some() {
             return;
         }
-        let m = replay.next(r);
-        // Received the moment it was published (run time: the reference has no wall clock).
-        let d = monitor::records::Delivery { received_ns: m.state.publish_ns, writer: 1 };
-        let result = rec
-            .state(&m.state, d)
-            .and_then(|_| rec.command(&m.command, d))
-            .and_then(|_| m.actuation.as_ref().map_or(Ok(()), |a| rec.actuation(a, d)))
-            .and_then(|_| rec.trace_row(r))
-            .and_then(|_| rec.end_of_batch());
-        failure = result.err();
+        failure = write_tick(&mut rec, &mut replay, r).err();
     });
     if let Some(e) = failure {
         return Err(e);
