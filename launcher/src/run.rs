@@ -157,7 +157,11 @@ impl Children {
     /// for how long; `since` keeps when each was first seen stopped, by the launcher's
     /// own looks at `/proc` (a child cannot be mistaken for another: its pid is not free
     /// until it is reaped).
-    fn stopped_past(&self, since: &mut BTreeMap<&'static str, Instant>, now: Instant) -> Option<(&'static str, Duration)> {
+    fn stopped_past(
+        &self,
+        since: &mut BTreeMap<&'static str, Instant>,
+        now: Instant,
+    ) -> Option<(&'static str, Duration)> {
         let stopped = |c: &Child| runtime::peers::Process::of(c.id() as i32).stopped();
         since.retain(|name, _| self.running.get(name).is_some_and(stopped));
         for (&name, child) in &self.running {
@@ -475,16 +479,18 @@ fn finish(plan: &Plan, sup: &Supervisor, side: Option<&str>) -> anyhow::Result<i
     let said = |fallback: String| cause.clone().unwrap_or(fallback);
     match &outcome {
         Outcome::Failed(name) => {
-            eprintln!("arm run: run stopped: {}; records in {out}", said(format!("the {name} failed (its message is above)")))
+            eprintln!(
+                "arm run: run stopped: {}; records in {out}",
+                said(format!("the {name} failed (its message is above)"))
+            )
         }
         Outcome::Fault(name) => eprintln!(
             "arm run: run stopped on a FAULT: {}; records in {out}",
             said(format!("the {name} reported it (see its message and the monitor's report)"))
         ),
-        Outcome::LinkLost => eprintln!(
-            "arm run: run stopped: {}; records in {out}",
-            said("the link to the far host was lost".into())
-        ),
+        Outcome::LinkLost => {
+            eprintln!("arm run: run stopped: {}; records in {out}", said("the link to the far host was lost".into()))
+        }
         Outcome::Incomplete(p) => eprintln!(
             "arm run: run INCOMPLETE: {}; records in {out}",
             said(format!("the {p} left the run without its end-of-run marker"))

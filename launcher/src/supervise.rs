@@ -420,7 +420,10 @@ mod tests {
         let mut s = Supervisor::new(false, 3);
         let (a, w) = s.on_stopped(NODE_PLANT, STOPPED_BOUND);
         assert_eq!(a, Action::StopAll);
-        assert_eq!(w.as_deref(), Some("the plant stalled: stopped for 1.0 s (SIGSTOP or a debugger): stopping the run"));
+        assert_eq!(
+            w.as_deref(),
+            Some("the plant stalled: stopped for 1.0 s (SIGSTOP or a debugger): stopping the run")
+        );
         assert_eq!(s.take_cause(), Some((NODE_PLANT, "stalled: stopped for 1.0 s (SIGSTOP or a debugger)".to_owned())));
         assert_eq!(s.on_stopped(NODE_MONITOR, STOPPED_BOUND), (Action::Continue, None));
         assert_eq!((s.outcome(), s.outcome().status()), (Outcome::Failed(NODE_PLANT), 1));

@@ -86,7 +86,8 @@ pub fn settle(summary: &mut Summary, w: Witnesses) {
     // The plant's record of a lost peer and the launcher's account of the same process's
     // death are one event: the launcher, which reaped it, knows how it ended.
     let same_loss = |f: &Cause, l: &Cause| {
-        f.process == l.process && summary.fault.as_ref().is_some_and(|x| matches!(x.kind.as_str(), "peer-died" | "peer-left"))
+        f.process == l.process
+            && summary.fault.as_ref().is_some_and(|x| matches!(x.kind.as_str(), "peer-died" | "peer-left"))
     };
     let cause = match (from_fault, from_launcher) {
         (Some(f), Some(l)) => Some(if fault_first && !same_loss(&f, &l) { f } else { l }),
@@ -174,12 +175,18 @@ mod tests {
         s.incomplete = Some("the gate left the stack without its end-of-run marker".into());
         settle(&mut s, Witnesses { fault_seen_ns: Some(10), launcher: Some(died("gate", 20)), ..Witnesses::default() });
         let c = s.cause.unwrap();
-        assert_eq!((c.words().as_str(), c.seen_by.as_str()), ("the controller stalled: no progress for 22.4 ms", "plant"));
+        assert_eq!(
+            (c.words().as_str(), c.seen_by.as_str()),
+            ("the controller stalled: no progress for 22.4 ms", "plant")
+        );
         assert!(!s.interrupted && s.incomplete.is_none());
         // The other way round, the death is first.
         let mut s = summary();
         s.fault = Some(stall("controller"));
-        settle(&mut s, Witnesses { fault_seen_ns: Some(30), launcher: Some(died("controller", 20)), ..Witnesses::default() });
+        settle(
+            &mut s,
+            Witnesses { fault_seen_ns: Some(30), launcher: Some(died("controller", 20)), ..Witnesses::default() },
+        );
         assert_eq!(s.cause.unwrap().seen_by, "launcher");
     }
 
@@ -208,7 +215,10 @@ mod tests {
         let stopped_here = Some("gate".to_owned());
         settle(&mut s, Witnesses { fault_seen_ns: Some(10), stopped_here, ..Witnesses::default() });
         let c = s.cause.unwrap();
-        assert_eq!(c.words(), "the gate stalled: no progress for 22.4 ms (its process was stopped: seen on the monitor's host)");
+        assert_eq!(
+            c.words(),
+            "the gate stalled: no progress for 22.4 ms (its process was stopped: seen on the monitor's host)"
+        );
         assert_eq!(c.seen_by, "plant");
         let mut s = summary();
         s.fault = Some(stall("controller or gate"));

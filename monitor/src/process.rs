@@ -349,7 +349,12 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
 /// of a death is in the records directory; after a lost peer it may come a moment after
 /// the monitor's own watch saw the loss, so the monitor waits for it briefly. One from
 /// before this monitor started is a past run's.
-fn witnesses(out: Option<&Path>, end: &LoopEnd, fault_seen_ns: Option<u64>, started_ns: u64) -> crate::cause::Witnesses {
+fn witnesses(
+    out: Option<&Path>,
+    end: &LoopEnd,
+    fault_seen_ns: Option<u64>,
+    started_ns: u64,
+) -> crate::cause::Witnesses {
     let lost = match end {
         LoopEnd::PeerLost(l) => {
             let words = l.to_string();
@@ -359,9 +364,7 @@ fn witnesses(out: Option<&Path>, end: &LoopEnd, fault_seen_ns: Option<u64>, star
         _ => None,
     };
     let wait = if lost.is_some() { Duration::from_millis(500) } else { Duration::ZERO };
-    let launcher = out
-        .and_then(|dir| crate::cause::LauncherCause::read(dir, wait))
-        .filter(|l| l.seen_ns >= started_ns);
+    let launcher = out.and_then(|dir| crate::cause::LauncherCause::read(dir, wait)).filter(|l| l.seen_ns >= started_ns);
     crate::cause::Witnesses { fault_seen_ns, launcher, lost, stopped_here: None }
 }
 

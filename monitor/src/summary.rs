@@ -169,7 +169,8 @@ impl Cause {
             other => format!("fault {other}"),
         };
         // The plant's own fault (its joint, its driver) is the plant's.
-        let process = if f.process == "controller or gate" { "loop (controller or gate)".into() } else { f.process.clone() };
+        let process =
+            if f.process == "controller or gate" { "loop (controller or gate)".into() } else { f.process.clone() };
         Self { process, how, seen_by: "plant".into(), then: Vec::new() }
     }
 }

@@ -125,7 +125,9 @@ mod tests {
         // The plant itself woke 40 ms late: the silence is its own.
         assert_eq!(h.observe(Observation { lateness_ns: 40 * MS, ..at(71 * MS) }, never, || None), Verdict::Go);
         assert_eq!(h.observe(at(90 * MS), never, || None), Verdict::Go);
-        assert!(matches!(h.observe(at(92 * MS), || None, || None), Verdict::Stalled { for_ns, .. } if for_ns == 21 * MS));
+        assert!(
+            matches!(h.observe(at(92 * MS), || None, || None), Verdict::Stalled { for_ns, .. } if for_ns == 21 * MS)
+        );
     }
 
     #[test]
@@ -165,7 +167,10 @@ mod tests {
         for peer in [NODE_CONTROLLER, NODE_GATE] {
             let mut h = LoopHealth::new(20 * MS, false);
             h.published(0);
-            assert_eq!(h.observe(at(25 * MS), || Some(peer), never_peer), Verdict::Lost(Lost::here(peer, PeerState::Dead)));
+            assert_eq!(
+                h.observe(at(25 * MS), || Some(peer), never_peer),
+                Verdict::Lost(Lost::here(peer, PeerState::Dead))
+            );
         }
     }
 }

@@ -44,18 +44,16 @@ pub enum ReadError {
 }
 
 /// A message of a raw channel: the delivery, then the sample's bytes.
-fn delivered<T: bytemuck::Pod>(
-    path: &Path,
-    topic: &str,
-    index: usize,
-    data: &[u8],
-) -> Result<Delivered<T>, ReadError> {
+fn delivered<T: bytemuck::Pod>(path: &Path, topic: &str, index: usize, data: &[u8]) -> Result<Delivered<T>, ReadError> {
     let head = std::mem::size_of::<Delivery>();
     let want = head + std::mem::size_of::<T>();
     if data.len() != want {
         return Err(ReadError::Size { path: path.to_owned(), topic: topic.to_owned(), index, len: data.len(), want });
     }
-    Ok(Delivered { d: bytemuck::pod_read_unaligned(&data[..head]), sample: bytemuck::pod_read_unaligned(&data[head..]) })
+    Ok(Delivered {
+        d: bytemuck::pod_read_unaligned(&data[..head]),
+        sample: bytemuck::pod_read_unaligned(&data[head..]),
+    })
 }
 
 impl Recorded {
@@ -116,7 +114,8 @@ impl Recorded {
 /// channels, and the manifest): for tests that change a recorded sample.
 pub fn write(rec: &Recorded, dir: &Path, h_s: f64) -> Result<(), monitor::records::RecordError> {
     let mut out = monitor::records::RunRecorder::create(dir, h_s)?;
-    let (mut s, mut c, mut a) = (rec.states.iter().peekable(), rec.commands.iter().peekable(), rec.actuations.iter().peekable());
+    let (mut s, mut c, mut a) =
+        (rec.states.iter().peekable(), rec.commands.iter().peekable(), rec.actuations.iter().peekable());
     // Tick by tick, in the order the monitor would have seen them.
     loop {
         let next = [s.peek().map(|x| x.sample.tick), c.peek().map(|x| x.sample.tick), a.peek().map(|x| x.sample.tick)];

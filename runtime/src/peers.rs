@@ -368,7 +368,8 @@ impl Process {
     /// Whether it is stopped (SIGSTOP, a debugger): state `T` or `t`. A stopped process's
     /// node stays `Alive`; only its progress tells.
     pub fn stopped(&self) -> bool {
-        proc_stat(self.pid).is_some_and(|now| matches!(now.state, 'T' | 't') && self.start.is_none_or(|s| s == now.start))
+        proc_stat(self.pid)
+            .is_some_and(|now| matches!(now.state, 'T' | 't') && self.start.is_none_or(|s| s == now.start))
     }
 }
 

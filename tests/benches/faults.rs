@@ -192,7 +192,8 @@ fn inflict(c: &Case, stack: &Stack, mut running: Spawned, failures: &mut Vec<Str
         Fault::ReusedPid => {
             running.signal(libc::SIGKILL);
             until_state(launcher, &['Z']);
-            let watchers: Vec<i32> = ["plant", "gate", "monitor"].iter().filter_map(|p| pid_of(&stack.domain, p)).collect();
+            let watchers: Vec<i32> =
+                ["plant", "gate", "monitor"].iter().filter_map(|p| pid_of(&stack.domain, p)).collect();
             for &w in &watchers {
                 signal(w, libc::SIGSTOP);
                 until_state(w, &['T']);
@@ -327,7 +328,11 @@ fn trial(c: &Case, delay_ms: u64, row: &mut Row) {
             .enumerate()
             .map(|(i, w)| {
                 let measured = w.parse::<f64>().is_ok() && all.get(i + 1).is_some_and(|u| ["ms", "s"].contains(u));
-                if measured { "N" } else { w }
+                if measured {
+                    "N"
+                } else {
+                    w
+                }
             })
             .collect();
         *row.causes.entry(format!("{} (seen by the {})", words.join(" "), cause.seen_by)).or_default() += 1;

@@ -371,7 +371,13 @@ fn a_killed_plant_is_the_named_cause() {
 
 #[test]
 fn a_killed_controller_is_the_named_cause() {
-    one_cause_is_named_everywhere("causec", "controller", libc::SIGKILL, "died (killed by signal 9 (KILL))", "launcher");
+    one_cause_is_named_everywhere(
+        "causec",
+        "controller",
+        libc::SIGKILL,
+        "died (killed by signal 9 (KILL))",
+        "launcher",
+    );
 }
 
 #[test]

@@ -219,7 +219,10 @@ fn a_killed_launcher_leaves_nothing_behind() {
     let held: Vec<String> = std::fs::read_dir("/run/arm-cpu-idle")
         .map(|d| d.flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect())
         .unwrap_or_default();
-    assert!(!held.iter().any(|f| f.ends_with(&format!(".holder.{launcher}"))), "the killed launcher still holds: {held:?}");
+    assert!(
+        !held.iter().any(|f| f.ends_with(&format!(".holder.{launcher}"))),
+        "the killed launcher still holds: {held:?}"
+    );
     // With no holder left, every CPU has its own value back (its saved copy is gone).
     if !held.iter().any(|f| f.contains(".holder.")) {
         assert!(!held.iter().any(|f| f.ends_with(".orig")), "a CPU's PM QoS was not restored: {held:?}");
@@ -240,9 +243,11 @@ fn a_zombie_controller_is_dead_to_the_plant() {
     running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
     let controller = tests::pid_of(&stack.domain, "controller").expect("the controller runs");
     running.signal(libc::SIGKILL);
-    let state = |pid: i32| std::fs::read_to_string(format!("/proc/{pid}/stat")).ok().and_then(|s| {
-        s[s.rfind(')')? + 1..].split_whitespace().next().map(str::to_owned)
-    });
+    let state = |pid: i32| {
+        std::fs::read_to_string(format!("/proc/{pid}/stat"))
+            .ok()
+            .and_then(|s| s[s.rfind(')')? + 1..].split_whitespace().next().map(str::to_owned))
+    };
     let launcher = running.pid() as i32;
     let until = Instant::now() + Duration::from_secs(10);
     while state(launcher).as_deref() != Some("Z") && Instant::now() < until {

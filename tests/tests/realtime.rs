@@ -88,7 +88,12 @@ fn a_realtime_run_is_the_reference_with_its_measured_delay() {
     run.outcome.expect_code(0, "realtime stack");
     let s = run.summary.unwrap();
     let (at_arrival, held, offsets) = switch_errors(stack.out.path());
-    assert!(at_arrival.len() as u64 >= s.events / 2, "{} intervals with one arrival, {} events", at_arrival.len(), s.events);
+    assert!(
+        at_arrival.len() as u64 >= s.events / 2,
+        "{} intervals with one arrival, {} events",
+        at_arrival.len(),
+        s.events
+    );
     let (near, far) = (median(&at_arrival), median(&held));
     eprintln!(
         "{} intervals with an arrival (offset p50 {:.0} µs, first {:.0} µs): x2 off by {near:.2e} rad/s (median) switched at arrival, {far:.2e} held",
@@ -96,7 +101,10 @@ fn a_realtime_run_is_the_reference_with_its_measured_delay() {
         median(&offsets),
         offsets.first().copied().unwrap_or(f64::NAN)
     );
-    assert!(near < 0.1 * far, "switched at arrival: {near:.2e} rad/s off the recorded states; held to the next tick: {far:.2e}");
+    assert!(
+        near < 0.1 * far,
+        "switched at arrival: {near:.2e} rad/s off the recorded states; held to the next tick: {far:.2e}"
+    );
     stack.assert_clean();
 }
 

@@ -80,7 +80,11 @@ pub struct Send {
 impl GateStep {
     pub fn new(scenario: &protocol::Scenario) -> Self {
         let safety = scenario.safety();
-        Self { gate: Gate::new(scenario), rejects: Rejects::new(safety.max_rejects), safe_torque_nm: safety.safe_torque_nm }
+        Self {
+            gate: Gate::new(scenario),
+            rejects: Rejects::new(safety.max_rejects),
+            safe_torque_nm: safety.safe_torque_nm,
+        }
     }
 
     /// What `c` makes the gate send, if anything: nothing for a skipped reject or a
