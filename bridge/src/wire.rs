@@ -289,11 +289,11 @@ mod tests {
         let s =
             PlantState { seq: 41, tick: 41, t_s: 0.041, q_rad: -0.25, publish_ns: 7, flags: 1, ..Default::default() };
         let bytes = to_bytes(&s);
-        assert_eq!(bytes.len(), 112);
+        assert_eq!(bytes.len(), 152);
         assert_eq!(&bytes[0..8], &41u64.to_le_bytes(), "seq first, little-endian");
         assert_eq!(&bytes[24..32], &(-0.25f64).to_le_bytes());
         assert_eq!(from_bytes::<PlantState>(bytes), Some(s));
-        assert_eq!(from_bytes::<PlantState>(&bytes[..111]), None);
+        assert_eq!(from_bytes::<PlantState>(&bytes[..151]), None);
         assert_eq!(from_bytes::<GateActuation>(bytes), None, "a state is not an actuation");
     }
 

@@ -50,7 +50,11 @@ EXIT_PEER_LOST = {NODE_PLANT: 3, NODE_CONTROLLER: 4, NODE_GATE: 5, NODE_MONITOR:
 
 
 class PlantState(ctypes.Structure):
-    """arm/plant/state, 112 bytes, align 8, native byte order."""
+    """arm/plant/state, 152 bytes, align 8, native byte order.
+
+    The fields after `flags` record, for replay, what a simulated plant integrated over
+    the interval before the sample (flag 64); a driver that is not a simulation leaves
+    them zero."""
 
     _fields_ = [
         ("seq", ctypes.c_uint64),
@@ -67,7 +71,10 @@ class PlantState(ctypes.Structure):
         ("lateness_ns", ctypes.c_uint64),
         ("missed_deadlines", ctypes.c_uint64),
         ("flags", ctypes.c_uint32),
-        ("_reserved", ctypes.c_uint32),
+        ("interval_switches", ctypes.c_uint32),
+        ("switch_offset_ns", ctypes.c_uint64 * 2),
+        ("interval_torque_nm", ctypes.c_double),
+        ("switch_torque_nm", ctypes.c_double * 2),
     ]
 
     @staticmethod
@@ -120,7 +127,7 @@ class GateActuation(ctypes.Structure):
         return "ArmGateActuation"
 
 
-assert ctypes.sizeof(PlantState) == 112 and ctypes.sizeof(ControllerCommand) == 104
+assert ctypes.sizeof(PlantState) == 152 and ctypes.sizeof(ControllerCommand) == 104
 assert ctypes.sizeof(GateActuation) == 64
 
 

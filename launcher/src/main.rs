@@ -30,6 +30,9 @@ enum Cmd {
     Recover(monitor::recover::Args),
     /// Re-run a run's records through the controller and the gate, bit for bit; or fork it
     Replay(replay::cli::Args),
+    /// Serve a running stack live to Foxglove (its WebSocket protocol): the topics of
+    /// run.mcap and a statistics topic (`arm run --view` starts it beside a run)
+    View(viewer::serve::Args),
     /// The live iceoryx2 nodes of a domain, one `name pid` per line
     Nodes {
         /// The domain
@@ -59,6 +62,7 @@ fn main() -> ExitCode {
         Cmd::Sweep(a) => report_err("arm sweep", report::sweep_cli::run(&a)),
         Cmd::Recover(a) => report_err("arm recover", monitor::recover::run(&a).map(|_| ())),
         Cmd::Replay(a) => replay::cli::run(&a),
+        Cmd::View(a) => report_err("arm view", viewer::serve::run(&a).map(|_| ())),
         Cmd::Nodes { domain } => report_err("arm nodes", nodes(&domain)),
         Cmd::Keep(a) => launcher::keeper::keep(&a),
         Cmd::Completions { shell } => {

@@ -99,6 +99,15 @@ pub struct RunArgs {
     /// the link (default 100)
     #[arg(long, value_name = "MS")]
     pub link_stall_ms: Option<String>,
+    /// Realtime: serve the run live to Foxglove (`arm view`: its WebSocket protocol, the
+    /// topics of run.mcap and a statistics topic) on ADDR:PORT [default with no value:
+    /// 127.0.0.1:8765]; another address than the loopback is reachable from the network,
+    /// unauthenticated
+    #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub view: Option<String>,
+    /// With --view: states and commands forwarded at most this often, Hz (default 100)
+    #[arg(long, value_name = "HZ", requires = "view")]
+    pub view_rate_hz: Option<f64>,
 }
 
 /// The validated run: what to start, where, and how.
@@ -142,6 +151,7 @@ impl RunArgs {
                 return refuse(format!("--spin-us must be a whole number of µs below the sample period, not '{us}'"));
             }
         }
+        self.check_view()?;
         let domain = match &self.domain {
             Some(d) => d.clone(),
             None => fresh_domain(),
@@ -192,6 +202,20 @@ impl RunArgs {
                 "--restart takes 'controller' (the process that can take its state from the gate), not '{other}'"
             )),
         }
+    }
+
+    fn check_view(&self) -> Result<(), Refused> {
+        let Some(bind) = &self.view else { return Ok(()) };
+        if self.clock != Clock::Realtime {
+            return refuse("--view needs --clock realtime (a stepped run's writers wait for every reader: a live viewer would brake the loop)");
+        }
+        viewer::serve::parse_bind(bind).map_err(|e| Refused(format!("{e:#}")))?;
+        if let Some(hz) = self.view_rate_hz {
+            if !(hz.is_finite() && hz > 0.0 && hz <= 1e6) {
+                return refuse(format!("--view-rate-hz = {hz}: must be a positive number of Hz (up to 1e6)"));
+            }
+        }
+        Ok(())
     }
 
     /// The plant's start-up wait: longer across hosts, where the other may start later.

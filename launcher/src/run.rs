@@ -277,8 +277,52 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
         stop_all(&mut children, &signals);
         return finish(&plan, &sup, side);
     }
+    let viewer = start_viewer(&children);
     watch(&mut children, &mut sup, &signals);
+    if let Some(v) = viewer {
+        stop_viewer(v);
+    }
     finish(&plan, &sup, side)
+}
+
+/// `--view`: `arm view` beside the stack, off the loop's CPU, not one of the supervised
+/// processes (its end or failure is not the run's).
+fn start_viewer(children: &Children) -> Option<Child> {
+    let plan = &children.plan;
+    let bind = plan.args.view.as_deref()?;
+    let mut cmd = Command::new(children.bin.join("arm"));
+    cmd.arg("view").args(&children.common).args(["--bind", bind]);
+    if let Some(hz) = plan.args.view_rate_hz {
+        cmd.args(["--view-rate-hz", &hz.to_string()]);
+    }
+    children.place(NODE_MONITOR).apply(&mut cmd);
+    match cmd.spawn() {
+        Ok(c) => Some(c),
+        Err(e) => {
+            eprintln!("arm run: --view: starting `arm view` failed: {e}; the run goes on without it");
+            None
+        }
+    }
+}
+
+/// The viewer ends by itself after the run's end markers (and a second of lingering for
+/// its clients); one that does not is stopped, so the domain's clean-up finds it gone.
+fn stop_viewer(mut viewer: Child) {
+    let until = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < until {
+        if viewer.try_wait().ok().flatten().is_some() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // SAFETY: kill(2) on our own child, which has not been reaped.
+    unsafe { libc::kill(viewer.id() as i32, libc::SIGTERM) };
+    let until = Instant::now() + Duration::from_secs(1);
+    while Instant::now() < until && viewer.try_wait().ok().flatten().is_none() {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = viewer.kill();
+    let _ = viewer.wait();
 }
 
 /// The run's manifest in its records directory (the monitor copies it into run.mcap and

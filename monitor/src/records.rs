@@ -136,6 +136,32 @@ pub struct EventRow {
     pub interval_s: Option<f64>,
 }
 
+impl EventRow {
+    /// The row of event `a`, which came after the event at tick `previous` (None: it is
+    /// the first), in a run with sample period `h_s`.
+    pub fn of(a: &GateActuation, previous: Option<u64>, h_s: f64) -> Self {
+        Self {
+            event_index: a.event_index,
+            tick: a.tick,
+            t_s: a.t_s,
+            u_nm: a.u_nm,
+            interval_s: previous.map(|k| a.tick.saturating_sub(k) as f64 * h_s),
+        }
+    }
+}
+
+/// The JSON channels of the records, in order (state, command, actuation, events): each
+/// one's topic, schema name and JSON schema. `run.mcap` holds them, and the live viewer
+/// serves the same, so one Foxglove layout shows both.
+pub fn json_channels() -> Result<[(&'static str, &'static str, Vec<u8>); 4], serde_json::Error> {
+    Ok([
+        (PLANT_STATE, "ArmPlantState", serde_json::to_vec(&schemars::schema_for!(PlantState))?),
+        (CONTROLLER_COMMAND, "ArmControllerCommand", serde_json::to_vec(&schemars::schema_for!(ControllerCommand))?),
+        (GATE_ACTUATION, "ArmGateActuation", serde_json::to_vec(&schemars::schema_for!(GateActuation))?),
+        (EVENTS_TOPIC, "ArmEventRow", serde_json::to_vec(&schemars::schema_for!(EventRow))?),
+    ])
+}
+
 /// The MCAP channel of the events as rows (with their interval), derived by the
 /// recorder from arm/gate/actuation, so a viewer can plot the inter-event time.
 pub const EVENTS_TOPIC: &str = "arm/records/events";
@@ -229,7 +255,9 @@ const ROWS_BUFFER_BYTES: usize = 4 << 20;
 
 fn create(dir: &Path, name: &str) -> Result<BufWriter<File>, RecordError> {
     let path = dir.join(name);
-    File::create(&path).map(|f| BufWriter::with_capacity(ROWS_BUFFER_BYTES, f)).map_err(|source| RecordError::Io { path, source })
+    File::create(&path)
+        .map(|f| BufWriter::with_capacity(ROWS_BUFFER_BYTES, f))
+        .map_err(|source| RecordError::Io { path, source })
 }
 
 impl RunRecorder {
@@ -240,17 +268,7 @@ impl RunRecorder {
         let mcap_err = |source| RecordError::Mcap { path: mcap_path.clone(), source };
         let mut mcap = mcap_writer(create(dir, RUN_MCAP)?).map_err(mcap_err)?;
         let mut channels = [0u16; 7];
-        let schemas = [
-            (PLANT_STATE, "ArmPlantState", serde_json::to_vec(&schemars::schema_for!(PlantState))?),
-            (
-                CONTROLLER_COMMAND,
-                "ArmControllerCommand",
-                serde_json::to_vec(&schemars::schema_for!(ControllerCommand))?,
-            ),
-            (GATE_ACTUATION, "ArmGateActuation", serde_json::to_vec(&schemars::schema_for!(GateActuation))?),
-            (EVENTS_TOPIC, "ArmEventRow", serde_json::to_vec(&schemars::schema_for!(EventRow))?),
-        ];
-        for (i, (topic, name, schema)) in schemas.iter().enumerate() {
+        for (i, (topic, name, schema)) in json_channels()?.iter().enumerate() {
             let schema_id = mcap.add_schema(name, "jsonschema", schema).map_err(mcap_err)?;
             channels[i] = mcap.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(mcap_err)?;
         }
@@ -364,14 +382,8 @@ impl RunRecorder {
         let d = self.trace.decimals;
         let ticks_since = self.last_event_tick.map(|k| a.tick.saturating_sub(k));
         let interval = ticks_since.map(|n| fixed(n as f64 * self.h_s, d));
+        let row = EventRow::of(a, self.last_event_tick, self.h_s);
         self.last_event_tick = Some(a.tick);
-        let row = EventRow {
-            event_index: a.event_index,
-            tick: a.tick,
-            t_s: a.t_s,
-            u_nm: a.u_nm,
-            interval_s: ticks_since.map(|n| n as f64 * self.h_s),
-        };
         self.message(3, a.t_s, a.publish_ns, &row)?;
         let err = self.csv_err(EVENTS_CSV);
         self.events
@@ -408,8 +420,11 @@ impl RunRecorder {
         self.write_pending(None)?;
         let mcap_path = self.dir.join(RUN_MCAP);
         if let Some(m) = &summary.manifest {
-            let metadata = mcap::records::Metadata { name: crate::manifest::MCAP_METADATA.into(), metadata: m.metadata() };
-            self.mcap.write_metadata(&metadata).map_err(|source| RecordError::Mcap { path: mcap_path.clone(), source })?;
+            let metadata =
+                mcap::records::Metadata { name: crate::manifest::MCAP_METADATA.into(), metadata: m.metadata() };
+            self.mcap
+                .write_metadata(&metadata)
+                .map_err(|source| RecordError::Mcap { path: mcap_path.clone(), source })?;
         }
         self.mcap.finish().map_err(|source| RecordError::Mcap { path: mcap_path, source })?;
         let path = self.dir.join(SUMMARY_JSON);
@@ -498,6 +513,18 @@ pub fn recover(dir: &Path, scenario: &protocol::Scenario) -> Result<Recovered, R
 mod tests {
     use super::*;
 
+    /// The records' decimals read back as the same doubles: serde_json's exact parser (its
+    /// `float_roundtrip` feature, on in the workspace). The default one is an ULP off for
+    /// some values, which a test comparing a record with a value printed elsewhere sees.
+    #[test]
+    fn recorded_decimals_read_back_exactly() {
+        for x in [0.018566593301268534, -1.3281419060379183, 0.1, 1e-300, f64::MAX, -0.0] {
+            let text = serde_json::to_string(&x).unwrap();
+            let back: f64 = serde_json::from_str(&text).unwrap();
+            assert_eq!(back.to_bits(), x.to_bits(), "{text}");
+        }
+    }
+
     #[test]
     fn a_killed_recorder_is_recovered_up_to_its_last_flush() {
         let dir = std::env::temp_dir().join(format!("arm-recover-{}", std::process::id()));
@@ -552,17 +579,14 @@ mod tests {
         for k in 0..10u64 {
             let t = k as f64 * 1e-3;
             rec.state(&PlantState { seq: k, tick: k, t_s: t, ..Default::default() }, Delivery::default()).unwrap();
-            rec.command(&ControllerCommand { seq: k, tick: k, t_s: t, ..Default::default() }, Delivery::default()).unwrap();
+            rec.command(&ControllerCommand { seq: k, tick: k, t_s: t, ..Default::default() }, Delivery::default())
+                .unwrap();
             rec.trace_row(&TickRecord { t_s: t, ..Default::default() }).unwrap();
             if k % 4 == 0 {
-                rec.actuation(&GateActuation {
-                    seq: k / 4,
-                    tick: k,
-                    t_s: t,
-                    event_index: k / 4,
-                    u_nm: 1.0,
-                    ..Default::default()
-                }, Delivery::default())
+                rec.actuation(
+                    &GateActuation { seq: k / 4, tick: k, t_s: t, event_index: k / 4, u_nm: 1.0, ..Default::default() },
+                    Delivery::default(),
+                )
                 .unwrap();
             }
         }
@@ -579,7 +603,7 @@ mod tests {
             let m = m.unwrap();
             *per_topic.entry(m.channel.topic.clone()).or_default() += 1;
             if m.channel.message_encoding == RAW_ENCODING {
-                // A delivery, then the sample's bytes: 16 + 112 for a state.
+                // A delivery, then the sample's bytes: 16 + 152 for a state.
                 if m.channel.topic == RAW_TOPICS[0] {
                     assert_eq!(m.data.len(), 16 + std::mem::size_of::<PlantState>());
                     let s: PlantState = bytemuck::pod_read_unaligned(&m.data[16..]);

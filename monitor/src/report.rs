@@ -72,11 +72,15 @@ fn faults(o: &mut String, s: &Summary) {
     for r in &s.restarts {
         let _ = writeln!(
             o,
-            "RESTART      controller lost after tick {}, resumed at tick {} by a restarted controller: {} ticks ({:.3} s) without control{}",
+            "RESTART      controller lost after tick {}, resumed at tick {} by a restarted controller: {} ticks ({:.3} s) without control{}{}",
             r.last_command_tick,
             r.resumed_at_tick,
             r.gap_ticks,
             r.gap_s,
+            match r.commands_missed_at_resume {
+                0 => String::new(),
+                n => format!(" (as received: the monitor missed the new controller's first {n} commands)"),
+            },
             r.plant_notice
                 .as_ref()
                 .map(|f| format!(", the plant at the safe torque {} N·m after holding {:.3} N·m", f.safe_torque_nm, f.torque_held_nm))

@@ -227,6 +227,7 @@ impl MonitorState {
             self.restarts.push(RestartSummary {
                 last_command_tick: last,
                 resumed_at_tick: c.tick,
+                commands_missed_at_resume: c.seq,
                 gap_ticks,
                 gap_s: gap_ticks as f64 * self.h_s,
                 plant_notice: notice,

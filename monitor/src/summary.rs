@@ -221,9 +221,13 @@ pub struct MonitorLate {
 pub struct RestartSummary {
     /// The tick of the lost controller's last command.
     pub last_command_tick: u64,
-    /// The tick of the restarted controller's first command.
+    /// The tick of the restarted controller's first command that the monitor received.
     pub resumed_at_tick: u64,
-    /// Ticks without a command between them.
+    /// The restarted controller's commands before that one, which the monitor never
+    /// received (its first command's `seq`): 0 unless the monitor's reader missed them.
+    #[serde(default)]
+    pub commands_missed_at_resume: u64,
+    /// Ticks without a command between them, as the monitor received them.
     pub gap_ticks: u64,
     /// The same, s.
     pub gap_s: f64,

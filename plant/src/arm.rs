@@ -74,6 +74,62 @@ impl Arm {
         self.state = ArmState { q_rad: q, q_dot_rad_s: w };
         self.state
     }
+
+    /// Integrates one sample interval as the plant did: [`Arm::step`] over each stretch
+    /// between the torque's switches. A switch at or past the interval's end acts from the
+    /// next interval on. The one copy of this rule: the realtime simulated arm runs it, and
+    /// a replay re-integrates a run's recorded intervals with it.
+    pub fn integrate(&mut self, interval: &Interval) -> ArmState {
+        let mut at = 0.0;
+        let mut torque = interval.torque_nm;
+        for &(offset_ns, u) in &interval.switches {
+            let offset = (offset_ns as f64 / 1e9).min(interval.h_s);
+            if offset > at {
+                self.step(interval.t_s + at, offset - at, torque);
+                at = offset;
+            }
+            torque = u;
+        }
+        if interval.h_s > at {
+            self.step(interval.t_s + at, interval.h_s - at, torque);
+        }
+        self.state
+    }
+}
+
+/// One sample interval [t, t + h] as the arm felt it: the torque held from its start, and
+/// each switch within it (ns from the start, the torque from then on in N·m).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Interval {
+    pub t_s: f64,
+    pub h_s: f64,
+    pub torque_nm: f64,
+    pub switches: Vec<(u64, f64)>,
+}
+
+impl Interval {
+    /// Written into a state's replay fields ([`protocol::messages::FLAG_INTERVAL`]).
+    pub fn record_into(&self, state: &mut protocol::messages::PlantState) {
+        state.flags |= protocol::messages::FLAG_INTERVAL;
+        state.interval_torque_nm = self.torque_nm;
+        state.interval_switches = u32::try_from(self.switches.len()).unwrap_or(u32::MAX);
+        for (i, &(offset_ns, u)) in self.switches.iter().take(protocol::messages::RECORDED_SWITCHES).enumerate() {
+            state.switch_offset_ns[i] = offset_ns;
+            state.switch_torque_nm[i] = u;
+        }
+    }
+
+    /// The interval that ended at `state` ([`Interval::record_into`] read back), from its
+    /// start at `t_s`; None if the state has no record of it, or a partial one (more
+    /// switches than a state holds).
+    pub fn recorded_in(state: &protocol::messages::PlantState, t_s: f64, h_s: f64) -> Option<Self> {
+        let n = state.interval_switches as usize;
+        if state.flags & protocol::messages::FLAG_INTERVAL == 0 || n > protocol::messages::RECORDED_SWITCHES {
+            return None;
+        }
+        let switches = (0..n).map(|i| (state.switch_offset_ns[i], state.switch_torque_nm[i])).collect();
+        Some(Self { t_s, h_s, torque_nm: state.interval_torque_nm, switches })
+    }
 }
 
 #[cfg(test)]

@@ -4,7 +4,7 @@
 
 use protocol::Scenario;
 
-use crate::arm::{Arm, ArmState};
+use crate::arm::{Arm, ArmState, Interval};
 
 /// The joint as a driver reads it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -130,6 +130,12 @@ pub trait Driver: Send {
     fn bus_stats(&self) -> Option<protocol::messages::PlantBus> {
         None
     }
+    /// What a simulated plant integrated over the interval that ended at the last
+    /// [`Driver::read`]: the host records it in the state, so that a replay can
+    /// re-integrate the run (`arm replay --resim`). Hardware has none.
+    fn interval(&self) -> Option<&Interval> {
+        None
+    }
 }
 
 /// The simulated arm of SPEC §1 as a driver: [`Arm`] with the torque it holds.
@@ -147,23 +153,23 @@ pub struct SimulatedArm {
     on_arrival: bool,
     /// Realtime: when the current interval's sample was taken, ns.
     sampled_ns: Option<u64>,
-    /// Realtime: the interval advanced but not yet integrated, and the torque switches
-    /// that arrived during it.
-    pending: Option<Pending>,
-}
-
-#[derive(Debug, Clone)]
-struct Pending {
-    t_s: f64,
-    h_s: f64,
-    start_ns: u64,
-    torque_at_start_nm: f64,
-    switches: Vec<(u64, f64)>,
+    /// Realtime: the interval advanced but not yet integrated (from the instant its
+    /// sample was taken, ns), with the switches that arrived during it.
+    pending: Option<(u64, Interval)>,
+    /// The last interval integrated, for the records.
+    settled: Option<Interval>,
 }
 
 impl SimulatedArm {
     pub fn new(scenario: &Scenario) -> Self {
-        Self { arm: Arm::new(scenario), torque_nm: 0.0, on_arrival: false, sampled_ns: None, pending: None }
+        Self {
+            arm: Arm::new(scenario),
+            torque_nm: 0.0,
+            on_arrival: false,
+            sampled_ns: None,
+            pending: None,
+            settled: None,
+        }
     }
 
     /// Switches each torque at the instant it arrived within the interval (the realtime
@@ -179,28 +185,17 @@ impl SimulatedArm {
 
     /// The torque `torque_nm`, arrived at `at_ns` (CLOCK_MONOTONIC).
     fn write_at(&mut self, torque_nm: f64, at_ns: u64) {
-        if let Some(p) = &mut self.pending {
-            p.switches.push((at_ns, torque_nm));
+        if let Some((start_ns, interval)) = &mut self.pending {
+            interval.switches.push((at_ns.saturating_sub(*start_ns), torque_nm));
         }
         self.torque_nm = torque_nm;
     }
 
-    /// Integrates the pending interval: one RK4 run (with the arm's sub-steps) per stretch
-    /// between switches; a switch past the interval's end takes effect from the next one.
+    /// Integrates the pending interval ([`Arm::integrate`]).
     fn settle(&mut self) {
-        let Some(p) = self.pending.take() else { return };
-        let mut at = 0.0;
-        let mut torque = p.torque_at_start_nm;
-        for (arrived_ns, u) in p.switches {
-            let offset = (arrived_ns.saturating_sub(p.start_ns) as f64 / 1e9).min(p.h_s);
-            if offset > at {
-                self.arm.step(p.t_s + at, offset - at, torque);
-                at = offset;
-            }
-            torque = u;
-        }
-        if p.h_s > at {
-            self.arm.step(p.t_s + at, p.h_s - at, torque);
+        if let Some((_, interval)) = self.pending.take() {
+            self.arm.integrate(&interval);
+            self.settled = Some(interval);
         }
     }
 }
@@ -221,17 +216,22 @@ impl Driver for SimulatedArm {
         Ok(())
     }
     fn advance(&mut self, t_s: f64, h_s: f64) -> Result<(), DriverError> {
+        let interval = Interval { t_s, h_s, torque_nm: self.torque_nm, switches: Vec::new() };
         if !self.on_arrival {
             self.arm.step(t_s, h_s, self.torque_nm);
+            self.settled = Some(interval);
             return Ok(());
         }
         self.settle();
         let start_ns = self.sampled_ns.take().unwrap_or_else(protocol::messages::monotonic_ns);
-        self.pending = Some(Pending { t_s, h_s, start_ns, torque_at_start_nm: self.torque_nm, switches: Vec::new() });
+        self.pending = Some((start_ns, interval));
         Ok(())
     }
     /// The simulated arm has no torque-off: it keeps the safe torque the host wrote.
     fn safe_stop(&mut self, _reason: &StopReason) {}
+    fn interval(&self) -> Option<&Interval> {
+        self.settled.as_ref()
+    }
 }
 
 #[cfg(test)]

@@ -227,7 +227,7 @@ impl<D: Driver> Core<D> {
         let t_s = scenario.time_of_tick(tick);
         let x = retry_once(&mut self.driver, |d| d.read(t_s))?;
         let (received_ns, answers_ns) = self.act.fresh.take().unwrap_or((0, 0));
-        Ok(PlantState {
+        let mut state = PlantState {
             tick,
             t_s,
             q_rad: x.q_rad,
@@ -241,7 +241,11 @@ impl<D: Driver> Core<D> {
             missed_deadlines: missed,
             flags,
             ..Default::default()
-        })
+        };
+        if let Some(interval) = self.driver.interval() {
+            interval.record_into(&mut state);
+        }
+        Ok(state)
     }
 }
 

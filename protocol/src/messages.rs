@@ -26,6 +26,14 @@ pub const FLAG_AWAITING_RESTART: u32 = 32;
 /// `flags` bit: end-of-run marker, not a data sample (its `seq` is the number of data
 /// samples the publisher sent; it is not counted as traffic).
 pub const FLAG_END: u32 = 2;
+/// `flags` bit (states): the state records what the plant integrated over the interval
+/// that ended at it ([`PlantState::interval_torque_nm`] and the switches after it); a
+/// simulated plant's, so that a replay can re-integrate it. A hardware driver's states
+/// lack it.
+pub const FLAG_INTERVAL: u32 = 64;
+/// Torque switches within one interval that a state records; an interval with more
+/// cannot be re-integrated from the records (its state says how many there were).
+pub const RECORDED_SWITCHES: usize = 2;
 
 /// What every sample type shares: its service, its publisher's sequence number, its
 /// publication time and its flags. The runtime's typed ports stamp and check these.
@@ -136,7 +144,18 @@ pub fn fault_process_name(code: u32) -> &'static str {
 
 /// Published by the plant (simulated or a hardware driver) every tick on
 /// [`crate::services::PLANT_STATE`].
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable, serde::Serialize, schemars::JsonSchema)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Default,
+    ZeroCopySend,
+    bytemuck::Pod,
+    bytemuck::Zeroable,
+    serde::Serialize,
+    schemars::JsonSchema,
+)]
 #[repr(C)]
 #[type_name("ArmPlantState")]
 pub struct PlantState {
@@ -172,15 +191,40 @@ pub struct PlantState {
     pub lateness_ns: u64,
     /// Ticks so far that started later than the tolerance (realtime; 0 stepped).
     pub missed_deadlines: u64,
-    /// [`FLAG_LAST_TICK`], [`FLAG_END`].
+    /// [`FLAG_LAST_TICK`], [`FLAG_END`], [`FLAG_INTERVAL`].
     pub flags: u32,
+    /// With [`FLAG_INTERVAL`]: how many times the torque switched within the interval
+    /// that ended at this sample (an actuation arriving mid-interval in the realtime
+    /// clock; 0 in the stepped clock, where each interval holds one torque). The first
+    /// [`RECORDED_SWITCHES`] are below. These fields are for replay: the raw records
+    /// hold them, the JSON records do not.
     #[serde(skip)]
-    pub _reserved: u32,
+    pub interval_switches: u32,
+    /// Each switch's instant, from the interval's start (the previous sample), ns.
+    #[serde(skip)]
+    pub switch_offset_ns: [u64; RECORDED_SWITCHES],
+    /// The torque held from the interval's start, N·m.
+    #[serde(skip)]
+    pub interval_torque_nm: f64,
+    /// The torque from each switch on, N·m.
+    #[serde(skip)]
+    pub switch_torque_nm: [f64; RECORDED_SWITCHES],
 }
 
 /// Published by the controller every tick on [`crate::services::CONTROLLER_COMMAND`]:
 /// the continuous control signal ψ(t) and the values it was computed from.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable, serde::Serialize, schemars::JsonSchema)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Default,
+    ZeroCopySend,
+    bytemuck::Pod,
+    bytemuck::Zeroable,
+    serde::Serialize,
+    schemars::JsonSchema,
+)]
 #[repr(C)]
 #[type_name("ArmControllerCommand")]
 pub struct ControllerCommand {
@@ -242,7 +286,18 @@ impl RejectReason {
 
 /// Published by the trigger gate on [`crate::services::GATE_ACTUATION`] only on events:
 /// the new torque the actuator must hold, u = ψ(t_k).
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable, serde::Serialize, schemars::JsonSchema)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Default,
+    ZeroCopySend,
+    bytemuck::Pod,
+    bytemuck::Zeroable,
+    serde::Serialize,
+    schemars::JsonSchema,
+)]
 #[repr(C)]
 #[type_name("ArmGateActuation")]
 pub struct GateActuation {
@@ -424,12 +479,16 @@ mod tests {
     // The layout is the contract with foreign readers: a change here must be deliberate.
     #[test]
     fn plant_state_layout() {
-        assert_eq!(size_of::<PlantState>(), 112);
+        assert_eq!(size_of::<PlantState>(), 152);
         assert_eq!(align_of::<PlantState>(), 8);
         assert_eq!(offset_of!(PlantState, seq), 0);
         assert_eq!(offset_of!(PlantState, q_rad), 24);
         assert_eq!(offset_of!(PlantState, publish_ns), 48);
         assert_eq!(offset_of!(PlantState, flags), 104);
+        assert_eq!(offset_of!(PlantState, interval_switches), 108);
+        assert_eq!(offset_of!(PlantState, switch_offset_ns), 112);
+        assert_eq!(offset_of!(PlantState, interval_torque_nm), 128);
+        assert_eq!(offset_of!(PlantState, switch_torque_nm), 136);
     }
 
     #[test]

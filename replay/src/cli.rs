@@ -1,4 +1,4 @@
-//! `arm replay RUN_DIR`: verify a run's records, or fork it.
+//! `arm replay RUN_DIR`: verify a run's records (and re-simulate its plant), or fork it.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -9,6 +9,7 @@ use protocol::config::RawScenario;
 use protocol::Scenario;
 
 use crate::records::Recorded;
+use crate::resim::Resim;
 use crate::verify::Verdict;
 
 /// Exit status: every output identical.
@@ -29,6 +30,11 @@ pub struct Args {
     /// A records directory (`arm run --out DIR`, `./launch.sh --out DIR`, `arm sim --out DIR`)
     #[arg(value_name = "RUN_DIR")]
     pub dir: PathBuf,
+    /// Also re-simulate the plant: re-integrate the simulated arm over every recorded
+    /// interval, each torque switched at the instant it arrived, and compare every recorded
+    /// state, bit for bit (a hardware run's plant cannot be re-run, and says so)
+    #[arg(long, conflicts_with = "fork_at")]
+    pub resim: bool,
     /// Fork instead of verifying: start the in-process loop from the recorded state at
     /// tick ⌈T/h⌉ (the joint's state, θ̂, the held torque) and run it to the end, s
     #[arg(long, value_name = "T")]
@@ -37,8 +43,15 @@ pub struct Args {
     /// dotted key of the scenario file (repeatable): --set trigger.nu=0.2
     #[arg(long, value_name = "KEY=VALUE", requires = "fork_at")]
     pub set: Vec<String>,
-    /// With --fork-at: where the fork's records go [default: RUN_DIR/fork-at-T]
-    #[arg(long, value_name = "DIR", requires = "fork_at")]
+    /// Verify through the processes: the real controller, gate and monitor binaries run
+    /// in the stepped clock, fed by a plant that plays the recorded states back
+    /// (`replay-plant`); their commands and actuations compared with the recorded ones,
+    /// bit for bit
+    #[arg(long, conflicts_with_all = ["fork_at", "resim"])]
+    pub processes: bool,
+    /// With --fork-at or --processes: where the new run's records go [default:
+    /// RUN_DIR/fork-at-T, RUN_DIR/replay-processes]
+    #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Replay with this scenario file instead of the one the manifest holds; refused
     /// unless it is the same scenario (or with --any-build)
@@ -102,9 +115,18 @@ fn go(args: &Args) -> anyhow::Result<i32> {
         eprintln!("arm replay: another build ({field} {there}, this build: {here}): replaying anyway (--any-build)");
     }
     let scenario = scenario(args, &manifest)?;
+    if args.out.is_some() && args.fork_at.is_none() && !args.processes {
+        anyhow::bail!("--out: goes with --fork-at or --processes (a verification writes no records)");
+    }
+    if args.processes {
+        return processes(args, &rec, &scenario);
+    }
     match args.fork_at {
         Some(t) => fork(args, &rec, &scenario, t),
-        None => Ok(verify(&rec, &scenario, &manifest)),
+        None => {
+            let code = verify(&rec, &scenario, &manifest);
+            Ok(if args.resim { worse(code, resim(&rec, &scenario)) } else { code })
+        }
     }
 }
 
@@ -113,27 +135,135 @@ fn verify(rec: &Recorded, scenario: &Scenario, manifest: &Manifest) -> i32 {
     let verdict = crate::verify(scenario, rec);
     let took_ms = started.elapsed().as_secs_f64() * 1e3;
     let what = format!("{} run of {}, {} states recorded", manifest.clock, scenario.name(), rec.states.len());
+    say("arm replay", &verdict, &format!("{what}; {took_ms:.0} ms"))
+}
+
+/// Prints a verification's verdict under `prefix`, with `what` was verified; its status.
+pub(crate) fn say(prefix: &str, verdict: &Verdict, what: &str) -> i32 {
     match verdict {
         Verdict::Identical(n) => {
             println!(
-                "arm replay: identical: {} commands and {} actuations replayed bit for bit ({} rejected states, {} restarts); {what}; {took_ms:.0} ms",
+                "{prefix}: identical: {} commands and {} actuations replayed bit for bit ({} rejected states, {} restarts); {what}",
                 n.commands, n.actuations, n.rejects, n.restarts
             );
             EXIT_IDENTICAL
         }
         Verdict::Diverged(d, n) => {
-            println!("arm replay: DIVERGED at {d}");
-            println!("arm replay: the {} commands and {} actuations before it were identical; {what}", n.commands, n.actuations);
+            println!("{prefix}: DIVERGED at {d}");
+            println!(
+                "{prefix}: the {} commands and {} actuations before it were identical; {what}",
+                n.commands, n.actuations
+            );
             EXIT_DIVERGED
         }
         Verdict::Incomplete(why, n) => {
             println!(
-                "arm replay: identical as far as the records go ({} commands, {} actuations), but {why}; {what}",
+                "{prefix}: identical as far as the records go ({} commands, {} actuations), but {why}; {what}",
                 n.commands, n.actuations
             );
             EXIT_INCOMPLETE
         }
     }
+}
+
+/// The worse of two exit statuses: a divergence over lost records over identical.
+fn worse(a: i32, b: i32) -> i32 {
+    let rank = |c: i32| [EXIT_IDENTICAL, EXIT_INCOMPLETE, EXIT_DIVERGED].iter().position(|x| *x == c).unwrap_or(3);
+    if rank(a) >= rank(b) {
+        a
+    } else {
+        b
+    }
+}
+
+fn resim(rec: &Recorded, scenario: &Scenario) -> i32 {
+    let started = Instant::now();
+    let verdict = crate::resim::resim(scenario, rec);
+    let took_ms = started.elapsed().as_secs_f64() * 1e3;
+    match verdict {
+        Resim::Identical(n) => {
+            println!(
+                "arm replay --resim: identical: {} intervals re-integrated, every recorded state reproduced bit for bit ({} torque switches mid-interval); {took_ms:.0} ms",
+                n.intervals, n.switches
+            );
+            EXIT_IDENTICAL
+        }
+        Resim::Diverged(d, n) => {
+            println!("arm replay --resim: DIVERGED at {d}");
+            println!("arm replay --resim: the {} intervals before it were identical", n.intervals);
+            EXIT_DIVERGED
+        }
+        Resim::Incomplete(why, n) => {
+            println!("arm replay --resim: identical over {} intervals, but {why}", n.intervals);
+            EXIT_INCOMPLETE
+        }
+        Resim::NotSimulated => {
+            println!(
+                "arm replay --resim: the plant's states record no integration intervals: it was not the simulated arm \
+                 (a hardware driver reads the world, which no replay can re-run); the controller and the gate were verified only"
+            );
+            EXIT_IDENTICAL
+        }
+    }
+}
+
+/// `--processes`: the stack's own binaries run over the recorded states, stepped.
+fn processes(args: &Args, rec: &Recorded, scenario: &Scenario) -> anyhow::Result<i32> {
+    let span = crate::processes::span(scenario, rec);
+    if span.ticks == 0 {
+        anyhow::bail!("nothing to replay through the processes: {}", span.why.unwrap_or_default());
+    }
+    let records = std::fs::canonicalize(&args.dir).with_context(|| args.dir.display().to_string())?;
+    let out = args.out.clone().unwrap_or_else(|| crate::processes::default_out(&records));
+    std::fs::create_dir_all(&out).with_context(|| format!("--out {}", out.display()))?;
+    let out = std::fs::canonicalize(&out)?;
+    let exe = std::env::current_exe().context("finding the arm binary")?;
+    let bin = exe.parent().context("finding the arm binary's directory")?;
+    if [&records, &out, &bin.to_path_buf()].iter().any(|p| p.to_string_lossy().contains(char::is_whitespace)) {
+        anyhow::bail!("--processes: the records, --out and the binaries' paths must not contain blanks (a plant command line is split on them)");
+    }
+    // The run's scenario over the span: a whole number of periods, so the ticks are exact.
+    let mut raw = RawScenario::from_toml(&scenario.to_toml()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    raw.simulation.duration_s = span.ticks as f64 * scenario.h_s();
+    let shortened = raw.validate().context("the replay's scenario")?;
+    let config = out.join("replayed-scenario.toml");
+    std::fs::write(&config, shortened.to_toml()).with_context(|| config.display().to_string())?;
+    println!(
+        "arm replay --processes: controller, gate and monitor over the {} recorded states of ticks 0-{} (stepped clock); records in {}",
+        span.ticks,
+        span.ticks - 1,
+        out.display()
+    );
+    let started = Instant::now();
+    let ran = std::process::Command::new(bin.join("arm"))
+        .args(["run", "--clock", "stepped", "--config"])
+        .arg(&config)
+        .arg("--plant-cmd")
+        .arg(crate::processes::plant_cmd(bin, &records))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .context("starting `arm run`")?;
+    let took_s = started.elapsed().as_secs_f64();
+    if !ran.status.success() {
+        let err = String::from_utf8_lossy(&ran.stderr);
+        let tail: Vec<&str> = err.lines().rev().take(12).collect();
+        eprintln!("arm replay --processes: the replayed run failed ({}):", ran.status);
+        tail.iter().rev().for_each(|l| eprintln!("  {l}"));
+    }
+    let got = Recorded::read(&out)?;
+    let verdict = crate::processes::compare(rec, &got, span.ticks, span.why.is_none());
+    let what = format!("the processes' run took {took_s:.1} s");
+    let code = say("arm replay --processes", &verdict, &what);
+    let shortened_by = span.why;
+    if let Some(why) = &shortened_by {
+        println!("arm replay --processes: replayed up to tick {}: {why}", span.ticks);
+    }
+    Ok(match code {
+        EXIT_IDENTICAL if !ran.status.success() => EXIT_REFUSED,
+        EXIT_IDENTICAL if shortened_by.is_some() => EXIT_INCOMPLETE,
+        c => c,
+    })
 }
 
 fn fork(args: &Args, rec: &Recorded, recorded: &Scenario, t_s: f64) -> anyhow::Result<i32> {
@@ -148,7 +278,11 @@ fn fork(args: &Args, rec: &Recorded, recorded: &Scenario, t_s: f64) -> anyhow::R
     let original: Option<monitor::Summary> = std::fs::read_to_string(args.dir.join(monitor::records::SUMMARY_JSON))
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok());
-    println!("arm replay: forked at t = {t_s} s (tick {k}) with {}; records in {}", sets_words(&args.set), out.display());
+    println!(
+        "arm replay: forked at t = {t_s} s (tick {k}) with {}; records in {}",
+        sets_words(&args.set),
+        out.display()
+    );
     println!("{:<24} {:>14} {:>14}", "", "recorded", "fork");
     let row = |name: &str, f: &dyn Fn(&monitor::Summary) -> String| {
         let a = original.as_ref().map_or("-".into(), f);

@@ -90,7 +90,7 @@ pub fn start_at(rec: &Recorded, scenario: &Scenario, k: u64) -> anyhow::Result<(
 /// fork's from k on.
 pub fn run(scenario: &Scenario, start: Start, prefix: &[TickRecord], out: &Path) -> anyhow::Result<Summary> {
     let mut rec = monitor::records::RunRecorder::create(out, scenario.h_s())?;
-    let mut replay = sim::MessageReplay::default();
+    let mut replay = sim::MessageReplay::simulated_from(start.tick);
     let mut failure = None;
     let mut write = |r: &TickRecord| {
         if failure.is_some() {
@@ -99,10 +99,17 @@ pub fn run(scenario: &Scenario, start: Start, prefix: &[TickRecord], out: &Path)
         failure = sim::write_tick(&mut rec, &mut replay, r).err();
     };
     prefix.iter().for_each(&mut write);
-    let summary = sim::run_from(scenario, start, 0.0, |x| x, |u| u, |r| {
-        write(r);
-        true
-    });
+    let summary = sim::run_from(
+        scenario,
+        start,
+        0.0,
+        |x| x,
+        |u| u,
+        |r| {
+            write(r);
+            true
+        },
+    );
     if let Some(e) = failure {
         return Err(e.into());
     }

@@ -6,6 +6,11 @@
 //!   recorded commands, in the recorded order, with the recorded rejects and restarts:
 //!   every output field equal to its record by its bits, or the first divergence named
 //!   (tick, service, field, both values, ULP apart);
+//! - [`resim`]: the simulated arm re-integrated over every interval its states recorded
+//!   (each torque switched at the instant it arrived): every recorded state reproduced
+//!   bit for bit, or the first that is not named;
+//! - [`processes`]: the same verification through the real controller and gate
+//!   binaries, fed by a plant that plays the recorded states back in the stepped clock;
 //! - [`fork`]: the recorded run up to a tick, then the in-process loop with changed
 //!   parameters to the end, recorded as a run of its own.
 //!
@@ -13,7 +18,9 @@
 
 pub mod cli;
 pub mod fork;
+pub mod processes;
 pub mod records;
+pub mod resim;
 pub mod verify;
 
 pub use records::Recorded;
@@ -59,6 +66,17 @@ mod tests {
             Verdict::Diverged(d, _) => {
                 assert_eq!((d.tick, d.service, d.field), (dropped.tick, "arm/gate/actuation", "event"), "{d}")
             }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    /// The reference's own records re-simulate: the loop's arm and the plant's rule for
+    /// an interval ([`plant::Arm::integrate`]) are one, bit for bit.
+    #[test]
+    fn the_references_records_re_simulate() {
+        let (s, _dir, rec) = recorded(2.0);
+        match resim::resim(&s, &rec) {
+            resim::Resim::Identical(n) => assert_eq!((n.intervals, n.switches), (1999, 0)),
             other => panic!("{other:?}"),
         }
     }

@@ -107,7 +107,7 @@ pub struct Counts {
 
 /// The fields of a command the law makes (not the writer's stamps `seq`, `publish_ns`),
 /// in the order the law computes them: the first that differs is the first wrong step.
-fn command_fields(c: &ControllerCommand) -> [(&'static str, Value); 12] {
+pub(crate) fn command_fields(c: &ControllerCommand) -> [(&'static str, Value); 12] {
     [
         ("tick", Value::U64(c.tick)),
         ("t_s", Value::F64(c.t_s)),
@@ -124,7 +124,7 @@ fn command_fields(c: &ControllerCommand) -> [(&'static str, Value); 12] {
     ]
 }
 
-fn actuation_fields(a: &GateActuation) -> [(&'static str, Value); 6] {
+pub(crate) fn actuation_fields(a: &GateActuation) -> [(&'static str, Value); 6] {
     [
         ("tick", Value::U64(a.tick)),
         ("t_s", Value::F64(a.t_s)),
@@ -136,7 +136,7 @@ fn actuation_fields(a: &GateActuation) -> [(&'static str, Value); 6] {
 }
 
 /// The first field that differs, by bits.
-fn first_difference<const N: usize>(
+pub(crate) fn first_difference<const N: usize>(
     recorded: [(&'static str, Value); N],
     replayed: [(&'static str, Value); N],
 ) -> Option<(&'static str, Value, Value)> {
@@ -148,7 +148,7 @@ fn first_difference<const N: usize>(
 }
 
 /// Samples of one writer whose `seq` skips: the monitor's reader lost some.
-fn gap<T>(v: &[Delivered<T>], seq: impl Fn(&T) -> u64) -> Option<(usize, u64, u64)> {
+pub(crate) fn gap<T>(v: &[Delivered<T>], seq: impl Fn(&T) -> u64) -> Option<(usize, u64, u64)> {
     v.windows(2).enumerate().find_map(|(i, w)| {
         let (a, b) = (seq(&w[0].sample), seq(&w[1].sample));
         (w[0].d.writer == w[1].d.writer && b != a + 1).then_some((i + 1, a, b))

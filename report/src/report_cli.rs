@@ -82,14 +82,31 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// A figure: its file stem and its chart.
+type Figure = (&'static str, Chart);
+
 fn draw(out: &Path, tc3: &Run, tc6: &Run, fixed: &Run, periodic: &Run) -> anyhow::Result<Vec<(&'static str, String)>> {
-    // The same quantity for Tc = 3 s and Tc = 6 s, as the paper's Figs. 3 and 7 show it.
-    let both = |f: fn(&TickRecord) -> f64| {
-        vec![
-            Series::new("Tc = 3 s", tc3.series(f), Style::Line, BLUE),
-            Series::new("Tc = 6 s", tc6.series(f), Style::Line, ORANGE),
-        ]
-    };
+    let mut figs = tracking_figures(tc3, tc6);
+    figs.extend(control_figures(tc3, tc6));
+    figs.extend(event_figures(tc3, tc6, fixed, periodic));
+    let mut written = Vec::new();
+    for (stem, chart) in figs {
+        chart.write(&out.join(stem))?;
+        written.push((stem, chart.title));
+    }
+    Ok(written)
+}
+
+/// The same quantity for Tc = 3 s and Tc = 6 s, as the paper's Figs. 3 and 7 show it.
+fn both(tc3: &Run, tc6: &Run, f: fn(&TickRecord) -> f64) -> Vec<Series> {
+    vec![
+        Series::new("Tc = 3 s", tc3.series(f), Style::Line, BLUE),
+        Series::new("Tc = 6 s", tc6.series(f), Style::Line, ORANGE),
+    ]
+}
+
+/// Figs. 3–5: the tracking error, the angle and the velocity.
+fn tracking_figures(tc3: &Run, tc6: &Run) -> Vec<Figure> {
     // Each bound in its run's colour, labelled on the plot.
     let bound = |r: &Run, colour| VLine {
         x: r.scenario.settling_bound_s(),
@@ -97,14 +114,14 @@ fn draw(out: &Path, tc3: &Run, tc6: &Run, fixed: &Run, periodic: &Run) -> anyhow
         colour,
     };
     let bounds = vec![bound(tc3, BLUE), bound(tc6, ORANGE)];
-    let figs: Vec<(&'static str, Chart)> = vec![
+    vec![
         (
             "fig3_z1",
             Chart {
                 title: "Fig. 3: tracking error z1 for Tc = 3 s and Tc = 6 s".into(),
                 x_label: "t (s)".into(),
                 y_label: "z1 (°)".into(),
-                series: both(|r| r.z1_rad.to_degrees()),
+                series: both(tc3, tc6, |r| r.z1_rad.to_degrees()),
                 vlines: bounds.clone(),
                 ..Default::default()
             },
@@ -115,7 +132,7 @@ fn draw(out: &Path, tc3: &Run, tc6: &Run, fixed: &Run, periodic: &Run) -> anyhow
                 title: "Fig. 3 (detail): z1 near zero".into(),
                 x_label: "t (s)".into(),
                 y_label: "z1 (°)".into(),
-                series: both(|r| r.z1_rad.to_degrees()),
+                series: both(tc3, tc6, |r| r.z1_rad.to_degrees()),
                 vlines: bounds.clone(),
                 y_range: Some((-3.0, 3.0)),
             },
@@ -148,6 +165,12 @@ fn draw(out: &Path, tc3: &Run, tc6: &Run, fixed: &Run, periodic: &Run) -> anyhow
                 ..Default::default()
             },
         ),
+    ]
+}
+
+/// Figs. 6–7: the control signal with the held torque, and θ̂.
+fn control_figures(tc3: &Run, tc6: &Run) -> Vec<Figure> {
+    vec![
         (
             "fig6_control",
             Chart {
@@ -173,10 +196,16 @@ fn draw(out: &Path, tc3: &Run, tc6: &Run, fixed: &Run, periodic: &Run) -> anyhow
                 title: "Fig. 7: adaptive parameter θ̂".into(),
                 x_label: "t (s)".into(),
                 y_label: "estimate of θ (dimensionless)".into(),
-                series: both(|r| r.theta_hat),
+                series: both(tc3, tc6, |r| r.theta_hat),
                 ..Default::default()
             },
         ),
+    ]
+}
+
+/// Figs. 8–10: when the events came, under each rule.
+fn event_figures(tc3: &Run, tc6: &Run, fixed: &Run, periodic: &Run) -> Vec<Figure> {
+    vec![
         (
             "fig8_intervals",
             Chart {
@@ -247,13 +276,7 @@ fn draw(out: &Path, tc3: &Run, tc6: &Run, fixed: &Run, periodic: &Run) -> anyhow
                 ..Default::default()
             },
         ),
-    ];
-    let mut written = Vec::new();
-    for (stem, chart) in figs {
-        chart.write(&out.join(stem))?;
-        written.push((stem, chart.title));
-    }
-    Ok(written)
+    ]
 }
 
 fn pct(x: f64) -> String {
@@ -268,14 +291,17 @@ fn settled(s: &Summary) -> String {
     }
 }
 
+/// The RMS of z1 after 2·Tc, degrees.
+fn rms(s: &Summary) -> String {
+    s.z1_after_2tc_deg.rms.map_or("n/a".into(), |v| format!("{v:.4}°"))
+}
+
 fn versus(ours: f64, paper: f64) -> String {
     format!("{:+.1} %", 100.0 * (ours / paper - 1.0))
 }
 
 fn report_md(out: &Path, records: bool, tc3: &Run, tc6: &Run, fixed: &Run, figures: &[(&str, String)]) -> String {
-    let (s3, s6, sf) = (&tc3.summary, &tc6.summary, &fixed.summary);
-    let m = fixed.scenario.trigger().fixed_threshold_nm;
-    let rms = |s: &Summary| s.z1_after_2tc_deg.rms.map_or("n/a".into(), |v| format!("{v:.4}°"));
+    let (s3, s6) = (&tc3.summary, &tc6.summary);
     let mut o = String::new();
     let _ = writeln!(o, "# The paper's Section 3, reproduced by the in-process reference run\n");
     let _ = writeln!(o, "Generated by `{}`. Every number below was computed by", command_line());
@@ -295,6 +321,29 @@ fn report_md(out: &Path, records: bool, tc3: &Run, tc6: &Run, fixed: &Run, figur
         let _ = writeln!(o, "Each run's records (summary.json, trace.csv, events.csv, run.mcap) are in the sub-directories `{}/`, `{}/` and `{}/`.", tc3.label, tc6.label, fixed.label);
     }
     let _ = writeln!(o);
+    events_rows(&mut o, tc3, tc6, fixed);
+    tracking_rows(&mut o, tc3, tc6, fixed);
+    let _ = writeln!(
+        o,
+        "Steady tracking error after 2·Tc (RMS, signed mean): Tc = 3 s {} / {:.4}°, Tc = 6 s {} / {:.4}°.",
+        rms(s3),
+        s3.z1_after_2tc_deg.mean.unwrap_or(f64::NAN),
+        rms(s6),
+        s6.z1_after_2tc_deg.mean.unwrap_or(f64::NAN)
+    );
+    let _ = writeln!(o, "The error does not go to zero: the gate holds u until ψ has drifted by ν|u| + r1, and the");
+    let _ = writeln!(o, "paper's guarantee is convergence to a neighbourhood of 0, not to 0.\n");
+    let _ = writeln!(o, "## Figures\n");
+    for (stem, title) in figures {
+        let _ = writeln!(o, "### {title}\n\n![{title}]({stem}.png)\n\n([SVG]({stem}.svg))\n");
+    }
+    o
+}
+
+/// The table's head and its rows on the events and the savings.
+fn events_rows(o: &mut String, tc3: &Run, tc6: &Run, fixed: &Run) {
+    let (s3, s6, sf) = (&tc3.summary, &tc6.summary, &fixed.summary);
+    let m = fixed.scenario.trigger().fixed_threshold_nm;
     let _ = writeln!(o, "## Our numbers beside the paper's\n");
     let _ = writeln!(o, "| quantity | paper | ours | difference |");
     let _ = writeln!(o, "|---|---|---|---|");
@@ -317,6 +366,11 @@ fn report_md(out: &Path, records: bool, tc3: &Run, tc6: &Run, fixed: &Run, figur
         "| saving vs 500 Hz, fixed | 84.18 % | {} | follows from the event count |",
         pct(sf.saving_vs_500hz)
     );
+}
+
+/// The table's rows on convergence, tracking, θ̂ and the torque.
+fn tracking_rows(o: &mut String, tc3: &Run, tc6: &Run, fixed: &Run) {
+    let (s3, s6, sf) = (&tc3.summary, &tc6.summary, &fixed.summary);
     let _ = writeln!(o, "| z1 converged before 2·Tc, Tc = 3 s | yes | {} | |", settled(s3));
     let _ = writeln!(o, "| z1 converged before 2·Tc, Tc = 6 s | yes | {} | |", settled(s6));
     let faster = match (s3.settling_time_s.deg2, s6.settling_time_s.deg2) {
@@ -360,21 +414,6 @@ fn report_md(out: &Path, records: bool, tc3: &Run, tc6: &Run, fixed: &Run, figur
         s3.theta_hat.max.unwrap_or(f64::NAN)
     );
     let _ = writeln!(o, "| max \\|u\\| | (Fig. 6) | {:.3} N·m (Tc = 3 s) | |\n", s3.max_abs_u_nm.unwrap_or(f64::NAN));
-    let _ = writeln!(
-        o,
-        "Steady tracking error after 2·Tc (RMS, signed mean): Tc = 3 s {} / {:.4}°, Tc = 6 s {} / {:.4}°.",
-        rms(s3),
-        s3.z1_after_2tc_deg.mean.unwrap_or(f64::NAN),
-        rms(s6),
-        s6.z1_after_2tc_deg.mean.unwrap_or(f64::NAN)
-    );
-    let _ = writeln!(o, "The error does not go to zero: the gate holds u until ψ has drifted by ν|u| + r1, and the");
-    let _ = writeln!(o, "paper's guarantee is convergence to a neighbourhood of 0, not to 0.\n");
-    let _ = writeln!(o, "## Figures\n");
-    for (stem, title) in figures {
-        let _ = writeln!(o, "### {title}\n\n![{title}]({stem}.png)\n\n([SVG]({stem}.svg))\n");
-    }
-    o
 }
 
 /// The command this report was made with, as run (shell-quoted where needed).

@@ -182,15 +182,25 @@ pub struct TickMessages {
     pub actuation: Option<protocol::messages::GateActuation>,
 }
 
-/// Turns a stream of [`TickRecord`]s back into the stack's messages.
+/// Turns a stream of [`TickRecord`]s back into the stack's messages. For the records of
+/// loops whose `actuate` is the identity ([`run_recorded`], a replay's fork): each
+/// state says it followed an interval holding the torque it reports.
 #[derive(Debug, Default)]
 pub struct MessageReplay {
     tick: u64,
     events: u64,
     held_nm: f64,
+    /// The states after this tick followed an interval of this crate's loop.
+    simulated_from: u64,
 }
 
 impl MessageReplay {
+    /// For records whose loop starts at `tick` (a fork): the rows before it are another
+    /// run's, so their states claim no interval.
+    pub fn simulated_from(tick: u64) -> Self {
+        Self { simulated_from: tick, ..Self::default() }
+    }
+
     pub fn next(&mut self, r: &TickRecord) -> TickMessages {
         use protocol::messages::{ControllerCommand, GateActuation, PlantState};
         let k = self.tick;
@@ -205,6 +215,10 @@ impl MessageReplay {
             publish_ns: stamp,
             actuations_received: self.events,
             actuation_seq_applied: self.events.checked_sub(1).unwrap_or(u64::MAX),
+            // The interval before this sample held the torque held now (a zero-order hold,
+            // the loops of this crate with `actuate` the identity): for `arm replay --resim`.
+            flags: if k > self.simulated_from { protocol::messages::FLAG_INTERVAL } else { 0 },
+            interval_torque_nm: self.held_nm,
             ..Default::default()
         };
         let command = ControllerCommand {

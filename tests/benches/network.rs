@@ -2,7 +2,7 @@
 //! alternating rounds (the machine is shared; only figures measured together hold):
 //!
 //! - `zenoh-ping`: a raw Zenoh ping-pong between the two hosts (namespaces over a veth
-//!   pair, loopback where they cannot be made), the plant state's 112 bytes every 1 ms,
+//!   pair, loopback where they cannot be made), the plant state's 152 bytes every 1 ms,
 //!   with the bridge's QoS: the anchor for what the network hop alone costs;
 //! - the stack on one host, realtime 5 s;
 //! - the split loop (plant on host a, controller, gate and monitor on host b), realtime
@@ -190,7 +190,8 @@ fn main() {
     }
     println!("min / median / max over rounds");
     println!(
-        "raw zenoh one-way (rtt/2), 112 B @ 1 kHz  p50 {}  p99 {} µs",
+        "raw zenoh one-way (rtt/2), {} B @ 1 kHz  p50 {}  p99 {} µs",
+        protocol::messages::PLANT_STATE_BYTES,
         spread(pings.iter().map(|p| p.0)),
         spread(pings.iter().map(|p| p.1))
     );

@@ -184,6 +184,24 @@ fn a_killed_monitor_leaves_readable_records() {
     stack.assert_clean();
 }
 
+/// θ̂ of the restarted controller's command at `r.resumed_at_tick`, as the law makes it
+/// from the checkpoint's θ̂ over the recorded states it answered before (its first
+/// `commands_missed_at_resume` commands, which the monitor did not receive; none, mostly).
+fn law_from_checkpoint(dir: &std::path::Path, r: &monitor::summary::RestartSummary, cp_theta: f64) -> f64 {
+    let rec = replay::Recorded::read(dir).unwrap();
+    let manifest = rec.manifest.clone().expect("the run's manifest");
+    let scenario = protocol::config::RawScenario::from_toml(&manifest.scenario_toml).unwrap().validate().unwrap();
+    let mut law = controller::Controller::new(&scenario);
+    law.set_theta_hat(cp_theta);
+    let mut theta = f64::NAN;
+    for k in r.resumed_at_tick - r.commands_missed_at_resume..=r.resumed_at_tick {
+        let s =
+            rec.states.iter().find(|s| s.sample.tick == k).unwrap_or_else(|| panic!("no state of tick {k} recorded"));
+        theta = controller::process::command_for(&mut law, &s.sample, scenario.safety()).theta_hat;
+    }
+    theta
+}
+
 /// Warm restart: kill -9 of the controller under `launch.sh --restart controller`. The
 /// plant holds the safe torque, a new controller takes θ̂ from the gate's checkpoint, the
 /// gate's first decision for it is an event, and the run completes (exit 0) with the gap
@@ -229,7 +247,10 @@ fn a_killed_controller_is_restarted_and_resumes_from_its_theta_hat() {
     // start from θ̂(0) = 1). The monitor's record may end a few ticks before it: what was
     // queued for the monitor from the dead writer goes when the new controller's node
     // removes the dead one's ports, and the monitor drains on an interval, the gate on
-    // each command. Where the record has the checkpoint's tick, its θ̂ is the same.
+    // each command. Where the record has the checkpoint's tick, its θ̂ is the same. The
+    // monitor may also miss the new controller's first commands (their count is its
+    // first received command's seq): then that command's θ̂ is what the law makes from
+    // the checkpoint's over the states in between.
     let mcap = stack.out.path().join("run.mcap");
     let commands = tests::mcap_messages(&mcap, "arm/controller/command").unwrap();
     let theta_at = |tick: u64| {
@@ -241,7 +262,8 @@ fn a_killed_controller_is_restarted_and_resumes_from_its_theta_hat() {
     };
     let resumed_line = out_line(&run.outcome.stderr, "controller: resuming: θ̂ = ");
     let (cp_theta, cp_tick) = checkpoint_of(&resumed_line);
-    assert_eq!(theta_at(r.resumed_at_tick), cp_theta, "{resumed_line}");
+    let from_checkpoint = law_from_checkpoint(stack.out.path(), r, cp_theta);
+    assert_eq!(theta_at(r.resumed_at_tick), from_checkpoint, "{resumed_line}; {r:?}");
     assert!(cp_tick < r.resumed_at_tick && cp_tick.abs_diff(r.last_command_tick) < 50, "{resumed_line} {r:?}");
     if let Some(c) = commands.iter().find(|c| tests::field(c, "tick") == cp_tick) {
         assert_eq!(c["theta_hat"].as_f64(), Some(cp_theta), "{resumed_line}");

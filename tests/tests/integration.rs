@@ -18,3 +18,5 @@ mod records;
 mod network;
 // record and replay: the records re-run through the law and the gate, bit for bit
 mod replays;
+// the live view: a Foxglove WebSocket client reads the run as it runs
+mod live_view;

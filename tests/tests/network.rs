@@ -58,7 +58,7 @@ fn a_split_stepped_run_equals_the_reference_and_sends_actuations_only_on_events(
     // On the link, from the controller's host: states in, actuations and tick-dones out.
     let [state, fault, _, command, actuation, tick_done] = [0, 1, 2, 3, 4, 5];
     assert_eq!(link.received_messages[state], expected.ticks);
-    assert_eq!(link.received_bytes[state], expected.ticks * 112);
+    assert_eq!(link.received_bytes[state], expected.ticks * protocol::messages::PLANT_STATE_BYTES);
     assert_eq!(link.sent_messages[actuation], expected.events);
     assert_eq!(link.sent_bytes[actuation], expected.events * 64);
     assert_eq!(link.sent_messages[tick_done], expected.ticks);
@@ -71,7 +71,11 @@ fn a_split_stepped_run_equals_the_reference_and_sends_actuations_only_on_events(
     );
     // The plant's host reports the same from its end.
     assert!(
-        ra.stderr.contains(&format!("plant/state out {} ({} B)", expected.ticks, expected.ticks * 112)),
+        ra.stderr.contains(&format!(
+            "plant/state out {} ({} B)",
+            expected.ticks,
+            expected.ticks * protocol::messages::PLANT_STATE_BYTES
+        )),
         "{}",
         ra.stderr
     );
@@ -163,7 +167,10 @@ fn a_stopped_far_gate_is_a_fault_within_the_link_bound() {
     let (ra, rb) = (pa.wait(BOUND).unwrap(), pb.wait(BOUND).unwrap());
     ra.expect_code(1, "the plant's host after the far gate stopped");
     rb.expect_code(1, "the controller's host after its gate stopped");
-    assert!(fault.contains("no progress from the controller or the gate") && fault.contains("the safe torque 0 N·m"), "{fault}");
+    assert!(
+        fault.contains("no progress from the controller or the gate") && fault.contains("the safe torque 0 N·m"),
+        "{fault}"
+    );
     let s = b.finish(rb).summary.expect("the controller host's summary");
     // The plant cannot tell which far process stopped; the monitor beside the gate can.
     let cause = s.cause.as_ref().unwrap_or_else(|| panic!("the controller's host names no cause: {s:?}"));

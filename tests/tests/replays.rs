@@ -41,6 +41,25 @@ fn a_realtime_run_replays_bit_for_bit_and_forks_at_0_into_the_reference() {
     let out = replay(&[dir_of(&stack)]);
     assert_eq!(out.code(), Some(0), "{}\n{}", out.stdout, out.stderr);
     assert!(out.stdout.contains("identical: 3000 commands"), "{}", out.stdout);
+    // The plant re-simulated: every state, each interval with its mid-interval switches.
+    // A realtime monitor that lost states (exit 3) costs the intervals next to them only.
+    let out = replay(&[dir_of(&stack), "--resim"]);
+    assert!(matches!(out.code(), Some(0 | 3)), "{}\n{}", out.stdout, out.stderr);
+    let line = out.stdout.lines().find(|l| l.starts_with("arm replay --resim: identical")).unwrap_or_default();
+    let intervals: u64 =
+        line.split(" intervals").next().and_then(|h| h.rsplit(' ').next()).and_then(|n| n.parse().ok()).unwrap_or(0);
+    assert!(intervals >= 2900, "of 2999 intervals: {}", out.stdout);
+    let switches: u64 = line
+        .split(" torque switches")
+        .next()
+        .and_then(|h| h.rsplit('(').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0);
+    assert!(switches > 10, "the realtime run's torques switched mid-interval: {line}");
+    // Through the processes: the controller and gate binaries fed the recorded states.
+    let out = replay(&[dir_of(&stack), "--processes"]);
+    assert_eq!(out.code(), Some(0), "{}\n{}", out.stdout, out.stderr);
+    assert!(out.stdout.contains("arm replay --processes: identical: 3000 commands"), "{}", out.stdout);
     // A fork at 0 with nothing changed is the in-process reference, row for row.
     let fork = stack.out.path().join("fork");
     let out = replay(&[dir_of(&stack), "--fork-at", "0", "--out", fork.to_str().unwrap()]);
@@ -69,7 +88,11 @@ fn a_flipped_bit_is_named_to_the_tick_and_field_and_another_build_is_refused() {
     assert_eq!(out.code(), Some(1), "{}\n{}", out.stdout, out.stderr);
     assert!(out.stdout.contains("DIVERGED at tick 500, arm/controller/command field z1_rad"), "{}", out.stdout);
     assert!(out.stdout.contains("ULP apart"), "{}", out.stdout);
-    assert!(out.stdout.contains("the 500 commands"), "everything before the flipped state was identical: {}", out.stdout);
+    assert!(
+        out.stdout.contains("the 500 commands"),
+        "everything before the flipped state was identical: {}",
+        out.stdout
+    );
     // Another commit in the manifest: refused, and said which.
     let mut m = rec.manifest.clone().unwrap();
     m.build.commit = "0123456789abcdef".into();
@@ -87,13 +110,25 @@ fn a_flipped_bit_is_named_to_the_tick_and_field_and_another_build_is_refused() {
 /// action; the replay rejects them the same way, bit for bit.
 #[test]
 fn rejected_nan_states_replay_as_rejects() {
-    let plant = format!("{} {} nan-from 300", python().unwrap().display(), root().join("tests/fixtures/rogue_plant.py").display());
+    let plant = format!(
+        "{} {} nan-from 300",
+        python().unwrap().display(),
+        root().join("tests/fixtures/rogue_plant.py").display()
+    );
     let stack = Stack::new("rplnan").unwrap().plant(plant).args(["--clock", "stepped", "--duration", "1"]);
     let run = stack.run(BOUND).unwrap();
     assert!(run.summary.as_ref().is_some_and(|s| s.services.as_ref().is_some_and(|v| v.commands_rejected > 0)));
     let out = replay(&[dir_of(&stack)]);
     assert_eq!(out.code(), Some(0), "{}\n{}", out.stdout, out.stderr);
     assert!(!out.stdout.contains(" 0 rejected states"), "{}", out.stdout);
+    // Through the processes up to the first NaN, which a plant host refuses (a fault).
+    let out = replay(&[dir_of(&stack), "--processes"]);
+    assert_eq!(out.code(), Some(3), "{}\n{}", out.stdout, out.stderr);
+    assert!(
+        out.stdout.contains("identical: 300 commands") && out.stdout.contains("replayed up to tick 300"),
+        "{}",
+        out.stdout
+    );
 }
 
 /// kill -9 of the controller under --restart: the replay starts a new law from the θ̂
@@ -116,9 +151,14 @@ fn a_warm_restart_replays_across_the_new_controller() {
 #[test]
 fn a_dynamixel_run_replays_its_controller_and_gate() {
     let plant = dynamixel_plant_cmd("", "--reply-timeout-ms 20 --retries 7").unwrap();
-    let stack = Stack::new("rpldxl").unwrap().plant(plant).args(["--config", "config/dynamixel-xm540.toml", "--duration", "2"]);
+    let stack =
+        Stack::new("rpldxl").unwrap().plant(plant).args(["--config", "config/dynamixel-xm540.toml", "--duration", "2"]);
     stack.run(BOUND).unwrap().outcome.expect_code(0, "the servo run");
     assert_identical(&replay(&[dir_of(&stack)]), 1000);
+    // The servo is not a simulation: said, and the controller and gate verified only.
+    let out = replay(&[dir_of(&stack), "--resim"]);
+    assert_identical(&out, 1000);
+    assert!(out.stdout.contains("record no integration intervals"), "{}", out.stdout);
 }
 
 /// A split run over Zenoh: the controller host's records replay.

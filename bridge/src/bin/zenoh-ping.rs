@@ -1,6 +1,6 @@
 //! `zenoh-ping`: the raw Zenoh anchor of the network bench. `--role pong` answers every
 //! ping on `<key>/ping` with the same bytes on `<key>/pong`; `--role ping` sends `--count`
-//! pings of `--bytes` each (the plant state's 112 by default), one every `--period-us`, and
+//! pings of `--bytes` each (the plant state's 152 by default), one every `--period-us`, and
 //! prints the round trip's percentiles as JSON. Same session settings and QoS as the bridge
 //! (express, real-time priority, reliable, blocking congestion control).
 
@@ -20,7 +20,7 @@ struct Args {
     key: String,
     #[arg(long, default_value_t = 2000)]
     count: u32,
-    #[arg(long, default_value_t = 112)]
+    #[arg(long, default_value_t = 152)]
     bytes: usize,
     /// Pause between pings, µs (0: back to back)
     #[arg(long, default_value_t = 1000)]

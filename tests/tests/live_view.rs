@@ -1,0 +1,156 @@
+//! The live view: `arm run --view` serves the run to Foxglove over its WebSocket
+//! protocol, read here by a client written to the published protocol
+//! (tests/fixtures/foxglove_client.py, over Python's `websockets` alone).
+
+use std::process::Command;
+use std::time::Duration;
+
+use monitor::records::{TickRecord, EVENTS_TOPIC};
+use protocol::services::{CONTROLLER_COMMAND, GATE_ACTUATION, PLANT_STATE};
+use serde_json::Value;
+use tests::{python, root, Spawned, Stack};
+
+const BOUND: Duration = Duration::from_secs(60);
+
+/// The run's stderr line where the viewer says where it serves: its URL.
+fn url_of(line: &str) -> String {
+    line.split_whitespace().find(|w| w.starts_with("ws://")).unwrap_or_default().to_owned()
+}
+
+/// The client's lines: (topic, schema name, message).
+fn read_lines(path: &std::path::Path) -> Vec<(String, String, Value)> {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    text.lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .map(|v| {
+            let s = |k: &str| v.get(k).and_then(Value::as_str).unwrap_or_default().to_owned();
+            (s("topic"), s("schema_name"), v.get("message").cloned().unwrap_or(Value::Null))
+        })
+        .collect()
+}
+
+fn client(url: &str, out: &std::path::Path, extra: &[&str]) -> Spawned {
+    let mut cmd = Command::new(python().unwrap());
+    cmd.arg(root().join("tests/fixtures/foxglove_client.py")).arg(url).arg(out).args(extra);
+    Spawned::spawn(cmd).unwrap()
+}
+
+fn f(v: &Value, key: &str) -> f64 {
+    v.get(key).and_then(Value::as_f64).unwrap_or_else(|| panic!("no {key} in {v}"))
+}
+
+/// Two clients: one reads the whole run, one aborts its connection mid-stream. The first
+/// receives every topic of run.mcap with its schema, and the statistics; the values it
+/// got equal the run's trace.csv rows at the same ticks; the run itself lost nothing.
+#[test]
+fn a_foxglove_client_sees_the_run_live_and_a_vanishing_one_changes_nothing() {
+    let stack = Stack::new("view").unwrap().builtin_plant().args([
+        "--duration",
+        "4",
+        "--view",
+        "127.0.0.1:0",
+        "--view-rate-hz",
+        "100",
+    ]);
+    let mut running = stack.spawn().unwrap();
+    let url = url_of(&running.wait_for_stderr("arm view: domain", BOUND).unwrap());
+    assert!(url.starts_with("ws://127.0.0.1:"), "{url}");
+    let dir = tempfile::tempdir().unwrap();
+    let (whole, dropped) = (dir.path().join("whole.jsonl"), dir.path().join("dropped.jsonl"));
+    let a = client(&url, &whole, &["--timeout-s", "50"]);
+    let b = client(&url, &dropped, &["--timeout-s", "50", "--drop-after", "40"]);
+    b.wait(BOUND).unwrap().expect_code(0, "the client that drops its connection");
+    let run = stack.finish(running.wait(BOUND).unwrap());
+    run.outcome.expect_code(0, "the viewed run");
+    a.wait(BOUND).unwrap().expect_code(0, "the client (all channels ended)");
+    assert_eq!(read_lines(&dropped).len(), 40, "the dropping client read 40 messages first");
+
+    // The run: nothing lost on the loop's services, every event at the plant.
+    let summary = run.summary.expect("summary.json");
+    let s = summary.services.expect("services");
+    assert_eq!((s.state.lost, s.command.lost, s.actuation.lost), (0, 0, 0), "{s:?}");
+    assert_eq!(s.actuation_received_by_plant, Some(summary.events));
+
+    let lines = read_lines(&whole);
+    let topic = |t: &str| lines.iter().filter(move |(x, ..)| x == t).collect::<Vec<_>>();
+    let rows: Vec<TickRecord> =
+        csv::Reader::from_path(&run.trace_path).unwrap().deserialize().collect::<Result<_, _>>().unwrap();
+    // The last statistics count what the viewer read: all of it but what it missed by
+    // joining (a subscriber receives from its creation on) or by falling behind.
+    let stats = topic(viewer::live::STATS_TOPIC);
+    assert!(stats.len() >= 8, "{} statistics messages in 4 s", stats.len());
+    let last = &stats[stats.len() - 1].2;
+    let n = |path: [&str; 2]| last[path[0]][path[1]].as_u64().unwrap_or(0);
+    assert_eq!(n(["received", "state"]) + n(["lost", "state"]), 4000, "{last}");
+    assert!(n(["received", "state"]) >= 2000, "the viewer read from 2 s on at the latest: {last}");
+    assert_eq!(last["events"].as_u64(), Some(n(["received", "actuation"])), "{last}");
+    // States and commands at 100 Hz of the 1 kHz: every tenth tick from the client's
+    // subscription on (a live connection has no history), values as recorded.
+    let (states, commands) = (topic(PLANT_STATE), topic(CONTROLLER_COMMAND));
+    for (what, msgs, lost) in
+        [("states", &states, n(["lost", "state"])), ("commands", &commands, n(["lost", "command"]))]
+    {
+        let ticks: Vec<u64> = msgs.iter().map(|(_, _, m)| f(m, "tick") as u64).collect();
+        let first = ticks.first().copied().unwrap_or(4000);
+        assert!(first < 2000, "the client's first of the {what} came by 2 s: tick {first}");
+        assert!(ticks.iter().all(|k| k % 10 == 0) && ticks.windows(2).all(|w| w[0] < w[1]), "{what}: {ticks:?}");
+        let due = (first..4000).step_by(10).count() as u64;
+        assert!(
+            ticks.len() as u64 + lost >= due,
+            "{} {what} of the {due} due from tick {first} ({lost} lost)",
+            ticks.len()
+        );
+    }
+    for (_, schema, m) in &states {
+        assert_eq!(schema, "ArmPlantState");
+        let r = &rows[f(m, "tick") as usize];
+        assert_eq!((f(m, "q_rad"), f(m, "q_dot_rad_s")), (r.x1_rad, r.x2_rad_s), "state {m}");
+    }
+    for (_, _, m) in &commands {
+        let r = &rows[f(m, "tick") as usize];
+        assert_eq!(
+            (f(m, "psi_nm"), f(m, "z1_rad"), f(m, "theta_hat")),
+            (r.psi_nm, r.z1_rad, r.theta_hat),
+            "command {m}"
+        );
+    }
+    // Every event from the client's first on, none decimated; the derived events topic
+    // message for message as run.mcap holds it.
+    let recorded = tests::events_rows(&stack.out.path().join("events.csv")).unwrap();
+    let events: Vec<_> = topic(GATE_ACTUATION);
+    let got: Vec<u64> = events.iter().map(|(_, _, m)| f(m, "tick") as u64).collect();
+    let first = got.first().copied().unwrap_or(4000);
+    assert!(first < 2000, "the client's first event came by 2 s: tick {first}");
+    let due: Vec<u64> = recorded.iter().map(|e| e.tick).filter(|k| *k >= first).collect();
+    if n(["lost", "actuation"]) == 0 {
+        assert_eq!(got, due, "every event from tick {first} on");
+    } else {
+        assert!(
+            got.len() as u64 + n(["lost", "actuation"]) >= due.len() as u64,
+            "{} of {} events",
+            got.len(),
+            due.len()
+        );
+    }
+    for (_, _, m) in &events {
+        let r = &rows[f(m, "tick") as usize];
+        assert_eq!((r.event, f(m, "u_nm")), (1, r.u_nm), "event {m}");
+    }
+    let derived = topic(EVENTS_TOPIC);
+    assert!(derived.len() + 2 >= events.len(), "{} event rows, {} events", derived.len(), events.len());
+    let in_mcap = tests::mcap_messages(&stack.out.path().join("run.mcap"), EVENTS_TOPIC).unwrap();
+    for (_, schema, m) in &derived {
+        assert_eq!(schema, "ArmEventRow");
+        assert!(in_mcap.contains(m), "{m} is not a message of run.mcap's {EVENTS_TOPIC}");
+    }
+    stack.assert_clean();
+}
+
+/// A stepped run is refused a viewer (its writers wait for every reader).
+#[test]
+fn a_stepped_run_is_refused_a_live_view() {
+    let stack = Stack::new("viewstep").unwrap().builtin_plant().args(["--clock", "stepped", "--view"]);
+    let out = stack.run(BOUND).unwrap().outcome;
+    out.expect_code(2, "a stepped run with --view");
+    assert!(out.stderr.contains("--view needs --clock realtime"), "{}", out.stderr);
+}
