@@ -187,6 +187,13 @@ fn a_killed_monitor_leaves_readable_records() {
 /// θ̂ of the restarted controller's command at `r.resumed_at_tick`, as the law makes it
 /// from the checkpoint's θ̂ over the recorded states it answered before (its first
 /// `commands_missed_at_resume` commands, which the monitor did not receive; none, mostly).
+///
+/// θ̂ goes on from the checkpoint: the new controller's first command carries the θ̂ of
+/// the last command of the dead one that the gate decided (a fresh controller would start
+/// from θ̂(0) = 1). The monitor's record may end a few ticks before it: what was queued
+/// for the monitor from the dead writer goes when the new controller's node removes the
+/// dead one's ports, and the monitor drains on an interval, the gate on each command.
+/// Where the record has the checkpoint's tick, its θ̂ is the same.
 fn law_from_checkpoint(dir: &std::path::Path, r: &monitor::summary::RestartSummary, cp_theta: f64) -> f64 {
     let rec = replay::Recorded::read(dir).unwrap();
     let manifest = rec.manifest.clone().expect("the run's manifest");
@@ -242,15 +249,7 @@ fn a_killed_controller_is_restarted_and_resumes_from_its_theta_hat() {
     assert_eq!(sv.state.received + sv.state.lost, 6000, "{:?}", sv.state);
     assert_eq!(sv.command.received + sv.command.lost + r.gap_ticks, 6000, "one command per tick but the gap's");
 
-    // θ̂ goes on from the checkpoint: the new controller's first command carries the θ̂ of
-    // the last command of the dead one that the gate decided (a fresh controller would
-    // start from θ̂(0) = 1). The monitor's record may end a few ticks before it: what was
-    // queued for the monitor from the dead writer goes when the new controller's node
-    // removes the dead one's ports, and the monitor drains on an interval, the gate on
-    // each command. Where the record has the checkpoint's tick, its θ̂ is the same. The
-    // monitor may also miss the new controller's first commands (their count is its
-    // first received command's seq): then that command's θ̂ is what the law makes from
-    // the checkpoint's over the states in between.
+    // θ̂ goes on from the checkpoint (law_from_checkpoint says how it is checked).
     let mcap = stack.out.path().join("run.mcap");
     let commands = tests::mcap_messages(&mcap, "arm/controller/command").unwrap();
     let theta_at = |tick: u64| {

@@ -72,21 +72,42 @@ fn a_foxglove_client_sees_the_run_live_and_a_vanishing_one_changes_nothing() {
     assert_eq!(s.actuation_received_by_plant, Some(summary.events));
 
     let lines = read_lines(&whole);
-    let topic = |t: &str| lines.iter().filter(move |(x, ..)| x == t).collect::<Vec<_>>();
     let rows: Vec<TickRecord> =
         csv::Reader::from_path(&run.trace_path).unwrap().deserialize().collect::<Result<_, _>>().unwrap();
-    // The last statistics count what the viewer read: all of it but what it missed by
-    // joining (a subscriber receives from its creation on) or by falling behind.
-    let stats = topic(viewer::live::STATS_TOPIC);
+    let last = check_stats(&lines);
+    check_samples(&lines, &last, &rows);
+    check_events(&lines, &last, &rows, stack.out.path(), summary.events);
+    stack.assert_clean();
+}
+
+/// The messages of one topic.
+fn topic<'a>(lines: &'a [(String, String, Value)], t: &str) -> Vec<&'a (String, String, Value)> {
+    lines.iter().filter(|(x, ..)| x == t).collect()
+}
+
+/// A count of the statistics message `last`, as `[group, service]`.
+fn count(last: &Value, path: [&str; 2]) -> u64 {
+    last[path[0]][path[1]].as_u64().unwrap_or(0)
+}
+
+/// The last statistics count what the viewer read: all of it but what it missed by
+/// joining (a subscriber receives from its creation on) or by falling behind.
+fn check_stats(lines: &[(String, String, Value)]) -> Value {
+    let stats = topic(lines, viewer::live::STATS_TOPIC);
     assert!(stats.len() >= 8, "{} statistics messages in 4 s", stats.len());
-    let last = &stats[stats.len() - 1].2;
-    let n = |path: [&str; 2]| last[path[0]][path[1]].as_u64().unwrap_or(0);
+    let last = stats[stats.len() - 1].2.clone();
+    let n = |path| count(&last, path);
     assert_eq!(n(["received", "state"]) + n(["lost", "state"]), 4000, "{last}");
     assert!(n(["received", "state"]) >= 2000, "the viewer read from 2 s on at the latest: {last}");
     assert_eq!(last["events"].as_u64(), Some(n(["received", "actuation"])), "{last}");
-    // States and commands at 100 Hz of the 1 kHz: every tenth tick from the client's
-    // subscription on (a live connection has no history), values as recorded.
-    let (states, commands) = (topic(PLANT_STATE), topic(CONTROLLER_COMMAND));
+    last
+}
+
+/// States and commands at 100 Hz of the 1 kHz: every tenth tick from the client's
+/// subscription on (a live connection has no history), values as recorded.
+fn check_samples(lines: &[(String, String, Value)], last: &Value, rows: &[TickRecord]) {
+    let n = |path| count(last, path);
+    let (states, commands) = (topic(lines, PLANT_STATE), topic(lines, CONTROLLER_COMMAND));
     for (what, msgs, lost) in
         [("states", &states, n(["lost", "state"])), ("commands", &commands, n(["lost", "command"]))]
     {
@@ -114,10 +135,20 @@ fn a_foxglove_client_sees_the_run_live_and_a_vanishing_one_changes_nothing() {
             "command {m}"
         );
     }
-    // Every event from the client's first on, none decimated; the derived events topic
-    // message for message as run.mcap holds it.
-    let recorded = tests::events_rows(&stack.out.path().join("events.csv")).unwrap();
-    let events: Vec<_> = topic(GATE_ACTUATION);
+}
+
+/// Every event from the client's first on, none decimated; the derived events topic
+/// message for message as run.mcap holds it.
+fn check_events(
+    lines: &[(String, String, Value)],
+    last: &Value,
+    rows: &[TickRecord],
+    out: &std::path::Path,
+    events_run: u64,
+) {
+    let n = |path| count(last, path);
+    let recorded = tests::events_rows(&out.join("events.csv")).unwrap();
+    let events: Vec<_> = topic(lines, GATE_ACTUATION);
     let got: Vec<u64> = events.iter().map(|(_, _, m)| f(m, "tick") as u64).collect();
     let first = got.first().copied().unwrap_or(4000);
     assert!(first < 2000, "the client's first event came by 2 s: tick {first}");
@@ -136,14 +167,14 @@ fn a_foxglove_client_sees_the_run_live_and_a_vanishing_one_changes_nothing() {
         let r = &rows[f(m, "tick") as usize];
         assert_eq!((r.event, f(m, "u_nm")), (1, r.u_nm), "event {m}");
     }
-    let derived = topic(EVENTS_TOPIC);
+    let derived = topic(lines, EVENTS_TOPIC);
     assert!(derived.len() + 2 >= events.len(), "{} event rows, {} events", derived.len(), events.len());
-    let in_mcap = tests::mcap_messages(&stack.out.path().join("run.mcap"), EVENTS_TOPIC).unwrap();
+    let in_mcap = tests::mcap_messages(&out.join("run.mcap"), EVENTS_TOPIC).unwrap();
     for (_, schema, m) in &derived {
         assert_eq!(schema, "ArmEventRow");
         assert!(in_mcap.contains(m), "{m} is not a message of run.mcap's {EVENTS_TOPIC}");
     }
-    stack.assert_clean();
+    assert!(got.len() as u64 <= events_run);
 }
 
 /// A stepped run is refused a viewer (its writers wait for every reader).
