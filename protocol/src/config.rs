@@ -354,6 +354,16 @@ impl RawScenario {
 
     /// Checks every rule once; the result is the configuration the cores use.
     pub fn validate(self) -> Result<Scenario, ConfigError> {
+        self.validate_numbers()?;
+        self.validate_law()?;
+        self.validate_magnitudes()?;
+        let ticks = self.validate_ticks()?;
+        self.validate_safety(self.simulation.sample_period_s)?;
+        Ok(Scenario { raw: self, ticks })
+    }
+
+    /// Every number finite, the ones that must be positive positive, the plant's signs.
+    fn validate_numbers(&self) -> Result<(), ConfigError> {
         let finite: [(&'static str, f64); 26] = [
             ("plant.mass_kg", self.plant.mass_kg),
             ("plant.length_m", self.plant.length_m),
@@ -409,7 +419,11 @@ impl RawScenario {
         let p = &self.plant;
         require(p.friction_nm_s_rad >= 0.0, "plant.friction_nm_s_rad", p.friction_nm_s_rad, "friction c0 ≥ 0")?;
         require(p.gravity_m_s2 >= 0.0, "plant.gravity_m_s2", p.gravity_m_s2, "gravity g ≥ 0")?;
+        Ok(())
+    }
 
+    /// The law's own rules (SPEC §3): β, θ̂(0), ν and r̄1, the RBF network.
+    fn validate_law(&self) -> Result<(), ConfigError> {
         let c = &self.controller;
         require(c.beta > 0.0 && c.beta < 1.0, "controller.beta", c.beta, "0 < β < 1 (SPEC §3)")?;
         require(c.theta_hat0 >= 0.0, "controller.theta_hat0", c.theta_hat0, "θ̂(0) ≥ 0 (Lemma 6)")?;
@@ -434,7 +448,11 @@ impl RawScenario {
             });
         }
         require(r.centre_max >= r.centre_min, "rbf.centre_max", r.centre_max, "centre_max ≥ centre_min")?;
+        Ok(())
+    }
 
+    /// Magnitudes the integrator and the law can carry, and Tc against the period.
+    fn validate_magnitudes(&self) -> Result<(), ConfigError> {
         // Magnitudes the integrator and the law can carry without overflow: the products
         // of these (I = 4/3 m l², g1 = 1/I, the gains ~ 1/Tc, θ̂ Sn) must stay finite.
         let ranges: [(&'static str, f64, f64, f64); 8] = [
@@ -464,7 +482,11 @@ impl RawScenario {
             self.plant.length_m,
             "the inertia 4/3 m l² must be ≥ 1e-12 kg·m²",
         )?;
+        Ok(())
+    }
 
+    /// The sub-steps, and the run's ticks: a whole number of periods, within the bound.
+    fn validate_ticks(&self) -> Result<u64, ConfigError> {
         let s = &self.simulation;
         if s.rk4_substeps == 0 {
             return Err(ConfigError::Invalid {
@@ -493,8 +515,7 @@ impl RawScenario {
                 ),
             });
         }
-        self.validate_safety(h)?;
-        Ok(Scenario { raw: self, ticks: ticks_f as u64 })
+        Ok(ticks_f as u64)
     }
 
     /// The `[safety]` rules: every bound positive, finite and within its documented
