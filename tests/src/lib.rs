@@ -1,4 +1,4 @@
-//! The integration harness: builds the release binaries once, launches a stack through
+//! The integration harness: builds the release binaries once a run, launches a stack through
 //! `launch.sh` in a unique iceoryx2 domain, waits with a bound, and returns exit status,
 //! output and the parsed summary.
 //!
@@ -25,13 +25,20 @@ pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
 }
 
-/// Builds every release binary once per test process (cargo's own lock serialises test
-/// processes; after the first build it is a quick no-op), so a fresh clone never runs a
-/// stale or missing binary.
+/// Builds every release binary once per test run, so a fresh clone never runs a stale or
+/// missing binary. Under nextest (a process per test) the first test to get here builds
+/// (cargo's lock holds any other meanwhile) and leaves a mark named by the run's id
+/// (`NEXTEST_RUN_ID`); the others find it and skip even cargo's no-op check, which costs
+/// about a second a test on this workspace. Without nextest: once per test process.
 pub fn binaries() -> Result<PathBuf> {
     static BUILT: OnceLock<std::result::Result<PathBuf, String>> = OnceLock::new();
     BUILT
         .get_or_init(|| {
+            let release = root().join("target/release");
+            let mark = std::env::var("NEXTEST_RUN_ID").ok().map(|id| release.join(format!(".binaries-built-{id}")));
+            if mark.as_ref().is_some_and(|m| m.exists()) {
+                return Ok(release);
+            }
             let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
             let out = Command::new(cargo)
                 .args(["build", "--release", "--quiet", "--bins"])
@@ -41,7 +48,16 @@ pub fn binaries() -> Result<PathBuf> {
             if !out.status.success() {
                 return Err(format!("cargo build --release failed:\n{}", String::from_utf8_lossy(&out.stderr)));
             }
-            Ok(root().join("target/release"))
+            if let Some(mark) = mark {
+                // Earlier runs' marks go; this run's stays.
+                for old in std::fs::read_dir(&release).into_iter().flatten().flatten() {
+                    if old.file_name().to_string_lossy().starts_with(".binaries-built-") {
+                        let _ = std::fs::remove_file(old.path());
+                    }
+                }
+                let _ = std::fs::write(&mark, "");
+            }
+            Ok(release)
         })
         .clone()
 }

@@ -326,8 +326,22 @@ fn a_stopped_and_resumed_plant_is_reported_and_the_run_goes_on() {
         st.lasted_ms >= at_least_ms - 1.0 && st.lasted_ms <= at_most_ms + 5.0,
         "the stall {st:?} against a stop of {at_least_ms:.1}..{at_most_ms:.1} ms"
     );
-    // The first tick after it was late by the stall, less the tick it had in hand.
-    assert!(st.late_ms.is_some_and(|l| (st.lasted_ms - l).abs() <= 2.0), "{st:?}");
+    // The first tick after it was late by the stall, less the tick it had in hand; unless
+    // the stop came within a tick, after its start and before its state went out: then
+    // that tick started on time (its state says so) and the next one late by the stall.
+    let late = st.late_ms.unwrap_or(f64::NAN);
+    if (st.lasted_ms - late).abs() > 2.0 {
+        let states = tests::mcap_messages(&stack.out.path().join("run.mcap"), "arm/plant/state").unwrap();
+        let next = states
+            .iter()
+            .find(|v| tests::field(v, "tick") == st.after_tick + 2)
+            .map(|v| tests::field(v, "lateness_ns"));
+        let next_ms = next.map_or(f64::NAN, |ns| ns as f64 / 1e6);
+        assert!(
+            late < 1.0 && (st.lasted_ms - next_ms).abs() <= 3.0,
+            "{st:?}: the tick after that one {next_ms} ms late"
+        );
+    }
     for other in s.plant_stalls.iter().filter(|st| !st.stopped) {
         assert!(other.lasted_ms > 20.0 && other.resumed, "{other:?}");
     }
