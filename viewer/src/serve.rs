@@ -320,14 +320,15 @@ impl View {
         let r = &self.readers;
         let (s, c, a) = (r.state.counts(), r.command.counts(), r.actuation.counts());
         format!(
-            "read {} states, {} commands, {} actuations ({} / {} / {} lost); {} decimated",
+            "read {} states, {} commands, {} actuations ({} / {} / {} lost); {} decimated; cpu {:.3} s",
             s.received,
             c.received,
             a.received,
             s.lost,
             c.lost,
             a.lost,
-            self.live.snapshot([s, c, a], 0).decimated
+            self.live.snapshot([s, c, a], 0).decimated,
+            runtime::cli::cpu_seconds()
         )
     }
 }
