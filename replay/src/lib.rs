@@ -27,10 +27,11 @@ pub use records::Recorded;
 pub use verify::{verify, Divergence, Verdict};
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn recorded(seconds: f64) -> (protocol::Scenario, tempfile::TempDir, Recorded) {
+    /// The in-process reference run of `seconds`, recorded and read back.
+    pub(crate) fn recorded(seconds: f64) -> (protocol::Scenario, tempfile::TempDir, Recorded) {
         let mut raw = protocol::config::RawScenario::default();
         raw.simulation.duration_s = seconds;
         let scenario = raw.validate().unwrap();

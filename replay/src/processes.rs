@@ -196,16 +196,7 @@ pub fn default_out(dir: &Path) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn recorded(seconds: f64) -> (Scenario, tempfile::TempDir, Recorded) {
-        let mut raw = protocol::config::RawScenario::default();
-        raw.simulation.duration_s = seconds;
-        let scenario = raw.validate().unwrap();
-        let dir = tempfile::tempdir().unwrap();
-        sim::run_recorded(&scenario, dir.path(), |_| {}).unwrap();
-        let rec = Recorded::read(dir.path()).unwrap();
-        (scenario, dir, rec)
-    }
+    use crate::tests::recorded;
 
     #[test]
     fn the_span_ends_where_the_records_stop_being_whole() {
