@@ -33,6 +33,9 @@ enum Cmd {
     /// Serve a running stack live to Foxglove (its WebSocket protocol): the topics of
     /// run.mcap and a statistics topic (`arm run --view` starts it beside a run)
     View(viewer::serve::Args),
+    /// A terminal view of every stack running on this host (q quits); `--once` prints
+    /// the table
+    Top(top::Args),
     /// The live iceoryx2 nodes of a domain, one `name pid` per line
     Nodes {
         /// The domain
@@ -64,6 +67,7 @@ pub fn main() -> ExitCode {
         Cmd::Recover(a) => report_err("arm recover", monitor::recover::run(&a).map(|_| ())),
         Cmd::Replay(a) => replay::cli::run(&a),
         Cmd::View(a) => report_err("arm view", viewer::serve::run(&a).map(|_| ())),
+        Cmd::Top(a) => report_err("arm top", top::run(&a)),
         Cmd::Nodes { domain } => report_err("arm nodes", nodes(&domain)),
         Cmd::Keep(a) => crate::keeper::keep(&a),
         Cmd::Completions { shell } => {

@@ -101,6 +101,9 @@ pub fn keep(args: &KeepArgs) -> i32 {
     if domain::release_lock(&domain::lock_path(&args.domain)) {
         released.push("the domain lock".into());
     }
+    if top::registry::remove_if_of(&top::registry::dir(), &args.domain, args.launcher) {
+        released.push("its entry in the registry of runs".into());
+    }
     if !args.idle_cpus.is_empty() {
         match idle::release(&args.idle_cpus, args.launcher) {
             Ok(()) => released.push(format!("the idle-state hold of CPU(s) {:?}", args.idle_cpus)),

@@ -249,6 +249,8 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
     std::fs::create_dir_all(&plan.out).map_err(|e| anyhow::anyhow!("--out {}: {e}", plan.out.display()))?;
     // A past run's account in the same directory is not this run's.
     let _ = std::fs::remove_file(plan.out.join(monitor::cause::LAUNCHER_CAUSE_FILE));
+    let _ = std::fs::remove_file(plan.out.join(monitor::status::STATUS_FILE));
+    let _registration = register(&plan);
     let _idle = match plan.cpu_latency_us {
         Some(us) => Some(
             IdleHold::take(&plan.loop_cpus, us)
@@ -283,6 +285,28 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
         stop_viewer(v);
     }
     finish(&plan, &sup, side)
+}
+
+/// The run in this host's registry of runs (what `arm top` lists) until the launcher
+/// ends; a run that cannot be registered goes on unlisted.
+fn register(plan: &Plan) -> Option<top::registry::Registration> {
+    use top::registry;
+    let pid = std::process::id();
+    let entry = registry::Entry {
+        domain: plan.domain.clone(),
+        launcher_pid: pid,
+        launcher_start: registry::process_start(pid).unwrap_or(0),
+        out: std::fs::canonicalize(&plan.out).unwrap_or_else(|_| plan.out.clone()),
+        scenario: plan.scenario.name().to_owned(),
+        clock: plan.args.clock.to_string(),
+        side: plan.args.side.clone(),
+        started_unix_ms: monitor::status::unix_ms(),
+    };
+    let dir = registry::dir();
+    let over = |e: &registry::Entry| domain::live_nodes(&e.domain).is_ok_and(|n| n.is_empty());
+    registry::register(&dir, &entry, over)
+        .map_err(|e| eprintln!("arm run: registering the run in {} failed: {e}; `arm top` will not list it", dir.display()))
+        .ok()
 }
 
 /// `--view`: `arm view` beside the stack, off the loop's CPU, not one of the supervised

@@ -14,6 +14,7 @@ pub mod recover;
 pub mod report;
 pub mod silence;
 pub mod state;
+pub mod status;
 pub mod summary;
 pub mod traffic;
 

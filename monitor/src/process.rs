@@ -43,6 +43,9 @@ pub struct MonitorArgs {
     /// No live lines
     #[arg(long, short)]
     pub quiet: bool,
+    /// Seconds between live status files (live.json in --out, read by `arm top`); 0: none
+    #[arg(long, default_value_t = 0.25, value_name = "S")]
+    pub status_every_s: f64,
 }
 
 /// How long the monitor waits to learn its peers' processes before it opens its last
@@ -278,6 +281,9 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     if !(args.live_every_s.is_finite() && args.live_every_s > 0.0) {
         anyhow::bail!("--live-every-s = {}: must be a positive number of seconds", args.live_every_s);
     }
+    if !(args.status_every_s.is_finite() && args.status_every_s >= 0.0) {
+        anyhow::bail!("--status-every-s = {}: must be 0 (no status) or a positive number of seconds", args.status_every_s);
+    }
     let scenario = args.stack.scenario()?;
     let clock = args.stack.clock;
     let stack = Stack::join(&args.stack.domain, NODE_MONITOR, clock)?;
@@ -305,6 +311,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         restart_allowed: scenario.safety().restart_wait_s > 0.0 && clock == Clock::Realtime,
         fault_ended_at: None,
         stopped_here: None,
+        status: StatusWriter::new(args),
     };
     let end = react(&[], Some(Duration::from_secs_f64(args.poll_ms / 1e3)), || {
         let mut fx = Effects::default();
@@ -320,6 +327,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         r.await_fault(&mut m, &mut fx, FAULT_RECORD_WAIT)?;
     }
     let (plant_received, odd) = (m.plant_received, m.odd);
+    let history = m.history().clone();
     let (mut summary, fault_kind) = m.finish(monotonic_ns(), &mut fx);
     carry_out(fx, &mut lp.watch, &mut r, records.as_ref());
     summary.services = Some(r.services(plant_received, &odd));
@@ -330,6 +338,9 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     summary.manifest = args.out.as_deref().and_then(crate::manifest::Manifest::read);
     if let Some(w) = records {
         w.finish(&summary).context("writing the records in --out")?;
+    }
+    if let Some(w) = &mut lp.status {
+        w.write(summary.clone(), history, true);
     }
     if let Some(p) = &args.summary {
         let text = serde_json::to_string_pretty(&summary)?;
@@ -386,6 +397,51 @@ struct Loop {
     /// After the plant's fault record: the controller or gate of this host seen stopped
     /// (the plant names "the controller or the gate" when the link hides which).
     stopped_here: Option<&'static str>,
+    status: Option<StatusWriter>,
+}
+
+/// The live status file ([`crate::status`]), written every `every` while the run goes on.
+struct StatusWriter {
+    dir: PathBuf,
+    every: Duration,
+    at: Instant,
+    domain: String,
+    clock: Clock,
+}
+
+impl StatusWriter {
+    fn new(args: &MonitorArgs) -> Option<Self> {
+        let dir = args.out.clone().filter(|_| args.status_every_s > 0.0)?;
+        Some(Self {
+            dir,
+            every: Duration::from_secs_f64(args.status_every_s),
+            at: Instant::now(),
+            domain: args.stack.domain.clone(),
+            clock: args.stack.clock,
+        })
+    }
+
+    fn due(&self) -> bool {
+        self.at.elapsed() >= self.every
+    }
+
+    /// Writes one status; a failure is said once, and no status is written after it.
+    fn write(&mut self, summary: crate::Summary, history: crate::status::History, ended: bool) {
+        self.at = Instant::now();
+        let status = crate::status::LiveStatus {
+            domain: self.domain.clone(),
+            clock: self.clock.to_string(),
+            monitor_pid: std::process::id(),
+            written_unix_ms: crate::status::unix_ms(),
+            ended,
+            summary,
+            history,
+        };
+        if let Err(e) = status.write(&self.dir) {
+            eprintln!("monitor: writing {} into {}: {e}; no more live status", crate::status::STATUS_FILE, self.dir.display());
+            self.every = Duration::MAX;
+        }
+    }
 }
 
 impl Loop {
@@ -412,6 +468,12 @@ impl Loop {
                 sv.state.lost + sv.command.lost + sv.actuation.lost,
                 sv.state.stale + sv.command.stale + sv.actuation.stale,
             ));
+        }
+        if let Some(w) = self.status.as_mut().filter(|w| w.due()) {
+            let mut summary = m.snapshot();
+            summary.services = Some(r.services(m.plant_received, &m.odd));
+            (summary.bus, summary.link) = (r.bus_last, r.link_last);
+            w.write(summary, m.history().clone(), false);
         }
         if r.fault_seen_ns.is_some() && self.stopped_here.is_none() {
             let watch = &self.watch;

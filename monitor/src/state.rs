@@ -12,6 +12,7 @@ use protocol::Scenario;
 use crate::join::TraceJoin;
 use crate::records::{Delivery, TickRecord};
 use crate::silence::{Notice, SilenceWatch};
+use crate::status::History;
 use crate::summary::{FaultSummary, FinalState, RestartSummary};
 use crate::traffic::{Latency, RealtimeFigures};
 use crate::{RunStats, Summary};
@@ -79,6 +80,7 @@ pub struct MonitorState {
     restarts: Vec<RestartSummary>,
     /// When the current drain began, CLOCK_MONOTONIC ns: the samples' receive instant.
     drain_ns: u64,
+    history: History,
 }
 
 impl MonitorState {
@@ -108,6 +110,7 @@ impl MonitorState {
             command_writers: 1,
             restarts: Vec::new(),
             drain_ns: 0,
+            history: History::new(h_s),
         }
     }
 
@@ -246,6 +249,7 @@ impl MonitorState {
         } else {
             self.stats.record_tick(c.t_s, c.z1_rad, c.theta_hat);
             self.stats.record_psi(c.psi_nm);
+            self.history.tick(c.tick, c.t_s, c.z1_rad);
         }
         self.last_t_s = c.t_s;
         self.last_z1 = c.z1_rad;
@@ -264,6 +268,7 @@ impl MonitorState {
             self.odd.safe_actions += 1;
         } else {
             self.stats.record_event(a.tick, a.u_nm);
+            self.history.event(a.t_s);
         }
         if self.clock == Clock::Realtime {
             self.to_gate.record(a.publish_ns.saturating_sub(a.state_publish_ns));
@@ -292,6 +297,14 @@ impl MonitorState {
         self.join.end_actuations();
         self.join.end_states();
         self.join.drain_ready(|row| fx.records.push(Record::Row(*row)));
+        let mut summary = self.snapshot();
+        (summary.plant_stalls, summary.monitor_late) = self.silences.finish(now_ns);
+        (summary, self.fault_kind)
+    }
+
+    /// The summary so far: the figures of [`MonitorState::finish`] but the silences,
+    /// which are settled at the end.
+    pub fn snapshot(&self) -> Summary {
         let mut summary = self.stats.summary(self.theta_final, self.final_state);
         if self.clock == Clock::Realtime {
             summary.realtime = Some(RealtimeFigures {
@@ -301,10 +314,14 @@ impl MonitorState {
                 missed_deadlines: self.missed,
             });
         }
-        summary.fault = self.fault;
-        summary.restarts = self.restarts;
-        (summary.plant_stalls, summary.monitor_late) = self.silences.finish(now_ns);
-        (summary, self.fault_kind)
+        summary.fault = self.fault.clone();
+        summary.restarts = self.restarts.clone();
+        summary
+    }
+
+    /// The recent course of |z1| and of the inter-event time.
+    pub fn history(&self) -> &History {
+        &self.history
     }
 }
 

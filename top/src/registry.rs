@@ -1,0 +1,188 @@
+//! The runs of this host: each `arm run` writes one entry (a small JSON file named after
+//! its domain) while it runs and removes it at its end, so `arm top` finds every stack
+//! without being told where. A launcher killed with -9 leaves its entry; its keeper
+//! removes it once the stack is gone, and until then [`Liveness`] tells it apart.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// The environment variable that moves the registry (tests, several users' views).
+pub const DIR_ENV: &str = "ARM_RUNS_DIR";
+
+/// One run, as its launcher registered it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Entry {
+    pub domain: String,
+    pub launcher_pid: u32,
+    /// The launcher's start time (field 22 of /proc/PID/stat, clock ticks since boot):
+    /// with the pid, it cannot be taken for a later process that reuses the pid.
+    pub launcher_start: u64,
+    /// The run's records directory, absolute: the monitor's live status is there.
+    pub out: PathBuf,
+    pub scenario: String,
+    pub clock: String,
+    /// `--side` of a split run (this host's part), None for a whole stack.
+    pub side: Option<String>,
+    pub started_unix_ms: u64,
+}
+
+/// Whether an entry's launcher is still there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Liveness {
+    Running,
+    /// Its launcher is gone without removing the entry (killed): its stack may still run
+    /// to its end, and its keeper removes the entry after it.
+    LauncherGone,
+}
+
+/// The registry's directory: `$ARM_RUNS_DIR`, else `$XDG_RUNTIME_DIR/arm/runs`, else
+/// `/tmp/arm-runs-UID`.
+pub fn dir() -> PathBuf {
+    if let Some(d) = std::env::var_os(DIR_ENV).filter(|d| !d.is_empty()) {
+        return PathBuf::from(d);
+    }
+    if let Some(d) = std::env::var_os("XDG_RUNTIME_DIR").filter(|d| !d.is_empty()) {
+        return Path::new(&d).join("arm/runs");
+    }
+    // SAFETY: getuid(2) cannot fail.
+    PathBuf::from(format!("/tmp/arm-runs-{}", unsafe { libc::getuid() }))
+}
+
+fn entry_path(dir: &Path, domain: &str) -> PathBuf {
+    dir.join(format!("{domain}.json"))
+}
+
+/// The start time of process `pid` (clock ticks since boot), if it exists.
+pub fn process_start(pid: u32) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The command name (field 2) is in parentheses and may hold blanks: count after it.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    rest.split_whitespace().nth(19)?.parse().ok()
+}
+
+impl Entry {
+    pub fn liveness(&self) -> Liveness {
+        if process_start(self.launcher_pid) == Some(self.launcher_start) {
+            Liveness::Running
+        } else {
+            Liveness::LauncherGone
+        }
+    }
+}
+
+/// A registered run; dropping it removes the entry.
+#[derive(Debug)]
+pub struct Registration {
+    path: PathBuf,
+}
+
+impl Drop for Registration {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+/// Registers `entry` in `dir` (made if missing, readable by this user only). Entries of
+/// launchers that are gone and whose stacks `is_over` are removed on the way.
+pub fn register(dir: &Path, entry: &Entry, is_over: impl Fn(&Entry) -> bool) -> std::io::Result<Registration> {
+    use std::os::unix::fs::DirBuilderExt;
+    std::fs::DirBuilder::new().recursive(true).mode(0o700).create(dir)?;
+    for (old, liveness) in list(dir) {
+        if liveness == Liveness::LauncherGone && old.domain != entry.domain && is_over(&old) {
+            let _ = std::fs::remove_file(entry_path(dir, &old.domain));
+        }
+    }
+    let path = entry_path(dir, &entry.domain);
+    let tmp = dir.join(format!(".{}.tmp", entry.domain));
+    std::fs::write(&tmp, serde_json::to_vec_pretty(entry)?)?;
+    std::fs::rename(&tmp, &path)?;
+    Ok(Registration { path })
+}
+
+/// Removes the entry of `domain` if launcher `pid` registered it (a keeper's clean-up
+/// after its launcher was killed). Whether it removed one.
+pub fn remove_if_of(dir: &Path, domain: &str, pid: u32) -> bool {
+    let path = entry_path(dir, domain);
+    let ours = std::fs::read(&path)
+        .ok()
+        .and_then(|t| serde_json::from_slice::<Entry>(&t).ok())
+        .is_some_and(|e| e.launcher_pid == pid);
+    ours && std::fs::remove_file(&path).is_ok()
+}
+
+/// Every entry in `dir` that reads, by domain, with its launcher's liveness.
+pub fn list(dir: &Path) -> Vec<(Entry, Liveness)> {
+    let Ok(files) = std::fs::read_dir(dir) else { return Vec::new() };
+    let mut v: Vec<(Entry, Liveness)> = files
+        .flatten()
+        .filter(|f| f.file_name().to_str().is_some_and(|n| n.ends_with(".json") && !n.starts_with('.')))
+        .filter_map(|f| serde_json::from_slice::<Entry>(&std::fs::read(f.path()).ok()?).ok())
+        .map(|e| {
+            let l = e.liveness();
+            (e, l)
+        })
+        .collect();
+    v.sort_by(|a, b| a.0.domain.cmp(&b.0.domain));
+    v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn entry(domain: &str, pid: u32, start: u64) -> Entry {
+        Entry {
+            domain: domain.into(),
+            launcher_pid: pid,
+            launcher_start: start,
+            out: "/tmp/x".into(),
+            scenario: "paper".into(),
+            clock: "realtime".into(),
+            side: None,
+            started_unix_ms: 0,
+        }
+    }
+
+    fn me() -> Entry {
+        let pid = std::process::id();
+        entry("mine", pid, process_start(pid).unwrap())
+    }
+
+    #[test]
+    fn an_entry_lives_as_long_as_its_registration_and_its_launcher() {
+        let dir = tempfile::tempdir().unwrap();
+        let runs = dir.path().join("runs");
+        let reg = register(&runs, &me(), |_| true).unwrap();
+        assert_eq!(list(&runs), vec![(me(), Liveness::Running)]);
+        drop(reg);
+        assert_eq!(list(&runs), vec![]);
+    }
+
+    #[test]
+    fn a_gone_launcher_is_told_apart_even_when_its_pid_is_reused() {
+        let pid = std::process::id();
+        let start = process_start(pid).unwrap();
+        // This very pid, but started at another instant: another process.
+        assert_eq!(entry("a", pid, start + 1).liveness(), Liveness::LauncherGone);
+        assert_eq!(entry("b", pid, start).liveness(), Liveness::Running);
+        // A pid past the kernel's largest.
+        assert_eq!(entry("c", u32::MAX, 0).liveness(), Liveness::LauncherGone);
+    }
+
+    #[test]
+    fn a_new_registration_sweeps_only_gone_launchers_whose_stacks_are_over() {
+        let dir = tempfile::tempdir().unwrap();
+        let runs = dir.path();
+        let (over, still) = (entry("over", u32::MAX, 0), entry("still", u32::MAX, 0));
+        for e in [&over, &still] {
+            std::fs::write(entry_path(runs, &e.domain), serde_json::to_vec(e).unwrap()).unwrap();
+        }
+        let _reg = register(runs, &me(), |e| e.domain == "over").unwrap();
+        let names: Vec<String> = list(runs).into_iter().map(|(e, _)| e.domain).collect();
+        assert_eq!(names, vec!["mine", "still"]);
+        assert!(!remove_if_of(runs, "still", 1), "another launcher's entry stays");
+        assert!(remove_if_of(runs, "still", u32::MAX));
+        assert_eq!(list(runs).len(), 1);
+    }
+}
