@@ -660,14 +660,17 @@ impl Threads {
     ) -> Result<(), StackError> {
         let Some(reader) = reader else { return Ok(()) };
         while let Some(s) = reader.take_as_is()? {
+            // Counted before it goes: the far side may answer (its end marker, and with it
+            // the traffic report of the other thread) before this thread runs again.
+            if !s.is_end() {
+                self.counters.sent(c, std::mem::size_of_val(&s));
+            }
             out.put(c, wire::to_bytes(&s))?;
             if s.is_end() {
                 out.ended[c.index()] = true;
                 if c == Channel::State {
                     self.flags.state_ended.store(true, Ordering::Release);
                 }
-            } else {
-                self.counters.sent(c, std::mem::size_of_val(&s));
             }
         }
         Ok(())
@@ -684,8 +687,10 @@ impl Threads {
                 continue;
             }
             out.last_progress = Some(now);
-            out.put(Channel::TickDone, &id.to_le_bytes())?;
+            // Counted before it goes (as in `hand_on`): the plant's end marker answers the
+            // last one, and the report taken on its arrival must hold it.
             self.counters.sent(Channel::TickDone, 8);
+            out.put(Channel::TickDone, &id.to_le_bytes())?;
             if id == last {
                 out.ended[Channel::TickDone.index()] = true;
             }

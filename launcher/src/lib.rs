@@ -10,4 +10,5 @@ pub mod options;
 pub mod placement;
 pub mod run;
 pub mod signals;
+pub mod stagger;
 pub mod supervise;

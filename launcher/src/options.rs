@@ -108,6 +108,23 @@ pub struct RunArgs {
     /// With --view: states and commands forwarded at most this often, Hz (default 100)
     #[arg(long, value_name = "HZ", requires = "view")]
     pub view_rate_hz: Option<f64>,
+    /// Realtime, the built-in plant: the phase of its ticks on CLOCK_MONOTONIC. `auto`:
+    /// stacks on this host are staggered (each new one takes the least used eighth of
+    /// the period among the running stacks whose loops share its CPUs); `none`: the first
+    /// tick one period after start-up, any phase; or NS, below the period
+    #[arg(long, default_value = "auto", value_name = "NS")]
+    pub tick_phase: String,
+}
+
+/// `--tick-phase`, checked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TickPhase {
+    /// Chosen at start beside the running stacks (`crate::stagger`).
+    Auto,
+    /// Any phase: one period after start-up.
+    Unset,
+    /// This phase, ns.
+    Fixed(u64),
 }
 
 /// The validated run: what to start, where, and how.
@@ -125,6 +142,8 @@ pub struct Plan {
     pub rt: Option<i32>,
     pub cpu_latency_us: Option<u32>,
     pub loop_cpus: Vec<usize>,
+    /// The plant's tick phase (realtime, the built-in plant on this host; else Unset).
+    pub tick_phase: TickPhase,
     pub wait_readers_s: Option<f64>,
     /// With --restart controller and no restart wait in the scenario: 5 s.
     pub restart_wait_s: Option<f64>,
@@ -165,6 +184,7 @@ impl RunArgs {
         let (loop_cpus, loop_place_cpus, monitor_cpus, pin_words) = self.check_pin()?;
         let rt = self.check_rt()?;
         let cpu_latency_us = self.check_cpu_latency(&loop_cpus)?;
+        let tick_phase = self.check_tick_phase(&scenario)?;
         Ok(Plan {
             loop_place: Placement { cpus: loop_place_cpus.clone(), fifo: None },
             monitor_place: Placement { cpus: monitor_cpus.or(loop_place_cpus), fifo: None },
@@ -177,6 +197,7 @@ impl RunArgs {
             rt,
             cpu_latency_us,
             loop_cpus,
+            tick_phase,
             wait_readers_s,
             restart_wait_s,
         })
@@ -202,6 +223,32 @@ impl RunArgs {
                 "--restart takes 'controller' (the process that can take its state from the gate), not '{other}'"
             )),
         }
+    }
+
+    /// The plant's tick phase: only a realtime built-in plant on this host takes one (a
+    /// `--plant-cmd` driver is not given one: it is no part of the driver contract).
+    fn check_tick_phase(&self, scenario: &Scenario) -> Result<TickPhase, Refused> {
+        let period_ns = (scenario.h_s() * 1e9).round() as u64;
+        let phase = match self.tick_phase.as_str() {
+            "auto" => TickPhase::Auto,
+            "none" => TickPhase::Unset,
+            ns => match ns.parse::<u64>() {
+                Ok(v) if v < period_ns => TickPhase::Fixed(v),
+                _ => {
+                    return refuse(format!(
+                        "--tick-phase must be auto, none or a whole number of ns below the sample period ({period_ns} ns), not '{ns}'"
+                    ))
+                }
+            },
+        };
+        let plant_here = matches!(self.side.as_deref(), None | Some("plant" | "publish"));
+        if self.clock != Clock::Realtime || self.plant_cmd.is_some() || !plant_here {
+            if let TickPhase::Fixed(_) = phase {
+                return refuse("--tick-phase NS is for the built-in plant of a realtime run on this host");
+            }
+            return Ok(TickPhase::Unset);
+        }
+        Ok(phase)
     }
 
     fn check_view(&self) -> Result<(), Refused> {

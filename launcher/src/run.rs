@@ -33,6 +33,8 @@ fn here(side: Option<&str>, process: &str) -> bool {
 struct Children {
     bin: PathBuf,
     plan: Plan,
+    /// The plant's tick phase, ns, as chosen at registration.
+    tick_phase_ns: Option<u64>,
     common: Vec<String>,
     running: BTreeMap<&'static str, Child>,
 }
@@ -62,6 +64,7 @@ impl Children {
                     ("--step-timeout-s", a.step_timeout_s.map(|s| s.to_string())),
                     ("--wait-readers-s", self.plan.wait_readers_s.map(|s| s.to_string())),
                     ("--link-stall-ms", a.link_stall_ms.clone()),
+                    ("--tick-phase-ns", self.tick_phase_ns.map(|p| p.to_string())),
                 ] {
                     if let Some(v) = v {
                         cmd.args([flag, &v]);
@@ -250,7 +253,7 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
     // A past run's account in the same directory is not this run's.
     let _ = std::fs::remove_file(plan.out.join(monitor::cause::LAUNCHER_CAUSE_FILE));
     let _ = std::fs::remove_file(plan.out.join(monitor::status::STATUS_FILE));
-    let _registration = register(&plan);
+    let (_registration, tick_phase_ns) = register(&plan);
     let _idle = match plan.cpu_latency_us {
         Some(us) => Some(
             IdleHold::take(&plan.loop_cpus, us)
@@ -260,7 +263,7 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
     };
     write_manifest(&plan, &bin);
     let config_file = domain::write_config_file(&plan.domain, &plan.out)?;
-    announce(&plan, &config_file);
+    announce(&plan, &config_file, tick_phase_ns);
     let signals = Signals::block()?;
     let mut common =
         vec!["--config".to_owned(), plan.config.display().to_string(), "--clock".into(), plan.args.clock.to_string()];
@@ -269,7 +272,7 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
     if let Some(w) = plan.restart_wait_s {
         common.extend(["--restart-wait-s".to_owned(), w.to_string()]);
     }
-    let mut children = Children { bin, plan: plan.clone(), common, running: BTreeMap::new() };
+    let mut children = Children { bin, plan: plan.clone(), tick_phase_ns, common, running: BTreeMap::new() };
     let side = plan.args.side.as_deref();
     let started = start_all(&mut children, side);
     let mut sup = Supervisor::new(plan.args.restart.is_some(), plan.args.max_restarts);
@@ -288,11 +291,14 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
 }
 
 /// The run in this host's registry of runs (what `arm top` lists) until the launcher
-/// ends; a run that cannot be registered goes on unlisted.
-fn register(plan: &Plan) -> Option<top::registry::Registration> {
-    use top::registry;
+/// ends, and the plant's tick phase (`--tick-phase auto`: chosen beside the running
+/// stacks, under the registry's lock). A run that cannot be registered goes on unlisted.
+fn register(plan: &Plan) -> (Option<top::registry::Registration>, Option<u64>) {
+    use crate::options::TickPhase;
+    use top::registry::{self, Liveness};
     let pid = std::process::id();
-    let entry = registry::Entry {
+    let period_ns = (plan.scenario.h_s() * 1e9).round() as u64;
+    let mut entry = registry::Entry {
         domain: plan.domain.clone(),
         launcher_pid: pid,
         launcher_start: registry::process_start(pid).unwrap_or(0),
@@ -301,12 +307,41 @@ fn register(plan: &Plan) -> Option<top::registry::Registration> {
         clock: plan.args.clock.to_string(),
         side: plan.args.side.clone(),
         started_unix_ms: monitor::status::unix_ms(),
+        tick_phase_ns: None,
+        period_ns,
+        loop_cpus: plan.loop_cpus.clone(),
     };
     let dir = registry::dir();
     let over = |e: &registry::Entry| domain::live_nodes(&e.domain).is_ok_and(|n| n.is_empty());
-    registry::register(&dir, &entry, over)
-        .map_err(|e| eprintln!("arm run: registering the run in {} failed: {e}; `arm top` will not list it", dir.display()))
-        .ok()
+    let registered = registry::locked(&dir, || {
+        entry.tick_phase_ns = match plan.tick_phase {
+            TickPhase::Unset => None,
+            TickPhase::Fixed(ns) => Some(ns),
+            TickPhase::Auto => {
+                let running: Vec<crate::stagger::Loop> = registry::list(&dir)
+                    .into_iter()
+                    .filter(|(e, l)| *l == Liveness::Running && e.domain != plan.domain)
+                    .filter_map(|(e, _)| {
+                        Some(crate::stagger::Loop {
+                            period_ns: e.period_ns,
+                            phase_ns: e.tick_phase_ns?,
+                            cpus: e.loop_cpus,
+                        })
+                    })
+                    .collect();
+                Some(crate::stagger::choose(period_ns, &plan.loop_cpus, &running))
+            }
+        };
+        registry::register(&dir, &entry, over)
+    });
+    match registered {
+        Ok(r) => (Some(r), entry.tick_phase_ns),
+        Err(e) => {
+            eprintln!("arm run: registering the run in {} failed: {e}; `arm top` will not list it", dir.display());
+            // Unregistered, a stack still ticks at the phase it was asked for.
+            (None, if let TickPhase::Fixed(ns) = plan.tick_phase { Some(ns) } else { None })
+        }
+    }
 }
 
 /// `--view`: `arm view` beside the stack, off the loop's CPU, not one of the supervised
@@ -384,7 +419,7 @@ fn program_path(program: &str) -> PathBuf {
         .unwrap_or(direct)
 }
 
-fn announce(plan: &Plan, config_file: &Path) {
+fn announce(plan: &Plan, config_file: &Path, tick_phase_ns: Option<u64>) {
     let rt_words = match plan.rt {
         None => "no SCHED_FIFO".to_owned(),
         Some(p) => format!("SCHED_FIFO {p}/{}/{} (plant/controller/gate)", p + 1, p + 2),
@@ -393,8 +428,9 @@ fn announce(plan: &Plan, config_file: &Path) {
         let cpus: Vec<String> = plan.loop_cpus.iter().map(usize::to_string).collect();
         format!(", CPU {} idle exit ≤ {us} µs", cpus.join(","))
     });
+    let phase = tick_phase_ns.map_or(String::new(), |ns| format!(", ticks at phase {:.1} µs", ns as f64 / 1e3));
     eprintln!(
-        "arm run: domain {}, clock {}, config {}, pinned to CPU(s) {}, {rt_words}{idle}, records in {}",
+        "arm run: domain {}, clock {}, config {}, pinned to CPU(s) {}, {rt_words}{idle}{phase}, records in {}",
         plan.domain,
         plan.args.clock,
         plan.config.display(),

@@ -44,7 +44,7 @@ pub struct MonitorArgs {
     #[arg(long, short)]
     pub quiet: bool,
     /// Seconds between live status files (live.json in --out, read by `arm top`); 0: none
-    #[arg(long, default_value_t = 0.25, value_name = "S")]
+    #[arg(long, env = "ARM_STATUS_EVERY_S", default_value_t = 0.25, value_name = "S")]
     pub status_every_s: f64,
 }
 
@@ -282,7 +282,10 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
         anyhow::bail!("--live-every-s = {}: must be a positive number of seconds", args.live_every_s);
     }
     if !(args.status_every_s.is_finite() && args.status_every_s >= 0.0) {
-        anyhow::bail!("--status-every-s = {}: must be 0 (no status) or a positive number of seconds", args.status_every_s);
+        anyhow::bail!(
+            "--status-every-s = {}: must be 0 (no status) or a positive number of seconds",
+            args.status_every_s
+        );
     }
     let scenario = args.stack.scenario()?;
     let clock = args.stack.clock;
@@ -438,7 +441,11 @@ impl StatusWriter {
             history,
         };
         if let Err(e) = status.write(&self.dir) {
-            eprintln!("monitor: writing {} into {}: {e}; no more live status", crate::status::STATUS_FILE, self.dir.display());
+            eprintln!(
+                "monitor: writing {} into {}: {e}; no more live status",
+                crate::status::STATUS_FILE,
+                self.dir.display()
+            );
             self.every = Duration::MAX;
         }
     }

@@ -37,6 +37,11 @@ pub struct PlantArgs {
     /// period across it), ms
     #[arg(long, default_value_t = 100.0, value_name = "MS")]
     pub link_stall_ms: f64,
+    /// Realtime: tick at the instants t with t mod h = NS on CLOCK_MONOTONIC (the phase
+    /// `arm run` staggers several stacks' ticks by), ns below the period; default: the
+    /// first tick one period after start-up, whatever its phase
+    #[arg(long, value_name = "NS")]
+    pub tick_phase_ns: Option<u64>,
 }
 
 /// Why a plant process failed before or while running.
@@ -46,6 +51,8 @@ pub enum PlantError {
     BadOption { flag: &'static str, value: f64 },
     #[error("--spin-us = {spin_us}: must be below the sample period h = {period_us} µs")]
     SpinTooLong { spin_us: u64, period_us: f64 },
+    #[error("--tick-phase-ns = {phase_ns}: must be below the sample period h = {period_ns} ns")]
+    PhaseTooLong { phase_ns: u64, period_ns: u64 },
     #[error(transparent)]
     Config(#[from] protocol::ConfigError),
     #[error(transparent)]
@@ -77,6 +84,7 @@ impl PlantArgs {
             step_timeout: Duration::from_secs_f64(self.step_timeout_s),
             deadline_tolerance: self.deadline_tolerance,
             link_allowance: Duration::from_secs_f64(self.link_stall_ms / 1e3),
+            tick_phase_ns: self.tick_phase_ns,
         })
     }
 }
@@ -101,6 +109,10 @@ pub fn run<D: Driver + 'static>(
     let spin_ns = args.spin_us * 1000;
     if spin_ns >= (scenario.h_s() * 1e9) as u64 && args.stack.clock == protocol::Clock::Realtime {
         return Err(PlantError::SpinTooLong { spin_us: args.spin_us, period_us: scenario.h_s() * 1e6 });
+    }
+    let period_ns = (scenario.h_s() * 1e9).round() as u64;
+    if let Some(phase_ns) = args.tick_phase_ns.filter(|p| *p >= period_ns) {
+        return Err(PlantError::PhaseTooLong { phase_ns, period_ns });
     }
     let mut link = StackLink::open(&args.stack.domain, args.stack.clock, restart)?.spinning(spin_ns);
     let driver = make(&scenario, args)?;

@@ -139,6 +139,24 @@ pub struct HostOptions {
     /// Realtime, when the gate is beyond a bridge (a split run): what the stall bound
     /// adds to `safety.stall_s` for the link (its jitter, its progress period).
     pub link_allowance: Duration,
+    /// Realtime: the ticks' phase on CLOCK_MONOTONIC, ns (deadlines t with t mod h =
+    /// phase); None: the first deadline one period after the start.
+    pub tick_phase_ns: Option<u64>,
+}
+
+/// The first tick's deadline after a start at `now_ns`: one period on, or with a phase
+/// the first instant at least a period on whose remainder modulo the period is `phase_ns`
+/// (so stacks started apart keep the phases they were given).
+pub fn first_deadline(now_ns: u64, period_ns: u64, phase_ns: Option<u64>) -> u64 {
+    let earliest = now_ns + period_ns;
+    let Some(phase) = phase_ns else { return earliest };
+    let period = period_ns.max(1);
+    let base = earliest - earliest % period + phase % period;
+    if base >= earliest {
+        base
+    } else {
+        base + period
+    }
 }
 
 /// What the plant knows about the actuations it has taken.
@@ -578,7 +596,7 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         c.driver.activate().map_err(self.drive())?;
         c.activated = true;
         drop(c);
-        self.start_ns = self.link.now_ns() + self.period_ns;
+        self.start_ns = first_deadline(self.link.now_ns(), self.period_ns, self.options.tick_phase_ns);
         Ok(None)
     }
 
@@ -1096,6 +1114,7 @@ mod tests {
             step_timeout: Duration::from_secs(1),
             link_allowance: Duration::ZERO,
             deadline_tolerance: 0.5,
+            tick_phase_ns: None,
         }
     }
 
@@ -1426,5 +1445,22 @@ mod tests {
         assert_eq!(result.unwrap().end, LoopEnd::Interrupted);
         assert_eq!(link.states.len(), 6);
         assert_eq!(stops(&log), vec![StopReason::Interrupted]);
+    }
+
+    #[test]
+    fn a_phase_puts_the_first_deadline_on_its_grid_at_least_a_period_on() {
+        let h = 1_000_000;
+        assert_eq!(first_deadline(5_300_000, h, None), 6_300_000);
+        // Phase 250 µs: the first instant ≥ now + h with t mod h = 250 µs.
+        assert_eq!(first_deadline(5_300_000, h, Some(250_000)), 7_250_000);
+        assert_eq!(first_deadline(5_200_000, h, Some(250_000)), 6_250_000);
+        assert_eq!(first_deadline(5_250_000, h, Some(250_000)), 6_250_000, "exactly on the grid");
+        for now in [0u64, 1, 999_999, 123_456_789] {
+            for phase in [0u64, 1, 500_000, 999_999] {
+                let d = first_deadline(now, h, Some(phase));
+                assert_eq!(d % h, phase);
+                assert!(d >= now + h && d < now + 2 * h, "now {now}, phase {phase}: {d}");
+            }
+        }
     }
 }

@@ -13,8 +13,9 @@
 //!
 //! Then the levers, each alone against the defaults in alternating rounds (ARM_RT_LEVERS=0
 //! skips; ARM_RT_LEVER_ROUNDS rounds, default ARM_RT_ROUNDS); once each: the processes'
-//! CPU at 1 kHz; loop rates of 2, 5 and 10 kHz beside the ring at the same pace (ARM_RT_RATES=0 skips); 1, 2, 4 and 8 stacks at once, at the
-//! launch defaults and spread over both CPUs (ARM_RT_ARMS=0 skips).
+//! CPU at 1 kHz; loop rates of 2, 5 and 10 kHz beside the ring at the same pace (ARM_RT_RATES=0 skips); 1, 2, 4 and 8 stacks at once,
+//! staggered and not, on the launch placement and spread over both CPUs, beside cyclictest
+//! (ARM_RT_ARMS=0 skips; ARM_RT_ONLY_ARMS=1 runs that alone).
 //!
 //! `cargo bench -p tests --bench realtime` (ARM_RT_ROUNDS, default 3)
 
@@ -312,11 +313,53 @@ fn rates() {
     }
 }
 
-/// N stacks at once in their own domains, 5 s realtime each.
+/// cyclictest for `loops` wakes on `cpus` (one thread per CPU) at the plant's priority,
+/// started beside other work: (p99 µs, wakes later than 500 µs), over all its threads.
+fn cyclictest_beside(cpus: &str, loops: u64) -> Option<Child> {
+    let threads = cpus.split(',').count().to_string();
+    Command::new("cyclictest")
+        .args(["-m", "-p", "50", "-i", "1000", "-l", &loops.to_string(), "-q", "-h", "2000"])
+        .args(["-t", &threads, "-a", cpus])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .ok()
+}
+
+fn cyclictest_figures(child: Child) -> Option<(f64, u64)> {
+    let out = child.wait_with_output().ok()?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    // Histogram lines: "<µs> <count per thread>…".
+    let mut bins: Vec<(u64, u64)> = Vec::new();
+    for line in text.lines().filter(|l| !l.starts_with('#')) {
+        let mut f = line.split_whitespace().map(|v| v.parse::<u64>().ok());
+        if let Some(Some(us)) = f.next() {
+            bins.push((us, f.flatten().sum()));
+        }
+    }
+    let total: u64 = bins.iter().map(|b| b.1).sum();
+    let want = (total as f64 * 0.99).ceil() as u64;
+    let mut seen = 0;
+    let p99 = bins.iter().find(|b| {
+        seen += b.1;
+        seen >= want
+    })?;
+    Some((p99.0 as f64, bins.iter().filter(|b| b.0 > 500).map(|b| b.1).sum()))
+}
+
+/// N stacks at once in their own domains, 5 s realtime each, staggered (the launch
+/// default, `--tick-phase auto`) and not (`--tick-phase none`), on the launch placement
+/// and spread over both CPUs, with cyclictest beside them on the loops' CPUs.
 fn arms() {
-    println!("many arms (N stacks at once, 5 s realtime each; per stack: min / median / max):");
-    for spread_out in [false, true] {
-        for n in [1usize, 2, 4, 8] {
+    println!("many arms (N stacks at once, 5 s realtime each; per stack: min / median / max; cyclictest beside them on the loops' CPUs):");
+    let variants: [(&str, bool, bool); 4] = [
+        ("not staggered", false, false),
+        ("staggered (default)", false, true),
+        ("not staggered, spread", true, false),
+        ("staggered, spread", true, true),
+    ];
+    for n in [1usize, 2, 4, 8] {
+        for (name, spread_out, staggered) in variants {
             let mut running = Vec::new();
             for i in 0..n {
                 let mut args = vec!["--duration".to_owned(), "5".to_owned()];
@@ -324,11 +367,15 @@ fn arms() {
                     // Half the stacks' loops on each CPU, each monitor on the other one.
                     args.extend(["--pin".to_owned(), (i % 2).to_string()]);
                 }
+                if !staggered {
+                    args.extend(["--tick-phase".to_owned(), "none".to_owned()]);
+                }
                 let Some(stack) = Stack::new("arms").ok().map(|s| s.builtin_plant().args(args)) else { continue };
                 if let Ok(p) = stack.spawn() {
                     running.push((stack, p));
                 }
             }
+            let cyclic = cyclictest_beside(if spread_out { "0,1" } else { "1" }, 4000);
             let mut figures = Vec::new();
             for (stack, p) in running {
                 let Ok(out) = p.wait(Duration::from_secs(300)) else { continue };
@@ -336,18 +383,22 @@ fn arms() {
                 if let Some(rt) = stack.finish(out).summary.and_then(|s| s.realtime) {
                     figures.push((
                         rt.missed_deadlines as f64,
+                        rt.tick_jitter_us.p99_us.unwrap_or(f64::NAN),
                         rt.latency_state_to_plant_us.p99_us.unwrap_or(f64::NAN),
                         cpu,
                     ));
                 }
             }
+            let cyclic = cyclic
+                .and_then(cyclictest_figures)
+                .map_or("-".into(), |(p99, late)| format!("p99 {p99:.0} µs, {late} > 500 µs"));
             println!(
-                "{:<22} {n} stacks: {} finished; missed per 5 000 ticks {}; state → plant p99 {} µs; CPU per stack {} % of one core",
-                if spread_out { "spread over both CPUs" } else { "launch defaults" },
+                "{n} stacks {name:<24} {} finished; missed per 5 000 ticks {}; jitter p99 {} µs; state → plant p99 {} µs; CPU per stack {} %; cyclictest {cyclic}",
                 figures.len(),
                 spread(figures.iter().map(|f| f.0)),
                 spread(figures.iter().map(|f| f.1)),
-                spread(figures.iter().map(|f| f.2))
+                spread(figures.iter().map(|f| f.2)),
+                spread(figures.iter().map(|f| f.3))
             );
         }
     }
@@ -369,6 +420,10 @@ fn spread<I: IntoIterator<Item = T>, T: std::borrow::Borrow<f64>>(v: I) -> Strin
 fn main() {
     let rounds: usize = std::env::var("ARM_RT_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(3);
     binaries().expect("build the release binaries");
+    if std::env::var("ARM_RT_ONLY_ARMS").is_ok_and(|v| v == "1") {
+        arms();
+        return;
+    }
     let have_cyclictest = Command::new("cyclictest").arg("--help").output().is_ok();
     if !have_cyclictest {
         println!("note: cyclictest (Debian package rt-tests) is not installed: its rows are skipped");

@@ -334,6 +334,8 @@ pub struct Stack {
     plant: Option<String>,
     /// A command the launcher runs under (`ip netns exec NS`: one "host" of a test).
     within: Vec<String>,
+    /// Environment variables of the launcher (and so of its processes).
+    env: Vec<(String, String)>,
     /// The domain's node directories seen while it ran ([`Stack::note_nodes`]); each
     /// must be gone at [`Stack::assert_clean`], an emptied one too.
     nodes_seen: std::sync::Mutex<Vec<PathBuf>>,
@@ -355,6 +357,7 @@ impl Stack {
             args: Vec::new(),
             plant: plant_cmd(),
             within: Vec::new(),
+            env: Vec::new(),
             nodes_seen: std::sync::Mutex::new(Vec::new()),
         })
     }
@@ -391,6 +394,12 @@ impl Stack {
         self
     }
 
+    /// Sets an environment variable of the launcher and its processes.
+    pub fn env(mut self, key: &str, value: impl Into<String>) -> Self {
+        self.env.push((key.to_owned(), value.into()));
+        self
+    }
+
     /// Adds launch.sh arguments.
     pub fn args<I: IntoIterator<Item = S>, S: Into<String>>(mut self, args: I) -> Self {
         self.args.extend(args.into_iter().map(Into::into));
@@ -411,6 +420,7 @@ impl Stack {
             cmd.arg("--plant-cmd").arg(plant);
         }
         cmd.args(&self.args).current_dir(root());
+        cmd.envs(self.env.iter().map(|(k, v)| (k, v)));
         cmd
     }
 

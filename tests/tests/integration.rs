@@ -20,3 +20,5 @@ mod network;
 mod replays;
 // the live view: a Foxglove WebSocket client reads the run as it runs
 mod live_view;
+// `arm top` under tmux: a running stack's figures read off the screen
+mod arm_top;

@@ -198,18 +198,37 @@ fn arm_check_checks_the_device_table_too() {
 /// kill -9 of the launcher mid-run: its processes do not depend on it and run to the
 /// run's end; then its keeper (`arm keep`, in a session of its own) releases what the
 /// launcher held: the domain's shared memory, the domain lock and the loop's CPU
-/// idle-state hold. Nothing is left, without waiting for another launch.
+/// idle-state hold, and its entry in the registry of runs, which `arm top` showed as
+/// `launcher-gone` meanwhile. Nothing is left, without waiting for another launch.
 #[test]
 fn a_killed_launcher_leaves_nothing_behind() {
-    let stack = Stack::new("killl").unwrap().builtin_plant().args(["--duration", "2"]);
+    let runs = tempfile::tempdir().unwrap();
+    let registry = runs.path().display().to_string();
+    let stack = Stack::new("killl").unwrap().builtin_plant().env("ARM_RUNS_DIR", &registry).args(["--duration", "2"]);
     let mut running = stack.spawn().unwrap();
     running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
     let launcher = running.pid();
     running.signal(libc::SIGKILL);
+    // kill(2) returns before the target is gone: wait (bounded) until it is a zombie.
+    let until = Instant::now() + Duration::from_secs(10);
+    while top::registry::process_start(launcher).is_some() {
+        assert!(Instant::now() < until, "the launcher outlived SIGKILL");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let top = std::process::Command::new(tests::binaries().unwrap().join("arm"))
+        .args(["top", "--once", "--registry", &registry])
+        .output()
+        .unwrap();
+    let table = String::from_utf8_lossy(&top.stdout).into_owned();
+    let row = table.lines().find(|l| l.starts_with(&stack.domain)).unwrap_or_default();
+    assert_eq!(row.split_whitespace().nth(2), Some("launcher-gone"), "arm top --once:\n{table}");
     // Stderr closes when every process that holds it has exited: the stack and the keeper.
     let out = running.wait(Duration::from_secs(60)).unwrap();
     assert!(out.stderr.contains("arm keep: the launcher (pid"), "{}", out.stderr);
     assert!(out.stderr.contains("arm keep: released domain"), "{}", out.stderr);
+    assert!(out.stderr.contains("its entry in the registry of runs"), "{}", out.stderr);
+    let entries = top::registry::list(runs.path());
+    assert!(entries.is_empty(), "the keeper removed the entry: {entries:?}");
     let run = stack.finish(out);
     let s = run.summary.expect("the monitor finished its records");
     assert_eq!((s.ticks, s.interrupted, s.cause.is_none()), (2000, false, true), "the run went to its end");

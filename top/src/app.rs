@@ -139,6 +139,9 @@ mod tests {
             clock: "realtime".into(),
             side: None,
             started_unix_ms: 0,
+            tick_phase_ns: None,
+            period_ns: 0,
+            loop_cpus: Vec::new(),
         }
     }
 

@@ -25,6 +25,15 @@ pub struct Entry {
     /// `--side` of a split run (this host's part), None for a whole stack.
     pub side: Option<String>,
     pub started_unix_ms: u64,
+    /// Realtime: the phase of the plant's ticks on CLOCK_MONOTONIC and the period, ns
+    /// (what `arm run` staggers a new stack against), and the loop's CPUs (empty: not
+    /// pinned).
+    #[serde(default)]
+    pub tick_phase_ns: Option<u64>,
+    #[serde(default)]
+    pub period_ns: u64,
+    #[serde(default)]
+    pub loop_cpus: Vec<usize>,
 }
 
 /// Whether an entry's launcher is still there.
@@ -53,12 +62,17 @@ fn entry_path(dir: &Path, domain: &str) -> PathBuf {
     dir.join(format!("{domain}.json"))
 }
 
-/// The start time of process `pid` (clock ticks since boot), if it exists.
+/// The start time of process `pid` (clock ticks since boot), if it lives: a zombie (dead,
+/// not yet reaped by its parent) does not.
 pub fn process_start(pid: u32) -> Option<u64> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // The command name (field 2) is in parentheses and may hold blanks: count after it.
     let rest = &stat[stat.rfind(')')? + 1..];
-    rest.split_whitespace().nth(19)?.parse().ok()
+    let mut fields = rest.split_whitespace();
+    if fields.next()? == "Z" {
+        return None;
+    }
+    fields.nth(18)?.parse().ok()
 }
 
 impl Entry {
@@ -98,6 +112,22 @@ pub fn register(dir: &Path, entry: &Entry, is_over: impl Fn(&Entry) -> bool) -> 
     std::fs::write(&tmp, serde_json::to_vec_pretty(entry)?)?;
     std::fs::rename(&tmp, &path)?;
     Ok(Registration { path })
+}
+
+/// Runs `f` holding the registry's lock (made with the directory if missing), so that
+/// what a launcher reads of the others and the entry it writes are one step.
+pub fn locked<T>(dir: &Path, f: impl FnOnce() -> std::io::Result<T>) -> std::io::Result<T> {
+    use std::os::fd::AsRawFd;
+    use std::os::unix::fs::DirBuilderExt;
+    std::fs::DirBuilder::new().recursive(true).mode(0o700).create(dir)?;
+    let lock = std::fs::File::create(dir.join(".lock"))?;
+    // SAFETY: flock(2) on a descriptor we own; released when `lock` is closed.
+    if unsafe { libc::flock(lock.as_raw_fd(), libc::LOCK_EX) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    let r = f();
+    drop(lock);
+    r
 }
 
 /// Removes the entry of `domain` if launcher `pid` registered it (a keeper's clean-up
@@ -141,6 +171,9 @@ mod tests {
             clock: "realtime".into(),
             side: None,
             started_unix_ms: 0,
+            tick_phase_ns: None,
+            period_ns: 0,
+            loop_cpus: Vec::new(),
         }
     }
 
@@ -168,6 +201,20 @@ mod tests {
         assert_eq!(entry("b", pid, start).liveness(), Liveness::Running);
         // A pid past the kernel's largest.
         assert_eq!(entry("c", u32::MAX, 0).liveness(), Liveness::LauncherGone);
+    }
+
+    #[test]
+    fn a_zombie_launcher_is_gone() {
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let pid = child.id();
+        // Not reaped yet: a zombie once it has exited (bounded wait on its state).
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(10);
+        while !std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default().contains(") Z ") {
+            assert!(std::time::Instant::now() < until, "`true` did not exit");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        assert_eq!(process_start(pid), None);
+        child.wait().unwrap();
     }
 
     #[test]

@@ -87,7 +87,8 @@ fn key_of(code: KeyCode, mods: KeyModifiers) -> Key {
 fn draw(f: &mut Frame, app: &App, every: Duration) {
     let now = monitor::status::unix_ms();
     let rows: Vec<Vec<String>> = app.stacks.iter().map(|s| s.cells(now)).collect();
-    let table_h = (rows.len() as u16 + 2).min(f.area().height / 2).max(3);
+    // Borders, the header, a row per stack.
+    let table_h = (rows.len() as u16 + 3).min(f.area().height / 2).max(4);
     let detail = app.detail && app.selected().is_some();
     let [title, table, rest, keys] = Layout::vertical([
         Constraint::Length(1),
@@ -159,8 +160,7 @@ fn draw_detail(f: &mut Frame, s: &Stack, area: Rect) {
     let lines: Vec<Line> = figure_lines(&st.summary).into_iter().map(Line::from).collect();
     f.render_widget(Paragraph::new(lines).block(Block::bordered().title(" figures ")), figs);
     let [z1, gaps] = Layout::vertical([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(right);
-    let z1_points: Vec<(f64, f64)> =
-        st.history.z1_abs_deg.iter().map(|p| (p[0], p[1].max(1e-9).log10())).collect();
+    let z1_points: Vec<(f64, f64)> = st.history.z1_abs_deg.iter().map(|p| (p[0], p[1].max(1e-9).log10())).collect();
     plot(f, z1, " |z1| (log10 of degrees) over t (s) ", &z1_points, true);
     let gap_points: Vec<(f64, f64)> = st.history.inter_event_s.iter().map(|p| (p[0], p[1] * 1e3)).collect();
     plot(f, gaps, " inter-event time (ms) over t (s) ", &gap_points, false);

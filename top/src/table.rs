@@ -29,7 +29,8 @@ pub const COLUMNS: [&str; 17] = [
 ];
 
 /// What the terse columns hold.
-pub const LEGEND: &str = "LOST, STALE: per service, state/command/actuation · PLANT_US: state → plant latency p50/p99 · \
+pub const LEGEND: &str =
+    "LOST, STALE: per service, state/command/actuation · PLANT_US: state → plant latency p50/p99 · \
 JIT99_US: tick lateness p99 · SAVE%: ticks without an event · LINK: bytes sent/received over a split run's link";
 
 /// How a run ended, in one word, from its final summary.
@@ -194,6 +195,9 @@ mod tests {
                 clock: "realtime".into(),
                 side: None,
                 started_unix_ms: 0,
+                tick_phase_ns: None,
+                period_ns: 0,
+                loop_cpus: Vec::new(),
             },
             liveness: Liveness::Running,
             status,
