@@ -48,6 +48,25 @@ pub struct MonitorArgs {
     pub status_every_s: f64,
 }
 
+impl MonitorArgs {
+    /// The monitor's own options, checked.
+    fn check(&self) -> anyhow::Result<()> {
+        if !(self.poll_ms.is_finite() && self.poll_ms >= 0.1 && self.poll_ms <= 1000.0) {
+            anyhow::bail!("--poll-ms = {}: must be between 0.1 and 1000 ms", self.poll_ms);
+        }
+        if !(self.live_every_s.is_finite() && self.live_every_s > 0.0) {
+            anyhow::bail!("--live-every-s = {}: must be a positive number of seconds", self.live_every_s);
+        }
+        if !(self.status_every_s.is_finite() && self.status_every_s >= 0.0) {
+            anyhow::bail!(
+                "--status-every-s = {}: must be 0 (no status) or a positive number of seconds",
+                self.status_every_s
+            );
+        }
+        Ok(())
+    }
+}
+
 /// How long the monitor waits to learn its peers' processes before it opens its last
 /// reader (which the plant waits for) anyway: the plant's own default wait.
 const PEERS_WAIT: Duration = Duration::from_secs(10);
@@ -275,18 +294,7 @@ impl Readers {
 /// Runs the monitor until every service's end marker, a termination signal or the loss
 /// of a process; prints the report and writes the records and the summary.
 pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
-    if !(args.poll_ms.is_finite() && args.poll_ms >= 0.1 && args.poll_ms <= 1000.0) {
-        anyhow::bail!("--poll-ms = {}: must be between 0.1 and 1000 ms", args.poll_ms);
-    }
-    if !(args.live_every_s.is_finite() && args.live_every_s > 0.0) {
-        anyhow::bail!("--live-every-s = {}: must be a positive number of seconds", args.live_every_s);
-    }
-    if !(args.status_every_s.is_finite() && args.status_every_s >= 0.0) {
-        anyhow::bail!(
-            "--status-every-s = {}: must be 0 (no status) or a positive number of seconds",
-            args.status_every_s
-        );
-    }
+    args.check()?;
     let scenario = args.stack.scenario()?;
     let clock = args.stack.clock;
     let stack = Stack::join(&args.stack.domain, NODE_MONITOR, clock)?;
