@@ -286,6 +286,16 @@ impl Readers {
         v
     }
 
+    /// Whether `peer`'s stream has its end marker.
+    fn ended(&self, peer: &str) -> bool {
+        match peer {
+            NODE_PLANT => self.state.counts().ended,
+            NODE_CONTROLLER => self.command.counts().ended,
+            NODE_GATE => self.actuation.counts().ended,
+            _ => false,
+        }
+    }
+
     fn all_ended(&self) -> bool {
         self.state.counts().ended && self.command.counts().ended && self.actuation.counts().ended
     }
@@ -517,7 +527,18 @@ impl Loop {
                 return Ok(Some(LoopEnd::Finished));
             }
         }
-        match self.watch.check(stack)? {
+        let lost = match self.watch.check(stack)? {
+            // What the peer sent before it left (its end marker among it) may have come
+            // after this wake's drain: taken first, it is no loss.
+            Some(lost) => {
+                if drained_its_end(r, m, fx, &mut self.watch, lost.peer)? {
+                    return Ok(r.all_ended().then_some(LoopEnd::Finished));
+                }
+                Some(lost)
+            }
+            None => None,
+        };
+        match lost {
             Some(lost) if lost.peer == NODE_CONTROLLER && self.restart_allowed => {
                 // The plant waits for a restarted controller: so does the monitor, whose
                 // command reader takes the new one's stream from seq 0. If none comes,
@@ -530,6 +551,20 @@ impl Loop {
             other => Ok(other.map(LoopEnd::PeerLost)),
         }
     }
+}
+
+/// Drains once more for a peer the watch saw go; whether its end marker was there.
+fn drained_its_end(
+    r: &mut Readers,
+    m: &mut MonitorState,
+    fx: &mut Effects,
+    watch: &mut Watch,
+    peer: &str,
+) -> anyhow::Result<bool> {
+    r.drain(m, fx)?;
+    m.end_of_batch(fx);
+    watch_effects(fx, watch, r);
+    Ok(r.ended(peer))
 }
 
 /// Carries out what the state asked of the peer watch and the command reader.
