@@ -63,7 +63,7 @@ impl History {
 
     /// One controller tick.
     pub fn tick(&mut self, tick: u64, t_s: f64, z1_rad: f64) {
-        if tick % self.z1_every_ticks.max(1) == 0 {
+        if tick.is_multiple_of(self.z1_every_ticks.max(1)) {
             push(&mut self.z1_abs_deg, [t_s, z1_rad.abs().to_degrees()]);
         }
     }

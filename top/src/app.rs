@@ -130,19 +130,7 @@ mod tests {
 
     fn entry(domain: &str, out: &std::path::Path) -> Entry {
         let pid = std::process::id();
-        Entry {
-            domain: domain.into(),
-            launcher_pid: pid,
-            launcher_start: registry::process_start(pid).unwrap(),
-            out: out.into(),
-            scenario: "paper".into(),
-            clock: "realtime".into(),
-            side: None,
-            started_unix_ms: 0,
-            tick_phase_ns: None,
-            period_ns: 0,
-            loop_cpus: Vec::new(),
-        }
+        Entry::example(domain, pid, registry::process_start(pid).unwrap(), out)
     }
 
     #[test]

@@ -85,6 +85,27 @@ impl Entry {
     }
 }
 
+impl Entry {
+    /// A realtime paper run of `domain` by launcher `pid` started at `start`, records in
+    /// `out` (for tests).
+    #[cfg(test)]
+    pub(crate) fn example(domain: &str, pid: u32, start: u64, out: &Path) -> Self {
+        Entry {
+            domain: domain.into(),
+            launcher_pid: pid,
+            launcher_start: start,
+            out: out.into(),
+            scenario: "paper".into(),
+            clock: "realtime".into(),
+            side: None,
+            started_unix_ms: 0,
+            tick_phase_ns: None,
+            period_ns: 0,
+            loop_cpus: Vec::new(),
+        }
+    }
+}
+
 /// A registered run; dropping it removes the entry.
 #[derive(Debug)]
 pub struct Registration {
@@ -162,19 +183,7 @@ mod tests {
     use super::*;
 
     fn entry(domain: &str, pid: u32, start: u64) -> Entry {
-        Entry {
-            domain: domain.into(),
-            launcher_pid: pid,
-            launcher_start: start,
-            out: "/tmp/x".into(),
-            scenario: "paper".into(),
-            clock: "realtime".into(),
-            side: None,
-            started_unix_ms: 0,
-            tick_phase_ns: None,
-            period_ns: 0,
-            loop_cpus: Vec::new(),
-        }
+        Entry::example(domain, pid, start, Path::new("/tmp/x"))
     }
 
     fn me() -> Entry {

@@ -186,19 +186,7 @@ mod tests {
 
     fn stack(status: Option<LiveStatus>) -> Stack {
         Stack {
-            entry: Entry {
-                domain: "d1".into(),
-                launcher_pid: 1,
-                launcher_start: 0,
-                out: "/tmp".into(),
-                scenario: "paper".into(),
-                clock: "realtime".into(),
-                side: None,
-                started_unix_ms: 0,
-                tick_phase_ns: None,
-                period_ns: 0,
-                loop_cpus: Vec::new(),
-            },
+            entry: Entry::example("d1", 1, 0, std::path::Path::new("/tmp")),
             liveness: Liveness::Running,
             status,
             deregistered: false,
