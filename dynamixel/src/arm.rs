@@ -56,10 +56,80 @@ fn fail(what: &str) -> impl Fn(BusError) -> DriverError + '_ {
 /// A servo that reports a hardware error has shut itself down: it takes no further
 /// command until rebooted. Any other bus failure (no reply within the retry budget, a
 /// refusal, the port) stops the run at the safe action.
-fn driver_error(e: &BusError, message: String) -> DriverError {
+pub(crate) fn driver_error(e: &BusError, message: String) -> DriverError {
     match e {
         BusError::Hardware(_) => DriverError::deactivate(message),
         _ => DriverError::stop(message),
+    }
+}
+
+/// Before tick 0 nothing names the driver yet: a set-up error names the servo.
+pub(crate) fn setup_error<'a>(id: u8, port: &'a str, what: &'static str) -> impl Fn(BusError) -> DriverError + 'a {
+    move |err: BusError| driver_error(&err, format!("dynamixel id {id} on {port}: {what}: {err}"))
+}
+
+/// Opens the bus of `p` on `port`.
+pub(crate) fn open_bus(p: &DynamixelParams, port: &str) -> Result<Servo, DriverError> {
+    let mut servo = Servo::open(port, p.baud_rate, p.id, Duration::from_secs_f64(p.reply_timeout_ms / 1e3), p.retries)
+        .map_err(setup_error(p.id, port, "opening the port"))?;
+    // Before set-up the servo may still use the factory Return Delay Time (500 µs).
+    servo.set_return_delay(Duration::from_micros(508));
+    Ok(servo)
+}
+
+/// Sets up servo `p.id` on `servo`'s bus with the torque off: checks the model, refuses a
+/// servo with a hardware error, clears a watchdog error, sets current control, the
+/// Current Limit and the Return Delay Time. Returns the Current Limit, units.
+pub(crate) fn configure(servo: &mut Servo, p: &DynamixelParams, port: &str) -> Result<i16, DriverError> {
+    let id = p.id;
+    servo.id = id;
+    let e = |what| setup_error(id, port, what);
+    let model = servo.ping().map_err(e("ping"))?;
+    if model != p.model {
+        return Err(DriverError::stop(format!(
+            "dynamixel id {id} on {port}: Model Number {model}, but the scenario expects {} (dynamixel.model)",
+            p.model
+        )));
+    }
+    servo.write(Kind::Other, table::TORQUE_ENABLE, &[0]).map_err(e("torque off"))?;
+    let hw = servo.read_u8(table::HARDWARE_ERROR_STATUS).map_err(e("reading Hardware Error Status"))?;
+    if hw != 0 {
+        return Err(DriverError::stop(format!(
+            "dynamixel id {id} on {port}: {}: fix the cause, then reboot the servo (power or the Reboot instruction)",
+            HardwareError(hw)
+        )));
+    }
+    servo.write(Kind::Other, table::BUS_WATCHDOG, &[0]).map_err(e("clearing the Bus Watchdog"))?;
+    servo
+        .write(Kind::Other, table::RETURN_DELAY_TIME, &[(p.return_delay_us / 2) as u8])
+        .map_err(e("setting Return Delay Time"))?;
+    servo.set_return_delay(Duration::from_micros(u64::from(p.return_delay_us)));
+    servo.write(Kind::Other, table::OPERATING_MODE, &[table::MODE_CURRENT]).map_err(e("current control mode"))?;
+    let limit_units = ((p.current_limit_a / table::CURRENT_UNIT_A).floor() as u16).min(table::CURRENT_LIMIT_MAX);
+    servo.write(Kind::Other, table::CURRENT_LIMIT, &limit_units.to_le_bytes()).map_err(e("setting Current Limit"))?;
+    Ok(limit_units as i16)
+}
+
+/// The joint state in the state block `b` (Present Current, Velocity, Position), with
+/// q = 0 at `zero_pulse`.
+pub(crate) fn joint_state(b: &[u8], zero_pulse: i64) -> JointState {
+    let velocity = i32::from_le_bytes([b[2], b[3], b[4], b[5]]);
+    let position = i32::from_le_bytes([b[6], b[7], b[8], b[9]]);
+    JointState {
+        q_rad: (i64::from(position) - zero_pulse) as f64 * table::POSITION_UNIT_RAD,
+        q_dot_rad_s: f64::from(velocity) * table::VELOCITY_UNIT_RAD_S,
+    }
+}
+
+/// Goal Current units for `torque_nm` through `map`, clamped to `limit_units` (and whether
+/// it was).
+pub(crate) fn goal_units(map: &CurrentMap, limit_units: i16, torque_nm: f64) -> (i16, bool) {
+    let units = (map.current_a(torque_nm) / table::CURRENT_UNIT_A).round();
+    let limit = f64::from(limit_units);
+    if units.abs() > limit {
+        ((limit.copysign(units)) as i16, true)
+    } else {
+        (units as i16, false)
     }
 }
 
@@ -70,63 +140,30 @@ impl DynamixelArm {
     /// the Bus Watchdog armed, only at [`Driver::activate`], right before tick 0.
     pub fn open(p: &DynamixelParams, port: &str) -> Result<Self, DriverError> {
         let id = p.id;
-        // Before tick 0 nothing names the driver yet: these errors name the servo.
-        let e = |what: &'static str| {
-            move |err: BusError| driver_error(&err, format!("dynamixel id {id} on {port}: {what}: {err}"))
-        };
-        let mut servo =
-            Servo::open(port, p.baud_rate, id, Duration::from_secs_f64(p.reply_timeout_ms / 1e3), p.retries)
-                .map_err(e("opening the port"))?;
-        // Before set-up the servo may still use the factory Return Delay Time (500 µs).
-        servo.set_return_delay(Duration::from_micros(508));
-        let model = servo.ping().map_err(e("ping"))?;
-        if model != p.model {
-            return Err(DriverError::stop(format!(
-                "dynamixel id {id} on {port}: Model Number {model}, but the scenario expects {} (dynamixel.model)",
-                p.model
-            )));
-        }
-        servo.write(Kind::Other, table::TORQUE_ENABLE, &[0]).map_err(e("torque off"))?;
-        let hw = servo.read_u8(table::HARDWARE_ERROR_STATUS).map_err(e("reading Hardware Error Status"))?;
-        if hw != 0 {
-            return Err(DriverError::stop(format!(
-                "dynamixel id {id} on {port}: {}: fix the cause, then reboot the servo (power or the Reboot instruction)",
-                HardwareError(hw)
-            )));
-        }
-        servo.write(Kind::Other, table::BUS_WATCHDOG, &[0]).map_err(e("clearing the Bus Watchdog"))?;
-        servo
-            .write(Kind::Other, table::RETURN_DELAY_TIME, &[(p.return_delay_us / 2) as u8])
-            .map_err(e("setting Return Delay Time"))?;
-        servo.set_return_delay(Duration::from_micros(u64::from(p.return_delay_us)));
-        servo.write(Kind::Other, table::OPERATING_MODE, &[table::MODE_CURRENT]).map_err(e("current control mode"))?;
-        let limit_units = ((p.current_limit_a / table::CURRENT_UNIT_A).floor() as u16).min(table::CURRENT_LIMIT_MAX);
-        servo
-            .write(Kind::Other, table::CURRENT_LIMIT, &limit_units.to_le_bytes())
-            .map_err(e("setting Current Limit"))?;
+        let mut servo = open_bus(p, port)?;
+        let limit_units = configure(&mut servo, p, port)?;
         let mut arm = Self {
             servo,
             port: port.to_owned(),
             map: CurrentMap::new(p),
-            limit_units: limit_units as i16,
+            limit_units,
             zero_pulse: p.zero_position_pulse,
             torque_on: false,
             watchdog_ms: p.watchdog_ms,
         };
         arm.read_state()?;
-        arm.servo.write(Kind::Other, table::GOAL_CURRENT, &0i16.to_le_bytes()).map_err(e("zero Goal Current"))?;
+        arm.servo.write(Kind::Other, table::GOAL_CURRENT, &0i16.to_le_bytes()).map_err(setup_error(
+            id,
+            port,
+            "zero Goal Current",
+        ))?;
         Ok(arm)
     }
 
     fn read_state(&mut self) -> Result<JointState, DriverError> {
         let (address, len) = table::STATE_BLOCK;
         let b = self.servo.read(Kind::StateRead, address, len).map_err(fail("reading the state"))?;
-        let velocity = i32::from_le_bytes([b[2], b[3], b[4], b[5]]);
-        let position = i32::from_le_bytes([b[6], b[7], b[8], b[9]]);
-        Ok(JointState {
-            q_rad: (i64::from(position) - self.zero_pulse) as f64 * table::POSITION_UNIT_RAD,
-            q_dot_rad_s: f64::from(velocity) * table::VELOCITY_UNIT_RAD_S,
-        })
+        Ok(joint_state(&b, self.zero_pulse))
     }
 
     pub fn stats(&self) -> &BusStats {
@@ -135,13 +172,7 @@ impl DynamixelArm {
 
     /// Goal Current units for `torque_nm`, clamped to the Current Limit (and whether it was).
     pub fn goal_units(&self, torque_nm: f64) -> (i16, bool) {
-        let units = (self.map.current_a(torque_nm) / table::CURRENT_UNIT_A).round();
-        let limit = f64::from(self.limit_units);
-        if units.abs() > limit {
-            ((limit.copysign(units)) as i16, true)
-        } else {
-            (units as i16, false)
-        }
+        goal_units(&self.map, self.limit_units, torque_nm)
     }
 }
 

@@ -251,3 +251,180 @@ impl Servo {
 pub fn has_alert(error: u8) -> bool {
     error & ALERT != 0
 }
+
+/// One servo's part of a Sync Read.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum SyncReply {
+    /// The data asked for.
+    Data(Vec<u8>),
+    /// The data, with the alert bit set: the servo has a hardware error.
+    Alert(Vec<u8>),
+    /// No valid status from it within the retry budget (why, in words).
+    Missing(String),
+}
+
+/// The bus traffic one Sync Read or Sync Write made, for the per-joint statistics.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct SyncTraffic {
+    /// Instruction packets written (the first and the retries).
+    pub packets_written: u64,
+    pub bytes_written: u64,
+    pub retries: u64,
+    /// Attempts that ended with a servo's status missing.
+    pub timeouts: u64,
+    pub crc_errors: u64,
+    /// Per id: status packets read and their bytes.
+    pub read_by_id: Vec<(u8, u64)>,
+}
+
+impl Servo {
+    /// The bus's baud rate, bit/s.
+    pub fn baud(&self) -> u32 {
+        self.baud
+    }
+
+    /// One Sync Read of `len` bytes at `address` from every id in `ids`: one instruction
+    /// packet, then one status packet from each servo, in the order named. The ids whose
+    /// status did not come (a timeout, a corrupted packet) are asked again in one more
+    /// Sync Read, within the retry budget. Each attempt waits the transfer time of the
+    /// instruction and of every status asked, their Return Delay Times, and
+    /// `reply_timeout_ms` once.
+    pub fn sync_read(&mut self, ids: &[u8], address: u16, len: u16) -> (Vec<(u8, SyncReply)>, SyncTraffic) {
+        let mut traffic = SyncTraffic::default();
+        let mut pending: Vec<u8> = ids.to_vec();
+        let mut got: Vec<(u8, SyncReply)> = Vec::with_capacity(ids.len());
+        let mut last = String::from("no attempt");
+        for attempt in 0..=self.retries {
+            if pending.is_empty() {
+                break;
+            }
+            if attempt > 0 {
+                traffic.retries += 1;
+                self.stats.counts.retries += 1;
+            }
+            let mut params = [address.to_le_bytes(), len.to_le_bytes()].concat();
+            params.extend_from_slice(&pending);
+            let each = transfer_time(status_bytes(len as usize), self.baud) + self.return_delay;
+            let wait = transfer_time(instruction_bytes(params.len()), self.baud)
+                + each * pending.len() as u32
+                + self.reply_timeout;
+            let start = Instant::now();
+            if let Err(e) =
+                self.bus.write_instruction(0xFE, instruction::SYNC_READ, params.len(), |b| b.copy_from_slice(&params))
+            {
+                last = format!("writing to the bus: {e}");
+                break;
+            }
+            traffic.packets_written += 1;
+            traffic.bytes_written += instruction_bytes(params.len());
+            self.stats.counts.packets_written += 1;
+            self.stats.counts.bytes_written += instruction_bytes(params.len());
+            if let Some(why) = self.take_statuses(&mut pending, &mut got, len, start + wait, &mut traffic) {
+                last = why;
+            }
+            let _ = self.stats.round_trip_us.record(start.elapsed().as_micros().max(1) as u64);
+        }
+        if pending.is_empty() {
+            self.stats.counts.state_reads += 1;
+        }
+        got.extend(pending.into_iter().map(|id| (id, SyncReply::Missing(last.clone()))));
+        (got, traffic)
+    }
+
+    /// The status packets of one Sync Read attempt, until `deadline`: each from a pending
+    /// id with the data asked goes from `pending` to `got`. Returns why the last one that
+    /// did not was not taken.
+    fn take_statuses(
+        &mut self,
+        pending: &mut Vec<u8>,
+        got: &mut Vec<(u8, SyncReply)>,
+        len: u16,
+        deadline: Instant,
+        traffic: &mut SyncTraffic,
+    ) -> Option<String> {
+        let mut last = None;
+        for _ in 0..pending.len() {
+            match self.bus.read_status_response_deadline(deadline) {
+                Ok(status) => {
+                    let id = status.packet_id();
+                    let (alert, mut data) = (status.alert(), status.parameters().to_vec());
+                    self.stats.counts.packets_read += 1;
+                    self.stats.counts.bytes_read += status_bytes(data.len());
+                    traffic.read_by_id.push((id, status_bytes(data.len())));
+                    let Some(at) = pending.iter().position(|p| *p == id) else { continue };
+                    if data.len() > len as usize {
+                        data = crate::packet::unstuff(&data);
+                    }
+                    if data.len() != len as usize {
+                        last = Some(format!("id {id}: {} bytes where {len} were asked", data.len()));
+                        continue;
+                    }
+                    pending.remove(at);
+                    got.push((id, if alert { SyncReply::Alert(data) } else { SyncReply::Data(data) }));
+                }
+                Err(ReadError::Io(e)) if e.kind() == std::io::ErrorKind::TimedOut => {
+                    traffic.timeouts += 1;
+                    self.stats.counts.timeouts += 1;
+                    return Some("timed out".to_owned());
+                }
+                Err(ReadError::InvalidMessage(InvalidMessage::InvalidChecksum(e))) => {
+                    traffic.crc_errors += 1;
+                    self.stats.counts.packets_read += 1;
+                    self.stats.counts.crc_errors += 1;
+                    last = Some(format!("CRC error ({e})"));
+                }
+                Err(e) => {
+                    // A status error names no request of ours (a Sync Read is not refused
+                    // per servo): counted, and its servo asked again.
+                    self.stats.counts.status_errors += 1;
+                    last = Some(e.to_string());
+                }
+            }
+        }
+        last
+    }
+
+    /// One Sync Write of each `(id, data)` at `address` (every `data` as long as the
+    /// first): one instruction packet, no status.
+    pub fn sync_write(&mut self, address: u16, items: &[(u8, Vec<u8>)]) -> Result<SyncTraffic, BusError> {
+        let len = items.first().map_or(0, |(_, d)| d.len());
+        let mut params = [address.to_le_bytes(), (len as u16).to_le_bytes()].concat();
+        for (id, data) in items {
+            params.push(*id);
+            params.extend_from_slice(data);
+        }
+        self.bus
+            .write_instruction(0xFE, instruction::SYNC_WRITE, params.len(), |b| b.copy_from_slice(&params))
+            .map_err(|e| BusError::Io(format!("writing to the bus: {e}")))?;
+        let bytes = instruction_bytes(params.len());
+        self.stats.counts.packets_written += 1;
+        self.stats.counts.bytes_written += bytes;
+        self.stats.counts.goal_writes += 1;
+        Ok(SyncTraffic { packets_written: 1, bytes_written: bytes, ..SyncTraffic::default() })
+    }
+
+    /// The Hardware Error Status of servo `id` (after its status carried the alert bit).
+    pub fn hardware_error_of(&mut self, id: u8) -> HardwareError {
+        let keep = self.id;
+        self.id = id;
+        let h = self.hardware_error();
+        self.id = keep;
+        h
+    }
+}
+
+/// Bytes on the wire of one Sync Read of `len` bytes from `n` servos: the instruction
+/// (address, length, n ids) and n status packets, before stuffing.
+pub fn sync_read_bytes(n: usize, len: usize) -> u64 {
+    instruction_bytes(4 + n) + n as u64 * status_bytes(len)
+}
+
+/// Bytes on the wire of one Sync Write of `len` bytes to `n` servos.
+pub fn sync_write_bytes(n: usize, len: usize) -> u64 {
+    instruction_bytes(4 + n * (1 + len))
+}
+
+/// How long `bytes` take on the wire at `baud` (8N1: 10 bits a byte), µs.
+pub fn wire_us(bytes: u64, baud: u32) -> f64 {
+    bytes as f64 * 10.0 * 1e6 / f64::from(baud.max(1))
+}

@@ -14,7 +14,12 @@
 //!   Current refuses writes with a Data Range Error until 0 is written to it;
 //! - an overload (injected) sets Hardware Error Status bit 5 and clears Torque Enable;
 //!   only a Reboot clears it;
-//! - Return Delay Time, and optionally the byte time at the baud rate, before a reply.
+//! - Return Delay Time, and optionally the byte time at the baud rate, before a reply;
+//! - Sync Read (each servo named answers, in the order named) and Sync Write (each servo
+//!   named takes its own slice, no status).
+//!
+//! [`Chain`] puts several servos on one stream, as a daisy chain behind one adapter: each
+//! id with its own arm and faults, the replies to one Sync Read one after another.
 
 use std::time::{Duration, Instant};
 
@@ -38,8 +43,6 @@ pub struct Faults {
     pub delay: Duration,
     /// An overload shutdown at this state read (the n-th read of Present Current…).
     pub overload_at_read: Option<u64>,
-    /// From this state read on, no reply at all (a cable pulled).
-    pub silent_from_read: Option<u64>,
 }
 
 /// What the emulator counts (printed when it stops).
@@ -50,6 +53,9 @@ pub struct EmulatorCounts {
     pub replies: u64,
     pub state_reads: u64,
     pub goal_writes: u64,
+    /// Sync Reads that named this servo, and Sync Writes that carried its Goal Current.
+    pub sync_reads: u64,
+    pub sync_goal_writes: u64,
     pub injected_crc: u64,
     pub injected_drops: u64,
     pub injected_delays: u64,
@@ -209,11 +215,6 @@ impl EmulatedServo {
             Parsed::Packet(p) if p.id == self.id || p.id == 0xFE => {
                 self.counts.packets += 1;
                 self.advance_to(now);
-                if self.faults.silent_from_read.is_some_and(|n| self.counts.state_reads >= n) {
-                    // The cable is cut: nothing arrives, nothing goes back.
-                    self.counts.injected_drops += 1;
-                    return None;
-                }
                 if self.torque_enabled() {
                     let silence = now.saturating_duration_since(self.last_packet).as_micros() as u64;
                     self.counts.torque_on_silence_max_us = self.counts.torque_on_silence_max_us.max(silence);
@@ -241,11 +242,7 @@ impl EmulatedServo {
                     return (Some(StatusError::AccessError), Vec::new());
                 }
                 if (a, n) == table::STATE_BLOCK {
-                    self.counts.state_reads += 1;
-                    if self.faults.overload_at_read == Some(self.counts.state_reads) {
-                        self.ram[table::HARDWARE_ERROR_STATUS as usize] = HardwareError::OVERLOAD;
-                        self.ram[table::TORQUE_ENABLE as usize] = 0;
-                    }
+                    self.state_read();
                 }
                 (None, self.ram[a as usize..][..n as usize].to_vec())
             }
@@ -262,7 +259,27 @@ impl EmulatedServo {
                 if !p.params[4..].contains(&self.id) || a as usize + n as usize > self.ram.len() {
                     return (Some(StatusError::AccessError), Vec::new());
                 }
+                self.counts.sync_reads += 1;
+                if (a, n) == table::STATE_BLOCK {
+                    self.state_read();
+                }
                 (None, self.ram[a as usize..][..n as usize].to_vec())
+            }
+            instruction::SYNC_WRITE => {
+                // Address, length, then (id, `length` bytes) per servo; this servo takes
+                // its own slice, if it is named. No status either way.
+                let (Some(a), Some(n)) = (le16(&p.params, 0), le16(&p.params, 2)) else {
+                    return (Some(StatusError::DataLengthError), Vec::new());
+                };
+                let n = n as usize;
+                let mine =
+                    p.params.get(4..).unwrap_or_default().chunks(n + 1).find(|c| c.len() == n + 1 && c[0] == self.id);
+                if let Some(chunk) = mine.map(|c| c[1..].to_vec()) {
+                    if self.write(a, &chunk).is_ok() && a == table::GOAL_CURRENT {
+                        self.counts.sync_goal_writes += 1;
+                    }
+                }
+                (None, Vec::new())
             }
             instruction::REBOOT => {
                 // RAM back to its defaults; the hardware error is gone.
@@ -272,6 +289,15 @@ impl EmulatedServo {
                 (None, Vec::new())
             }
             _ => (Some(StatusError::InstructionError), Vec::new()),
+        }
+    }
+
+    /// A read of the state block: the n-th, for the injected overload.
+    fn state_read(&mut self) {
+        self.counts.state_reads += 1;
+        if self.faults.overload_at_read == Some(self.counts.state_reads) {
+            self.ram[table::HARDWARE_ERROR_STATUS as usize] = HardwareError::OVERLOAD;
+            self.ram[table::TORQUE_ENABLE as usize] = 0;
         }
     }
 
@@ -322,6 +348,63 @@ impl EmulatedServo {
         }
         self.counts.replies += 1;
         Reply { bytes, after }
+    }
+}
+
+/// Several servos on one stream: a daisy chain behind one adapter (one servo is a chain
+/// of one).
+pub struct Chain {
+    pub servos: Vec<EmulatedServo>,
+    /// A pulled cable: after this many reads of the state block (a Read or a Sync Read,
+    /// each one), no packet reaches any servo and none answers.
+    pub silent_after_reads: Option<u64>,
+    state_reads: u64,
+}
+
+impl Chain {
+    /// The servos, each with its own id.
+    pub fn new(servos: Vec<EmulatedServo>) -> Self {
+        Self { servos, silent_after_reads: None, state_reads: 0 }
+    }
+
+    /// Every servo handles what arrived; the replies in the order they go out, each with
+    /// the delay after the one before it (a Sync Read's replies follow each other in the
+    /// order the ids were named, each after its servo's Return Delay Time and byte time).
+    pub fn on_parsed(&mut self, parsed: Parsed, now: Instant) -> Vec<Reply> {
+        if let Parsed::Packet(p) = &parsed {
+            let block = [table::STATE_BLOCK.0.to_le_bytes(), table::STATE_BLOCK.1.to_le_bytes()].concat();
+            let reads_state = matches!(p.instruction, instruction::READ | instruction::SYNC_READ)
+                && p.params.get(..4) == Some(block.as_slice());
+            self.state_reads += u64::from(reads_state);
+        }
+        if self.silent_after_reads.is_some_and(|n| self.state_reads > n) {
+            // The cable is out: nothing arrives, nothing goes back.
+            for s in &mut self.servos {
+                s.counts.injected_drops += 1;
+            }
+            return Vec::new();
+        }
+        let order: Vec<u8> = match &parsed {
+            Parsed::Packet(p) if p.instruction == instruction::SYNC_READ => {
+                p.params.get(4..).unwrap_or_default().to_vec()
+            }
+            _ => Vec::new(),
+        };
+        let mut replies: Vec<(u8, Reply)> =
+            self.servos.iter_mut().filter_map(|s| s.on_parsed(parsed.clone(), now).map(|r| (s.id(), r))).collect();
+        replies.sort_by_key(|(id, _)| order.iter().position(|o| o == id).unwrap_or(usize::MAX));
+        replies.into_iter().map(|(_, r)| r).collect()
+    }
+
+    pub fn advance_to(&mut self, now: Instant) {
+        for s in &mut self.servos {
+            s.advance_to(now);
+        }
+    }
+
+    /// Whether any servo's motor is driving.
+    pub fn driving(&self) -> bool {
+        self.servos.iter().any(EmulatedServo::driving)
     }
 }
 
@@ -418,6 +501,87 @@ mod tests {
         let params = [126u16.to_le_bytes().as_slice(), &10u16.to_le_bytes(), &[3, 5]].concat();
         parser.push(&instruction_packet(0xFE, instruction::SYNC_READ, &params));
         assert!(s.on_parsed(parser.next_packet().unwrap(), t).is_none(), "not asked: silent");
+    }
+
+    fn chain_of(ids: &[u8]) -> Chain {
+        let servos = ids
+            .iter()
+            .map(|&id| {
+                let d = DynamixelParams { id, ..DynamixelParams::default() };
+                EmulatedServo::new(&Scenario::paper(), &d, Faults::default())
+            })
+            .collect();
+        Chain::new(servos)
+    }
+
+    fn parsed(id: u8, instr: u8, params: &[u8]) -> Parsed {
+        let mut parser = Parser::default();
+        parser.push(&instruction_packet(id, instr, params));
+        parser.next_packet().expect("a whole packet")
+    }
+
+    fn status_id(r: &Reply) -> u8 {
+        let mut back = Parser::default();
+        back.push(&r.bytes);
+        match back.next_packet() {
+            Some(Parsed::Packet(p)) => p.id,
+            other => panic!("bad reply {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_chain_answers_a_sync_read_in_the_order_named_and_takes_each_slice_of_a_sync_write() {
+        let mut c = chain_of(&[1, 2, 3]);
+        let t = Instant::now();
+        let (a, n) = table::STATE_BLOCK;
+        let read = [a.to_le_bytes().as_slice(), &n.to_le_bytes(), &[3, 1]].concat();
+        let replies = c.on_parsed(parsed(0xFE, instruction::SYNC_READ, &read), t);
+        assert_eq!(replies.iter().map(status_id).collect::<Vec<_>>(), [3, 1], "named order; id 2 not asked");
+        let counts: Vec<(u64, u64)> = c.servos.iter().map(|s| (s.counts.sync_reads, s.counts.state_reads)).collect();
+        assert_eq!(counts, [(1, 1), (0, 0), (1, 1)]);
+
+        for s in &mut c.servos {
+            let id = s.id();
+            assert!(s.on_parsed(parsed(id, instruction::WRITE, &write(64, &[1])), t).is_some());
+        }
+        let items = [&[1u8][..], &100i16.to_le_bytes(), &[3], &(-50i16).to_le_bytes()].concat();
+        let sync = [table::GOAL_CURRENT.to_le_bytes().as_slice(), &2u16.to_le_bytes(), &items].concat();
+        assert!(c.on_parsed(parsed(0xFE, instruction::SYNC_WRITE, &sync), t).is_empty(), "no status to a Sync Write");
+        let goals: Vec<i16> = c.servos.iter().map(|s| s.i16_at(table::GOAL_CURRENT)).collect();
+        assert_eq!(goals, [100, 0, -50], "each servo its own slice, id 2 untouched");
+        let writes: Vec<u64> = c.servos.iter().map(|s| s.counts.sync_goal_writes).collect();
+        assert_eq!(writes, [1, 0, 1]);
+    }
+
+    #[test]
+    fn a_chain_holds_each_reply_its_byte_time_and_an_overload_stops_one_servo() {
+        let mut c = chain_of(&[1, 2]);
+        c.servos[1] = EmulatedServo::new(
+            &Scenario::paper(),
+            &DynamixelParams { id: 2, ..DynamixelParams::default() },
+            Faults { overload_at_read: Some(2), ..Faults::default() },
+        );
+        for s in &mut c.servos {
+            s.byte_time_baud = Some(1_000_000);
+            s.ram[table::RETURN_DELAY_TIME as usize] = 0;
+        }
+        let t = Instant::now();
+        let (a, n) = table::STATE_BLOCK;
+        let read = [a.to_le_bytes().as_slice(), &n.to_le_bytes(), &[1, 2]].concat();
+        let first = c.on_parsed(parsed(0xFE, instruction::SYNC_READ, &read), t);
+        // A 10-byte block's status is 21 bytes: 210 µs at 1 Mbaud, 10 bits a byte.
+        assert!(
+            first.iter().all(|r| r.after == Duration::from_micros(210)),
+            "{:?}",
+            first.iter().map(|r| r.after).collect::<Vec<_>>()
+        );
+        let second = c.on_parsed(parsed(0xFE, instruction::SYNC_READ, &read), t);
+        let errors: Vec<u8> = second.iter().map(|r| r.bytes[8]).collect();
+        assert_eq!(errors, [0, ALERT], "only id 2 raises the alert");
+        assert!(
+            c.servos[0].u8_at(table::HARDWARE_ERROR_STATUS) == 0
+                && c.servos[1].u8_at(table::HARDWARE_ERROR_STATUS) != 0
+        );
     }
 
     #[test]

@@ -3,6 +3,7 @@
 //! the hardware.
 
 pub mod arm;
+pub mod bus;
 pub mod client;
 pub mod emulator;
 pub mod packet;

@@ -63,6 +63,7 @@ pub mod instruction {
     pub const REBOOT: u8 = 0x08;
     pub const STATUS: u8 = 0x55;
     pub const SYNC_READ: u8 = 0x82;
+    pub const SYNC_WRITE: u8 = 0x83;
 }
 
 /// The error number of a status packet (its low 7 bits).

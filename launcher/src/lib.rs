@@ -2,6 +2,7 @@
 //! (the supervisor's policy is a pure value, [`supervise::Supervisor`]); the other
 //! subcommands are the stack's tools, each the same code as its own binary.
 
+pub mod chain;
 pub mod cli;
 pub mod domain;
 pub mod idle;

@@ -11,7 +11,9 @@ use crate::placement::{fifo_permitted, online_cpus, Cpus, Placement};
 
 /// Runs plant, controller, gate and monitor as four processes over iceoryx2 shared
 /// memory in a fresh domain, supervises them, and prints the monitor's report. Default:
-/// the paper's Tc = 3 s scenario, realtime clock, 20 s.
+/// the paper's Tc = 3 s scenario, realtime clock, 20 s. A chain scenario (`[[joints]]`,
+/// several servos on one bus) runs one stack per joint and one bus host, each joint's
+/// records in OUT/joint-ID (docs/bus.md).
 ///
 /// Exit status: 0 when every process finished its run (after a restart too), 130 when
 /// interrupted (Ctrl-C), 1 when a process failed, died, left the run without its
@@ -114,6 +116,10 @@ pub struct RunArgs {
     /// tick one period after start-up, any phase; or NS, below the period
     #[arg(long, default_value = "auto", value_name = "NS")]
     pub tick_phase: String,
+    /// (set by `arm run` for each joint of a chain) This stack's plant is a thread of the
+    /// chain's bus host: start no plant
+    #[arg(long, hide = true)]
+    pub bus_joint: bool,
 }
 
 /// `--tick-phase`, checked.
@@ -242,7 +248,7 @@ impl RunArgs {
             },
         };
         let plant_here = matches!(self.side.as_deref(), None | Some("plant" | "publish"));
-        if self.clock != Clock::Realtime || self.plant_cmd.is_some() || !plant_here {
+        if self.clock != Clock::Realtime || self.plant_cmd.is_some() || !plant_here || self.bus_joint {
             if let TickPhase::Fixed(_) = phase {
                 return refuse("--tick-phase NS is for the built-in plant of a realtime run on this host");
             }
@@ -358,7 +364,7 @@ impl RunArgs {
 }
 
 /// A fresh domain name: the launcher's pid and the clock's last digits.
-fn fresh_domain() -> String {
+pub fn fresh_domain() -> String {
     let ns = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
     format!("arm{}_{:06}", std::process::id(), ns % 1_000_000)
 }

@@ -210,8 +210,19 @@ impl Children {
     }
 }
 
-/// Runs a stack; returns the launcher's exit status.
+/// Runs a stack, or a chain of stacks with their bus host; returns the launcher's exit
+/// status.
 pub fn run(args: RunArgs) -> i32 {
+    if !args.bus_joint {
+        match crate::chain::of(&args) {
+            Ok(Some(chain)) => return crate::chain::run(args, chain),
+            Ok(None) => {}
+            Err(why) => {
+                eprintln!("arm run: {why}");
+                return 2;
+            }
+        }
+    }
     let plan = match args.plan() {
         Ok(p) => p,
         Err(Refused(why)) => {
@@ -390,7 +401,10 @@ fn write_manifest(plan: &Plan, bin: &Path) {
     let side = plan.args.side.as_deref();
     let mut binaries: Vec<(&str, PathBuf)> = Vec::new();
     binaries.push(("arm", std::env::current_exe().unwrap_or_default()));
-    for p in [NODE_PLANT, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR].into_iter().filter(|p| here(side, p)) {
+    for p in [NODE_PLANT, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR]
+        .into_iter()
+        .filter(|p| here(side, p) && !(*p == NODE_PLANT && plan.args.bus_joint))
+    {
         let path = match (p, &plan.args.plant_cmd) {
             // A driver command: its program, found on PATH as the shell would.
             (NODE_PLANT, Some(line)) => program_path(line.split_whitespace().next().unwrap_or_default()),
@@ -457,6 +471,10 @@ fn start_all(children: &mut Children, side: Option<&str>) -> Result<(), (&'stati
         children.start_bridge().map_err(|e| (NODE_BRIDGE, e))?;
     }
     for p in [NODE_MONITOR, NODE_GATE, NODE_CONTROLLER, NODE_PLANT] {
+        // A chain's joint: its plant is a thread of the bus host the chain starts.
+        if p == NODE_PLANT && children.plan.args.bus_joint {
+            continue;
+        }
         if here(side, p) {
             children.start(p, &[]).map_err(|e| (p, e))?;
         }
@@ -551,8 +569,12 @@ fn stop_all(children: &mut Children, signals: &Signals) {
 }
 
 fn finish(plan: &Plan, sup: &Supervisor, side: Option<&str>) -> anyhow::Result<i32> {
-    if let Err(why) = domain::clean_up(&plan.domain) {
-        eprintln!("arm run: {why}");
+    // A chain's joint: the bus host may still be in the domain; the chain's launcher
+    // cleans it up once the bus host has ended.
+    if !plan.args.bus_joint {
+        if let Err(why) = domain::clean_up(&plan.domain) {
+            eprintln!("arm run: {why}");
+        }
     }
     let out = plan.out.display();
     // A monitor that died wrote no summary: finish its records from what is on disk

@@ -103,9 +103,16 @@ pub fn run<D: Driver + 'static>(
     args: &PlantArgs,
     make: impl FnOnce(&Scenario, &PlantArgs) -> Result<D, DriverError>,
 ) -> Result<LoopEnd, PlantError> {
-    let options = args.options()?;
     let scenario = args.stack.scenario()?;
-    let restart = scenario.safety().restart_wait_s > 0.0 && args.stack.clock == protocol::Clock::Realtime;
+    check(args, &scenario)?;
+    let driver = make(&scenario, args)?;
+    run_joint(args, &scenario, &args.stack.domain, driver, "plant")
+}
+
+/// Checks `args` against `scenario` before anything opens: the spin and the phase fit
+/// within the period.
+pub fn check(args: &PlantArgs, scenario: &Scenario) -> Result<HostOptions, PlantError> {
+    let options = args.options()?;
     let spin_ns = args.spin_us * 1000;
     if spin_ns >= (scenario.h_s() * 1e9) as u64 && args.stack.clock == protocol::Clock::Realtime {
         return Err(PlantError::SpinTooLong { spin_us: args.spin_us, period_us: scenario.h_s() * 1e6 });
@@ -114,13 +121,26 @@ pub fn run<D: Driver + 'static>(
     if let Some(phase_ns) = args.tick_phase_ns.filter(|p| *p >= period_ns) {
         return Err(PlantError::PhaseTooLong { phase_ns, period_ns });
     }
-    let mut link = StackLink::open(&args.stack.domain, args.stack.clock, restart)?.spinning(spin_ns);
-    let driver = make(&scenario, args)?;
+    Ok(options)
+}
+
+/// One joint's plant on `domain`: joins the stack there, runs the host with `driver`, and
+/// says how it went, as `who`. A bus host runs one per joint, each in its own thread.
+pub fn run_joint<D: Driver + 'static>(
+    args: &PlantArgs,
+    scenario: &Scenario,
+    domain: &str,
+    driver: D,
+    who: &str,
+) -> Result<LoopEnd, PlantError> {
+    let options = check(args, scenario)?;
+    let restart = scenario.safety().restart_wait_s > 0.0 && args.stack.clock == protocol::Clock::Realtime;
+    let mut link = StackLink::open(domain, args.stack.clock, restart)?.spinning(args.spin_us * 1000);
     let started = std::time::Instant::now();
-    let (result, _) = host::run(&scenario, driver, &mut link, options);
+    let (result, _) = host::run(scenario, driver, &mut link, options);
     let r = result?;
     eprintln!(
-        "plant: {} ticks published in {:.1} ms, {} actuations received ({} non-finite refused, {} clamped), {} missed deadlines{}",
+        "{who}: {} ticks published in {:.1} ms, {} actuations received ({} non-finite refused, {} clamped), {} missed deadlines{}",
         r.ticks_published,
         started.elapsed().as_secs_f64() * 1e3,
         r.actuations_received,

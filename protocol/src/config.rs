@@ -327,16 +327,7 @@ impl RawScenario {
     /// Reads a TOML scenario file (unknown keys are an error: a typo must not silently
     /// fall back to a default).
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
-        use std::io::Read;
-        let read = |cause| ConfigError::Read { path: path.to_owned(), cause };
-        let file = std::fs::File::open(path).map_err(read)?;
-        // Read one byte past the limit, so a file that grows while it is read is caught too.
-        let mut text = String::new();
-        file.take(MAX_SCENARIO_BYTES + 1).read_to_string(&mut text).map_err(read)?;
-        if text.len() as u64 > MAX_SCENARIO_BYTES {
-            let bytes = std::fs::metadata(path).map_or(text.len() as u64, |m| m.len());
-            return Err(ConfigError::TooLarge { path: path.to_owned(), bytes });
-        }
+        let text = read_text(path)?;
         Self::from_toml(&text).map_err(|message| ConfigError::Parse { path: path.to_owned(), message })
     }
 
@@ -344,6 +335,17 @@ impl RawScenario {
     /// refused: it would run the defaults without saying so.
     pub fn from_toml(text: &str) -> Result<Self, String> {
         let table: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+        if table.contains_key(crate::chain::JOINTS) {
+            return Err("the file lists [[joints]]: it is a chain of several joints, each the plant of its own \
+                        stack; `arm run --config` launches it (docs/bus.md), and a single process reads one \
+                        joint's scenario"
+                .into());
+        }
+        Self::from_table(table)
+    }
+
+    /// A parsed TOML table as a scenario; the error is the parser's message.
+    pub fn from_table(table: toml::Table) -> Result<Self, String> {
         if table.is_empty() {
             return Err("the file sets no key at all, so every value would silently be a default; \
                         write the values out (config/paper-tc3.toml spells every one) or at least a `name`"
@@ -638,6 +640,21 @@ pub fn require(ok: bool, key: &'static str, value: f64, rule: &str) -> Result<()
     } else {
         Err(ConfigError::Invalid { key, value: value.to_string(), rule: rule.to_owned() })
     }
+}
+
+/// The text of a scenario file, at most [`MAX_SCENARIO_BYTES`].
+pub fn read_text(path: &Path) -> Result<String, ConfigError> {
+    use std::io::Read;
+    let read = |cause| ConfigError::Read { path: path.to_owned(), cause };
+    let file = std::fs::File::open(path).map_err(read)?;
+    // Read one byte past the limit, so a file that grows while it is read is caught too.
+    let mut text = String::new();
+    file.take(MAX_SCENARIO_BYTES + 1).read_to_string(&mut text).map_err(read)?;
+    if text.len() as u64 > MAX_SCENARIO_BYTES {
+        let bytes = std::fs::metadata(path).map_or(text.len() as u64, |m| m.len());
+        return Err(ConfigError::TooLarge { path: path.to_owned(), bytes });
+    }
+    Ok(text)
 }
 
 /// A validated scenario: every rule of SPEC §3 holds. Built only by [`RawScenario::validate`].

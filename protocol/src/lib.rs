@@ -5,6 +5,7 @@
 //!
 //! No maths lives here.
 
+pub mod chain;
 pub mod config;
 pub mod messages;
 pub mod services;

@@ -379,20 +379,36 @@ pub fn process_exists(pid: i32) -> bool {
     Process::of(pid).alive()
 }
 
-/// What the watch reads of `/proc/<pid>/stat`.
-struct ProcStat {
-    state: char,
-    start: u64,
+/// What `/proc/<pid>/stat` says of a process (proc(5)): the one reader of that file in
+/// the workspace (the peer watch, `arm top`'s registry, the benches' CPU figures).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ProcStat {
+    /// Its state (field 3): R, S, D, T (stopped), t (traced), Z (zombie), X (dead), …
+    pub state: char,
+    /// CPU time in user and kernel mode (fields 14 and 15), clock ticks.
+    pub cpu_ticks: u64,
+    /// When it started after boot (field 22), clock ticks: with the pid, a process no
+    /// later one given the same pid can be mistaken for.
+    pub start: u64,
 }
 
-fn proc_stat(pid: i32) -> Option<ProcStat> {
+impl ProcStat {
+    /// The CPU time, s.
+    pub fn cpu_s(&self) -> f64 {
+        // SAFETY: sysconf(3) reads a constant.
+        self.cpu_ticks as f64 / unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64
+    }
+}
+
+/// `/proc/<pid>/stat` of process `pid`, if it can be read.
+pub fn proc_stat(pid: i32) -> Option<ProcStat> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // The fields follow the command name, which is in parentheses and may hold spaces:
-    // the state (field 3) first, the start time (field 22) 19 after it.
-    let mut fields = stat[stat.rfind(')')? + 1..].split_whitespace();
-    let state = fields.next()?.chars().next()?;
-    let start = fields.nth(18)?.parse().ok()?;
-    Some(ProcStat { state, start })
+    // the state (field 3) first, utime and stime 11 and 12 after it, the start time
+    // (field 22) 19 after it.
+    let fields: Vec<&str> = stat[stat.rfind(')')? + 1..].split_whitespace().collect();
+    let number = |i: usize| fields.get(i)?.parse::<u64>().ok();
+    Some(ProcStat { state: fields.first()?.chars().next()?, cpu_ticks: number(11)? + number(12)?, start: number(19)? })
 }
 
 impl Watch {

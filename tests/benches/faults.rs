@@ -102,8 +102,7 @@ fn signal(pid: i32, sig: i32) {
 
 /// The `/proc` state letter of `pid` (`R`, `S`, `T`, `Z`, …), if it exists.
 fn state_of(pid: i32) -> Option<char> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    stat[stat.rfind(')')? + 1..].split_whitespace().next()?.chars().next()
+    runtime::peers::proc_stat(pid).map(|s| s.state)
 }
 
 /// Waits (bounded) until `pid`'s state is one of `states`; whether it came to be.

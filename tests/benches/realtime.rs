@@ -52,36 +52,8 @@ fn cyclictest_with(extra: &[&str]) -> Option<(f64, f64, f64, u64)> {
     if !out.status.success() {
         return None;
     }
-    // Histogram lines: "<µs> <count>"; then "# Histogram Overflows: n" and "# Max Latencies: m".
-    let text = String::from_utf8_lossy(&out.stdout);
-    let mut bins: Vec<(u64, u64)> = Vec::new();
-    let (mut overflow, mut max) = (0u64, 0f64);
-    for line in text.lines() {
-        if let Some(rest) = line.strip_prefix("# Histogram Overflows:") {
-            overflow = rest.split_whitespace().next().and_then(|v| v.parse().ok()).unwrap_or(0);
-        } else if let Some(rest) = line.strip_prefix("# Max Latencies:") {
-            max = rest.split_whitespace().next().and_then(|v| v.parse().ok()).unwrap_or(0.0);
-        } else if !line.starts_with('#') {
-            let mut f = line.split_whitespace();
-            if let (Some(a), Some(b)) = (f.next().and_then(|v| v.parse().ok()), f.next().and_then(|v| v.parse().ok())) {
-                bins.push((a, b));
-            }
-        }
-    }
-    let total: u64 = bins.iter().map(|b| b.1).sum::<u64>() + overflow;
-    let at = |q: f64| {
-        let want = (total as f64 * q).ceil() as u64;
-        let mut seen = 0;
-        for &(us, n) in &bins {
-            seen += n;
-            if seen >= want {
-                return us as f64;
-            }
-        }
-        max
-    };
-    let over_half_period: u64 = bins.iter().filter(|b| b.0 > 500).map(|b| b.1).sum::<u64>() + overflow;
-    Some((at(0.5), at(0.99), max, over_half_period))
+    let c = tests::Cyclictest::parse(&String::from_utf8_lossy(&out.stdout));
+    Some((c.quantile_us(0.5)?, c.quantile_us(0.99)?, c.max_us, c.later_than(500)))
 }
 
 fn spawn(cmd: &mut Command) -> Option<Child> {
@@ -328,23 +300,8 @@ fn cyclictest_beside(cpus: &str, loops: u64) -> Option<Child> {
 
 fn cyclictest_figures(child: Child) -> Option<(f64, u64)> {
     let out = child.wait_with_output().ok()?;
-    let text = String::from_utf8_lossy(&out.stdout);
-    // Histogram lines: "<µs> <count per thread>…".
-    let mut bins: Vec<(u64, u64)> = Vec::new();
-    for line in text.lines().filter(|l| !l.starts_with('#')) {
-        let mut f = line.split_whitespace().map(|v| v.parse::<u64>().ok());
-        if let Some(Some(us)) = f.next() {
-            bins.push((us, f.flatten().sum()));
-        }
-    }
-    let total: u64 = bins.iter().map(|b| b.1).sum();
-    let want = (total as f64 * 0.99).ceil() as u64;
-    let mut seen = 0;
-    let p99 = bins.iter().find(|b| {
-        seen += b.1;
-        seen >= want
-    })?;
-    Some((p99.0 as f64, bins.iter().filter(|b| b.0 > 500).map(|b| b.1).sum()))
+    let c = tests::Cyclictest::parse(&String::from_utf8_lossy(&out.stdout));
+    Some((c.quantile_us(0.99)?, c.later_than(500)))
 }
 
 /// N stacks at once in their own domains, 5 s realtime each, staggered (the launch

@@ -60,12 +60,7 @@ fn viewer_cpu(stderr: &str) -> Option<f64> {
 
 /// CPU seconds (user + system) of process `pid` so far.
 fn proc_cpu_s(pid: u32) -> Option<f64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    let rest = &stat[stat.rfind(')')? + 1..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
-    // SAFETY: sysconf(3) reads a constant.
-    Some(ticks / unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64)
+    runtime::peers::proc_stat(i32::try_from(pid).ok()?).map(|s| s.cpu_s())
 }
 
 /// `arm top` in a tmux server of its own; killed on drop.
@@ -152,23 +147,7 @@ fn cyclictest_p99() -> Option<f64> {
         .args(["-m", "-p", "50", "-i", "1000", "-a", "1", "-l", "10000", "-q", "-h", "2000"])
         .output()
         .ok()?;
-    let text = String::from_utf8_lossy(&out.stdout);
-    let mut bins: Vec<(f64, u64)> = Vec::new();
-    for line in text.lines().filter(|l| !l.starts_with('#')) {
-        let mut f = line.split_whitespace();
-        if let (Some(a), Some(b)) = (f.next().and_then(|v| v.parse().ok()), f.next().and_then(|v| v.parse().ok())) {
-            bins.push((a, b));
-        }
-    }
-    let total: u64 = bins.iter().map(|b| b.1).sum();
-    let want = (total as f64 * 0.99).ceil() as u64;
-    let mut seen = 0;
-    bins.iter()
-        .find(|b| {
-            seen += b.1;
-            seen >= want
-        })
-        .map(|b| b.0)
+    tests::Cyclictest::parse(&String::from_utf8_lossy(&out.stdout)).quantile_us(0.99)
 }
 
 fn main() {

@@ -22,3 +22,5 @@ mod replays;
 mod live_view;
 // `arm top` under tmux: a running stack's figures read off the screen
 mod arm_top;
+// several joints on one bus: a chain of stacks and its bus host
+mod bus;

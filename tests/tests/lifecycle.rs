@@ -262,20 +262,16 @@ fn a_zombie_controller_is_dead_to_the_plant() {
     running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
     let controller = tests::pid_of(&stack.domain, "controller").expect("the controller runs");
     running.signal(libc::SIGKILL);
-    let state = |pid: i32| {
-        std::fs::read_to_string(format!("/proc/{pid}/stat"))
-            .ok()
-            .and_then(|s| s[s.rfind(')')? + 1..].split_whitespace().next().map(str::to_owned))
-    };
+    let state = |pid: i32| runtime::peers::proc_stat(pid).map(|s| s.state);
     let launcher = running.pid() as i32;
     let until = Instant::now() + Duration::from_secs(10);
-    while state(launcher).as_deref() != Some("Z") && Instant::now() < until {
+    while state(launcher) != Some('Z') && Instant::now() < until {
         std::thread::sleep(Duration::from_millis(1));
     }
     // SAFETY: kill(2) on a process this test's stack started.
     unsafe { libc::kill(controller, libc::SIGKILL) };
     let fault = running.wait_for_stderr("plant: FAULT", Duration::from_secs(10)).unwrap();
-    assert_eq!(state(controller).as_deref(), Some("Z"), "the controller is still an unreaped zombie");
+    assert_eq!(state(controller), Some('Z'), "the controller is still an unreaped zombie");
     let out = running.wait(Duration::from_secs(60)).unwrap();
     // The orphans this process took: reaped now.
     // SAFETY: waitpid(2) on any child of this test, without blocking.

@@ -65,14 +65,8 @@ fn entry_path(dir: &Path, domain: &str) -> PathBuf {
 /// The start time of process `pid` (clock ticks since boot), if it lives: a zombie (dead,
 /// not yet reaped by its parent) does not.
 pub fn process_start(pid: u32) -> Option<u64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // The command name (field 2) is in parentheses and may hold blanks: count after it.
-    let rest = &stat[stat.rfind(')')? + 1..];
-    let mut fields = rest.split_whitespace();
-    if fields.next()? == "Z" {
-        return None;
-    }
-    fields.nth(18)?.parse().ok()
+    let stat = runtime::peers::proc_stat(i32::try_from(pid).ok()?)?;
+    (!matches!(stat.state, 'Z' | 'X')).then_some(stat.start)
 }
 
 impl Entry {

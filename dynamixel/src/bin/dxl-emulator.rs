@@ -1,6 +1,6 @@
-//! `dxl-emulator`: an emulated Dynamixel servo on a pseudo-terminal. Prints the port to
-//! open, or with `--run` starts the driver with `--port <it>` and serves it until the
-//! driver exits, then exits with the driver's status.
+//! `dxl-emulator`: an emulated Dynamixel servo, or a chain of them, on a pseudo-terminal.
+//! Prints the port to open, or with `--run` starts the driver with `--port <it>` and
+//! serves it until the driver exits, then exits with the driver's status.
 
 use std::io::Write;
 use std::os::fd::AsRawFd;
@@ -11,12 +11,13 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use clap::Parser;
-use dynamixel::emulator::{EmulatedServo, Faults};
+use dynamixel::emulator::{Chain, EmulatedServo, Faults};
 use dynamixel::packet::Parser as PacketParser;
 use protocol::Scenario;
 
 /// An emulated Dynamixel X-series servo (protocol 2.0) driving the scenario's arm, on a
-/// pseudo-terminal: the real serial path without the hardware.
+/// pseudo-terminal: the real serial path without the hardware. With a chain scenario
+/// (`[[joints]]`), one servo per joint on the same port, each with its joint's arm.
 #[derive(Debug, Parser)]
 #[command(version)]
 struct Args {
@@ -24,6 +25,14 @@ struct Args {
     /// emulates; with --run, the driver's own `--config` when this is not given
     #[arg(long)]
     config: Option<PathBuf>,
+    /// The ids on the bus, e.g. 1,2 (default: the scenario's dynamixel.id, or every
+    /// joint's id of a chain); every id emulates the same arm unless the chain gives its own
+    #[arg(long, value_delimiter = ',', value_name = "ID,…")]
+    ids: Vec<u8>,
+    /// The injected faults (CRC errors, drops, delays, the overload) apply to this id
+    /// only (default: every id); --silent-from-read (a pulled cable) silences them all
+    #[arg(long, value_name = "ID")]
+    fault_id: Option<u8>,
     /// Hold each reply for its byte time at this baud rate, bit/s (realistic bus timing)
     #[arg(long, value_name = "BIT_S")]
     byte_time_baud: Option<u32>,
@@ -44,7 +53,8 @@ struct Args {
     /// An overload shutdown (Hardware Error Status bit 5) at this state read
     #[arg(long, value_name = "N")]
     overload_at_read: Option<u64>,
-    /// From this state read on, answer nothing (a pulled cable)
+    /// From this state read on (a Read or a Sync Read of the state block, the n-th on the
+    /// bus), no servo receives or answers anything: a pulled cable
     #[arg(long, value_name = "N")]
     silent_from_read: Option<u64>,
     /// Start this driver command with `--port <the emulated port>` appended, serve it
@@ -59,12 +69,34 @@ extern "C" fn on_signal(sig: libc::c_int) {
     SIGNAL.store(sig, Ordering::SeqCst);
 }
 
-fn scenario_of(args: &Args) -> anyhow::Result<Scenario> {
+/// Each emulated servo's id and scenario: a chain's joints, or one scenario's servo (on
+/// every id of --ids).
+fn servos_of(args: &Args) -> anyhow::Result<Vec<(u8, Scenario)>> {
     let from_run = args.run.iter().position(|a| a == "--config").and_then(|i| args.run.get(i + 1)).map(PathBuf::from);
-    match args.config.clone().or(from_run) {
-        Some(p) => Ok(runtime::cli::Overrides::default().load(&p)?),
-        None => Ok(Scenario::paper()),
-    }
+    let scenario = match args.config.clone().or(from_run) {
+        Some(p) => {
+            let path = runtime::cli::find(&p)?;
+            if let Some(chain) = protocol::chain::Chain::from_file(&path, &|_| {})? {
+                let all: Vec<(u8, Scenario)> = chain.joints.into_iter().map(|j| (j.id, j.scenario)).collect();
+                return Ok(if args.ids.is_empty() {
+                    all
+                } else {
+                    let pick = |id: u8| all.iter().find(|(i, _)| *i == id).map(|(_, s)| s.clone());
+                    args.ids
+                        .iter()
+                        .map(|&id| {
+                            Ok((id, pick(id).ok_or_else(|| anyhow::anyhow!("--ids: {id} is no joint of the chain"))?))
+                        })
+                        .collect::<anyhow::Result<_>>()?
+                });
+            }
+            runtime::cli::Overrides::default().load(&p)?
+        }
+        None => Scenario::paper(),
+    };
+    let own = dynamixel::DynamixelParams::from_scenario(&scenario)?.id;
+    let ids = if args.ids.is_empty() { vec![own] } else { args.ids.clone() };
+    Ok(ids.into_iter().map(|id| (id, scenario.clone())).collect())
 }
 
 fn main() {
@@ -80,9 +112,24 @@ fn main() {
 fn run() -> anyhow::Result<i32> {
     let args = Args::parse();
     let faults = faults_of(&args)?;
-    let scenario = scenario_of(&args)?;
-    let mut servo = EmulatedServo::new(&scenario, &dynamixel::DynamixelParams::from_scenario(&scenario)?, faults);
-    servo.byte_time_baud = args.byte_time_baud;
+    let mut servos = Vec::new();
+    for (id, scenario) in servos_of(&args)? {
+        let mut d = dynamixel::DynamixelParams::from_scenario(&scenario)?;
+        d.id = id;
+        let own = if args.fault_id.is_none_or(|f| f == id) {
+            faults.clone()
+        } else {
+            Faults { seed: faults.seed, ..Faults::default() }
+        };
+        let mut servo = EmulatedServo::new(&scenario, &d, own);
+        servo.byte_time_baud = args.byte_time_baud;
+        servos.push(servo);
+    }
+    if let Some(f) = args.fault_id.filter(|f| !servos.iter().any(|s| s.id() == *f)) {
+        bail!("--fault-id {f}: no servo with that id on the bus");
+    }
+    let mut chain = Chain::new(servos);
+    chain.silent_after_reads = args.silent_from_read.map(|n| n.saturating_sub(1));
 
     let (mut device, host_end) = serial2::SerialPort::pair().context("opening a pseudo-terminal pair")?;
     // The host end stays open here too: without an open slave, reads on the master fail.
@@ -108,9 +155,10 @@ fn run() -> anyhow::Result<i32> {
     if child.is_some() {
         move_off_the_loop();
     }
-    eprintln!("dxl-emulator: servo id {} on {}", servo.id(), port.display());
+    let ids: Vec<String> = chain.servos.iter().map(|s| s.id().to_string()).collect();
+    eprintln!("dxl-emulator: servo id {} on {}", ids.join(", "), port.display());
 
-    serve(&mut device, &mut servo, child.as_mut())
+    serve(&mut device, &mut chain, child.as_mut())
 }
 
 /// The probabilities and times of `args`' injected faults, checked.
@@ -132,17 +180,12 @@ fn faults_of(args: &Args) -> anyhow::Result<Faults> {
         delay_rate: args.delay_rate,
         delay: Duration::from_secs_f64(args.delay_ms / 1e3),
         overload_at_read: args.overload_at_read,
-        silent_from_read: args.silent_from_read,
     })
 }
 
 /// Serves the bus until a signal (alone) or the driver's exit (with `child`); the exit
 /// status.
-fn serve(
-    device: &mut serial2::SerialPort,
-    servo: &mut EmulatedServo,
-    mut child: Option<&mut Child>,
-) -> anyhow::Result<i32> {
+fn serve(device: &mut serial2::SerialPort, chain: &mut Chain, mut child: Option<&mut Child>) -> anyhow::Result<i32> {
     let mut parser = PacketParser::default();
     let mut buf = [0u8; 512];
     let mut ended: Option<(ExitStatus, Instant)> = None;
@@ -159,8 +202,8 @@ fn serve(
             Err(e) if e.raw_os_error() == Some(libc::EIO) => std::thread::sleep(Duration::from_millis(1)),
             Err(e) => return Err(e).context("reading the pseudo-terminal"),
         }
-        answer(device, servo, &mut parser)?;
-        servo.advance_to(Instant::now());
+        answer(device, chain, &mut parser)?;
+        chain.advance_to(Instant::now());
 
         let sig = SIGNAL.swap(0, Ordering::SeqCst);
         match child.as_deref_mut() {
@@ -183,27 +226,33 @@ fn serve(
         if let Some((status, at)) = ended {
             // A driver that died with the torque on: the watchdog is the servo's last
             // line of defence. Serve on until it fired (or half a second).
-            let torque_on = servo.counts.watchdog_expiries == 0 && servo.driving();
+            let torque_on = chain.servos.iter().any(|s| s.counts.watchdog_expiries == 0 && s.driving());
             if !torque_on || at.elapsed() > Duration::from_millis(500) {
-                report_end(servo, status);
+                report_end(chain, status);
                 return Ok(exit_code(status));
             }
         }
     }
-    eprintln!("dxl-emulator: stopped; {}", counts_line(servo));
+    match chain.servos.as_slice() {
+        [s] => eprintln!("dxl-emulator: stopped; {}", counts_line(s)),
+        many => {
+            for s in many {
+                eprintln!("dxl-emulator: stopped; id {}: {}", s.id(), counts_line(s));
+            }
+        }
+    }
     Ok(0)
 }
 
 /// Answers every whole packet received so far, each after its reply's delay.
-fn answer(
-    device: &mut serial2::SerialPort,
-    servo: &mut EmulatedServo,
-    parser: &mut PacketParser,
-) -> anyhow::Result<()> {
+/// Answers every whole packet received so far: each reply after its delay, counted from
+/// the one before it (a Sync Read's replies follow each other on the wire).
+fn answer(device: &mut serial2::SerialPort, chain: &mut Chain, parser: &mut PacketParser) -> anyhow::Result<()> {
     while let Some(p) = parser.next_packet() {
         let now = Instant::now();
-        if let Some(reply) = servo.on_parsed(p, now) {
-            let due = now + reply.after;
+        let mut due = now;
+        for reply in chain.on_parsed(p, now) {
+            due += reply.after;
             while Instant::now() < due {
                 std::hint::spin_loop();
             }
@@ -250,10 +299,12 @@ fn move_off_the_loop() {
 fn counts_line(s: &EmulatedServo) -> String {
     let c = &s.counts;
     format!(
-        "{} packets ({} state reads, {} goal writes), {} replies, {} bad CRC in; injected: {} CRC errors, {} drops, {} delays; watchdog expiries {}; longest silence with torque on {:.1} ms",
+        "{} packets ({} state reads, {} goal writes; {} in Sync Reads, {} in Sync Writes), {} replies, {} bad CRC in; injected: {} CRC errors, {} drops, {} delays; watchdog expiries {}; longest silence with torque on {:.1} ms",
         c.packets,
         c.state_reads,
         c.goal_writes,
+        c.sync_reads,
+        c.sync_goal_writes,
         c.replies,
         c.bad_crc_in,
         c.injected_crc,
@@ -264,12 +315,25 @@ fn counts_line(s: &EmulatedServo) -> String {
     )
 }
 
-fn report_end(s: &EmulatedServo, status: ExitStatus) {
-    eprintln!("dxl-emulator: the driver exited ({status}); {}", counts_line(s));
-    if s.counts.watchdog_expiries > 0 {
-        eprintln!("dxl-emulator: the Bus Watchdog stopped the servo (the driver left it with torque on)");
-    } else if s.driving() {
-        eprintln!("dxl-emulator: WARNING: the driver left the servo with torque on");
+/// The counts at the driver's end, and whether it left a servo driving: one line for a
+/// lone servo, one per id for a chain.
+fn report_end(chain: &Chain, status: ExitStatus) {
+    let one = chain.servos.len() == 1;
+    if !one {
+        eprintln!("dxl-emulator: the driver exited ({status})");
+    }
+    for s in &chain.servos {
+        let who = if one { String::new() } else { format!("id {}: ", s.id()) };
+        if one {
+            eprintln!("dxl-emulator: the driver exited ({status}); {}", counts_line(s));
+        } else {
+            eprintln!("dxl-emulator: {who}{}", counts_line(s));
+        }
+        if s.counts.watchdog_expiries > 0 {
+            eprintln!("dxl-emulator: {who}the Bus Watchdog stopped the servo (the driver left it with torque on)");
+        } else if s.driving() {
+            eprintln!("dxl-emulator: {who}WARNING: the driver left the servo with torque on");
+        }
     }
 }
 

@@ -1,0 +1,208 @@
+//! `plant-dynamixel-bus`: the bus host. One process that owns one serial port and is the
+//! plant of N stacks, one per joint of a chain scenario (`[[joints]]`), each on its own
+//! domain. Each joint runs the ordinary plant host in its own thread, over a
+//! [`dynamixel::bus::BusJoint`] (or, with `--simulated`, the simulated arm of its own
+//! scenario: N joints through this host equal N `sim` runs). `arm run` starts it for a
+//! chain; the bus report goes to `--report` and stderr at the end.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context};
+use clap::{CommandFactory, FromArgMatches};
+use dynamixel::bus::{Bus, BusReport, JointSpec};
+use plant::cli::PlantArgs;
+use plant::DriverError;
+use protocol::chain::{Chain, Joint};
+use protocol::Clock;
+use runtime::LoopEnd;
+
+#[derive(Debug, clap::Parser)]
+#[command(version)]
+struct Args {
+    #[command(flatten)]
+    plant: PlantArgs,
+    /// Each joint's domain, in the chain's order, comma-separated (default: the --domain
+    /// followed by -j and the joint's id)
+    #[arg(long, value_delimiter = ',', value_name = "DOMAIN,…")]
+    domains: Vec<String>,
+    /// Serial port of the bus, e.g. /dev/ttyUSB0 (overrides dynamixel.port)
+    #[arg(long)]
+    port: Option<String>,
+    /// Each joint the simulated arm of its own scenario (no bus): the stepped clock
+    /// reproduces N `sim` runs bit for bit
+    #[arg(long)]
+    simulated: bool,
+    /// Write the bus report here (JSON)
+    #[arg(long, value_name = "FILE")]
+    report: Option<PathBuf>,
+    /// How long to wait for the status packets beyond their transfer time, ms, in
+    /// (0, 1000] (overrides dynamixel.reply_timeout_ms)
+    #[arg(long, value_name = "MS")]
+    reply_timeout_ms: Option<f64>,
+    /// Retries of a Sync Read for the servos that did not answer, 0–10 (overrides
+    /// dynamixel.retries)
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(0..=10))]
+    retries: Option<u32>,
+}
+
+const ABOUT: &str = "The bus host: one serial port, N Dynamixel servos daisy-chained on it, each the plant of its \
+                     own stack. Per tick one Sync Read of every joint's state; one Sync Write of Goal Current for \
+                     exactly the joints whose gate sent an event. A joint's fault stops it at its safe torque, and \
+                     every joint unless chain.on_joint_fault = \"continue\".";
+
+fn main() {
+    let args = Args::from_arg_matches(&Args::command().about(ABOUT).get_matches()).unwrap_or_else(|e| e.exit());
+    runtime::cli::exit("plant-dynamixel-bus", run(&args));
+}
+
+fn run(args: &Args) -> anyhow::Result<LoopEnd> {
+    let stack = &args.plant.stack;
+    let path = runtime::cli::find(&stack.scenario.config)?;
+    let overrides = &stack.scenario.overrides;
+    let Some(chain) = Chain::from_file(&path, &|raw| overrides.apply(raw))? else {
+        bail!(
+            "{}: lists no [[joints]]: the bus host serves a chain (plant-dynamixel drives one servo)",
+            path.display()
+        );
+    };
+    let domains = domains(args, &chain)?;
+    let mut plant = args.plant.clone();
+    if stack.clock == Clock::Realtime && plant.tick_phase_ns.is_none() {
+        // One Sync Read serves every joint only if they tick at the same instants.
+        plant.tick_phase_ns = Some(0);
+    }
+    for j in &chain.joints {
+        plant::cli::check(&plant, &j.scenario).map_err(|e| anyhow::anyhow!("{}: {e}", j.name))?;
+    }
+    let bus = if args.simulated { None } else { Some(open(args, &chain)?) };
+    let ends: Vec<anyhow::Result<LoopEnd>> = std::thread::scope(|scope| {
+        let threads: Vec<_> = chain
+            .joints
+            .iter()
+            .zip(&domains)
+            .enumerate()
+            .map(|(i, (joint, domain))| {
+                let (plant, bus) = (&plant, &bus);
+                scope.spawn(move || -> anyhow::Result<LoopEnd> {
+                    let who = format!("plant {}", joint.name);
+                    let end = match bus {
+                        Some(b) => plant::cli::run_joint(plant, &joint.scenario, domain, b.joint(i), &who),
+                        None => plant::cli::run_joint(plant, &joint.scenario, domain, simulated(joint, plant), &who),
+                    };
+                    end.map_err(|e| anyhow::anyhow!("{who}: {e}"))
+                })
+            })
+            .collect();
+        threads
+            .into_iter()
+            .map(|t| t.join().unwrap_or_else(|_| Err(anyhow::anyhow!("a joint's thread panicked"))))
+            .collect()
+    });
+    if let Some(b) = &bus {
+        report(&b.report(), &chain, args.report.as_deref())?;
+    }
+    worst(ends)
+}
+
+/// The joints' domains: as given, or `DOMAIN-jID`.
+fn domains(args: &Args, chain: &Chain) -> anyhow::Result<Vec<String>> {
+    if args.domains.is_empty() {
+        return Ok(chain.joints.iter().map(|j| format!("{}-j{}", args.plant.stack.domain, j.id)).collect());
+    }
+    if args.domains.len() != chain.joints.len() {
+        bail!(
+            "--domains lists {} domains for the chain's {} joints: one per joint",
+            args.domains.len(),
+            chain.joints.len()
+        );
+    }
+    Ok(args.domains.clone())
+}
+
+fn simulated(joint: &Joint, args: &PlantArgs) -> plant::SimulatedArm {
+    let arm = plant::SimulatedArm::new(&joint.scenario);
+    match args.stack.clock {
+        Clock::Realtime => arm.switching_on_arrival(),
+        Clock::Stepped => arm,
+    }
+}
+
+/// The bus with every joint's servo set up, torque off.
+fn open(args: &Args, chain: &Chain) -> anyhow::Result<std::sync::Arc<Bus>> {
+    let mut specs = Vec::with_capacity(chain.joints.len());
+    for j in &chain.joints {
+        let mut params = dynamixel::DynamixelParams::from_scenario(&j.scenario)
+            .with_context(|| format!("{}: its [dynamixel]", j.name))?;
+        if let Some(ms) = args.reply_timeout_ms {
+            if !(ms.is_finite() && ms > 0.0 && ms <= 1000.0) {
+                bail!("--reply-timeout-ms = {ms}: must be a number of ms in (0, 1000]");
+            }
+            params.reply_timeout_ms = ms;
+        }
+        params.retries = args.retries.unwrap_or(params.retries);
+        specs.push(JointSpec { name: j.name.clone(), params });
+    }
+    let port = args
+        .port
+        .clone()
+        .or_else(|| specs.first().and_then(|s| s.params.port.clone()))
+        .ok_or_else(|| anyhow::anyhow!("no serial port: pass --port (e.g. /dev/ttyUSB0) or set dynamixel.port"))?;
+    if let Some(warning) = dynamixel::latency_timer_warning(&port) {
+        eprintln!("plant-dynamixel-bus: warning: {warning}");
+    }
+    Bus::open(&port, &specs, chain.params.on_joint_fault, chain.h_s()).map_err(|e: DriverError| anyhow::anyhow!("{e}"))
+}
+
+/// The bus report on stderr, and as JSON where asked.
+fn report(r: &BusReport, chain: &Chain, file: Option<&std::path::Path>) -> anyhow::Result<()> {
+    let ticks = chain.joints.first().map_or(0, |j| j.scenario.ticks());
+    let t = &r.totals;
+    eprintln!(
+        "plant-dynamixel-bus: bus {} at {} bit/s: {} Sync Reads ({} reads shared), {} Sync Writes carrying {} goals; \
+         {} bytes out, {} in; {:.1} µs on the wire per tick; {} retries, {} timeouts, {} CRC errors",
+        r.port,
+        r.baud_rate,
+        t.sync_reads,
+        t.shared_reads,
+        t.sync_writes,
+        t.joints_written,
+        t.bytes_written,
+        t.bytes_read,
+        r.wire_us_per_tick(ticks),
+        t.retries,
+        t.timeouts,
+        t.crc_errors
+    );
+    for j in &r.joints {
+        let b = &j.bus;
+        eprintln!(
+            "plant-dynamixel-bus: {} (id {}): {} state reads, {} goals written, {} bytes out, {} in, {} retries, \
+             {} timeouts, {} clamped",
+            j.name, j.id, b.state_reads, b.goal_writes, b.bytes_written, b.bytes_read, b.retries, b.timeouts, b.clamped
+        );
+    }
+    if let Some(path) = file {
+        let text = serde_json::to_string_pretty(r)?;
+        std::fs::write(path, text).with_context(|| format!("--report {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// The process's outcome: the worst joint's (a failure, then a fault, a lost peer, an
+/// interrupt).
+fn worst(ends: Vec<anyhow::Result<LoopEnd>>) -> anyhow::Result<LoopEnd> {
+    let rank = |e: &LoopEnd| match e {
+        LoopEnd::Fault(_) => 3,
+        LoopEnd::PeerLost(_) => 2,
+        LoopEnd::Interrupted => 1,
+        LoopEnd::Finished => 0,
+    };
+    let mut best: Option<LoopEnd> = None;
+    for end in ends {
+        let end = end?;
+        if best.as_ref().is_none_or(|b| rank(&end) > rank(b)) {
+            best = Some(end);
+        }
+    }
+    best.ok_or_else(|| anyhow::anyhow!("no joint ran"))
+}

@@ -1,0 +1,207 @@
+//! Several joints on one bus: a chain scenario (`[[joints]]`) launched by `arm run` as one
+//! stack per joint and one bus host (`plant-dynamixel-bus`), over simulated joints and
+//! over the emulated chain of servos (`dxl-emulator`) on one pseudo-terminal.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use tests::{binaries, processes_in_domain, reference, shm_leftovers, Stack, Summary};
+
+const BOUND: Duration = Duration::from_secs(90);
+
+/// The bus host over the emulated chain, with the wider bus budget the one-servo tests
+/// give their driver (a pseudo-terminal crosses a kernel worker that a real bus does not).
+fn chain_plant_cmd(emulator_args: &str) -> String {
+    let bin = binaries().unwrap();
+    format!(
+        "{} {emulator_args} --run {} --reply-timeout-ms 20 --retries 7",
+        bin.join("dxl-emulator").display(),
+        bin.join("plant-dynamixel-bus").display()
+    )
+}
+
+fn joint_dir(stack: &Stack, id: u8) -> PathBuf {
+    stack.out.path().join(format!("joint-{id}"))
+}
+
+fn summary_of(stack: &Stack, id: u8) -> Summary {
+    let path = joint_dir(stack, id).join("summary.json");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn bus_report(stack: &Stack) -> serde_json::Value {
+    let path = stack.out.path().join("bus.json");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
+/// Nothing left of any joint's domain: no process, no iceoryx2 file.
+fn assert_chain_clean(stack: &Stack, ids: &[u8]) {
+    for id in ids {
+        let domain = format!("{}-j{id}", stack.domain);
+        let procs = processes_in_domain(&domain);
+        assert!(procs.is_empty(), "processes left running in {domain}: {procs:?}");
+        let files = shm_leftovers(&domain);
+        assert!(files.is_empty(), "iceoryx2 files left for {domain}: {files:?}");
+    }
+}
+
+/// A chain file in the run's directory: `config` with its text changed by `edit`.
+fn chain_file(stack: &Stack, config: &str, edit: impl Fn(String) -> String) -> String {
+    let text = std::fs::read_to_string(tests::root().join(config)).unwrap();
+    let path: PathBuf = stack.out.path().join("chain.toml");
+    std::fs::write(&path, edit(text)).unwrap();
+    path.display().to_string()
+}
+
+/// The emulator's count of Sync Writes that carried servo `id`'s Goal Current.
+fn emulated_sync_writes(stderr: &str, id: u8) -> u64 {
+    let line = stderr
+        .lines()
+        .find(|l| l.starts_with(&format!("dxl-emulator: id {id}: ")))
+        .unwrap_or_else(|| panic!("no count of id {id} in:\n{stderr}"));
+    let words: Vec<&str> = line.split_whitespace().collect();
+    let at = words.windows(4).position(|w| w[1..] == ["in", "Sync", "Writes),"]).expect("the Sync Write count");
+    words[at].parse().unwrap()
+}
+
+/// Stepped, two simulated joints through the bus host each equal `arm sim` of their own
+/// scenario bit for bit: the summary and every row of the trace. The two joints differ
+/// (their own initial state and Tc), so one joint run twice would not pass.
+#[test]
+fn a_stepped_chain_of_simulated_joints_equals_one_sim_run_per_joint() {
+    let stack = Stack::new("chainsim").unwrap().builtin_plant().args([
+        "--clock",
+        "stepped",
+        "--config",
+        "config/chain-sim.toml",
+        "--duration",
+        "2",
+    ]);
+    let run = stack.run(BOUND).unwrap();
+    run.outcome.expect_code(0, "a stepped chain of two simulated joints");
+    let mut traces = Vec::new();
+    for id in [1, 2] {
+        let scenario = joint_dir(&stack, id).join("scenario.toml");
+        let (expected, expected_trace) = reference(&["--config", &scenario.display().to_string()]).unwrap();
+        let mut got = summary_of(&stack, id);
+        let services = got.services.take().expect("services");
+        got.manifest = None;
+        assert_eq!(got, expected, "joint {id}'s summary differs from its sim reference");
+        let trace = std::fs::read_to_string(joint_dir(&stack, id).join("trace.csv")).unwrap();
+        assert!(trace == expected_trace, "joint {id}'s trace differs from its sim reference");
+        assert_eq!((services.state.sent, services.actuation.received), (expected.ticks, expected.events));
+        traces.push(trace);
+    }
+    assert_ne!(traces[0], traces[1], "two joints with their own scenarios");
+    assert!(run.outcome.stdout.contains("── joint 1 (id 1)") && run.outcome.stdout.contains("── joint 2"));
+    assert_chain_clean(&stack, &[1, 2]);
+}
+
+/// Realtime, two servos on the emulated chain: each joint's loop closes over the one bus,
+/// one Sync Read a tick serves both, and the Sync Writes carry exactly the joints whose
+/// gate had an event, counted by the bus host and by the emulated servos themselves.
+#[test]
+fn two_servos_on_one_bus_close_their_loops_with_sync_writes_only_for_events() {
+    let stack = Stack::new("chain2").unwrap().plant(chain_plant_cmd("")).args([
+        "--config",
+        "config/chain-xm540.toml",
+        "--duration",
+        "3",
+    ]);
+    let run = stack.run(BOUND).unwrap();
+    run.outcome.expect_code(0, "a 3 s run of two servos on one bus");
+    let bus = bus_report(&stack);
+    let totals = &bus["totals"];
+    let mut events = 0;
+    for id in [1u8, 2] {
+        let s = summary_of(&stack, id);
+        assert!(s.fault.is_none() && s.incomplete.is_none(), "joint {id}: {:?} {:?}", s.fault, s.incomplete);
+        assert_eq!(s.ticks, 3000, "joint {id}");
+        let b = s.bus.expect("each joint's bus counters in its summary");
+        assert_eq!(b.goal_writes, s.events, "joint {id}: one goal per event, none between");
+        assert!(b.goal_writes < 3000 / 2, "joint {id}: {} goals", b.goal_writes);
+        // On the servo's side: each event's Goal Current, and the safe torque at the end.
+        assert_eq!(emulated_sync_writes(&run.outcome.stderr, id), s.events + 1, "joint {id}, on the servo's side");
+        let t2 = s.settling_time_s.deg2.unwrap_or_else(|| panic!("joint {id}: |z1| never reached 2°"));
+        assert!(t2 < 3.0, "joint {id}: |z1| < 2° only at {t2} s");
+        events += s.events;
+    }
+    assert_eq!(totals["joints_written"].as_u64(), Some(events + 2), "the events and each joint's safe torque: {bus}");
+    let (reads, shared) = (totals["sync_reads"].as_u64().unwrap(), totals["shared_reads"].as_u64().unwrap());
+    // Every state is one joint's read; a Sync Read serves both joints of a tick.
+    assert!(reads + shared >= 2 * 3000 && reads < 2 * 3000, "{reads} Sync Reads, {shared} shared: {bus}");
+    assert_chain_clean(&stack, &[1, 2]);
+}
+
+/// One servo of four overloads: its joint ends on that FAULT, and with the default
+/// `on_joint_fault = "stop_all"` every other joint stops at its safe torque, naming it.
+#[test]
+fn an_overloaded_servo_faults_its_joint_and_stops_all_four() {
+    let stack = Stack::new("chain4").unwrap();
+    let config = chain_file(&stack, "config/chain-xm540.toml", |t| {
+        t + "\n[[joints]]\nid = 3\nname = \"wrist\"\n\n[[joints]]\nid = 4\nname = \"hand\"\n"
+    });
+    let stack = stack.plant(chain_plant_cmd("--fault-id 2 --overload-at-read 800")).args([
+        "--config",
+        &config,
+        "--duration",
+        "4",
+    ]);
+    let run = stack.run(BOUND).unwrap();
+    assert_ne!(run.outcome.code(), Some(0), "a chain with a fault is no complete run");
+    let err = &run.outcome.stderr;
+    assert!(err.contains("overload (hardware error status 0x20)"), "{err}");
+    assert!(err.contains("elbow (dynamixel id 2) stopped"), "{err}");
+    for id in [1u8, 2, 3, 4] {
+        let s = summary_of(&stack, id);
+        let f = s.fault.unwrap_or_else(|| panic!("joint {id} ended on a fault"));
+        assert_eq!((f.kind.as_str(), f.safe_torque_nm), ("driver-failed", 0.0), "joint {id}");
+        assert!(s.ticks < 4000, "joint {id} stopped early: {} ticks", s.ticks);
+    }
+    assert!(!err.contains("WARNING: the driver left the servo with torque on"), "{err}");
+    let bus = bus_report(&stack);
+    assert!(bus["first_fault"].as_str().is_some_and(|f| f.contains("elbow")), "{bus}");
+    assert_chain_clean(&stack, &[1, 2, 3, 4]);
+}
+
+/// With `on_joint_fault = "continue"` the joint beside the overloaded one runs on to its end.
+#[test]
+fn with_continue_the_other_joint_runs_on_past_an_overload() {
+    let stack = Stack::new("chaincont").unwrap();
+    let config = chain_file(&stack, "config/chain-xm540.toml", |t| t.replace("\"stop_all\"", "\"continue\""));
+    let stack = stack.plant(chain_plant_cmd("--fault-id 2 --overload-at-read 800")).args([
+        "--config",
+        &config,
+        "--duration",
+        "3",
+    ]);
+    let run = stack.run(BOUND).unwrap();
+    let (one, two) = (summary_of(&stack, 1), summary_of(&stack, 2));
+    assert!(one.fault.is_none() && one.ticks == 3000, "joint 1 went on: {:?}, {} ticks", one.fault, one.ticks);
+    assert!(two.fault.is_some_and(|f| f.kind == "driver-failed") && two.ticks < 3000);
+    assert!(run.outcome.stderr.contains("the other joints go on"), "{}", run.outcome.stderr);
+    assert_chain_clean(&stack, &[1, 2]);
+}
+
+/// A pulled cable (no servo answers from the 600th read on): a dead bus, every joint at
+/// its safe stop, the cause named in each.
+#[test]
+fn a_pulled_cable_stops_every_joint_on_a_dead_bus() {
+    let stack = Stack::new("chaincable").unwrap().plant(chain_plant_cmd("--silent-from-read 600")).args([
+        "--config",
+        "config/chain-xm540.toml",
+        "--duration",
+        "3",
+    ]);
+    let run = stack.run(BOUND).unwrap();
+    assert_ne!(run.outcome.code(), Some(0));
+    assert!(run.outcome.stderr.contains("the bus is dead"), "{}", run.outcome.stderr);
+    for id in [1u8, 2] {
+        let s = summary_of(&stack, id);
+        assert!(s.fault.is_some_and(|f| f.kind == "driver-failed"), "joint {id}");
+        assert!(s.ticks < 1000, "joint {id}: {} ticks", s.ticks);
+    }
+    assert_chain_clean(&stack, &[1, 2]);
+}
