@@ -134,12 +134,6 @@ fn chain(n: usize) {
             // own Sync Write of one joint, on p_event of each joint's ticks.
             let periodic = read + wire_us(sync_write_bytes(joints, 2), baud);
             let triggered = read + joints as f64 * p_event * wire_us(sync_write_bytes(1, 2), baud);
-            if periodic <= 1000.0 {
-                periodic_max = joints;
-            }
-            if triggered <= 1000.0 {
-                triggered_max = joints;
-            }
             let measured = measure(joints, baud, n / 5);
             println!(
                 "{joints:>6} {:>6}M | {read:>12.1} {periodic:>12.1} {triggered:>12.1} | {:>12} {:>12}",
@@ -148,12 +142,21 @@ fn chain(n: usize) {
                 measured.as_ref().map_or("-".into(), |h| h.value_at_quantile(0.99).to_string()),
             );
         }
+        // The most that fit, from the packet sizes (beyond the 8 measured).
+        for joints in 1..=64usize {
+            let read = wire_us(sync_read_bytes(joints, block as usize), baud);
+            if read + wire_us(sync_write_bytes(joints, 2), baud) <= 1000.0 {
+                periodic_max = joints;
+            }
+            if read + joints as f64 * p_event * wire_us(sync_write_bytes(1, 2), baud) <= 1000.0 {
+                triggered_max = joints;
+            }
+        }
         fits.push((baud, periodic_max, triggered_max));
     }
     for (baud, p, t) in fits {
-        // Beyond 8 the wire time grows by one status packet and a few bytes per joint.
         println!(
-            "{} Mbaud: a 1 ms tick holds {p} joints written every tick, {t} written on events (of 1–8 tried)",
+            "{} Mbaud: a 1 ms tick's wire time holds {p} joints written every tick, {t} written on the trigger's events (from the packet sizes)",
             baud / 1_000_000
         );
     }

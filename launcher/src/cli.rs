@@ -17,7 +17,7 @@ struct Cli {
 enum Cmd {
     /// Launch and supervise a stack (what ./launch.sh runs)
     #[command(args_override_self = true)]
-    Run(crate::options::RunArgs),
+    Run(Box<crate::options::RunArgs>),
     /// Check a scenario: validation, then the reference run stays finite
     Check(CheckArgs),
     /// The in-process reference run of a scenario (the stepped stack equals it bit for bit)
@@ -59,7 +59,7 @@ struct CheckArgs {
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let code = match cli.command {
-        Cmd::Run(args) => crate::run::run(args),
+        Cmd::Run(args) => crate::run::run(*args),
         Cmd::Check(a) => report_err("arm check", check(&a)),
         Cmd::Sim(a) => report_err("arm sim", sim::cli::run(&a)),
         Cmd::Report(a) => report_err("arm report", report::report_cli::run(&a)),

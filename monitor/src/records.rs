@@ -150,10 +150,13 @@ impl EventRow {
     }
 }
 
+/// A JSON channel of the records: its topic, schema name and JSON schema.
+pub type JsonChannel = (&'static str, &'static str, Vec<u8>);
+
 /// The JSON channels of the records, in order (state, command, actuation, events): each
 /// one's topic, schema name and JSON schema. `run.mcap` holds them, and the live viewer
 /// serves the same, so one Foxglove layout shows both.
-pub fn json_channels() -> Result<[(&'static str, &'static str, Vec<u8>); 4], serde_json::Error> {
+pub fn json_channels() -> Result<[JsonChannel; 4], serde_json::Error> {
     Ok([
         (PLANT_STATE, "ArmPlantState", serde_json::to_vec(&schemars::schema_for!(PlantState))?),
         (CONTROLLER_COMMAND, "ArmControllerCommand", serde_json::to_vec(&schemars::schema_for!(ControllerCommand))?),

@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use plant::driver::{Driver, DriverError, JointState, StopReason};
-use protocol::messages::{ControllerCommand, GateActuation, FLAG_END, FLAG_LAST_TICK};
+use protocol::messages::{ControllerCommand, GateActuation, PlantState, FLAG_END, FLAG_LAST_TICK};
 use protocol::services::{CONTROLLER_COMMAND, GATE_ACTUATION};
 use protocol::Scenario;
 
@@ -83,10 +83,13 @@ pub fn span(scenario: &Scenario, rec: &Recorded) -> Span {
         ends.push((whole as u64, format!("the monitor did not record the state of tick {whole}")));
     }
     let safety = scenario.safety();
-    if let Some(s) = states.iter().find(|s| {
-        !(s.q_rad.is_finite() && s.q_rad.abs() <= safety.q_limit_rad)
-            || !(s.q_dot_rad_s.is_finite() && s.q_dot_rad_s.abs() <= safety.q_dot_limit_rad_s)
-    }) {
+    let within = |s: &&PlantState| {
+        s.q_rad.is_finite()
+            && s.q_rad.abs() <= safety.q_limit_rad
+            && s.q_dot_rad_s.is_finite()
+            && s.q_dot_rad_s.abs() <= safety.q_dot_limit_rad_s
+    };
+    if let Some(s) = states.iter().find(|s| !within(s)) {
         ends.push((
             s.tick,
             format!(

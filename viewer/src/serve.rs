@@ -219,7 +219,7 @@ impl View {
         msg: &T,
         channel: fn(&Self) -> &Arc<RawChannel>,
     ) -> anyhow::Result<()> {
-        if tick % self.stride == 0 {
+        if tick.is_multiple_of(self.stride) {
             log(channel(self), msg)
         } else {
             self.live.decimated();
