@@ -282,7 +282,7 @@ impl State {
 impl BusJoint {
     fn stopped(&self, s: &State) -> Result<(), DriverError> {
         match &s.stop_all {
-            Some(why) if self.bus.policy == OnJointFault::StopAll => Err(DriverError::stop(why.clone())),
+            Some(why) if self.bus.policy == OnJointFault::StopAll => Err(DriverError::stopped_with_chain(why.clone())),
             _ => Ok(()),
         }
     }

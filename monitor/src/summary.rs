@@ -166,6 +166,9 @@ impl Cause {
             "peer-stalled" => format!("stalled: no progress for {:.1} ms", f.detected_after_ms),
             "state-out-of-limits" => format!("joint left its limits at tick {}", f.tick),
             "driver-failed" => "driver failed".to_owned(),
+            "joint-stopped" => {
+                "stopped with its chain: another joint on the bus faulted (the bus report names it)".to_owned()
+            }
             other => format!("fault {other}"),
         };
         // The plant's own fault (its joint, its driver) is the plant's.
@@ -238,7 +241,7 @@ pub struct RestartSummary {
 /// A fault as the plant published it on arm/plant/fault.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FaultSummary {
-    /// `peer-died`, `peer-left`, `peer-stalled`, `state-out-of-limits`, `driver-failed`.
+    /// `peer-died`, `peer-left`, `peer-stalled`, `state-out-of-limits`, `driver-failed`, `joint-stopped` (a chain's joint stopped for another joint's fault).
     pub kind: String,
     /// The process at fault (`plant` for its own joint or driver).
     pub process: String,

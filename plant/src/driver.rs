@@ -42,22 +42,31 @@ pub enum FailureKind {
 pub struct DriverError {
     pub kind: FailureKind,
     pub message: String,
+    /// Not this driver's own failure: the chain of joints it belongs to stopped (another
+    /// joint on its bus faulted). The fault record says so (`joint-stopped`).
+    pub with_chain: bool,
 }
 
 impl DriverError {
     /// A failure that ends the run at the safe action.
     pub fn stop(message: impl Into<String>) -> Self {
-        Self { kind: FailureKind::Stop, message: message.into() }
+        Self { kind: FailureKind::Stop, message: message.into(), with_chain: false }
+    }
+
+    /// The run must stop because another joint of the chain faulted: the safe action,
+    /// recorded as `joint-stopped`, not as this driver's failure.
+    pub fn stopped_with_chain(message: impl Into<String>) -> Self {
+        Self { with_chain: true, ..Self::stop(message) }
     }
 
     /// A transient failure the host may retry once.
     pub fn retry(message: impl Into<String>) -> Self {
-        Self { kind: FailureKind::Retry, message: message.into() }
+        Self { kind: FailureKind::Retry, message: message.into(), with_chain: false }
     }
 
     /// A device that has stopped itself: no further command may be sent.
     pub fn deactivate(message: impl Into<String>) -> Self {
-        Self { kind: FailureKind::Deactivate, message: message.into() }
+        Self { kind: FailureKind::Deactivate, message: message.into(), with_chain: false }
     }
 }
 

@@ -401,18 +401,22 @@ fn driver_fault<L: Link>(
 ) -> HostReport {
     let last = link.last_published().unwrap_or_default();
     let safety = scenario.safety();
-    let message = format!("the driver failed: {driver}: {e}");
+    let (kind, message) = if e.with_chain {
+        (FaultKind::JointStopped, format!("stopped with its chain: {driver}: {e}"))
+    } else {
+        (FaultKind::DriverFailed, format!("the driver failed: {driver}: {e}"))
+    };
     eprintln!(
         "plant: FAULT at tick {} (t = {:.3} s): {message}; the safe torque {} N·m and the driver's safe stop follow",
         last.tick, last.t_s, safety.safe_torque_nm
     );
-    let fault = Fault { kind: FaultKind::DriverFailed, process: None, tick: last.tick, detected_after_ns: 0, message };
+    let fault = Fault { kind, process: None, tick: last.tick, detected_after_ns: 0, message };
     let record = fault.record(last.t_s, act.torque_nm, safety.safe_torque_nm, 0);
     if let Err(e) = link.publish_fault(record).and_then(|()| link.publish_end(last)) {
         eprintln!("plant: publishing the fault failed: {e}");
     }
     HostReport {
-        end: LoopEnd::Fault(FaultKind::DriverFailed),
+        end: LoopEnd::Fault(kind),
         ticks_published: last.tick + 1,
         actuations_received: act.received,
         actuations_rejected: act.rejected,
@@ -929,7 +933,11 @@ mod tests {
             self.calls.lock().unwrap().push(Call::Read);
             if self.fail_read_at == Some(self.advances) && self.fail_times > 0 {
                 self.fail_times -= 1;
-                return Err(DriverError { kind: self.fail_kind, message: "encoder unplugged".into() });
+                return Err(DriverError {
+                    kind: self.fail_kind,
+                    message: "encoder unplugged".into(),
+                    with_chain: false,
+                });
             }
             Ok(crate::driver::JointState {
                 q_rad: self.q_per_advance * self.advances as f64,

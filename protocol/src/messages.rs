@@ -109,13 +109,23 @@ pub enum FaultKind {
     StateOutOfLimits = 4,
     /// The driver failed.
     DriverFailed = 5,
+    /// A joint of a chain (several servos on one bus) stopped because another joint on
+    /// the bus faulted, as `chain.on_joint_fault = "stop_all"` says: not its own fault.
+    JointStopped = 6,
 }
 
 impl FaultKind {
     pub fn from_code(code: u32) -> Option<Self> {
-        [Self::PeerDied, Self::PeerLeft, Self::PeerStalled, Self::StateOutOfLimits, Self::DriverFailed]
-            .into_iter()
-            .find(|k| *k as u32 == code)
+        [
+            Self::PeerDied,
+            Self::PeerLeft,
+            Self::PeerStalled,
+            Self::StateOutOfLimits,
+            Self::DriverFailed,
+            Self::JointStopped,
+        ]
+        .into_iter()
+        .find(|k| *k as u32 == code)
     }
 }
 

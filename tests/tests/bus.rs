@@ -157,8 +157,14 @@ fn an_overloaded_servo_faults_its_joint_and_stops_all_four() {
     for id in [1u8, 2, 3, 4] {
         let s = summary_of(&stack, id);
         let f = s.fault.unwrap_or_else(|| panic!("joint {id} ended on a fault"));
-        assert_eq!((f.kind.as_str(), f.safe_torque_nm), ("driver-failed", 0.0), "joint {id}");
+        // The overloaded servo's joint failed; the others stopped with the chain, and say so.
+        let kind = if id == 2 { "driver-failed" } else { "joint-stopped" };
+        assert_eq!((f.kind.as_str(), f.safe_torque_nm), (kind, 0.0), "joint {id}");
         assert!(s.ticks < 4000, "joint {id} stopped early: {} ticks", s.ticks);
+        if id != 2 {
+            let cause = s.cause.expect("the cause").words();
+            assert!(cause.contains("another joint on the bus faulted"), "joint {id}: {cause}");
+        }
     }
     assert!(!err.contains("WARNING: the driver left the servo with torque on"), "{err}");
     let bus = bus_report(&stack);
@@ -198,10 +204,16 @@ fn a_pulled_cable_stops_every_joint_on_a_dead_bus() {
     let run = stack.run(BOUND).unwrap();
     assert_ne!(run.outcome.code(), Some(0));
     assert!(run.outcome.stderr.contains("the bus is dead"), "{}", run.outcome.stderr);
+    // Whichever joint reads the dead bus first fails on it; the other sees the same dead
+    // Sync Read or stops with the chain.
+    let mut failed = 0;
     for id in [1u8, 2] {
         let s = summary_of(&stack, id);
-        assert!(s.fault.is_some_and(|f| f.kind == "driver-failed"), "joint {id}");
+        let kind = s.fault.map(|f| f.kind).unwrap_or_default();
+        assert!(["driver-failed", "joint-stopped"].contains(&kind.as_str()), "joint {id}: {kind}");
+        failed += usize::from(kind == "driver-failed");
         assert!(s.ticks < 1000, "joint {id}: {} ticks", s.ticks);
     }
+    assert!(failed >= 1, "a joint failed on the dead bus itself");
     assert_chain_clean(&stack, &[1, 2]);
 }
