@@ -99,23 +99,25 @@ fn a_stepped_chain_of_simulated_joints_equals_one_sim_run_per_joint() {
     assert_chain_clean(&stack, &[1, 2]);
 }
 
-/// Realtime, two servos on the emulated chain: each joint's loop closes over the one bus,
-/// one Sync Read a tick serves both, and the Sync Writes carry exactly the joints whose
-/// gate had an event, counted by the bus host and by the emulated servos themselves.
-#[test]
-fn two_servos_on_one_bus_close_their_loops_with_sync_writes_only_for_events() {
-    let stack = Stack::new("chain2").unwrap().plant(chain_plant_cmd("")).args([
-        "--config",
-        "config/chain-xm540.toml",
-        "--duration",
-        "3",
-    ]);
+/// The chain file with two more joints (ids 3 and 4), in the run's directory.
+fn four_joints(stack: &Stack) -> String {
+    chain_file(stack, "config/chain-xm540.toml", |t| {
+        t + "\n[[joints]]\nid = 3\nname = \"wrist\"\n\n[[joints]]\nid = 4\nname = \"hand\"\ninitial = { q_rad = -0.5 }\n"
+    })
+}
+
+/// Realtime, `ids.len()` servos on the emulated chain for 3 s: each joint's loop closes
+/// over the one bus, one Sync Read a tick serves them all, and the Sync Writes carry
+/// exactly the joints whose gate had an event, counted by the bus host and by the
+/// emulated servos themselves.
+fn loops_close_over_one_bus(stack: Stack, config: &str, ids: &[u8]) {
+    let stack = stack.plant(chain_plant_cmd("")).args(["--config", config, "--duration", "3"]);
     let run = stack.run(BOUND).unwrap();
-    run.outcome.expect_code(0, "a 3 s run of two servos on one bus");
+    run.outcome.expect_code(0, "a 3 s run of servos on one bus");
     let bus = bus_report(&stack);
     let totals = &bus["totals"];
     let mut events = 0;
-    for id in [1u8, 2] {
+    for &id in ids {
         let s = summary_of(&stack, id);
         assert!(s.fault.is_none() && s.incomplete.is_none(), "joint {id}: {:?} {:?}", s.fault, s.incomplete);
         assert_eq!(s.ticks, 3000, "joint {id}");
@@ -128,11 +130,24 @@ fn two_servos_on_one_bus_close_their_loops_with_sync_writes_only_for_events() {
         assert!(t2 < 3.0, "joint {id}: |z1| < 2° only at {t2} s");
         events += s.events;
     }
-    assert_eq!(totals["joints_written"].as_u64(), Some(events + 2), "the events and each joint's safe torque: {bus}");
+    let n = ids.len() as u64;
+    assert_eq!(totals["joints_written"].as_u64(), Some(events + n), "the events and each joint's safe torque: {bus}");
     let (reads, shared) = (totals["sync_reads"].as_u64().unwrap(), totals["shared_reads"].as_u64().unwrap());
-    // Every state is one joint's read; a Sync Read serves both joints of a tick.
-    assert!(reads + shared >= 2 * 3000 && reads < 2 * 3000, "{reads} Sync Reads, {shared} shared: {bus}");
-    assert_chain_clean(&stack, &[1, 2]);
+    // Every state is one joint's read; a Sync Read serves every joint of a tick.
+    assert!(reads + shared >= n * 3000 && reads < 2 * 3000, "{reads} Sync Reads, {shared} shared: {bus}");
+    assert_chain_clean(&stack, ids);
+}
+
+#[test]
+fn two_servos_on_one_bus_close_their_loops_with_sync_writes_only_for_events() {
+    loops_close_over_one_bus(Stack::new("chain2").unwrap(), "config/chain-xm540.toml", &[1, 2]);
+}
+
+#[test]
+fn four_servos_on_one_bus_close_their_loops_with_sync_writes_only_for_events() {
+    let stack = Stack::new("chain4rt").unwrap();
+    let config = four_joints(&stack);
+    loops_close_over_one_bus(stack, &config, &[1, 2, 3, 4]);
 }
 
 /// One servo of four overloads: its joint ends on that FAULT, and with the default
@@ -140,9 +155,7 @@ fn two_servos_on_one_bus_close_their_loops_with_sync_writes_only_for_events() {
 #[test]
 fn an_overloaded_servo_faults_its_joint_and_stops_all_four() {
     let stack = Stack::new("chain4").unwrap();
-    let config = chain_file(&stack, "config/chain-xm540.toml", |t| {
-        t + "\n[[joints]]\nid = 3\nname = \"wrist\"\n\n[[joints]]\nid = 4\nname = \"hand\"\n"
-    });
+    let config = four_joints(&stack);
     let stack = stack.plant(chain_plant_cmd("--fault-id 2 --overload-at-read 800")).args([
         "--config",
         &config,
