@@ -41,6 +41,14 @@ pub struct DynamixelParams {
     pub retries: u32,
 }
 
+/// A `--reply-timeout-ms` on a driver's command line: ms in (0, 1000].
+pub fn reply_timeout_ms(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= 1000.0 => Ok(v),
+        _ => Err(format!("{s}: must be a number of ms in (0, 1000]")),
+    }
+}
+
 impl Default for DynamixelParams {
     fn default() -> Self {
         Self {

@@ -138,12 +138,7 @@ fn bus_command(
     phase_ns: Option<u64>,
 ) -> Command {
     let mut cmd = match &args.plant_cmd {
-        Some(line) => {
-            let mut words = line.split_whitespace();
-            let mut c = Command::new(words.next().unwrap_or("false"));
-            c.args(words);
-            c
-        }
+        Some(line) => crate::run::command_line(line),
         None => {
             let mut c = Command::new(bin.join("plant-dynamixel-bus"));
             if chain.joints.iter().all(|j| j.scenario.dynamixel().is_none()) {

@@ -43,13 +43,7 @@ impl Children {
     fn command(&self, process: &'static str) -> Command {
         let path = |b: &str| self.bin.join(b);
         let mut cmd = match (process, &self.plan.args.plant_cmd) {
-            (NODE_PLANT, Some(line)) => {
-                // The driver command is a command line, split on blanks as the shell would.
-                let mut words = line.split_whitespace();
-                let mut c = Command::new(words.next().unwrap_or("false"));
-                c.args(words);
-                c
-            }
+            (NODE_PLANT, Some(line)) => command_line(line),
             _ => Command::new(path(process)),
         };
         cmd.args(&self.common);
@@ -208,6 +202,14 @@ impl Children {
             unsafe { libc::kill(child.id() as i32, signal) };
         }
     }
+}
+
+/// A `--plant-cmd` driver command: a command line, split on blanks as the shell would.
+pub(crate) fn command_line(line: &str) -> Command {
+    let mut words = line.split_whitespace();
+    let mut c = Command::new(words.next().unwrap_or("false"));
+    c.args(words);
+    c
 }
 
 /// Runs a stack, or a chain of stacks with their bus host; returns the launcher's exit

@@ -20,6 +20,12 @@ fn chain_plant_cmd(emulator_args: &str) -> String {
     )
 }
 
+/// `stack` run as the chain `config` for `seconds` over the emulated chain with
+/// `emulator_args`.
+fn on_emulated_chain(stack: Stack, emulator_args: &str, config: &str, seconds: &str) -> Stack {
+    stack.plant(chain_plant_cmd(emulator_args)).args(["--config", config, "--duration", seconds])
+}
+
 fn joint_dir(stack: &Stack, id: u8) -> PathBuf {
     stack.out.path().join(format!("joint-{id}"))
 }
@@ -111,7 +117,7 @@ fn four_joints(stack: &Stack) -> String {
 /// exactly the joints whose gate had an event, counted by the bus host and by the
 /// emulated servos themselves.
 fn loops_close_over_one_bus(stack: Stack, config: &str, ids: &[u8]) {
-    let stack = stack.plant(chain_plant_cmd("")).args(["--config", config, "--duration", "3"]);
+    let stack = on_emulated_chain(stack, "", config, "3");
     let run = stack.run(BOUND).unwrap();
     run.outcome.expect_code(0, "a 3 s run of servos on one bus");
     let bus = bus_report(&stack);
@@ -156,12 +162,7 @@ fn four_servos_on_one_bus_close_their_loops_with_sync_writes_only_for_events() {
 fn an_overloaded_servo_faults_its_joint_and_stops_all_four() {
     let stack = Stack::new("chain4").unwrap();
     let config = four_joints(&stack);
-    let stack = stack.plant(chain_plant_cmd("--fault-id 2 --overload-at-read 800")).args([
-        "--config",
-        &config,
-        "--duration",
-        "4",
-    ]);
+    let stack = on_emulated_chain(stack, "--fault-id 2 --overload-at-read 800", &config, "4");
     let run = stack.run(BOUND).unwrap();
     assert_ne!(run.outcome.code(), Some(0), "a chain with a fault is no complete run");
     let err = &run.outcome.stderr;
@@ -190,12 +191,7 @@ fn an_overloaded_servo_faults_its_joint_and_stops_all_four() {
 fn with_continue_the_other_joint_runs_on_past_an_overload() {
     let stack = Stack::new("chaincont").unwrap();
     let config = chain_file(&stack, "config/chain-xm540.toml", |t| t.replace("\"stop_all\"", "\"continue\""));
-    let stack = stack.plant(chain_plant_cmd("--fault-id 2 --overload-at-read 800")).args([
-        "--config",
-        &config,
-        "--duration",
-        "3",
-    ]);
+    let stack = on_emulated_chain(stack, "--fault-id 2 --overload-at-read 800", &config, "3");
     let run = stack.run(BOUND).unwrap();
     let (one, two) = (summary_of(&stack, 1), summary_of(&stack, 2));
     assert!(one.fault.is_none() && one.ticks == 3000, "joint 1 went on: {:?}, {} ticks", one.fault, one.ticks);
@@ -208,12 +204,8 @@ fn with_continue_the_other_joint_runs_on_past_an_overload() {
 /// its safe stop, the cause named in each.
 #[test]
 fn a_pulled_cable_stops_every_joint_on_a_dead_bus() {
-    let stack = Stack::new("chaincable").unwrap().plant(chain_plant_cmd("--silent-from-read 600")).args([
-        "--config",
-        "config/chain-xm540.toml",
-        "--duration",
-        "3",
-    ]);
+    let stack =
+        on_emulated_chain(Stack::new("chaincable").unwrap(), "--silent-from-read 600", "config/chain-xm540.toml", "3");
     let run = stack.run(BOUND).unwrap();
     assert_ne!(run.outcome.code(), Some(0));
     assert!(run.outcome.stderr.contains("the bus is dead"), "{}", run.outcome.stderr);

@@ -37,7 +37,7 @@ struct Args {
     report: Option<PathBuf>,
     /// How long to wait for the status packets beyond their transfer time, ms, in
     /// (0, 1000] (overrides dynamixel.reply_timeout_ms)
-    #[arg(long, value_name = "MS")]
+    #[arg(long, value_name = "MS", value_parser = dynamixel::params::reply_timeout_ms)]
     reply_timeout_ms: Option<f64>,
     /// Retries of a Sync Read for the servos that did not answer, 0–10 (overrides
     /// dynamixel.retries)
@@ -133,12 +133,7 @@ fn open(args: &Args, chain: &Chain) -> anyhow::Result<std::sync::Arc<Bus>> {
     for j in &chain.joints {
         let mut params = dynamixel::DynamixelParams::from_scenario(&j.scenario)
             .with_context(|| format!("{}: its [dynamixel]", j.name))?;
-        if let Some(ms) = args.reply_timeout_ms {
-            if !(ms.is_finite() && ms > 0.0 && ms <= 1000.0) {
-                bail!("--reply-timeout-ms = {ms}: must be a number of ms in (0, 1000]");
-            }
-            params.reply_timeout_ms = ms;
-        }
+        params.reply_timeout_ms = args.reply_timeout_ms.unwrap_or(params.reply_timeout_ms);
         params.retries = args.retries.unwrap_or(params.retries);
         specs.push(JointSpec { name: j.name.clone(), params });
     }

@@ -16,19 +16,12 @@ struct Args {
     port: Option<String>,
     /// How long to wait for a status packet beyond its transfer time, ms, in (0, 1000]
     /// (overrides dynamixel.reply_timeout_ms: a slow USB adapter or a loaded host)
-    #[arg(long, value_name = "MS", value_parser = reply_timeout_ms)]
+    #[arg(long, value_name = "MS", value_parser = dynamixel::params::reply_timeout_ms)]
     reply_timeout_ms: Option<f64>,
     /// Retries of a transaction before the plant stops on the fault, 0–10 (overrides
     /// dynamixel.retries)
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(0..=10))]
     retries: Option<u32>,
-}
-
-fn reply_timeout_ms(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 && v <= 1000.0 => Ok(v),
-        _ => Err(format!("{s}: must be a number of ms in (0, 1000]")),
-    }
 }
 
 const ABOUT: &str = "A Dynamixel X-series servo in current control as the plant of the stack: reads \
