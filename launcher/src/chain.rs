@@ -10,6 +10,7 @@ use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 use protocol::chain::Chain;
+use protocol::services::{NODE_CONTROLLER, NODE_GATE, NODE_MONITOR};
 use protocol::Clock;
 
 use crate::options::{override_args, RunArgs};
@@ -18,6 +19,9 @@ use crate::signals::{Signals, Wake};
 
 /// How long the rest may take to end once the bus host or the joints have ended.
 const SETTLE: Duration = Duration::from_secs(15);
+
+/// How long the joints' stacks may take to be up, s, unless `--wait-readers-s` says.
+const STACK_UP_S: f64 = 10.0;
 
 /// The chain the `--config` describes, if it lists joints.
 pub fn of(args: &RunArgs) -> Result<Option<Chain>, String> {
@@ -97,6 +101,18 @@ fn launch(args: RunArgs, chain: &Chain) -> anyhow::Result<i32> {
         let child = cmd.spawn().map_err(|e| anyhow::anyhow!("starting the stack of {}: {e}", j.name))?;
         procs.push(Proc { what: format!("{} (id {})", j.name, j.id), child, code: None });
     }
+    // The bus host is every joint's plant: started only once every joint's stack is up,
+    // so that no stack finds its domain taken by the host's plant node and none moves
+    // while another has not started.
+    let bound = Duration::from_secs_f64(args.wait_readers_s.unwrap_or(STACK_UP_S));
+    if let Err(why) = wait_stacks_up(&mut procs, &domains, &signals, bound) {
+        eprintln!("arm run: {why}: the bus host is not started and no joint moves; stopping the chain");
+        signal_all(&procs, libc::SIGTERM);
+        wait_all(&mut procs, &signals, chain.joints.len());
+        clean_up(&domains);
+        conclude(chain, &out, &procs);
+        return Ok(procs.iter().filter_map(|p| p.code).find(|&c| c == 2).unwrap_or(1));
+    }
     let mut host = bus_command(&args, &bin, &config, chain, &domains, &out, phase_ns);
     bus_placement(&args, &out, chain).apply(&mut host);
     match host.spawn() {
@@ -107,12 +123,60 @@ fn launch(args: RunArgs, chain: &Chain) -> anyhow::Result<i32> {
         }
     }
     wait_all(&mut procs, &signals, chain.joints.len());
-    for d in &domains {
+    clean_up(&domains);
+    Ok(conclude(chain, &out, &procs))
+}
+
+fn clean_up(domains: &[String]) {
+    for d in domains {
         if let Err(why) = crate::domain::clean_up(d) {
             eprintln!("arm run: {why}");
         }
     }
-    Ok(conclude(chain, &out, &procs))
+}
+
+/// Whether the stack that `launcher` (a joint's `arm run`) started in `domain` is up:
+/// its controller, gate and monitor are live nodes there, children of that launcher (a
+/// stack already running in the domain is not this joint's).
+fn stack_up(domain: &str, launcher: u32) -> bool {
+    let Ok(nodes) = crate::domain::live_nodes(domain) else { return false };
+    [NODE_CONTROLLER, NODE_GATE, NODE_MONITOR].iter().all(|want| {
+        nodes.iter().any(|(name, pid)| {
+            name == want && runtime::peers::proc_stat(*pid).is_some_and(|s| s.parent as u32 == launcher)
+        })
+    })
+}
+
+/// Waits until every joint's stack is up, at most `bound`; the first joint whose stack
+/// ended first, or was not up in time, in words.
+fn wait_stacks_up(procs: &mut [Proc], domains: &[String], signals: &Signals, bound: Duration) -> Result<(), String> {
+    let until = Instant::now() + bound;
+    let mut up = vec![false; procs.len()];
+    loop {
+        for ((p, domain), up) in procs.iter_mut().zip(domains).zip(up.iter_mut()) {
+            if let Ok(Some(status)) = p.child.try_wait() {
+                p.code = Some(exit_code(status));
+                return Err(format!("the stack of {} ended before it was up ({status})", p.what));
+            }
+            *up = *up || stack_up(domain, p.child.id());
+        }
+        if up.iter().all(|u| *u) {
+            return Ok(());
+        }
+        if Instant::now() >= until {
+            let late: Vec<&str> = procs.iter().zip(&up).filter(|(_, u)| !**u).map(|(p, _)| p.what.as_str()).collect();
+            return Err(format!("the stack of {} was not up after {:.1} s", late.join(", "), bound.as_secs_f64()));
+        }
+        if signals.wait(Duration::from_millis(20)) == Wake::Stop {
+            return Err("interrupted while the joints' stacks started".into());
+        }
+    }
+}
+
+/// A child's exit status as the shell gives it (128 + the signal that killed it).
+fn exit_code(status: std::process::ExitStatus) -> i32 {
+    use std::os::unix::process::ExitStatusExt;
+    status.code().unwrap_or_else(|| 128 + status.signal().unwrap_or(0))
 }
 
 /// The `arm run` of one joint: the process's own options, then the joint's scenario,
@@ -194,8 +258,7 @@ fn wait_all(procs: &mut [Proc], signals: &Signals, joints: usize) {
     loop {
         for p in procs.iter_mut().filter(|p| p.code.is_none()) {
             if let Ok(Some(status)) = p.child.try_wait() {
-                use std::os::unix::process::ExitStatusExt;
-                p.code = Some(status.code().unwrap_or_else(|| 128 + status.signal().unwrap_or(0)));
+                p.code = Some(exit_code(status));
             }
         }
         if procs.iter().all(|p| p.code.is_some()) {

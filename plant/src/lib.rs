@@ -6,7 +6,8 @@
 //! - [`host`]: everything else a plant process does, for any driver: both clocks, the
 //!   newest actuation, telemetry, the end-of-run handshake and every exit path;
 //! - [`link`]: the host's ports on the stack (iceoryx2);
-//! - [`cli`]: the plant's arguments and the `main` of a plant process.
+//! - [`cli`]: the plant's arguments and the `main` of a plant process;
+//! - [`start`]: the start line of several joints served by one host.
 //!
 //! A Rust driver author implements [`Driver`] and writes a main of a few lines around
 //! [`cli::main`]; `src/main.rs` is that main for the simulated arm.
@@ -17,6 +18,7 @@ pub mod driver;
 pub mod health;
 pub mod host;
 pub mod link;
+pub mod start;
 
 pub use arm::{Arm, ArmState};
 pub use driver::{Driver, DriverError, JointState, SimulatedArm, StopReason};

@@ -116,6 +116,10 @@ impl Link for StackLink {
     fn wait_for_peers(&mut self, bound: Duration) -> Result<(Wake, Vec<String>), HostError> {
         let start = Instant::now();
         let check = StartupCheck::open(&self.stack)?;
+        // Each check reads every node's and port's record: polled at a slice that grows
+        // from 2 to 25 ms, so a plant already at its realtime priority does not starve the
+        // peers it waits for while they start (a bus host waits for several stacks at once).
+        let mut slice = Duration::from_millis(2);
         loop {
             let (missing, nodes) = check.missing(&self.stack)?;
             if missing.is_empty() {
@@ -126,9 +130,10 @@ impl Link for StackLink {
                 return Ok((Wake::TimedOut, missing));
             }
             // Also installs iceoryx2's SIGINT/SIGTERM handler.
-            if self.stack.node.wait(Duration::from_millis(2)).is_err() {
+            if self.stack.node.wait(slice).is_err() {
                 return Ok((Wake::Interrupted, Vec::new()));
             }
+            slice = (slice * 2).min(Duration::from_millis(25));
         }
     }
 

@@ -385,6 +385,8 @@ pub fn process_exists(pid: i32) -> bool {
 pub struct ProcStat {
     /// Its state (field 3): R, S, D, T (stopped), t (traced), Z (zombie), X (dead), …
     pub state: char,
+    /// Its parent's pid (field 4).
+    pub parent: i32,
     /// CPU time in user and kernel mode (fields 14 and 15), clock ticks.
     pub cpu_ticks: u64,
     /// When it started after boot (field 22), clock ticks: with the pid, a process no
@@ -404,11 +406,16 @@ impl ProcStat {
 pub fn proc_stat(pid: i32) -> Option<ProcStat> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // The fields follow the command name, which is in parentheses and may hold spaces:
-    // the state (field 3) first, utime and stime 11 and 12 after it, the start time
-    // (field 22) 19 after it.
+    // the state (field 3) first, the parent (field 4) next, utime and stime 11 and 12
+    // after the state, the start time (field 22) 19 after it.
     let fields: Vec<&str> = stat[stat.rfind(')')? + 1..].split_whitespace().collect();
     let number = |i: usize| fields.get(i)?.parse::<u64>().ok();
-    Some(ProcStat { state: fields.first()?.chars().next()?, cpu_ticks: number(11)? + number(12)?, start: number(19)? })
+    Some(ProcStat {
+        state: fields.first()?.chars().next()?,
+        parent: fields.get(1)?.parse().ok()?,
+        cpu_ticks: number(11)? + number(12)?,
+        start: number(19)?,
+    })
 }
 
 impl Watch {

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use tests::{binaries, processes_in_domain, reference, shm_leftovers, Stack, Summary};
+use tests::{binaries, processes_in_domain, reference, shm_leftovers, Stack, StackRun, Summary};
 
 const BOUND: Duration = Duration::from_secs(90);
 
@@ -30,9 +30,11 @@ fn joint_dir(stack: &Stack, id: u8) -> PathBuf {
     stack.out.path().join(format!("joint-{id}"))
 }
 
-fn summary_of(stack: &Stack, id: u8) -> Summary {
+/// Joint `id`'s summary; a panic with the chain's stderr when there is none.
+fn summary_of(stack: &Stack, run: &StackRun, id: u8) -> Summary {
     let path = joint_dir(stack, id).join("summary.json");
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let text = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("{}: {e}; the chain said:\n{}", path.display(), run.outcome.stderr));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
@@ -91,7 +93,7 @@ fn a_stepped_chain_of_simulated_joints_equals_one_sim_run_per_joint() {
     for id in [1, 2] {
         let scenario = joint_dir(&stack, id).join("scenario.toml");
         let (expected, expected_trace) = reference(&["--config", &scenario.display().to_string()]).unwrap();
-        let mut got = summary_of(&stack, id);
+        let mut got = summary_of(&stack, &run, id);
         let services = got.services.take().expect("services");
         got.manifest = None;
         assert_eq!(got, expected, "joint {id}'s summary differs from its sim reference");
@@ -124,7 +126,7 @@ fn loops_close_over_one_bus(stack: Stack, config: &str, ids: &[u8]) {
     let totals = &bus["totals"];
     let mut events = 0;
     for &id in ids {
-        let s = summary_of(&stack, id);
+        let s = summary_of(&stack, &run, id);
         assert!(s.fault.is_none() && s.incomplete.is_none(), "joint {id}: {:?} {:?}", s.fault, s.incomplete);
         assert_eq!(s.ticks, 3000, "joint {id}");
         let b = s.bus.expect("each joint's bus counters in its summary");
@@ -169,7 +171,7 @@ fn an_overloaded_servo_faults_its_joint_and_stops_all_four() {
     assert!(err.contains("overload (hardware error status 0x20)"), "{err}");
     assert!(err.contains("elbow (dynamixel id 2) stopped"), "{err}");
     for id in [1u8, 2, 3, 4] {
-        let s = summary_of(&stack, id);
+        let s = summary_of(&stack, &run, id);
         let f = s.fault.unwrap_or_else(|| panic!("joint {id} ended on a fault"));
         // The overloaded servo's joint failed; the others stopped with the chain, and say so.
         let kind = if id == 2 { "driver-failed" } else { "joint-stopped" };
@@ -193,7 +195,7 @@ fn with_continue_the_other_joint_runs_on_past_an_overload() {
     let config = chain_file(&stack, "config/chain-xm540.toml", |t| t.replace("\"stop_all\"", "\"continue\""));
     let stack = on_emulated_chain(stack, "--fault-id 2 --overload-at-read 800", &config, "3");
     let run = stack.run(BOUND).unwrap();
-    let (one, two) = (summary_of(&stack, 1), summary_of(&stack, 2));
+    let (one, two) = (summary_of(&stack, &run, 1), summary_of(&stack, &run, 2));
     assert!(one.fault.is_none() && one.ticks == 3000, "joint 1 went on: {:?}, {} ticks", one.fault, one.ticks);
     assert!(two.fault.is_some_and(|f| f.kind == "driver-failed") && two.ticks < 3000);
     assert!(run.outcome.stderr.contains("the other joints go on"), "{}", run.outcome.stderr);
@@ -213,7 +215,7 @@ fn a_pulled_cable_stops_every_joint_on_a_dead_bus() {
     // Sync Read or stops with the chain.
     let mut failed = 0;
     for id in [1u8, 2] {
-        let s = summary_of(&stack, id);
+        let s = summary_of(&stack, &run, id);
         let kind = s.fault.map(|f| f.kind).unwrap_or_default();
         assert!(["driver-failed", "joint-stopped"].contains(&kind.as_str()), "joint {id}: {kind}");
         failed += usize::from(kind == "driver-failed");
@@ -221,4 +223,35 @@ fn a_pulled_cable_stops_every_joint_on_a_dead_bus() {
     }
     assert!(failed >= 1, "a joint failed on the dead bus itself");
     assert_chain_clean(&stack, &[1, 2]);
+}
+
+/// A joint whose stack cannot start (its domain is taken by a stack already running
+/// there): the chain stops before the bus host starts, so no joint moves and nothing is
+/// published into the other stack's domain, which runs on undisturbed.
+#[test]
+fn a_joint_whose_stack_cannot_start_keeps_every_joint_still() {
+    let stack = Stack::new("chainblk").unwrap().builtin_plant();
+    let mut blocker = Stack::new("chainblk2").unwrap().builtin_plant().args(["--duration", "60"]);
+    blocker.domain = format!("{}-j2", stack.domain);
+    let mut running = blocker.spawn().unwrap();
+    running.wait_for_stderr("monitor: t", BOUND).unwrap();
+    let stack = stack.args(["--config", "config/chain-sim.toml", "--duration", "3"]);
+    let run = stack.run(BOUND).unwrap();
+    let err = &run.outcome.stderr;
+    assert_eq!(run.outcome.code(), Some(2), "{err}");
+    assert!(err.contains(&format!("--domain {} is in use", blocker.domain)), "{err}");
+    assert!(err.contains("the stack of joint 2 (id 2) ended before it was up"), "{err}");
+    assert!(err.contains("the bus host is not started and no joint moves"), "{err}");
+    assert!(!err.contains("ticks published"), "no joint's plant ran: {err}");
+    let one = std::fs::read_to_string(joint_dir(&stack, 1).join("summary.json")).ok();
+    let ticks = one.and_then(|t| serde_json::from_str::<Summary>(&t).ok()).map_or(0, |s| s.ticks);
+    assert_eq!(ticks, 0, "joint 1 never ticked: {err}");
+    assert_chain_clean(&stack, &[1]);
+    // The stack that held the domain was not touched: stopped now, its run is its own.
+    running.signal(libc::SIGINT);
+    let outcome = running.wait(BOUND).unwrap();
+    let theirs = blocker.finish(outcome);
+    let s = theirs.summary.expect("the other stack's summary");
+    assert!(s.fault.is_none() && s.ticks > 0, "{:?} after {} ticks: {}", s.fault, s.ticks, theirs.outcome.stderr);
+    blocker.assert_clean();
 }

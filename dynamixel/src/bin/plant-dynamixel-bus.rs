@@ -6,13 +6,15 @@
 //! chain; the bus report goes to `--report` and stderr at the end.
 
 use std::path::PathBuf;
+use std::time::Duration;
 
 use anyhow::{bail, Context};
 use clap::{CommandFactory, FromArgMatches};
 use dynamixel::bus::{Bus, BusReport, JointSpec};
 use plant::cli::PlantArgs;
+use plant::start::{AtStartLine, StartLine};
 use plant::DriverError;
-use protocol::chain::{Chain, Joint};
+use protocol::chain::{Chain, Joint, OnJointFault};
 use protocol::Clock;
 use runtime::LoopEnd;
 
@@ -45,6 +47,9 @@ struct Args {
     retries: Option<u32>,
 }
 
+/// How much longer than its own stack's wait a joint waits at the start line for the others.
+const LINE_MARGIN: Duration = Duration::from_secs(5);
+
 const ABOUT: &str = "The bus host: one serial port, N Dynamixel servos daisy-chained on it, each the plant of its \
                      own stack. Per tick one Sync Read of every joint's state; one Sync Write of Goal Current for \
                      exactly the joints whose gate sent an event. A joint's fault stops it at its safe torque, and \
@@ -75,6 +80,13 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
         plant::cli::check(&plant, &j.scenario).map_err(|e| anyhow::anyhow!("{}: {e}", j.name))?;
     }
     let bus = if args.simulated { None } else { Some(open(args, &chain)?) };
+    // Each joint waits for its own stack, then for the others: one tick 0 for all.
+    let line = StartLine::new(
+        chain.joints.len(),
+        chain.params.on_joint_fault == OnJointFault::StopAll,
+        Duration::from_secs_f64(plant.wait_readers_s) + LINE_MARGIN,
+        runtime::termination_requested,
+    );
     let ends: Vec<anyhow::Result<LoopEnd>> = std::thread::scope(|scope| {
         let threads: Vec<_> = chain
             .joints
@@ -82,13 +94,22 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
             .zip(&domains)
             .enumerate()
             .map(|(i, (joint, domain))| {
-                let (plant, bus) = (&plant, &bus);
+                let (plant, bus, line) = (&plant, &bus, &line);
                 scope.spawn(move || -> anyhow::Result<LoopEnd> {
                     let who = format!("plant {}", joint.name);
+                    let at_line = |d| AtStartLine::new(d, line.clone(), joint.name.clone());
+                    let (s, name) = (&joint.scenario, &joint.name);
                     let end = match bus {
-                        Some(b) => plant::cli::run_joint(plant, &joint.scenario, domain, b.joint(i), &who),
-                        None => plant::cli::run_joint(plant, &joint.scenario, domain, simulated(joint, plant), &who),
+                        Some(b) => plant::cli::run_joint(plant, s, domain, at_line(b.joint(i)), &who),
+                        None => plant::cli::run_joint(
+                            plant,
+                            s,
+                            domain,
+                            AtStartLine::new(simulated(joint, plant), line.clone(), name),
+                            &who,
+                        ),
                     };
+                    line.leave(name);
                     end.map_err(|e| anyhow::anyhow!("{who}: {e}"))
                 })
             })

@@ -1,0 +1,209 @@
+//! The start line of several joints served by one host (a bus host): each joint's plant
+//! host waits for its own stack, then, at its activation, for every other joint, so that
+//! the joints of one robot take their torque at the same tick 0, or none does.
+//!
+//! A joint that ends before it reaches the line (its stack never came up) never will:
+//! with `all_or_none` (a chain's `on_joint_fault = "stop_all"`) the others then fail their
+//! activation, naming it, and hold no torque; otherwise they start without it.
+
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use crate::arm::Interval;
+use crate::driver::{Driver, DriverError, JointState, StopReason};
+
+/// How often a joint waiting at the line looks whether the process was told to stop.
+const LOOK_EVERY: Duration = Duration::from_millis(50);
+
+#[derive(Debug, Default)]
+struct Line {
+    arrived: Vec<String>,
+    /// Joints that ended without reaching the line.
+    gone: Vec<String>,
+}
+
+/// The line `joints` joints start from.
+#[derive(Debug)]
+pub struct StartLine {
+    line: Mutex<Line>,
+    moved: Condvar,
+    joints: usize,
+    all_or_none: bool,
+    bound: Duration,
+    stop_requested: fn() -> bool,
+}
+
+impl StartLine {
+    /// `bound`: the longest a joint waits at the line for the others (they each wait
+    /// for their own stack first, within their own bound); `stop_requested`: whether the
+    /// process was told to stop (SIGINT, SIGTERM), which ends the wait.
+    pub fn new(joints: usize, all_or_none: bool, bound: Duration, stop_requested: fn() -> bool) -> Arc<Self> {
+        Arc::new(Self {
+            line: Mutex::new(Line::default()),
+            moved: Condvar::new(),
+            joints,
+            all_or_none,
+            bound,
+            stop_requested,
+        })
+    }
+
+    fn lock(&self) -> MutexGuard<'_, Line> {
+        self.line.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Joint `name` is ready for its tick 0: waits until every joint has arrived or gone.
+    /// An error, in words, when a joint went and all must start, when the wait passed its
+    /// bound, or when the process was told to stop.
+    pub fn arrive(&self, name: &str) -> Result<(), String> {
+        let until = Instant::now() + self.bound;
+        let mut line = self.lock();
+        line.arrived.push(name.to_owned());
+        self.moved.notify_all();
+        loop {
+            if self.all_or_none && !line.gone.is_empty() {
+                return Err(format!(
+                    "{} ended before its tick 0, and the joints of a chain start together \
+                     (chain.on_joint_fault = \"stop_all\")",
+                    line.gone.join(", ")
+                ));
+            }
+            if line.arrived.len() + line.gone.len() >= self.joints {
+                return Ok(());
+            }
+            if (self.stop_requested)() {
+                return Err("told to stop while waiting for the other joints".into());
+            }
+            let now = Instant::now();
+            if now >= until {
+                return Err(format!(
+                    "after {:.1} s only {} of the {} joints were ready for tick 0",
+                    self.bound.as_secs_f64(),
+                    line.arrived.join(", "),
+                    self.joints
+                ));
+            }
+            line = self.moved.wait_timeout(line, LOOK_EVERY.min(until - now)).unwrap_or_else(|p| p.into_inner()).0;
+        }
+    }
+
+    /// Joint `name`'s run ended: if it had not reached the line, it never will.
+    pub fn leave(&self, name: &str) {
+        let mut line = self.lock();
+        if !line.arrived.iter().any(|a| a == name) && !line.gone.iter().any(|g| g == name) {
+            line.gone.push(name.to_owned());
+            self.moved.notify_all();
+        }
+    }
+}
+
+/// A joint's driver that activates only from the start line: [`StartLine::arrive`],
+/// then the driver's own activation; everything else is the driver's.
+pub struct AtStartLine<D> {
+    pub driver: D,
+    line: Arc<StartLine>,
+    joint: String,
+}
+
+impl<D> AtStartLine<D> {
+    pub fn new(driver: D, line: Arc<StartLine>, joint: impl Into<String>) -> Self {
+        Self { driver, line, joint: joint.into() }
+    }
+}
+
+impl<D: Driver> Driver for AtStartLine<D> {
+    fn name(&self) -> String {
+        self.driver.name()
+    }
+    fn activate(&mut self) -> Result<(), DriverError> {
+        self.line.arrive(&self.joint).map_err(|why| DriverError::stop(format!("{}: {why}", self.joint)))?;
+        self.driver.activate()
+    }
+    fn read(&mut self, t_s: f64) -> Result<JointState, DriverError> {
+        self.driver.read(t_s)
+    }
+    fn write(&mut self, torque_nm: f64) -> Result<(), DriverError> {
+        self.driver.write(torque_nm)
+    }
+    fn advance(&mut self, t_s: f64, h_s: f64) -> Result<(), DriverError> {
+        self.driver.advance(t_s, h_s)
+    }
+    fn safe_stop(&mut self, reason: &StopReason) {
+        self.driver.safe_stop(reason)
+    }
+    fn bus_stats(&self) -> Option<protocol::messages::PlantBus> {
+        self.driver.bus_stats()
+    }
+    fn interval(&self) -> Option<&Interval> {
+        self.driver.interval()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn never() -> bool {
+        false
+    }
+
+    fn line(joints: usize, all_or_none: bool) -> Arc<StartLine> {
+        StartLine::new(joints, all_or_none, Duration::from_secs(5), never)
+    }
+
+    /// Runs `arrive` for each name in its own thread; their results in order.
+    fn arrive_all(line: &Arc<StartLine>, names: &[&str]) -> Vec<Result<(), String>> {
+        let threads: Vec<_> = names
+            .iter()
+            .map(|n| {
+                let (line, n) = (line.clone(), n.to_string());
+                std::thread::spawn(move || line.arrive(&n))
+            })
+            .collect();
+        threads.into_iter().map(|t| t.join().unwrap()).collect()
+    }
+
+    #[test]
+    fn every_joint_starts_once_all_have_arrived() {
+        let l = line(3, true);
+        assert!(arrive_all(&l, &["a", "b", "c"]).iter().all(Result::is_ok));
+    }
+
+    #[test]
+    fn a_joint_that_never_came_stops_all_or_is_left_behind() {
+        let l = line(3, true);
+        l.leave("c");
+        let ends = arrive_all(&l, &["a", "b"]);
+        for e in &ends {
+            let why = e.as_ref().unwrap_err();
+            assert!(why.contains("c ended before its tick 0"), "{why}");
+        }
+        let l = line(3, false);
+        l.leave("c");
+        assert!(arrive_all(&l, &["a", "b"]).iter().all(Result::is_ok));
+    }
+
+    #[test]
+    fn a_joint_that_arrived_and_then_ended_is_not_gone() {
+        let l = line(1, true);
+        assert_eq!(l.arrive("a"), Ok(()));
+        l.leave("a");
+        assert!(l.lock().gone.is_empty());
+    }
+
+    #[test]
+    fn the_wait_is_bounded_and_names_who_arrived() {
+        let l = StartLine::new(2, true, Duration::from_millis(120), never);
+        let why = l.arrive("a").unwrap_err();
+        assert!(why.contains("only a of the 2 joints"), "{why}");
+    }
+
+    #[test]
+    fn a_stop_request_ends_the_wait() {
+        fn always() -> bool {
+            true
+        }
+        let l = StartLine::new(2, true, Duration::from_secs(60), always);
+        assert!(l.arrive("a").unwrap_err().contains("told to stop"));
+    }
+}
