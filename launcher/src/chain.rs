@@ -155,7 +155,7 @@ fn wait_stacks_up(procs: &mut [Proc], domains: &[String], signals: &Signals, bou
     loop {
         for ((p, domain), up) in procs.iter_mut().zip(domains).zip(up.iter_mut()) {
             if let Ok(Some(status)) = p.child.try_wait() {
-                p.code = Some(exit_code(status));
+                p.code = Some(runtime::cli::shell_status(status));
                 return Err(format!("the stack of {} ended before it was up ({status})", p.what));
             }
             *up = *up || stack_up(domain, p.child.id());
@@ -171,12 +171,6 @@ fn wait_stacks_up(procs: &mut [Proc], domains: &[String], signals: &Signals, bou
             return Err("interrupted while the joints' stacks started".into());
         }
     }
-}
-
-/// A child's exit status as the shell gives it (128 + the signal that killed it).
-fn exit_code(status: std::process::ExitStatus) -> i32 {
-    use std::os::unix::process::ExitStatusExt;
-    status.code().unwrap_or_else(|| 128 + status.signal().unwrap_or(0))
 }
 
 /// The `arm run` of one joint: the process's own options, then the joint's scenario,
@@ -258,7 +252,7 @@ fn wait_all(procs: &mut [Proc], signals: &Signals, joints: usize) {
     loop {
         for p in procs.iter_mut().filter(|p| p.code.is_none()) {
             if let Ok(Some(status)) = p.child.try_wait() {
-                p.code = Some(exit_code(status));
+                p.code = Some(runtime::cli::shell_status(status));
             }
         }
         if procs.iter().all(|p| p.code.is_some()) {

@@ -161,6 +161,13 @@ where
     clap::builder::PossibleValuesParser::new(names.iter().copied()).try_map(|s: String| s.parse::<T>())
 }
 
+/// A child's exit status as the shell gives it: its code, or 128 + the signal that
+/// killed it.
+pub fn shell_status(status: std::process::ExitStatus) -> i32 {
+    use std::os::unix::process::ExitStatusExt;
+    status.code().unwrap_or_else(|| 128 + status.signal().unwrap_or(0))
+}
+
 /// Ends a process by the stack's convention: 0 when its run finished, 130 on
 /// SIGINT/SIGTERM, 3–6 when a peer left without its end marker (the peer is named on
 /// stderr and by the code), 7 when the plant stopped the run on a fault, 1 with the

@@ -229,7 +229,7 @@ fn serve(device: &mut serial2::SerialPort, chain: &mut Chain, mut child: Option<
             let torque_on = chain.servos.iter().any(|s| s.counts.watchdog_expiries == 0 && s.driving());
             if !torque_on || at.elapsed() > Duration::from_millis(500) {
                 report_end(chain, status);
-                return Ok(exit_code(status));
+                return Ok(runtime::cli::shell_status(status));
             }
         }
     }
@@ -335,10 +335,4 @@ fn report_end(chain: &Chain, status: ExitStatus) {
             eprintln!("dxl-emulator: {who}WARNING: the driver left the servo with torque on");
         }
     }
-}
-
-/// The shell's convention: 128 + the signal for a driver killed by one.
-fn exit_code(status: ExitStatus) -> i32 {
-    use std::os::unix::process::ExitStatusExt;
-    status.code().unwrap_or_else(|| 128 + status.signal().unwrap_or(0))
 }
