@@ -4,7 +4,8 @@
 //!
 //! One tick of the bus, with every joint ticking at the same instants:
 //! - the first joint to read in a tick makes one Sync Read of every running joint's state
-//!   block; the others take their state from it (a round younger than half a period);
+//!   block; the others whose tick began in the same period of the clock take their state
+//!   from it, however long they waited for the bus;
 //! - a joint's torque goes out in a Sync Write the moment its gate's event arrives
 //!   (carrying every torque queued since the last write): exactly the joints that had an
 //!   event, nothing for the others, and no status packet back;
@@ -19,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use plant::{Driver, DriverError, JointState, StopReason};
 use protocol::chain::OnJointFault;
-use protocol::messages::PlantBus;
+use protocol::messages::{monotonic_ns, PlantBus};
 use serde::Serialize;
 
 use crate::arm::{configure, driver_error, goal_units, joint_state, open_bus, setup_error, CurrentMap};
@@ -75,9 +76,10 @@ pub struct BusTotals {
 struct State {
     servo: Servo,
     joints: Vec<Slot>,
-    /// Sync Read rounds so far, and when the last one was made.
+    /// Sync Read rounds so far, and the period of the clock in which the tick that made
+    /// the last one began.
     round: u64,
-    round_at: Option<Instant>,
+    round_slot: Option<u64>,
     /// Why every joint stops, once one has.
     stop_all: Option<String>,
     totals: BusTotals,
@@ -88,8 +90,9 @@ pub struct Bus {
     state: Mutex<State>,
     port: String,
     policy: OnJointFault,
-    /// A round this young is the current tick's.
-    fresh: Duration,
+    /// The joints' ticks: every `period_ns` of CLOCK_MONOTONIC from `phase_ns` on.
+    period_ns: u64,
+    phase_ns: u64,
 }
 
 /// One joint's per-joint settings: its id and its scenario's `[dynamixel]`.
@@ -100,8 +103,15 @@ pub struct JointSpec {
 
 impl Bus {
     /// Opens `port` (at the first joint's baud rate) and sets up every joint's servo with
-    /// the torque off. `h_s` is the tick every joint runs at.
-    pub fn open(port: &str, joints: &[JointSpec], policy: OnJointFault, h_s: f64) -> Result<Arc<Bus>, DriverError> {
+    /// the torque off. `h_s` is the tick every joint runs at, `phase_ns` the phase of its
+    /// instants on CLOCK_MONOTONIC (t mod h).
+    pub fn open(
+        port: &str,
+        joints: &[JointSpec],
+        policy: OnJointFault,
+        h_s: f64,
+        phase_ns: u64,
+    ) -> Result<Arc<Bus>, DriverError> {
         let first = joints.first().ok_or_else(|| DriverError::stop("a bus with no joint"))?;
         let mut servo = open_bus(&first.params, port)?;
         let mut slots = Vec::with_capacity(joints.len());
@@ -131,13 +141,19 @@ impl Bus {
         }
         servo.set_return_delay(Duration::from_micros(u64::from(return_delay_us)));
         let state =
-            State { servo, joints: slots, round: 0, round_at: None, stop_all: None, totals: BusTotals::default() };
+            State { servo, joints: slots, round: 0, round_slot: None, stop_all: None, totals: BusTotals::default() };
         Ok(Arc::new(Bus {
             state: Mutex::new(state),
             port: port.to_owned(),
             policy,
-            fresh: Duration::from_secs_f64(h_s / 2.0),
+            period_ns: ((h_s * 1e9).round() as u64).max(1),
+            phase_ns,
         }))
+    }
+
+    /// The period of the clock that `now_ns` falls in, counted from the ticks' phase.
+    fn slot(&self, now_ns: u64) -> u64 {
+        now_ns.saturating_sub(self.phase_ns % self.period_ns) / self.period_ns
     }
 
     fn lock(&self) -> MutexGuard<'_, State> {
@@ -202,15 +218,16 @@ pub struct BusJoint {
 }
 
 impl State {
-    /// One Sync Read of every running joint; each joint's result is kept for it.
-    fn round(&mut self) {
+    /// One Sync Read of every running joint, for the ticks that began in period `slot`;
+    /// each joint's result is kept for it.
+    fn round(&mut self, slot: u64) {
         let ids: Vec<u8> = self.joints.iter().filter(|j| j.phase == Phase::Running).map(|j| j.id).collect();
         let (address, len) = table::STATE_BLOCK;
         let started = Instant::now();
         let (replies, traffic) = self.servo.sync_read(&ids, address, len);
         let round_trip_us = started.elapsed().as_micros().max(1) as u64;
         self.round += 1;
-        self.round_at = Some(Instant::now());
+        self.round_slot = Some(slot);
         let t = &mut self.totals;
         t.sync_reads += 1;
         t.bytes_written += traffic.bytes_written;
@@ -309,16 +326,19 @@ impl Driver for BusJoint {
         Ok(())
     }
 
+    /// This tick's state: from the Sync Read another joint made for a tick that began in
+    /// the same period (taken when this tick began, before waiting for the bus), else
+    /// from a Sync Read of its own.
     fn read(&mut self, _t_s: f64) -> Result<JointState, DriverError> {
+        let slot = self.bus.slot(monotonic_ns());
         let mut s = self.bus.lock();
         self.stopped(&s)?;
-        let fresh = s.round_at.is_some_and(|at| at.elapsed() < self.bus.fresh);
         let mine = &s.joints[self.index];
         let unread = mine.latest.as_ref().is_some_and(|(r, _)| *r > mine.taken);
-        if fresh && unread {
+        if s.round_slot == Some(slot) && unread {
             s.totals.shared_reads += 1;
         } else {
-            s.round();
+            s.round(slot);
         }
         let round = s.round;
         let j = &mut s.joints[self.index];

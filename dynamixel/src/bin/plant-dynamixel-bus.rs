@@ -79,7 +79,7 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
     for j in &chain.joints {
         plant::cli::check(&plant, &j.scenario).map_err(|e| anyhow::anyhow!("{}: {e}", j.name))?;
     }
-    let bus = if args.simulated { None } else { Some(open(args, &chain)?) };
+    let bus = if args.simulated { None } else { Some(open(args, &chain, plant.tick_phase_ns.unwrap_or(0))?) };
     // Each joint waits for its own stack, then for the others: one tick 0 for all.
     let line = StartLine::new(
         chain.joints.len(),
@@ -149,7 +149,7 @@ fn simulated(joint: &Joint, args: &PlantArgs) -> plant::SimulatedArm {
 }
 
 /// The bus with every joint's servo set up, torque off.
-fn open(args: &Args, chain: &Chain) -> anyhow::Result<std::sync::Arc<Bus>> {
+fn open(args: &Args, chain: &Chain, phase_ns: u64) -> anyhow::Result<std::sync::Arc<Bus>> {
     let mut specs = Vec::with_capacity(chain.joints.len());
     for j in &chain.joints {
         let mut params = dynamixel::DynamixelParams::from_scenario(&j.scenario)
@@ -166,7 +166,8 @@ fn open(args: &Args, chain: &Chain) -> anyhow::Result<std::sync::Arc<Bus>> {
     if let Some(warning) = dynamixel::latency_timer_warning(&port) {
         eprintln!("plant-dynamixel-bus: warning: {warning}");
     }
-    Bus::open(&port, &specs, chain.params.on_joint_fault, chain.h_s()).map_err(|e: DriverError| anyhow::anyhow!("{e}"))
+    Bus::open(&port, &specs, chain.params.on_joint_fault, chain.h_s(), phase_ns)
+        .map_err(|e: DriverError| anyhow::anyhow!("{e}"))
 }
 
 /// The bus report on stderr, and as JSON where asked.
