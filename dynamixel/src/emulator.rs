@@ -11,7 +11,9 @@
 //!   Limit, only while Torque Enable is 1 (else the link swings free);
 //! - the Bus Watchdog: with torque on, a gap between instruction packets longer than the
 //!   watchdog stops the servo (zero current), sets the watchdog to 255 (−1), and Goal
-//!   Current refuses writes with a Data Range Error until 0 is written to it;
+//!   Current refuses writes with a Data Range Error until 0 is written to it; time the
+//!   emulator's own process was not running (a loaded or paused machine) is skipped, as a
+//!   servo's processor never loses it ([`EmulatedServo::absent`]);
 //! - an overload (injected) sets Hardware Error Status bit 5 and clears Torque Enable;
 //!   only a Reboot clears it;
 //! - Return Delay Time, and optionally the byte time at the baud rate, before a reply;
@@ -63,6 +65,11 @@ pub struct EmulatorCounts {
     /// The longest the torque was on with no packet arriving, µs: a driver that enables
     /// the torque only at tick 0 keeps it at about a tick.
     pub torque_on_silence_max_us: u64,
+    /// Stretches in which the emulator itself was not running (its process not
+    /// scheduled: a loaded or paused machine), and the longest, µs. A servo has its own
+    /// processor: that time is not the host's silence, so the watchdog does not count it.
+    pub absences: u64,
+    pub absence_max_us: u64,
 }
 
 /// The servo.
@@ -181,6 +188,14 @@ impl EmulatedServo {
     /// Whether the motor is driving (torque on, no watchdog stop).
     pub fn driving(&self) -> bool {
         self.torque_enabled() && !self.watchdog_expired()
+    }
+
+    /// The emulator was not running for `gap` (it could not have seen a packet arrive):
+    /// the watchdog's and the silence's clocks skip it. The arm still moves through it.
+    pub fn absent(&mut self, gap: Duration) {
+        self.last_packet += gap;
+        self.counts.absences += 1;
+        self.counts.absence_max_us = self.counts.absence_max_us.max(gap.as_micros() as u64);
     }
 
     /// The joint as the emulator has it (for tests).
@@ -402,6 +417,13 @@ impl Chain {
         }
     }
 
+    /// The emulator was not running for `gap`: no servo counts it as the host's silence.
+    pub fn absent(&mut self, gap: Duration) {
+        for s in &mut self.servos {
+            s.absent(gap);
+        }
+    }
+
     /// Whether any servo's motor is driving.
     pub fn driving(&self) -> bool {
         self.servos.iter().any(EmulatedServo::driving)
@@ -468,6 +490,39 @@ mod tests {
         ask(&mut s, instruction::WRITE, &write(98, &[0]), later);
         let r = ask(&mut s, instruction::WRITE, &write(102, &100i16.to_le_bytes()), later);
         assert_eq!(r.params, [0], "accepted once the watchdog is cleared");
+    }
+
+    /// Time the emulator was not running is not the host's silence: the packet that
+    /// waited for it feeds the watchdog, and the gap is counted as the emulator's.
+    #[test]
+    fn the_watchdog_does_not_count_time_the_emulator_was_not_running() {
+        let armed = || {
+            let mut s = servo();
+            let t = Instant::now();
+            ask(&mut s, instruction::WRITE, &write(98, &[2]), t); // 40 ms
+            ask(&mut s, instruction::WRITE, &write(64, &[1]), t);
+            ask(&mut s, instruction::WRITE, &write(102, &500i16.to_le_bytes()), t);
+            (s, t)
+        };
+        let (mut host_silent, t) = armed();
+        ask(&mut host_silent, instruction::WRITE, &write(102, &400i16.to_le_bytes()), t + Duration::from_millis(60));
+        assert_eq!((host_silent.counts.watchdog_expiries, host_silent.current_a()), (1, 0.0), "60 ms of silence");
+        let (mut emulator_away, t) = armed();
+        emulator_away.absent(Duration::from_millis(59));
+        let r = ask(
+            &mut emulator_away,
+            instruction::WRITE,
+            &write(102, &400i16.to_le_bytes()),
+            t + Duration::from_millis(60),
+        );
+        assert_eq!((r.params.as_slice(), emulator_away.counts.watchdog_expiries), (&[0u8][..], 0));
+        assert!(emulator_away.current_a() > 0.5, "still driving");
+        assert_eq!((emulator_away.counts.absences, emulator_away.counts.absence_max_us), (1, 59_000));
+        assert!(
+            emulator_away.counts.torque_on_silence_max_us <= 1_000,
+            "{:?}",
+            emulator_away.counts.torque_on_silence_max_us
+        );
     }
 
     #[test]

@@ -226,7 +226,8 @@ fn a_servo_whose_controller_host_comes_3_s_later_holds_no_torque_meanwhile() {
     let silence_ms: f64 = line
         .rsplit("longest silence with torque on ")
         .next()
-        .and_then(|t| t.trim_end_matches(" ms").parse().ok())
+        .and_then(|t| t.split(" ms").next())
+        .and_then(|t| t.parse().ok())
         .unwrap_or_else(|| panic!("no silence figure in {line}"));
     assert!(silence_ms < 500.0, "the torque was on {silence_ms} ms without traffic: {line}");
     let s = b.finish(rb).summary.expect("the monitor's summary on the controller's host");

@@ -135,7 +135,7 @@ fn run() -> anyhow::Result<i32> {
     // The host end stays open here too: without an open slave, reads on the master fail.
     let port = std::fs::read_link(format!("/proc/self/fd/{}", host_end.as_raw_fd()))
         .context("finding the pseudo-terminal's path")?;
-    device.set_read_timeout(Duration::from_millis(1)).context("setting the read timeout")?;
+    device.set_read_timeout(READ_SLICE).context("setting the read timeout")?;
     // SAFETY: the handler only stores into an atomic.
     unsafe {
         libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
@@ -183,12 +183,19 @@ fn faults_of(args: &Args) -> anyhow::Result<Faults> {
     })
 }
 
+/// How long one read of the pseudo-terminal waits for a byte.
+const READ_SLICE: Duration = Duration::from_millis(1);
+/// A round of the serving loop later than its read slice by more than this is time the
+/// emulator was not running (a tick of a loaded machine's scheduler is a few ms).
+const ABSENT_AFTER: Duration = Duration::from_millis(5);
+
 /// Serves the bus until a signal (alone) or the driver's exit (with `child`); the exit
 /// status.
 fn serve(device: &mut serial2::SerialPort, chain: &mut Chain, mut child: Option<&mut Child>) -> anyhow::Result<i32> {
     let mut parser = PacketParser::default();
     let mut buf = [0u8; 512];
     let mut ended: Option<(ExitStatus, Instant)> = None;
+    let mut awake = Instant::now();
     loop {
         match device.read(&mut buf) {
             Ok(n) if n > 0 => parser.push(&buf[..n]),
@@ -202,8 +209,16 @@ fn serve(device: &mut serial2::SerialPort, chain: &mut Chain, mut child: Option<
             Err(e) if e.raw_os_error() == Some(libc::EIO) => std::thread::sleep(Duration::from_millis(1)),
             Err(e) => return Err(e).context("reading the pseudo-terminal"),
         }
+        // The loop comes round within a read slice (plus the replies it held): a longer
+        // gap is time this process was not running, which a servo's own processor never
+        // loses, so its watchdog does not count it as the host's silence.
+        let gap = awake.elapsed().saturating_sub(READ_SLICE);
+        if gap > ABSENT_AFTER {
+            chain.absent(gap);
+        }
         answer(device, chain, &mut parser)?;
         chain.advance_to(Instant::now());
+        awake = Instant::now();
 
         let sig = SIGNAL.swap(0, Ordering::SeqCst);
         match child.as_deref_mut() {
@@ -299,7 +314,7 @@ fn move_off_the_loop() {
 fn counts_line(s: &EmulatedServo) -> String {
     let c = &s.counts;
     format!(
-        "{} packets ({} state reads, {} goal writes; {} in Sync Reads, {} in Sync Writes), {} replies, {} bad CRC in; injected: {} CRC errors, {} drops, {} delays; watchdog expiries {}; longest silence with torque on {:.1} ms",
+        "{} packets ({} state reads, {} goal writes; {} in Sync Reads, {} in Sync Writes), {} replies, {} bad CRC in; injected: {} CRC errors, {} drops, {} delays; watchdog expiries {}; longest silence with torque on {:.1} ms; the emulator not running {} times, longest {:.1} ms (not counted as silence)",
         c.packets,
         c.state_reads,
         c.goal_writes,
@@ -311,7 +326,9 @@ fn counts_line(s: &EmulatedServo) -> String {
         c.injected_drops,
         c.injected_delays,
         c.watchdog_expiries,
-        c.torque_on_silence_max_us as f64 / 1e3
+        c.torque_on_silence_max_us as f64 / 1e3,
+        c.absences,
+        c.absence_max_us as f64 / 1e3
     )
 }
 
