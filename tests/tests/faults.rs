@@ -141,7 +141,9 @@ fn a_killed_monitor_leaves_readable_records() {
     // whenever the run started (a monitor that waited long for its peers counts its
     // seconds from before tick 0).
     loop {
-        let line = running.wait_for_stderr("monitor: t", Duration::from_secs(60)).unwrap();
+        // The live line ("monitor: t … | ticks N | …"), not a notice that also begins
+        // "monitor: t…" ("monitor: the plant is back after …").
+        let line = running.wait_for_stderr("| ticks ", Duration::from_secs(60)).unwrap();
         let ticks: u64 = line
             .split("ticks")
             .nth(1)
