@@ -50,8 +50,6 @@ struct Slot {
     phase: Phase,
     /// The latest state read for it, with the round it came from.
     latest: Option<(u64, Result<JointState, DriverError>)>,
-    /// The round its last read took.
-    taken: u64,
     /// Goal Current queued for the next Sync Write.
     queued: Option<i16>,
     stats: BusStats,
@@ -134,7 +132,6 @@ impl Bus {
                 watchdog_ms: p.watchdog_ms,
                 phase: Phase::Configured,
                 latest: None,
-                taken: 0,
                 queued: None,
                 stats: BusStats::default(),
             });
@@ -334,16 +331,18 @@ impl Driver for BusJoint {
         let mut s = self.bus.lock();
         self.stopped(&s)?;
         let mine = &s.joints[self.index];
-        let unread = mine.latest.as_ref().is_some_and(|(r, _)| *r > mine.taken);
-        if s.round_slot == Some(slot) && unread {
+        // A tick in the period of the last Sync Read takes this joint's state from it,
+        // also a tick catching up on a late one (the host runs them back to back until
+        // they are on time), which took it already. A Sync Read of every servo for each
+        // catching-up tick holds the bus for all the joints and makes more of their ticks
+        // late: a four-joint chain fell out of step that way and lost its loops.
+        let in_last_read = mine.latest.as_ref().is_some_and(|(r, _)| *r == s.round);
+        if s.round_slot == Some(slot) && in_last_read {
             s.totals.shared_reads += 1;
         } else {
             s.round(slot);
         }
-        let round = s.round;
-        let j = &mut s.joints[self.index];
-        j.taken = round;
-        match j.latest.as_ref() {
+        match s.joints[self.index].latest.as_ref() {
             Some((_, result)) => result.clone(),
             None => Err(DriverError::stop("reading the state: the Sync Read did not name this joint")),
         }
