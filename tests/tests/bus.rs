@@ -165,10 +165,9 @@ fn loops_close_over_one_bus(stack: Stack, config: &str, ids: &[u8]) {
     assert_eq!(totals["joints_written"].as_u64(), Some(events + n), "the events and each joint's safe torque: {bus}");
     let (reads, shared) = (totals["sync_reads"].as_u64().unwrap(), totals["shared_reads"].as_u64().unwrap());
     // Every state is one joint's read, from a Sync Read of its own or from another joint's
-    // of the same tick. Four joints here shared 92–98 % of the (n - 1)·ticks reads that
-    // could be, and 61 % beside a CPU hog per core (the emulated servos, ordinary
-    // processes, answer late). Bounded at a quarter: a bus that shared nothing fails, a
-    // late servo does not.
+    // of the same period. Four joints here shared 92–99 % of the (n - 1)·ticks reads that
+    // could be, quiet and beside a CPU hog per core alike. Bounded at a quarter: a bus
+    // that shared nothing fails, a late servo does not.
     assert!(reads + shared >= n * 3000, "every joint read each tick: {reads} Sync Reads, {shared} shared: {bus}");
     assert!(
         4 * shared >= (n - 1) * 3000,
