@@ -217,8 +217,8 @@ fn serve(device: &mut serial2::SerialPort, chain: &mut Chain, mut child: Option<
             chain.absent(gap);
         }
         answer(device, chain, &mut parser)?;
-        chain.advance_to(Instant::now());
         awake = Instant::now();
+        chain.advance_to(awake);
 
         let sig = SIGNAL.swap(0, Ordering::SeqCst);
         match child.as_deref_mut() {
