@@ -509,6 +509,15 @@ pub fn mcap_counts(path: &Path) -> Result<std::collections::BTreeMap<String, u64
 
 /// Rows of `events.csv`.
 pub fn events_rows(path: &Path) -> Result<Vec<monitor::records::EventRow>> {
+    csv_rows(path)
+}
+
+/// Rows of `trace.csv`.
+pub fn trace_rows(path: &Path) -> Result<Vec<monitor::records::TickRecord>> {
+    csv_rows(path)
+}
+
+fn csv_rows<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
     let mut r = csv::Reader::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?;
     r.deserialize().map(|row| row.map_err(|e| format!("{}: {e}", path.display()))).collect()
 }

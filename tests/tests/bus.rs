@@ -66,14 +66,11 @@ fn chain_file(stack: &Stack, config: &str, edit: impl Fn(String) -> String) -> S
 /// Over the rows of a trace from `t0_s` on: the RMS of z1, degrees, and the share of
 /// ticks with |z1| < 2°.
 fn z1_after(trace: &std::path::Path, t0_s: f64) -> (f64, f64) {
-    let mut r = csv::Reader::from_path(trace).unwrap_or_else(|e| panic!("{}: {e}", trace.display()));
+    let rows = tests::trace_rows(trace).unwrap();
     let (mut n, mut sq, mut inside) = (0u32, 0.0, 0u32);
-    for row in r.deserialize::<std::collections::HashMap<String, f64>>() {
-        let row = row.unwrap_or_else(|e| panic!("{}: {e}", trace.display()));
-        if row["t_s"] >= t0_s {
-            let z = row["z1_rad"].to_degrees();
-            (n, sq, inside) = (n + 1, sq + z * z, inside + u32::from(z.abs() < 2.0));
-        }
+    for row in rows.iter().filter(|row| row.t_s >= t0_s) {
+        let z = row.z1_rad.to_degrees();
+        (n, sq, inside) = (n + 1, sq + z * z, inside + u32::from(z.abs() < 2.0));
     }
     assert!(n > 0, "{}: no tick from {t0_s} s on", trace.display());
     ((sq / f64::from(n)).sqrt(), f64::from(inside) / f64::from(n))
