@@ -9,7 +9,7 @@ if ! command -v cargo-nextest >/dev/null 2>&1; then
   echo "test.sh: installing cargo-nextest (once, a few minutes)" >&2
   cargo install cargo-nextest --locked
 fi
-echo "test.sh: building the release binaries (the first time on a fresh clone: about 8 minutes)" >&2
+echo "test.sh: building the release binaries (the first time on a fresh 2-core machine: about 13 minutes, then about 6 for the tests)" >&2
 cargo build --release --workspace --bins
 if [ ! -f target/py-venv/.ready ]; then
   echo "test.sh: making the Python environment target/py-venv (iceoryx2, mcap)" >&2
