@@ -147,14 +147,24 @@ fn loops_close_over_one_bus(stack: Stack, config: &str, ids: &[u8]) {
         assert!(b.goal_writes < 3000 / 2, "joint {id}: {} goals", b.goal_writes);
         // On the servo's side: each event's Goal Current, and the safe torque at the end.
         assert_eq!(emulated_sync_writes(&run.outcome.stderr, id), s.events + 1, "joint {id}, on the servo's side");
-        // Closed: over the run's second half |z1| is small. Judged by the share of ticks
-        // inside 2° and the RMS, so that one hiccup of a loaded machine (the emulated
-        // servo is an ordinary process) does not fail a loop that tracks.
+        // Closed: over the run's second half |z1| is small. Judged by the RMS and the share
+        // of ticks inside 2°, at bounds a loaded machine keeps: quiet, and beside a busy loop
+        // per core by hand, 0.31–0.39° and 100 %; in soaks beside the busy loops, when the
+        // VM's vCPUs were also away (steal time; the plant hosts missed up to ~240
+        // deadlines), down to 1.24° and 88.9 %. A joint whose servo fell out of step with
+        // the bus (the lockstep fault of a catching-up Sync Read) had 18° and 70 %.
         let (rms_deg, inside) = z1_after(&joint_dir(&stack, id).join("trace.csv"), 1.5);
+        let rt = s.realtime.unwrap_or_default();
         assert!(
-            rms_deg < 1.0 && inside >= 0.95,
-            "joint {id}: after 1.5 s RMS |z1| {rms_deg:.2}°, {:.1} % of ticks inside 2°",
-            inside * 100.0
+            rms_deg < 2.0 && inside >= 0.80,
+            "joint {id}: after 1.5 s RMS |z1| {rms_deg:.2}°, {:.1} % of ticks inside 2°; the plant host: {} \
+             deadlines missed, tick lateness p99 {:?} µs max {:?} µs; the bus: {} retries, {} timeouts",
+            inside * 100.0,
+            rt.missed_deadlines,
+            rt.tick_jitter_us.p99_us,
+            rt.tick_jitter_us.max_us,
+            b.retries,
+            b.timeouts
         );
         events += s.events;
     }
