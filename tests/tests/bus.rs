@@ -149,10 +149,10 @@ fn loops_close_over_one_bus(stack: Stack, config: &str, ids: &[u8]) {
         assert_eq!(emulated_sync_writes(&run.outcome.stderr, id), s.events + 1, "joint {id}, on the servo's side");
         // Closed: over the run's second half |z1| is small. Judged by the RMS and the share
         // of ticks inside 2°, at bounds a loaded machine keeps: quiet, and beside a busy loop
-        // per core by hand, 0.31–0.39° and 100 %; in soaks beside the busy loops, when the
-        // VM's vCPUs were also away (steal time; the plant hosts missed up to ~240
-        // deadlines), down to 1.24° and 88.9 %. A joint whose servo fell out of step with
-        // the bus (the lockstep fault of a catching-up Sync Read) had 18° and 70 %.
+        // per core by hand, 0.31–0.39° and 100 % (the plant hosts missing up to ~240
+        // deadlines); in three soak runs beside the busy loops, where this test took 6 s
+        // against 4.2 s quiet, 0.87–1.24° and 89–95 %. A joint whose servo fell out of
+        // step with the bus (the lockstep fault of a catching-up Sync Read) had 18° and 70 %.
         let (rms_deg, inside) = z1_after(&joint_dir(&stack, id).join("trace.csv"), 1.5);
         let rt = s.realtime.unwrap_or_default();
         assert!(
