@@ -8,6 +8,7 @@ const ABOUT: &str = "The predefined-time adaptive neural controller (eq. 10–33
                      one command per state.";
 
 fn main() {
+    runtime::hangup::install();
     let args = ControllerArgs::from_arg_matches(&ControllerArgs::command().about(ABOUT).get_matches())
         .unwrap_or_else(|e| e.exit());
     let outcome = args.stack.scenario().map_err(anyhow::Error::from).and_then(|scenario| {

@@ -47,8 +47,8 @@ pub struct Faults {
     pub overload_at_read: Option<u64>,
 }
 
-/// What the emulator counts (printed when it stops).
-#[derive(Debug, Clone, Default)]
+/// What the emulator counts (printed when it stops, and written by `--end-json`).
+#[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct EmulatorCounts {
     pub packets: u64,
     pub bad_crc_in: u64,

@@ -288,6 +288,8 @@ def main(argv=None, make_driver=SimulatedArm, plant_class=Plant):
 
         signal.signal(signal.SIGINT, on_signal)
         signal.signal(signal.SIGTERM, on_signal)
+        # A closed terminal or a dropped ssh connection: the same safe stop.
+        signal.signal(signal.SIGHUP, on_signal)
         plant.run()
         code, reason = arm.EXIT_FINISHED, "end of run"
     except Interrupted:

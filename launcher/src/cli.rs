@@ -66,7 +66,10 @@ pub fn main() -> ExitCode {
         Cmd::Sweep(a) => report_err("arm sweep", report::sweep_cli::run(&a)),
         Cmd::Recover(a) => report_err("arm recover", monitor::recover::run(&a).map(|_| ())),
         Cmd::Replay(a) => replay::cli::run(&a),
-        Cmd::View(a) => report_err("arm view", viewer::serve::run(&a).map(|_| ())),
+        Cmd::View(a) => {
+            runtime::hangup::install();
+            report_err("arm view", viewer::serve::run(&a).map(|_| ()))
+        }
         Cmd::Top(a) => report_err("arm top", top::run(&a)),
         Cmd::Nodes { domain } => report_err("arm nodes", nodes(&domain)),
         Cmd::Keep(a) => crate::keeper::keep(&a),

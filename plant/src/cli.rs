@@ -103,6 +103,7 @@ pub fn run<D: Driver + 'static>(
     args: &PlantArgs,
     make: impl FnOnce(&Scenario, &PlantArgs) -> Result<D, DriverError>,
 ) -> Result<LoopEnd, PlantError> {
+    runtime::hangup::install();
     let scenario = args.stack.scenario()?;
     check(args, &scenario)?;
     let driver = make(&scenario, args)?;

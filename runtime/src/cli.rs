@@ -221,6 +221,7 @@ pub fn main<E>(
 where
     E: std::fmt::Display + From<ConfigError>,
 {
+    crate::hangup::install();
     use clap::{CommandFactory, FromArgMatches};
     let matches = ProcessArgs::command().name(process).about(about).get_matches();
     let args = match ProcessArgs::from_arg_matches(&matches) {

@@ -6,9 +6,11 @@
 //!   and notifies in one call; a reader drains and checks `seq` ([`SeqCheck`]);
 //! - [`peers`]: the start-up wait by process name and the liveness watch of peers;
 //! - [`react`]: the one loop idiom of the reacting processes;
-//! - [`cli`]: the arguments every process takes and the exit convention.
+//! - [`cli`]: the arguments every process takes and the exit convention;
+//! - [`hangup`]: SIGHUP (a closed terminal) taken as SIGTERM.
 
 pub mod cli;
+pub mod hangup;
 pub mod peers;
 mod ports;
 mod react;
@@ -20,7 +22,7 @@ pub use stack::{domain_config, domain_config_file, Stack, StackError};
 
 pub use iceoryx2_bb_posix::signal::SignalHandler;
 
-/// True once SIGINT or SIGTERM has arrived (iceoryx2's handler, installed by the first wait).
+/// True once SIGINT, SIGTERM (or SIGHUP, see [`hangup`]) has arrived (iceoryx2's handler, installed by the first wait).
 pub fn termination_requested() -> bool {
     SignalHandler::termination_requested()
 }

@@ -428,6 +428,22 @@ impl Stack {
         Spawned::spawn(self.command())
     }
 
+    /// The launch as one shell line (`cd ROOT && exec env K=V … launch.sh …`), for a
+    /// terminal to run as a user would type it (tmux).
+    pub fn shell_line(&self) -> String {
+        let cmd = self.command();
+        let quote = |s: &std::ffi::OsStr| format!("'{}'", s.to_string_lossy().replace('\'', r"'\''"));
+        let mut words = vec!["exec".to_owned(), "env".to_owned()];
+        for (k, v) in cmd.get_envs() {
+            if let Some(v) = v {
+                words.push(quote(&std::ffi::OsString::from(format!("{}={}", k.to_string_lossy(), v.to_string_lossy()))));
+            }
+        }
+        words.push(quote(cmd.get_program()));
+        words.extend(cmd.get_args().map(quote));
+        format!("cd {} && {}", quote(root().as_os_str()), words.join(" "))
+    }
+
     /// Runs to the end (at most `timeout`) and reads the summary.
     pub fn run(&self, timeout: Duration) -> Result<StackRun> {
         let outcome = self.spawn()?.wait(timeout)?;
@@ -455,6 +471,7 @@ impl Stack {
 }
 
 pub mod net;
+pub mod tmux;
 
 /// Runs the in-process reference `sim` with `args`; returns its summary and CSV trace.
 pub fn reference(args: &[&str]) -> Result<(Summary, String)> {

@@ -3,73 +3,14 @@
 //! summary.json once the run is over.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
+use tests::tmux::Tmux;
 use tests::{binaries, Stack};
 use top::table::COLUMNS;
 
 const BOUND: Duration = Duration::from_secs(60);
-
-/// A tmux server of this test alone (its own socket), killed on drop.
-struct Tmux {
-    socket: String,
-}
-
-impl Tmux {
-    fn cmd(&self, args: &[&str]) -> Output {
-        Command::new("tmux")
-            .args(["-L", &self.socket, "-f", "/dev/null"])
-            .args(args)
-            .output()
-            .unwrap_or_else(|e| panic!("tmux {args:?}: {e} (this test needs tmux: apt-get install tmux)"))
-    }
-
-    /// Starts `command` in a detached session of `width` × `height` cells.
-    fn start(socket: &str, command: &str, width: u16, height: u16) -> Self {
-        let t = Tmux { socket: socket.to_owned() };
-        let (w, h) = (width.to_string(), height.to_string());
-        let out = t.cmd(&["new-session", "-d", "-s", "top", "-x", &w, "-y", &h, command]);
-        assert!(out.status.success(), "tmux new-session: {}", String::from_utf8_lossy(&out.stderr));
-        t
-    }
-
-    fn screen(&self) -> String {
-        String::from_utf8_lossy(&self.cmd(&["capture-pane", "-p", "-t", "top"]).stdout).into_owned()
-    }
-
-    fn keys(&self, keys: &str) {
-        self.cmd(&["send-keys", "-t", "top", keys]);
-    }
-
-    fn pane_pid(&self) -> u32 {
-        let out = self.cmd(&["display-message", "-p", "-t", "top", "#{pane_pid}"]);
-        String::from_utf8_lossy(&out.stdout).trim().parse().unwrap_or(0)
-    }
-
-    fn alive(&self) -> bool {
-        self.cmd(&["has-session", "-t", "top"]).status.success()
-    }
-
-    /// The screen once `ready` holds for it (polled: a screen has no event to wait on).
-    fn wait_for(&self, what: &str, ready: impl Fn(&str) -> bool) -> String {
-        let until = Instant::now() + BOUND;
-        loop {
-            let s = self.screen();
-            if ready(&s) {
-                return s;
-            }
-            assert!(Instant::now() < until, "arm top never showed {what} within {BOUND:?}; its screen:\n{s}");
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-}
-
-impl Drop for Tmux {
-    fn drop(&mut self) {
-        self.cmd(&["kill-server"]);
-    }
-}
 
 /// The stack's row on the screen, by column name (the scenario's words joined).
 fn row(screen: &str, domain: &str) -> Option<std::collections::BTreeMap<&'static str, String>> {

@@ -24,3 +24,5 @@ mod live_view;
 mod arm_top;
 // several joints on one bus: a chain of stacks and its bus host
 mod bus;
+// SIGHUP (a closed terminal): the same safe stop as Ctrl-C
+mod hangup;

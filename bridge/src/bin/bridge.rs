@@ -16,6 +16,7 @@ struct Cli {
 }
 
 fn main() {
+    runtime::hangup::install();
     let cli = Cli::parse();
     // Zenoh's own messages: errors only, or what RUST_LOG asks for.
     zenoh::init_log_from_env_or("error");

@@ -61,6 +61,10 @@ struct Args {
     /// until it exits, and exit with its status
     #[arg(long, num_args = 1.., allow_hyphen_values = true, trailing_var_arg = true, value_name = "CMD")]
     run: Vec<String>,
+    /// With --run: when the driver has exited, write how each servo was left (torque on or
+    /// off, its watchdog, its counts) to this file as JSON, beside the lines on stderr
+    #[arg(long, value_name = "FILE", requires = "run")]
+    end_json: Option<PathBuf>,
 }
 
 static SIGNAL: AtomicI32 = AtomicI32::new(0);
@@ -140,6 +144,8 @@ fn run() -> anyhow::Result<i32> {
     unsafe {
         libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
         libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+        // A closed terminal: the driver gets it too (the process group), or from us below.
+        libc::signal(libc::SIGHUP, on_signal as *const () as libc::sighandler_t);
     }
 
     let mut child = match args.run.split_first() {
@@ -158,7 +164,7 @@ fn run() -> anyhow::Result<i32> {
     let ids: Vec<String> = chain.servos.iter().map(|s| s.id().to_string()).collect();
     eprintln!("dxl-emulator: servo id {} on {}", ids.join(", "), port.display());
 
-    serve(&mut device, &mut chain, child.as_mut())
+    serve(&mut device, &mut chain, child.as_mut(), args.end_json.as_deref())
 }
 
 /// The probabilities and times of `args`' injected faults, checked.
@@ -191,7 +197,12 @@ const ABSENT_AFTER: Duration = Duration::from_millis(5);
 
 /// Serves the bus until a signal (alone) or the driver's exit (with `child`); the exit
 /// status.
-fn serve(device: &mut serial2::SerialPort, chain: &mut Chain, mut child: Option<&mut Child>) -> anyhow::Result<i32> {
+fn serve(
+    device: &mut serial2::SerialPort,
+    chain: &mut Chain,
+    mut child: Option<&mut Child>,
+    end_json: Option<&std::path::Path>,
+) -> anyhow::Result<i32> {
     let mut parser = PacketParser::default();
     let mut buf = [0u8; 512];
     let mut ended: Option<(ExitStatus, Instant)> = None;
@@ -200,7 +211,7 @@ fn serve(device: &mut serial2::SerialPort, chain: &mut Chain, mut child: Option<
         match device.read(&mut buf) {
             Ok(n) if n > 0 => parser.push(&buf[..n]),
             Ok(_) => {}
-            // A signal (ours: SIGTERM/SIGINT, handled below) or no byte within the slice.
+            // A signal (ours: SIGTERM/SIGINT/SIGHUP, handled below) or no byte within the slice.
             Err(e)
                 if matches!(
                     e.kind(),
@@ -221,6 +232,9 @@ fn serve(device: &mut serial2::SerialPort, chain: &mut Chain, mut child: Option<
         chain.advance_to(awake);
 
         let sig = SIGNAL.swap(0, Ordering::SeqCst);
+        if sig == libc::SIGHUP {
+            runtime::hangup::detach_hung_up_streams();
+        }
         match child.as_deref_mut() {
             None if sig != 0 => break,
             None => {}
@@ -244,6 +258,9 @@ fn serve(device: &mut serial2::SerialPort, chain: &mut Chain, mut child: Option<
             let torque_on = chain.servos.iter().any(|s| s.counts.watchdog_expiries == 0 && s.driving());
             if !torque_on || at.elapsed() > Duration::from_millis(500) {
                 report_end(chain, status);
+                if let Some(path) = end_json {
+                    write_end_json(path, chain, status)?;
+                }
                 return Ok(runtime::cli::shell_status(status));
             }
         }
@@ -334,6 +351,32 @@ fn counts_line(s: &EmulatedServo) -> String {
 
 /// The counts at the driver's end, and whether it left a servo driving: one line for a
 /// lone servo, one per id for a chain.
+/// How one servo was left when the driver exited (`--end-json`).
+#[derive(serde::Serialize)]
+struct ServoEnd<'a> {
+    id: u8,
+    /// The torque still on and the watchdog not fired: the driver left it driving.
+    torque_on: bool,
+    watchdog_stopped: bool,
+    counts: &'a dynamixel::emulator::EmulatorCounts,
+}
+
+fn write_end_json(path: &std::path::Path, chain: &Chain, status: ExitStatus) -> anyhow::Result<()> {
+    let servos: Vec<ServoEnd> = chain
+        .servos
+        .iter()
+        .map(|s| ServoEnd {
+            id: s.id(),
+            torque_on: s.driving(),
+            watchdog_stopped: s.counts.watchdog_expiries > 0,
+            counts: &s.counts,
+        })
+        .collect();
+    let end = serde_json::json!({ "driver_status": runtime::cli::shell_status(status), "servos": servos });
+    std::fs::write(path, serde_json::to_string_pretty(&end)? + "\n")
+        .with_context(|| format!("--end-json {}: writing", path.display()))
+}
+
 fn report_end(chain: &Chain, status: ExitStatus) {
     let one = chain.servos.len() == 1;
     if !one {

@@ -56,6 +56,7 @@ const ABOUT: &str = "The bus host: one serial port, N Dynamixel servos daisy-cha
                      every joint unless chain.on_joint_fault = \"continue\".";
 
 fn main() {
+    runtime::hangup::install();
     let args = Args::from_arg_matches(&Args::command().about(ABOUT).get_matches()).unwrap_or_else(|e| e.exit());
     runtime::cli::exit("plant-dynamixel-bus", run(&args));
 }

@@ -1,0 +1,99 @@
+//! SIGHUP, what a closed terminal or a dropped ssh connection sends: the same safe stop
+//! as Ctrl-C, the records complete, exit 130.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use tests::tmux::Tmux;
+use tests::{binaries, processes_in_domain, Stack};
+
+const BOUND: Duration = Duration::from_secs(60);
+
+/// The same wider bus budget as the Dynamixel tests: a pseudo-terminal's kernel worker,
+/// not the driver, is what is slow on a loaded machine (tests/tests/dynamixel.rs).
+const DRIVER_ARGS: &str = "--reply-timeout-ms 20 --retries 7";
+
+fn summary(dir: &Path) -> monitor::Summary {
+    let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json written");
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("summary.json does not parse: {e}\n{text}"))
+}
+
+/// Waits until no process of `domain` is left (they are not this test's children: the
+/// terminal started them), at most `BOUND`.
+fn wait_until_gone(domain: &str) {
+    let until = Instant::now() + BOUND;
+    loop {
+        let left = processes_in_domain(domain);
+        if left.is_empty() {
+            return;
+        }
+        assert!(Instant::now() < until, "still running {BOUND:?} after the terminal closed: {left:?}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// `./launch.sh` on the emulated servo in a terminal that is closed mid-run: the driver's
+/// safe stop turns the servo's torque off over the bus (not left to its watchdog), the
+/// monitor writes a complete summary.json marked interrupted, nothing is left behind.
+#[test]
+fn closing_the_terminal_stops_the_servo_safely_and_keeps_the_records() {
+    let bin = binaries().unwrap();
+    let end = tempfile::tempdir().unwrap();
+    let end_json = end.path().join("servo-end.json");
+    let plant = format!(
+        "{} --end-json {} --run {} {DRIVER_ARGS}",
+        bin.join("dxl-emulator").display(),
+        end_json.display(),
+        bin.join("plant-dynamixel").display()
+    );
+    let stack = Stack::new("hup").unwrap().plant(plant).args(["--config", "config/dynamixel-xm540.toml", "--duration", "30"]);
+    let tmux = Tmux::start(&format!("{}-tmux", stack.domain), &stack.shell_line(), 200, 50);
+    // The monitor's live line: the loop runs with the torque on.
+    tmux.wait_for("the run's live line", |s| s.contains("| ticks"));
+    stack.note_nodes();
+    tmux.close();
+    wait_until_gone(&stack.domain);
+
+    let s = summary(stack.out.path());
+    assert!(s.interrupted, "summary.json is not marked interrupted: {s:?}");
+    assert!(s.ticks > 0 && s.final_state.is_some(), "summary.json has no run in it: {s:?}");
+    let text = std::fs::read_to_string(&end_json).expect("the emulator's end file");
+    let servo_end: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(servo_end["driver_status"], 130, "the driver's exit: {text}");
+    let servo = &servo_end["servos"][0];
+    assert_eq!(servo["torque_on"], false, "the driver left the torque on: {text}");
+    assert_eq!(servo["watchdog_stopped"], false, "the watchdog, not the driver, stopped the servo: {text}");
+    stack.assert_clean();
+}
+
+/// SIGHUP to the launcher alone (its terminal's hang-up, the others not told): it stops
+/// its processes as on SIGTERM and exits 130 with the records complete.
+#[test]
+fn sighup_to_the_launcher_alone_stops_the_run_as_sigterm_does() {
+    let stack = Stack::new("hupl").unwrap().builtin_plant().args(["--duration", "30"]);
+    let mut running = stack.spawn().unwrap();
+    running.wait_for_stderr("| ticks", BOUND).unwrap();
+    running.signal(libc::SIGHUP);
+    let out = running.wait(BOUND).unwrap();
+    out.expect_code(130, "a run whose launcher got SIGHUP");
+    let s = summary(stack.out.path());
+    assert!(s.interrupted, "summary.json is not marked interrupted: {s:?}");
+    stack.assert_clean();
+}
+
+/// SIGHUP to every process of the stack at once (a shell passing its hang-up to its
+/// job's process group): each takes it as SIGTERM, none dies of it.
+#[test]
+fn sighup_to_the_whole_group_is_a_safe_stop_for_every_process() {
+    let stack = Stack::new("hupg").unwrap().builtin_plant().args(["--duration", "30"]);
+    let mut running = stack.spawn().unwrap();
+    running.wait_for_stderr("| ticks", BOUND).unwrap();
+    // SAFETY: kill(2) on the process group the harness made for this launch.
+    unsafe { libc::kill(-(running.pid() as i32), libc::SIGHUP) };
+    let out = running.wait(BOUND).unwrap();
+    out.expect_code(130, "a run whose processes all got SIGHUP");
+    assert!(!out.stderr.contains("killed by signal 1"), "a process died of SIGHUP:\n{}", out.stderr);
+    let s = summary(stack.out.path());
+    assert!(s.interrupted, "summary.json is not marked interrupted: {s:?}");
+    stack.assert_clean();
+}
