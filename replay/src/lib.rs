@@ -14,9 +14,13 @@
 //! - [`fork`]: the recorded run up to a tick, then the in-process loop with changed
 //!   parameters to the end, recorded as a run of its own.
 //!
+//! Reading ([`records`]) trusts nothing the file says: a damaged `run.mcap` is refused
+//! naming what is damaged ([`damage`]: the trials that show it).
+//!
 //! `arm replay RUN_DIR` is the command ([`cli`]).
 
 pub mod cli;
+pub mod damage;
 pub mod fork;
 pub mod processes;
 pub mod records;

@@ -29,8 +29,10 @@ pub struct Recorded {
 pub enum ReadError {
     #[error("{}: {source}", path.display())]
     Io { path: PathBuf, source: std::io::Error },
-    #[error("{}: not a readable MCAP file: {source}", path.display())]
+    #[error("{}: damaged or not an MCAP file: {source}", path.display())]
     Mcap { path: PathBuf, source: mcap::McapError },
+    #[error("{}: damaged: {topic} message {index}: {what}", path.display())]
+    Inconsistent { path: PathBuf, topic: String, index: usize, what: String },
     #[error("{}: message {index} of {topic} has {len} bytes; a delivery and a sample are {want}", path.display())]
     Size { path: PathBuf, topic: String, index: usize, len: usize, want: usize },
     #[error(
@@ -56,6 +58,56 @@ fn delivered<T: bytemuck::Pod>(path: &Path, topic: &str, index: usize, data: &[u
     })
 }
 
+/// The most bytes one record of `run.mcap` may claim, a chunk's compressed or
+/// decompressed size included. The recorder writes chunks of under a MiB; a length field
+/// past this is damage, refused before anything is allocated for it.
+pub const RECORD_LENGTH_LIMIT: usize = 64 << 20;
+
+/// Reading that trusts nothing the file says: every chunk's CRC is checked before its
+/// messages are used, the data section's and the summary section's CRCs too, no length
+/// field is believed past [`RECORD_LENGTH_LIMIT`], and nothing may follow the end magic.
+fn checked_reading() -> mcap::sans_io::LinearReaderOptions {
+    mcap::sans_io::LinearReaderOptions::default()
+        .with_prevalidate_chunk_crcs(true)
+        .with_validate_data_section_crc(true)
+        .with_validate_summary_section_crc(true)
+        .with_record_length_limit(RECORD_LENGTH_LIMIT)
+        .with_check_finishes_after_end_magic(true)
+}
+
+/// One raw channel's messages (`(mcap sequence, publish time, bytes)`, in sequence
+/// order) as samples, checked for the consistency no law recomputes: per writer, `seq`
+/// and `tick` only go up (a skip is a loss the replay reports; a step back is damage), and
+/// the message's publish time is the sample's own stamp.
+fn channel<T: bytemuck::Pod>(
+    path: &Path,
+    i: usize,
+    messages: Vec<(u32, u64, Vec<u8>)>,
+    stamps: impl Fn(&T) -> (u64, u64, u64),
+) -> Result<Vec<Delivered<T>>, ReadError> {
+    let topic = RAW_TOPICS[i];
+    let mut last: std::collections::HashMap<u64, (u64, u64)> = std::collections::HashMap::new();
+    let mut out = Vec::with_capacity(messages.len());
+    for (k, (_, publish_time, data)) in messages.into_iter().enumerate() {
+        let x: Delivered<T> = delivered(path, topic, k, &data)?;
+        let (seq, tick, publish_ns) = stamps(&x.sample);
+        let damaged = |what: String| ReadError::Inconsistent { path: path.to_owned(), topic: topic.to_owned(), index: k, what };
+        if publish_time != publish_ns {
+            return Err(damaged(format!("the message's publish time {publish_time} ns is not its sample's {publish_ns} ns")));
+        }
+        if let Some((seq0, tick0)) = last.insert(x.d.writer, (seq, tick)) {
+            if seq <= seq0 {
+                return Err(damaged(format!("seq {seq} after seq {seq0} of the same writer: seq only goes up")));
+            }
+            if tick < tick0 {
+                return Err(damaged(format!("tick {tick} after tick {tick0} of the same writer: ticks only go up")));
+            }
+        }
+        out.push(x);
+    }
+    Ok(out)
+}
+
 impl Recorded {
     /// Reads the records in `dir`: `run.mcap` (its raw channels, each in the order it
     /// was written, which is the order of delivery) and the manifest.
@@ -63,34 +115,28 @@ impl Recorded {
         let path = dir.join(RUN_MCAP);
         let bytes = std::fs::read(&path).map_err(|source| ReadError::Io { path: path.clone(), source })?;
         let mcap_err = |source| ReadError::Mcap { path: path.clone(), source };
-        let mut raw: [Vec<(u32, Vec<u8>)>; 3] = Default::default();
+        let mut raw: [Vec<(u32, u64, Vec<u8>)>; 3] = Default::default();
         let mut seen_raw = false;
-        for m in mcap::MessageStream::new(&bytes).map_err(mcap_err)? {
+        for m in mcap::io::MessageReader::new_with_options(std::io::Cursor::new(&bytes), checked_reading()) {
             let m = m.map_err(mcap_err)?;
             if m.channel.message_encoding != RAW_ENCODING {
                 continue;
             }
             if let Some(i) = RAW_TOPICS.iter().position(|t| *t == m.channel.topic) {
                 seen_raw = true;
-                raw[i].push((m.sequence, m.data.into_owned()));
+                raw[i].push((m.sequence, m.publish_time, m.data.into_owned()));
             }
         }
         if !seen_raw {
             return Err(ReadError::NoRaw { path });
         }
         for channel in &mut raw {
-            channel.sort_by_key(|(seq, _)| *seq);
+            channel.sort_by_key(|(seq, ..)| *seq);
         }
         let [s, c, a] = raw;
-        let read = |i: usize, v: Vec<(u32, Vec<u8>)>| {
-            v.into_iter().enumerate().map(move |(k, (_, data))| (i, k, data)).collect::<Vec<_>>()
-        };
-        let states =
-            read(0, s).into_iter().map(|(i, k, d)| delivered(&path, RAW_TOPICS[i], k, &d)).collect::<Result<_, _>>()?;
-        let commands =
-            read(1, c).into_iter().map(|(i, k, d)| delivered(&path, RAW_TOPICS[i], k, &d)).collect::<Result<_, _>>()?;
-        let actuations =
-            read(2, a).into_iter().map(|(i, k, d)| delivered(&path, RAW_TOPICS[i], k, &d)).collect::<Result<_, _>>()?;
+        let states = channel(&path, 0, s, |x: &PlantState| (x.seq, x.tick, x.publish_ns))?;
+        let commands = channel(&path, 1, c, |x: &ControllerCommand| (x.seq, x.tick, x.publish_ns))?;
+        let actuations = channel(&path, 2, a, |x: &GateActuation| (x.seq, x.tick, x.publish_ns))?;
         let manifest = Manifest::read(dir).or_else(|| {
             let text = std::fs::read_to_string(dir.join(monitor::records::SUMMARY_JSON)).ok()?;
             serde_json::from_str::<monitor::Summary>(&text).ok()?.manifest

@@ -120,6 +120,39 @@ pub fn python() -> Result<PathBuf> {
     .clone()
 }
 
+/// `node_modules` of the official Foxglove client library (tests/fixtures/npm, installed
+/// once into target/npm by `npm ci` from its lock file): for `NODE_PATH`.
+pub fn npm_client_modules() -> Result<PathBuf> {
+    static MADE: OnceLock<std::result::Result<PathBuf, String>> = OnceLock::new();
+    MADE.get_or_init(|| {
+        let dir = root().join("target/npm");
+        let ready = dir.join(".ready");
+        std::fs::create_dir_all(&dir).map_err(|e| format!("making target/npm: {e}"))?;
+        let lock = std::fs::File::create(root().join("target/npm.lock")).map_err(|e| format!("lock file: {e}"))?;
+        // SAFETY: flock(2) on a file we own; released when `lock` closes.
+        if unsafe { libc::flock(std::os::fd::AsRawFd::as_raw_fd(&lock), libc::LOCK_EX) } != 0 {
+            return Err("locking target/npm.lock".into());
+        }
+        if !ready.exists() {
+            for f in ["package.json", "package-lock.json"] {
+                std::fs::copy(root().join("tests/fixtures/npm").join(f), dir.join(f))
+                    .map_err(|e| format!("copying tests/fixtures/npm/{f}: {e}"))?;
+            }
+            let out = Command::new("npm")
+                .args(["ci", "--no-audit", "--no-fund", "--loglevel=error"])
+                .current_dir(&dir)
+                .output()
+                .map_err(|e| format!("npm ci in target/npm (this test needs Node.js and npm): {e}"))?;
+            if !out.status.success() {
+                return Err(format!("npm ci in target/npm failed:\n{}", String::from_utf8_lossy(&out.stderr)));
+            }
+            std::fs::write(&ready, "").map_err(|e| format!("{}: {e}", ready.display()))?;
+        }
+        Ok(dir.join("node_modules"))
+    })
+    .clone()
+}
+
 /// The example Python driver as a plant command line.
 pub fn python_driver_cmd() -> Result<String> {
     Ok(format!("{} {}", python()?.display(), root().join("examples/python/plant_driver.py").display()))

@@ -80,6 +80,39 @@ fn a_foxglove_client_sees_the_run_live_and_a_vanishing_one_changes_nothing() {
     stack.assert_clean();
 }
 
+/// The official client library (`@foxglove/ws-protocol` 0.8.0's `FoxgloveClient`, what
+/// Lichtblick connects with) offers only `foxglove.websocket.v1`: it connects, is
+/// advertised every topic and receives the run on each.
+#[test]
+fn the_official_foxglove_client_library_connects_and_receives_every_topic() {
+    let modules = tests::npm_client_modules().unwrap();
+    let stack = Stack::new("viewnpm").unwrap().builtin_plant().args(["--duration", "3", "--view", "127.0.0.1:0"]);
+    let mut running = stack.spawn().unwrap();
+    let url = url_of(&running.wait_for_stderr("arm view: domain", BOUND).unwrap());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("npm.jsonl");
+    let mut cmd = Command::new("node");
+    cmd.arg(root().join("tests/fixtures/foxglove_npm_client.cjs")).arg(&url).arg(&out).args(["--timeout-s", "50"]);
+    cmd.env("NODE_PATH", &modules);
+    let client = Spawned::spawn(cmd).unwrap();
+    let run = stack.finish(running.wait(BOUND).unwrap());
+    run.outcome.expect_code(0, "the viewed run");
+    client.wait(BOUND).unwrap().expect_code(0, "the npm client (all channels ended)");
+    let lines = read_lines(&out);
+    let summary = run.summary.expect("summary.json");
+    for t in [PLANT_STATE, CONTROLLER_COMMAND, GATE_ACTUATION, EVENTS_TOPIC, viewer::live::STATS_TOPIC] {
+        let n = topic(&lines, t).len();
+        assert!(n > 0, "no message on {t} of {} received", lines.len());
+    }
+    // The states at the view rate (100 Hz) from the client's subscription on: the last
+    // second of the 3 s run at least, whatever the start-up took.
+    let states = topic(&lines, PLANT_STATE).len();
+    assert!(states >= 100, "{states} states of a 3 s run at 100 Hz");
+    assert!(topic(&lines, GATE_ACTUATION).len() as u64 <= summary.events);
+    eprintln!("the npm client received {} messages ({states} states)", lines.len());
+    stack.assert_clean();
+}
+
 /// The messages of one topic.
 fn topic<'a>(lines: &'a [(String, String, Value)], t: &str) -> Vec<&'a (String, String, Value)> {
     lines.iter().filter(|(x, ..)| x == t).collect()

@@ -257,18 +257,23 @@ pub fn run(args: &Args) -> anyhow::Result<LoopEnd> {
     let readers = Readers::open(&stack)?;
     let ctx = Context::new();
     let channels = Channels::new(&ctx)?;
+    // The address the user gave is the door's (crate::door); the SDK's server sits behind
+    // it on loopback.
+    let door = std::net::TcpListener::bind((host.as_str(), port)).with_context(|| format!("serving on {}", args.bind))?;
+    let door_port = door.local_addr().with_context(|| format!("serving on {}", args.bind))?.port();
     let server = WebSocketServer::new()
         .name(format!("arm {domain}"))
-        .bind(host.clone(), port)
+        .bind("127.0.0.1", 0)
         .context(&ctx)
         .start_blocking()
-        .with_context(|| format!("serving on {}", args.bind))?;
+        .context("starting the Foxglove server behind the door on 127.0.0.1")?;
+    crate::door::open(door, std::net::SocketAddr::from(([127, 0, 0, 1], server.port())))
+        .context("starting the viewer's door thread")?;
     if exposed {
         eprintln!("arm view: warning: {host} is reachable from the network, and the stream is unauthenticated");
     }
     eprintln!(
-        "arm view: domain {domain} on ws://{host}:{} (Foxglove: Open connection → Foxglove WebSocket)",
-        server.port()
+        "arm view: domain {domain} on ws://{host}:{door_port} (Foxglove: Open connection → Foxglove WebSocket)"
     );
     let stride = ((1.0 / (args.view_rate_hz * scenario.h_s())).round() as u64).max(1);
     let mut view = View {
