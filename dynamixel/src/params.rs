@@ -74,10 +74,8 @@ impl DynamixelParams {
     /// scenario has no such table.
     pub fn from_scenario(scenario: &Scenario) -> Result<Self, ConfigError> {
         let d: Self = match scenario.dynamixel() {
-            Some(table) => table.clone().try_into().map_err(|e: toml::de::Error| ConfigError::Table {
-                table: "dynamixel",
-                message: e.message().to_owned(),
-            })?,
+            Some(table) => protocol::config::from_toml_value(table.clone())
+                .map_err(|message| ConfigError::Table { table: "dynamixel", message })?,
             None => Self::default(),
         };
         d.check()?;

@@ -92,31 +92,20 @@ fn report_err(what: &str, r: anyhow::Result<()>) -> i32 {
 }
 
 fn check(a: &CheckArgs) -> anyhow::Result<()> {
-    let path = runtime::cli::find(&a.scenario.config)?;
-    let overrides = &a.scenario.overrides;
-    if let Some(chain) = protocol::chain::Chain::from_file(&path, &|raw| overrides.apply(raw))? {
-        for j in &chain.joints {
-            sim::check_finite(&j.scenario).map_err(|e| anyhow::anyhow!("{} (id {}): {e}", j.name, j.id))?;
-            if j.scenario.dynamixel().is_some() {
-                dynamixel::DynamixelParams::from_scenario(&j.scenario)?;
-            }
+    match crate::validate::scenario_file(&a.scenario)? {
+        crate::validate::Checked::Chain(chain) => {
+            let names: Vec<&str> = chain.joints.iter().map(|j| j.name.as_str()).collect();
+            eprintln!(
+                "arm check: {}: a valid chain of {} joints ({}), each joint's reference run stays finite",
+                a.scenario.config.display(),
+                names.len(),
+                names.join(", ")
+            );
         }
-        let names: Vec<&str> = chain.joints.iter().map(|j| j.name.as_str()).collect();
-        eprintln!(
-            "arm check: {}: a valid chain of {} joints ({}), each joint's reference run stays finite",
-            a.scenario.config.display(),
-            names.len(),
-            names.join(", ")
-        );
-        return Ok(());
+        crate::validate::Checked::One(_) => {
+            eprintln!("arm check: {}: valid, and the reference run stays finite", a.scenario.config.display());
+        }
     }
-    let scenario = a.scenario.load()?;
-    sim::check_finite(&scenario)?;
-    // The device settings are typed by the crate of their device, not by the contract.
-    if scenario.dynamixel().is_some() {
-        dynamixel::DynamixelParams::from_scenario(&scenario)?;
-    }
-    eprintln!("arm check: {}: valid, and the reference run stays finite", a.scenario.config.display());
     Ok(())
 }
 

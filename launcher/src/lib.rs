@@ -13,3 +13,4 @@ pub mod run;
 pub mod signals;
 pub mod stagger;
 pub mod supervise;
+pub mod validate;

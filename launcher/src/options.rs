@@ -167,8 +167,8 @@ impl RunArgs {
     /// Checks every option and reads the scenario with the project's loader.
     pub fn plan(self) -> Result<Plan, Refused> {
         let config = runtime::cli::find(&self.scenario.config).map_err(|e| Refused(format!("--config: {e}")))?;
+        // Checked whole (its reference run, its devices) by crate::validate before this.
         let scenario = self.scenario.load().map_err(|e| Refused(e.to_string()))?;
-        sim::check_finite(&scenario).map_err(|e| Refused(format!("{e:#}")))?;
         let restart_wait_s = self.check_restart(&scenario)?;
         let wait_readers_s = self.check_side()?;
         if let Some(us) = &self.spin_us {

@@ -215,6 +215,20 @@ pub(crate) fn command_line(line: &str) -> Command {
 /// Runs a stack, or a chain of stacks with their bus host; returns the launcher's exit
 /// status.
 pub fn run(args: RunArgs) -> i32 {
+    // Everything `arm check` checks, before a single process starts.
+    match crate::validate::scenario_file(&args.scenario) {
+        Err(e) => {
+            eprintln!("arm run: {e:#}");
+            return 2;
+        }
+        Ok(crate::validate::Checked::Chain(chain)) if args.plant_cmd.is_none() => {
+            if let Some(why) = crate::validate::missing_port(&chain) {
+                eprintln!("arm run: {why}");
+                return 2;
+            }
+        }
+        Ok(_) => {}
+    }
     if !args.bus_joint {
         match crate::chain::of(&args) {
             Ok(Some(chain)) => return crate::chain::run(args, chain),
@@ -581,7 +595,13 @@ fn finish(plan: &Plan, sup: &Supervisor, side: Option<&str>) -> anyhow::Result<i
     let out = plan.out.display();
     // A monitor that died wrote no summary: finish its records from what is on disk
     // (every row and message up to its last flush, at most a second old).
-    if here(side, NODE_MONITOR) && !plan.out.join("summary.json").exists() && plan.out.join("trace.csv").exists() {
+    if sup.records_lost() {
+        eprintln!(
+            "arm run: RECORDS LOST: the monitor could not write all of the run's records in {out} (its message is above); \
+             its report covers the whole run"
+        );
+    } else if here(side, NODE_MONITOR) && !plan.out.join("summary.json").exists() && plan.out.join("trace.csv").exists()
+    {
         eprintln!("arm run: the monitor left no summary: recovering the records in {out}");
         let args = monitor::recover::Args {
             out: plan.out.clone(),
@@ -635,5 +655,5 @@ fn finish(plan: &Plan, sup: &Supervisor, side: Option<&str>) -> anyhow::Result<i
             }
         }
     }
-    Ok(outcome.status())
+    Ok(if sup.records_lost() { outcome.status().max(1) } else { outcome.status() })
 }

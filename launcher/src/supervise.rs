@@ -4,7 +4,7 @@
 //! actions out.
 
 use protocol::services::{
-    lost_peer_of_exit, EXIT_FAULT, EXIT_INTERRUPTED, EXIT_LINK_LOST, NODE_BRIDGE, NODE_CONTROLLER, NODE_MONITOR,
+    lost_peer_of_exit, EXIT_FAULT, EXIT_INTERRUPTED, EXIT_LINK_LOST, EXIT_RECORDS_LOST, NODE_BRIDGE, NODE_CONTROLLER, NODE_MONITOR,
 };
 
 /// How a process ended.
@@ -128,6 +128,8 @@ pub struct Supervisor {
     fault: Option<&'static str>,
     incomplete: Option<&'static str>,
     link_lost: bool,
+    /// The monitor saw the run through but could not write all of its records.
+    records_lost: bool,
     /// The run has stopped (a loss, a fault): the reaper's clock runs.
     reaping: bool,
     /// The process whose end is the run's cause, and how it ended in words (`died
@@ -145,6 +147,11 @@ impl Supervisor {
     pub fn interrupt(&mut self) -> Action {
         self.interrupted = true;
         Action::StopAll
+    }
+
+    /// The monitor said its records are incomplete (exit 9).
+    pub fn records_lost(&self) -> bool {
+        self.records_lost
     }
 
     pub fn interrupted(&self) -> bool {
@@ -178,6 +185,10 @@ impl Supervisor {
             self.failed = Some(name);
             self.cause = Some((name, format!("died ({end})")));
             return (Action::StopAll, Some(words));
+        }
+        if rc == EXIT_RECORDS_LOST && name == NODE_MONITOR {
+            self.records_lost = true;
+            return (Action::Continue, None);
         }
         if rc == EXIT_LINK_LOST {
             if !self.link_lost && self.fault.is_none() {

@@ -5,5 +5,13 @@ fn main() {
     runtime::hangup::install();
     use clap::Parser;
     let args = monitor::process::MonitorArgs::parse();
-    runtime::cli::exit("monitor", monitor::process::run(&args));
+    match monitor::process::run_recording(&args) {
+        // The run went through; its records did not all reach the disk.
+        Ok((runtime::LoopEnd::Finished, Some(why))) => {
+            eprintln!("monitor: cpu {:.3} s", runtime::cli::cpu_seconds());
+            eprintln!("monitor: {why}");
+            std::process::exit(protocol::services::EXIT_RECORDS_LOST);
+        }
+        outcome => runtime::cli::exit("monitor", outcome.map(|(end, _)| end)),
+    }
 }

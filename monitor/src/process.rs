@@ -81,8 +81,17 @@ const FLUSH_EVERY: Duration = Duration::from_secs(1);
 /// The record writer runs on its own thread, so file I/O never delays the monitor's
 /// draining of its queues (and the queues never back up into the control loop).
 struct Records {
+    dir: PathBuf,
     tx: mpsc::Sender<Record>,
-    handle: std::thread::JoinHandle<Result<RunRecorder, RecordError>>,
+    handle: std::thread::JoinHandle<Written>,
+}
+
+/// What the record writer leaves: the recorder, and the first write that failed (a full
+/// or read-only disk). After a failure nothing more is written, and the monitor goes on
+/// counting: the loop never waits for its disk.
+struct Written {
+    rec: RunRecorder,
+    failed: Option<RecordError>,
 }
 
 impl Records {
@@ -95,24 +104,40 @@ impl Records {
                 // Everything received is on disk within FLUSH_EVERY, so a monitor killed
                 // with -9 loses at most that (`recover` finishes the files).
                 let mut flushed = Instant::now();
+                let mut failed = None;
                 loop {
-                    match rx.recv_timeout(FLUSH_EVERY.saturating_sub(flushed.elapsed())) {
-                        Ok(Record::State(s, d)) => rec.state(&s, d)?,
-                        Ok(Record::Command(c, d)) => rec.command(&c, d)?,
-                        Ok(Record::Actuation(a, d)) => rec.actuation(&a, d)?,
-                        Ok(Record::Row(row)) => rec.trace_row(&row)?,
-                        Ok(Record::Batch) => rec.end_of_batch()?,
-                        Err(mpsc::RecvTimeoutError::Timeout) => {}
-                        Err(mpsc::RecvTimeoutError::Disconnected) => return Ok(rec),
+                    let record = match rx.recv_timeout(FLUSH_EVERY.saturating_sub(flushed.elapsed())) {
+                        Ok(r) => Some(r),
+                        Err(mpsc::RecvTimeoutError::Timeout) => None,
+                        Err(mpsc::RecvTimeoutError::Disconnected) => return Written { rec, failed },
+                    };
+                    if failed.is_some() {
+                        continue;
                     }
-                    if flushed.elapsed() >= FLUSH_EVERY {
-                        rec.flush()?;
-                        flushed = Instant::now();
+                    let wrote = match record {
+                        Some(Record::State(s, d)) => rec.state(&s, d),
+                        Some(Record::Command(c, d)) => rec.command(&c, d),
+                        Some(Record::Actuation(a, d)) => rec.actuation(&a, d),
+                        Some(Record::Row(row)) => rec.trace_row(&row),
+                        Some(Record::Batch) => rec.end_of_batch(),
+                        None => Ok(()),
+                    };
+                    let wrote = wrote.and_then(|()| {
+                        if flushed.elapsed() >= FLUSH_EVERY {
+                            flushed = Instant::now();
+                            rec.flush()
+                        } else {
+                            Ok(())
+                        }
+                    });
+                    if let Err(e) = wrote {
+                        eprintln!("monitor: writing the records: {e}; no more records are written, the run goes on");
+                        failed = Some(e);
                     }
                 }
             })
             .map_err(|source| RecordError::Io { path: dir.to_owned(), source })?;
-        Ok(Self { tx, handle })
+        Ok(Self { dir: dir.to_owned(), tx, handle })
     }
 
     /// Queues a record; if the writer has failed, `finish` reports why.
@@ -120,11 +145,28 @@ impl Records {
         let _ = self.tx.send(r);
     }
 
-    fn finish(self, summary: &crate::Summary) -> anyhow::Result<()> {
+    /// Closes the records with `summary`; what could not be written is said in it
+    /// (`records_lost`) and returned. A summary.json that cannot be written either is
+    /// said on stderr with its path.
+    fn finish(self, summary: &mut crate::Summary) -> anyhow::Result<Option<String>> {
         drop(self.tx);
-        let rec = self.handle.join().map_err(|_| anyhow::anyhow!("the record writer panicked"))??;
-        rec.finish(summary)?;
-        Ok(())
+        let Written { rec, failed } = self.handle.join().map_err(|_| anyhow::anyhow!("the record writer panicked"))?;
+        let failed = match failed {
+            None => rec.finish(summary).err(),
+            Some(e) => {
+                drop(rec);
+                Some(e)
+            }
+        };
+        let Some(e) = failed else { return Ok(None) };
+        let why = format!("writing the records failed ({e}): they stop where it failed");
+        summary.records_lost = Some(why.clone());
+        let path = self.dir.join(crate::records::SUMMARY_JSON);
+        if let Err(e) = std::fs::write(&path, serde_json::to_string_pretty(summary)? + "\n") {
+            let _ = std::fs::remove_file(&path);
+            eprintln!("monitor: {}: {e}; the report below is the only copy of the run's figures", path.display());
+        }
+        Ok(Some(why))
     }
 }
 
@@ -304,6 +346,11 @@ impl Readers {
 /// Runs the monitor until every service's end marker, a termination signal or the loss
 /// of a process; prints the report and writes the records and the summary.
 pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
+    run_recording(args).map(|(end, _)| end)
+}
+
+/// [`run`], and what of the records could not be written (a full or read-only disk).
+pub fn run_recording(args: &MonitorArgs) -> anyhow::Result<(LoopEnd, Option<String>)> {
     args.check()?;
     let scenario = args.stack.scenario()?;
     let clock = args.stack.clock;
@@ -357,9 +404,10 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     seen.stopped_here = lp.stopped_here.map(str::to_owned);
     crate::cause::settle(&mut summary, seen);
     summary.manifest = args.out.as_deref().and_then(crate::manifest::Manifest::read);
-    if let Some(w) = records {
-        w.finish(&summary).context("writing the records in --out")?;
-    }
+    let records_lost = match records {
+        Some(w) => w.finish(&mut summary)?,
+        None => None,
+    };
     if let Some(w) = &mut lp.status {
         w.write(summary.clone(), history, true);
     }
@@ -371,10 +419,11 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
     println!("clock        {clock}, domain {}", args.stack.domain);
     // A run that ended on the plant's fault ends the monitor on it too: its host's
     // launcher reports the FAULT and exits non-zero, whichever host the plant is on.
-    Ok(match (end, fault_kind) {
+    let end = match (end, fault_kind) {
         (LoopEnd::Finished, Some(kind)) => LoopEnd::Fault(kind),
         (end, _) => end,
-    })
+    };
+    Ok((end, records_lost))
 }
 
 /// What the monitor knows of the run's cause besides its summary. The launcher's account

@@ -495,18 +495,25 @@ pub fn recover(dir: &Path, scenario: &protocol::Scenario) -> Result<Recovered, R
     let bytes = std::fs::read(&mcap_path).map_err(io(mcap_path.clone()))?;
     let mcap_err = |source| RecordError::Mcap { path: mcap_path.clone(), source };
     let tmp = dir.join("run.mcap.recovering");
-    let mut out = mcap_writer(BufWriter::new(File::create(&tmp).map_err(io(tmp.clone()))?)).map_err(mcap_err)?;
-    let mut mcap_messages = 0;
-    if let Ok(stream) = mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into()) {
-        // A chunk cut by the crash ends the stream with an error: what came before stays.
-        for m in stream.map_while(Result::ok) {
-            out.write(&m).map_err(mcap_err)?;
-            mcap_messages += 1;
+    let rewrite = || -> Result<u64, RecordError> {
+        let mut out = mcap_writer(BufWriter::new(File::create(&tmp).map_err(io(tmp.clone()))?)).map_err(mcap_err)?;
+        let mut n = 0;
+        if let Ok(stream) = mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into()) {
+            // A chunk cut by the crash ends the stream with an error: what came before stays.
+            for m in stream.map_while(Result::ok) {
+                out.write(&m).map_err(mcap_err)?;
+                n += 1;
+            }
         }
-    }
-    out.finish().map_err(mcap_err)?;
-    drop(out);
-    std::fs::rename(&tmp, &mcap_path).map_err(io(mcap_path.clone()))?;
+        out.finish().map_err(mcap_err)?;
+        drop(out);
+        std::fs::rename(&tmp, &mcap_path).map_err(io(mcap_path.clone()))?;
+        Ok(n)
+    };
+    // A failed rewrite (a full disk) leaves the original file as it was, and no litter.
+    let mcap_messages = rewrite().inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })?;
     let path = dir.join(SUMMARY_JSON);
     std::fs::write(&path, serde_json::to_string_pretty(&summary)? + "\n").map_err(io(path))?;
     Ok(Recovered { summary, mcap_messages, cut_rows })

@@ -107,6 +107,9 @@ fn faults(o: &mut String, s: &Summary) {
     if let Some(why) = &s.incomplete {
         let _ = writeln!(o, "             INCOMPLETE: {why}; figures cover what ran");
     }
+    if let Some(why) = &s.records_lost {
+        let _ = writeln!(o, "RECORDS      INCOMPLETE: {why}; the figures here cover the whole run");
+    }
 }
 
 /// The trigger and the tracking: events, settling, the error after 2·Tc, θ̂, the paper's figures.

@@ -81,17 +81,58 @@ impl LiveStatus {
     /// Writes the status into `dir` whole: a reader sees the old file or the new one.
     pub fn write(&self, dir: &Path) -> std::io::Result<()> {
         let tmp = dir.join(format!(".{STATUS_FILE}.tmp"));
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(&serde_json::to_vec(self)?)?;
-        drop(f);
-        std::fs::rename(&tmp, dir.join(STATUS_FILE))
+        let write = || -> std::io::Result<()> {
+            let mut f = std::fs::File::create(&tmp)?;
+            f.write_all(&serde_json::to_vec(self)?)?;
+            drop(f);
+            std::fs::rename(&tmp, dir.join(STATUS_FILE))
+        };
+        // A failed write (a full disk) leaves no temporary file behind.
+        write().inspect_err(|_| {
+            let _ = std::fs::remove_file(&tmp);
+        })
     }
 
     /// The status in `dir`, if there is one that reads.
     pub fn read(dir: &Path) -> Option<Self> {
-        let text = std::fs::read(dir.join(STATUS_FILE)).ok()?;
-        serde_json::from_slice(&text).ok()
+        Self::read_checked(dir).ok().flatten()
     }
+
+    /// The status in `dir`: None when there is none (yet), or what is wrong with the file
+    /// (not a regular file, unreadable, not a status), in words.
+    pub fn read_checked(dir: &Path) -> Result<Option<Self>, String> {
+        let bytes = match read_small_file(&dir.join(STATUS_FILE), STATUS_LIMIT) {
+            Ok(b) => b,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(format!("{STATUS_FILE}: {e}")),
+        };
+        serde_json::from_slice(&bytes).map(Some).map_err(|e| format!("{STATUS_FILE}: not a live status: {e}"))
+    }
+}
+
+/// The most bytes a live status may have (its histories are bounded: a few tens of kB).
+const STATUS_LIMIT: u64 = 4 << 20;
+
+/// Reads a small file that another process writes, trusting nothing about it: opened
+/// without blocking (a FIFO put in its place would hang a blocking open), refused unless
+/// it is a regular file of at most `limit` bytes.
+pub fn read_small_file(path: &Path, limit: u64) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    use std::os::unix::fs::OpenOptionsExt;
+    let mut f = std::fs::OpenOptions::new().read(true).custom_flags(libc::O_NONBLOCK).open(path)?;
+    let meta = f.metadata()?;
+    if !meta.file_type().is_file() {
+        return Err(std::io::Error::new(std::io::ErrorKind::InvalidData, "not a regular file"));
+    }
+    if meta.len() > limit {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("{} bytes, more than the {limit} such a file has", meta.len()),
+        ));
+    }
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    Read::by_ref(&mut f).take(limit + 1).read_to_end(&mut bytes)?;
+    Ok(bytes)
 }
 
 /// Now, ms since the Unix epoch.

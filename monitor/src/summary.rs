@@ -96,6 +96,10 @@ pub struct Summary {
     /// (null for a complete or an interrupted run).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub incomplete: Option<String>,
+    /// Why the records directory does not hold the whole run (a full or read-only disk):
+    /// the file that failed and the error; the figures here still cover the whole run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub records_lost: Option<String>,
     /// The run's cause: the first fault, which process and how, in the words the report's
     /// first line and the launcher's last line use (monitor only; absent for a complete
     /// or a user-interrupted run).
@@ -455,6 +459,7 @@ impl RunStats {
             realtime: None,
             interrupted: false,
             incomplete: None,
+            records_lost: None,
             cause: None,
             manifest: None,
             fault: None,

@@ -108,9 +108,7 @@ impl Chain {
     /// The chain a parsed file describes.
     pub fn from_table(mut table: toml::Table, adjust: &dyn Fn(&mut RawScenario)) -> Result<Chain, ConfigError> {
         let params: ChainParams = match table.remove(CHAIN) {
-            Some(v) => v
-                .try_into()
-                .map_err(|e: toml::de::Error| ConfigError::Table { table: CHAIN, message: e.to_string() })?,
+            Some(v) => crate::config::from_toml_value(v).map_err(|message| ConfigError::Table { table: CHAIN, message })?,
             None => ChainParams::default(),
         };
         let Some(toml::Value::Array(list)) = table.remove(JOINTS) else {

@@ -344,14 +344,14 @@ impl RawScenario {
         Self::from_table(table)
     }
 
-    /// A parsed TOML table as a scenario; the error is the parser's message.
+    /// A parsed TOML table as a scenario; the error names the key it failed on.
     pub fn from_table(table: toml::Table) -> Result<Self, String> {
         if table.is_empty() {
             return Err("the file sets no key at all, so every value would silently be a default; \
                         write the values out (config/paper-tc3.toml spells every one) or at least a `name`"
                 .into());
         }
-        table.try_into().map_err(|e: toml::de::Error| e.to_string())
+        from_toml_value(table)
     }
 
     /// Checks every rule once; the result is the configuration the cores use.
@@ -733,6 +733,20 @@ impl Scenario {
     pub fn to_toml(&self) -> String {
         toml::to_string(&self.raw).unwrap_or_default()
     }
+}
+
+/// A TOML table (or value) as a `T`, the error naming the key it failed on
+/// (`watchdog_ms: invalid value: integer `-100`, expected u32`), not the value alone.
+pub fn from_toml_value<T: serde::de::DeserializeOwned>(value: impl Into<toml::Value>) -> Result<T, String> {
+    serde_path_to_error::deserialize(value.into()).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        if path == "." || path.is_empty() {
+            inner.message().to_owned()
+        } else {
+            format!("{path}: {}", inner.message())
+        }
+    })
 }
 
 #[cfg(test)]

@@ -101,6 +101,10 @@ pub const EXIT_FAULT: i32 = 7;
 /// Exit status of a bridge whose far side was lost mid-run (the link went down or the far
 /// bridge died: its liveliness token was gone past the link lease).
 pub const EXIT_LINK_LOST: i32 = 8;
+/// Exit status of a monitor that saw its run to the end but could not write all of its
+/// records (a full or read-only disk): its report went out, the records stop where the
+/// write failed, and its stderr names the file.
+pub const EXIT_RECORDS_LOST: i32 = 9;
 /// Exit status of a process stopped by SIGINT/SIGTERM (128 + SIGINT, the shell's convention).
 pub const EXIT_INTERRUPTED: i32 = 130;
 

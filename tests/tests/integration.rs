@@ -26,3 +26,7 @@ mod arm_top;
 mod bus;
 // SIGHUP (a closed terminal): the same safe stop as Ctrl-C
 mod hangup;
+// a disk that fills mid-run: the records stop, the run and its report do not
+mod disk;
+// the pages' commands run as written
+mod docs;

@@ -195,6 +195,38 @@ fn arm_check_checks_the_device_table_too() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 }
 
+/// A chain file `arm check` refuses is refused by `arm run` too, before a single process
+/// starts (exit 2, the joint and the key named), and so is a chain of servos with no
+/// serial port; a negative value of an unsigned key is named by its key.
+#[test]
+fn arm_run_refuses_what_arm_check_refuses_before_starting_anything() {
+    let dir = tempfile::tempdir().unwrap();
+    let shipped = std::fs::read_to_string(root().join("config/chain-xm540.toml")).unwrap();
+    let with = |from: &str, to: &str| {
+        assert!(shipped.contains(from), "config/chain-xm540.toml has no {from:?}");
+        shipped.replace(from, to)
+    };
+    let cases = [
+        ("baud", with("baud_rate = 1000000 ", "baud_rate = 0 "), "dynamixel.baud_rate"),
+        ("negative", with("watchdog_ms = 100 ", "watchdog_ms = -100 "), "watchdog_ms: invalid value: integer `-100`"),
+        ("joint", with("name = \"elbow\"", "name = \"elbow\"\ndynamixel = { watchdog_ms = 30 }"), "joint elbow (id 2)"),
+        ("port", shipped.clone(), "no serial port"),
+    ];
+    for (tag, text, words) in cases {
+        let file = dir.path().join(format!("{tag}.toml"));
+        std::fs::write(&file, text).unwrap();
+        let stack = Stack::new(&format!("refuse{tag}")).unwrap().builtin_plant().args(["--config", file.to_str().unwrap()]);
+        // Without --plant-cmd: the chain's own bus host would drive the servos.
+        let mut cmd = std::process::Command::new(tests::binaries().unwrap().join("arm"));
+        cmd.args(["run", "--domain", &stack.domain, "--config"]).arg(&file).current_dir(root());
+        let out = Spawned::spawn(cmd).unwrap().wait(Duration::from_secs(60)).unwrap();
+        out.expect_code(2, &format!("arm run on a chain file with {tag}"));
+        assert!(out.stderr.contains(words), "{tag}: {}", out.stderr);
+        assert!(!out.stderr.contains("arm run: chain of"), "{tag}: the chain was started:\n{}", out.stderr);
+        stack.assert_clean();
+    }
+}
+
 /// kill -9 of the launcher mid-run: its processes do not depend on it and run to the
 /// run's end; then its keeper (`arm keep`, in a session of its own) releases what the
 /// launcher held: the domain's shared memory, the domain lock and the loop's CPU

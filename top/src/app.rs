@@ -24,6 +24,8 @@ pub enum Key {
 pub struct App {
     pub dir: PathBuf,
     pub stacks: Vec<Stack>,
+    /// The registry's files that are not entries, each with what is wrong with it.
+    pub bad: Vec<registry::BadEntry>,
     /// When each deregistered stack left the registry.
     gone_at: BTreeMap<String, Instant>,
     /// The selected stack's domain (kept across refreshes as rows come and go).
@@ -35,18 +37,22 @@ pub struct App {
 
 impl App {
     pub fn new(dir: PathBuf, keep_ended: Duration) -> Self {
-        Self { dir, stacks: Vec::new(), gone_at: BTreeMap::new(), selected: None, detail: true, keep_ended }
+        Self { dir, stacks: Vec::new(), bad: Vec::new(), gone_at: BTreeMap::new(), selected: None, detail: true, keep_ended }
     }
 
     /// Reads the registry and every listed run's status again.
     pub fn refresh(&mut self, now: Instant) {
-        let listed = registry::list(&self.dir);
+        let (listed, bad) = registry::scan(&self.dir);
+        self.bad = bad;
         let mut old: BTreeMap<String, Stack> = self.stacks.drain(..).map(|s| (s.entry.domain.clone(), s)).collect();
         for (entry, liveness) in listed {
             old.remove(&entry.domain);
             self.gone_at.remove(&entry.domain);
-            let status = LiveStatus::read(&entry.out);
-            self.stacks.push(Stack { entry, liveness, status, deregistered: false });
+            let (status, status_problem) = match LiveStatus::read_checked(&entry.out) {
+                Ok(s) => (s, None),
+                Err(why) => (None, Some(why)),
+            };
+            self.stacks.push(Stack { entry, liveness, status, deregistered: false, status_problem });
         }
         // Runs whose launcher ended: shown a while with the last status they left.
         for (domain, mut s) in old {
@@ -101,6 +107,7 @@ impl App {
     pub fn text(&self, now_unix_ms: u64) -> String {
         let mut rows = vec![COLUMNS.iter().map(|c| c.to_string()).collect::<Vec<_>>()];
         rows.extend(self.stacks.iter().map(|s| s.cells(now_unix_ms)));
+        rows.extend(self.bad.iter().map(crate::table::bad_entry_cells));
         let widths = widths(&rows);
         let mut out = String::new();
         for r in &rows {

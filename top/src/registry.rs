@@ -158,18 +158,44 @@ pub fn remove_if_of(dir: &Path, domain: &str, pid: u32) -> bool {
 
 /// Every entry in `dir` that reads, by domain, with its launcher's liveness.
 pub fn list(dir: &Path) -> Vec<(Entry, Liveness)> {
-    let Ok(files) = std::fs::read_dir(dir) else { return Vec::new() };
-    let mut v: Vec<(Entry, Liveness)> = files
-        .flatten()
-        .filter(|f| f.file_name().to_str().is_some_and(|n| n.ends_with(".json") && !n.starts_with('.')))
-        .filter_map(|f| serde_json::from_slice::<Entry>(&std::fs::read(f.path()).ok()?).ok())
-        .map(|e| {
-            let l = e.liveness();
-            (e, l)
-        })
-        .collect();
-    v.sort_by(|a, b| a.0.domain.cmp(&b.0.domain));
-    v
+    scan(dir).0
+}
+
+/// A file of the registry that is not an entry: its name, and what is wrong with it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BadEntry {
+    pub file: String,
+    pub why: String,
+}
+
+/// The most bytes an entry has (a few hundred; a scenario name of any length fits).
+const ENTRY_LIMIT: u64 = 1 << 20;
+
+/// Every `*.json` file in `dir`: the entries that read (by domain, with their launcher's
+/// liveness), and the files that do not, each with the reason. A FIFO or a device in the
+/// registry is refused without being opened for a blocking read.
+pub fn scan(dir: &Path) -> (Vec<(Entry, Liveness)>, Vec<BadEntry>) {
+    let (mut good, mut bad) = (Vec::new(), Vec::new());
+    let Ok(files) = std::fs::read_dir(dir) else { return (good, bad) };
+    for f in files.flatten() {
+        let name = f.file_name().to_string_lossy().into_owned();
+        if !name.ends_with(".json") || name.starts_with('.') {
+            continue;
+        }
+        let read = monitor::status::read_small_file(&f.path(), ENTRY_LIMIT)
+            .map_err(|e| e.to_string())
+            .and_then(|b| serde_json::from_slice::<Entry>(&b).map_err(|e| format!("not a registry entry: {e}")));
+        match read {
+            Ok(e) => {
+                let l = e.liveness();
+                good.push((e, l));
+            }
+            Err(why) => bad.push(BadEntry { file: name, why }),
+        }
+    }
+    good.sort_by(|a, b| a.0.domain.cmp(&b.0.domain));
+    bad.sort_by(|a, b| a.file.cmp(&b.file));
+    (good, bad)
 }
 
 #[cfg(test)]

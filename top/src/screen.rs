@@ -12,7 +12,7 @@ use ratatui::widgets::{Axis, Block, Chart, Dataset, GraphType, HighlightSpacing,
 use ratatui::Frame;
 
 use crate::app::{widths, App, Key};
-use crate::table::{figure_lines, service_rows, Stack, COLUMNS, LEGEND};
+use crate::table::{figure_lines, printable, service_rows, Stack, COLUMNS, LEGEND};
 
 /// A terminal view of every stack running on this host: found through the launchers'
 /// registry, its figures read from each monitor's live status file (live.json in the
@@ -86,7 +86,8 @@ fn key_of(code: KeyCode, mods: KeyModifiers) -> Key {
 /// One frame: a title, the stack table, the selected stack's details, the keys.
 fn draw(f: &mut Frame, app: &App, every: Duration) {
     let now = monitor::status::unix_ms();
-    let rows: Vec<Vec<String>> = app.stacks.iter().map(|s| s.cells(now)).collect();
+    let mut rows: Vec<Vec<String>> = app.stacks.iter().map(|s| s.cells(now)).collect();
+    rows.extend(app.bad.iter().map(crate::table::bad_entry_cells));
     // Borders, the header, a row per stack.
     let table_h = (rows.len() as u16 + 3).min(f.area().height / 2).max(4);
     let detail = app.detail && app.selected().is_some();
@@ -141,8 +142,11 @@ fn draw_detail(f: &mut Frame, s: &Stack, area: Rect) {
     let [left, right] = Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(area);
     let Some(st) = &s.status else {
         f.render_widget(
-            Paragraph::new(format!("no live status yet in {}", s.entry.out.display()))
-                .block(Block::bordered().title(format!(" {} ", s.entry.domain))),
+            Paragraph::new(match &s.status_problem {
+                Some(why) => printable(&format!("{why} in {}", s.entry.out.display())),
+                None => printable(&format!("no live status yet in {}", s.entry.out.display())),
+            })
+            .block(Block::bordered().title(format!(" {} ", printable(&s.entry.domain)))),
             area,
         );
         return;
@@ -154,7 +158,7 @@ fn draw_detail(f: &mut Frame, s: &Stack, area: Rect) {
     f.render_widget(
         Table::new(services.into_iter().map(Row::new), w)
             .header(Row::new(header).style(Style::new().add_modifier(Modifier::BOLD)))
-            .block(Block::bordered().title(format!(" {} · services (monitor's reader) ", s.entry.domain))),
+            .block(Block::bordered().title(format!(" {} · services (monitor's reader) ", printable(&s.entry.domain)))),
         svc,
     );
     let lines: Vec<Line> = figure_lines(&st.summary).into_iter().map(Line::from).collect();

@@ -5,11 +5,37 @@ use monitor::status::LiveStatus;
 use monitor::traffic::{Percentiles, Services};
 use monitor::Summary;
 
-use crate::registry::{Entry, Liveness};
+use crate::registry::{BadEntry, Entry, Liveness};
 
 /// A status not rewritten for this long, while its run has not ended, is stale: the
 /// monitor is stopped, hung or gone.
 pub const STALE_AFTER_MS: u64 = 2_000;
+
+/// A run registered this long without a live status is not starting any more: its
+/// monitor never wrote one (the monitor writes its first within a second of its start).
+pub const STARTING_FOR_MS: u64 = 15_000;
+
+/// The most characters a cell shows; a longer one is cut with `…`.
+pub const CELL_MAX: usize = 64;
+
+/// A text from a file another process wrote, made fit for a terminal: control
+/// characters (a terminal's escapes among them) shown escaped, never sent raw, and at
+/// most [`CELL_MAX`] characters.
+pub fn printable(s: &str) -> String {
+    let mut out = String::new();
+    for (n, c) in s.chars().enumerate() {
+        if n == CELL_MAX - 1 && s.chars().count() > CELL_MAX {
+            out.push('…');
+            break;
+        }
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
 
 /// One stack as `arm top` knows it.
 #[derive(Debug, Clone)]
@@ -20,6 +46,8 @@ pub struct Stack {
     /// Its entry has left the registry (its launcher ended): shown for a while with the
     /// last status it left.
     pub deregistered: bool,
+    /// What is wrong with its live status file, when it is there but does not read.
+    pub status_problem: Option<String>,
 }
 
 /// The columns of the stack table, in order. SCENARIO is last: it may hold blanks.
@@ -56,18 +84,28 @@ impl Stack {
             _ if self.liveness == Liveness::LauncherGone => "launcher-gone".to_owned(),
             Some(st) if now_unix_ms.saturating_sub(st.written_unix_ms) > STALE_AFTER_MS => "stale".to_owned(),
             Some(_) => "running".to_owned(),
+            None if self.status_problem.is_some() => "bad-status".to_owned(),
             None => match self.entry.side.as_deref() {
                 Some(side @ ("plant" | "publish")) => format!("{side}-side"),
+                _ if now_unix_ms.saturating_sub(self.entry.started_unix_ms) > STARTING_FOR_MS => "no-status".to_owned(),
                 _ => "starting".to_owned(),
             },
         }
     }
 
-    /// The row's cells, in [`COLUMNS`] order.
+    /// The row's cells, in [`COLUMNS`] order, each [`printable`].
     pub fn cells(&self, now_unix_ms: u64) -> Vec<String> {
+        self.raw_cells(now_unix_ms).iter().map(|c| printable(c)).collect()
+    }
+
+    fn raw_cells(&self, now_unix_ms: u64) -> Vec<String> {
         let e = &self.entry;
         let mut v = vec![e.domain.clone(), e.clock.clone(), self.state(now_unix_ms)];
-        let scenario = self.status.as_ref().map_or(e.scenario.clone(), |st| st.summary.scenario.clone());
+        let scenario = match (&self.status, &self.status_problem) {
+            (Some(st), _) => st.summary.scenario.clone(),
+            (None, Some(why)) => format!("{why} ({})", e.scenario),
+            (None, None) => e.scenario.clone(),
+        };
         let Some(st) = &self.status else {
             v.extend(std::iter::repeat_n("-".to_owned(), COLUMNS.len() - 4));
             v.push(scenario);
@@ -95,6 +133,14 @@ impl Stack {
         ]);
         v
     }
+}
+
+/// The row of a registry file that is not an entry: its name, `bad-entry`, and why.
+pub fn bad_entry_cells(b: &BadEntry) -> Vec<String> {
+    let mut v = vec![printable(&b.file), "-".to_owned(), "bad-entry".to_owned()];
+    v.extend(std::iter::repeat_n("-".to_owned(), COLUMNS.len() - 4));
+    v.push(printable(&b.why));
+    v
 }
 
 fn per_service(s: &Services, f: fn(&monitor::traffic::ServiceCount) -> u64) -> String {
@@ -190,6 +236,7 @@ mod tests {
             liveness: Liveness::Running,
             status,
             deregistered: false,
+            status_problem: None,
         }
     }
 
