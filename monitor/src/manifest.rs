@@ -123,8 +123,19 @@ impl Manifest {
 
     /// The manifest in `dir`, if one is there and reads.
     pub fn read(dir: &Path) -> Option<Self> {
-        let text = std::fs::read_to_string(dir.join(MANIFEST_JSON)).ok()?;
-        serde_json::from_str(&text).ok()
+        Self::read_checked(dir).ok().flatten()
+    }
+
+    /// The manifest in `dir`: None when there is no file, or what is wrong with the one
+    /// there (a manifest that does not read is damage, not an absence).
+    pub fn read_checked(dir: &Path) -> Result<Option<Self>, String> {
+        let path = dir.join(MANIFEST_JSON);
+        let text = match std::fs::read_to_string(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(format!("{}: {e}", path.display())),
+        };
+        serde_json::from_str(&text).map(Some).map_err(|e| format!("{}: not a manifest: {e}", path.display()))
     }
 
     /// As MCAP metadata: flat string pairs (`build.commit`, `binary.gate`, …).

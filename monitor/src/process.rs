@@ -136,7 +136,7 @@ impl Records {
                     }
                 }
             })
-            .map_err(|source| RecordError::Io { path: dir.to_owned(), source })?;
+            .map_err(|source| RecordError::Io { path: dir.to_owned(), error: source })?;
         Ok(Self { dir: dir.to_owned(), tx, handle })
     }
 

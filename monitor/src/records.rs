@@ -176,14 +176,14 @@ pub const EVENTS_HEADER: &str = "event_index,tick,t_s,u_nm,interval_s";
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
     /// Creating or writing a file.
-    #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {error}")]
+    Io { path: PathBuf, error: std::io::Error },
     /// Writing a CSV row.
-    #[error("{path}: {source}")]
-    Csv { path: PathBuf, source: csv::Error },
+    #[error("{path}: {error}")]
+    Csv { path: PathBuf, error: csv::Error },
     /// Writing the MCAP file.
-    #[error("{path}: {source}")]
-    Mcap { path: PathBuf, source: mcap::McapError },
+    #[error("{path}: {error}")]
+    Mcap { path: PathBuf, error: mcap::McapError },
     /// Encoding a message or the summary as JSON.
     #[error("encoding JSON: {0}")]
     Json(#[from] serde_json::Error),
@@ -260,15 +260,15 @@ fn create(dir: &Path, name: &str) -> Result<BufWriter<File>, RecordError> {
     let path = dir.join(name);
     File::create(&path)
         .map(|f| BufWriter::with_capacity(ROWS_BUFFER_BYTES, f))
-        .map_err(|source| RecordError::Io { path, source })
+        .map_err(|source| RecordError::Io { path, error: source })
 }
 
 impl RunRecorder {
     /// Creates `dir` (if needed) and the record files of a run with sample period `h_s`.
     pub fn create(dir: &Path, h_s: f64) -> Result<Self, RecordError> {
-        std::fs::create_dir_all(dir).map_err(|source| RecordError::Io { path: dir.to_owned(), source })?;
+        std::fs::create_dir_all(dir).map_err(|source| RecordError::Io { path: dir.to_owned(), error: source })?;
         let mcap_path = dir.join(RUN_MCAP);
-        let mcap_err = |source| RecordError::Mcap { path: mcap_path.clone(), source };
+        let mcap_err = |source| RecordError::Mcap { path: mcap_path.clone(), error: source };
         let mut mcap = mcap_writer(create(dir, RUN_MCAP)?).map_err(mcap_err)?;
         let mut channels = [0u16; 7];
         for (i, (topic, name, schema)) in json_channels()?.iter().enumerate() {
@@ -284,7 +284,7 @@ impl RunRecorder {
             events: {
                 let mut w = csv::WriterBuilder::new().has_headers(false).from_writer(create(dir, EVENTS_CSV)?);
                 w.write_record(EVENTS_HEADER.split(','))
-                    .map_err(|source| RecordError::Csv { path: dir.join(EVENTS_CSV), source })?;
+                    .map_err(|source| RecordError::Csv { path: dir.join(EVENTS_CSV), error: source })?;
                 w
             },
             h_s,
@@ -299,7 +299,7 @@ impl RunRecorder {
 
     fn csv_err(&self, name: &str) -> impl Fn(csv::Error) -> RecordError {
         let path = self.dir.join(name);
-        move |source| RecordError::Csv { path: path.clone(), source }
+        move |source| RecordError::Csv { path: path.clone(), error: source }
     }
 
     pub fn trace_row(&mut self, r: &TickRecord) -> Result<(), RecordError> {
@@ -361,7 +361,7 @@ impl RunRecorder {
                 publish_time: p.publish_time,
             };
             let path = self.dir.join(RUN_MCAP);
-            self.mcap.write_to_known_channel(&header, &p.data).map_err(|source| RecordError::Mcap { path, source })?;
+            self.mcap.write_to_known_channel(&header, &p.data).map_err(|source| RecordError::Mcap { path, error: source })?;
         }
         Ok(())
     }
@@ -409,15 +409,15 @@ impl RunRecorder {
         // The MCAP chunk first: a crash between the two leaves the MCAP file ahead of the
         // rows, never a flush period behind them.
         let mcap_path = self.dir.join(RUN_MCAP);
-        self.mcap.flush().map_err(|source| RecordError::Mcap { path: mcap_path, source })?;
-        let io = |path: PathBuf| move |source| RecordError::Io { path: path.clone(), source };
+        self.mcap.flush().map_err(|source| RecordError::Mcap { path: mcap_path, error: source })?;
+        let io = |path: PathBuf| move |source| RecordError::Io { path: path.clone(), error: source };
         self.trace.flush().map_err(io(self.dir.join(TRACE_CSV)))?;
         self.events.flush().map_err(io(self.dir.join(EVENTS_CSV)))
     }
 
     /// Writes `summary.json` and closes every file.
     pub fn finish(mut self, summary: &Summary) -> Result<(), RecordError> {
-        let io = |path: PathBuf| move |source| RecordError::Io { path: path.clone(), source };
+        let io = |path: PathBuf| move |source| RecordError::Io { path: path.clone(), error: source };
         self.trace.flush().map_err(io(self.dir.join(TRACE_CSV)))?;
         self.events.flush().map_err(io(self.dir.join(EVENTS_CSV)))?;
         self.write_pending(None)?;
@@ -427,9 +427,9 @@ impl RunRecorder {
                 mcap::records::Metadata { name: crate::manifest::MCAP_METADATA.into(), metadata: m.metadata() };
             self.mcap
                 .write_metadata(&metadata)
-                .map_err(|source| RecordError::Mcap { path: mcap_path.clone(), source })?;
+                .map_err(|source| RecordError::Mcap { path: mcap_path.clone(), error: source })?;
         }
-        self.mcap.finish().map_err(|source| RecordError::Mcap { path: mcap_path, source })?;
+        self.mcap.finish().map_err(|source| RecordError::Mcap { path: mcap_path, error: source })?;
         let path = self.dir.join(SUMMARY_JSON);
         let text = serde_json::to_string_pretty(summary)? + "\n";
         std::fs::write(&path, text).map_err(io(path))
@@ -452,7 +452,7 @@ pub struct Recovered {
 /// and computes summary.json from the rows with the monitor's own statistics, marked
 /// incomplete.
 pub fn recover(dir: &Path, scenario: &protocol::Scenario) -> Result<Recovered, RecordError> {
-    let io = |path: PathBuf| move |source| RecordError::Io { path: path.clone(), source };
+    let io = |path: PathBuf| move |source| RecordError::Io { path: path.clone(), error: source };
     let mut cut_rows = 0;
     for name in [TRACE_CSV, EVENTS_CSV] {
         let path = dir.join(name);
@@ -464,7 +464,7 @@ pub fn recover(dir: &Path, scenario: &protocol::Scenario) -> Result<Recovered, R
         }
     }
     let mut stats = crate::RunStats::new(scenario);
-    let csv_err = |path: PathBuf| move |source| RecordError::Csv { path: path.clone(), source };
+    let csv_err = |path: PathBuf| move |source| RecordError::Csv { path: path.clone(), error: source };
     let trace_path = dir.join(TRACE_CSV);
     let mut last: Option<TickRecord> = None;
     for row in csv::Reader::from_path(&trace_path).map_err(csv_err(trace_path.clone()))?.deserialize() {
@@ -493,7 +493,7 @@ pub fn recover(dir: &Path, scenario: &protocol::Scenario) -> Result<Recovered, R
     // The MCAP file: every message a lenient streaming read gets, into a complete file.
     let mcap_path = dir.join(RUN_MCAP);
     let bytes = std::fs::read(&mcap_path).map_err(io(mcap_path.clone()))?;
-    let mcap_err = |source| RecordError::Mcap { path: mcap_path.clone(), source };
+    let mcap_err = |source| RecordError::Mcap { path: mcap_path.clone(), error: source };
     let tmp = dir.join("run.mcap.recovering");
     let rewrite = || -> Result<u64, RecordError> {
         let mut out = mcap_writer(BufWriter::new(File::create(&tmp).map_err(io(tmp.clone()))?)).map_err(mcap_err)?;

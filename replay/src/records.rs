@@ -27,10 +27,12 @@ pub struct Recorded {
 
 #[derive(Debug, thiserror::Error)]
 pub enum ReadError {
-    #[error("{}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
-    #[error("{}: damaged or not an MCAP file: {source}", path.display())]
-    Mcap { path: PathBuf, source: mcap::McapError },
+    #[error("{}: {error}", path.display())]
+    Io { path: PathBuf, error: std::io::Error },
+    #[error("{}: damaged or not an MCAP file: {error}", path.display())]
+    Mcap { path: PathBuf, error: mcap::McapError },
+    #[error("damaged: {what}")]
+    Damaged { what: String },
     #[error("{}: damaged: {topic} message {index}: {what}", path.display())]
     Inconsistent { path: PathBuf, topic: String, index: usize, what: String },
     #[error("{}: message {index} of {topic} has {len} bytes; a delivery and a sample are {want}", path.display())]
@@ -41,8 +43,8 @@ pub enum ReadError {
         RAW_TOPICS.join(", ")
     )]
     NoRaw { path: PathBuf },
-    #[error("{}: {source}", path.display())]
-    Csv { path: PathBuf, source: csv::Error },
+    #[error("{}: {error}", path.display())]
+    Csv { path: PathBuf, error: csv::Error },
 }
 
 /// A message of a raw channel: the delivery, then the sample's bytes.
@@ -113,8 +115,8 @@ impl Recorded {
     /// was written, which is the order of delivery) and the manifest.
     pub fn read(dir: &Path) -> Result<Self, ReadError> {
         let path = dir.join(RUN_MCAP);
-        let bytes = std::fs::read(&path).map_err(|source| ReadError::Io { path: path.clone(), source })?;
-        let mcap_err = |source| ReadError::Mcap { path: path.clone(), source };
+        let bytes = std::fs::read(&path).map_err(|source| ReadError::Io { path: path.clone(), error: source })?;
+        let mcap_err = |source| ReadError::Mcap { path: path.clone(), error: source };
         let mut raw: [Vec<(u32, u64, Vec<u8>)>; 3] = Default::default();
         let mut seen_raw = false;
         for m in mcap::io::MessageReader::new_with_options(std::io::Cursor::new(&bytes), checked_reading()) {
@@ -137,7 +139,7 @@ impl Recorded {
         let states = channel(&path, 0, s, |x: &PlantState| (x.seq, x.tick, x.publish_ns))?;
         let commands = channel(&path, 1, c, |x: &ControllerCommand| (x.seq, x.tick, x.publish_ns))?;
         let actuations = channel(&path, 2, a, |x: &GateActuation| (x.seq, x.tick, x.publish_ns))?;
-        let manifest = Manifest::read(dir).or_else(|| {
+        let manifest = Manifest::read_checked(dir).map_err(|what| ReadError::Damaged { what })?.or_else(|| {
             let text = std::fs::read_to_string(dir.join(monitor::records::SUMMARY_JSON)).ok()?;
             serde_json::from_str::<monitor::Summary>(&text).ok()?.manifest
         });
@@ -147,7 +149,7 @@ impl Recorded {
     /// The trace rows of ticks before `tick` (`trace.csv`, exact decimals).
     pub fn rows_before(&self, tick: u64) -> Result<Vec<TickRecord>, ReadError> {
         let path = self.dir.join(TRACE_CSV);
-        let err = |source| ReadError::Csv { path: path.clone(), source };
+        let err = |source| ReadError::Csv { path: path.clone(), error: source };
         let mut rows = Vec::new();
         for row in csv::Reader::from_path(&path).map_err(err)?.deserialize().take(tick as usize) {
             rows.push(row.map_err(err)?);
@@ -184,7 +186,7 @@ pub fn write(rec: &Recorded, dir: &Path, h_s: f64) -> Result<(), monitor::record
         .unwrap_or_else(|| monitor::RunStats::new(&protocol::Scenario::paper()).summary(None, None));
     out.finish(&monitor::Summary { manifest: rec.manifest.clone(), ..summary })?;
     if let Some(m) = &rec.manifest {
-        m.write(dir).map_err(|source| monitor::records::RecordError::Io { path: dir.to_owned(), source })?;
+        m.write(dir).map_err(|source| monitor::records::RecordError::Io { path: dir.to_owned(), error: source })?;
     }
     Ok(())
 }

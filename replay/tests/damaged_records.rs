@@ -36,13 +36,13 @@ fn every_single_byte_flip_is_refused() {
     let (_run, bytes, original, _) = recorded_run();
     let scratch = tempfile::tempdir().unwrap();
     let n = bytes.len();
-    let mut refused = 0u32;
+    let refused = std::cell::Cell::new(0u32);
     runner(FLIPS)
         .run(&(0..n, 1u8..=255), |(at, mask)| {
             match trial(&original, &bytes, Damage::Flip { at, mask }, scratch.path()).unwrap() {
                 Read::Refused(words) => {
                     prop_assert!(words.contains("run.mcap"), "the refusal does not name the file: {}", words);
-                    refused += 1;
+                    refused.set(refused.get() + 1);
                 }
                 Read::Whole { same } => {
                     prop_assert!(false, "byte {} of {} xor {:#04x} read as whole (same samples: {})", at, n, mask, same)
@@ -51,7 +51,7 @@ fn every_single_byte_flip_is_refused() {
             Ok(())
         })
         .unwrap();
-    assert_eq!(refused, FLIPS, "every trial counted");
+    assert_eq!(refused.get(), FLIPS, "every trial counted");
 }
 
 #[test]

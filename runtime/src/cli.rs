@@ -173,6 +173,7 @@ pub fn shell_status(status: std::process::ExitStatus) -> i32 {
 /// stderr and by the code), 7 when the plant stopped the run on a fault, 1 with the
 /// error and its causes on stderr.
 pub fn exit<E: std::fmt::Display>(process: &str, outcome: Result<LoopEnd, E>) -> ! {
+    crate::hangup::detach_hung_up_streams();
     eprintln!("{process}: cpu {:.3} s", cpu_seconds());
     match outcome {
         Ok(LoopEnd::Finished) => std::process::exit(EXIT_FINISHED),

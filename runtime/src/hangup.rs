@@ -67,9 +67,10 @@ fn try_install() -> io::Result<()> {
     Ok(())
 }
 
-/// For a process that takes SIGHUP itself (the launcher's `sigtimedwait`): after it, the
-/// streams that were a terminal which hung up are sent to `/dev/null`, so the report that
-/// follows cannot panic on EIO.
+/// Where a stop is noticed (the launcher's `sigtimedwait`, [`crate::termination_requested`],
+/// the emulator's signal flag): the streams that were a terminal which hung up are sent
+/// to `/dev/null`, so the lines and the report that follow cannot panic on EIO. A process
+/// stopped by the launcher's SIGTERM after a hang-up shares the dead terminal too.
 pub fn detach_hung_up_streams() {
     // SAFETY: see `detach_if_hung_up`; here from ordinary code.
     unsafe { detach_if_hung_up(&[libc::STDOUT_FILENO, libc::STDERR_FILENO]) }

@@ -23,6 +23,12 @@ pub use stack::{domain_config, domain_config_file, Stack, StackError};
 pub use iceoryx2_bb_posix::signal::SignalHandler;
 
 /// True once SIGINT, SIGTERM (or SIGHUP, see [`hangup`]) has arrived (iceoryx2's handler, installed by the first wait).
+/// Once it has, a terminal that hung up is no longer this process's stdout or stderr
+/// ([`hangup::detach_hung_up_streams`]): the stop's own lines cannot panic on it.
 pub fn termination_requested() -> bool {
-    SignalHandler::termination_requested()
+    let requested = SignalHandler::termination_requested();
+    if requested {
+        hangup::detach_hung_up_streams();
+    }
+    requested
 }

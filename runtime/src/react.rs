@@ -6,7 +6,6 @@ use crate::StackError;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
-use iceoryx2_bb_posix::signal::SignalHandler;
 
 use crate::peers::Lost;
 
@@ -71,11 +70,14 @@ pub fn react<E: From<StackError>>(
             return o;
         }
         match result.map_err(StackError::on("waiting in the wait set"))? {
-            WaitSetRunResult::TerminationRequest => return Ok(LoopEnd::Interrupted),
+            WaitSetRunResult::TerminationRequest => {
+                crate::hangup::detach_hung_up_streams();
+                return Ok(LoopEnd::Interrupted);
+            }
             // EINTR: a signal that is not a termination request (SIGCONT after SIGSTOP,
             // SIGCHLD, …) woke the wait. SIGINT's own EINTR shows up as the flag.
             WaitSetRunResult::Interrupt => {
-                if SignalHandler::termination_requested() {
+                if crate::termination_requested() {
                     return Ok(LoopEnd::Interrupted);
                 }
             }

@@ -62,7 +62,7 @@ impl Tmux {
 }
 
 impl Drop for Tmux {
-    pub fn drop(&mut self) {
+    fn drop(&mut self) {
         self.cmd(&["kill-server"]);
     }
 }

@@ -56,7 +56,9 @@ fn closing_the_terminal_stops_the_servo_safely_and_keeps_the_records() {
 
     let s = summary(stack.out.path());
     assert!(s.interrupted, "summary.json is not marked interrupted: {s:?}");
-    assert!(s.ticks > 0 && s.final_state.is_some(), "summary.json has no run in it: {s:?}");
+    // The run's figures up to the stop: every state sent was received.
+    let sv = s.services.as_ref().expect("the traffic");
+    assert!(s.ticks > 0 && sv.state.sent == sv.state.received, "summary.json has no run in it: {s:?}");
     let text = std::fs::read_to_string(&end_json).expect("the emulator's end file");
     let servo_end: serde_json::Value = serde_json::from_str(&text).unwrap();
     assert_eq!(servo_end["driver_status"], 130, "the driver's exit: {text}");

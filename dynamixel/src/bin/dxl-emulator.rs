@@ -232,7 +232,9 @@ fn serve(
         chain.advance_to(awake);
 
         let sig = SIGNAL.swap(0, Ordering::SeqCst);
-        if sig == libc::SIGHUP {
+        if sig != 0 {
+            // A stop may come from a terminal that hung up (SIGHUP to us, or the
+            // launcher's SIGTERM after its own): what is said next must not panic on it.
             runtime::hangup::detach_hung_up_streams();
         }
         match child.as_deref_mut() {
