@@ -235,6 +235,29 @@ impl View {
     }
 }
 
+/// The Foxglove server for `ctx`, behind the door (crate::door) that listens on the
+/// address the user gave (`bind`: `host`:`port`); the SDK's server sits on loopback.
+/// Returns it and the door's port.
+fn serve(
+    ctx: &Arc<Context>,
+    domain: &str,
+    host: &str,
+    port: u16,
+    bind: &str,
+) -> anyhow::Result<(foxglove::WebSocketServerHandle, u16)> {
+    let door = std::net::TcpListener::bind((host, port)).with_context(|| format!("serving on {bind}"))?;
+    let door_port = door.local_addr().with_context(|| format!("serving on {bind}"))?.port();
+    let server = WebSocketServer::new()
+        .name(format!("arm {domain}"))
+        .bind("127.0.0.1", 0)
+        .context(ctx)
+        .start_blocking()
+        .context("starting the Foxglove server behind the door on 127.0.0.1")?;
+    crate::door::open(door, std::net::SocketAddr::from(([127, 0, 0, 1], server.port())))
+        .context("starting the viewer's door thread")?;
+    Ok((server, door_port))
+}
+
 /// Runs the viewer until the run's end markers (or SIGINT/SIGTERM).
 pub fn run(args: &Args) -> anyhow::Result<LoopEnd> {
     let domain = args.name.clone().unwrap_or_else(|| args.stack.domain.clone());
@@ -257,18 +280,7 @@ pub fn run(args: &Args) -> anyhow::Result<LoopEnd> {
     let readers = Readers::open(&stack)?;
     let ctx = Context::new();
     let channels = Channels::new(&ctx)?;
-    // The address the user gave is the door's (crate::door); the SDK's server sits behind
-    // it on loopback.
-    let door = std::net::TcpListener::bind((host.as_str(), port)).with_context(|| format!("serving on {}", args.bind))?;
-    let door_port = door.local_addr().with_context(|| format!("serving on {}", args.bind))?.port();
-    let server = WebSocketServer::new()
-        .name(format!("arm {domain}"))
-        .bind("127.0.0.1", 0)
-        .context(&ctx)
-        .start_blocking()
-        .context("starting the Foxglove server behind the door on 127.0.0.1")?;
-    crate::door::open(door, std::net::SocketAddr::from(([127, 0, 0, 1], server.port())))
-        .context("starting the viewer's door thread")?;
+    let (server, door_port) = serve(&ctx, &domain, &host, port, &args.bind)?;
     if exposed {
         eprintln!("arm view: warning: {host} is reachable from the network, and the stream is unauthenticated");
     }
