@@ -23,13 +23,6 @@ const SETTLE: Duration = Duration::from_secs(15);
 /// How long the joints' stacks may take to be up, s, unless `--wait-readers-s` says.
 const STACK_UP_S: f64 = 10.0;
 
-/// The chain the `--config` describes, if it lists joints.
-pub fn of(args: &RunArgs) -> Result<Option<Chain>, String> {
-    let Ok(path) = runtime::cli::find(&args.scenario.config) else { return Ok(None) };
-    let overrides = &args.scenario.overrides;
-    Chain::from_file(&path, &|raw| overrides.apply(raw)).map_err(|e| e.to_string())
-}
-
 /// One process of the chain, started.
 struct Proc {
     what: String,

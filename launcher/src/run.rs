@@ -215,29 +215,21 @@ pub(crate) fn command_line(line: &str) -> Command {
 /// Runs a stack, or a chain of stacks with their bus host; returns the launcher's exit
 /// status.
 pub fn run(args: RunArgs) -> i32 {
-    // Everything `arm check` checks, before a single process starts.
+    // Everything `arm check` checks, before a single process starts; a chain runs as
+    // it was checked.
     match crate::validate::scenario_file(&args.scenario) {
         Err(e) => {
             eprintln!("arm run: {e:#}");
             return 2;
         }
-        Ok(crate::validate::Checked::Chain(chain)) if args.plant_cmd.is_none() => {
-            if let Some(why) = crate::validate::missing_port(&chain) {
+        Ok(crate::validate::Checked::Chain(chain)) if !args.bus_joint => {
+            if let Some(why) = args.plant_cmd.is_none().then(|| crate::validate::missing_port(&chain)).flatten() {
                 eprintln!("arm run: {why}");
                 return 2;
             }
+            return crate::chain::run(args, chain);
         }
         Ok(_) => {}
-    }
-    if !args.bus_joint {
-        match crate::chain::of(&args) {
-            Ok(Some(chain)) => return crate::chain::run(args, chain),
-            Ok(None) => {}
-            Err(why) => {
-                eprintln!("arm run: {why}");
-                return 2;
-            }
-        }
     }
     let plan = match args.plan() {
         Ok(p) => p,

@@ -53,25 +53,27 @@ fn run_as_written(cmd: &str, stack: &Stack) -> tests::Outcome {
     Spawned::spawn(sh).unwrap().wait(BOUND).unwrap()
 }
 
+/// The page's emulated-servo command, run as written: exit 0.
+fn run_the_pages_example(page: &str, tag: &str) -> tests::Outcome {
+    let cmd = the_command(page, "dxl-emulator");
+    let stack = Stack::new(tag).unwrap();
+    let out = run_as_written(&cmd, &stack);
+    out.expect_code(0, &format!("{page}'s command: {cmd}"));
+    stack.assert_clean();
+    out
+}
+
 #[test]
 fn the_emulated_servo_example_of_docs_dynamixel_runs_as_written() {
-    let cmd = the_command("docs/dynamixel.md", "dxl-emulator");
-    let stack = Stack::new("docdxl").unwrap();
-    let out = run_as_written(&cmd, &stack);
-    out.expect_code(0, &format!("docs/dynamixel.md's command: {cmd}"));
+    let out = run_the_pages_example("docs/dynamixel.md", "docdxl");
     assert!(out.stderr.contains("dxl-emulator: the driver exited"), "{}", out.stderr);
     assert!(!out.stderr.contains("WARNING"), "{}", out.stderr);
-    stack.assert_clean();
 }
 
 #[test]
 fn the_emulated_chain_example_of_docs_bus_runs_as_written() {
-    let cmd = the_command("docs/bus.md", "dxl-emulator");
-    let stack = Stack::new("docbus").unwrap();
-    let out = run_as_written(&cmd, &stack);
-    out.expect_code(0, &format!("docs/bus.md's command: {cmd}"));
+    let out = run_the_pages_example("docs/bus.md", "docbus");
     // Each joint's report, in the chain's order, as the page shows.
     let (a, b) = (out.stdout.find("── shoulder (id 1)"), out.stdout.find("── elbow (id 2)"));
     assert!(matches!((a, b), (Some(a), Some(b)) if a < b), "the joints' reports:\n{}", out.stdout);
-    stack.assert_clean();
 }

@@ -68,34 +68,38 @@ fn closing_the_terminal_stops_the_servo_safely_and_keeps_the_records() {
     stack.assert_clean();
 }
 
+/// A 30 s run on the simulated arm, stopped once its live line shows by `send` (given
+/// the launcher's pid): it must end as a stop does, exit 130 and a complete summary.
+fn stopped_mid_run(tag: &str, what: &str, send: impl FnOnce(i32)) -> tests::Outcome {
+    let stack = Stack::new(tag).unwrap().builtin_plant().args(["--duration", "30"]);
+    let mut running = stack.spawn().unwrap();
+    running.wait_for_stderr("| ticks", BOUND).unwrap();
+    send(running.pid() as i32);
+    let out = running.wait(BOUND).unwrap();
+    out.expect_code(130, what);
+    let s = summary(stack.out.path());
+    assert!(s.interrupted, "summary.json is not marked interrupted: {s:?}");
+    stack.assert_clean();
+    out
+}
+
 /// SIGHUP to the launcher alone (its terminal's hang-up, the others not told): it stops
 /// its processes as on SIGTERM and exits 130 with the records complete.
 #[test]
 fn sighup_to_the_launcher_alone_stops_the_run_as_sigterm_does() {
-    let stack = Stack::new("hupl").unwrap().builtin_plant().args(["--duration", "30"]);
-    let mut running = stack.spawn().unwrap();
-    running.wait_for_stderr("| ticks", BOUND).unwrap();
-    running.signal(libc::SIGHUP);
-    let out = running.wait(BOUND).unwrap();
-    out.expect_code(130, "a run whose launcher got SIGHUP");
-    let s = summary(stack.out.path());
-    assert!(s.interrupted, "summary.json is not marked interrupted: {s:?}");
-    stack.assert_clean();
+    // SAFETY: kill(2) on the launcher this test started.
+    stopped_mid_run("hupl", "a run whose launcher got SIGHUP", |pid| unsafe {
+        libc::kill(pid, libc::SIGHUP);
+    });
 }
 
 /// SIGHUP to every process of the stack at once (a shell passing its hang-up to its
 /// job's process group): each takes it as SIGTERM, none dies of it.
 #[test]
 fn sighup_to_the_whole_group_is_a_safe_stop_for_every_process() {
-    let stack = Stack::new("hupg").unwrap().builtin_plant().args(["--duration", "30"]);
-    let mut running = stack.spawn().unwrap();
-    running.wait_for_stderr("| ticks", BOUND).unwrap();
     // SAFETY: kill(2) on the process group the harness made for this launch.
-    unsafe { libc::kill(-(running.pid() as i32), libc::SIGHUP) };
-    let out = running.wait(BOUND).unwrap();
-    out.expect_code(130, "a run whose processes all got SIGHUP");
+    let out = stopped_mid_run("hupg", "a run whose processes all got SIGHUP", |pid| unsafe {
+        libc::kill(-pid, libc::SIGHUP);
+    });
     assert!(!out.stderr.contains("killed by signal 1"), "a process died of SIGHUP:\n{}", out.stderr);
-    let s = summary(stack.out.path());
-    assert!(s.interrupted, "summary.json is not marked interrupted: {s:?}");
-    stack.assert_clean();
 }
