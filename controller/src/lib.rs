@@ -5,7 +5,8 @@
 pub mod process;
 
 use nalgebra::{DVector, Matrix4xX, Vector4};
-use protocol::config::{Reference, Scenario};
+use protocol::config::Scenario;
+use protocol::reference::{Setpoint, Trajectory};
 use protocol::messages::ControllerCommand;
 
 /// sig^a(z) = |z|^a · sign(z). Odd, and 0 at z = 0 for a > 0 (no NaN from 0^a).
@@ -158,7 +159,7 @@ impl ControlOutput {
 #[derive(Debug, Clone)]
 pub struct Controller {
     gains: Gains,
-    reference: Reference,
+    reference: Trajectory,
     rbf: RbfNetwork,
     theta_hat: f64,
     h_s: f64,
@@ -170,7 +171,7 @@ impl Controller {
         let rbf = scenario.rbf();
         Self {
             gains: Gains::new(scenario),
-            reference: *scenario.reference(),
+            reference: scenario.trajectory().clone(),
             rbf: RbfNetwork::new(rbf.nodes, rbf.centre_min, rbf.centre_max, rbf.width),
             theta_hat: scenario.controller().theta_hat0,
             h_s: scenario.h_s(),
@@ -191,9 +192,7 @@ impl Controller {
     /// network's scratch activations.
     pub fn evaluate(&mut self, t_s: f64, q_rad: f64, q_dot_rad_s: f64) -> ControlOutput {
         let g = self.gains;
-        let w = self.reference.frequency_rad_s;
-        let yd = self.reference.amplitude_rad * (w * t_s).sin();
-        let yd_dot = self.reference.amplitude_rad * w * (w * t_s).cos();
+        let Setpoint { y_rad: yd, y_dot_rad_s: yd_dot, .. } = self.reference.at(t_s);
 
         // eq. (14), (30): first error and virtual control.
         let z1 = q_rad - yd;

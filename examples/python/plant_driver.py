@@ -204,10 +204,18 @@ class Plant:
         deadline = time.monotonic() + self.args.step_timeout_s
         wanted = {arm.EVENT_LAST_TICK_DONE} if last_only else {arm.EVENT_TICK_DONE, arm.EVENT_LAST_TICK_DONE}
         while True:
-            events = self.tick_done.timed_wait(iox2.Duration.from_millis(20))
+            try:
+                # One activation per event id, however many times it was notified (with a
+                # count): the order of arrival is not kept.
+                events = self.tick_done.timed_wait(iox2.Duration.from_millis(20))
+            except iox2.ListenerWaitError:
+                # A signal interrupted the wait; its Python handler has run.
+                events = []
+            # A stop is looked at on every wake: in the stepped clock every tick is done,
+            # and a stop must not wait for the run's end.
+            self.check_signals()
             if any(e.id.as_value in wanted for e in events):
                 return True
-            self.check_signals()
             self.watch_peers()
             if time.monotonic() >= deadline:
                 return False

@@ -8,6 +8,7 @@
 pub mod cause;
 pub mod join;
 pub mod manifest;
+pub mod moves;
 pub mod process;
 pub mod records;
 pub mod recover;

@@ -142,6 +142,24 @@ fn tracking(o: &mut String, s: &Summary) {
         opt(st.rad0_01, 1.0, 3),
         s.settling_bound_s
     );
+    for (i, m) in s.moves.iter().enumerate() {
+        let st = &m.settling_s;
+        let _ = writeln!(
+            o,
+            "{:<13}{}: to {:.3} rad at {:.3} s: |z1| < 2° after {} s, < 1° after {} s, < 0.01 rad after {} s (2·Tc = {} s); events {} moving ({:.3} s), {} holding",
+            if i == 0 { "moves" } else { "" },
+            i + 1,
+            m.target_rad,
+            m.start_s,
+            opt(st.deg2, 1.0, 3),
+            opt(st.deg1, 1.0, 3),
+            opt(st.rad0_01, 1.0, 3),
+            s.settling_bound_s,
+            m.events_moving,
+            m.reached_s - m.start_s,
+            m.events_holding
+        );
+    }
     let a = &s.z1_after_2tc_deg;
     if a.max.is_some() {
         let _ = writeln!(

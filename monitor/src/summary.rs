@@ -83,6 +83,10 @@ pub struct Summary {
     pub max_abs_u_nm: Option<f64>,
     pub theta_hat: ThetaRange,
     pub final_state: Option<FinalState>,
+    /// Each move of a `moves` or `waypoints` reference: its settling and its events
+    /// (absent for the sine).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub moves: Vec<crate::moves::MoveSummary>,
     /// Per-service traffic (monitor only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub services: Option<crate::traffic::Services>,
@@ -308,6 +312,7 @@ pub struct RunStats {
     max_abs_u: f64,
     torque_limit_nm: Option<f64>,
     saturated: u64,
+    moves: crate::moves::Moves,
 }
 
 impl RunStats {
@@ -336,6 +341,7 @@ impl RunStats {
             max_abs_u: 0.0,
             torque_limit_nm: s.safety().torque_limit_nm,
             saturated: 0,
+            moves: crate::moves::Moves::new(s.trajectory().moves()),
         }
     }
 
@@ -349,6 +355,7 @@ impl RunStats {
     /// One controller sample: time, z1 (rad) and the θ̂ used at that tick.
     pub fn record_tick(&mut self, t_s: f64, z1_rad: f64, theta_hat: f64) {
         self.ticks += 1;
+        self.moves.record_tick(t_s, z1_rad);
         let a = z1_rad.abs();
         for (band, limit) in self.bands.iter_mut().zip(BANDS_RAD) {
             if a <= limit {
@@ -381,6 +388,7 @@ impl RunStats {
         }
         self.last_event_tick = Some(tick);
         self.max_abs_u = self.max_abs_u.max(u_nm.abs());
+        self.moves.record_event(tick as f64 * self.h_s);
     }
 
     pub fn ticks(&self) -> u64 {
@@ -469,6 +477,7 @@ impl RunStats {
             saturation: self.torque_limit_nm.map(|limit_nm| Saturation { limit_nm, saturated_ticks: self.saturated }),
             bus: None,
             link: None,
+            moves: self.moves.summary(),
         }
     }
 }

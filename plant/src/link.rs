@@ -166,10 +166,15 @@ impl Link for StackLink {
                 )
                 .or_else(interrupted_is_a_wake)
                 .map_err(StackError::on_with(|| format!("waiting on {GATE_TICK_DONE}")))?;
+            // A stop request is looked at on every wake, a tick done or not: in the stepped
+            // clock the gate finishes every tick, and a stop must not wait for the run's end.
+            if termination_requested() {
+                return Ok(Wake::Interrupted);
+            }
             if done {
                 return Ok(Wake::Ready);
             }
-            if termination_requested() || self.stack.node.wait(Duration::ZERO).is_err() {
+            if self.stack.node.wait(Duration::ZERO).is_err() {
                 return Ok(Wake::Interrupted);
             }
             if let Some(lost) = self.lost()? {

@@ -10,6 +10,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::reference::Trajectory;
+
 /// Why a scenario could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -29,6 +31,9 @@ pub enum ConfigError {
     /// The scenario file is larger than [`MAX_SCENARIO_BYTES`].
     #[error("scenario file {path} is {bytes} bytes: a scenario is at most {MAX_SCENARIO_BYTES} bytes (1 MiB)")]
     TooLarge { path: PathBuf, bytes: u64 },
+    /// The `[reference]` table describes no motion, or one outside the safety limits.
+    #[error("invalid scenario: {0}")]
+    Reference(String),
     /// A parameter breaks one of the rules of SPEC §3 or an obvious physical rule.
     #[error("invalid scenario: `{key}` = {value} breaks the rule: {rule}")]
     Invalid {
@@ -127,19 +132,103 @@ impl Default for Disturbance {
     }
 }
 
-/// The reference y_d(t) = amplitude · sin(frequency · t).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// Which motion `[reference]` describes ([`crate::reference`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ReferenceKind {
+    /// y_d(t) = amplitude · sin(frequency · t): the paper's.
+    #[default]
+    Sine,
+    /// Targets with hold times, each move a minimum-jerk quintic within the limits.
+    Moves,
+    /// Points in time, a quintic between each pair.
+    Waypoints,
+}
+
+/// The reference y_d(t): by default the paper's sinusoid, amplitude · sin(frequency · t).
+/// The keys of the other kinds are left out for a sine and refused when given to it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Reference {
-    /// Amplitude of y_d, rad.
+    /// `sine` (the default), `moves` or `waypoints`.
+    pub kind: ReferenceKind,
+    /// Amplitude of y_d, rad (sine).
     pub amplitude_rad: f64,
-    /// Angular frequency of y_d, rad/s.
+    /// Angular frequency of y_d, rad/s (sine).
     pub frequency_rad_s: f64,
+    /// y_d(0), where the first move starts, at rest, rad (moves).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub start_rad: Option<f64>,
+    /// The moves' velocity limit, rad/s (moves).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_velocity_rad_s: Option<f64>,
+    /// The moves' acceleration limit, rad/s² (moves).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_acceleration_rad_s2: Option<f64>,
+    /// The targets in order, each with its hold time (moves).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub moves: Vec<crate::reference::Move>,
+    /// The points, the first at t = 0 (waypoints).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub waypoints: Vec<crate::reference::Waypoint>,
 }
 
 impl Default for Reference {
     fn default() -> Self {
-        Self { amplitude_rad: 0.72, frequency_rad_s: 1.0 }
+        Self {
+            kind: ReferenceKind::Sine,
+            amplitude_rad: 0.72,
+            frequency_rad_s: 1.0,
+            start_rad: None,
+            max_velocity_rad_s: None,
+            max_acceleration_rad_s2: None,
+            moves: Vec::new(),
+            waypoints: Vec::new(),
+        }
+    }
+}
+
+impl Reference {
+    /// The motion this table describes, or what is wrong with it (the key, the move or
+    /// waypoint, the value and the rule). Keys of another kind are refused, so a `moves`
+    /// list under a sine does not silently do nothing.
+    pub fn trajectory(&self) -> Result<crate::reference::Trajectory, crate::reference::ReferenceError> {
+        use crate::reference::{ReferenceError, Trajectory};
+        let foreign = |key: &'static str, kinds: &str| ReferenceError {
+            key,
+            at: None,
+            value: "given".into(),
+            rule: format!("`{key}` belongs to kind = {kinds}, and this reference is kind = {:?}", self.kind).to_lowercase(),
+        };
+        let moves_keys = [
+            ("start_rad", self.start_rad.is_some()),
+            ("max_velocity_rad_s", self.max_velocity_rad_s.is_some()),
+            ("max_acceleration_rad_s2", self.max_acceleration_rad_s2.is_some()),
+            ("moves", !self.moves.is_empty()),
+        ];
+        if self.kind != ReferenceKind::Moves {
+            if let Some((key, _)) = moves_keys.iter().find(|(_, given)| *given) {
+                return Err(foreign(key, "\"moves\""));
+            }
+        }
+        if self.kind != ReferenceKind::Waypoints && !self.waypoints.is_empty() {
+            return Err(foreign("waypoints", "\"waypoints\""));
+        }
+        let needed = |key: &'static str, v: Option<f64>| {
+            v.ok_or(ReferenceError { key, at: None, value: "missing".into(), rule: "a moves reference sets it".into() })
+        };
+        match self.kind {
+            ReferenceKind::Sine => {
+                Ok(Trajectory::Sine { amplitude_rad: self.amplitude_rad, frequency_rad_s: self.frequency_rad_s })
+            }
+            ReferenceKind::Moves => Trajectory::moves_from(
+                self.start_rad.unwrap_or(0.0),
+                &self.moves,
+                needed("max_velocity_rad_s", self.max_velocity_rad_s)?,
+                needed("max_acceleration_rad_s2", self.max_acceleration_rad_s2)?,
+            ),
+            ReferenceKind::Waypoints => Trajectory::through(&self.waypoints),
+        }
     }
 }
 
@@ -361,7 +450,31 @@ impl RawScenario {
         self.validate_magnitudes()?;
         let ticks = self.validate_ticks()?;
         self.validate_safety(self.simulation.sample_period_s)?;
-        Ok(Scenario { raw: self, ticks })
+        let trajectory = self.validate_reference()?;
+        Ok(Scenario { raw: self, ticks, trajectory })
+    }
+
+    /// The reference's own rules, then the safety limits over the run: |y_d| within
+    /// `safety.q_limit_rad` and |y_d'| within `safety.q_dot_limit_rad_s`.
+    fn validate_reference(&self) -> Result<Trajectory, ConfigError> {
+        let invalid = |e: crate::reference::ReferenceError| ConfigError::Reference(e.to_string());
+        let trajectory = self.reference.trajectory().map_err(invalid)?;
+        let until = self.simulation.duration_s.max(trajectory.end_s());
+        let ((ty, y), (tv, v)) = trajectory.peaks(until, self.simulation.sample_period_s);
+        let f = &self.safety;
+        if !(y.abs() <= f.q_limit_rad) {
+            return Err(ConfigError::Reference(format!(
+                "the reference reaches y_d = {y} rad at t = {ty} s, outside safety.q_limit_rad = {} rad",
+                f.q_limit_rad
+            )));
+        }
+        if !(v.abs() <= f.q_dot_limit_rad_s) {
+            return Err(ConfigError::Reference(format!(
+                "the reference reaches y_d' = {v} rad/s at t = {tv} s, outside safety.q_dot_limit_rad_s = {} rad/s",
+                f.q_dot_limit_rad_s
+            )));
+        }
+        Ok(trajectory)
     }
 
     /// Every number finite, the ones that must be positive positive, the plant's signs.
@@ -662,6 +775,7 @@ pub fn read_text(path: &Path) -> Result<String, ConfigError> {
 pub struct Scenario {
     raw: RawScenario,
     ticks: u64,
+    trajectory: Trajectory,
 }
 
 impl Scenario {
@@ -688,6 +802,10 @@ impl Scenario {
     }
     pub fn reference(&self) -> &Reference {
         &self.raw.reference
+    }
+    /// The reference's motion, checked against the safety limits.
+    pub fn trajectory(&self) -> &Trajectory {
+        &self.trajectory
     }
     pub fn initial(&self) -> &InitialState {
         &self.raw.initial
@@ -777,6 +895,45 @@ mod tests {
         assert_eq!(s.plant().input_gain(), 3.0);
         assert_eq!(s.trigger().r_bar1_nm, 11.0);
         assert_eq!(s.settling_bound_s(), 6.0);
+    }
+
+    #[test]
+    fn a_reference_outside_its_rules_or_the_safety_limits_is_refused_with_the_reason() {
+        let moves = "[reference]\nkind = \"moves\"\nmax_velocity_rad_s = 1.0\nmax_acceleration_rad_s2 = 2.0\n";
+        let cases = [
+            (format!("{moves}moves = [{{ to_rad = 7.0 }}]"), "rad at t = 13.125 s, outside safety.q_limit_rad"),
+            ("[reference]\nmoves = [{ to_rad = 1.0 }]".to_owned(), "`reference.moves` = given breaks the rule: `moves` belongs to kind = \"moves\", and this reference is kind = sine"),
+            ("[reference]\nkind = \"moves\"\nmoves = [{ to_rad = 1.0 }]".to_owned(), "`reference.max_velocity_rad_s` = missing"),
+            (format!("{moves}moves = [{{ to_rad = 1.0, hold_s = -1.0 }}]"), "`reference.moves.hold_s` of move 1 = -1"),
+            (
+                "[reference]\nkind = \"waypoints\"\nwaypoints = [{ t_s = 0.0, q_rad = 0.0 }, { t_s = 0.01, q_rad = 3.0 }]".to_owned(),
+                "outside safety.q_dot_limit_rad_s = 100 rad/s",
+            ),
+            (
+                "[reference]\nkind = \"waypoints\"\nwaypoints = [{ t_s = 0.0, q_rad = 0.0 }, { t_s = 2.0, q_rad = 0.5 }, { t_s = 1.0, q_rad = 0.2 }]".to_owned(),
+                "`reference.waypoints.t_s` of waypoint 3 = 1 breaks the rule: times increase",
+            ),
+        ];
+        for (text, want) in cases {
+            let raw = RawScenario::from_toml(&text).unwrap_or_else(|e| panic!("{text}: {e}"));
+            let e = raw.validate().expect_err(&text).to_string();
+            assert!(e.contains(want), "{text}\n{e:?} does not say {want:?}");
+        }
+    }
+
+    #[test]
+    fn the_moves_scenario_holds_its_three_targets() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config");
+        let s = Scenario::load(&dir.join("moves.toml")).unwrap_or_else(|e| panic!("moves.toml: {e}"));
+        let targets: Vec<f64> = s.trajectory().moves().iter().map(|m| m.target_rad).collect();
+        assert_eq!(targets.len(), 3, "{targets:?}");
+        for (got, want) in targets.iter().zip([1.0, -0.5, 0.3]) {
+            assert!((got - want).abs() < 1e-12, "{targets:?}");
+        }
+        assert!((s.trajectory().end_s() - 24.2072).abs() < 1e-3, "{}", s.trajectory().end_s());
+        // Written back (the records' scenario.toml) and read again: the same motion.
+        let again = RawScenario::from_toml(&toml::to_string(&s.raw).unwrap()).unwrap().validate().unwrap();
+        assert_eq!(again.trajectory(), s.trajectory());
     }
 
     #[test]

@@ -8,6 +8,7 @@
 pub mod chain;
 pub mod config;
 pub mod messages;
+pub mod reference;
 pub mod services;
 pub mod topology;
 

@@ -44,10 +44,16 @@ unsafe fn detach_if_hung_up(fds: &[libc::c_int]) {
     }
 }
 
-/// Installs the SIGHUP handler: called first in the `main` of every process of the stack.
-/// A failure (sigaction refusing a valid handler: not seen) is said and the process goes
-/// on as before, SIGHUP ending it outright.
+/// Installs the stop signals' handlers: called first in the `main` of every process of
+/// the stack. SIGHUP's is this module's; SIGINT's and SIGTERM's are iceoryx2's (a flag
+/// that [`crate::termination_requested`] reads), which iceoryx2 itself installs only at
+/// a node's first wait: a process that never waited (a plant whose peers were up when it
+/// started) was killed outright by a SIGTERM, with its torque on. A failure (sigaction
+/// refusing a valid handler: not seen) is said and the process goes on as before,
+/// SIGHUP ending it outright.
 pub fn install() {
+    // Nothing can have been caught before the handler is in, so the flag it returns is false.
+    crate::SignalHandler::termination_requested();
     if let Err(e) = try_install() {
         eprintln!("warning: SIGHUP will end this process without its safe stop: installing its handler: {e}");
     }

@@ -124,3 +124,42 @@ fn conformance_a_dead_controller_stops_the_stack() {
 fn conformance_a_dead_gate_stops_the_stack() {
     a_dead_peer_stops_the_stack("deadg", "gate");
 }
+
+/// The plant's own process (the outermost one when its command wraps another, as the
+/// emulated servo wraps its driver): the domain's process that is not the launcher, its
+/// keeper, the controller, the gate or the monitor.
+fn the_plant_pid(stack: &Stack) -> i32 {
+    let others = ["arm", "controller", "gate", "monitor"];
+    let plant = processes_in_domain(&stack.domain)
+        .into_iter()
+        .filter(|(_, cmd)| {
+            let program = cmd.split(' ').next().unwrap_or("");
+            !others.iter().any(|o| program.ends_with(&format!("/{o}")) || program == *o)
+        })
+        .min_by_key(|(pid, _)| *pid);
+    plant.map(|(pid, _)| pid as i32).expect("the plant's process in the domain")
+}
+
+/// SIGTERM to the plant alone, mid-run, in either clock: its safe stop and exit 130 (the
+/// launcher then stops the others and says so), the records written, nothing left. (In the stepped clock a plant
+/// whose peers were up when it started had never installed the handler and died of the
+/// signal, torque on; the Python driver did not look at its flag while ticks flowed.)
+#[test]
+fn conformance_sigterm_to_the_plant_is_its_safe_stop() {
+    for clock in ["realtime", "stepped"] {
+        let stack = Stack::new(&format!("cterm{clock}")).unwrap().args(["--clock", clock, "--duration", "300"]);
+        let mut running = stack.spawn().unwrap();
+        running.wait_for_stderr("monitor: t", BOUND).unwrap();
+        stack.note_nodes();
+        // SAFETY: kill(2) on a process this test's stack started.
+        unsafe { libc::kill(the_plant_pid(&stack), libc::SIGTERM) };
+        let out = running.wait(BOUND).unwrap();
+        let what = format!("{clock}: SIGTERM to the plant");
+        assert!(!out.stderr.contains("killed by signal"), "{what}: the plant died of it:\n{}", out.stderr);
+        // The plant's own stop (exit 130), which the launcher reports and ends the run on.
+        assert!(out.stderr.contains("plant died (exit status 130)"), "{what}:\n{}", out.stderr);
+        let s = stack.finish(out).summary.unwrap_or_else(|| panic!("{what}: summary.json"));
+        assert!(s.ticks > 0 && s.ticks < 300_000, "{what}: {} ticks", s.ticks);
+        stack.assert_clean();
+    }
+}

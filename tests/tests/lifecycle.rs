@@ -315,3 +315,30 @@ fn a_zombie_controller_is_dead_to_the_plant() {
     assert!(c.how.ends_with("without its end-of-run marker"), "{c:?}");
     stack.assert_clean();
 }
+
+/// What docs/driver-contract.md says of the Python bindings (section 10), measured: a
+/// listener gives one activation per event id with a count (ascending, arrival order
+/// lost), and a Python signal handler runs however iceoryx2's signal handling is set,
+/// the wait in progress raising `ListenerWaitError` (`InterruptSignal`).
+#[test]
+fn the_python_bindings_merge_event_ids_and_leave_signals_to_python() {
+    let py = python().unwrap();
+    let domain = tests::unique_domain("pyfacts");
+    let mut cmd = std::process::Command::new(py);
+    cmd.arg(root().join("tests/fixtures/python_facts.py")).arg(&domain).env("PYTHONPATH", root().join("examples/python"));
+    let out = Spawned::spawn(cmd).unwrap().wait(Duration::from_secs(60)).unwrap();
+    out.expect_code(0, "python_facts.py");
+    let facts: serde_json::Value = serde_json::from_str(out.stdout.trim()).expect("its facts, JSON");
+    assert_eq!(facts["ids"], serde_json::json!([[1, 1], [2, 4], [3, 1]]), "ids 2,2,2,1,3,2 notified: {facts}");
+    let signals = facts["signals"].as_array().expect("signals");
+    assert_eq!(signals.len(), 4, "{facts}");
+    for s in signals {
+        assert_eq!(s["handler_ran"], true, "the Python handler: {s}");
+        assert_eq!(s["wait"], "ListenerWaitError InterruptSignal", "the wait in progress: {s}");
+    }
+    // iceoryx2 0.10 leaves one file per domain even after a clean exit: its owner's to remove.
+    for f in tests::shm_leftovers(&domain) {
+        let _ = std::fs::remove_file(&f);
+    }
+    assert!(tests::shm_leftovers(&domain).is_empty(), "left: {:?}", tests::shm_leftovers(&domain));
+}

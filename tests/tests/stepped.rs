@@ -149,3 +149,15 @@ fn many_short_stepped_runs_deliver_every_sample_to_the_monitor() {
         }
     });
 }
+
+/// A moves reference (config/moves.toml, three minimum-jerk moves with holds) through the
+/// four processes equals `arm sim` bit for bit, its per-move figures included.
+#[test]
+fn sim_plant_moves_equal_the_reference() {
+    let (s, _) = equals_reference("stepmoves", "config/moves.toml", &[]);
+    let targets: Vec<f64> = s.moves.iter().map(|m| m.target_rad).collect();
+    assert_eq!(targets.len(), 3, "the three moves: {targets:?}");
+    for (got, want) in targets.iter().zip([1.0, -0.5, 0.3]) {
+        assert!((got - want).abs() < 1e-12, "{targets:?}");
+    }
+}
