@@ -26,6 +26,7 @@ const SHOWN: &[(&str, &str, &str)] = &[
     ("README.md", "./test.sh", "the_setup_commands_are_the_ones_ci_and_test_sh_run"),
     ("README.md", "./launch.sh --view", "the_main_job_and_its_view_run_as_written"),
     ("README.md", "./target/release/arm top", "arm_view_and_arm_top_run_as_written"),
+    ("README.md", MOVES, "the_moves_scenario_settles_each_move_within_two_tc"),
     ("README.md", "./launch.sh --out out/run1", "the_records_and_the_four_replays_run_as_written"),
     ("README.md", REPLAY, "the_records_and_the_four_replays_run_as_written"),
     ("README.md", RESIM, "the_records_and_the_four_replays_run_as_written"),
@@ -52,6 +53,7 @@ const SHOWN: &[(&str, &str, &str)] = &[
     ("docs/live-view.md", "./target/release/arm top --once", "arm_view_and_arm_top_run_as_written"),
     ("docs/records.md", REPORT, "the_report_the_sweep_and_the_reference_run_as_written"),
     ("docs/records.md", SWEEP, "the_report_the_sweep_and_the_reference_run_as_written"),
+    ("docs/motions.md", SETTLING, "the_settling_tables_of_docs_motions_are_what_the_binary_prints"),
     ("docs/replay.md", "./launch.sh --out out/run1", "the_records_and_the_four_replays_run_as_written"),
     ("docs/replay.md", REPLAY, "the_records_and_the_four_replays_run_as_written"),
     ("docs/replay.md", RESIM, "the_records_and_the_four_replays_run_as_written"),
@@ -65,6 +67,7 @@ const SHOWN: &[(&str, &str, &str)] = &[
     ("docs/running.md", COUNT_SAMPLES, "the_python_reader_of_docs_running_counts_a_run"),
 ];
 
+const MOVES: &str = "./launch.sh --config config/moves.toml";
 const BUILD: &str = "cargo build --release --workspace --bins";
 const REPLAY: &str = "./target/release/arm replay out/run1";
 const RESIM: &str = "./target/release/arm replay out/run1 --resim";
@@ -82,9 +85,10 @@ const CONFORMANCE_OF_YOURS: &str = "ARM_PLANT_CMD=\"/path/to/your/driver --its-o
 const CONFORMANCE_OF_A_DRIVER: &str =
     "ARM_PLANT_CMD=\"/path/to/driver\" cargo nextest run --workspace --release -E 'test(conformance)'";
 const PYTHON_DRIVER: &str = "./launch.sh --plant-cmd \"target/py-venv/bin/python examples/python/plant_driver.py\"";
-const REPORT: &str = "cargo run --release -p report -- --out out/report";
-const SWEEP: &str = "cargo run --release -p report --bin sweep -- --param nu=0.05:0.5:10 --param r1=0.1:1.5:5";
-const SIM: &str = "cargo run --release -p sim -- --config config/paper-tc3.toml --csv trace.csv --json summary.json";
+const REPORT: &str = "./target/release/arm report --out out/report";
+const SWEEP: &str = "./target/release/arm sweep --param nu=0.05:0.5:10 --param r1=0.1:1.5:5";
+const SIM: &str = "./target/release/arm sim --config config/paper-tc3.toml --csv trace.csv --json summary.json";
+const SETTLING: &str = "./target/release/settling";
 const COUNT_SAMPLES: &str = "target/py-venv/bin/python examples/python/count_samples.py --domain <domain>";
 
 /// The first words of a shell command in a code block (the rest is output, tables,
@@ -394,22 +398,19 @@ fn the_setup_commands_are_the_ones_ci_and_test_sh_run() {
     }
 }
 
-/// A temporary directory inside the workspace: cargo finds the workspace from it, and a
-/// command's relative outputs land in it.
+/// A temporary directory where `./target` is the workspace's (a link), so a page's
+/// `./target/release/…` line runs there as written and its relative outputs land in it.
 fn scratch() -> tempfile::TempDir {
-    tempfile::tempdir_in(root().join("target")).expect("a scratch directory in target/")
+    let dir = tempfile::tempdir().expect("a scratch directory");
+    std::os::unix::fs::symlink(root().join("target"), dir.path().join("target")).expect("linking target/");
+    dir
 }
 
-/// Runs a `cargo run` line in `dir`. The release build before the suite built what it
-/// runs, so cargo compiles nothing (the features a package alone asks for agree with the
-/// workspace's: aligned-features); the wide bound turns a rebuild into that failure
-/// rather than a timeout.
-fn cargo_run_in(dir: &Path, line: &str) -> Outcome {
+fn run_in(dir: &Path, line: &str) -> Outcome {
     let mut sh = shell(line);
     sh.current_dir(dir);
-    let out = Spawned::spawn(sh).unwrap().wait(Duration::from_secs(900)).unwrap();
+    let out = Spawned::spawn(sh).unwrap().wait(BOUND).unwrap();
     out.expect_code(0, line);
-    assert!(!out.stderr.contains("Compiling "), "{line}: cargo rebuilt what the release build had built:\n{}", out.stderr);
     out
 }
 
@@ -417,18 +418,18 @@ fn cargo_run_in(dir: &Path, line: &str) -> Outcome {
 fn the_report_the_sweep_and_the_reference_run_as_written() {
     let dir = scratch();
     let d = dir.path();
-    cargo_run_in(d, &shown("docs/records.md", REPORT));
+    run_in(d, &shown("docs/records.md", REPORT));
     let figures = std::fs::read_dir(d.join("out/report")).expect("out/report").count();
     assert!(d.join("out/report/REPORT.md").exists() && figures >= 10, "REPORT.md and the figures: {figures} files");
 
-    cargo_run_in(d, &shown("docs/records.md", SWEEP));
+    run_in(d, &shown("docs/records.md", SWEEP));
     let rows = std::fs::read_to_string(d.join("out/sweep/sweep.csv")).expect("out/sweep/sweep.csv").lines().count();
     assert_eq!(rows, 1 + 51, "a header and the 50 points of the grid and the scenario's own point, as the page says");
     for f in ["sweep.png", "sweep.svg"] {
         assert!(d.join("out/sweep").join(f).exists(), "out/sweep/{f}");
     }
 
-    cargo_run_in(d, &shown("docs/running.md", SIM));
+    run_in(d, &shown("docs/running.md", SIM));
     let trace = std::fs::read_to_string(d.join("trace.csv")).expect("trace.csv");
     assert_eq!(trace.lines().count(), 1 + 20_000, "a header and the 20 000 ticks of 20 s at 1 ms");
     let summary: serde_json::Value =
@@ -483,4 +484,56 @@ fn iox2_reads_a_running_stack_as_docs_running_says() {
     running.signal(libc::SIGINT);
     running.wait(BOUND).unwrap().expect_code(130, "the stack iox2 read");
     stack.assert_clean();
+}
+
+/// `./launch.sh --config config/moves.toml`: the report gives each of the three moves its
+/// settling from the move's start, and each settles within 2·Tc (into 1°), as the
+/// paper's claim says for any initial error.
+#[test]
+fn the_moves_scenario_settles_each_move_within_two_tc() {
+    let stack = Stack::new("docmoves").unwrap().builtin_plant();
+    let out = run_as_written(&shown("README.md", MOVES), &stack);
+    out.expect_code(0, MOVES);
+    let s = stack.finish(out.clone()).summary.expect("summary.json");
+    assert_eq!(s.moves.len(), 3, "{:?}", s.moves);
+    for (i, m) in s.moves.iter().enumerate() {
+        let settled = m.settling_s.deg1.unwrap_or_else(|| panic!("move {} never settled into 1°: {m:?}", i + 1));
+        assert!(settled <= s.settling_bound_s, "move {}: {settled} s > 2·Tc = {} s", i + 1, s.settling_bound_s);
+        assert!(m.events_moving > 0 && m.events_holding > 0, "{m:?}");
+    }
+    let lines = out.stdout.lines().filter(|l| l.contains(": to ") && l.contains("holding")).count();
+    assert_eq!(lines, 3, "one report line per move:\n{}", out.stdout);
+    stack.assert_clean();
+}
+
+/// The page's two tables are the binary's output, row for row, and what the page says
+/// of them holds in that output.
+#[test]
+fn the_settling_tables_of_docs_motions_are_what_the_binary_prints() {
+    let dir = scratch();
+    let out = run_in(dir.path(), &shown("docs/motions.md", SETTLING));
+    let page = std::fs::read_to_string(root().join("docs/motions.md")).expect("docs/motions.md");
+    let rows: Vec<&str> = out.stdout.lines().filter(|l| l.starts_with('|')).collect();
+    assert_eq!(rows.len(), 2 + 16 + 2 + 10, "{}", out.stdout);
+    for row in &rows {
+        assert!(page.lines().any(|l| l == *row), "docs/motions.md lacks the row {row:?}");
+    }
+    let cells = |row: &str| row.split('|').map(str::trim).filter(|c| !c.is_empty()).map(str::to_owned).collect::<Vec<_>>();
+    for r in rows.iter().map(|r| cells(r)).filter(|c| c.len() == 8 && c[0].parse::<f64>().is_ok()) {
+        let bound: f64 = r[6].parse().unwrap();
+        if r[0] == "3" {
+            for c in &r[3..6] {
+                let t: f64 = c.parse().unwrap_or_else(|_| panic!("Tc = 3 s settles into every band: {r:?}"));
+                assert!(t <= bound, "within 2·Tc: {r:?}");
+            }
+        }
+        if r[2] == "minimum-jerk" {
+            assert_eq!(r[3], "0.000", "a shaped move never leaves 2°: {r:?}");
+        }
+    }
+    let rbf: Vec<Vec<String>> = rows.iter().map(|r| cells(r)).filter(|c| c.len() == 6 && c[1].starts_with('±')).collect();
+    for pair in rbf.chunks(2) {
+        let (a, b): (f64, f64) = (pair[0][2].parse().unwrap(), pair[1][2].parse().unwrap());
+        assert!((a - b).abs() < 0.02, "widening the centres changes max |z1| after 2·Tc by under 0.02°: {pair:?}");
+    }
 }

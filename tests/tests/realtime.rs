@@ -139,23 +139,3 @@ fn periodic_baseline_and_the_relative_saving() {
     assert!((measured - r.saving_vs_periodic).abs() < 1e-12, "{measured} vs {}", r.saving_vs_periodic);
     assert!(measured > 0.8, "the relative trigger saved only {:.1} %", 100.0 * measured);
 }
-
-/// `./launch.sh --config config/moves.toml`: the report gives each of the three moves its
-/// settling from the move's start, and each settles within 2·Tc (into 1°), as the
-/// paper's claim says for any initial error.
-#[test]
-fn the_moves_scenario_settles_each_move_within_two_tc() {
-    let stack = tests::Stack::new("rtmoves").unwrap().builtin_plant().args(["--config", "config/moves.toml"]);
-    let run = stack.run(std::time::Duration::from_secs(120)).unwrap();
-    run.outcome.expect_code(0, "the moves scenario");
-    let s = run.summary.expect("summary.json");
-    assert_eq!(s.moves.len(), 3, "{:?}", s.moves);
-    for (i, m) in s.moves.iter().enumerate() {
-        let settled = m.settling_s.deg1.unwrap_or_else(|| panic!("move {} never settled into 1°: {m:?}", i + 1));
-        assert!(settled <= s.settling_bound_s, "move {}: {settled} s > 2·Tc = {} s", i + 1, s.settling_bound_s);
-        assert!(m.events_moving + m.events_holding > 0, "{m:?}");
-    }
-    let lines = run.outcome.stdout.lines().filter(|l| l.contains(": to ") && l.contains("holding")).count();
-    assert_eq!(lines, 3, "one report line per move:\n{}", run.outcome.stdout);
-    stack.assert_clean();
-}
