@@ -112,27 +112,10 @@ fn faults(o: &mut String, s: &Summary) {
     }
 }
 
-/// The trigger and the tracking: events, settling, the error after 2·Tc, θ̂, the paper's figures.
-fn tracking(o: &mut String, s: &Summary) {
-    let i = &s.inter_event_s;
-    let _ = writeln!(
-        o,
-        "events       {} ({:.1}/s); saving {:.2} % vs this periodic loop, {:.2} % vs 500 Hz, {:.2} % vs 1 kHz",
-        s.events,
-        s.events_per_s,
-        100.0 * s.saving_vs_periodic,
-        100.0 * s.saving_vs_500hz,
-        100.0 * s.saving_vs_1khz
-    );
-    let _ = writeln!(
-        o,
-        "inter-event  min {} / mean {} / p50 {} / p99 {} / max {} ms (min is the Zeno guard)",
-        opt(i.min, 1e3, 1),
-        opt(i.mean, 1e3, 2),
-        opt(i.p50, 1e3, 1),
-        opt(i.p99, 1e3, 1),
-        opt(i.max, 1e3, 1)
-    );
+/// When |z1| entered each band for good, beside 2·Tc; then one line per move of a moves
+/// or waypoints reference: its settling from the move's start, and its events while
+/// moving and while holding.
+fn settling(o: &mut String, s: &Summary) {
     let st = &s.settling_time_s;
     let _ = writeln!(
         o,
@@ -160,6 +143,30 @@ fn tracking(o: &mut String, s: &Summary) {
             m.events_holding
         );
     }
+}
+
+/// The trigger and the tracking: events, settling, the error after 2·Tc, θ̂, the paper's figures.
+fn tracking(o: &mut String, s: &Summary) {
+    let i = &s.inter_event_s;
+    let _ = writeln!(
+        o,
+        "events       {} ({:.1}/s); saving {:.2} % vs this periodic loop, {:.2} % vs 500 Hz, {:.2} % vs 1 kHz",
+        s.events,
+        s.events_per_s,
+        100.0 * s.saving_vs_periodic,
+        100.0 * s.saving_vs_500hz,
+        100.0 * s.saving_vs_1khz
+    );
+    let _ = writeln!(
+        o,
+        "inter-event  min {} / mean {} / p50 {} / p99 {} / max {} ms (min is the Zeno guard)",
+        opt(i.min, 1e3, 1),
+        opt(i.mean, 1e3, 2),
+        opt(i.p50, 1e3, 1),
+        opt(i.p99, 1e3, 1),
+        opt(i.max, 1e3, 1)
+    );
+    settling(o, s);
     let a = &s.z1_after_2tc_deg;
     if a.max.is_some() {
         let _ = writeln!(
@@ -201,7 +208,7 @@ fn tracking(o: &mut String, s: &Summary) {
             100.0 * s.saving_vs_500hz,
             100.0 * p.saving_vs_500hz
         );
-        let converged = st.deg2.is_some_and(|t| t < s.settling_bound_s);
+        let converged = s.settling_time_s.deg2.is_some_and(|t| t < s.settling_bound_s);
         let _ = writeln!(
             o,
             "             convergence before 2·Tc: ours {}, paper yes{}",

@@ -1,4 +1,5 @@
-//! ns per controller step, per plant step, and ms for the whole 20 s Tc = 3 s run.
+//! ns per controller step, per plant step, per evaluation of each kind of reference
+//! (beside the law's step, which includes one), and ms for the whole 20 s Tc = 3 s run.
 //! `cargo bench -p sim --bench cores`
 
 use std::hint::black_box;
@@ -21,6 +22,18 @@ fn cores(c: &mut Criterion) {
             black_box(ctrl.step(black_box(t), black_box(0.3), black_box(-0.2)))
         })
     });
+    let moves = protocol::Scenario::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/moves.toml"))
+        .unwrap_or_else(|e| panic!("config/moves.toml: {e}"));
+    for (name, scenario) in [("reference: sine", &s), ("reference: three moves (5 segments)", &moves)] {
+        let r = scenario.trajectory().clone();
+        let mut k = 0u64;
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                k += 1;
+                black_box(r.at(black_box((k % 25_000) as f64 * 1e-3)))
+            })
+        });
+    }
     let mut arm = plant::Arm::new(&s);
     c.bench_function("plant step (10 RK4 substeps)", |b| {
         b.iter(|| black_box(arm.step(black_box(1.0), 1e-3, black_box(2.0))))
