@@ -171,6 +171,11 @@ pub struct Reference {
     /// The points, the first at t = 0 (waypoints).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub waypoints: Vec<crate::reference::Waypoint>,
+    /// A CSV file of the points instead (waypoints; relative to the scenario file's
+    /// directory): read when the scenario is loaded, and written back as `waypoints`, so
+    /// a run's records hold the motion itself.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub file: Option<PathBuf>,
 }
 
 impl Default for Reference {
@@ -184,6 +189,7 @@ impl Default for Reference {
             max_acceleration_rad_s2: None,
             moves: Vec::new(),
             waypoints: Vec::new(),
+            file: None,
         }
     }
 }
@@ -213,6 +219,16 @@ impl Reference {
         }
         if self.kind != ReferenceKind::Waypoints && !self.waypoints.is_empty() {
             return Err(foreign("waypoints", "\"waypoints\""));
+        }
+        if self.file.is_some() {
+            return Err(ReferenceError {
+                key: "file",
+                at: None,
+                value: "given".into(),
+                rule: "a waypoints file is read when the scenario is loaded from its own file (a chain's joint lists \
+                       its waypoints inline)"
+                    .into(),
+            });
         }
         let needed = |key: &'static str, v: Option<f64>| {
             v.ok_or(ReferenceError { key, at: None, value: "missing".into(), rule: "a moves reference sets it".into() })
@@ -417,7 +433,26 @@ impl RawScenario {
     /// fall back to a default).
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
         let text = read_text(path)?;
-        Self::from_toml(&text).map_err(|message| ConfigError::Parse { path: path.to_owned(), message })
+        let mut raw = Self::from_toml(&text).map_err(|message| ConfigError::Parse { path: path.to_owned(), message })?;
+        raw.read_waypoints_file(path)?;
+        Ok(raw)
+    }
+
+    /// `[reference] file`, read into `waypoints` (relative to the scenario's directory).
+    fn read_waypoints_file(&mut self, scenario: &Path) -> Result<(), ConfigError> {
+        let Some(file) = self.reference.file.take() else { return Ok(()) };
+        if self.reference.kind != ReferenceKind::Waypoints || !self.reference.waypoints.is_empty() {
+            return Err(ConfigError::Reference(
+                "`reference.file` gives the points of kind = \"waypoints\", and only it: not beside a `waypoints` list \
+                 or under another kind"
+                    .into(),
+            ));
+        }
+        let at = scenario.parent().map(|dir| dir.join(&file)).unwrap_or(file);
+        let text = read_text(&at)?;
+        self.reference.waypoints = crate::reference::waypoints_from_csv(&text)
+            .map_err(|e| ConfigError::Reference(format!("reference.file {}: {e}", at.display())))?;
+        Ok(())
     }
 
     /// Parses TOML text; the error is the parser's message. A file that sets nothing is
@@ -919,6 +954,29 @@ mod tests {
             let e = raw.validate().expect_err(&text).to_string();
             assert!(e.contains(want), "{text}\n{e:?} does not say {want:?}");
         }
+    }
+
+    #[test]
+    fn a_waypoints_file_is_read_relative_to_its_scenario_and_written_back_inline() {
+        let dir = tempfile::tempdir().unwrap();
+        let scenario = dir.path().join("s.toml");
+        let write = |csv: &str| {
+            std::fs::write(dir.path().join("path.csv"), csv).unwrap();
+            std::fs::write(&scenario, "[reference]\nkind = \"waypoints\"\nfile = \"path.csv\"\n").unwrap();
+        };
+        write("t_s, q_rad\n0, 0\n1.5, 0.4\n3, -0.2\n4, -0.2\n");
+        let s = Scenario::load(&scenario).unwrap();
+        for (t, q) in [(0.0, 0.0), (1.5, 0.4), (3.0, -0.2)] {
+            assert!((s.trajectory().at(t).y_rad - q).abs() < 1e-12, "through ({t}, {q})");
+        }
+        let written = toml::to_string(&s.raw).unwrap();
+        assert!(written.contains("q_rad = 0.4") && !written.contains("path.csv"), "{written}");
+        write("t_s,q_rad,q_dot_rad_s,q_ddot_rad_s2\n0,0,0,0\n1,0.3,x,0\n");
+        let e = Scenario::load(&scenario).unwrap_err().to_string();
+        assert!(e.contains("path.csv: row 3:"), "{e}");
+        write("t_s,q_rad\n0,0\n2,0.3\n1,0.1\n");
+        let e = Scenario::load(&scenario).unwrap_err().to_string();
+        assert!(e.contains("`reference.waypoints.t_s` of waypoint 3 = 1 breaks the rule: times increase"), "{e}");
     }
 
     #[test]

@@ -75,6 +75,18 @@ pub struct Waypoint {
     pub q_ddot_rad_s2: Option<f64>,
 }
 
+/// Waypoints from CSV text: a header naming `t_s` and `q_rad`, and optionally
+/// `q_dot_rad_s` and `q_ddot_rad_s2` (empty cells where not given); one waypoint a row.
+/// The error names the row (the header is row 1).
+pub fn waypoints_from_csv(text: &str) -> Result<Vec<Waypoint>, String> {
+    let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(text.as_bytes());
+    reader
+        .deserialize::<Waypoint>()
+        .enumerate()
+        .map(|(i, row)| row.map_err(|e| format!("row {}: {e}", i + 2)))
+        .collect()
+}
+
 /// What a reference breaks: the key, the point (move or waypoint, from 1), the value and
 /// the rule, in words.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -53,6 +53,7 @@ const SHOWN: &[(&str, &str, &str)] = &[
     ("docs/live-view.md", "./target/release/arm top --once", "arm_view_and_arm_top_run_as_written"),
     ("docs/records.md", REPORT, "the_report_the_sweep_and_the_reference_run_as_written"),
     ("docs/records.md", SWEEP, "the_report_the_sweep_and_the_reference_run_as_written"),
+    ("docs/motions.md", MOVES_XM540, "the_moves_on_the_emulated_servo_run_as_written"),
     ("docs/motions.md", SETTLING, "the_settling_tables_of_docs_motions_are_what_the_binary_prints"),
     ("docs/replay.md", "./launch.sh --out out/run1", "the_records_and_the_four_replays_run_as_written"),
     ("docs/replay.md", REPLAY, "the_records_and_the_four_replays_run_as_written"),
@@ -88,6 +89,7 @@ const PYTHON_DRIVER: &str = "./launch.sh --plant-cmd \"target/py-venv/bin/python
 const REPORT: &str = "./target/release/arm report --out out/report";
 const SWEEP: &str = "./target/release/arm sweep --param nu=0.05:0.5:10 --param r1=0.1:1.5:5";
 const SIM: &str = "./target/release/arm sim --config config/paper-tc3.toml --csv trace.csv --json summary.json";
+const MOVES_XM540: &str = "./launch.sh --config config/moves-xm540.toml --plant-cmd \"target/release/dxl-emulator --run target/release/plant-dynamixel --reply-timeout-ms 20 --retries 7\"";
 const SETTLING: &str = "./target/release/settling";
 const COUNT_SAMPLES: &str = "target/py-venv/bin/python examples/python/count_samples.py --domain <domain>";
 
@@ -536,4 +538,22 @@ fn the_settling_tables_of_docs_motions_are_what_the_binary_prints() {
         let (a, b): (f64, f64) = (pair[0][2].parse().unwrap(), pair[1][2].parse().unwrap());
         assert!((a - b).abs() < 0.02, "widening the centres changes max |z1| after 2·Tc by under 0.02°: {pair:?}");
     }
+}
+
+/// The three moves on the emulated XM540: each enters 1° within 2·Tc (the page's claim;
+/// its 0.01 rad band is below what the servo's resolution lets the law hold), and the
+/// torque limit is met.
+#[test]
+fn the_moves_on_the_emulated_servo_run_as_written() {
+    let stack = Stack::new("docmovesdxl").unwrap();
+    let out = run_as_written(&shown("docs/motions.md", MOVES_XM540), &stack);
+    out.expect_code(0, MOVES_XM540);
+    let s = stack.finish(out).summary.expect("summary.json");
+    assert_eq!(s.moves.len(), 3, "{:?}", s.moves);
+    for (i, m) in s.moves.iter().enumerate() {
+        let settled = m.settling_s.deg1.unwrap_or_else(|| panic!("move {} never settled into 1°: {m:?}", i + 1));
+        assert!(settled <= s.settling_bound_s, "move {}: {settled} s > 2·Tc", i + 1);
+    }
+    assert!(s.saturation.is_some_and(|x| x.saturated_ticks > 0), "the torque limit is met: {:?}", s.saturation);
+    stack.assert_clean();
 }
