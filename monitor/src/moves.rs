@@ -4,7 +4,7 @@
 use protocol::reference::MoveSpan;
 use serde::{Deserialize, Serialize};
 
-use crate::summary::{Settling, BANDS_RAD};
+use crate::summary::{track_bands, Settling};
 
 /// One move's figures in `summary.json`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -50,13 +50,8 @@ impl Moves {
 
     /// One controller sample.
     pub fn record_tick(&mut self, t_s: f64, z1_rad: f64) {
-        let Some(i) = self.at(t_s) else { return };
-        for (since, limit) in self.acc[i].inside_since_s.iter_mut().zip(BANDS_RAD) {
-            if z1_rad.abs() <= limit {
-                since.get_or_insert(t_s);
-            } else {
-                *since = None;
-            }
+        if let Some(i) = self.at(t_s) {
+            track_bands(&mut self.acc[i].inside_since_s, t_s, z1_rad);
         }
     }
 

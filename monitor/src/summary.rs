@@ -279,11 +279,17 @@ impl FaultSummary {
     }
 }
 
-/// Streaming settling detector for one band.
-#[derive(Debug, Clone, Copy, Default)]
-struct Band {
-    /// Time of the first sample of the current run of inside samples; None while outside.
-    inside_since_s: Option<f64>,
+/// The streaming settling detector of [`BANDS_RAD`]: for each band, the time of the first
+/// sample of the current run of samples inside it (None while outside), updated by one
+/// sample of |z1|. The run's figures and each move's ([`crate::moves`]) use it.
+pub(crate) fn track_bands(inside_since_s: &mut [Option<f64>; 3], t_s: f64, z1_rad: f64) {
+    for (since, limit) in inside_since_s.iter_mut().zip(BANDS_RAD) {
+        if z1_rad.abs() <= limit {
+            since.get_or_insert(t_s);
+        } else {
+            *since = None;
+        }
+    }
 }
 
 /// The statistics accumulator.
@@ -295,7 +301,7 @@ pub struct RunStats {
     h_s: f64,
     bound_s: f64,
     ticks: u64,
-    bands: [Band; 3],
+    bands: [Option<f64>; 3],
     after_n: u64,
     after_sum: f64,
     after_sumsq: f64,
@@ -324,7 +330,7 @@ impl RunStats {
             h_s: s.h_s(),
             bound_s: s.settling_bound_s(),
             ticks: 0,
-            bands: [Band::default(); 3],
+            bands: [None; 3],
             after_n: 0,
             after_sum: 0.0,
             after_sumsq: 0.0,
@@ -356,14 +362,7 @@ impl RunStats {
     pub fn record_tick(&mut self, t_s: f64, z1_rad: f64, theta_hat: f64) {
         self.ticks += 1;
         self.moves.record_tick(t_s, z1_rad);
-        let a = z1_rad.abs();
-        for (band, limit) in self.bands.iter_mut().zip(BANDS_RAD) {
-            if a <= limit {
-                band.inside_since_s.get_or_insert(t_s);
-            } else {
-                band.inside_since_s = None;
-            }
-        }
+        track_bands(&mut self.bands, t_s, z1_rad);
         if t_s >= self.bound_s {
             let deg = z1_rad.to_degrees();
             self.after_n += 1;
@@ -451,9 +450,9 @@ impl RunStats {
             saving_vs_1khz: saving(1000.0 * duration),
             settling_bound_s: self.bound_s,
             settling_time_s: Settling {
-                deg2: self.bands[0].inside_since_s,
-                deg1: self.bands[1].inside_since_s,
-                rad0_01: self.bands[2].inside_since_s,
+                deg2: self.bands[0],
+                deg1: self.bands[1],
+                rad0_01: self.bands[2],
             },
             z1_after_2tc_deg: after,
             max_abs_u_nm: (self.events > 0).then_some(self.max_abs_u),

@@ -275,10 +275,6 @@ pub fn run(args: &Args) -> anyhow::Result<LoopEnd> {
         }
     }
     let (host, port, exposed) = parse_bind(&args.bind)?;
-    // iceoryx2's SIGINT/SIGTERM handler, which the loop's first wait would install, goes
-    // in before the address is announced: a Ctrl-C right after it is the clean stop
-    // below, not the default action (a viewer gone with its node left behind).
-    runtime::termination_requested();
     let scenario = args.stack.scenario()?;
     let stack = Stack::join(&domain, NODE_VIEWER, Clock::Realtime)?;
     let readers = Readers::open(&stack)?;
