@@ -199,12 +199,13 @@ impl Reference {
     /// waypoint, the value and the rule). Keys of another kind are refused, so a `moves`
     /// list under a sine does not silently do nothing.
     pub fn trajectory(&self) -> Result<crate::reference::Trajectory, crate::reference::ReferenceError> {
-        use crate::reference::{ReferenceError, Trajectory};
+        use crate::reference::{Broken, ReferenceError, Trajectory};
         let foreign = |key: &'static str, kinds: &str| ReferenceError {
             key,
             at: None,
             value: "given".into(),
             rule: format!("`{key}` belongs to kind = {kinds}, and this reference is kind = {:?}", self.kind).to_lowercase(),
+            broken: Broken::Shape,
         };
         let moves_keys = [
             ("start_rad", self.start_rad.is_some()),
@@ -228,10 +229,17 @@ impl Reference {
                 rule: "a waypoints file is read when the scenario is loaded from its own file (a chain's joint lists \
                        its waypoints inline)"
                     .into(),
+                broken: Broken::Shape,
             });
         }
         let needed = |key: &'static str, v: Option<f64>| {
-            v.ok_or(ReferenceError { key, at: None, value: "missing".into(), rule: "a moves reference sets it".into() })
+            v.ok_or(ReferenceError {
+                key,
+                at: None,
+                value: "missing".into(),
+                rule: "a moves reference sets it".into(),
+                broken: Broken::Shape,
+            })
         };
         match self.kind {
             ReferenceKind::Sine => {
@@ -495,20 +503,10 @@ impl RawScenario {
         let invalid = |e: crate::reference::ReferenceError| ConfigError::Reference(e.to_string());
         let trajectory = self.reference.trajectory().map_err(invalid)?;
         let until = self.simulation.duration_s.max(trajectory.end_s());
-        let ((ty, y), (tv, v)) = trajectory.peaks(until, self.simulation.sample_period_s);
         let f = &self.safety;
-        if !(y.abs() <= f.q_limit_rad) {
-            return Err(ConfigError::Reference(format!(
-                "the reference reaches y_d = {y} rad at t = {ty} s, outside safety.q_limit_rad = {} rad",
-                f.q_limit_rad
-            )));
-        }
-        if !(v.abs() <= f.q_dot_limit_rad_s) {
-            return Err(ConfigError::Reference(format!(
-                "the reference reaches y_d' = {v} rad/s at t = {tv} s, outside safety.q_dot_limit_rad_s = {} rad/s",
-                f.q_dot_limit_rad_s
-            )));
-        }
+        trajectory
+            .check_limits(0.0, until, self.simulation.sample_period_s, f.q_limit_rad, f.q_dot_limit_rad_s)
+            .map_err(|e| ConfigError::Reference(e.to_string()))?;
         Ok(trajectory)
     }
 

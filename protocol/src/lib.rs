@@ -7,6 +7,7 @@
 
 pub mod chain;
 pub mod config;
+pub mod live;
 pub mod messages;
 pub mod reference;
 pub mod services;

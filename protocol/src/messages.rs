@@ -44,6 +44,12 @@ pub trait Sample: Copy + std::fmt::Debug + Default + ZeroCopySend + 'static {
     const NOTIFY: &'static str;
     /// Samples a reader that connects late is handed ([`crate::services::HISTORY_SIZE`]).
     const HISTORY: usize = crate::services::HISTORY_SIZE;
+    /// Whether the service is the control loop's: in the stepped clock its writers wait
+    /// for slow readers. A service off the loop (live trajectories) always drops a slow
+    /// reader's oldest samples, so no poster can hold anything up.
+    const LOOP: bool = true;
+    /// Publishers the service allows ([`crate::services::MAX_PUBLISHERS`]).
+    const PUBLISHERS: usize = crate::services::MAX_PUBLISHERS;
     fn seq(&self) -> u64;
     fn flags(&self) -> u32;
     /// Sets `seq` and `publish_ns` (CLOCK_MONOTONIC, ns) at publication.
@@ -60,10 +66,15 @@ macro_rules! sample {
         sample!($t, $service, $notify, crate::services::HISTORY_SIZE);
     };
     ($t:ty, $service:path, $notify:path, $history:expr) => {
+        sample!($t, $service, $notify, $history, true, crate::services::MAX_PUBLISHERS);
+    };
+    ($t:ty, $service:path, $notify:path, $history:expr, $loop:expr, $publishers:expr) => {
         impl Sample for $t {
             const SERVICE: &'static str = $service;
             const NOTIFY: &'static str = $notify;
             const HISTORY: usize = $history;
+            const LOOP: bool = $loop;
+            const PUBLISHERS: usize = $publishers;
             fn seq(&self) -> u64 {
                 self.seq
             }
@@ -75,11 +86,14 @@ macro_rules! sample {
                 self.publish_ns = publish_ns;
             }
             fn mark_end(&mut self) {
-                self.flags |= FLAG_END;
+                self.flags |= $crate::messages::FLAG_END;
             }
         }
     };
 }
+
+/// The samples of other modules ([`crate::live`]) implement [`Sample`] the same way.
+pub(crate) use sample;
 
 sample!(PlantState, crate::services::PLANT_STATE, crate::services::PLANT_STATE_NOTIFY);
 sample!(ControllerCommand, crate::services::CONTROLLER_COMMAND, crate::services::CONTROLLER_COMMAND_NOTIFY);

@@ -97,10 +97,48 @@ pub struct ReferenceError {
     pub at: Option<usize>,
     pub value: String,
     pub rule: String,
+    /// Which kind of rule, for a caller that answers each kind its own way (a live post's
+    /// refusal code).
+    pub broken: Broken,
+}
+
+/// The kinds of rule a reference can break.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Broken {
+    /// A value is NaN or infinite.
+    NotFinite,
+    /// A point's time is not after the one before it (or the first is not where it must be).
+    TimesNotIncreasing,
+    /// The last point is not at rest.
+    NotAtRest,
+    /// Anything else about the reference's shape (too few points, limits not positive).
+    Shape,
 }
 
 fn refuse(key: &'static str, at: Option<usize>, value: f64, rule: impl Into<String>) -> ReferenceError {
-    ReferenceError { key, at, value: value.to_string(), rule: rule.into() }
+    let rule: String = rule.into();
+    let broken = if rule.starts_with("must be a finite number") {
+        Broken::NotFinite
+    } else if rule.starts_with("times increase") || rule.starts_with("the first waypoint is at t = 0") {
+        Broken::TimesNotIncreasing
+    } else if rule.starts_with("the last waypoint is at rest") {
+        Broken::NotAtRest
+    } else {
+        Broken::Shape
+    };
+    ReferenceError { key, at, value: value.to_string(), rule, broken }
+}
+
+/// Where a reference leaves the joint's limits: y_d or y_d', its value and when.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("the reference reaches {what} = {value} {unit} at t = {t_s} s, outside safety.{limit_key} = {limit} {unit}")]
+pub struct LimitError {
+    pub what: &'static str,
+    pub value: f64,
+    pub t_s: f64,
+    pub unit: &'static str,
+    pub limit_key: &'static str,
+    pub limit: f64,
 }
 
 /// A quintic y(τ) = Σ c_i τ^i on [t0, t0 + len], τ = t − t0.
@@ -142,6 +180,21 @@ pub enum Trajectory {
     /// Quintic segments end to end from t = 0 (holds are segments too); past the last,
     /// its end is held.
     Segments(Vec<Segment>),
+    /// A reference that live trajectories took over ([`Trajectory::taken_over`]): `base`
+    /// before `from_s`, the live segments from it on (past the last, its end is held).
+    /// `spans` holds one span per live trajectory, from its start to its last point.
+    Live { base: Box<Trajectory>, from_s: f64, segments: Vec<Segment>, spans: Vec<MoveSpan> },
+}
+
+/// y_d at `t_s` on quintic segments laid end to end: the segment that holds `t_s`; past
+/// the last, its end held at rest.
+fn segments_at(segments: &[Segment], t_s: f64) -> Setpoint {
+    let i = segments.partition_point(|s| s.t0 <= t_s).saturating_sub(1);
+    match segments.get(i) {
+        Some(s) if t_s <= s.t0 + s.len || i + 1 < segments.len() => s.at(t_s),
+        Some(s) => Setpoint { y_rad: s.at(s.t0 + s.len).y_rad, ..Setpoint::default() },
+        None => Setpoint::default(),
+    }
 }
 
 /// The peak velocity and acceleration of a minimum-jerk move of D over T are
@@ -159,12 +212,12 @@ impl Trajectory {
                 y_dot_rad_s: a * w * (w * t_s).cos(),
                 y_ddot_rad_s2: -a * w * w * (w * t_s).sin(),
             },
-            Self::Segments(segments) => {
-                let i = segments.partition_point(|s| s.t0 <= t_s).saturating_sub(1);
-                match segments.get(i) {
-                    Some(s) if t_s <= s.t0 + s.len || i + 1 < segments.len() => s.at(t_s),
-                    Some(s) => Setpoint { y_rad: s.at(s.t0 + s.len).y_rad, ..Setpoint::default() },
-                    None => Setpoint::default(),
+            Self::Segments(segments) => segments_at(segments, t_s),
+            Self::Live { base, from_s, segments, .. } => {
+                if t_s < *from_s {
+                    base.at(t_s)
+                } else {
+                    segments_at(segments, t_s)
                 }
             }
         }
@@ -174,7 +227,7 @@ impl Trajectory {
     pub fn end_s(&self) -> f64 {
         match self {
             Self::Sine { .. } => 0.0,
-            Self::Segments(s) => s.last().map(|s| s.t0 + s.len).unwrap_or(0.0),
+            Self::Segments(s) | Self::Live { segments: s, .. } => s.last().map(|s| s.t0 + s.len).unwrap_or(0.0),
         }
     }
 
@@ -188,7 +241,74 @@ impl Trajectory {
                 .filter(|s| s.c[1..].iter().any(|c| *c != 0.0))
                 .map(|s| MoveSpan { start_s: s.t0, reached_s: s.t0 + s.len, target_rad: s.at(s.t0 + s.len).y_rad })
                 .collect(),
+            Self::Live { base, from_s, spans, .. } => {
+                base.moves().into_iter().filter(|m| m.start_s < *from_s).chain(spans.iter().copied()).collect()
+            }
         }
+    }
+
+    /// This reference with a live trajectory taking over at `start_s`: y_d follows it
+    /// from there, `points` given as time from `start_s` (the first after it, times
+    /// increasing). The first segment starts from this reference's own y_d, y_d' and y_d''
+    /// at `start_s`, so the join is C² (no jump of position, velocity or acceleration);
+    /// points with velocities and accelerations get quintics through them, points without
+    /// get the cubic spline's (the first knot keeps the current rates). What comes after
+    /// `start_s` in this reference (an earlier live trajectory's rest) is dropped.
+    pub fn taken_over(&self, start_s: f64, points: &[Waypoint]) -> Result<Self, ReferenceError> {
+        let now = self.at(start_s);
+        let rates = points.first().is_some_and(|p| p.q_dot_rad_s.is_some());
+        let mut all = vec![Waypoint {
+            t_s: 0.0,
+            q_rad: now.y_rad,
+            q_dot_rad_s: rates.then_some(now.y_dot_rad_s),
+            q_ddot_rad_s2: rates.then_some(now.y_ddot_rad_s2),
+        }];
+        all.extend_from_slice(points);
+        check_points(&all)?;
+        let mut knots = knot_setpoints(&all);
+        knots[0] = now;
+        let (base, from_s, mut segments, mut spans) = match self {
+            Self::Live { base, from_s, segments, spans } if *from_s < start_s => {
+                (base.clone(), *from_s, segments.clone(), spans.clone())
+            }
+            Self::Live { base, .. } => (base.clone(), start_s, Vec::new(), Vec::new()),
+            other => (Box::new(other.clone()), start_s, Vec::new(), Vec::new()),
+        };
+        segments.retain(|s| s.t0 < start_s);
+        if let Some(last) = segments.last_mut() {
+            last.len = last.len.min(start_s - last.t0);
+        }
+        spans.retain(|m| m.start_s < start_s);
+        segments.extend(
+            all.windows(2)
+                .zip(knots.windows(2))
+                .map(|(p, k)| Segment::quintic(start_s + p[0].t_s, p[1].t_s - p[0].t_s, k[0], k[1])),
+        );
+        let last = all[all.len() - 1];
+        spans.push(MoveSpan { start_s, reached_s: start_s + last.t_s, target_rad: last.q_rad });
+        Ok(Self::Live { base, from_s, segments, spans })
+    }
+
+    /// Whether y_d and y_d' stay within the joint's limits over [from_s, until_s],
+    /// sampled every `h_s` and at every segment's ends: the one rule a scenario's
+    /// reference and a live trajectory both meet.
+    pub fn check_limits(
+        &self,
+        from_s: f64,
+        until_s: f64,
+        h_s: f64,
+        q_limit_rad: f64,
+        q_dot_limit_rad_s: f64,
+    ) -> Result<(), LimitError> {
+        let ((ty, y), (tv, v)) = self.peaks_between(from_s, until_s, h_s);
+        if !(y.abs() <= q_limit_rad) {
+            return Err(LimitError { what: "y_d", value: y, t_s: ty, unit: "rad", limit_key: "q_limit_rad", limit: q_limit_rad });
+        }
+        if !(v.abs() <= q_dot_limit_rad_s) {
+            let limit_key = "q_dot_limit_rad_s";
+            return Err(LimitError { what: "y_d'", value: v, t_s: tv, unit: "rad/s", limit_key, limit: q_dot_limit_rad_s });
+        }
+        Ok(())
     }
 
     /// A minimum-jerk profile through `moves` from `start_rad` at rest.
@@ -241,12 +361,18 @@ impl Trajectory {
     /// The reference's largest |y_d| and |y_d'| over [0, until_s], sampled every `h_s`
     /// and at every segment's ends: (time, value) of each.
     pub fn peaks(&self, until_s: f64, h_s: f64) -> ((f64, f64), (f64, f64)) {
+        self.peaks_between(0.0, until_s, h_s)
+    }
+
+    /// [`Trajectory::peaks`] over [from_s, until_s].
+    fn peaks_between(&self, from_s: f64, until_s: f64, h_s: f64) -> ((f64, f64), (f64, f64)) {
         let mut instants: Vec<f64> = Vec::new();
-        if let Self::Segments(s) = self {
-            instants.extend(s.iter().flat_map(|s| [s.t0, s.t0 + s.len]));
+        if let Self::Segments(s) | Self::Live { segments: s, .. } = self {
+            let inside = |t: &f64| (from_s..=until_s).contains(t);
+            instants.extend(s.iter().flat_map(|s| [s.t0, s.t0 + s.len]).filter(inside));
         }
-        let n = (until_s / h_s).ceil() as u64;
-        instants.extend((0..=n).map(|k| (k as f64 * h_s).min(until_s)));
+        let n = ((until_s - from_s) / h_s).ceil().max(0.0) as u64;
+        instants.extend((0..=n).map(|k| (from_s + k as f64 * h_s).min(until_s)));
         let (mut y, mut v) = ((0.0, 0.0_f64), (0.0, 0.0_f64));
         for t in instants {
             let p = self.at(t);

@@ -15,6 +15,8 @@
 //! | [`PLANT_BUS`] | pub-sub [`PlantBus`] | plant (a bus driver) | monitor | about once a second and before the end marker |
 //! | [`BRIDGE_TRAFFIC`] | pub-sub [`BridgeTraffic`] | bridge | monitor | about once a second and before the last end marker it hands on |
 //! | [`GATE_CHECKPOINT`] | pub-sub [`ControllerCheckpoint`], history 1 | gate | a restarted controller | once per controller loss, only when restarts are allowed (`safety.restart_wait_s` > 0) |
+//! | [`TRAJECTORY_POST`] | pub-sub [`TrajectoryPost`], always safe overflow, up to [`POST_PUBLISHERS`] writers | any process (`arm goto`, `arm follow`, a script) | controller | whenever a new trajectory is wanted |
+//! | [`REFERENCE_NOTICE`] | pub-sub [`ReferenceNotice`] | controller | monitor, the poster | once per post the controller took: accepted, or refused with the rule |
 //!
 //! The monitor wakes on a short interval and drains its queues instead of waking per
 //! sample: it stays off the control loop's CPU, and its queues ([`MAX_READER_BUFFER`])
@@ -27,6 +29,8 @@
 //! [`ControllerCheckpoint`]: crate::messages::ControllerCheckpoint
 //! [`PlantBus`]: crate::messages::PlantBus
 //! [`BridgeTraffic`]: crate::messages::BridgeTraffic
+//! [`TrajectoryPost`]: crate::live::TrajectoryPost
+//! [`ReferenceNotice`]: crate::live::ReferenceNotice
 
 use iceoryx2::port::event_id::EventId;
 
@@ -45,6 +49,10 @@ pub const BRIDGE_TRAFFIC: &str = "arm/bridge/traffic";
 pub const BRIDGE_TRAFFIC_NOTIFY: &str = "arm/bridge/traffic/notify";
 pub const GATE_CHECKPOINT: &str = "arm/gate/checkpoint";
 pub const GATE_CHECKPOINT_NOTIFY: &str = "arm/gate/checkpoint/notify";
+pub const TRAJECTORY_POST: &str = "arm/reference/post";
+pub const TRAJECTORY_POST_NOTIFY: &str = "arm/reference/post/notify";
+pub const REFERENCE_NOTICE: &str = "arm/controller/reference";
+pub const REFERENCE_NOTICE_NOTIFY: &str = "arm/controller/reference/notify";
 
 /// The event id every `*_NOTIFY` service uses for "new sample".
 pub const EVENT_NEW_SAMPLE: EventId = EventId::new(1);
@@ -62,6 +70,9 @@ pub const MAX_READER_BUFFER: usize = 2048;
 pub const LOOP_READER_BUFFER: usize = 256;
 /// Publishers allowed per pub-sub service (one writer, one spare for tools).
 pub const MAX_PUBLISHERS: usize = 2;
+/// Writers allowed on [`TRAJECTORY_POST`]: several posters may connect at once, so a
+/// second writer is refused by the controller's rule (and told so), not by iceoryx2.
+pub const POST_PUBLISHERS: usize = 8;
 /// Readers allowed per pub-sub service: the stack's two and room for outside readers.
 pub const MAX_SUBSCRIBERS: usize = 8;
 /// Samples a late reader is handed on connecting: none, a run starts only when every
@@ -231,6 +242,10 @@ mod tests {
             PLANT_FAULT_NOTIFY,
             BRIDGE_TRAFFIC,
             BRIDGE_TRAFFIC_NOTIFY,
+            TRAJECTORY_POST,
+            TRAJECTORY_POST_NOTIFY,
+            REFERENCE_NOTICE,
+            REFERENCE_NOTICE_NOTIFY,
         ];
         let set: std::collections::HashSet<_> = names.iter().collect();
         assert_eq!(set.len(), names.len());

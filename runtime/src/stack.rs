@@ -115,11 +115,12 @@ impl Stack {
         self.node
             .service_builder(&service_name)
             .publish_subscribe::<T>()
-            // Stepped: nothing may be lost, writers wait. Realtime: the loop never waits.
-            .enable_safe_overflow(self.clock == Clock::Realtime)
+            // Stepped: nothing of the loop may be lost, writers wait. Realtime: the loop
+            // never waits. Off the loop (live trajectories): no poster ever waits.
+            .enable_safe_overflow(self.clock == Clock::Realtime || !T::LOOP)
             .subscriber_max_buffer_size(services::MAX_READER_BUFFER)
             .history_size(T::HISTORY)
-            .max_publishers(services::MAX_PUBLISHERS)
+            .max_publishers(T::PUBLISHERS)
             .max_subscribers(services::MAX_SUBSCRIBERS)
             .open_or_create()
             .map_err(StackError::on(format!("opening service {name} ({} clock)", self.clock)))
