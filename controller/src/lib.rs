@@ -183,6 +183,11 @@ impl Controller {
         self.theta_hat
     }
 
+    /// The reference y_d follows; live trajectories replace it ([`protocol::live`]).
+    pub fn reference_mut(&mut self) -> &mut Trajectory {
+        &mut self.reference
+    }
+
     /// Sets θ̂ (for tests and for starting from a saved estimate).
     pub fn set_theta_hat(&mut self, theta_hat: f64) {
         self.theta_hat = theta_hat;

@@ -4,6 +4,7 @@
 use protocol::config::SafetyParams;
 use std::time::{Duration, Instant};
 
+use protocol::live::{describe, LiveInput, ReferenceNotice, TrajectoryPost};
 use protocol::messages::{
     ControllerCheckpoint, ControllerCommand, PlantState, RejectReason, Sample, FLAG_LAST_TICK, FLAG_REJECTED,
 };
@@ -128,6 +129,9 @@ pub fn run(
     let mut states = stack.reader::<PlantState>(LOOP_READER_BUFFER)?;
     let wake = stack.listener_of::<PlantState>()?;
     let mut commands = stack.writer::<ControllerCommand>()?;
+    let mut posts = stack.reader::<TrajectoryPost>(POST_READER_BUFFER)?;
+    let mut notices = stack.writer::<ReferenceNotice>()?;
+    let mut live = LiveInput::new(scenario);
     let mut watch = Watch::new(&[NODE_PLANT, NODE_GATE], WATCH_EVERY);
     let safety = *scenario.safety();
     let mut rejects = [0u64; 3];
@@ -142,7 +146,17 @@ pub fn run(
                     ..Default::default()
                 })?;
                 report_rejects(&rejects);
+                report_posts(&live);
                 return Ok(Some(LoopEnd::Finished));
+            }
+            // At most one post a tick, before the law: its cost per tick is bounded
+            // whatever a poster does (a flood overflows the queue, counted from seq).
+            if let Some(post) = posts.take_as_is()? {
+                let n = live.decide(law.reference_mut(), &post, s.tick, s.t_s);
+                if n.verdict == 0 {
+                    eprintln!("controller: live post of writer {:#x}: {}", post.writer, describe(&n));
+                }
+                notices.send(n)?;
             }
             let c = command_for(&mut law, &s, &safety);
             if c.reject_reason != 0 {
@@ -161,6 +175,30 @@ pub fn run(
         }
         Ok(watch.check(&stack)?.map(LoopEnd::PeerLost))
     })
+}
+
+/// Posts the controller's queue holds: a flood overflows it (the oldest lost, counted
+/// from the writer's seq), and the controller reads one a tick.
+const POST_READER_BUFFER: usize = 8;
+
+/// Says on stderr how many live posts came, accepted and refused (nothing when none did).
+fn report_posts(live: &LiveInput) {
+    let c = live.counts;
+    if c.accepted + c.refused_total() > 0 {
+        let refused: Vec<String> = protocol::live::Refusal::ALL
+            .iter()
+            .zip(c.refused)
+            .filter(|(_, n)| *n > 0)
+            .map(|(r, n)| format!("{n} {}", r.name()))
+            .collect();
+        eprintln!(
+            "controller: live posts: {} accepted, {} refused ({}), {} unread",
+            c.accepted,
+            c.refused_total(),
+            refused.join(", "),
+            c.unread
+        );
+    }
 }
 
 /// Says on stderr how many states were rejected, per reason (nothing when none were).

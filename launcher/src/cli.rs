@@ -36,6 +36,12 @@ enum Cmd {
     /// A terminal view of every stack running on this host (q quits); `--once` prints
     /// the table
     Top(top::Args),
+    /// Post a move to a running stack: go to Q (rad) and hold it, reached S seconds after
+    /// it takes effect; prints the controller's answer (exit 2 when refused)
+    Goto(crate::post::GotoArgs),
+    /// Post a trajectory from a CSV file of waypoints to a running stack; prints the
+    /// controller's answer (exit 2 when refused)
+    Follow(crate::post::FollowArgs),
     /// The live iceoryx2 nodes of a domain, one `name pid` per line
     Nodes {
         /// The domain
@@ -71,6 +77,8 @@ pub fn main() -> ExitCode {
             report_err("arm view", viewer::serve::run(&a).map(|_| ()))
         }
         Cmd::Top(a) => report_err("arm top", top::run(&a)),
+        Cmd::Goto(a) => posted("arm goto", || crate::post::goto(&a)),
+        Cmd::Follow(a) => posted("arm follow", || crate::post::follow(&a)),
         Cmd::Nodes { domain } => report_err("arm nodes", nodes(&domain)),
         Cmd::Keep(a) => crate::keeper::keep(&a),
         Cmd::Completions { shell } => {
@@ -79,6 +87,15 @@ pub fn main() -> ExitCode {
         }
     };
     ExitCode::from(code as u8)
+}
+
+/// A post's status: the controller's answer's, or 1 with the error.
+fn posted(what: &str, post: impl FnOnce() -> anyhow::Result<i32>) -> i32 {
+    runtime::hangup::install();
+    post().unwrap_or_else(|e| {
+        eprintln!("{what}: error: {e:#}");
+        1
+    })
 }
 
 fn report_err(what: &str, r: anyhow::Result<()>) -> i32 {

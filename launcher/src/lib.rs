@@ -9,6 +9,7 @@ pub mod idle;
 pub mod keeper;
 pub mod options;
 pub mod placement;
+pub mod post;
 pub mod run;
 pub mod signals;
 pub mod stagger;

@@ -23,6 +23,32 @@ pub struct MoveSummary {
     pub events_holding: u64,
 }
 
+/// The live trajectory posts of a run in `summary.json`: how many the controller
+/// accepted, refused (per rule, by the refusal's name) and never read.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PostsSummary {
+    pub accepted: u64,
+    pub refused: std::collections::BTreeMap<String, u64>,
+    /// Posts lost to the controller's full queue (a flood), counted from the writers' seq.
+    pub unread: u64,
+}
+
+impl PostsSummary {
+    /// None when no post came.
+    pub fn of(c: &protocol::live::PostCounts) -> Option<Self> {
+        if c.accepted + c.refused_total() == 0 {
+            return None;
+        }
+        let refused = protocol::live::Refusal::ALL
+            .iter()
+            .zip(c.refused)
+            .filter(|(_, n)| *n > 0)
+            .map(|(r, n)| (r.name().to_owned(), n))
+            .collect();
+        Some(Self { accepted: c.accepted, refused, unread: c.unread })
+    }
+}
+
 #[derive(Debug, Clone, Copy, Default)]
 struct Acc {
     inside_since_s: [Option<f64>; 3],
@@ -41,6 +67,16 @@ impl Moves {
     pub fn new(spans: Vec<MoveSpan>) -> Self {
         let acc = vec![Acc::default(); spans.len()];
         Self { spans, acc }
+    }
+
+    /// The reference changed (a live trajectory took over): its moves are now `spans`.
+    /// The moves it kept (those that started before the change, the same spans) keep
+    /// their figures; the rest start afresh.
+    pub fn update(&mut self, spans: Vec<MoveSpan>) {
+        let kept = self.spans.iter().zip(&spans).take_while(|(a, b)| a.start_s == b.start_s).count();
+        self.acc.truncate(kept);
+        self.acc.resize(spans.len(), Acc::default());
+        self.spans = spans;
     }
 
     /// The move whose window [start, next start) holds `t_s`.

@@ -118,6 +118,7 @@ impl Records {
                         Some(Record::State(s, d)) => rec.state(&s, d),
                         Some(Record::Command(c, d)) => rec.command(&c, d),
                         Some(Record::Actuation(a, d)) => rec.actuation(&a, d),
+                        Some(Record::Notice(n, d)) => rec.notice(&n, d),
                         Some(Record::Row(row)) => rec.trace_row(&row),
                         Some(Record::Batch) => rec.end_of_batch(),
                         None => Ok(()),
@@ -181,6 +182,7 @@ struct Readers {
     state: Reader<PlantState>,
     command: Reader<ControllerCommand>,
     actuation: Reader<GateActuation>,
+    notices: Reader<protocol::live::ReferenceNotice>,
     bus_last: Option<PlantBus>,
     link_last: Option<protocol::messages::BridgeTraffic>,
     /// When the plant's fault record arrived, CLOCK_MONOTONIC ns.
@@ -241,6 +243,10 @@ impl Readers {
         }
         self.drain_ns = monotonic_ns();
         m.begin_drain(self.drain_ns);
+        // Before the commands: a notice goes out before the command of its tick.
+        while let Some(n) = self.notices.take()? {
+            m.on_notice(&n, self.notices.writers(), fx);
+        }
         let mut got_state = false;
         while let Some(s) = self.state.take()? {
             got_state = true;
@@ -264,6 +270,7 @@ impl Readers {
             state: stack.reader(MAX_READER_BUFFER)?,
             command: stack.reader(MAX_READER_BUFFER)?,
             actuation: stack.reader(MAX_READER_BUFFER)?,
+            notices: stack.reader(MAX_READER_BUFFER)?,
             bus_last: None,
             link_last: None,
             fault_seen_ns: None,
@@ -627,6 +634,7 @@ fn watch_effects(fx: &mut Effects, watch: &mut Watch, r: &mut Readers) {
     if std::mem::take(&mut fx.await_new_controller) {
         watch.forget(NODE_CONTROLLER);
         r.command.accept_new_writer();
+        r.notices.accept_new_writer();
     }
     if std::mem::take(&mut fx.rewatch_controller) {
         watch.rewatch(NODE_CONTROLLER);

@@ -208,7 +208,10 @@ pub struct Delivery {
 /// The raw channels' topics: each message is a [`Delivery`] followed by the sample's
 /// `#[repr(C)]` bytes, little-endian, as they were in shared memory (so every float,
 /// a NaN's payload too, is exact). No schema: [`RAW_ENCODING`] says how to read them.
-pub const RAW_TOPICS: [&str; 3] = ["raw/arm/plant/state", "raw/arm/controller/command", "raw/arm/gate/actuation"];
+/// The fourth holds the controller's answers to live trajectory posts, each with the post
+/// as it came: what a replay needs to follow a run whose target changed while it ran.
+pub const RAW_TOPICS: [&str; 4] =
+    ["raw/arm/plant/state", "raw/arm/controller/command", "raw/arm/gate/actuation", "raw/arm/controller/reference"];
 
 /// The raw channels' message encoding.
 pub const RAW_ENCODING: &str = "arm-repr-c-le";
@@ -221,8 +224,8 @@ pub struct RunRecorder {
     h_s: f64,
     mcap: mcap::Writer<BufWriter<File>>,
     /// The JSON channels (state, command, actuation, events), then the raw ones.
-    channels: [u16; 7],
-    sequences: [u32; 7],
+    channels: [u16; 8],
+    sequences: [u32; 8],
     last_event_tick: Option<u64>,
     /// Messages waiting to go out in log-time order (they arrive a service at a time).
     pending: BinaryHeap<Reverse<Pending>>,
@@ -270,7 +273,7 @@ impl RunRecorder {
         let mcap_path = dir.join(RUN_MCAP);
         let mcap_err = |source| RecordError::Mcap { path: mcap_path.clone(), error: source };
         let mut mcap = mcap_writer(create(dir, RUN_MCAP)?).map_err(mcap_err)?;
-        let mut channels = [0u16; 7];
+        let mut channels = [0u16; 8];
         for (i, (topic, name, schema)) in json_channels()?.iter().enumerate() {
             let schema_id = mcap.add_schema(name, "jsonschema", schema).map_err(mcap_err)?;
             channels[i] = mcap.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(mcap_err)?;
@@ -290,7 +293,7 @@ impl RunRecorder {
             h_s,
             mcap,
             channels,
-            sequences: [0; 7],
+            sequences: [0; 8],
             last_event_tick: None,
             pending: BinaryHeap::new(),
             newest: [None; 2],
@@ -320,7 +323,8 @@ impl RunRecorder {
         Ok(())
     }
 
-    /// A sample's bytes as delivered, on raw channel `i` (0 state, 1 command, 2 actuation).
+    /// A sample's bytes as delivered, on raw channel `i` (0 state, 1 command, 2 actuation,
+    /// 3 reference notice).
     fn raw<T: bytemuck::Pod>(&mut self, i: usize, t_s: f64, publish_ns: u64, d: Delivery, sample: &T) {
         let mut data = bytemuck::bytes_of(&d).to_vec();
         data.extend_from_slice(bytemuck::bytes_of(sample));
@@ -375,6 +379,13 @@ impl RunRecorder {
     pub fn command(&mut self, c: &ControllerCommand, d: Delivery) -> Result<(), RecordError> {
         self.raw(1, c.t_s, c.publish_ns, d, c);
         self.message(1, c.t_s, c.publish_ns, c)
+    }
+
+    /// The controller's answer to a live post (raw only: the post's points are for the
+    /// replay; the trace's y_d shows what they did).
+    pub fn notice(&mut self, n: &protocol::live::ReferenceNotice, d: Delivery) -> Result<(), RecordError> {
+        self.raw(3, n.t_s, n.publish_ns, d, n);
+        Ok(())
     }
 
     /// An event: into the MCAP file (JSON and raw) and `events.csv`.

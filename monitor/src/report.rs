@@ -125,6 +125,17 @@ fn settling(o: &mut String, s: &Summary) {
         opt(st.rad0_01, 1.0, 3),
         s.settling_bound_s
     );
+    if let Some(p) = &s.posts {
+        let refused: Vec<String> = p.refused.iter().map(|(name, n)| format!("{n} {name}")).collect();
+        let _ = writeln!(
+            o,
+            "live posts   {} accepted, {} refused{}, {} unread",
+            p.accepted,
+            p.refused.values().sum::<u64>(),
+            if refused.is_empty() { String::new() } else { format!(" ({})", refused.join(", ")) },
+            p.unread
+        );
+    }
     for (i, m) in s.moves.iter().enumerate() {
         let st = &m.settling_s;
         let _ = writeln!(

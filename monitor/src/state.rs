@@ -23,6 +23,7 @@ pub enum Record {
     State(PlantState, Delivery),
     Command(ControllerCommand, Delivery),
     Actuation(GateActuation, Delivery),
+    Notice(protocol::live::ReferenceNotice, Delivery),
     Row(TickRecord),
     /// One drain of every service is over: the recorder may write what is old enough.
     Batch,
@@ -81,6 +82,8 @@ pub struct MonitorState {
     /// When the current drain began, CLOCK_MONOTONIC ns: the samples' receive instant.
     drain_ns: u64,
     history: History,
+    /// The refusal codes already said on stderr.
+    refusals_seen: Vec<u32>,
 }
 
 impl MonitorState {
@@ -111,6 +114,7 @@ impl MonitorState {
             restarts: Vec::new(),
             drain_ns: 0,
             history: History::new(h_s),
+            refusals_seen: Vec::new(),
         }
     }
 
@@ -255,6 +259,19 @@ impl MonitorState {
         self.last_z1 = c.z1_rad;
         self.join.push_command(c);
         fx.records.push(Record::Command(*c, self.delivery(writer)));
+    }
+
+    /// The controller's answer to a live post, from its `writer`-th stream: recorded,
+    /// counted, and an accepted trajectory followed by the moves' figures. Accepted ones
+    /// are said on stderr, a refusal the first time its rule is broken.
+    pub fn on_notice(&mut self, n: &protocol::live::ReferenceNotice, writer: u64, fx: &mut Effects) {
+        let first_of_its_kind = n.verdict == 0 || !self.refusals_seen.contains(&n.verdict);
+        if first_of_its_kind {
+            self.refusals_seen.push(n.verdict);
+            fx.lines.push(format!("live post of writer {:#x}: {}", n.post.writer, protocol::live::describe(n)));
+        }
+        self.stats.follow(n);
+        fx.records.push(Record::Notice(*n, self.delivery(writer)));
     }
 
     pub fn on_actuation(&mut self, a: &GateActuation, fx: &mut Effects) {

@@ -87,6 +87,9 @@ pub struct Summary {
     /// (absent for the sine).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub moves: Vec<crate::moves::MoveSummary>,
+    /// Live trajectory posts the controller answered (absent when none came).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub posts: Option<crate::moves::PostsSummary>,
     /// Per-service traffic (monitor only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub services: Option<crate::traffic::Services>,
@@ -319,6 +322,9 @@ pub struct RunStats {
     torque_limit_nm: Option<f64>,
     saturated: u64,
     moves: crate::moves::Moves,
+    /// The reference as live trajectories changed it, for the moves' spans.
+    reference: protocol::reference::Trajectory,
+    posts: protocol::live::PostCounts,
 }
 
 impl RunStats {
@@ -348,6 +354,21 @@ impl RunStats {
             torque_limit_nm: s.safety().torque_limit_nm,
             saturated: 0,
             moves: crate::moves::Moves::new(s.trajectory().moves()),
+            reference: s.trajectory().clone(),
+            posts: protocol::live::PostCounts::default(),
+        }
+    }
+
+    /// The controller's answer to a live post: counted, and an accepted trajectory's
+    /// move added to the moves (the reference follows it as the controller's did).
+    pub fn follow(&mut self, n: &protocol::live::ReferenceNotice) {
+        self.posts.count(n);
+        if n.verdict != 0 {
+            return;
+        }
+        if let Ok(next) = self.reference.taken_over(n.start_s, &n.post.waypoints()) {
+            self.reference = next;
+            self.moves.update(self.reference.moves());
         }
     }
 
@@ -477,6 +498,7 @@ impl RunStats {
             bus: None,
             link: None,
             moves: self.moves.summary(),
+            posts: crate::moves::PostsSummary::of(&self.posts),
         }
     }
 }

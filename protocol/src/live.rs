@@ -112,7 +112,7 @@ impl TrajectoryPost {
     }
 
     /// The points as waypoints (time from the start), the rates where given.
-    fn waypoints(&self) -> Vec<Waypoint> {
+    pub fn waypoints(&self) -> Vec<Waypoint> {
         let rates = self.flags & POST_WITH_RATES != 0;
         let n = (self.n_points as usize).min(POST_POINTS);
         self.points[..n]
@@ -173,7 +173,16 @@ sample!(
     false,
     crate::services::POST_PUBLISHERS
 );
-sample!(ReferenceNotice, crate::services::REFERENCE_NOTICE, crate::services::REFERENCE_NOTICE_NOTIFY);
+// Off the loop too: a poster that reads its answers slowly must not hold the controller
+// up in the stepped clock (where the loop's writers wait for their readers).
+sample!(
+    ReferenceNotice,
+    crate::services::REFERENCE_NOTICE,
+    crate::services::REFERENCE_NOTICE_NOTIFY,
+    crate::services::HISTORY_SIZE,
+    false,
+    crate::services::MAX_PUBLISHERS
+);
 
 /// Why a post was refused; the codes travel in [`ReferenceNotice::verdict`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -332,7 +341,8 @@ impl LiveInput {
                 self.seen.remove(0);
             }
             self.seen.push(now);
-            return (0, false);
+            // A writer numbers its posts from 0: the ones before its first taken were lost.
+            return (post.seq, false);
         };
         let before = std::mem::replace(&mut self.seen[i], now);
         let posts = post.seq.saturating_sub(before.seq).max(1);

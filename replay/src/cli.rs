@@ -143,8 +143,12 @@ pub(crate) fn say(prefix: &str, verdict: &Verdict, what: &str) -> i32 {
     match verdict {
         Verdict::Identical(n) => {
             println!(
-                "{prefix}: identical: {} commands and {} actuations replayed bit for bit ({} rejected states, {} restarts); {what}",
-                n.commands, n.actuations, n.rejects, n.restarts
+                "{prefix}: identical: {} commands and {} actuations replayed bit for bit ({} rejected states, {} restarts{}); {what}",
+                n.commands,
+                n.actuations,
+                n.rejects,
+                n.restarts,
+                if n.posts > 0 { format!(", {} live posts answered again", n.posts) } else { String::new() }
             );
             EXIT_IDENTICAL
         }

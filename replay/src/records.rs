@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use monitor::manifest::Manifest;
 use monitor::records::{Delivery, TickRecord, RAW_ENCODING, RAW_TOPICS, RUN_MCAP, TRACE_CSV};
+use protocol::live::ReferenceNotice;
 use protocol::messages::{ControllerCommand, GateActuation, PlantState};
 
 /// One sample as delivered.
@@ -22,6 +23,8 @@ pub struct Recorded {
     pub states: Vec<Delivered<PlantState>>,
     pub commands: Vec<Delivered<ControllerCommand>>,
     pub actuations: Vec<Delivered<GateActuation>>,
+    /// The controller's answers to live trajectory posts (none in most runs).
+    pub notices: Vec<Delivered<ReferenceNotice>>,
     pub manifest: Option<Manifest>,
 }
 
@@ -117,7 +120,7 @@ impl Recorded {
         let path = dir.join(RUN_MCAP);
         let bytes = std::fs::read(&path).map_err(|source| ReadError::Io { path: path.clone(), error: source })?;
         let mcap_err = |source| ReadError::Mcap { path: path.clone(), error: source };
-        let mut raw: [Vec<(u32, u64, Vec<u8>)>; 3] = Default::default();
+        let mut raw: [Vec<(u32, u64, Vec<u8>)>; 4] = Default::default();
         let mut seen_raw = false;
         for m in mcap::io::MessageReader::new_with_options(std::io::Cursor::new(&bytes), checked_reading()) {
             let m = m.map_err(mcap_err)?;
@@ -135,15 +138,16 @@ impl Recorded {
         for channel in &mut raw {
             channel.sort_by_key(|(seq, ..)| *seq);
         }
-        let [s, c, a] = raw;
+        let [s, c, a, n] = raw;
         let states = channel(&path, 0, s, |x: &PlantState| (x.seq, x.tick, x.publish_ns))?;
         let commands = channel(&path, 1, c, |x: &ControllerCommand| (x.seq, x.tick, x.publish_ns))?;
         let actuations = channel(&path, 2, a, |x: &GateActuation| (x.seq, x.tick, x.publish_ns))?;
+        let notices = channel(&path, 3, n, |x: &ReferenceNotice| (x.seq, x.tick, x.publish_ns))?;
         let manifest = Manifest::read_checked(dir).map_err(|what| ReadError::Damaged { what })?.or_else(|| {
             let text = std::fs::read_to_string(dir.join(monitor::records::SUMMARY_JSON)).ok()?;
             serde_json::from_str::<monitor::Summary>(&text).ok()?.manifest
         });
-        Ok(Self { dir: dir.to_owned(), states, commands, actuations, manifest })
+        Ok(Self { dir: dir.to_owned(), states, commands, actuations, notices, manifest })
     }
 
     /// The trace rows of ticks before `tick` (`trace.csv`, exact decimals).
@@ -164,10 +168,19 @@ pub fn write(rec: &Recorded, dir: &Path, h_s: f64) -> Result<(), monitor::record
     let mut out = monitor::records::RunRecorder::create(dir, h_s)?;
     let (mut s, mut c, mut a) =
         (rec.states.iter().peekable(), rec.commands.iter().peekable(), rec.actuations.iter().peekable());
+    let mut n = rec.notices.iter().peekable();
     // Tick by tick, in the order the monitor would have seen them.
     loop {
-        let next = [s.peek().map(|x| x.sample.tick), c.peek().map(|x| x.sample.tick), a.peek().map(|x| x.sample.tick)];
+        let next = [
+            s.peek().map(|x| x.sample.tick),
+            c.peek().map(|x| x.sample.tick),
+            a.peek().map(|x| x.sample.tick),
+            n.peek().map(|x| x.sample.tick),
+        ];
         let Some(tick) = next.iter().flatten().min().copied() else { break };
+        while let Some(x) = n.next_if(|x| x.sample.tick == tick) {
+            out.notice(&x.sample, x.d)?;
+        }
         while let Some(x) = s.next_if(|x| x.sample.tick == tick) {
             out.state(&x.sample, x.d)?;
         }

@@ -10,8 +10,9 @@ use std::collections::HashMap;
 
 use controller::process::command_for;
 use controller::Controller;
+use protocol::live::{LiveInput, ReferenceNotice};
 use protocol::messages::{ControllerCommand, GateActuation, PlantState, FLAG_LAST_TICK, FLAG_RESUME};
-use protocol::services::{CONTROLLER_COMMAND, GATE_ACTUATION};
+use protocol::services::{CONTROLLER_COMMAND, GATE_ACTUATION, REFERENCE_NOTICE};
 use protocol::Scenario;
 use trigger::policy::GateStep;
 
@@ -103,6 +104,8 @@ pub struct Counts {
     pub actuations: u64,
     pub rejects: u64,
     pub restarts: u64,
+    /// Live trajectory posts answered again as the controller did.
+    pub posts: u64,
 }
 
 /// The fields of a command the law makes (not the writer's stamps `seq`, `publish_ns`),
@@ -121,6 +124,18 @@ pub(crate) fn command_fields(c: &ControllerCommand) -> [(&'static str, Value); 1
         ("alpha1_rad_s", Value::F64(c.alpha1_rad_s)),
         ("z2_rad_s", Value::F64(c.z2_rad_s)),
         ("psi_nm", Value::F64(c.psi_nm)),
+    ]
+}
+
+/// The fields of a notice the rules decide.
+fn notice_fields(n: &ReferenceNotice) -> [(&'static str, Value); 6] {
+    [
+        ("tick", Value::U64(n.tick)),
+        ("t_s", Value::F64(n.t_s)),
+        ("verdict", Value::U64(n.verdict.into())),
+        ("start_s", Value::F64(n.start_s)),
+        ("end_s", Value::F64(n.end_s)),
+        ("unread", Value::U64(n.unread)),
     ]
 }
 
@@ -199,6 +214,8 @@ pub fn verify(scenario: &Scenario, rec: &Recorded) -> Verdict {
     let states: HashMap<u64, &PlantState> = rec.states.iter().map(|s| (s.sample.tick, &s.sample)).collect();
     let safety = *scenario.safety();
     let mut law = Controller::new(scenario);
+    let mut live = LiveInput::new(scenario);
+    let mut notices = rec.notices.iter().peekable();
     let mut gate = GateStep::new(scenario);
     let mut writer = commands.first().map_or(1, |c| c.d.writer);
     let mut resume = false;
@@ -217,6 +234,7 @@ pub fn verify(scenario: &Scenario, rec: &Recorded) -> Verdict {
             writer = rc.d.writer;
             law = Controller::new(scenario);
             law.set_theta_hat(c.theta_hat);
+            live = LiveInput::new(scenario);
             gate.gate.restart();
             resume = true;
             n.restarts += 1;
@@ -227,6 +245,18 @@ pub fn verify(scenario: &Scenario, rec: &Recorded) -> Verdict {
                 n,
             );
         };
+        // The posts the controller took up to this tick, answered again before its law.
+        while let Some(p) = notices.next_if(|p| p.sample.tick <= c.tick) {
+            let p = &p.sample;
+            let again = live.decide(law.reference_mut(), &p.post, p.tick, p.t_s);
+            if let Some((field, recorded, replayed)) = first_difference(notice_fields(p), notice_fields(&again)) {
+                return Verdict::Diverged(
+                    Divergence { tick: p.tick, service: REFERENCE_NOTICE, field, recorded, replayed },
+                    n,
+                );
+            }
+            n.posts += 1;
+        }
         let replayed = command_for(&mut law, state, &safety);
         if let Some((field, recorded, replayed)) = first_difference(command_fields(c), command_fields(&replayed)) {
             return Verdict::Diverged(
