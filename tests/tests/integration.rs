@@ -16,6 +16,8 @@ mod dynamixel;
 mod records;
 // the loop split across two hosts over Zenoh (network namespaces), and a remote monitor
 mod network;
+// live trajectories: posts to a running stack, answered by rule, recorded and replayed
+mod live;
 // record and replay: the records re-run through the law and the gate, bit for bit
 mod replays;
 // the live view: a Foxglove WebSocket client reads the run as it runs
