@@ -27,6 +27,9 @@ const SHOWN: &[(&str, &str, &str)] = &[
     ("README.md", "./launch.sh --view", "the_main_job_and_its_view_run_as_written"),
     ("README.md", "./target/release/arm top", "arm_view_and_arm_top_run_as_written"),
     ("README.md", MOVES, "the_moves_scenario_settles_each_move_within_two_tc"),
+    ("docs/motions.md", LIVE_RUN, "the_live_posts_of_docs_motions_run_as_written"),
+    ("docs/motions.md", GOTO, "the_live_posts_of_docs_motions_run_as_written"),
+    ("docs/motions.md", FOLLOW, "the_live_posts_of_docs_motions_run_as_written"),
     ("README.md", "./launch.sh --out out/run1", "the_records_and_the_four_replays_run_as_written"),
     ("README.md", REPLAY, "the_records_and_the_four_replays_run_as_written"),
     ("README.md", RESIM, "the_records_and_the_four_replays_run_as_written"),
@@ -91,6 +94,9 @@ const SWEEP: &str = "./target/release/arm sweep --param nu=0.05:0.5:10 --param r
 const SIM: &str = "./target/release/arm sim --config config/paper-tc3.toml --csv trace.csv --json summary.json";
 const MOVES_XM540: &str = "./launch.sh --config config/moves-xm540.toml --plant-cmd \"target/release/dxl-emulator --run target/release/plant-dynamixel --reply-timeout-ms 20 --retries 7\"";
 const SETTLING: &str = "./target/release/settling";
+const LIVE_RUN: &str = "./launch.sh --duration 60";
+const GOTO: &str = "./target/release/arm goto 0.6 --in 2";
+const FOLLOW: &str = "./target/release/arm follow config/live-path.csv";
 const COUNT_SAMPLES: &str = "target/py-venv/bin/python examples/python/count_samples.py --domain <domain>";
 
 /// The first words of a shell command in a code block (the rest is output, tables,
@@ -505,6 +511,39 @@ fn the_moves_scenario_settles_each_move_within_two_tc() {
     }
     let lines = out.stdout.lines().filter(|l| l.contains(": to ") && l.contains("holding")).count();
     assert_eq!(lines, 3, "one report line per move:\n{}", out.stdout);
+    stack.assert_clean();
+}
+
+/// The page's run (shortened to 12 s), its goto, then its follow once the goto's move is
+/// over (a second writer waits for the first's trajectory to end): both accepted, the
+/// report's line and the two moves as the page says.
+#[test]
+fn the_live_posts_of_docs_motions_run_as_written() {
+    let stack = Stack::new("doclive").unwrap().builtin_plant();
+    let launch = isolated(&filled(&shown("docs/motions.md", LIVE_RUN), &[("60", "12")]), &stack);
+    let mut running = Spawned::spawn(shell(&format!("exec {launch}"))).unwrap();
+    running.wait_for_stderr("monitor: t", BOUND).unwrap();
+    let domain = format!(" --domain {}", stack.domain);
+    let goto = run(&(shown("docs/motions.md", GOTO) + &domain));
+    goto.expect_code(0, GOTO);
+    assert!(goto.stdout.starts_with("accepted at tick "), "{}", goto.stdout);
+    let end_s: f64 = goto.stdout.trim().rsplit("to t = ").next().and_then(|t| t.trim_end_matches(" s").parse().ok()).unwrap();
+    // The run's time passes the move's end: the monitor's live lines say it.
+    loop {
+        let line = running.wait_for_stderr("monitor: t", BOUND).unwrap();
+        let t: f64 = line.split_whitespace().nth(2).and_then(|t| t.parse().ok()).unwrap_or(0.0);
+        if t > end_s {
+            break;
+        }
+    }
+    let follow = run(&(shown("docs/motions.md", FOLLOW) + &domain));
+    follow.expect_code(0, FOLLOW);
+    assert!(follow.stdout.contains("y_d follows 3 point(s)"), "{}", follow.stdout);
+    let out = running.wait(BOUND).unwrap();
+    out.expect_code(0, LIVE_RUN);
+    assert!(out.stdout.contains("live posts   2 accepted, 0 refused, 0 unread"), "{}", out.stdout);
+    let s = stack.finish(out).summary.expect("summary.json");
+    assert_eq!(s.moves.iter().map(|m| m.target_rad).collect::<Vec<_>>(), [0.6, 0.0], "{:?}", s.moves);
     stack.assert_clean();
 }
 
