@@ -156,7 +156,8 @@ pub fn run(
                 if n.verdict == 0 {
                     eprintln!("controller: live post of writer {:#x}: {}", post.writer, describe(&n));
                 }
-                notices.send(n)?;
+                // Its readers poll (the monitor, a poster): no wake-up from the loop.
+                notices.send_unannounced(n)?;
             }
             let c = command_for(&mut law, &s, &safety);
             if c.reject_reason != 0 {

@@ -100,7 +100,6 @@ fn post(a: &PostArgs, points: &[Waypoint]) -> anyhow::Result<i32> {
     }
     let stack = Stack::join(&a.domain, "poster", Clock::Realtime)?;
     let mut answers = stack.reader::<ReferenceNotice>(protocol::services::MAX_READER_BUFFER)?;
-    let wake = stack.listener_of::<ReferenceNotice>()?;
     let mut writer = stack.writer::<TrajectoryPost>()?;
     let me = writer_id();
     let mut sample = TrajectoryPost::through(me, points);
@@ -135,7 +134,8 @@ fn post(a: &PostArgs, points: &[Waypoint]) -> anyhow::Result<i32> {
     let posted = writer.sent();
     let posting_s = started.elapsed().as_secs_f64();
     let deadline = Instant::now() + Duration::from_secs_f64(a.wait_s);
-    react(&[&wake], Some(Duration::from_millis(20)), || -> anyhow::Result<Option<runtime::LoopEnd>> {
+    // The controller's answers come unannounced (the loop wakes no one for them): polled.
+    react(&[], Some(Duration::from_millis(5)), || -> anyhow::Result<Option<runtime::LoopEnd>> {
         take(&mut counts, &mut last)?;
         let answered = counts.accepted + counts.refused_total();
         // The answers account for every post: answered, or lost before the controller read it.

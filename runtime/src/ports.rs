@@ -52,6 +52,20 @@ impl<T: Sample> Writer<T> {
         Ok(seq)
     }
 
+    /// [`Writer::send`] without waking the readers: for a service whose readers poll
+    /// (the controller's answers to live posts). A wake-up reaches each listener
+    /// through its socket, and a listener that does not drain it (a poster busy
+    /// posting) must not cost the loop a blocked or failing notify.
+    pub fn send_unannounced(&mut self, mut sample: T) -> Result<u64, StackError> {
+        let seq = self.next_seq;
+        sample.stamp(seq, monotonic_ns());
+        let slot =
+            self.publisher.loan_uninit().map_err(StackError::on_with(|| format!("loaning a {} sample", T::SERVICE)))?;
+        slot.write_payload(sample).send().map_err(StackError::on_with(|| format!("sending {}", T::SERVICE)))?;
+        self.next_seq += 1;
+        Ok(seq)
+    }
+
     /// Publishes the end-of-run marker: `seq` is the number of data samples sent.
     pub fn send_end(&mut self, mut sample: T) -> Result<(), StackError> {
         sample.mark_end();
