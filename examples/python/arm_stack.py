@@ -153,6 +153,75 @@ class PlantFault(ctypes.Structure):
         return "ArmPlantFault"
 
 
+# Live trajectories (protocol::live): any process posts, the controller answers.
+TRAJECTORY_POST = "arm/reference/post"
+REFERENCE_NOTICE = "arm/controller/reference"
+POST_PUBLISHERS = 8  # writers allowed on arm/reference/post
+POST_POINTS = 16
+POST_ON_RECEIPT = 256  # take effect at the tick the controller takes the post
+POST_WITH_RATES = 512  # every point gives its velocity and acceleration
+# The refusal names by their codes (verdict 1 to 8; 0 is accepted).
+REFUSALS = ["point-count", "non-finite", "times-not-increasing", "in-the-past", "too-often",
+            "second-writer", "out-of-limits", "not-at-rest"]
+
+
+class PostPoint(ctypes.Structure):
+    """One point of a post, 32 bytes: its time from the post's start and where y_d is then."""
+
+    _fields_ = [
+        ("t_s", ctypes.c_double),
+        ("q_rad", ctypes.c_double),
+        ("q_dot_rad_s", ctypes.c_double),
+        ("q_ddot_rad_s2", ctypes.c_double),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "ArmPostPoint"
+
+
+class TrajectoryPost(ctypes.Structure):
+    """arm/reference/post, 552 bytes, align 8."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("writer", ctypes.c_uint64),
+        ("start_s", ctypes.c_double),
+        ("points", PostPoint * POST_POINTS),
+        ("publish_ns", ctypes.c_uint64),
+        ("n_points", ctypes.c_uint32),
+        ("flags", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "ArmTrajectoryPost"
+
+
+class ReferenceNotice(ctypes.Structure):
+    """arm/controller/reference, 616 bytes, align 8: the controller's answer to a post."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("tick", ctypes.c_uint64),
+        ("t_s", ctypes.c_double),
+        ("start_s", ctypes.c_double),
+        ("end_s", ctypes.c_double),
+        ("unread", ctypes.c_uint64),
+        ("publish_ns", ctypes.c_uint64),
+        ("verdict", ctypes.c_uint32),
+        ("flags", ctypes.c_uint32),
+        ("post", TrajectoryPost),
+    ]
+
+    @staticmethod
+    def type_name():
+        return "ArmReferenceNotice"
+
+
+assert ctypes.sizeof(TrajectoryPost) == 552 and ctypes.sizeof(ReferenceNotice) == 616
+
+
 def domain_config(domain):
     """The iceoryx2 config of a domain: the prefix `<domain>_`."""
     cfg = iox2.config.default()
@@ -188,6 +257,20 @@ class Stack:
             .subscriber_max_buffer_size(MAX_READER_BUFFER)
             .history_size(HISTORY_SIZE)
             .max_publishers(MAX_PUBLISHERS)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .open_or_create()
+        )
+
+    def off_loop(self, name, payload, publishers=MAX_PUBLISHERS):
+        """A service off the control loop (live trajectories): it always drops a slow
+        reader's oldest samples, in both clocks, so no poster holds anything up."""
+        return (
+            self.node.service_builder(iox2.ServiceName.new(name))
+            .publish_subscribe(payload)
+            .enable_safe_overflow(True)
+            .subscriber_max_buffer_size(MAX_READER_BUFFER)
+            .history_size(HISTORY_SIZE)
+            .max_publishers(publishers)
             .max_subscribers(MAX_SUBSCRIBERS)
             .open_or_create()
         )

@@ -146,7 +146,13 @@ fn post(a: &PostArgs, points: &[Waypoint]) -> anyhow::Result<i32> {
 }
 
 /// Prints the answers; the exit status.
-fn say(a: &PostArgs, c: &PostCounts, last: Option<&ReferenceNotice>, posted: u64, posting_s: f64) -> anyhow::Result<i32> {
+fn say(
+    a: &PostArgs,
+    c: &PostCounts,
+    last: Option<&ReferenceNotice>,
+    posted: u64,
+    posting_s: f64,
+) -> anyhow::Result<i32> {
     let answered = c.accepted + c.refused_total();
     if answered == 0 {
         anyhow::bail!(

@@ -470,11 +470,7 @@ impl RunStats {
             saving_vs_500hz: saving(500.0 * duration),
             saving_vs_1khz: saving(1000.0 * duration),
             settling_bound_s: self.bound_s,
-            settling_time_s: Settling {
-                deg2: self.bands[0],
-                deg1: self.bands[1],
-                rad0_01: self.bands[2],
-            },
+            settling_time_s: Settling { deg2: self.bands[0], deg1: self.bands[1], rad0_01: self.bands[2] },
             z1_after_2tc_deg: after,
             max_abs_u_nm: (self.events > 0).then_some(self.max_abs_u),
             theta_hat: ThetaRange {

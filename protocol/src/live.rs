@@ -316,7 +316,13 @@ impl LiveInput {
     /// Answers `post`, taken at `tick` (run time `t_s`), and on acceptance replaces
     /// `reference` with the one that follows it. The notice's `seq` and stamp are the
     /// writer's to set.
-    pub fn decide(&mut self, reference: &mut Trajectory, post: &TrajectoryPost, tick: u64, t_s: f64) -> ReferenceNotice {
+    pub fn decide(
+        &mut self,
+        reference: &mut Trajectory,
+        post: &TrajectoryPost,
+        tick: u64,
+        t_s: f64,
+    ) -> ReferenceNotice {
         let (unread, flood) = self.saw(post);
         let start_s = if post.flags & POST_ON_RECEIPT != 0 { t_s } else { post.start_s };
         let mut notice = ReferenceNotice { tick, t_s, start_s, unread, post: *post, ..ReferenceNotice::default() };
@@ -351,7 +357,13 @@ impl LiveInput {
     }
 
     /// The rules but the flood's; the new trajectory's end on acceptance.
-    fn accept(&mut self, reference: &mut Trajectory, post: &TrajectoryPost, start_s: f64, t_s: f64) -> Result<f64, Refusal> {
+    fn accept(
+        &mut self,
+        reference: &mut Trajectory,
+        post: &TrajectoryPost,
+        start_s: f64,
+        t_s: f64,
+    ) -> Result<f64, Refusal> {
         if post.n_points == 0 || post.n_points as usize > POST_POINTS {
             return Err(Refusal::PointCount);
         }

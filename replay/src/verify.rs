@@ -204,6 +204,18 @@ fn compare_actuation(
     }
 }
 
+/// A recorded post answered again by the rules, the law's reference following it as the
+/// controller's did; where the answer differs, the first field that does.
+fn answer_again(live: &mut LiveInput, law: &mut Controller, p: &ReferenceNotice) -> Result<(), Divergence> {
+    let again = live.decide(law.reference_mut(), &p.post, p.tick, p.t_s);
+    match first_difference(notice_fields(p), notice_fields(&again)) {
+        None => Ok(()),
+        Some((field, recorded, replayed)) => {
+            Err(Divergence { tick: p.tick, service: REFERENCE_NOTICE, field, recorded, replayed })
+        }
+    }
+}
+
 /// The controller and the gate of `scenario` replayed over `rec`.
 pub fn verify(scenario: &Scenario, rec: &Recorded) -> Verdict {
     let mut n = Counts::default();
@@ -213,8 +225,7 @@ pub fn verify(scenario: &Scenario, rec: &Recorded) -> Verdict {
     let commands = &rec.commands[..command_gap.map_or(rec.commands.len(), |g| g.0)];
     let states: HashMap<u64, &PlantState> = rec.states.iter().map(|s| (s.sample.tick, &s.sample)).collect();
     let safety = *scenario.safety();
-    let mut law = Controller::new(scenario);
-    let mut live = LiveInput::new(scenario);
+    let (mut law, mut live) = (Controller::new(scenario), LiveInput::new(scenario));
     let mut notices = rec.notices.iter().peekable();
     let mut gate = GateStep::new(scenario);
     let mut writer = commands.first().map_or(1, |c| c.d.writer);
@@ -247,13 +258,8 @@ pub fn verify(scenario: &Scenario, rec: &Recorded) -> Verdict {
         };
         // The posts the controller took up to this tick, answered again before its law.
         while let Some(p) = notices.next_if(|p| p.sample.tick <= c.tick) {
-            let p = &p.sample;
-            let again = live.decide(law.reference_mut(), &p.post, p.tick, p.t_s);
-            if let Some((field, recorded, replayed)) = first_difference(notice_fields(p), notice_fields(&again)) {
-                return Verdict::Diverged(
-                    Divergence { tick: p.tick, service: REFERENCE_NOTICE, field, recorded, replayed },
-                    n,
-                );
+            if let Err(d) = answer_again(&mut live, &mut law, &p.sample) {
+                return Verdict::Diverged(d, n);
             }
             n.posts += 1;
         }

@@ -60,7 +60,13 @@ fn a_goto_changes_the_target_smoothly_and_the_run_replays_identically() {
     // From the post on: no jump of y_d (its rate is at most ~1 rad/s here: 1 mrad a tick),
     // at the target once reached and held.
     for w in rows.windows(2) {
-        assert!((w[1].yd_rad - w[0].yd_rad).abs() < 2e-3, "y_d jumps at t = {}: {} → {}", w[1].t_s, w[0].yd_rad, w[1].yd_rad);
+        assert!(
+            (w[1].yd_rad - w[0].yd_rad).abs() < 2e-3,
+            "y_d jumps at t = {}: {} → {}",
+            w[1].t_s,
+            w[0].yd_rad,
+            w[1].yd_rad
+        );
     }
     for r in rows.iter().filter(|r| r.t_s >= n.end_s) {
         assert!((r.yd_rad - 0.5).abs() < 1e-12 && r.yd_dot_rad_s.abs() < 1e-12, "held at t = {}: {r:?}", r.t_s);
@@ -135,4 +141,24 @@ fn a_post_to_a_domain_without_a_stack_says_so_and_leaves_nothing() {
     out.expect_code(1, "no stack");
     assert!(out.stderr.contains("no controller is running in domain"), "{}", out.stderr);
     assert!(tests::shm_leftovers(&d).is_empty(), "{:?}", tests::shm_leftovers(&d));
+}
+
+/// The example Python poster (the iceoryx2 Python bindings, `arm_stack.py`'s layouts)
+/// changes the target of a running stack as `arm goto` does.
+#[test]
+fn a_python_poster_changes_the_target_through_the_bindings() {
+    let python = tests::python().unwrap();
+    let (stack, run) = running("livepy", "4");
+    let mut cmd = Command::new(python);
+    cmd.arg(root().join("examples/python/post_trajectory.py"))
+        .args(["--domain", &stack.domain, "--to", "0.4", "--in", "1"])
+        .current_dir(root());
+    let out = Spawned::spawn(cmd).unwrap().wait(BOUND).unwrap();
+    out.expect_code(0, "the Python post");
+    assert!(out.stdout.starts_with("accepted at tick "), "{}\n{}", out.stdout, out.stderr);
+    run.wait(BOUND).unwrap().expect_code(0, "the run");
+    let s = summary(&stack);
+    assert_eq!(s.posts.map(|p| p.accepted), Some(1));
+    assert_eq!(s.moves.iter().map(|m| m.target_rad).collect::<Vec<_>>(), [0.4]);
+    stack.assert_clean();
 }
