@@ -28,6 +28,7 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
+use protocol::live::{ReferenceNotice, TrajectoryPost};
 use protocol::messages::{BridgeTraffic, ControllerCommand, GateActuation, PlantBus, PlantFault, PlantState, Sample};
 use protocol::services::{
     bridge_for, exit_peer_lost, Clock, EVENT_LAST_TICK_DONE, EXIT_FAILED, EXIT_FINISHED, EXIT_INTERRUPTED,
@@ -541,6 +542,8 @@ struct Readers {
     bus: Option<Reader<PlantBus>>,
     command: Option<Reader<ControllerCommand>>,
     actuation: Option<Reader<GateActuation>>,
+    post: Option<Reader<TrajectoryPost>>,
+    notice: Option<Reader<ReferenceNotice>>,
 }
 
 /// The local writers of the incoming channels.
@@ -552,6 +555,8 @@ struct Writers {
     command: Option<Writer<ControllerCommand>>,
     actuation: Option<Writer<GateActuation>>,
     tick_done: Option<Notifier<ipc::Service>>,
+    post: Option<Writer<TrajectoryPost>>,
+    notice: Option<Writer<ReferenceNotice>>,
 }
 
 impl Threads {
@@ -595,7 +600,7 @@ impl Threads {
                 return Ok(());
             }
         };
-        let mut out = Outgoing { publishers, ended: [false; 6], last_progress: None };
+        let mut out = Outgoing { publishers, ended: [false; 8], last_progress: None };
         let needs_end: Vec<Channel> =
             self.side.outgoing().iter().copied().filter(|c| c.has_end() || *c == Channel::TickDone).collect();
         let mut ticks: Vec<u64> = Vec::new();
@@ -613,6 +618,8 @@ impl Threads {
             self.hand_on(&mut out, r.state.as_mut(), Channel::State)?;
             self.hand_on(&mut out, r.command.as_mut(), Channel::Command)?;
             self.hand_on(&mut out, r.actuation.as_mut(), Channel::Actuation)?;
+            self.hand_on(&mut out, r.post.as_mut(), Channel::Post)?;
+            self.hand_on(&mut out, r.notice.as_mut(), Channel::Notice)?;
             if self.side.outgoing().contains(&Channel::TickDone) {
                 self.hand_on_ticks(&mut out, &ticks)?;
             }
@@ -641,6 +648,8 @@ impl Threads {
                 Channel::Command => r.command = Some(stack.reader::<ControllerCommand>(LOOP_READER_BUFFER)?),
                 Channel::Actuation => r.actuation = Some(stack.reader::<GateActuation>(LOOP_READER_BUFFER)?),
                 Channel::TickDone => {}
+                Channel::Post => r.post = Some(stack.reader::<TrajectoryPost>(LOOP_READER_BUFFER)?),
+                Channel::Notice => r.notice = Some(stack.reader::<ReferenceNotice>(LOOP_READER_BUFFER)?),
             }
         }
         let wake = if self.side.outgoing().contains(&Channel::TickDone) {
@@ -717,7 +726,7 @@ impl Threads {
         };
         let needs_end: Vec<Channel> =
             self.side.incoming().iter().copied().filter(|c| c.has_end() || *c == Channel::TickDone).collect();
-        let mut ended = [false; 6];
+        let mut ended = [false; 8];
         if needs_end.is_empty() {
             self.flags.in_done.store(true, Ordering::Release);
         }
@@ -744,6 +753,8 @@ impl Threads {
                 Channel::Command => self.write_on(w.command.as_ref(), c, &bytes, &mut traffic)?,
                 Channel::Actuation => self.write_on(w.actuation.as_ref(), c, &bytes, &mut traffic)?,
                 Channel::TickDone => self.notify_tick_done(w.tick_done.as_ref(), &bytes)?,
+                Channel::Post => self.write_on(w.post.as_ref(), c, &bytes, &mut traffic)?,
+                Channel::Notice => self.write_on(w.notice.as_ref(), c, &bytes, &mut traffic)?,
             };
             match took {
                 Took::Refused => {
@@ -771,6 +782,8 @@ impl Threads {
                 Channel::Command => w.command = Some(stack.writer::<ControllerCommand>()?),
                 Channel::Actuation => w.actuation = Some(stack.writer::<GateActuation>()?),
                 Channel::TickDone => w.tick_done = Some(stack.notifier(GATE_TICK_DONE)?),
+                Channel::Post => w.post = Some(stack.writer::<TrajectoryPost>()?),
+                Channel::Notice => w.notice = Some(stack.writer::<ReferenceNotice>()?),
             }
         }
         let traffic = if self.side.local().contains(&protocol::services::NODE_MONITOR) {
@@ -830,7 +843,7 @@ fn progress_due(id: u64, last_sent: Option<Instant>, now: Instant, every: Durati
 /// What the to-link thread keeps between wakes.
 struct Outgoing {
     publishers: Vec<(Channel, zenoh::pubsub::Publisher<'static>)>,
-    ended: [bool; 6],
+    ended: [bool; 8],
     last_progress: Option<Instant>,
 }
 

@@ -27,11 +27,23 @@ pub enum Channel {
     Command,
     Actuation,
     TickDone,
+    /// Live trajectory posts (`arm goto` on the plant's host, to the controller).
+    Post,
+    /// The controller's answers to them (back to the poster, and to a remote monitor).
+    Notice,
 }
 
 impl Channel {
-    pub const ALL: [Channel; 6] =
-        [Channel::State, Channel::Fault, Channel::Bus, Channel::Command, Channel::Actuation, Channel::TickDone];
+    pub const ALL: [Channel; 8] = [
+        Channel::State,
+        Channel::Fault,
+        Channel::Bus,
+        Channel::Command,
+        Channel::Actuation,
+        Channel::TickDone,
+        Channel::Post,
+        Channel::Notice,
+    ];
 
     pub fn index(self) -> usize {
         self as usize
@@ -42,12 +54,13 @@ impl Channel {
         LINK_CHANNELS[self.index()]
     }
 
-    /// The process that publishes the channel: the key's first part.
-    pub fn producer(self) -> &'static str {
+    /// The process of the stack that publishes the channel (None: any process, a poster).
+    pub fn producer(self) -> Option<&'static str> {
         match self {
-            Channel::State | Channel::Fault | Channel::Bus => NODE_PLANT,
-            Channel::Command => NODE_CONTROLLER,
-            Channel::Actuation | Channel::TickDone => NODE_GATE,
+            Channel::State | Channel::Fault | Channel::Bus => Some(NODE_PLANT),
+            Channel::Command | Channel::Notice => Some(NODE_CONTROLLER),
+            Channel::Actuation | Channel::TickDone => Some(NODE_GATE),
+            Channel::Post => None,
         }
     }
 
@@ -68,6 +81,8 @@ impl Channel {
             Channel::Command => of::<ControllerCommand>(),
             Channel::Actuation => of::<GateActuation>(),
             Channel::TickDone => ("ArmTickDone", 8),
+            Channel::Post => of::<protocol::live::TrajectoryPost>(),
+            Channel::Notice => of::<protocol::live::ReferenceNotice>(),
         }
     }
 
@@ -127,9 +142,9 @@ impl Side {
     pub fn outgoing(self) -> &'static [Channel] {
         use Channel::*;
         match self {
-            Side::Plant => &[State, Fault, Bus],
-            Side::Controller => &[Actuation, TickDone],
-            Side::Publish => &[State, Fault, Bus, Command, Actuation],
+            Side::Plant => &[State, Fault, Bus, Post],
+            Side::Controller => &[Actuation, TickDone, Notice],
+            Side::Publish => &[State, Fault, Bus, Command, Actuation, Notice],
             Side::Observe => &[],
         }
     }
@@ -138,10 +153,10 @@ impl Side {
     pub fn incoming(self) -> &'static [Channel] {
         use Channel::*;
         match self {
-            Side::Plant => &[Actuation, TickDone],
-            Side::Controller => &[State, Fault, Bus],
+            Side::Plant => &[Actuation, TickDone, Notice],
+            Side::Controller => &[State, Fault, Bus, Post],
             Side::Publish => &[],
-            Side::Observe => &[State, Fault, Bus, Command, Actuation],
+            Side::Observe => &[State, Fault, Bus, Command, Actuation, Notice],
         }
     }
 
@@ -233,10 +248,10 @@ impl Hello {
 /// The traffic counters of one bridge, shared by its threads.
 #[derive(Debug, Default)]
 pub struct Counters {
-    pub sent_messages: [std::sync::atomic::AtomicU64; 6],
-    pub sent_bytes: [std::sync::atomic::AtomicU64; 6],
-    pub received_messages: [std::sync::atomic::AtomicU64; 6],
-    pub received_bytes: [std::sync::atomic::AtomicU64; 6],
+    pub sent_messages: [std::sync::atomic::AtomicU64; 8],
+    pub sent_bytes: [std::sync::atomic::AtomicU64; 8],
+    pub received_messages: [std::sync::atomic::AtomicU64; 8],
+    pub received_bytes: [std::sync::atomic::AtomicU64; 8],
     pub refused: std::sync::atomic::AtomicU64,
 }
 
@@ -256,7 +271,7 @@ impl Counters {
     /// The counts as the sample the monitor reads.
     pub fn snapshot(&self, lease_ms: u64) -> BridgeTraffic {
         use std::sync::atomic::Ordering::Relaxed;
-        let load = |a: &[std::sync::atomic::AtomicU64; 6]| std::array::from_fn(|i| a[i].load(Relaxed));
+        let load = |a: &[std::sync::atomic::AtomicU64; 8]| std::array::from_fn(|i| a[i].load(Relaxed));
         BridgeTraffic {
             sent_messages: load(&self.sent_messages),
             sent_bytes: load(&self.sent_bytes),
@@ -302,15 +317,14 @@ mod tests {
         for side in [Side::Plant, Side::Controller, Side::Publish, Side::Observe] {
             assert_eq!(side.far().far(), side);
             for c in side.outgoing() {
-                assert!(side.local().contains(&c.producer()), "{side:?} sends {c:?} but its producer is not here");
+                let here = c.producer().is_none_or(|p| side.local().contains(&p));
+                assert!(here, "{side:?} sends {c:?} but its producer is not here");
                 assert!(!side.incoming().contains(c), "{side:?} would echo {c:?}");
             }
             for c in side.incoming() {
                 assert!(side.far().outgoing().contains(c), "{side:?} waits for {c:?} that its far side never sends");
-                assert!(
-                    side.carries().contains(&c.producer()),
-                    "{side:?} writes {c:?} without standing in for its producer"
-                );
+                let carried = c.producer().is_none_or(|p| side.carries().contains(&p));
+                assert!(carried, "{side:?} writes {c:?} without standing in for its producer");
             }
         }
     }

@@ -439,9 +439,18 @@ pub struct PlantBus {
 }
 
 /// The link channels a bridge counts, in this order in [`BridgeTraffic`]'s arrays:
-/// state, fault, bus, command, actuation, tick-done.
-pub const LINK_CHANNELS: [&str; 6] =
-    ["plant/state", "plant/fault", "plant/bus", "controller/command", "gate/actuation", "gate/tick-done"];
+/// state, fault, bus, command, actuation, tick-done, then the live trajectories' post and
+/// the controller's answers.
+pub const LINK_CHANNELS: [&str; 8] = [
+    "plant/state",
+    "plant/fault",
+    "plant/bus",
+    "controller/command",
+    "gate/actuation",
+    "gate/tick-done",
+    "reference/post",
+    "controller/reference",
+];
 
 /// Published by a bridge (`bridge`, a local iceoryx2 domain joined to a Zenoh session) on
 /// [`crate::services::BRIDGE_TRAFFIC`] about once a second and before it hands the last
@@ -455,12 +464,12 @@ pub const LINK_CHANNELS: [&str; 6] =
 pub struct BridgeTraffic {
     pub seq: u64,
     /// Messages this bridge put on the link, per channel.
-    pub sent_messages: [u64; 6],
+    pub sent_messages: [u64; 8],
     /// Their payload bytes (the samples' `repr(C)` bytes; 8 per tick-done).
-    pub sent_bytes: [u64; 6],
+    pub sent_bytes: [u64; 8],
     /// Messages this bridge took from the link, per channel.
-    pub received_messages: [u64; 6],
-    pub received_bytes: [u64; 6],
+    pub received_messages: [u64; 8],
+    pub received_bytes: [u64; 8],
     /// Messages from the link refused: a payload whose size is not its type's.
     pub refused: u64,
     /// The Zenoh link lease, ms: a dead link or far bridge is noticed within it.
@@ -546,7 +555,7 @@ mod tests {
     #[test]
     fn plant_bus_layout() {
         assert_eq!(size_of::<PlantBus>(), 144);
-        assert_eq!(size_of::<BridgeTraffic>(), 8 + 4 * 48 + 3 * 8 + 8);
+        assert_eq!(size_of::<BridgeTraffic>(), 8 + 4 * 64 + 3 * 8 + 8);
         assert_eq!(offset_of!(PlantBus, round_trip_p50_us), 104);
         assert_eq!(offset_of!(PlantBus, flags), 136);
     }

@@ -272,3 +272,37 @@ fn a_remote_monitor_counts_what_the_local_one_counts() {
     a.assert_clean();
     b.assert_clean();
 }
+
+/// A target sent from the plant's host: `arm goto` there posts into the plant's domain,
+/// the bridges carry the post to the controller and its answer back, and the run on the
+/// controller's host follows it (its records replay identically).
+#[test]
+fn a_split_run_takes_its_target_from_the_plants_host() {
+    let hosts = Hosts::new("lp").unwrap();
+    let (a, b) = split(&hosts, "netlp", &["--duration", "5"]);
+    let (pa, mut pb) = both(&a, &b);
+    pb.wait_for_stderr("monitor: t", BOUND).unwrap();
+    let arm = tests::binaries().unwrap().join("arm");
+    let mut line: Vec<String> = hosts.on('a');
+    line.push(arm.display().to_string());
+    let mut goto = std::process::Command::new(&line[0]);
+    goto.args(&line[1..]).args(["goto", "0.4", "--in", "1", "--domain", &a.domain]).current_dir(tests::root());
+    let out = Spawned::spawn(goto).unwrap().wait(BOUND).unwrap();
+    out.expect_code(0, "the post from the plant's host");
+    assert!(out.stdout.starts_with("accepted at tick "), "{}\n{}", out.stdout, out.stderr);
+    let (ra, rb) = (pa.wait(BOUND).unwrap(), pb.wait(BOUND).unwrap());
+    ra.expect_code(0, "the plant's host");
+    rb.expect_code(0, "the controller's host");
+    let s = b.finish(rb).summary.expect("summary");
+    assert_eq!(s.posts.as_ref().map(|p| p.accepted), Some(1), "{:?}", s.posts);
+    assert_eq!(s.moves.iter().map(|m| m.target_rad).collect::<Vec<_>>(), [0.4]);
+    let link = s.link.expect("link report");
+    let [post, notice] = [6, 7];
+    assert_eq!((link.received_messages[post], link.sent_messages[notice]), (1, 1), "{link:?}");
+    let mut replay = std::process::Command::new(tests::binaries().unwrap().join("arm"));
+    replay.args(["replay", b.out.path().to_str().unwrap()]).current_dir(tests::root());
+    let out = Spawned::spawn(replay).unwrap().wait(BOUND).unwrap();
+    assert!(out.stdout.contains("identical") && out.stdout.contains("1 live posts"), "{}\n{}", out.stdout, out.stderr);
+    a.assert_clean();
+    b.assert_clean();
+}
