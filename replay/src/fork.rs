@@ -75,7 +75,12 @@ pub fn start_at(rec: &Recorded, scenario: &Scenario, k: u64) -> anyhow::Result<(
         anyhow::bail!("trace.csv holds {} rows before tick {k}", rows.len());
     }
     let mut stats = RunStats::new(scenario);
+    let posts: Vec<_> = rec.notices.iter().map(|n| n.sample).collect();
+    let mut before = posts.iter().filter(|n| n.tick < k).peekable();
     for (i, r) in rows.iter().enumerate() {
+        while let Some(n) = before.next_if(|n| n.tick <= i as u64) {
+            stats.follow(n);
+        }
         stats.record_tick(r.t_s, r.z1_rad, r.theta_hat);
         stats.record_psi(r.psi_nm);
         if r.event == 1 {
@@ -83,7 +88,7 @@ pub fn start_at(rec: &Recorded, scenario: &Scenario, k: u64) -> anyhow::Result<(
         }
     }
     let arm = ArmState { q_rad: state.sample.q_rad, q_dot_rad_s: state.sample.q_dot_rad_s };
-    Ok((Start { tick: k, arm, theta_hat: command.sample.theta_hat, held_nm, stats }, rows))
+    Ok((Start { tick: k, arm, theta_hat: command.sample.theta_hat, held_nm, stats, posts }, rows))
 }
 
 /// Runs the fork and writes its records into `out`: the rows before k as recorded, the

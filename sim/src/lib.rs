@@ -46,6 +46,10 @@ pub struct Start {
     pub theta_hat: f64,
     pub held_nm: Option<f64>,
     pub stats: RunStats,
+    /// Live trajectory posts to answer at their ticks (a replay's fork of a run that had
+    /// them: the recorded posts, in the order the controller took them). Those before
+    /// `tick` are answered before the start, so the reference is where the run had it.
+    pub posts: Vec<protocol::live::ReferenceNotice>,
 }
 
 impl Start {
@@ -57,6 +61,7 @@ impl Start {
             theta_hat: scenario.controller().theta_hat0,
             held_nm: None,
             stats: RunStats::new(scenario),
+            posts: Vec::new(),
         }
     }
 }
@@ -97,8 +102,17 @@ pub fn run_from(
         gate.hold(u);
     }
     let mut stats = start.stats;
+    let mut live = protocol::live::LiveInput::new(scenario);
+    let mut posts = start.posts.iter().peekable();
+    while let Some(p) = posts.next_if(|p| p.tick < start.tick) {
+        live.decide(ctrl.reference_mut(), &p.post, p.tick, p.t_s);
+    }
     for k in start.tick..scenario.ticks() {
         let t = scenario.time_of_tick(k);
+        // 0. the posts the controller took at this tick, before its law
+        while let Some(p) = posts.next_if(|p| p.tick == k) {
+            stats.follow(&live.decide(ctrl.reference_mut(), &p.post, k, t));
+        }
         // 1. the plant reports x(t)
         let x = sense(arm.state());
         // 2. + 5. the controller computes ψ from x(t) with its current θ̂, then updates θ̂

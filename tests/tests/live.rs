@@ -74,6 +74,22 @@ fn a_goto_changes_the_target_smoothly_and_the_run_replays_identically() {
     let out = arm(&["replay", stack.out.path().to_str().unwrap()]);
     assert!(matches!(out.code(), Some(0 | 3)), "{}\n{}", out.stdout, out.stderr);
     assert!(out.stdout.contains("identical") && out.stdout.contains("1 live posts answered again"), "{}", out.stdout);
+    // A fork before the post answers it again at its tick: y_d is the run's, row for row.
+    // With the sine changed, y_d is the new sine until the post and the post's after it.
+    let dir = stack.out.path().to_str().unwrap();
+    let (same, changed) = (stack.out.path().join("fork-same"), stack.out.path().join("fork-changed"));
+    arm(&["replay", dir, "--fork-at", "0.5", "--out", same.to_str().unwrap()]).expect_code(0, "the fork");
+    let forked = tests::trace_rows(&same.join("trace.csv")).unwrap();
+    assert_eq!(forked.len(), rows.len());
+    for (f, r) in forked.iter().zip(&rows) {
+        assert_eq!(f.yd_rad.to_bits(), r.yd_rad.to_bits(), "the fork's y_d at t = {}", r.t_s);
+    }
+    let set = ["--set", "reference.amplitude_rad=0.3", "--out", changed.to_str().unwrap()];
+    arm(&[&["replay", dir, "--fork-at", "0.5"][..], &set].concat()).expect_code(0, "the changed fork");
+    let forked = tests::trace_rows(&changed.join("trace.csv")).unwrap();
+    let at = |t: f64| forked.iter().find(|r| r.t_s >= t).map(|r| r.yd_rad).unwrap_or(f64::NAN);
+    assert!((at(0.6) - 0.3 * 0.6f64.sin()).abs() < 1e-9, "the new sine after the fork: {}", at(0.6));
+    assert!((at(n.end_s + 0.5) - 0.5).abs() < 1e-12, "the post's target after it: {}", at(n.end_s + 0.5));
     stack.assert_clean();
 }
 
