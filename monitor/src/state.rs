@@ -253,7 +253,7 @@ impl MonitorState {
         } else {
             self.stats.record_tick(c.t_s, c.z1_rad, c.theta_hat);
             self.stats.record_psi(c.psi_nm);
-            self.history.tick(c.tick, c.t_s, c.z1_rad);
+            self.history.tick(c.tick, c.t_s, c.z1_rad, c.yd_rad);
         }
         self.last_t_s = c.t_s;
         self.last_z1 = c.z1_rad;

@@ -42,6 +42,9 @@ pub struct History {
     pub z1_abs_deg: VecDeque<[f64; 2]>,
     /// (t of the event, time since the event before it), (s, s).
     pub inter_event_s: VecDeque<[f64; 2]>,
+    /// (t, y_d) in (s, rad), at the pace of `z1_abs_deg`: where the joint is sent.
+    #[serde(default)]
+    pub yd_rad: VecDeque<[f64; 2]>,
     #[serde(skip)]
     z1_every_ticks: u64,
     #[serde(skip)]
@@ -61,10 +64,11 @@ impl History {
         Self { z1_every_ticks: ((Z1_EVERY_S / h_s).round() as u64).max(1), ..Self::default() }
     }
 
-    /// One controller tick.
-    pub fn tick(&mut self, tick: u64, t_s: f64, z1_rad: f64) {
+    /// One controller tick: its error z1 and its reference y_d.
+    pub fn tick(&mut self, tick: u64, t_s: f64, z1_rad: f64, yd_rad: f64) {
         if tick.is_multiple_of(self.z1_every_ticks.max(1)) {
             push(&mut self.z1_abs_deg, [t_s, z1_rad.abs().to_degrees()]);
+            push(&mut self.yd_rad, [t_s, yd_rad]);
         }
     }
 
@@ -148,12 +152,13 @@ mod tests {
     fn the_history_keeps_the_newest_points_at_its_pace() {
         let mut h = History::new(1e-3);
         for k in 0..100_000u64 {
-            h.tick(k, k as f64 * 1e-3, -0.5);
+            h.tick(k, k as f64 * 1e-3, -0.5, 0.25);
             if k % 250 == 0 {
                 h.event(k as f64 * 1e-3);
             }
         }
-        assert_eq!(h.z1_abs_deg.len(), HISTORY_POINTS);
+        assert_eq!((h.z1_abs_deg.len(), h.yd_rad.len()), (HISTORY_POINTS, HISTORY_POINTS));
+        assert_eq!(h.yd_rad.back().map(|p| p[1]), Some(0.25));
         // One point every 100 ticks, the newest last: tick 99 900.
         let last = h.z1_abs_deg.back().copied().unwrap();
         assert!((last[0] - 99.9).abs() < 1e-9 && (last[1] - 0.5f64.to_degrees()).abs() < 1e-12, "{last:?}");
@@ -169,7 +174,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         assert_eq!(LiveStatus::read(dir.path()), None);
         let mut history = History::new(1e-3);
-        history.tick(0, 0.0, 0.25);
+        history.tick(0, 0.0, 0.25, 0.1);
         let s = LiveStatus {
             domain: "d".into(),
             clock: "realtime".into(),

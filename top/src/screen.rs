@@ -12,7 +12,7 @@ use ratatui::widgets::{Axis, Block, Chart, Dataset, GraphType, HighlightSpacing,
 use ratatui::Frame;
 
 use crate::app::{widths, App, Key};
-use crate::table::{figure_lines, printable, service_rows, Stack, COLUMNS, LEGEND};
+use crate::table::{figure_lines, printable, reference_line, service_rows, Stack, COLUMNS, LEGEND};
 
 /// A terminal view of every stack running on this host: found through the launchers'
 /// registry, its figures read from each monitor's live status file (live.json in the
@@ -161,7 +161,8 @@ fn draw_detail(f: &mut Frame, s: &Stack, area: Rect) {
             .block(Block::bordered().title(format!(" {} · services (monitor's reader) ", printable(&s.entry.domain)))),
         svc,
     );
-    let lines: Vec<Line> = figure_lines(&st.summary).into_iter().map(Line::from).collect();
+    let mut lines: Vec<Line> = vec![Line::from(reference_line(st))];
+    lines.extend(figure_lines(&st.summary).into_iter().map(Line::from));
     f.render_widget(Paragraph::new(lines).block(Block::bordered().title(" figures ")), figs);
     let [z1, gaps] = Layout::vertical([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(right);
     let z1_points: Vec<(f64, f64)> = st.history.z1_abs_deg.iter().map(|p| (p[0], p[1].max(1e-9).log10())).collect();

@@ -186,6 +186,15 @@ pub fn service_rows(s: &Summary) -> Vec<[String; 6]> {
         .collect()
 }
 
+/// Where the joint is sent: the newest y_d, and the live posts the controller answered.
+pub fn reference_line(st: &LiveStatus) -> String {
+    let yd = st.history.yd_rad.back().map_or("-".into(), |p| format!("{:+.3} rad at t = {:.1} s", p[1], p[0]));
+    let posts = st.summary.posts.as_ref().map_or("none".into(), |p| {
+        format!("{} accepted, {} refused, {} unread", p.accepted, p.refused.values().sum::<u64>(), p.unread)
+    });
+    format!("reference y_d {yd}; moves {}; live posts {posts}", st.summary.moves.len())
+}
+
 /// The selected stack's other figures, one line each.
 pub fn figure_lines(s: &Summary) -> Vec<String> {
     let mut v = Vec::new();
@@ -286,6 +295,22 @@ mod tests {
         assert_eq!(by[&"JIT99_US"], "12.3");
         assert_eq!(by[&"MISSED"], "3");
         assert_eq!(by[&"SCENARIO"], &cells[16]);
+    }
+
+    #[test]
+    fn the_reference_line_gives_the_newest_y_d_and_the_posts() {
+        let mut st = status(false, 0);
+        assert_eq!(reference_line(&st), "reference y_d -; moves 0; live posts none");
+        st.history.yd_rad.extend([[1.0, 0.2], [1.1, -0.4567]]);
+        st.summary.posts = Some(monitor::moves::PostsSummary {
+            accepted: 2,
+            refused: [("too-often".to_owned(), 5)].into(),
+            unread: 9,
+        });
+        assert_eq!(
+            reference_line(&st),
+            "reference y_d -0.457 rad at t = 1.1 s; moves 0; live posts 2 accepted, 5 refused, 9 unread"
+        );
     }
 
     #[test]
