@@ -147,6 +147,8 @@ pub struct Segment {
     t0: f64,
     len: f64,
     c: [f64; 6],
+    /// The position it ends at, as given (the polynomial's end is within a few ULPs).
+    y1: f64,
 }
 
 impl Segment {
@@ -159,7 +161,7 @@ impl Segment {
         let c3 = (20.0 * (y1 - y0) - (8.0 * v1 + 12.0 * v0) * t - (3.0 * a0 - a1) * t2) / (2.0 * t3);
         let c4 = (30.0 * (y0 - y1) + (14.0 * v1 + 16.0 * v0) * t + (3.0 * a0 - 2.0 * a1) * t2) / (2.0 * t3 * t);
         let c5 = (12.0 * (y1 - y0) - 6.0 * (v1 + v0) * t + (a1 - a0) * t2) / (2.0 * t3 * t2);
-        Self { t0, len, c: [y0, v0, a0 / 2.0, c3, c4, c5] }
+        Self { t0, len, c: [y0, v0, a0 / 2.0, c3, c4, c5], y1 }
     }
 
     fn at(&self, t: f64) -> Setpoint {
@@ -239,7 +241,7 @@ impl Trajectory {
             Self::Segments(s) => s
                 .iter()
                 .filter(|s| s.c[1..].iter().any(|c| *c != 0.0))
-                .map(|s| MoveSpan { start_s: s.t0, reached_s: s.t0 + s.len, target_rad: s.at(s.t0 + s.len).y_rad })
+                .map(|s| MoveSpan { start_s: s.t0, reached_s: s.t0 + s.len, target_rad: s.y1 })
                 .collect(),
             Self::Live { base, from_s, spans, .. } => {
                 base.moves().into_iter().filter(|m| m.start_s < *from_s).chain(spans.iter().copied()).collect()

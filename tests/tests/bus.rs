@@ -292,3 +292,21 @@ fn a_joint_whose_stack_cannot_start_keeps_every_joint_still() {
     assert!(s.fault.is_none() && s.ticks > 0, "{:?} after {} ticks: {}", s.fault, s.ticks, theirs.outcome.stderr);
     blocker.assert_clean();
 }
+
+/// The shipped chain of moves: each joint follows its own list over the emulated bus, and
+/// its report gives each of its moves, settled into 2° within 2·Tc.
+#[test]
+fn each_joint_of_a_chain_follows_its_own_moves() {
+    let stack = on_emulated_chain(Stack::new("chainmoves").unwrap(), "", "config/chain-moves-xm540.toml", "10");
+    let run = stack.run(BOUND).unwrap();
+    run.outcome.expect_code(0, "the chain of moves");
+    for (id, targets) in [(1, [0.8, -0.3]), (2, [-0.6, 0.2])] {
+        let s = summary_of(&stack, &run, id);
+        assert_eq!(s.moves.iter().map(|m| m.target_rad).collect::<Vec<_>>(), targets, "joint {id}");
+        for m in &s.moves {
+            let settled = m.settling_s.deg2.unwrap_or(f64::INFINITY);
+            assert!(settled <= s.settling_bound_s, "joint {id}, move to {}: {:?}", m.target_rad, m.settling_s);
+        }
+    }
+    assert_chain_clean(&stack, &[1, 2]);
+}
