@@ -186,17 +186,11 @@ const POST_READER_BUFFER: usize = 8;
 fn report_posts(live: &LiveInput) {
     let c = live.counts;
     if c.accepted + c.refused_total() > 0 {
-        let refused: Vec<String> = protocol::live::Refusal::ALL
-            .iter()
-            .zip(c.refused)
-            .filter(|(_, n)| *n > 0)
-            .map(|(r, n)| format!("{n} {}", r.name()))
-            .collect();
         eprintln!(
             "controller: live posts: {} accepted, {} refused ({}), {} unread",
             c.accepted,
             c.refused_total(),
-            refused.join(", "),
+            c.refusals_in_words(),
             c.unread
         );
     }

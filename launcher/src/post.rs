@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use protocol::live::{describe, PostCounts, ReferenceNotice, Refusal, TrajectoryPost, POST_ON_RECEIPT};
+use protocol::live::{describe, PostCounts, ReferenceNotice, TrajectoryPost, POST_ON_RECEIPT};
 use protocol::messages::monotonic_ns;
 use protocol::reference::Waypoint;
 use protocol::services::{bridge_for, validate_domain, Clock, NODE_CONTROLLER};
@@ -166,17 +166,11 @@ fn say(
             println!("{}", describe(n));
         }
     } else {
-        let refused: Vec<String> = Refusal::ALL
-            .iter()
-            .zip(c.refused)
-            .filter(|(_, n)| *n > 0)
-            .map(|(r, n)| format!("{n} {}", r.name()))
-            .collect();
         println!(
             "posted {posted} in {posting_s:.2} s; the controller answered {answered}: {} accepted, {} refused ({}); {} unread (lost to its full queue), {} unaccounted",
             c.accepted,
             c.refused_total(),
-            refused.join(", "),
+            c.refusals_in_words(),
             c.unread,
             posted.saturating_sub(answered + c.unread)
         );

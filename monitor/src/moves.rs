@@ -39,12 +39,7 @@ impl PostsSummary {
         if c.accepted + c.refused_total() == 0 {
             return None;
         }
-        let refused = protocol::live::Refusal::ALL
-            .iter()
-            .zip(c.refused)
-            .filter(|(_, n)| *n > 0)
-            .map(|(r, n)| (r.name().to_owned(), n))
-            .collect();
+        let refused = c.refused_by_name().into_iter().map(|(name, n)| (name.to_owned(), n)).collect();
         Some(Self { accepted: c.accepted, refused, unread: c.unread })
     }
 }

@@ -284,6 +284,16 @@ impl PostCounts {
     pub fn refused_total(&self) -> u64 {
         self.refused.iter().sum()
     }
+
+    /// The refusals that happened, by name, in the order of [`Refusal::ALL`].
+    pub fn refused_by_name(&self) -> Vec<(&'static str, u64)> {
+        Refusal::ALL.iter().zip(self.refused).filter(|(_, n)| *n > 0).map(|(r, n)| (r.name(), n)).collect()
+    }
+
+    /// `3 too-often, 1 second-writer`: the refusals in words (empty when none).
+    pub fn refusals_in_words(&self) -> String {
+        self.refused_by_name().iter().map(|(name, n)| format!("{n} {name}")).collect::<Vec<_>>().join(", ")
+    }
 }
 
 /// The rules a post meets, and the state they need: who posted what when, and whose

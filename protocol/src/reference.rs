@@ -115,18 +115,8 @@ pub enum Broken {
     Shape,
 }
 
-fn refuse(key: &'static str, at: Option<usize>, value: f64, rule: impl Into<String>) -> ReferenceError {
-    let rule: String = rule.into();
-    let broken = if rule.starts_with("must be a finite number") {
-        Broken::NotFinite
-    } else if rule.starts_with("times increase") || rule.starts_with("the first waypoint is at t = 0") {
-        Broken::TimesNotIncreasing
-    } else if rule.starts_with("the last waypoint is at rest") {
-        Broken::NotAtRest
-    } else {
-        Broken::Shape
-    };
-    ReferenceError { key, at, value: value.to_string(), rule, broken }
+fn refuse(broken: Broken, key: &'static str, at: Option<usize>, value: f64, rule: impl Into<String>) -> ReferenceError {
+    ReferenceError { key, at, value: value.to_string(), rule: rule.into(), broken }
 }
 
 /// Where a reference leaves the joint's limits: y_d or y_d', its value and when.
@@ -316,21 +306,21 @@ impl Trajectory {
     /// A minimum-jerk profile through `moves` from `start_rad` at rest.
     pub fn moves_from(start_rad: f64, moves: &[Move], max_v: f64, max_a: f64) -> Result<Self, ReferenceError> {
         if !(max_v.is_finite() && max_v > 0.0) {
-            return Err(refuse("max_velocity_rad_s", None, max_v, "a moves reference needs a velocity limit > 0"));
+            return Err(refuse(Broken::Shape, "max_velocity_rad_s", None, max_v, "a moves reference needs a velocity limit > 0"));
         }
         if !(max_a.is_finite() && max_a > 0.0) {
-            return Err(refuse("max_acceleration_rad_s2", None, max_a, "a moves reference needs an acceleration limit > 0"));
+            return Err(refuse(Broken::Shape, "max_acceleration_rad_s2", None, max_a, "a moves reference needs an acceleration limit > 0"));
         }
         if moves.is_empty() {
-            return Err(refuse("moves", None, 0.0, "a moves reference lists at least one move"));
+            return Err(refuse(Broken::Shape, "moves", None, 0.0, "a moves reference lists at least one move"));
         }
         let (mut t, mut from, mut segments) = (0.0, start_rad, Vec::new());
         for (i, m) in moves.iter().enumerate() {
             if !m.to_rad.is_finite() {
-                return Err(refuse("moves.to_rad", Some(i + 1), m.to_rad, "must be a finite number"));
+                return Err(refuse(Broken::NotFinite, "moves.to_rad", Some(i + 1), m.to_rad, "must be a finite number"));
             }
             if !(m.hold_s.is_finite() && m.hold_s >= 0.0) {
-                return Err(refuse("moves.hold_s", Some(i + 1), m.hold_s, "must be a finite number ≥ 0"));
+                return Err(refuse(Broken::NotFinite, "moves.hold_s", Some(i + 1), m.hold_s, "must be a finite number ≥ 0"));
             }
             let d = (m.to_rad - from).abs();
             let len = (MIN_JERK_PEAK_V * d / max_v).max((MIN_JERK_PEAK_A * d / max_a).sqrt());
@@ -393,30 +383,30 @@ impl Trajectory {
 /// at every point or at none, the last at rest when given.
 fn check_points(points: &[Waypoint]) -> Result<(), ReferenceError> {
     if points.len() < 2 {
-        return Err(refuse("waypoints", None, points.len() as f64, "a waypoints reference has at least two points"));
+        return Err(refuse(Broken::Shape, "waypoints", None, points.len() as f64, "a waypoints reference has at least two points"));
     }
     let given = points[0].q_dot_rad_s.is_some();
     for (i, p) in points.iter().enumerate() {
         let n = Some(i + 1);
         for (key, v) in [("waypoints.t_s", Some(p.t_s)), ("waypoints.q_rad", Some(p.q_rad)), ("waypoints.q_dot_rad_s", p.q_dot_rad_s), ("waypoints.q_ddot_rad_s2", p.q_ddot_rad_s2)] {
             if let Some(v) = v.filter(|v| !v.is_finite()) {
-                return Err(refuse(key, n, v, "must be a finite number"));
+                return Err(refuse(Broken::NotFinite, key, n, v, "must be a finite number"));
             }
         }
         if p.q_dot_rad_s.is_some() != given || p.q_ddot_rad_s2.is_some() != given {
-            return Err(refuse("waypoints.q_dot_rad_s", n, p.q_dot_rad_s.unwrap_or(f64::NAN), "give q_dot_rad_s and q_ddot_rad_s2 at every waypoint or at none"));
+            return Err(refuse(Broken::Shape, "waypoints.q_dot_rad_s", n, p.q_dot_rad_s.unwrap_or(f64::NAN), "give q_dot_rad_s and q_ddot_rad_s2 at every waypoint or at none"));
         }
         if i == 0 && p.t_s != 0.0 {
-            return Err(refuse("waypoints.t_s", n, p.t_s, "the first waypoint is at t = 0 (where the run starts)"));
+            return Err(refuse(Broken::TimesNotIncreasing, "waypoints.t_s", n, p.t_s, "the first waypoint is at t = 0 (where the run starts)"));
         }
         if i > 0 && p.t_s <= points[i - 1].t_s {
-            return Err(refuse("waypoints.t_s", n, p.t_s, format!("times increase: the waypoint before is at {} s", points[i - 1].t_s)));
+            return Err(refuse(Broken::TimesNotIncreasing, "waypoints.t_s", n, p.t_s, format!("times increase: the waypoint before is at {} s", points[i - 1].t_s)));
         }
     }
     let last = points[points.len() - 1];
     for (key, v) in [("waypoints.q_dot_rad_s", last.q_dot_rad_s), ("waypoints.q_ddot_rad_s2", last.q_ddot_rad_s2)] {
         if let Some(v) = v.filter(|v| *v != 0.0) {
-            return Err(refuse(key, Some(points.len()), v, "the last waypoint is at rest (0): its position is held after it"));
+            return Err(refuse(Broken::NotAtRest, key, Some(points.len()), v, "the last waypoint is at rest (0): its position is held after it"));
         }
     }
     Ok(())

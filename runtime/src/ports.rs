@@ -59,9 +59,7 @@ impl<T: Sample> Writer<T> {
     pub fn send_unannounced(&mut self, mut sample: T) -> Result<u64, StackError> {
         let seq = self.next_seq;
         sample.stamp(seq, monotonic_ns());
-        let slot =
-            self.publisher.loan_uninit().map_err(StackError::on_with(|| format!("loaning a {} sample", T::SERVICE)))?;
-        slot.write_payload(sample).send().map_err(StackError::on_with(|| format!("sending {}", T::SERVICE)))?;
+        self.deliver(sample)?;
         self.next_seq += 1;
         Ok(seq)
     }
@@ -99,10 +97,16 @@ impl<T: Sample> Writer<T> {
     }
 
     fn send_as_is(&self, sample: T) -> Result<(), StackError> {
+        self.deliver(sample)?;
+        self.notifier.notify().map_err(StackError::on_with(|| format!("notifying {}", T::NOTIFY)))?;
+        Ok(())
+    }
+
+    /// Loan, write, send: the sample into its readers' queues, waking no one.
+    fn deliver(&self, sample: T) -> Result<(), StackError> {
         let slot =
             self.publisher.loan_uninit().map_err(StackError::on_with(|| format!("loaning a {} sample", T::SERVICE)))?;
         slot.write_payload(sample).send().map_err(StackError::on_with(|| format!("sending {}", T::SERVICE)))?;
-        self.notifier.notify().map_err(StackError::on_with(|| format!("notifying {}", T::NOTIFY)))?;
         Ok(())
     }
 }
