@@ -13,7 +13,7 @@ use protocol::Scenario;
 use runtime::peers::{Watch, WATCH_EVERY};
 use runtime::{react, LoopEnd, Stack, StackError};
 
-use crate::Controller;
+use crate::Law;
 
 /// Why a state must not reach the law, if it must not.
 pub fn check_state(s: &PlantState, safety: &SafetyParams) -> Option<RejectReason> {
@@ -27,13 +27,13 @@ pub fn check_state(s: &PlantState, safety: &SafetyParams) -> Option<RejectReason
 }
 
 /// The command that answers one plant state: ψ and the values it came from, or a
-/// rejection (ψ = 0, θ̂ unchanged) naming why.
-pub fn command_for(law: &mut Controller, s: &PlantState, safety: &SafetyParams) -> ControllerCommand {
-    let theta_hat = law.theta_hat();
+/// rejection (ψ = 0, the law's state unchanged, in the slots) naming why.
+pub fn command_for(law: &mut dyn Law, s: &PlantState, safety: &SafetyParams) -> ControllerCommand {
+    let slots = law.state();
     let rejected = |reason: RejectReason| ControllerCommand {
         tick: s.tick,
         t_s: s.t_s,
-        theta_hat,
+        slots,
         state_publish_ns: s.publish_ns,
         flags: (s.flags & FLAG_LAST_TICK) | FLAG_REJECTED,
         reject_reason: reason as u32,
@@ -94,8 +94,10 @@ fn resume(stack: &Stack, scenario: &Scenario, wait_s: f64) -> Result<ControllerC
     loop {
         if let Some(cp) = checkpoints.take()? {
             eprintln!(
-                "controller: resuming: θ̂ = {} from the gate's checkpoint (last command at tick {}, t = {:.3} s)",
-                cp.theta_hat, cp.tick, cp.t_s
+                "controller: resuming: {} from the gate's checkpoint (last command at tick {}, t = {:.3} s)",
+                slots_in_words(scenario.controller().law, &cp.slots),
+                cp.tick,
+                cp.t_s
             );
             return Ok(cp);
         }
@@ -122,9 +124,14 @@ pub fn run(
     resume_wait_s: Option<f64>,
 ) -> Result<LoopEnd, ResumeError> {
     let stack = Stack::join(domain, NODE_CONTROLLER, clock)?;
-    let mut law = Controller::new(scenario);
+    let mut law = crate::for_scenario(scenario);
     if let Some(wait_s) = resume_wait_s {
-        law.set_theta_hat(resume(&stack, scenario, wait_s)?.theta_hat);
+        // A checkpoint of no command: the lost controller decided nothing, so the law
+        // starts where a fresh one does.
+        let cp = resume(&stack, scenario, wait_s)?;
+        if cp.commands > 0 {
+            law.restore(&cp.slots);
+        }
     }
     let mut states = stack.reader::<PlantState>(LOOP_READER_BUFFER)?;
     let wake = stack.listener_of::<PlantState>()?;
@@ -138,11 +145,12 @@ pub fn run(
     react(&[&wake], Some(WATCH_EVERY), || -> Result<Option<LoopEnd>, ResumeError> {
         while let Some(s) = states.take()? {
             if s.is_end() {
-                // The end marker answers with θ̂ after the last update; its seq is the count.
+                // The end marker answers with the law's state after the last update (θ̂
+                // for the paper's); its seq is the count.
                 commands.send_end(ControllerCommand {
                     tick: s.tick,
                     t_s: s.t_s,
-                    theta_hat: law.theta_hat(),
+                    slots: law.state(),
                     ..Default::default()
                 })?;
                 report_rejects(&rejects);
@@ -159,7 +167,7 @@ pub fn run(
                 // Its readers poll (the monitor, a poster): no wake-up from the loop.
                 notices.send_unannounced(n)?;
             }
-            let c = command_for(&mut law, &s, &safety);
+            let c = command_for(law.as_mut(), &s, &safety);
             if c.reject_reason != 0 {
                 rejects[c.reject_reason as usize - 1] += 1;
                 if rejects.iter().sum::<u64>() == 1 {
@@ -176,6 +184,15 @@ pub fn run(
         }
         Ok(watch.check(&stack)?.map(LoopEnd::PeerLost))
     })
+}
+
+/// A law's state in words, `θ̂ = 0.93` or `integral_rad_s = 0.01, derivative_rad_s = 0.2`:
+/// the slots a restart resumes from (the paper's law resumes from θ̂ alone).
+fn slots_in_words(law: protocol::law::LawKind, slots: &[f64; protocol::law::LAW_SLOTS]) -> String {
+    match law.theta_slot() {
+        Some(i) => format!("θ̂ = {}", slots[i]),
+        None => law.slots().iter().zip(slots).take(2).map(|(s, v)| format!("{} = {v}", s.name)).collect::<Vec<_>>().join(", "),
+    }
 }
 
 /// Posts the controller's queue holds: a flood overflows it (the oldest lost, counted
@@ -217,7 +234,7 @@ mod tests {
     fn bad_states_never_reach_theta_hat() {
         let scenario = protocol::Scenario::paper();
         let safety = *scenario.safety();
-        let mut law = Controller::new(&scenario);
+        let mut law = crate::Controller::new(&scenario);
         let before = law.theta_hat();
         for (s, reason) in [
             (state(f64::NAN, 0.0), RejectReason::NonFiniteState),
@@ -239,7 +256,7 @@ mod tests {
     #[test]
     fn a_law_that_would_go_non_finite_is_refused() {
         let scenario = protocol::Scenario::paper();
-        let mut law = Controller::new(&scenario);
+        let mut law = crate::Controller::new(&scenario);
         law.set_theta_hat(f64::MAX);
         let theta = law.theta_hat();
         assert!(law.try_step(0.0, 1.0, 1.5).is_none());

@@ -91,9 +91,8 @@ class ControllerCommand(ctypes.Structure):
         ("t_s", ctypes.c_double),
         ("psi_nm", ctypes.c_double),
         ("z1_rad", ctypes.c_double),
-        ("z2_rad_s", ctypes.c_double),
-        ("alpha1_rad_s", ctypes.c_double),
-        ("theta_hat", ctypes.c_double),
+        # The law's three diagnostics (protocol/src/law.rs); the paper's: z2, alpha1, theta_hat.
+        ("slots", ctypes.c_double * 3),
         ("yd_rad", ctypes.c_double),
         ("yd_dot_rad_s", ctypes.c_double),
         ("state_publish_ns", ctypes.c_uint64),

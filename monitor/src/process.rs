@@ -95,8 +95,8 @@ struct Written {
 }
 
 impl Records {
-    fn start(dir: &Path, h_s: f64) -> Result<Self, RecordError> {
-        let mut rec = RunRecorder::create(dir, h_s)?;
+    fn start(dir: &Path, h_s: f64, law: protocol::law::LawKind) -> Result<Self, RecordError> {
+        let mut rec = RunRecorder::create(dir, h_s, law)?;
         let (tx, rx) = mpsc::channel::<Record>();
         let handle = std::thread::Builder::new()
             .name("records".into())
@@ -366,7 +366,7 @@ pub fn run_recording(args: &MonitorArgs) -> anyhow::Result<(LoopEnd, Option<Stri
     let started_ns = monotonic_ns();
     let records = match &args.out {
         Some(dir) => Some(
-            Records::start(dir, scenario.h_s())
+            Records::start(dir, scenario.h_s(), scenario.controller().law)
                 .with_context(|| format!("creating records in --out {}", dir.display()))?,
         ),
         None => None,

@@ -9,6 +9,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
+use protocol::law::{LawKind, LAW_SLOTS};
 use protocol::messages::{ControllerCommand, GateActuation, PlantState};
 use protocol::services::{CONTROLLER_COMMAND, GATE_ACTUATION, PLANT_STATE};
 use serde::{Deserialize, Serialize};
@@ -19,8 +20,21 @@ use crate::summary::Summary;
 pub const TRACE_HEADER: &str =
     "t_s,x1_rad,x2_rad_s,yd_rad,yd_dot_rad_s,z1_rad,z2_rad_s,alpha1_rad_s,psi_nm,u_nm,theta_hat,event";
 
-/// One tick: values at the tick, θ̂ before its update, u after the gate's decision.
+/// The trace's header for `law`: [`TRACE_HEADER`] with the law's slot names in the columns
+/// of z2, α1 and θ̂ (the paper's law: [`TRACE_HEADER`] itself). The psi_nm column sits
+/// between slots 1 and 2, where it always has.
+pub fn trace_header(law: LawKind) -> [&'static str; 12] {
+    let [a, b, c] = law.slots().map(|s| s.name);
+    ["t_s", "x1_rad", "x2_rad_s", "yd_rad", "yd_dot_rad_s", "z1_rad", a, b, "psi_nm", "u_nm", c, "event"]
+}
+
+/// A trace row as its columns read, by position (the slot columns are named by the law).
+type TraceColumns = (f64, f64, f64, f64, f64, f64, f64, f64, f64, f64, f64, u8);
+
+/// One tick: values at the tick, the law's slots (θ̂ before its update for the paper's
+/// law), u after the gate's decision.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(from = "TraceColumns")]
 pub struct TickRecord {
     pub t_s: f64,
     pub x1_rad: f64,
@@ -28,13 +42,19 @@ pub struct TickRecord {
     pub yd_rad: f64,
     pub yd_dot_rad_s: f64,
     pub z1_rad: f64,
-    pub z2_rad_s: f64,
-    pub alpha1_rad_s: f64,
+    /// The law's diagnostics ([`LawKind::slots`]).
+    pub slots: [f64; LAW_SLOTS],
     pub psi_nm: f64,
     pub u_nm: f64,
-    pub theta_hat: f64,
     /// 1 on ticks where the gate sent, else 0.
     pub event: u8,
+}
+
+impl From<TraceColumns> for TickRecord {
+    fn from(c: TraceColumns) -> Self {
+        let (t_s, x1_rad, x2_rad_s, yd_rad, yd_dot_rad_s, z1_rad, s0, s1, psi_nm, u_nm, s2, event) = c;
+        Self { t_s, x1_rad, x2_rad_s, yd_rad, yd_dot_rad_s, z1_rad, slots: [s0, s1, s2], psi_nm, u_nm, event }
+    }
 }
 
 impl TickRecord {
@@ -49,11 +69,9 @@ impl TickRecord {
             yd_rad: c.yd_rad,
             yd_dot_rad_s: c.yd_dot_rad_s,
             z1_rad: c.z1_rad,
-            z2_rad_s: c.z2_rad_s,
-            alpha1_rad_s: c.alpha1_rad_s,
+            slots: c.slots,
             psi_nm: c.psi_nm,
             u_nm,
-            theta_hat: c.theta_hat,
             event: event as u8,
         }
     }
@@ -80,27 +98,26 @@ fn shortest(v: f64) -> String {
     ryu::Buffer::new().format(v).to_owned()
 }
 
-/// Writes trace rows as CSV with [`TRACE_HEADER`]: `t_s` in fixed decimals chosen from
+/// Writes trace rows as CSV with the law's [`trace_header`]: `t_s` in fixed decimals chosen from
 /// the sample period, every other float in shortest round-trip form (bit for bit).
 pub struct TraceWriter<W: std::io::Write> {
     csv: csv::Writer<W>,
     decimals: usize,
-    header: bool,
+    header: Option<[&'static str; 12]>,
 }
 
 impl<W: std::io::Write> TraceWriter<W> {
-    /// A trace of a run with sample period `h_s`.
-    pub fn new(w: W, h_s: f64) -> Self {
+    /// A trace of a run of `law` with sample period `h_s`.
+    pub fn new(w: W, h_s: f64, law: LawKind) -> Self {
         Self {
             csv: csv::WriterBuilder::new().has_headers(false).from_writer(w),
             decimals: time_decimals(h_s),
-            header: false,
+            header: Some(trace_header(law)),
         }
     }
     pub fn write(&mut self, r: &TickRecord) -> Result<(), csv::Error> {
-        if !self.header {
-            self.csv.write_record(TRACE_HEADER.split(','))?;
-            self.header = true;
+        if let Some(header) = self.header.take() {
+            self.csv.write_record(header)?;
         }
         self.csv.write_record([
             fixed(r.t_s, self.decimals),
@@ -109,11 +126,11 @@ impl<W: std::io::Write> TraceWriter<W> {
             shortest(r.yd_rad),
             shortest(r.yd_dot_rad_s),
             shortest(r.z1_rad),
-            shortest(r.z2_rad_s),
-            shortest(r.alpha1_rad_s),
+            shortest(r.slots[0]),
+            shortest(r.slots[1]),
             shortest(r.psi_nm),
             shortest(r.u_nm),
-            shortest(r.theta_hat),
+            shortest(r.slots[2]),
             r.event.to_string(),
         ])
     }
@@ -267,8 +284,9 @@ fn create(dir: &Path, name: &str) -> Result<BufWriter<File>, RecordError> {
 }
 
 impl RunRecorder {
-    /// Creates `dir` (if needed) and the record files of a run with sample period `h_s`.
-    pub fn create(dir: &Path, h_s: f64) -> Result<Self, RecordError> {
+    /// Creates `dir` (if needed) and the record files of a run of `law` with sample
+    /// period `h_s`.
+    pub fn create(dir: &Path, h_s: f64, law: LawKind) -> Result<Self, RecordError> {
         std::fs::create_dir_all(dir).map_err(|source| RecordError::Io { path: dir.to_owned(), error: source })?;
         let mcap_path = dir.join(RUN_MCAP);
         let mcap_err = |source| RecordError::Mcap { path: mcap_path.clone(), error: source };
@@ -283,7 +301,7 @@ impl RunRecorder {
         }
         Ok(Self {
             dir: dir.to_owned(),
-            trace: TraceWriter::new(create(dir, TRACE_CSV)?, h_s),
+            trace: TraceWriter::new(create(dir, TRACE_CSV)?, h_s, law),
             events: {
                 let mut w = csv::WriterBuilder::new().has_headers(false).from_writer(create(dir, EVENTS_CSV)?);
                 w.write_record(EVENTS_HEADER.split(','))
@@ -480,7 +498,7 @@ pub fn recover(dir: &Path, scenario: &protocol::Scenario) -> Result<Recovered, R
     let mut last: Option<TickRecord> = None;
     for row in csv::Reader::from_path(&trace_path).map_err(csv_err(trace_path.clone()))?.deserialize() {
         let r: TickRecord = row.map_err(csv_err(trace_path.clone()))?;
-        stats.record_tick(r.t_s, r.z1_rad, r.theta_hat);
+        stats.record_tick(r.t_s, r.z1_rad, &r.slots);
         stats.record_psi(r.psi_nm);
         last = Some(r);
     }
@@ -489,7 +507,7 @@ pub fn recover(dir: &Path, scenario: &protocol::Scenario) -> Result<Recovered, R
         let e: EventRow = row.map_err(csv_err(events_path.clone()))?;
         stats.record_event(e.tick, e.u_nm);
     }
-    let mut summary = stats.summary(last.map(|r| r.theta_hat), None);
+    let mut summary = stats.summary(last.map(|r| r.slots), None);
     summary.incomplete = Some("the monitor died: records recovered up to its last flush".into());
     summary.manifest = crate::manifest::Manifest::read(dir);
     // The launcher's account of the death, when it wrote one, is the run's cause.
@@ -549,12 +567,12 @@ mod tests {
     #[test]
     fn a_killed_recorder_is_recovered_up_to_its_last_flush() {
         let dir = std::env::temp_dir().join(format!("arm-recover-{}", std::process::id()));
-        let mut rec = RunRecorder::create(&dir, 1e-3).unwrap();
+        let mut rec = RunRecorder::create(&dir, 1e-3, LawKind::Paper).unwrap();
         let write_ticks = |rec: &mut RunRecorder, ticks: std::ops::Range<u64>| {
             for k in ticks {
                 let t = k as f64 * 1e-3;
                 rec.state(&PlantState { seq: k, tick: k, t_s: t, ..Default::default() }, Delivery::default()).unwrap();
-                rec.trace_row(&TickRecord { t_s: t, z1_rad: 0.01, theta_hat: 0.5, ..Default::default() }).unwrap();
+                rec.trace_row(&TickRecord { t_s: t, z1_rad: 0.01, slots: [0.0, 0.0, 0.5], ..Default::default() }).unwrap();
             }
         };
         write_ticks(&mut rec, 0..300);
@@ -584,7 +602,7 @@ mod tests {
     #[test]
     fn header_and_round_trip() {
         let r = TickRecord { t_s: 0.001, x1_rad: 1.0 / 3.0, psi_nm: -1e-17, event: 1, ..Default::default() };
-        let mut w = TraceWriter::new(Vec::new(), 1e-3);
+        let mut w = TraceWriter::new(Vec::new(), 1e-3, LawKind::Paper);
         w.write(&r).unwrap();
         w.flush().unwrap();
         let text = String::from_utf8(w.csv.into_inner().unwrap()).unwrap();
@@ -596,7 +614,7 @@ mod tests {
     #[test]
     fn recorder_writes_every_file() {
         let dir = std::env::temp_dir().join(format!("arm-records-{}", std::process::id()));
-        let mut rec = RunRecorder::create(&dir, 1e-3).unwrap();
+        let mut rec = RunRecorder::create(&dir, 1e-3, LawKind::Paper).unwrap();
         for k in 0..10u64 {
             let t = k as f64 * 1e-3;
             rec.state(&PlantState { seq: k, tick: k, t_s: t, ..Default::default() }, Delivery::default()).unwrap();

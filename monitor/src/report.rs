@@ -327,12 +327,12 @@ mod tests {
     fn report_names_the_papers_figures_for_the_papers_run() {
         let mut st = RunStats::new(&Scenario::paper());
         for k in 0..20_000u64 {
-            st.record_tick(k as f64 * 0.001, if k < 3000 { 0.5 } else { 0.0 }, 1.0);
+            st.record_tick(k as f64 * 0.001, if k < 3000 { 0.5 } else { 0.0 }, &[0.0, 0.0, 1.0]);
             if k % 20 == 0 {
                 st.record_event(k, 1.0);
             }
         }
-        let text = render(&st.summary(Some(1.0), None));
+        let text = render(&st.summary(Some([0.0, 0.0, 1.0]), None));
         assert!(text.contains("paper 986"), "{text}");
         assert!(text.contains("events       1000"), "{text}");
         assert!(text.contains("ours yes"), "{text}");

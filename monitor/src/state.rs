@@ -66,7 +66,7 @@ pub struct MonitorState {
     jitter: Latency,
     missed: u64,
     final_state: Option<FinalState>,
-    theta_final: Option<f64>,
+    law_final: Option<[f64; protocol::law::LAW_SLOTS]>,
     pub plant_received: Option<u64>,
     last_t_s: f64,
     last_z1: f64,
@@ -101,7 +101,7 @@ impl MonitorState {
             jitter: Latency::default(),
             missed: 0,
             final_state: None,
-            theta_final: None,
+            law_final: None,
             plant_received: None,
             last_t_s: 0.0,
             last_z1: 0.0,
@@ -242,7 +242,7 @@ impl MonitorState {
             fx.rewatch_controller = true;
         }
         if c.is_end() {
-            self.theta_final = Some(c.theta_hat);
+            self.law_final = Some(c.slots);
             fx.ended.push(NODE_CONTROLLER);
             return;
         }
@@ -251,7 +251,7 @@ impl MonitorState {
             // ψ = 0 by contract, not a value of the law: counted, kept out of the figures.
             self.odd.commands_rejected += 1;
         } else {
-            self.stats.record_tick(c.t_s, c.z1_rad, c.theta_hat);
+            self.stats.record_tick(c.t_s, c.z1_rad, &c.slots);
             self.stats.record_psi(c.psi_nm);
             self.history.tick(c.tick, c.t_s, c.z1_rad, c.yd_rad);
         }
@@ -322,7 +322,7 @@ impl MonitorState {
     /// The summary so far: the figures of [`MonitorState::finish`] but the silences,
     /// which are settled at the end.
     pub fn snapshot(&self) -> Summary {
-        let mut summary = self.stats.summary(self.theta_final, self.final_state);
+        let mut summary = self.stats.summary(self.law_final, self.final_state);
         if self.clock == Clock::Realtime {
             summary.realtime = Some(RealtimeFigures {
                 latency_state_to_actuation_us: self.to_gate.percentiles(),
@@ -357,7 +357,7 @@ mod tests {
         for k in 0..3u64 {
             m.on_state(&PlantState { tick: k, t_s: k as f64 * 1e-3, ..Default::default() }, 0, &mut fx);
             m.on_command(
-                &ControllerCommand { tick: k, t_s: k as f64 * 1e-3, theta_hat: 0.5, ..Default::default() },
+                &ControllerCommand { tick: k, t_s: k as f64 * 1e-3, slots: [0.0, 0.0, 0.5], ..Default::default() },
                 1,
                 &mut fx,
             );

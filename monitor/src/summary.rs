@@ -60,6 +60,10 @@ pub struct FinalState {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     pub scenario: String,
+    /// The law that computed ψ (`controller.law`; absent in records older than the
+    /// choice, which were all the paper's).
+    #[serde(default)]
+    pub law: protocol::law::LawKind,
     pub rule: String,
     pub tc_s: f64,
     pub sample_period_s: f64,
@@ -299,6 +303,7 @@ pub(crate) fn track_bands(inside_since_s: &mut [Option<f64>; 3], t_s: f64, z1_ra
 #[derive(Debug, Clone)]
 pub struct RunStats {
     scenario: String,
+    law: protocol::law::LawKind,
     rule: String,
     tc_s: f64,
     h_s: f64,
@@ -331,6 +336,7 @@ impl RunStats {
     pub fn new(s: &Scenario) -> Self {
         Self {
             scenario: s.name().to_owned(),
+            law: s.controller().law,
             rule: s.trigger().rule.to_string(),
             tc_s: s.controller().tc_s,
             h_s: s.h_s(),
@@ -379,8 +385,9 @@ impl RunStats {
         }
     }
 
-    /// One controller sample: time, z1 (rad) and the θ̂ used at that tick.
-    pub fn record_tick(&mut self, t_s: f64, z1_rad: f64, theta_hat: f64) {
+    /// One controller sample: time, z1 (rad) and the law's slots (θ̂ used at that tick,
+    /// for a law that has one).
+    pub fn record_tick(&mut self, t_s: f64, z1_rad: f64, slots: &[f64; protocol::law::LAW_SLOTS]) {
         self.ticks += 1;
         self.moves.record_tick(t_s, z1_rad);
         track_bands(&mut self.bands, t_s, z1_rad);
@@ -391,8 +398,10 @@ impl RunStats {
             self.after_sumsq += deg * deg;
             self.after_max = self.after_max.max(deg.abs());
         }
-        self.theta_min = self.theta_min.min(theta_hat);
-        self.theta_max = self.theta_max.max(theta_hat);
+        if let Some(i) = self.law.theta_slot() {
+            self.theta_min = self.theta_min.min(slots[i]);
+            self.theta_max = self.theta_max.max(slots[i]);
+        }
     }
 
     /// One event of the gate at `tick` sending `u_nm`.
@@ -418,9 +427,11 @@ impl RunStats {
         self.events
     }
 
-    /// The summary so far. `theta_final`: θ̂ after the last update; `final_state`: x at
-    /// the end of the run (both None if not known yet).
-    pub fn summary(&self, theta_final: Option<f64>, final_state: Option<FinalState>) -> Summary {
+    /// The summary so far. `law_final`: the law's state after the last update (the end
+    /// marker's slots); `final_state`: x at the end of the run (both None if not known yet).
+    pub fn summary(&self, law_final: Option<[f64; protocol::law::LAW_SLOTS]>, final_state: Option<FinalState>) -> Summary {
+        let theta_slot = self.law.theta_slot();
+        let theta_final = law_final.zip(theta_slot).map(|(s, i)| s[i]);
         let h = self.h_s;
         let duration = self.ticks as f64 * h;
         let n_int = self.intervals.len();
@@ -454,9 +465,10 @@ impl RunStats {
                 mean: Some(self.after_sum / n),
             }
         };
-        let seen = self.ticks > 0;
+        let seen = self.ticks > 0 && theta_slot.is_some();
         Summary {
             scenario: self.scenario.clone(),
+            law: self.law,
             rule: self.rule.clone(),
             tc_s: self.tc_s,
             sample_period_s: h,
@@ -524,7 +536,7 @@ mod tests {
             } else {
                 0.001
             };
-            s.record_tick(t, z, 1.0);
+            s.record_tick(t, z, &[0.0, 0.0, 1.0]);
         }
         let sum = s.summary(None, None);
         assert_eq!(sum.settling_time_s.deg2, Some(2501.0 * h));
@@ -540,10 +552,10 @@ mod tests {
     #[test]
     fn never_settling_is_null_and_always_inside_is_zero() {
         let mut s = stats();
-        s.record_tick(0.0, 0.0, 1.0);
-        s.record_tick(0.001, 0.0, 1.0);
+        s.record_tick(0.0, 0.0, &[0.0, 0.0, 1.0]);
+        s.record_tick(0.001, 0.0, &[0.0, 0.0, 1.0]);
         assert_eq!(s.summary(None, None).settling_time_s.deg1, Some(0.0));
-        s.record_tick(0.002, 1.0, 1.0);
+        s.record_tick(0.002, 1.0, &[0.0, 0.0, 1.0]);
         let sum = s.summary(None, None);
         assert_eq!(sum.settling_time_s.deg2, None);
         assert_eq!(sum.settling_time_s.rad0_01, None);
@@ -553,13 +565,13 @@ mod tests {
     fn inter_event_figures_and_savings() {
         let mut s = stats();
         for k in 0..1000 {
-            s.record_tick(k as f64 * 0.001, 0.0, 0.5 + k as f64 * 1e-3);
+            s.record_tick(k as f64 * 0.001, 0.0, &[0.0, 0.0, 0.5 + k as f64 * 1e-3]);
         }
         // Events at ticks 0, 1, 3, 7, 107: intervals 1, 2, 4, 100 ticks.
         for (tick, u) in [(0, 1.0), (1, -3.0), (3, 2.0), (7, 0.0), (107, 1.5)] {
             s.record_event(tick, u);
         }
-        let sum = s.summary(Some(0.25), Some(FinalState { x1_rad: 0.1, x2_rad_s: 0.2 }));
+        let sum = s.summary(Some([0.0, 0.0, 0.25]), Some(FinalState { x1_rad: 0.1, x2_rad_s: 0.2 }));
         assert_eq!(sum.events, 5);
         assert_eq!(sum.ticks, 1000);
         let i = sum.inter_event_s;

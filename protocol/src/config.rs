@@ -56,11 +56,21 @@ pub enum TriggerRule {
     Fixed,
     /// Every sample is sent (the baseline).
     Periodic,
+    /// Relative below a magnitude of u, fixed above it (Xing et al., IEEE TAC 2017):
+    /// |e| ≥ ν|u| + r1 while |u| < D, |e| ≥ m_D once |u| ≥ D.
+    Switching,
+    /// The relative rule's margin integrated into an internal variable η ≥ 0 (Girard,
+    /// IEEE TAC 2015): an event only once η + θ·margin < 0, so η's credit lets |e| pass
+    /// the static threshold for a while.
+    Dynamic,
 }
 
 impl TriggerRule {
     /// Every rule, as the file and the command line name it.
-    pub const NAMES: [&'static str; 3] = ["relative", "fixed", "periodic"];
+    pub const NAMES: [&'static str; 5] = ["relative", "fixed", "periodic", "switching", "dynamic"];
+    /// Every rule, in the order of [`TriggerRule::NAMES`].
+    pub const ALL: [TriggerRule; 5] =
+        [TriggerRule::Relative, TriggerRule::Fixed, TriggerRule::Periodic, TriggerRule::Switching, TriggerRule::Dynamic];
 }
 
 impl std::str::FromStr for TriggerRule {
@@ -70,6 +80,8 @@ impl std::str::FromStr for TriggerRule {
             "relative" => Ok(TriggerRule::Relative),
             "fixed" => Ok(TriggerRule::Fixed),
             "periodic" => Ok(TriggerRule::Periodic),
+            "switching" => Ok(TriggerRule::Switching),
+            "dynamic" => Ok(TriggerRule::Dynamic),
             _ => Err(format!("'{s}' is not an event rule: one of {}", Self::NAMES.join(", "))),
         }
     }
@@ -81,6 +93,8 @@ impl std::fmt::Display for TriggerRule {
             TriggerRule::Relative => "relative",
             TriggerRule::Fixed => "fixed",
             TriggerRule::Periodic => "periodic",
+            TriggerRule::Switching => "switching",
+            TriggerRule::Dynamic => "dynamic",
         })
     }
 }
@@ -292,6 +306,9 @@ pub struct ControllerParams {
     pub zeta: f64,
     /// Initial adaptive parameter θ̂(0), ≥ 0.
     pub theta_hat0: f64,
+    /// Which law computes ψ: the paper's (`paper`), the paper's with θ̂ held at θ̂(0)
+    /// (`paper-frozen`), or the `[pid]` baseline (`pid`). See [`crate::law`].
+    pub law: crate::law::LawKind,
 }
 
 impl Default for ControllerParams {
@@ -305,6 +322,7 @@ impl Default for ControllerParams {
             r: 0.1,
             zeta: 5.0,
             theta_hat0: 1.0,
+            law: crate::law::LawKind::Paper,
         }
     }
 }
@@ -343,11 +361,33 @@ pub struct TriggerParams {
     pub r_bar1_nm: f64,
     /// m: the fixed rule's threshold, N·m, > 0 (not given by the paper).
     pub fixed_threshold_nm: f64,
+    /// D: the switching rule's magnitude of u from which its threshold is fixed, N·m, > 0.
+    pub switch_above_nm: f64,
+    /// m_D: the switching rule's fixed threshold at |u| ≥ D, N·m, > 0.
+    pub switched_threshold_nm: f64,
+    /// λ: the dynamic rule's decay rate of η, 1/s, > 0.
+    pub dynamic_decay_per_s: f64,
+    /// θ: the dynamic rule's weight of the margin in its test, s, > 0;
+    /// h (λ + 1/θ) ≤ 1 keeps η ≥ 0 in the sampled rule.
+    pub dynamic_weight_s: f64,
+    /// η(0): the dynamic rule's initial credit, N·m·s, ≥ 0.
+    pub dynamic_eta0_nm_s: f64,
 }
 
 impl Default for TriggerParams {
     fn default() -> Self {
-        Self { rule: TriggerRule::Relative, nu: 0.2, r1_nm: 0.5, r_bar1_nm: 11.0, fixed_threshold_nm: 0.5 }
+        Self {
+            rule: TriggerRule::Relative,
+            nu: 0.2,
+            r1_nm: 0.5,
+            r_bar1_nm: 11.0,
+            fixed_threshold_nm: 0.5,
+            switch_above_nm: 10.0,
+            switched_threshold_nm: 2.5,
+            dynamic_decay_per_s: 20.0,
+            dynamic_weight_s: 0.05,
+            dynamic_eta0_nm_s: 0.0,
+        }
     }
 }
 
@@ -428,6 +468,8 @@ pub struct RawScenario {
     pub controller: ControllerParams,
     pub rbf: RbfParams,
     pub trigger: TriggerParams,
+    /// The PID baseline's gains (used only by `controller.law = "pid"`).
+    pub pid: crate::law::PidParams,
     pub simulation: SimulationParams,
     pub safety: SafetyParams,
     /// The `[dynamixel]` table, passed through as written: the device settings of the
@@ -490,6 +532,8 @@ impl RawScenario {
     pub fn validate(self) -> Result<Scenario, ConfigError> {
         self.validate_numbers()?;
         self.validate_law()?;
+        self.pid.validate()?;
+        self.validate_rules()?;
         self.validate_magnitudes()?;
         let ticks = self.validate_ticks()?;
         self.validate_safety(self.simulation.sample_period_s)?;
@@ -597,6 +641,36 @@ impl RawScenario {
         }
         require(r.centre_max >= r.centre_min, "rbf.centre_max", r.centre_max, "centre_max ≥ centre_min")?;
         Ok(())
+    }
+
+    /// The switching and dynamic rules' own values: positive whichever rule is chosen; the
+    /// sampled dynamic rule's bound on h only when it is.
+    fn validate_rules(&self) -> Result<(), ConfigError> {
+        let t = &self.trigger;
+        for (key, value) in [
+            ("trigger.switch_above_nm", t.switch_above_nm),
+            ("trigger.switched_threshold_nm", t.switched_threshold_nm),
+            ("trigger.dynamic_decay_per_s", t.dynamic_decay_per_s),
+            ("trigger.dynamic_weight_s", t.dynamic_weight_s),
+        ] {
+            require(value.is_finite() && value > 0.0, key, value, "must be a positive number")?;
+        }
+        let eta0 = t.dynamic_eta0_nm_s;
+        require(eta0.is_finite() && eta0 >= 0.0, "trigger.dynamic_eta0_nm_s", eta0, "η(0) ≥ 0 (Girard 2015)")?;
+        if t.rule != TriggerRule::Dynamic {
+            return Ok(());
+        }
+        let h = self.simulation.sample_period_s;
+        let step = h * (t.dynamic_decay_per_s + 1.0 / t.dynamic_weight_s);
+        require(
+            step <= 1.0,
+            "trigger.dynamic_weight_s",
+            t.dynamic_weight_s,
+            &format!(
+                "h (λ + 1/θ) ≤ 1 keeps the sampled η ≥ 0; with h = {h} s and λ = {} 1/s it is {step}",
+                t.dynamic_decay_per_s
+            ),
+        )
     }
 
     /// Magnitudes the integrator and the law can carry, and Tc against the period.
@@ -851,6 +925,9 @@ impl Scenario {
     }
     pub fn trigger(&self) -> &TriggerParams {
         &self.raw.trigger
+    }
+    pub fn pid(&self) -> &crate::law::PidParams {
+        &self.raw.pid
     }
     pub fn simulation(&self) -> &SimulationParams {
         &self.raw.simulation

@@ -6,6 +6,7 @@
 //! No maths lives here.
 
 pub mod chain;
+pub mod law;
 pub mod config;
 pub mod live;
 pub mod messages;

@@ -262,13 +262,11 @@ pub struct ControllerCommand {
     pub psi_nm: f64,
     /// Tracking error z1 = x1 − y_d, rad.
     pub z1_rad: f64,
-    /// Virtual-control error z2 = x2 − α1, rad/s.
-    pub z2_rad_s: f64,
-    /// Virtual control α1, eq. (30), rad/s.
-    pub alpha1_rad_s: f64,
-    /// Adaptive parameter θ̂ used at this tick (before its update), dimensionless.
-    /// In the end-of-run marker: θ̂ after the last update.
-    pub theta_hat: f64,
+    /// The law's diagnostics, named by its slot table ([`crate::law::LawKind::slots`]):
+    /// for the paper's law z2 (rad/s), α1 (rad/s) and θ̂ used at this tick (before its
+    /// update). In the end-of-run marker: the law's state after the last update (θ̂ after
+    /// it, in slot 2, for the paper's law). A restarted controller resumes from them.
+    pub slots: [f64; crate::law::LAW_SLOTS],
     /// Reference y_d(t), rad.
     pub yd_rad: f64,
     /// Reference velocity y_d'(t), rad/s.
@@ -389,8 +387,9 @@ pub struct ControllerCheckpoint {
     pub tick: u64,
     /// Its run time, s.
     pub t_s: f64,
-    /// θ̂ of that command (the value its ψ used).
-    pub theta_hat: f64,
+    /// The slots of that command (for the paper's law θ̂ in slot 2, the value its ψ used):
+    /// what the restarted law resumes from.
+    pub slots: [f64; crate::law::LAW_SLOTS],
     /// Commands the gate had accepted from the lost controller.
     pub commands: u64,
     /// CLOCK_MONOTONIC time of publication, ns.
@@ -545,9 +544,9 @@ mod tests {
 
     #[test]
     fn controller_checkpoint_layout() {
-        assert_eq!(size_of::<ControllerCheckpoint>(), 56);
-        assert_eq!(offset_of!(ControllerCheckpoint, theta_hat), 24);
-        assert_eq!(offset_of!(ControllerCheckpoint, flags), 48);
+        assert_eq!(size_of::<ControllerCheckpoint>(), 72);
+        assert_eq!(offset_of!(ControllerCheckpoint, slots), 24);
+        assert_eq!(offset_of!(ControllerCheckpoint, flags), 64);
         assert_eq!(ControllerCheckpoint::HISTORY, 1);
         assert_eq!(PlantState::HISTORY, 0);
     }

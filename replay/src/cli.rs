@@ -256,7 +256,7 @@ fn processes(args: &Args, rec: &Recorded, scenario: &Scenario) -> anyhow::Result
         tail.iter().rev().for_each(|l| eprintln!("  {l}"));
     }
     let got = Recorded::read(&out)?;
-    let verdict = crate::processes::compare(rec, &got, span.ticks, span.why.is_none());
+    let verdict = crate::processes::compare(rec, &got, span.ticks, span.why.is_none(), scenario.controller().law);
     let what = format!("the processes' run took {took_s:.1} s");
     let code = say("arm replay --processes", &verdict, &what);
     let shortened_by = span.why;

@@ -81,20 +81,20 @@ pub fn start_at(rec: &Recorded, scenario: &Scenario, k: u64) -> anyhow::Result<(
         while let Some(n) = before.next_if(|n| n.tick <= i as u64) {
             stats.follow(n);
         }
-        stats.record_tick(r.t_s, r.z1_rad, r.theta_hat);
+        stats.record_tick(r.t_s, r.z1_rad, &r.slots);
         stats.record_psi(r.psi_nm);
         if r.event == 1 {
             stats.record_event(i as u64, r.u_nm);
         }
     }
     let arm = ArmState { q_rad: state.sample.q_rad, q_dot_rad_s: state.sample.q_dot_rad_s };
-    Ok((Start { tick: k, arm, theta_hat: command.sample.theta_hat, held_nm, stats, posts }, rows))
+    Ok((Start { tick: k, arm, law: Some(command.sample.slots), held_nm, stats, posts }, rows))
 }
 
 /// Runs the fork and writes its records into `out`: the rows before k as recorded, the
 /// fork's from k on.
 pub fn run(scenario: &Scenario, start: Start, prefix: &[TickRecord], out: &Path) -> anyhow::Result<Summary> {
-    let mut rec = monitor::records::RunRecorder::create(out, scenario.h_s())?;
+    let mut rec = monitor::records::RunRecorder::create(out, scenario.h_s(), scenario.controller().law)?;
     let mut replay = sim::MessageReplay::simulated_from(start.tick);
     let mut failure = None;
     let mut write = |r: &TickRecord| {

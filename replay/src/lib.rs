@@ -55,7 +55,7 @@ pub(crate) mod tests {
         assert!(n.actuations > 10);
         let mut bad = rec.clone();
         let c = &mut bad.commands[700].sample;
-        c.theta_hat = f64::from_bits(c.theta_hat.to_bits() + 1);
+        c.slots[2] = f64::from_bits(c.slots[2].to_bits() + 1);
         match verify(&s, &bad) {
             Verdict::Diverged(d, n) => {
                 assert_eq!((d.tick, d.field, d.ulp(), n.commands), (700, "theta_hat", Some(1), 700), "{d}")

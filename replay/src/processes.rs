@@ -131,7 +131,7 @@ fn actuation_law(a: &GateActuation, last_tick: bool) -> GateActuation {
 
 /// The replayed run's commands and actuations (`got`) against the recorded ones over the
 /// first `ticks` ticks; `whole`: the replay ran the whole run (its last tick is the run's).
-pub fn compare(rec: &Recorded, got: &Recorded, ticks: u64, whole: bool) -> Verdict {
+pub fn compare(rec: &Recorded, got: &Recorded, ticks: u64, whole: bool, law: protocol::law::LawKind) -> Verdict {
     let mut n = Counts::default();
     let recorded: Vec<_> = rec.commands.iter().map(|c| c.sample).filter(|c| c.tick < ticks).collect();
     let replayed: BTreeMap<u64, ControllerCommand> = got.commands.iter().map(|c| (c.sample.tick, c.sample)).collect();
@@ -149,7 +149,7 @@ pub fn compare(rec: &Recorded, got: &Recorded, ticks: u64, whole: bool) -> Verdi
             return Verdict::Diverged(d, n);
         };
         if let Some((field, a, b)) =
-            first_difference(command_fields(&command_law(c, whole)), command_fields(&command_law(r, whole)))
+            first_difference(command_fields(&command_law(c, whole), law), command_fields(&command_law(r, whole), law))
         {
             return Verdict::Diverged(
                 Divergence { tick: c.tick, service: CONTROLLER_COMMAND, field, recorded: a, replayed: b },
@@ -229,21 +229,21 @@ mod tests {
             c.sample.publish_ns += 777;
         }
         got.commands[499].sample.flags |= FLAG_LAST_TICK;
-        match compare(&rec, &got, 500, false) {
+        match compare(&rec, &got, 500, false, protocol::law::LawKind::Paper) {
             Verdict::Identical(n) => assert_eq!(n.commands, 500),
             other => panic!("{other:?}"),
         }
         // One ULP of one θ̂ is.
         let c = &mut got.commands[321].sample;
-        c.theta_hat = f64::from_bits(c.theta_hat.to_bits() + 1);
-        match compare(&rec, &got, 500, false) {
+        c.slots[2] = f64::from_bits(c.slots[2].to_bits() + 1);
+        match compare(&rec, &got, 500, false, protocol::law::LawKind::Paper) {
             Verdict::Diverged(d, n) => assert_eq!((d.tick, d.field, n.commands), (321, "theta_hat", 321)),
             other => panic!("{other:?}"),
         }
         // An event missing.
         let mut missing = rec.clone();
         let gone = missing.actuations.remove(3).sample.tick;
-        match compare(&rec, &missing, 1000, true) {
+        match compare(&rec, &missing, 1000, true, protocol::law::LawKind::Paper) {
             Verdict::Diverged(d, _) => assert_eq!((d.tick, d.service, d.field), (gone, GATE_ACTUATION, "event")),
             other => panic!("{other:?}"),
         }

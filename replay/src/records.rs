@@ -165,7 +165,13 @@ impl Recorded {
 /// Writes `rec` back into `dir` as a records directory of its own (run.mcap with its raw
 /// channels, and the manifest): for tests that change a recorded sample.
 pub fn write(rec: &Recorded, dir: &Path, h_s: f64) -> Result<(), monitor::records::RecordError> {
-    let mut out = monitor::records::RunRecorder::create(dir, h_s)?;
+    // The original summary where it reads (a replay needs only its manifest); its law
+    // names the trace's slot columns.
+    let summary = std::fs::read_to_string(rec.dir.join(monitor::records::SUMMARY_JSON))
+        .ok()
+        .and_then(|t| serde_json::from_str::<monitor::Summary>(&t).ok())
+        .unwrap_or_else(|| monitor::RunStats::new(&protocol::Scenario::paper()).summary(None, None));
+    let mut out = monitor::records::RunRecorder::create(dir, h_s, summary.law)?;
     let (mut s, mut c, mut a) =
         (rec.states.iter().peekable(), rec.commands.iter().peekable(), rec.actuations.iter().peekable());
     let mut n = rec.notices.iter().peekable();
@@ -192,11 +198,6 @@ pub fn write(rec: &Recorded, dir: &Path, h_s: f64) -> Result<(), monitor::record
         }
         out.end_of_batch()?;
     }
-    // The original summary where it reads (a replay needs only its manifest).
-    let summary = std::fs::read_to_string(rec.dir.join(monitor::records::SUMMARY_JSON))
-        .ok()
-        .and_then(|t| serde_json::from_str::<monitor::Summary>(&t).ok())
-        .unwrap_or_else(|| monitor::RunStats::new(&protocol::Scenario::paper()).summary(None, None));
     out.finish(&monitor::Summary { manifest: rec.manifest.clone(), ..summary })?;
     if let Some(m) = &rec.manifest {
         m.write(dir).map_err(|source| monitor::records::RecordError::Io { path: dir.to_owned(), error: source })?;

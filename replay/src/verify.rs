@@ -9,7 +9,8 @@
 use std::collections::HashMap;
 
 use controller::process::command_for;
-use controller::Controller;
+use controller::Law;
+use protocol::law::LawKind;
 use protocol::live::{LiveInput, ReferenceNotice};
 use protocol::messages::{ControllerCommand, GateActuation, PlantState, FLAG_LAST_TICK, FLAG_RESUME};
 use protocol::services::{CONTROLLER_COMMAND, GATE_ACTUATION, REFERENCE_NOTICE};
@@ -109,20 +110,22 @@ pub struct Counts {
 }
 
 /// The fields of a command the law makes (not the writer's stamps `seq`, `publish_ns`),
-/// in the order the law computes them: the first that differs is the first wrong step.
-pub(crate) fn command_fields(c: &ControllerCommand) -> [(&'static str, Value); 12] {
+/// in the order the paper's law computes them: the first that differs is the first wrong
+/// step. The slots are named by `law`'s table.
+pub(crate) fn command_fields(c: &ControllerCommand, law: LawKind) -> [(&'static str, Value); 12] {
+    let [a, b, theta] = law.slots().map(|s| s.name);
     [
         ("tick", Value::U64(c.tick)),
         ("t_s", Value::F64(c.t_s)),
         ("state_publish_ns", Value::U64(c.state_publish_ns)),
         ("flags", Value::U64(c.flags.into())),
         ("reject_reason", Value::U64(c.reject_reason.into())),
-        ("theta_hat", Value::F64(c.theta_hat)),
+        (theta, Value::F64(c.slots[2])),
         ("yd_rad", Value::F64(c.yd_rad)),
         ("yd_dot_rad_s", Value::F64(c.yd_dot_rad_s)),
         ("z1_rad", Value::F64(c.z1_rad)),
-        ("alpha1_rad_s", Value::F64(c.alpha1_rad_s)),
-        ("z2_rad_s", Value::F64(c.z2_rad_s)),
+        (b, Value::F64(c.slots[1])),
+        (a, Value::F64(c.slots[0])),
         ("psi_nm", Value::F64(c.psi_nm)),
     ]
 }
@@ -206,7 +209,7 @@ fn compare_actuation(
 
 /// A recorded post answered again by the rules, the law's reference following it as the
 /// controller's did; where the answer differs, the first field that does.
-fn answer_again(live: &mut LiveInput, law: &mut Controller, p: &ReferenceNotice) -> Result<(), Divergence> {
+fn answer_again(live: &mut LiveInput, law: &mut dyn Law, p: &ReferenceNotice) -> Result<(), Divergence> {
     let again = live.decide(law.reference_mut(), &p.post, p.tick, p.t_s);
     match first_difference(notice_fields(p), notice_fields(&again)) {
         None => Ok(()),
@@ -225,7 +228,11 @@ pub fn verify(scenario: &Scenario, rec: &Recorded) -> Verdict {
     let commands = &rec.commands[..command_gap.map_or(rec.commands.len(), |g| g.0)];
     let states: HashMap<u64, &PlantState> = rec.states.iter().map(|s| (s.sample.tick, &s.sample)).collect();
     let safety = *scenario.safety();
-    let (mut law, mut live) = (Controller::new(scenario), LiveInput::new(scenario));
+    let (mut law, mut live) = (controller::for_scenario(scenario), LiveInput::new(scenario));
+    let kind = scenario.controller().law;
+    // The slots of the last command the gate decided: what a restarted controller resumes
+    // from (the gate's checkpoint); None while the current one decided nothing.
+    let mut last_decided: Option<[f64; protocol::law::LAW_SLOTS]> = None;
     let mut notices = rec.notices.iter().peekable();
     let mut gate = GateStep::new(scenario);
     let mut writer = commands.first().map_or(1, |c| c.d.writer);
@@ -239,12 +246,14 @@ pub fn verify(scenario: &Scenario, rec: &Recorded) -> Verdict {
         }
         let c = &rc.sample;
         if rc.d.writer != writer {
-            // A restarted controller: a new law from the θ̂ it resumed with (its first
-            // command's, which the gate's checkpoint gave it); the gate's next decision
-            // is an event, flagged as the resume.
+            // A restarted controller: a new law from the gate's checkpoint (the slots of
+            // the last command it decided; the law's initial state if none); the gate's
+            // next decision is an event, flagged as the resume.
             writer = rc.d.writer;
-            law = Controller::new(scenario);
-            law.set_theta_hat(c.theta_hat);
+            law = controller::for_scenario(scenario);
+            if let Some(slots) = last_decided.take() {
+                law.restore(&slots);
+            }
             live = LiveInput::new(scenario);
             gate.gate.restart();
             resume = true;
@@ -258,13 +267,15 @@ pub fn verify(scenario: &Scenario, rec: &Recorded) -> Verdict {
         };
         // The posts the controller took up to this tick, answered again before its law.
         while let Some(p) = notices.next_if(|p| p.sample.tick <= c.tick) {
-            if let Err(d) = answer_again(&mut live, &mut law, &p.sample) {
+            if let Err(d) = answer_again(&mut live, law.as_mut(), &p.sample) {
                 return Verdict::Diverged(d, n);
             }
             n.posts += 1;
         }
-        let replayed = command_for(&mut law, state, &safety);
-        if let Some((field, recorded, replayed)) = first_difference(command_fields(c), command_fields(&replayed)) {
+        let replayed = command_for(law.as_mut(), state, &safety);
+        if let Some((field, recorded, replayed)) =
+            first_difference(command_fields(c, kind), command_fields(&replayed, kind))
+        {
             return Verdict::Diverged(
                 Divergence { tick: c.tick, service: CONTROLLER_COMMAND, field, recorded, replayed },
                 n,
@@ -273,6 +284,9 @@ pub fn verify(scenario: &Scenario, rec: &Recorded) -> Verdict {
         n.commands += 1;
         n.rejects += u64::from(c.reject_reason != 0);
         let sent = gate.on_command(c);
+        if gate.rejects.in_a_row() == 0 {
+            last_decided = Some(c.slots);
+        }
         let recorded = actuations.next_if(|(_, a)| a.sample.tick == c.tick);
         match compare_actuation(c, sent, recorded, &mut resume) {
             Ok(true) => n.actuations += 1,
@@ -314,12 +328,12 @@ mod tests {
     #[test]
     fn the_first_differing_field_is_named_by_its_bits() {
         let a = ControllerCommand { psi_nm: 1.0, z1_rad: 0.5, ..Default::default() };
-        assert_eq!(first_difference(command_fields(&a), command_fields(&a)), None);
+        assert_eq!(first_difference(command_fields(&a, LawKind::Paper), command_fields(&a, LawKind::Paper)), None);
         let b = ControllerCommand { z1_rad: f64::from_bits(0.5f64.to_bits() + 1), ..a };
-        let (field, r, p) = first_difference(command_fields(&a), command_fields(&b)).unwrap();
+        let (field, r, p) = first_difference(command_fields(&a, LawKind::Paper), command_fields(&b, LawKind::Paper)).unwrap();
         assert_eq!((field, r, p), ("z1_rad", Value::F64(0.5), Value::F64(b.z1_rad)));
         // NaN equals NaN when the bits do.
         let nan = ControllerCommand { psi_nm: f64::NAN, ..a };
-        assert_eq!(first_difference(command_fields(&nan), command_fields(&nan)), None);
+        assert_eq!(first_difference(command_fields(&nan, LawKind::Paper), command_fields(&nan, LawKind::Paper)), None);
     }
 }

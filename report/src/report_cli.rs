@@ -196,7 +196,7 @@ fn control_figures(tc3: &Run, tc6: &Run) -> Vec<Figure> {
                 title: "Fig. 7: adaptive parameter θ̂".into(),
                 x_label: "t (s)".into(),
                 y_label: "estimate of θ (dimensionless)".into(),
-                series: both(tc3, tc6, |r| r.theta_hat),
+                series: both(tc3, tc6, |r| r.slots[2]),
                 ..Default::default()
             },
         ),

@@ -34,6 +34,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         Some(path) => Some(TraceWriter::new(
             BufWriter::new(File::create(path).with_context(|| format!("creating --csv {}", path.display()))?),
             scenario.h_s(),
+            scenario.controller().law,
         )),
         None => None,
     };

@@ -2,7 +2,7 @@
 //! as SPEC §5 describes. The multi-process stack in stepped mode must equal it bit for bit.
 
 pub mod cli;
-use controller::Controller;
+
 use monitor::records::TickRecord;
 use monitor::summary::FinalState;
 use monitor::{RunStats, Summary};
@@ -36,14 +36,15 @@ pub fn run_through(
     run_delayed(scenario, 0.0, sense, actuate, on_tick)
 }
 
-/// Where a run starts: its first tick, the arm's state there, θ̂ before that tick's
-/// update, the torque the actuator holds (None: nothing yet, so the first sample is an
+/// Where a run starts: its first tick, the arm's state there, the law's state before that
+/// tick's update (θ̂ for the paper's law), the torque the actuator holds (None: nothing yet, so the first sample is an
 /// event), and the statistics of the ticks before it.
 #[derive(Debug, Clone)]
 pub struct Start {
     pub tick: u64,
     pub arm: ArmState,
-    pub theta_hat: f64,
+    /// The slots the law resumes from ([`controller::Law::restore`]); None: its initial state.
+    pub law: Option<[f64; protocol::law::LAW_SLOTS]>,
     pub held_nm: Option<f64>,
     pub stats: RunStats,
     /// Live trajectory posts to answer at their ticks (a replay's fork of a run that had
@@ -53,12 +54,12 @@ pub struct Start {
 }
 
 impl Start {
-    /// Tick 0 of `scenario`: its initial state and θ̂(0).
+    /// Tick 0 of `scenario`: its initial state and the law's (θ̂(0) for the paper's).
     pub fn of(scenario: &Scenario) -> Self {
         Self {
             tick: 0,
             arm: Arm::new(scenario).state(),
-            theta_hat: scenario.controller().theta_hat0,
+            law: None,
             held_nm: None,
             stats: RunStats::new(scenario),
             posts: Vec::new(),
@@ -95,8 +96,10 @@ pub fn run_from(
     let mut held = start.held_nm.unwrap_or(0.0);
     let sim = scenario.simulation();
     let mut arm = Arm::with(*scenario.plant(), *scenario.disturbance(), sim.rk4_substeps, start.arm);
-    let mut ctrl = Controller::new(scenario);
-    ctrl.set_theta_hat(start.theta_hat);
+    let mut ctrl = controller::for_scenario(scenario);
+    if let Some(slots) = &start.law {
+        ctrl.restore(slots);
+    }
     let mut gate = Gate::new(scenario);
     if let Some(u) = start.held_nm {
         gate.hold(u);
@@ -116,15 +119,15 @@ pub fn run_from(
         // 1. the plant reports x(t)
         let x = sense(arm.state());
         // 2. + 5. the controller computes ψ from x(t) with its current θ̂, then updates θ̂
-        let c = ctrl.step(t, x.q_rad, x.q_dot_rad_s);
+        let c = ctrl.step(t, x.q_rad, x.q_dot_rad_s).command(k, t);
         // 3. the gate decides
-        let d = gate.decide(c.psi_nm);
-        stats.record_tick(t, c.z1_rad, c.theta_hat);
+        let d = gate.decide_on(&c);
+        stats.record_tick(t, c.z1_rad, &c.slots);
         stats.record_psi(c.psi_nm);
         if d.event {
             stats.record_event(k, d.u_nm);
         }
-        let go_on = on_tick(&TickRecord::new((x.q_rad, x.q_dot_rad_s), &c.command(k, t), d.u_nm, d.event));
+        let go_on = on_tick(&TickRecord::new((x.q_rad, x.q_dot_rad_s), &c, d.u_nm, d.event));
         // 4. the plant integrates [t, t + h] with u held (from `delay_s` on, after an event)
         if d.event && delay_s > 0.0 {
             arm.step(t, delay_s, actuate(held));
@@ -140,7 +143,7 @@ pub fn run_from(
         }
     }
     let x = arm.state();
-    stats.summary(Some(ctrl.theta_hat()), Some(FinalState { x1_rad: x.q_rad, x2_rad_s: x.q_dot_rad_s }))
+    stats.summary(Some(ctrl.state()), Some(FinalState { x1_rad: x.q_rad, x2_rad_s: x.q_dot_rad_s }))
 }
 
 /// The most ticks [`check_finite`] runs: a scenario's first 200 s at 1 kHz.
@@ -150,7 +153,7 @@ pub const CHECK_TICKS: u64 = 200_000;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error(
     "the scenario's reference run goes non-finite at t = {t_s} s (tick {tick}): x1 = {x1_rad:.4e} rad, x2 = {x2_rad_s:.4e} rad/s, \
-     ψ = {psi_nm:.4e} N·m, θ̂ = {theta_hat:.4e}; the sampled law is unstable at this sample period with these gains and this \
+     ψ = {psi_nm:.4e} N·m, the law's slots {slots:.4?}; the sampled law is unstable at this sample period with these gains and this \
      arm (shorten simulation.sample_period_s, or change the values)"
 )]
 pub struct NonFinite {
@@ -159,7 +162,7 @@ pub struct NonFinite {
     pub x1_rad: f64,
     pub x2_rad_s: f64,
     pub psi_nm: f64,
-    pub theta_hat: f64,
+    pub slots: [f64; protocol::law::LAW_SLOTS],
 }
 
 /// Runs the first [`CHECK_TICKS`] ticks of `scenario` in-process and fails at the first
@@ -169,7 +172,7 @@ pub fn check_finite(scenario: &Scenario) -> Result<(), NonFinite> {
     let mut first = None;
     let mut tick = 0u64;
     run_while(scenario, |r| {
-        let values = [r.x1_rad, r.x2_rad_s, r.psi_nm, r.u_nm, r.theta_hat];
+        let values = [r.x1_rad, r.x2_rad_s, r.psi_nm, r.u_nm, r.slots[0], r.slots[1], r.slots[2]];
         if values.iter().any(|v| !v.is_finite()) {
             first = Some(NonFinite {
                 tick,
@@ -177,7 +180,7 @@ pub fn check_finite(scenario: &Scenario) -> Result<(), NonFinite> {
                 x1_rad: r.x1_rad,
                 x2_rad_s: r.x2_rad_s,
                 psi_nm: r.psi_nm,
-                theta_hat: r.theta_hat,
+                slots: r.slots,
             });
             return false;
         }
@@ -241,9 +244,7 @@ impl MessageReplay {
             t_s: r.t_s,
             psi_nm: r.psi_nm,
             z1_rad: r.z1_rad,
-            z2_rad_s: r.z2_rad_s,
-            alpha1_rad_s: r.alpha1_rad_s,
-            theta_hat: r.theta_hat,
+            slots: r.slots,
             yd_rad: r.yd_rad,
             yd_dot_rad_s: r.yd_dot_rad_s,
             state_publish_ns: stamp,
@@ -295,7 +296,7 @@ pub fn run_recorded(
     dir: &std::path::Path,
     mut on_tick: impl FnMut(&TickRecord),
 ) -> Result<Summary, monitor::records::RecordError> {
-    let mut rec = monitor::records::RunRecorder::create(dir, scenario.h_s())?;
+    let mut rec = monitor::records::RunRecorder::create(dir, scenario.h_s(), scenario.controller().law)?;
     let mut replay = MessageReplay::default();
     let mut failure = None;
     let summary = run(scenario, |r| {
@@ -336,7 +337,7 @@ mod tests {
                 max_after = max_after.max(r.z1_rad.abs());
             }
             max_u = max_u.max(r.u_nm.abs());
-            theta_min = theta_min.min(r.theta_hat);
+            theta_min = theta_min.min(r.slots[2]);
             events += r.event as u64;
             assert!(r.psi_nm.is_finite() && r.x1_rad.is_finite());
         });

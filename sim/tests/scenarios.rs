@@ -81,7 +81,7 @@ proptest! {
                 let mut k = 0u64;
                 let mut first = None;
                 sim::run_while(&scenario, |r| {
-                    if first.is_none() && [r.x1_rad, r.x2_rad_s, r.psi_nm, r.u_nm, r.theta_hat].iter().any(|v| !v.is_finite()) {
+                    if first.is_none() && [r.x1_rad, r.x2_rad_s, r.psi_nm, r.u_nm, r.slots[2]].iter().any(|v| !v.is_finite()) {
                         first = Some(k);
                     }
                     k += 1;
@@ -94,7 +94,7 @@ proptest! {
                 let mut bad = None;
                 let (mut beyond_limit, mut saturated) = (0u64, 0u64);
                 let summary = sim::run(&scenario, |r| {
-                    let values = [r.x1_rad, r.x2_rad_s, r.psi_nm, r.u_nm, r.theta_hat, r.z1_rad, r.z2_rad_s];
+                    let values = [r.x1_rad, r.x2_rad_s, r.psi_nm, r.u_nm, r.slots[2], r.z1_rad, r.slots[0]];
                     if bad.is_none() && values.iter().any(|v| !v.is_finite()) {
                         bad = Some(*r);
                     }

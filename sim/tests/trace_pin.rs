@@ -12,7 +12,7 @@ fn trace_digest(file: &str) -> String {
     let scenario = Scenario::load(&path).expect("a valid scenario");
     let mut bytes = Vec::new();
     {
-        let mut w = TraceWriter::new(&mut bytes, scenario.h_s());
+        let mut w = TraceWriter::new(&mut bytes, scenario.h_s(), scenario.controller().law);
         sim::run(&scenario, |r| w.write(r).expect("writing into memory"));
         w.flush().expect("flushing into memory");
     }

@@ -206,7 +206,7 @@ fn law_from_checkpoint(dir: &std::path::Path, r: &monitor::summary::RestartSumma
     for k in r.resumed_at_tick - r.commands_missed_at_resume..=r.resumed_at_tick {
         let s =
             rec.states.iter().find(|s| s.sample.tick == k).unwrap_or_else(|| panic!("no state of tick {k} recorded"));
-        theta = controller::process::command_for(&mut law, &s.sample, scenario.safety()).theta_hat;
+        theta = controller::process::command_for(&mut law, &s.sample, scenario.safety()).slots[2];
     }
     theta
 }

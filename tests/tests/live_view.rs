@@ -163,8 +163,8 @@ fn check_samples(lines: &[(String, String, Value)], last: &Value, rows: &[TickRe
     for (_, _, m) in &commands {
         let r = &rows[f(m, "tick") as usize];
         assert_eq!(
-            (f(m, "psi_nm"), f(m, "z1_rad"), f(m, "theta_hat")),
-            (r.psi_nm, r.z1_rad, r.theta_hat),
+            (f(m, "psi_nm"), f(m, "z1_rad"), m["slots"][2].as_f64()),
+            (r.psi_nm, r.z1_rad, Some(r.slots[2])),
             "command {m}"
         );
     }

@@ -11,38 +11,12 @@
 
 pub mod policy;
 pub mod process;
+pub mod rules;
 
-use protocol::config::{Scenario, TriggerParams, TriggerRule};
+use protocol::config::Scenario;
+use protocol::messages::ControllerCommand;
 
-/// The gate's threshold rule.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Rule {
-    /// eq. (35): event when |ψ − u| ≥ ν |u| + r1.
-    Relative { nu: f64, r1_nm: f64 },
-    /// event when |ψ − u| ≥ m.
-    Fixed { m_nm: f64 },
-    /// every sample is sent.
-    Periodic,
-}
-
-impl Rule {
-    pub fn from_params(p: &TriggerParams) -> Self {
-        match p.rule {
-            TriggerRule::Relative => Rule::Relative { nu: p.nu, r1_nm: p.r1_nm },
-            TriggerRule::Fixed => Rule::Fixed { m_nm: p.fixed_threshold_nm },
-            TriggerRule::Periodic => Rule::Periodic,
-        }
-    }
-
-    /// The threshold on |e| while `u_nm` is held, N·m (0 for periodic).
-    pub fn threshold_nm(&self, u_nm: f64) -> f64 {
-        match *self {
-            Rule::Relative { nu, r1_nm } => nu * u_nm.abs() + r1_nm,
-            Rule::Fixed { m_nm } => m_nm,
-            Rule::Periodic => 0.0,
-        }
-    }
-}
+pub use rules::{Rule, Seen};
 
 /// The gate's decision for one sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,9 +30,9 @@ pub struct Decision {
 }
 
 /// The trigger gate: the rule and the value the actuator holds.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Gate {
-    rule: Rule,
+    rule: Box<dyn Rule>,
     /// The actuator's torque limit ū, N·m (None: no saturation, the paper's case).
     limit_nm: Option<f64>,
     held_nm: Option<f64>,
@@ -67,10 +41,10 @@ pub struct Gate {
 
 impl Gate {
     pub fn new(scenario: &Scenario) -> Self {
-        Self::with_rule(Rule::from_params(scenario.trigger())).saturating_at(scenario.safety().torque_limit_nm)
+        Self::with_rule(rules::for_scenario(scenario)).saturating_at(scenario.safety().torque_limit_nm)
     }
 
-    pub fn with_rule(rule: Rule) -> Self {
+    pub fn with_rule(rule: Box<dyn Rule>) -> Self {
         Self { rule, limit_nm: None, held_nm: None, events: 0 }
     }
 
@@ -79,23 +53,28 @@ impl Gate {
         Self { limit_nm, ..self }
     }
 
-    /// Applies the rule to sat(ψ(t)). The first sample is always an event (t = 0: the
-    /// actuator holds nothing yet).
-    pub fn decide(&mut self, psi_nm: f64) -> Decision {
+    /// Applies the rule to sat(ψ(t)) of command `c`. The first sample is always an event
+    /// (t = 0: the actuator holds nothing yet).
+    pub fn decide_on(&mut self, c: &ControllerCommand) -> Decision {
         let (psi_nm, saturated) = match self.limit_nm {
-            Some(limit) if psi_nm.abs() > limit => (limit.copysign(psi_nm), true),
-            _ => (psi_nm, false),
+            Some(limit) if c.psi_nm.abs() > limit => (limit.copysign(c.psi_nm), true),
+            _ => (c.psi_nm, false),
         };
-        let event = match (self.rule, self.held_nm) {
-            (_, None) | (Rule::Periodic, _) => true,
-            (rule, Some(u)) => (psi_nm - u).abs() >= rule.threshold_nm(u),
-        };
+        let seen = Seen { command: c, psi_nm, held_nm: self.held_nm };
+        // The rule is asked at every sample (one with memory sees them all), the first too.
+        let event = self.rule.fires(&seen) || self.held_nm.is_none();
         if event {
             self.held_nm = Some(psi_nm);
             self.events += 1;
         }
         // After the first sample something is always held.
         Decision { event, u_nm: self.held_nm.unwrap_or(psi_nm), saturated }
+    }
+
+    /// [`Gate::decide_on`] a command that carries only ψ (t = 0, no errors): for rules
+    /// that need nothing else, and tests.
+    pub fn decide(&mut self, psi_nm: f64) -> Decision {
+        self.decide_on(&ControllerCommand { psi_nm, ..Default::default() })
     }
 
     /// Makes the actuator's torque `u_nm` without an event (the safe action): the rule
@@ -106,8 +85,10 @@ impl Gate {
 
     /// Forgets the held torque (a restarted controller): the next sample is an event, as
     /// at t = 0, since what the actuator holds now is the plant's safe action, not a ψ.
+    /// The rule starts afresh too.
     pub fn restart(&mut self) {
         self.held_nm = None;
+        self.rule = self.rule.fresh();
     }
 
     /// Events so far.
@@ -120,23 +101,26 @@ impl Gate {
         self.held_nm
     }
 
-    pub fn rule(&self) -> Rule {
-        self.rule
+    /// Which rule the gate applies.
+    pub fn rule(&self) -> protocol::TriggerRule {
+        self.rule.kind()
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rules::{fixed::Fixed, periodic::Periodic, relative::Relative};
 
-    const RELATIVE: Rule = Rule::Relative { nu: 0.2, r1_nm: 0.5 };
+    const RELATIVE: Relative = Relative { nu: 0.2, r1_nm: 0.5 };
 
     #[test]
     fn first_sample_is_an_event() {
-        for rule in [RELATIVE, Rule::Fixed { m_nm: 1e9 }, Rule::Periodic] {
-            let mut g = Gate::with_rule(rule);
+        let rules: [Box<dyn Rule>; 3] = [Box::new(RELATIVE), Box::new(Fixed { m_nm: 1e9 }), Box::new(Periodic)];
+        for rule in rules {
+            let mut g = Gate::with_rule(rule.fresh());
             let d = g.decide(0.0);
-            assert!(d.event, "{rule:?}");
+            assert!(d.event, "{:?}", g.rule());
             assert_eq!(d.u_nm, 0.0);
             assert_eq!(g.events(), 1);
         }
@@ -144,7 +128,7 @@ mod tests {
 
     #[test]
     fn relative_rule_fires_exactly_at_the_threshold() {
-        let mut g = Gate::with_rule(RELATIVE);
+        let mut g = Gate::with_rule(Box::new(RELATIVE));
         g.decide(10.0);
         // threshold = 0.2·10 + 0.5 = 2.5: 12.5 is exactly on it (all values exact in f64).
         let below = g.decide(12.499_999_999);
@@ -162,20 +146,19 @@ mod tests {
     #[test]
     fn relative_threshold_grows_with_u_fixed_does_not() {
         let rel = RELATIVE;
-        let fixed = Rule::Fixed { m_nm: 0.5 };
+        let fixed = Fixed { m_nm: 0.5 };
         assert_eq!(rel.threshold_nm(0.0), 0.5);
         assert_eq!(rel.threshold_nm(-20.0), 4.5);
-        assert_eq!(fixed.threshold_nm(-20.0), 0.5);
         // Same drift of 1 N·m from a held 20 N·m: the fixed rule fires, the relative does not.
-        let mut r = Gate::with_rule(rel);
-        let mut f = Gate::with_rule(fixed);
+        let mut r = Gate::with_rule(Box::new(rel));
+        let mut f = Gate::with_rule(Box::new(fixed));
         r.decide(20.0);
         f.decide(20.0);
         assert!(!r.decide(21.0).event);
         assert!(f.decide(21.0).event);
         // Near u = 0 both thresholds are 0.5.
-        let mut r = Gate::with_rule(rel);
-        let mut f = Gate::with_rule(fixed);
+        let mut r = Gate::with_rule(Box::new(rel));
+        let mut f = Gate::with_rule(Box::new(fixed));
         r.decide(0.0);
         f.decide(0.0);
         assert_eq!(r.decide(0.4999).event, f.decide(0.4999).event);
@@ -184,7 +167,7 @@ mod tests {
 
     #[test]
     fn periodic_sends_every_tick() {
-        let mut g = Gate::with_rule(Rule::Periodic);
+        let mut g = Gate::with_rule(Box::new(Periodic));
         for k in 0..100 {
             let d = g.decide(1.0);
             assert!(d.event && d.u_nm == 1.0, "tick {k}");
@@ -194,7 +177,7 @@ mod tests {
 
     #[test]
     fn a_constant_signal_fires_once() {
-        let mut g = Gate::with_rule(Rule::Fixed { m_nm: 0.1 });
+        let mut g = Gate::with_rule(Box::new(Fixed { m_nm: 0.1 }));
         for _ in 0..1000 {
             g.decide(3.0);
         }
@@ -206,7 +189,7 @@ mod tests {
     /// torque it holds, so an event changes the actuator and ψ beyond the limit is quiet.
     #[test]
     fn a_saturated_gate_decides_on_what_the_actuator_holds() {
-        let mut g = Gate::with_rule(RELATIVE).saturating_at(Some(5.0));
+        let mut g = Gate::with_rule(Box::new(RELATIVE)).saturating_at(Some(5.0));
         let d = g.decide(100.0);
         assert_eq!((d.event, d.u_nm, d.saturated), (true, 5.0, true));
         // Beyond the limit and growing: unclamped, |200 − 100| ≥ 20.5 would fire; the
@@ -229,13 +212,13 @@ mod tests {
 
     #[test]
     fn saturated_periodic_and_fixed_rules_send_only_reachable_torques() {
-        let mut p = Gate::with_rule(Rule::Periodic).saturating_at(Some(2.0));
+        let mut p = Gate::with_rule(Box::new(Periodic)).saturating_at(Some(2.0));
         for psi in [-3.0, 1.0, 9.0] {
             assert_eq!(p.decide(psi).u_nm, psi.clamp(-2.0, 2.0));
         }
         assert_eq!(p.events(), 3);
         // A fixed threshold on a ψ pinned beyond the limit fires once, not every tick.
-        let mut f = Gate::with_rule(Rule::Fixed { m_nm: 0.1 }).saturating_at(Some(2.0));
+        let mut f = Gate::with_rule(Box::new(Fixed { m_nm: 0.1 })).saturating_at(Some(2.0));
         for k in 0..1000 {
             f.decide(50.0 + k as f64);
         }
@@ -245,9 +228,9 @@ mod tests {
     /// Without a limit (the paper), sat is the identity: the same decisions bit for bit.
     #[test]
     fn no_limit_is_the_papers_rule_bit_for_bit() {
-        let mut plain = Gate::with_rule(RELATIVE);
-        let mut none = Gate::with_rule(RELATIVE).saturating_at(None);
-        let mut wide = Gate::with_rule(RELATIVE).saturating_at(Some(1e5));
+        let mut plain = Gate::with_rule(Box::new(RELATIVE));
+        let mut none = Gate::with_rule(Box::new(RELATIVE)).saturating_at(None);
+        let mut wide = Gate::with_rule(Box::new(RELATIVE)).saturating_at(Some(1e5));
         for k in 0..10_000 {
             let psi = 30.0 * (k as f64 * 0.013).sin() + (k as f64 * 0.7).cos();
             let (a, b, c) = (plain.decide(psi), none.decide(psi), wide.decide(psi));

@@ -62,7 +62,7 @@ impl Rejects {
 
 /// The gate's answer to one command (not the end marker): the screen, then the rule.
 /// One copy for the gate process and for a replay of its records.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct GateStep {
     pub gate: Gate,
     pub rejects: Rejects,
@@ -123,7 +123,6 @@ pub enum Quiet {
 #[derive(Debug, Clone)]
 pub struct Restarts {
     wait: Duration,
-    theta_hat0: f64,
     /// The last command accepted from the current controller.
     last: Option<ControllerCheckpoint>,
     accepted: u64,
@@ -136,12 +135,10 @@ pub struct Restarts {
 }
 
 impl Restarts {
-    /// `wait`: `safety.restart_wait_s`; `theta_hat0`: the checkpoint of a controller that
-    /// was lost before its first command.
-    pub fn new(wait: Duration, theta_hat0: f64) -> Self {
+    /// `wait`: `safety.restart_wait_s`.
+    pub fn new(wait: Duration) -> Self {
         Self {
             wait,
-            theta_hat0,
             last: None,
             accepted: 0,
             waiting_since: None,
@@ -167,7 +164,7 @@ impl Restarts {
         self.last = Some(ControllerCheckpoint {
             tick: c.tick,
             t_s: c.t_s,
-            theta_hat: c.theta_hat,
+            slots: c.slots,
             commands: self.accepted,
             ..Default::default()
         });
@@ -181,7 +178,9 @@ impl Restarts {
     /// The controller is lost: the checkpoint to publish (the last decided command's θ̂,
     /// θ̂(0) if there was none), and the wait begins.
     pub fn on_lost(&mut self, now: Instant) -> ControllerCheckpoint {
-        let cp = self.last.unwrap_or(ControllerCheckpoint { theta_hat: self.theta_hat0, ..Default::default() });
+        // Lost before its first command: `commands` = 0 says so, and the restarted law
+        // starts from its initial state.
+        let cp = self.last.unwrap_or_default();
         let cp = ControllerCheckpoint { commands: self.accepted, ..cp };
         self.accepted = 0;
         self.waiting_since = Some(now);
@@ -204,7 +203,7 @@ mod tests {
     use super::*;
 
     fn cmd(tick: u64, psi: f64, theta: f64) -> ControllerCommand {
-        ControllerCommand { tick, t_s: tick as f64 * 1e-3, psi_nm: psi, theta_hat: theta, ..Default::default() }
+        ControllerCommand { tick, t_s: tick as f64 * 1e-3, psi_nm: psi, slots: [0.0, 0.0, theta], ..Default::default() }
     }
 
     #[test]
@@ -222,18 +221,18 @@ mod tests {
     #[test]
     fn the_checkpoint_is_the_last_decided_command_or_theta0() {
         let t0 = Instant::now();
-        let mut r = Restarts::new(Duration::from_secs(2), 1.0);
-        assert_eq!(r.clone().on_lost(t0).theta_hat, 1.0, "lost before its first command");
+        let mut r = Restarts::new(Duration::from_secs(2));
+        assert_eq!(r.clone().on_lost(t0).commands, 0, "lost before its first command");
         r.on_decided(&cmd(7, 0.3, 0.25));
         r.on_decided(&cmd(8, 0.3, 0.24));
         let cp = r.on_lost(t0);
-        assert_eq!((cp.tick, cp.theta_hat, cp.commands), (8, 0.24, 2));
+        assert_eq!((cp.tick, cp.slots[2], cp.commands), (8, 0.24, 2));
     }
 
     #[test]
     fn only_a_new_writer_while_waiting_is_the_restart_and_its_first_event_resumes() {
         let t0 = Instant::now();
-        let mut r = Restarts::new(Duration::from_secs(2), 1.0);
+        let mut r = Restarts::new(Duration::from_secs(2));
         assert_eq!(r.on_command(2, t0), None, "not waiting: nothing to resume");
         r.on_lost(t0);
         assert_eq!(r.on_command(1, t0), None, "the lost controller's queued command");
@@ -247,7 +246,7 @@ mod tests {
     fn the_wait_hands_over_until_its_bound_and_the_grace_then_gives_up() {
         let t0 = Instant::now();
         let grace = Duration::from_millis(100);
-        let mut r = Restarts::new(Duration::from_secs(2), 1.0);
+        let mut r = Restarts::new(Duration::from_secs(2));
         assert_eq!(r.on_quiet(t0, grace), Quiet::Idle);
         r.on_lost(t0);
         assert_eq!(r.on_quiet(t0 + Duration::from_millis(2100), grace), Quiet::HandOver, "at the bound exactly");

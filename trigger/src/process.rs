@@ -41,7 +41,7 @@ pub fn run(scenario: &Scenario, domain: &str, clock: Clock) -> Result<LoopEnd, S
     let safety = *scenario.safety();
     let restarts = if safety.restart_wait_s > 0.0 && clock == Clock::Realtime {
         let wait = Duration::from_secs_f64(safety.restart_wait_s);
-        Some((Restarts::new(wait, scenario.controller().theta_hat0), stack.writer::<ControllerCheckpoint>()?))
+        Some((Restarts::new(wait), stack.writer::<ControllerCheckpoint>()?))
     } else {
         None
     };
@@ -150,8 +150,8 @@ impl GateProcess<'_> {
                 checkpoint.send(cp)?;
                 eprintln!(
                     "gate: {l}: waiting up to {} s (safety.restart_wait_s) for a restarted controller; \
-                     checkpoint: θ̂ = {} after tick {}",
-                    self.safety.restart_wait_s, cp.theta_hat, cp.tick
+                     checkpoint: the law's slots {:?} after tick {} ({} commands)",
+                    self.safety.restart_wait_s, cp.slots, cp.tick, cp.commands
                 );
                 self.watch.forget(NODE_CONTROLLER);
                 self.commands.accept_new_writer();

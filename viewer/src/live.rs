@@ -102,7 +102,7 @@ impl Live {
 
     /// The trigger statistics, with the same code as the monitor's and `sim`'s.
     pub fn command(&mut self, c: &ControllerCommand) {
-        self.stats.record_tick(c.t_s, c.z1_rad, c.theta_hat);
+        self.stats.record_tick(c.t_s, c.z1_rad, &c.slots);
         self.stats.record_psi(c.psi_nm);
     }
 

@@ -1,0 +1,20 @@
+//! Periodic: every sample is an event (the 1 kHz loop the paper compares against).
+
+use protocol::config::TriggerRule;
+
+use super::{Rule, Seen};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Periodic;
+
+impl Rule for Periodic {
+    fn kind(&self) -> TriggerRule {
+        TriggerRule::Periodic
+    }
+    fn fires(&mut self, _: &Seen) -> bool {
+        true
+    }
+    fn fresh(&self) -> Box<dyn Rule> {
+        Box::new(*self)
+    }
+}
