@@ -28,6 +28,7 @@ class SimulatedArm:
         self.m, self.l, self.c0, self.g = p["mass_kg"], p["length_m"], p["friction_nm_s_rad"], p["gravity_m_s2"]
         self.inertia = 4.0 / 3.0 * self.m * self.l * self.l
         self.d_amp, self.d_freq = d["amplitude_nm"], d["frequency_rad_s"]
+        self.d_step, self.d_step_at = d.get("step_nm", 0.0), d.get("step_at_s", 0.0)
         self.substeps = max(1, int(scenario["simulation"]["rk4_substeps"]))
         self.q, self.w = x0["q_rad"], x0["q_dot_rad_s"]
         self.torque = 0.0
@@ -46,7 +47,10 @@ class SimulatedArm:
         self.torque = torque_nm
 
     def _f(self, t, q, w):
-        accel = (self.torque + self.d_amp * math.sin(self.d_freq * t) - self.c0 * w
+        d = self.d_amp * math.sin(self.d_freq * t)
+        if self.d_step != 0.0 and t >= self.d_step_at:
+            d += self.d_step
+        accel = (self.torque + d - self.c0 * w
                  - self.m * self.g * self.l * math.cos(q)) / self.inertia
         return w, accel
 

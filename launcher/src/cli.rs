@@ -26,6 +26,9 @@ enum Cmd {
     Report(report::report_cli::Args),
     /// A trade-off sweep of the law's parameters
     Sweep(report::sweep_cli::Args),
+    /// The event-triggered control bench: laws × rules × motions × plants, each cell scored
+    /// (IAE, events, inter-event times, ∫u², wear), with a Pareto figure per motion
+    Bench(report::bench_cli::Args),
     /// Finish the records of a run whose monitor died
     Recover(monitor::recover::Args),
     /// Re-run a run's records through the controller and the gate, bit for bit; or fork it
@@ -70,6 +73,7 @@ pub fn main() -> ExitCode {
         Cmd::Sim(a) => report_err("arm sim", sim::cli::run(&a)),
         Cmd::Report(a) => report_err("arm report", report::report_cli::run(&a)),
         Cmd::Sweep(a) => report_err("arm sweep", report::sweep_cli::run(&a)),
+        Cmd::Bench(a) => report_err("arm bench", report::bench_cli::run(&a)),
         Cmd::Recover(a) => report_err("arm recover", monitor::recover::run(&a).map(|_| ())),
         Cmd::Replay(a) => replay::cli::run(&a),
         Cmd::View(a) => {

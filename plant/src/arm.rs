@@ -43,9 +43,16 @@ impl Arm {
         self.state
     }
 
-    /// d(t), N·m.
+    /// d(t), N·m: the sinusoid, plus the step once it has come (a zero step adds nothing,
+    /// not even a signed zero: the paper's d(t) bit for bit).
     pub fn disturbance_nm(&self, t_s: f64) -> f64 {
-        self.disturbance.amplitude_nm * (self.disturbance.frequency_rad_s * t_s).sin()
+        let d = &self.disturbance;
+        let sine = d.amplitude_nm * (d.frequency_rad_s * t_s).sin();
+        if d.step_nm != 0.0 && t_s >= d.step_at_s {
+            sine + d.step_nm
+        } else {
+            sine
+        }
     }
 
     /// x' = [x2, f(x, t) + g1 τ], eq. (2).
@@ -139,7 +146,7 @@ mod tests {
     /// Gravity and disturbance off: I q'' + c q' = τ, linear with a closed form.
     fn linear_arm(substeps: u32) -> Arm {
         let params = PlantParams { mass_kg: 1.0, length_m: 0.5, friction_nm_s_rad: 1.0, gravity_m_s2: 0.0 };
-        let off = Disturbance { amplitude_nm: 0.0, frequency_rad_s: 1.0 };
+        let off = Disturbance { amplitude_nm: 0.0, frequency_rad_s: 1.0, ..Default::default() };
         Arm::with(params, off, substeps, ArmState { q_rad: 1.0, q_dot_rad_s: 1.5 })
     }
 
@@ -189,7 +196,7 @@ mod tests {
         // exactly 0 in f64, so switch gravity off), one RK4 step of a pure quadrature
         // q'' = sin(t)/I integrates exactly to 4th order: w(h) = (1 − cos h)/I.
         let params = PlantParams { mass_kg: 1.0, length_m: 0.5, friction_nm_s_rad: 0.0, gravity_m_s2: 0.0 };
-        let d = Disturbance { amplitude_nm: 1.0, frequency_rad_s: 1.0 };
+        let d = Disturbance { amplitude_nm: 1.0, frequency_rad_s: 1.0, ..Default::default() };
         let mut arm = Arm::with(params, d, 10, ArmState { q_rad: 0.0, q_dot_rad_s: 0.0 });
         let h = 0.5;
         let s = arm.step(0.0, h, 0.0);
@@ -209,7 +216,7 @@ mod tests {
         let s = Scenario::paper();
         let mut arm = Arm::with(
             *s.plant(),
-            Disturbance { amplitude_nm: 0.0, frequency_rad_s: 1.0 },
+            Disturbance { amplitude_nm: 0.0, frequency_rad_s: 1.0, ..Default::default() },
             10,
             ArmState { q_rad: 0.0, q_dot_rad_s: 0.0 },
         );

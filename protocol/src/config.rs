@@ -130,7 +130,8 @@ impl PlantParams {
     }
 }
 
-/// A sinusoid `amplitude · sin(frequency · t)`: the disturbance d(t) and the reference y_d(t).
+/// The disturbance d(t) = amplitude · sin(frequency · t), plus a step of `step_nm` from
+/// `step_at_s` on (none by default: the paper's d(t) is the sinusoid alone).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Disturbance {
@@ -138,11 +139,21 @@ pub struct Disturbance {
     pub amplitude_nm: f64,
     /// Angular frequency of d(t), rad/s.
     pub frequency_rad_s: f64,
+    /// A step added to d(t) from `step_at_s` on, N·m (0: none).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub step_nm: f64,
+    /// When the step comes, s, ≥ 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub step_at_s: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Default for Disturbance {
     fn default() -> Self {
-        Self { amplitude_nm: 1.0, frequency_rad_s: 1.0 }
+        Self { amplitude_nm: 1.0, frequency_rad_s: 1.0, step_nm: 0.0, step_at_s: 0.0 }
     }
 }
 
@@ -643,8 +654,8 @@ impl RawScenario {
         Ok(())
     }
 
-    /// The switching and dynamic rules' own values: positive whichever rule is chosen; the
-    /// sampled dynamic rule's bound on h only when it is.
+    /// The disturbance's step, and the switching and dynamic rules' own values: positive
+    /// whichever rule is chosen; the sampled dynamic rule's bound on h only when it is.
     fn validate_rules(&self) -> Result<(), ConfigError> {
         let t = &self.trigger;
         for (key, value) in [
@@ -655,6 +666,9 @@ impl RawScenario {
         ] {
             require(value.is_finite() && value > 0.0, key, value, "must be a positive number")?;
         }
+        let d = &self.disturbance;
+        require(d.step_nm.is_finite(), "disturbance.step_nm", d.step_nm, "must be a finite number")?;
+        require(d.step_at_s.is_finite() && d.step_at_s >= 0.0, "disturbance.step_at_s", d.step_at_s, "must be ≥ 0 s")?;
         let eta0 = t.dynamic_eta0_nm_s;
         require(eta0.is_finite() && eta0 >= 0.0, "trigger.dynamic_eta0_nm_s", eta0, "η(0) ≥ 0 (Girard 2015)")?;
         if t.rule != TriggerRule::Dynamic {

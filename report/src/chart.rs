@@ -6,6 +6,7 @@ use std::sync::Once;
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 /// Draws `text` at `pos` (pixels) in the sans-serif font of `size`, with a hat over each
 /// θ̂: the combining circumflex (U+0302) is not composed by the raster text renderer,
@@ -49,6 +50,9 @@ pub enum Style {
     Marker,
     /// A short tick at the bottom of the plot at each x (a rug: where the events are).
     Rug,
+    /// A text glyph centred on each point (`●`, `■`, `▲`, `◆`, `✚`): one shape per
+    /// category, the colour another.
+    Glyph(&'static str),
 }
 
 #[derive(Debug, Clone)]
@@ -207,11 +211,20 @@ impl Chart {
                 }
                 Style::Points => chart.draw_series(pts.map(|p| Circle::new(p, 3, c.filled())))?,
                 Style::Marker => chart.draw_series(pts.map(|p| Circle::new(p, 9, c.stroke_width(3))))?,
+                Style::Glyph(g) => {
+                    let font = ("sans-serif", 18).into_font().color(&c).pos(Pos::new(HPos::Center, VPos::Center));
+                    chart.draw_series(pts.map(|p| Text::new(g, p, font.clone())))?
+                }
                 Style::Rug => {
                     let h = 0.05 * (y1 - y0);
                     chart.draw_series(pts.map(|(x, _)| PathElement::new([(x, y0), (x, y0 + h)], c.stroke_width(1))))?
                 }
             };
+            if let Style::Glyph(g) = s.style {
+                let font = ("sans-serif", 18).into_font().color(&c).pos(Pos::new(HPos::Center, VPos::Center));
+                anno.label(s.name.clone()).legend(move |(lx, ly)| Text::new(g, (lx + 10, ly), font.clone()));
+                continue;
+            }
             anno.label(s.name.clone())
                 .legend(move |(lx, ly)| Rectangle::new([(lx, ly - 5), (lx + 20, ly + 5)], c.filled()));
         }

@@ -1,6 +1,10 @@
 //! Pictures and comparisons of runs: the paper's figures (Section 3) drawn from the
-//! in-process reference, and the Pareto front of a parameter sweep.
+//! in-process reference, the Pareto front of a parameter sweep, and the event-triggered
+//! control bench (`arm bench`).
 
+pub mod bench;
+pub mod bench_cli;
+pub mod bench_report;
 pub mod chart;
 pub mod pareto;
 pub mod report_cli;

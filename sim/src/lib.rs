@@ -294,17 +294,30 @@ pub fn write_tick(
 pub fn run_recorded(
     scenario: &Scenario,
     dir: &std::path::Path,
+    on_tick: impl FnMut(&TickRecord),
+) -> Result<Summary, monitor::records::RecordError> {
+    run_recorded_through(scenario, dir, |x| x, |u| u, on_tick)
+}
+
+/// [`run_recorded`] with a sensor and an actuator between the law and the arm, as
+/// [`run_through`]: the records hold the states as sensed (what the law read), so
+/// `arm replay` re-runs the law and the gate on them bit for bit.
+pub fn run_recorded_through(
+    scenario: &Scenario,
+    dir: &std::path::Path,
+    sense: impl FnMut(ArmState) -> ArmState,
+    actuate: impl FnMut(f64) -> f64,
     mut on_tick: impl FnMut(&TickRecord),
 ) -> Result<Summary, monitor::records::RecordError> {
     let mut rec = monitor::records::RunRecorder::create(dir, scenario.h_s(), scenario.controller().law)?;
     let mut replay = MessageReplay::default();
     let mut failure = None;
-    let summary = run(scenario, |r| {
+    let summary = run_through(scenario, sense, actuate, |r| {
         on_tick(r);
-        if failure.is_some() {
-            return;
+        if failure.is_none() {
+            failure = write_tick(&mut rec, &mut replay, r).err();
         }
-        failure = write_tick(&mut rec, &mut replay, r).err();
+        true
     });
     if let Some(e) = failure {
         return Err(e);
