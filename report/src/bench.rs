@@ -223,14 +223,19 @@ struct Sums {
     u2: f64,
     wear: f64,
     held: Option<f64>,
+    ticks: u64,
 }
 
 impl Sums {
     fn tick(&mut self, r: &TickRecord) {
         let (h, z) = (self.h_s, r.z1_rad.abs());
+        // t = k·h from the count, not the row's t_s: a trace.csv row's time is a decimal,
+        // which reads back a few ULPs from the loop's own.
+        let t = self.ticks as f64 * h;
+        self.ticks += 1;
         self.iae += z * h;
         self.ise += z * z * h;
-        self.itae += r.t_s * z * h;
+        self.itae += t * z * h;
         if r.event == 1 {
             self.wear += (r.u_nm - self.held.unwrap_or(0.0)).abs();
             self.held = Some(r.u_nm);
@@ -340,10 +345,10 @@ mod tests {
     #[test]
     fn the_sums_integrate_the_error_and_the_torque() {
         let mut s = Sums { h_s: 0.5, ..Default::default() };
-        let row = |t_s, z1_rad, u_nm, event| TickRecord { t_s, z1_rad, u_nm, event, ..Default::default() };
-        s.tick(&row(0.0, 0.2, 2.0, 1));
-        s.tick(&row(0.5, -0.4, 2.0, 0));
-        s.tick(&row(1.0, 0.0, -1.0, 1));
+        let row = |z1_rad, u_nm, event| TickRecord { z1_rad, u_nm, event, ..Default::default() };
+        s.tick(&row(0.2, 2.0, 1));
+        s.tick(&row(-0.4, 2.0, 0));
+        s.tick(&row(0.0, -1.0, 1));
         assert!((s.iae - 0.5 * 0.6).abs() < 1e-15);
         assert!((s.ise - 0.5 * (0.04 + 0.16)).abs() < 1e-15);
         assert!((s.itae - 0.5 * (0.5 * 0.4)).abs() < 1e-15);

@@ -93,6 +93,8 @@ fn write_csv(path: &Path, scored: &[Scored]) -> anyhow::Result<PathBuf> {
 struct Mean {
     iae: f64,
     events: f64,
+    /// max |z1| after 2·Tc, ° (NaN when a seed's run has none).
+    after_deg: f64,
     n: u32,
 }
 
@@ -103,6 +105,7 @@ fn means(scored: &[Scored], motion: Motion, plant: PlantKind) -> BTreeMap<(Strin
         let n = f64::from(e.n);
         e.iae = (e.iae * n + s.score.iae_rad_s) / (n + 1.0);
         e.events = (e.events * n + s.score.events as f64) / (n + 1.0);
+        e.after_deg = (e.after_deg * n + s.score.max_z1_after_2tc_deg.unwrap_or(f64::NAN)) / (n + 1.0);
         e.n += 1;
     }
     m
@@ -176,17 +179,17 @@ fn laws_compared(md: &mut String, scored: &[Scored], motion: Motion, plant: Plan
     for rule in TriggerRule::ALL.map(|r| r.to_string()) {
         let get = |law: LawKind| m.get(&(law.to_string(), rule.clone())).copied();
         let (Some(paper), Some(pid)) = (get(LawKind::Paper), get(LawKind::Pid)) else { continue };
-        let frozen = get(LawKind::PaperFrozen).map_or("–".into(), |f| format!("{:.4} / {:.0}", f.iae, f.events));
+        let cell = |m: Mean| format!("{:.4} / {:.3} / {:.0}", m.iae, m.after_deg, m.events);
+        let frozen = get(LawKind::PaperFrozen).map_or("–".into(), cell);
         let _ = writeln!(
             md,
-            "| {} | {} | {rule} | {:.4} / {:.0} | {frozen} | {:.4} / {:.0} | {:.2} |",
+            "| {} | {} | {rule} | {} | {frozen} | {} | {:.2} | {:.2} |",
             motion.name(),
             plant.name(),
-            paper.iae,
-            paper.events,
-            pid.iae,
-            pid.events,
-            pid.iae / paper.iae
+            cell(paper),
+            cell(pid),
+            pid.iae / paper.iae,
+            pid.after_deg / paper.after_deg
         );
     }
 }
@@ -198,8 +201,8 @@ fn markdown(scored: &[Scored]) -> String {
     for (motion, plant) in groups(scored) {
         answer(&mut md, scored, motion, plant);
     }
-    md.push_str("\n## What the adaptive law buys (IAE / events, mean over the seeds)\n\n");
-    md.push_str("| motion | plant | rule | paper | paper-frozen | pid | pid IAE ÷ paper IAE |\n|---|---|---|---|---|---|---|\n");
+    md.push_str("\n## What the adaptive law buys (IAE, rad·s / max |z1| after 2·Tc, ° / events; mean over the seeds)\n\n");
+    md.push_str("| motion | plant | rule | paper | paper-frozen | pid | IAE pid ÷ paper | after 2·Tc pid ÷ paper |\n|---|---|---|---|---|---|---|---|\n");
     for (motion, plant) in groups(scored) {
         laws_compared(&mut md, scored, motion, plant);
     }

@@ -69,7 +69,16 @@ const SHOWN: &[(&str, &str, &str)] = &[
     ("docs/running.md", "iox2 service hz arm/gate/actuation", "iox2_reads_a_running_stack_as_docs_running_says"),
     ("docs/running.md", "iox2 node list", "iox2_reads_a_running_stack_as_docs_running_says"),
     ("docs/running.md", COUNT_SAMPLES, "the_python_reader_of_docs_running_counts_a_run"),
+    ("docs/bench.md", BENCH, "the_bench_of_docs_bench_runs_as_written"),
+    ("docs/bench.md", BENCH_CORNER, "the_bench_of_docs_bench_runs_as_written"),
+    ("docs/bench.md", BENCH_CELL, "the_bench_of_docs_bench_runs_as_written"),
+    ("docs/bench.md", REPLAY_CELL, "the_bench_of_docs_bench_runs_as_written"),
 ];
+
+const BENCH: &str = "./target/release/arm bench";
+const BENCH_CORNER: &str = "./target/release/arm bench --laws paper,pid --rules relative,dynamic --motions sine --plants sim --duration 3 --processes --out out/corner";
+const BENCH_CELL: &str = "./target/release/arm bench --laws pid --rules dynamic --motions step --plants servo --records --out out/cell";
+const REPLAY_CELL: &str = "./target/release/arm replay out/cell/cells/pid.dynamic.step.servo.s0";
 
 const MOVES: &str = "./launch.sh --config config/moves.toml";
 const BUILD: &str = "cargo build --release --workspace --bins";
@@ -595,4 +604,48 @@ fn the_moves_on_the_emulated_servo_run_as_written() {
     }
     assert!(s.saturation.is_some_and(|x| x.saturated_ticks > 0), "the torque limit is met: {:?}", s.saturation);
     stack.assert_clean();
+}
+
+/// The rows of a bench.csv, as string records.
+fn bench_rows(path: &Path) -> Vec<csv::StringRecord> {
+    let mut r = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    r.records().map(|row| row.expect("a bench.csv row")).collect()
+}
+
+/// The default matrix writes what docs/bench/ holds (the page's numbers are that file's),
+/// its 2 × 2 corner through the processes equals its in-process cells figure for figure,
+/// and a cell's records replay bit for bit.
+#[test]
+fn the_bench_of_docs_bench_runs_as_written() {
+    let dir = scratch();
+    let d = dir.path();
+    run_in(d, &shown("docs/bench.md", BENCH));
+    let out = d.join("out/bench");
+    let rows = bench_rows(&out.join("bench.csv"));
+    assert_eq!(rows.len(), 3 * 5 * 3 * 2, "3 laws × 5 rules × 3 motions × 2 plants × 1 seed");
+    let ids: BTreeSet<&str> = rows.iter().map(|r| &r[0]).collect();
+    assert_eq!(ids.len(), rows.len(), "every cell once");
+    let papers = rows.iter().find(|r| &r[0] == "paper.relative.sine.sim.s0").expect("the paper's cell");
+    assert_eq!((&papers[11], &papers[19]), ("1000", "986"), "our count of the paper's run beside its own");
+    let md = std::fs::read_to_string(out.join("bench.md")).expect("bench.md");
+    let committed = std::fs::read_to_string(root().join("docs/bench/bench.md")).expect("docs/bench/bench.md");
+    assert!(md == committed, "docs/bench/bench.md is not what `arm bench` writes now: run it and commit its output");
+    for motion in ["sine", "moves", "step"] {
+        for plant in ["sim", "servo"] {
+            for ext in ["png", "svg"] {
+                assert!(out.join(format!("pareto-{motion}-{plant}.{ext}")).exists(), "pareto-{motion}-{plant}.{ext}");
+            }
+        }
+    }
+
+    run_in(d, &shown("docs/bench.md", BENCH_CORNER));
+    let corner = bench_rows(&d.join("out/corner/bench.csv"));
+    assert_eq!(corner.len(), 4);
+    for r in &corner {
+        assert_eq!(&r[20], "identical", "cell {} through the processes", &r[0]);
+    }
+
+    run_in(d, &shown("docs/bench.md", BENCH_CELL));
+    let replayed = run_in(d, &shown("docs/bench.md", REPLAY_CELL));
+    assert!(both(&replayed).contains("identical: "), "{}", both(&replayed));
 }
