@@ -388,6 +388,9 @@ pub fn override_args(o: &Overrides) -> Vec<String> {
     if let Some(r) = o.rule {
         v.extend(["--rule".to_owned(), r.to_string()]);
     }
+    if let Some(l) = o.law {
+        v.extend(["--law".to_owned(), l.to_string()]);
+    }
     if let Some(n) = o.substeps {
         v.extend(["--substeps".to_owned(), n.to_string()]);
     }

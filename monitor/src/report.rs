@@ -17,6 +17,9 @@ pub fn paper_figures(s: &Summary) -> Option<PaperFigures> {
     if (s.duration_s - 20.0).abs() > 1e-9 {
         return None;
     }
+    if s.law != protocol::law::LawKind::Paper {
+        return None;
+    }
     let tc3 = s.tc_s == 3.0;
     let tc6 = s.tc_s == 6.0;
     match s.rule.as_str() {
@@ -40,9 +43,11 @@ pub fn render(s: &Summary) -> String {
             let _ = writeln!(o, "             then, because of it: {then}");
         }
     }
+    // The law is named when it is not the paper's (the paper's runs read as they always have).
+    let law = if s.law == protocol::law::LawKind::Paper { String::new() } else { format!("law {}, ", s.law) };
     let _ = writeln!(
         o,
-        "scenario     {} (rule {}, Tc = {} s, h = {} ms, {} ticks = {:.3} s)",
+        "scenario     {} ({law}rule {}, Tc = {} s, h = {} ms, {} ticks = {:.3} s)",
         s.scenario,
         s.rule,
         s.tc_s,

@@ -64,6 +64,9 @@ pub struct Overrides {
     /// Event rule [file: trigger.rule]
     #[arg(long, value_parser = one_of::<TriggerRule>(&TriggerRule::NAMES))]
     pub rule: Option<TriggerRule>,
+    /// The law that computes ψ [file: controller.law]
+    #[arg(long, value_parser = one_of::<protocol::law::LawKind>(&protocol::law::LawKind::NAMES))]
+    pub law: Option<protocol::law::LawKind>,
     /// Fixed-rule threshold m, N·m [file: trigger.fixed_threshold_nm]
     #[arg(long, value_name = "NM", allow_hyphen_values = true)]
     pub threshold: Option<f64>,
@@ -97,6 +100,9 @@ impl Overrides {
         }
         if let Some(v) = o.rule {
             raw.trigger.rule = v;
+        }
+        if let Some(v) = o.law {
+            raw.controller.law = v;
         }
         if let Some(v) = o.threshold {
             raw.trigger.fixed_threshold_nm = v;

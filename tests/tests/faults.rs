@@ -258,7 +258,7 @@ fn a_killed_controller_is_restarted_and_resumes_from_its_theta_hat() {
         commands
             .iter()
             .find(|c| tests::field(c, "tick") == tick)
-            .and_then(|c| c["theta_hat"].as_f64())
+            .and_then(|c| c["slots"][2].as_f64())
             .unwrap_or_else(|| panic!("no command at tick {tick}"))
     };
     let resumed_line = out_line(&run.outcome.stderr, "controller: resuming: θ̂ = ");
@@ -267,7 +267,7 @@ fn a_killed_controller_is_restarted_and_resumes_from_its_theta_hat() {
     assert_eq!(theta_at(r.resumed_at_tick), from_checkpoint, "{resumed_line}; {r:?}");
     assert!(cp_tick < r.resumed_at_tick && cp_tick.abs_diff(r.last_command_tick) < 50, "{resumed_line} {r:?}");
     if let Some(c) = commands.iter().find(|c| tests::field(c, "tick") == cp_tick) {
-        assert_eq!(c["theta_hat"].as_f64(), Some(cp_theta), "{resumed_line}");
+        assert_eq!(c["slots"][2].as_f64(), Some(cp_theta), "{resumed_line}");
     }
     assert_ne!(cp_theta, 1.0, "the new controller started afresh");
     // Between the lost controller's last command and the resume, the actuator held the

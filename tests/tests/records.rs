@@ -82,7 +82,14 @@ fn the_foxglove_layout_names_only_what_run_mcap_holds() {
             let messages = tests::mcap_messages(&mcap, topic).unwrap();
             // The first event has no interval: look at a later message.
             let m = messages.get(1).unwrap_or_else(|| panic!("{topic}: fewer than two messages"));
-            assert!(m.get(field).is_some_and(|v| v.is_number()), "{topic} has no number {field}: {m}");
+            // A field or an element of an array field (Foxglove's `slots[2]`).
+            let v = match field.split_once('[') {
+                Some((name, index)) => {
+                    index.trim_end_matches(']').parse::<usize>().ok().and_then(|i| m.get(name)?.get(i))
+                }
+                None => m.get(field),
+            };
+            assert!(v.is_some_and(|v| v.is_number()), "{topic} has no number {field}: {m}");
             checked += 1;
         }
     }
