@@ -275,6 +275,7 @@ def parse_args(argv=None):
     for flag in ("--tc", "--threshold", "--duration", "--sample-period", "--q0", "--q-dot0"):
         p.add_argument(flag, type=float)
     p.add_argument("--rule")
+    p.add_argument("--law")
     p.add_argument("--substeps", type=int)
     p.add_argument("--wait-readers-s", type=float, default=10.0, help="bound on the start-up wait, s")
     p.add_argument("--step-timeout-s", type=float, default=10.0, help="bound on the gate's tick-done, s")

@@ -250,10 +250,7 @@ pub fn verify(scenario: &Scenario, rec: &Recorded) -> Verdict {
             // the last command it decided; the law's initial state if none); the gate's
             // next decision is an event, flagged as the resume.
             writer = rc.d.writer;
-            law = controller::for_scenario(scenario);
-            if let Some(slots) = last_decided.take() {
-                law.restore(&slots);
-            }
+            law = restarted(scenario, last_decided.take());
             live = LiveInput::new(scenario);
             gate.gate.restart();
             resume = true;
@@ -297,19 +294,29 @@ pub fn verify(scenario: &Scenario, rec: &Recorded) -> Verdict {
             }
         }
     }
-    if let Some((i, a, b)) = command_gap {
-        return Verdict::Incomplete(
-            format!("the monitor lost commands after #{i} (seq {a} then {b}): the rest is not verified"),
-            n,
-        );
+    after_the_gaps(command_gap, actuation_gap, n)
+}
+
+/// A restarted controller's law: from the gate's checkpoint, the slots of the last command
+/// the gate decided (the law's initial state if it decided none).
+fn restarted(scenario: &Scenario, last_decided: Option<[f64; protocol::law::LAW_SLOTS]>) -> Box<dyn Law> {
+    let mut law = controller::for_scenario(scenario);
+    if let Some(slots) = last_decided {
+        law.restore(&slots);
     }
-    if let Some((i, a, b)) = actuation_gap {
-        return Verdict::Incomplete(
-            format!("the monitor lost actuations after #{i} (seq {a} then {b}): the rest is not verified"),
-            n,
-        );
+    law
+}
+
+/// The verdict of a replay that agreed up to the first sample the monitor lost, if any.
+fn after_the_gaps(command_gap: Option<(usize, u64, u64)>, actuation_gap: Option<(usize, u64, u64)>, n: Counts) -> Verdict {
+    let lost = |what: &str, (i, a, b): (usize, u64, u64)| {
+        format!("the monitor lost {what} after #{i} (seq {a} then {b}): the rest is not verified")
+    };
+    match (command_gap, actuation_gap) {
+        (Some(g), _) => Verdict::Incomplete(lost("commands", g), n),
+        (None, Some(g)) => Verdict::Incomplete(lost("actuations", g), n),
+        (None, None) => Verdict::Identical(n),
     }
-    Verdict::Identical(n)
 }
 
 #[cfg(test)]
