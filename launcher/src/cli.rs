@@ -4,6 +4,8 @@ use std::process::ExitCode;
 
 use clap::{CommandFactory, Parser, Subcommand};
 
+use crate::tools::{self, ToolArgs};
+
 /// A zero-copy multi-process control stack for a single-link arm: plant, controller,
 /// trigger gate and monitor as separate processes over iceoryx2 shared memory.
 #[derive(Debug, Parser)]
@@ -22,23 +24,30 @@ enum Cmd {
     Check(CheckArgs),
     /// The in-process reference run of a scenario (the stepped stack equals it bit for bit)
     Sim(sim::cli::Args),
-    /// The paper's figures and the comparison report
-    Report(report::report_cli::Args),
-    /// A trade-off sweep of the law's parameters
-    Sweep(report::sweep_cli::Args),
+    /// The paper's figures and the comparison report (the program arm-report)
+    #[command(disable_help_flag = true)]
+    Report(ToolArgs),
+    /// A trade-off sweep of the law's parameters (the program arm-sweep)
+    #[command(disable_help_flag = true)]
+    Sweep(ToolArgs),
     /// The event-triggered control bench: laws × rules × motions × plants, each cell scored
-    /// (IAE, events, inter-event times, ∫u², wear), with a Pareto figure per motion
-    Bench(report::bench_cli::Args),
+    /// (IAE, events, inter-event times, ∫u², wear), with a Pareto figure per motion (the
+    /// program arm-bench)
+    #[command(disable_help_flag = true)]
+    Bench(ToolArgs),
     /// Finish the records of a run whose monitor died
     Recover(monitor::recover::Args),
     /// Re-run a run's records through the controller and the gate, bit for bit; or fork it
     Replay(replay::cli::Args),
     /// Serve a running stack live to Foxglove (its WebSocket protocol): the topics of
-    /// run.mcap and a statistics topic (`arm run --view` starts it beside a run)
-    View(viewer::serve::Args),
+    /// run.mcap and a statistics topic (`arm run --view` starts it beside a run; the
+    /// program arm-view)
+    #[command(disable_help_flag = true)]
+    View(ToolArgs),
     /// A terminal view of every stack running on this host (q quits); `--once` prints
-    /// the table
-    Top(top::Args),
+    /// the table (the program arm-top)
+    #[command(disable_help_flag = true)]
+    Top(ToolArgs),
     /// Post a move to a running stack: go to Q (rad) and hold it, reached S seconds after
     /// it takes effect; prints the controller's answer (exit 2 when refused)
     Goto(crate::post::GotoArgs),
@@ -71,16 +80,13 @@ pub fn main() -> ExitCode {
         Cmd::Run(args) => crate::run::run(*args),
         Cmd::Check(a) => report_err("arm check", check(&a)),
         Cmd::Sim(a) => report_err("arm sim", sim::cli::run(&a)),
-        Cmd::Report(a) => report_err("arm report", report::report_cli::run(&a)),
-        Cmd::Sweep(a) => report_err("arm sweep", report::sweep_cli::run(&a)),
-        Cmd::Bench(a) => report_err("arm bench", report::bench_cli::run(&a)),
+        Cmd::Report(a) => tools::run("report", &a),
+        Cmd::Sweep(a) => tools::run("sweep", &a),
+        Cmd::Bench(a) => tools::run("bench", &a),
         Cmd::Recover(a) => report_err("arm recover", monitor::recover::run(&a).map(|_| ())),
         Cmd::Replay(a) => replay::cli::run(&a),
-        Cmd::View(a) => {
-            runtime::hangup::install();
-            report_err("arm view", viewer::serve::run(&a).map(|_| ()))
-        }
-        Cmd::Top(a) => report_err("arm top", top::run(&a)),
+        Cmd::View(a) => tools::run("view", &a),
+        Cmd::Top(a) => tools::run("top", &a),
         Cmd::Goto(a) => posted("arm goto", || crate::post::goto(&a)),
         Cmd::Follow(a) => posted("arm follow", || crate::post::follow(&a)),
         Cmd::Nodes { domain } => report_err("arm nodes", nodes(&domain)),

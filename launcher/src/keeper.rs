@@ -101,7 +101,7 @@ pub fn keep(args: &KeepArgs) -> i32 {
     if domain::release_lock(&domain::lock_path(&args.domain)) {
         released.push("the domain lock".into());
     }
-    if top::registry::remove_if_of(&top::registry::dir(), &args.domain, args.launcher) {
+    if runtime::registry::remove_if_of(&runtime::registry::dir(), &args.domain, args.launcher) {
         released.push("its entry in the registry of runs".into());
     }
     if !args.idle_cpus.is_empty() {

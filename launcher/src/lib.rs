@@ -1,6 +1,7 @@
 //! The `arm` command: one tool for the stack. `arm run` launches and supervises a stack
 //! (the supervisor's policy is a pure value, [`supervise::Supervisor`]); the other
-//! subcommands are the stack's tools, each the same code as its own binary.
+//! subcommands are the stack's tools: the light ones built in, the heavy ones programs of
+//! their own that `arm` runs ([`tools`]).
 
 pub mod chain;
 pub mod cli;
@@ -14,4 +15,5 @@ pub mod run;
 pub mod signals;
 pub mod stagger;
 pub mod supervise;
+pub mod tools;
 pub mod validate;

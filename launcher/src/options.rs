@@ -262,7 +262,10 @@ impl RunArgs {
         if self.clock != Clock::Realtime {
             return refuse("--view needs --clock realtime (a stepped run's writers wait for every reader: a live viewer would brake the loop)");
         }
-        viewer::serve::parse_bind(bind).map_err(|e| Refused(format!("{e:#}")))?;
+        runtime::cli::parse_bind(bind).map_err(Refused)?;
+        if let Some(why) = crate::tools::missing("view") {
+            return refuse(format!("--view starts `arm view`: {why} (./launch.sh --view builds it)"));
+        }
         if let Some(hz) = self.view_rate_hz {
             if !(hz.is_finite() && hz > 0.0 && hz <= 1e6) {
                 return refuse(format!("--view-rate-hz = {hz}: must be a positive number of Hz (up to 1e6)"));

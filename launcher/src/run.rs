@@ -312,9 +312,9 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
 /// The run in this host's registry of runs (what `arm top` lists) until the launcher
 /// ends, and the plant's tick phase (`--tick-phase auto`: chosen beside the running
 /// stacks, under the registry's lock). A run that cannot be registered goes on unlisted.
-fn register(plan: &Plan) -> (Option<top::registry::Registration>, Option<u64>) {
+fn register(plan: &Plan) -> (Option<runtime::registry::Registration>, Option<u64>) {
     use crate::options::TickPhase;
-    use top::registry::{self, Liveness};
+    use runtime::registry::{self, Liveness};
     let pid = std::process::id();
     let period_ns = (plan.scenario.h_s() * 1e9).round() as u64;
     let mut entry = registry::Entry {
@@ -325,7 +325,7 @@ fn register(plan: &Plan) -> (Option<top::registry::Registration>, Option<u64>) {
         scenario: plan.scenario.name().to_owned(),
         clock: plan.args.clock.to_string(),
         side: plan.args.side.clone(),
-        started_unix_ms: monitor::status::unix_ms(),
+        started_unix_ms: runtime::files::unix_ms(),
         tick_phase_ns: None,
         period_ns,
         loop_cpus: plan.loop_cpus.clone(),

@@ -509,7 +509,7 @@ impl StatusWriter {
             domain: self.domain.clone(),
             clock: self.clock.to_string(),
             monitor_pid: std::process::id(),
-            written_unix_ms: crate::status::unix_ms(),
+            written_unix_ms: runtime::files::unix_ms(),
             ended,
             summary,
             history,

@@ -8,6 +8,8 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use runtime::files::read_small_file;
+
 use crate::Summary;
 
 /// The live status file in a run's records directory.
@@ -117,33 +119,6 @@ impl LiveStatus {
 /// The most bytes a live status may have (its histories are bounded: a few tens of kB).
 const STATUS_LIMIT: u64 = 4 << 20;
 
-/// Reads a small file that another process writes, trusting nothing about it: opened
-/// without blocking (a FIFO put in its place would hang a blocking open), refused unless
-/// it is a regular file of at most `limit` bytes.
-pub fn read_small_file(path: &Path, limit: u64) -> std::io::Result<Vec<u8>> {
-    use std::io::Read;
-    use std::os::unix::fs::OpenOptionsExt;
-    let mut f = std::fs::OpenOptions::new().read(true).custom_flags(libc::O_NONBLOCK).open(path)?;
-    let meta = f.metadata()?;
-    if !meta.file_type().is_file() {
-        return Err(std::io::Error::new(std::io::ErrorKind::InvalidData, "not a regular file"));
-    }
-    if meta.len() > limit {
-        return Err(std::io::Error::new(
-            std::io::ErrorKind::InvalidData,
-            format!("{} bytes, more than the {limit} such a file has", meta.len()),
-        ));
-    }
-    let mut bytes = Vec::with_capacity(meta.len() as usize);
-    Read::by_ref(&mut f).take(limit + 1).read_to_end(&mut bytes)?;
-    Ok(bytes)
-}
-
-/// Now, ms since the Unix epoch.
-pub fn unix_ms() -> u64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -179,7 +154,7 @@ mod tests {
             domain: "d".into(),
             clock: "realtime".into(),
             monitor_pid: 7,
-            written_unix_ms: unix_ms(),
+            written_unix_ms: runtime::files::unix_ms(),
             ended: false,
             summary: crate::RunStats::new(&protocol::Scenario::paper()).summary(None, None),
             history,

@@ -182,7 +182,9 @@ fn write_manifest(scenario: &protocol::Scenario, file: &Path, dir: &Path) -> any
 fn through_processes(cell: &Cell, expected: &Score, dir: &Path, index: usize) -> anyhow::Result<Result<(), String>> {
     let file = dir.join(format!("{}.toml", cell.id()));
     let out = dir.join(format!("{}.processes", cell.id()));
-    let arm = std::env::current_exe().context("finding the arm binary")?;
+    // `arm` is beside this program (arm-bench), as it runs us.
+    let exe = std::env::current_exe().context("finding the arm binary")?;
+    let arm = exe.with_file_name("arm");
     let domain = format!("bench{}c{index}", std::process::id());
     let ran = Command::new(&arm)
         .args(["run", "--clock", "stepped", "--domain", &domain, "--config"])

@@ -42,14 +42,6 @@ impl Run {
     }
 }
 
-pub fn main() {
-    let args = Args::parse();
-    if let Err(e) = run(&args) {
-        eprintln!("report: error: {e:#}");
-        std::process::exit(1);
-    }
-}
-
 pub fn run(args: &Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating --out {}", args.out.display()))?;
     let mut runs = Vec::new();

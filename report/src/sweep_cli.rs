@@ -8,14 +8,6 @@ use anyhow::Context;
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
 
-pub fn main() {
-    let args = Args::parse();
-    if let Err(e) = run(&args) {
-        eprintln!("sweep: error: {e:#}");
-        std::process::exit(1);
-    }
-}
-
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let axes: Vec<Axis> =
         args.param.iter().map(|p| Axis::parse(p)).collect::<Result<_, _>>().map_err(anyhow::Error::msg)?;

@@ -44,7 +44,7 @@ fn mcap_counts(path: &Path) -> BTreeMap<String, u64> {
 #[test]
 fn report_writes_figures_records_and_the_comparison() {
     let dir = tempfile::tempdir().unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_report"))
+    let out = Command::new(env!("CARGO_BIN_EXE_arm-report"))
         .args(["--duration", "13", "--out"])
         .arg(dir.path())
         .arg("--config-dir")
@@ -101,7 +101,7 @@ fn report_writes_figures_records_and_the_comparison() {
 #[test]
 fn sweep_writes_one_row_per_point_and_a_non_dominated_front() {
     let dir = tempfile::tempdir().unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_sweep"))
+    let out = Command::new(env!("CARGO_BIN_EXE_arm-sweep"))
         .args(["--param", "nu=0.1:0.4:4", "--param", "r1=0.25,1.0", "--duration", "8", "--out"])
         .arg(dir.path())
         .arg("--config")
@@ -135,7 +135,7 @@ fn sweep_writes_one_row_per_point_and_a_non_dominated_front() {
 #[test]
 fn sweep_rejects_a_bad_point_with_the_rule() {
     let dir = tempfile::tempdir().unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_sweep"))
+    let out = Command::new(env!("CARGO_BIN_EXE_arm-sweep"))
         .args(["--param", "nu=0.5,1.2", "--out"])
         .arg(dir.path())
         .arg("--config")

@@ -136,6 +136,16 @@ impl Overrides {
     }
 }
 
+/// The live view's address to serve on (`--view ADDR:PORT`, `arm view --bind`), checked:
+/// (host, port, reachable from the network).
+pub fn parse_bind(bind: &str) -> Result<(String, u16, bool), String> {
+    let (host, port) = bind.rsplit_once(':').ok_or_else(|| format!("--bind {bind}: ADDR:PORT, e.g. 127.0.0.1:8765"))?;
+    let port: u16 = port.parse().map_err(|_| format!("--bind {bind}: the port must be 0-65535"))?;
+    let host = host.trim_start_matches('[').trim_end_matches(']');
+    let ip: std::net::IpAddr = host.parse().map_err(|_| format!("--bind {bind}: ADDR must be an IP address"))?;
+    Ok((host.to_owned(), port, !ip.is_loopback()))
+}
+
 /// The workspace these binaries were built from: relative scenario paths (the default
 /// `config/paper-tc3.toml`) are found from there when they are not in the current
 /// directory, so a binary run from elsewhere still finds the shipped scenarios.
@@ -237,6 +247,29 @@ where
     };
     let outcome = args.stack.scenario().map_err(E::from).and_then(|scenario| body(&scenario, &args.stack));
     exit(process, outcome)
+}
+
+/// The whole `main` of a tool that `arm NAME` runs (the program arm-NAME): parses its
+/// arguments as `bin`'s, which is "arm NAME" (usage and errors name it so), installs the
+/// hang-up handler, runs it and says its error once, `arm NAME: error: …` (status 1).
+pub fn tool_main<A, E>(bin: &'static str, run: impl FnOnce(&A) -> Result<(), E>) -> std::process::ExitCode
+where
+    A: clap::Parser,
+    E: std::fmt::Display,
+{
+    let matches = A::command().name(bin).bin_name(bin).get_matches();
+    let args = match A::from_arg_matches(&matches) {
+        Ok(a) => a,
+        Err(e) => e.exit(),
+    };
+    crate::hangup::install();
+    match run(&args) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{bin}: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
 }
 
 #[cfg(test)]

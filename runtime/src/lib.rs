@@ -7,11 +7,15 @@
 //! - [`peers`]: the start-up wait by process name and the liveness watch of peers;
 //! - [`react`]: the one loop idiom of the reacting processes;
 //! - [`cli`]: the arguments every process takes and the exit convention;
-//! - [`hangup`]: SIGHUP (a closed terminal) taken as SIGTERM.
+//! - [`hangup`]: SIGHUP (a closed terminal) taken as SIGTERM;
+//! - [`files`]: small files another process writes, read without trusting them;
+//! - [`registry`]: the runs a user has started on this machine (what `arm top` lists).
 
 pub mod cli;
+pub mod files;
 pub mod hangup;
 pub mod peers;
+pub mod registry;
 mod ports;
 mod react;
 mod stack;

@@ -28,14 +28,17 @@ pub fn root() -> PathBuf {
 /// Builds every release binary once per test run, so a fresh clone never runs a stale or
 /// missing binary. Under nextest (a process per test) the first test to get here builds
 /// (cargo's lock holds any other meanwhile) and leaves a mark named by the run's id
-/// (`NEXTEST_RUN_ID`); the others find it and skip even cargo's no-op check, which costs
-/// about a second a test on this workspace. Without nextest: once per test process.
+/// (`NEXTEST_RUN_ID`, or `ARM_TESTS_RUN_ID` from tests/run_each.py); the others find it
+/// and skip even cargo's no-op check, which costs about a second a test on this
+/// workspace. Under neither: once per test process.
 pub fn binaries() -> Result<PathBuf> {
+    machine::claim(machine::Claim::Shared)?;
     static BUILT: OnceLock<std::result::Result<PathBuf, String>> = OnceLock::new();
     BUILT
         .get_or_init(|| {
             let release = root().join("target/release");
-            let mark = std::env::var("NEXTEST_RUN_ID").ok().map(|id| release.join(format!(".binaries-built-{id}")));
+            let run = std::env::var("NEXTEST_RUN_ID").or_else(|_| std::env::var("ARM_TESTS_RUN_ID"));
+            let mark = run.ok().map(|id| release.join(format!(".binaries-built-{id}")));
             if mark.as_ref().is_some_and(|m| m.exists()) {
                 return Ok(release);
             }
@@ -264,6 +267,7 @@ pub struct Spawned {
 impl Spawned {
     /// Spawns `cmd` in its own process group (so a timeout can kill all it started).
     pub fn spawn(mut cmd: Command) -> Result<Self> {
+        machine::claim(machine::claim_of(&command_words(&cmd)))?;
         cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped()).process_group(0);
         let mut child = cmd.spawn().map_err(|e| format!("spawning {cmd:?}: {e}"))?;
         let mut out = child.stdout.take().ok_or("no stdout pipe")?;
@@ -462,9 +466,10 @@ impl Stack {
     }
 
     /// The launch as one shell line (`cd ROOT && exec env K=V … launch.sh …`), for a
-    /// terminal to run as a user would type it (tmux).
-    pub fn shell_line(&self) -> String {
+    /// terminal to run as a user would type it (tmux); claims the machine as the launch needs.
+    pub fn shell_line(&self) -> Result<String> {
         let cmd = self.command();
+        machine::claim(machine::claim_of(&command_words(&cmd)))?;
         let quote = |s: &std::ffi::OsStr| format!("'{}'", s.to_string_lossy().replace('\'', r"'\''"));
         let mut words = vec!["exec".to_owned(), "env".to_owned()];
         for (k, v) in cmd.get_envs() {
@@ -474,7 +479,7 @@ impl Stack {
         }
         words.push(quote(cmd.get_program()));
         words.extend(cmd.get_args().map(quote));
-        format!("cd {} && {}", quote(root().as_os_str()), words.join(" "))
+        Ok(format!("cd {} && {}", quote(root().as_os_str()), words.join(" ")))
     }
 
     /// Runs to the end (at most `timeout`) and reads the summary.
@@ -503,8 +508,14 @@ impl Stack {
     }
 }
 
+pub mod machine;
 pub mod net;
 pub mod tmux;
+
+/// A command's program and arguments, as text.
+fn command_words(cmd: &Command) -> Vec<String> {
+    std::iter::once(cmd.get_program()).chain(cmd.get_args()).map(|w| w.to_string_lossy().into_owned()).collect()
+}
 
 /// Runs the in-process reference `sim` with `args`; returns its summary and CSV trace.
 pub fn reference(args: &[&str]) -> Result<(Summary, String)> {

@@ -46,11 +46,11 @@ fn arm_top_shows_a_running_stack_and_its_final_figures_equal_the_summary() {
     let runs = tempfile::tempdir().unwrap();
     let registry = runs.path().display().to_string();
     let stack =
-        Stack::new("top").unwrap().builtin_plant().env(top::registry::DIR_ENV, &registry).args(["--duration", "5"]);
+        Stack::new("top").unwrap().builtin_plant().env(runtime::registry::DIR_ENV, &registry).args(["--duration", "5"]);
     let socket = format!("{}-tmux", stack.domain);
     let command = format!(
         "exec env {}={registry} {} top --refresh-hz 10 --keep-ended-s 120",
-        top::registry::DIR_ENV,
+        runtime::registry::DIR_ENV,
         bin.join("arm").display()
     );
     let tmux = Tmux::start(&socket, &command, 250, 50);
@@ -104,7 +104,7 @@ fn arm_top_shows_a_running_stack_and_its_final_figures_equal_the_summary() {
         assert_eq!(r[col], want, "{col} on the screen against summary.json; the screen:\n{end}");
     }
     assert!(ticks_then < s.ticks, "the live figures came before the end: {ticks_then} of {} ticks", s.ticks);
-    let entries = top::registry::list(runs.path());
+    let entries = runtime::registry::list(runs.path());
     assert!(entries.is_empty(), "the launcher removed its registry entry: {entries:?}");
 
     tmux.keys("q");

@@ -47,7 +47,7 @@ fn closing_the_terminal_stops_the_servo_safely_and_keeps_the_records() {
         bin.join("plant-dynamixel").display()
     );
     let stack = Stack::new("hup").unwrap().plant(plant).args(["--config", "config/dynamixel-xm540.toml", "--duration", "30"]);
-    let tmux = Tmux::start(&format!("{}-tmux", stack.domain), &stack.shell_line(), 200, 50);
+    let tmux = Tmux::start(&format!("{}-tmux", stack.domain), &stack.shell_line().unwrap(), 200, 50);
     // The monitor's live line: the loop runs with the torque on.
     tmux.wait_for("the run's live line", |s| s.contains("| ticks"));
     stack.note_nodes();

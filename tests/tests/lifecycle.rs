@@ -243,7 +243,7 @@ fn a_killed_launcher_leaves_nothing_behind() {
     running.signal(libc::SIGKILL);
     // kill(2) returns before the target is gone: wait (bounded) until it is a zombie.
     let until = Instant::now() + Duration::from_secs(10);
-    while top::registry::process_start(launcher).is_some() {
+    while runtime::registry::process_start(launcher).is_some() {
         assert!(Instant::now() < until, "the launcher outlived SIGKILL");
         std::thread::sleep(Duration::from_millis(5));
     }
@@ -259,7 +259,7 @@ fn a_killed_launcher_leaves_nothing_behind() {
     assert!(out.stderr.contains("arm keep: the launcher (pid"), "{}", out.stderr);
     assert!(out.stderr.contains("arm keep: released domain"), "{}", out.stderr);
     assert!(out.stderr.contains("its entry in the registry of runs"), "{}", out.stderr);
-    let entries = top::registry::list(runs.path());
+    let entries = runtime::registry::list(runs.path());
     assert!(entries.is_empty(), "the keeper removed the entry: {entries:?}");
     let run = stack.finish(out);
     let s = run.summary.expect("the monitor finished its records");

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use monitor::status::LiveStatus;
 
-use crate::registry;
+use runtime::registry;
 use crate::table::{Stack, COLUMNS};
 
 /// What a key asks for.
@@ -133,7 +133,7 @@ pub fn widths(rows: &[Vec<String>]) -> Vec<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::registry::{register, Entry};
+    use runtime::registry::{register, Entry};
 
     fn entry(domain: &str, out: &std::path::Path) -> Entry {
         let pid = std::process::id();

@@ -42,11 +42,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if !(args.keep_ended_s.is_finite() && (0.0..=3600.0).contains(&args.keep_ended_s)) {
         anyhow::bail!("--keep-ended-s = {}: must be 0-3600 s", args.keep_ended_s);
     }
-    let dir = args.registry.clone().unwrap_or_else(crate::registry::dir);
+    let dir = args.registry.clone().unwrap_or_else(runtime::registry::dir);
     let mut app = App::new(dir, Duration::from_secs_f64(args.keep_ended_s));
     app.refresh(Instant::now());
     if args.once {
-        print!("{}", app.text(monitor::status::unix_ms()));
+        print!("{}", app.text(runtime::files::unix_ms()));
         return Ok(());
     }
     let mut terminal = ratatui::try_init()?;
@@ -85,7 +85,7 @@ fn key_of(code: KeyCode, mods: KeyModifiers) -> Key {
 
 /// One frame: a title, the stack table, the selected stack's details, the keys.
 fn draw(f: &mut Frame, app: &App, every: Duration) {
-    let now = monitor::status::unix_ms();
+    let now = runtime::files::unix_ms();
     let mut rows: Vec<Vec<String>> = app.stacks.iter().map(|s| s.cells(now)).collect();
     rows.extend(app.bad.iter().map(crate::table::bad_entry_cells));
     // Borders, the header, a row per stack.

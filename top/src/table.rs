@@ -5,7 +5,7 @@ use monitor::status::LiveStatus;
 use monitor::traffic::{Percentiles, Services};
 use monitor::Summary;
 
-use crate::registry::{BadEntry, Entry, Liveness};
+use runtime::registry::{BadEntry, Entry, Liveness};
 
 /// A status not rewritten for this long, while its run has not ended, is stale: the
 /// monitor is stopped, hung or gone.

@@ -5,7 +5,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use top::app::App;
-use top::registry::Entry;
+use runtime::registry::Entry;
 
 /// An entry of this process (a live launcher), its records in `out`.
 fn entry(domain: &str, scenario: &str, out: &Path) -> Entry {
@@ -13,12 +13,12 @@ fn entry(domain: &str, scenario: &str, out: &Path) -> Entry {
     Entry {
         domain: domain.into(),
         launcher_pid: pid,
-        launcher_start: top::registry::process_start(pid).unwrap(),
+        launcher_start: runtime::registry::process_start(pid).unwrap(),
         out: out.into(),
         scenario: scenario.into(),
         clock: "realtime".into(),
         side: None,
-        started_unix_ms: monitor::status::unix_ms(),
+        started_unix_ms: runtime::files::unix_ms(),
         tick_phase_ns: None,
         period_ns: 0,
         loop_cpus: Vec::new(),
@@ -32,7 +32,7 @@ fn write_entry(dir: &Path, e: &Entry) {
 fn table(dir: &Path) -> String {
     let mut app = App::new(dir.to_owned(), Duration::from_secs(10));
     app.refresh(Instant::now());
-    app.text(monitor::status::unix_ms())
+    app.text(runtime::files::unix_ms())
 }
 
 fn line_of<'a>(text: &'a str, word: &str) -> &'a str {

@@ -90,16 +90,7 @@ impl PlantWatch {
     }
 }
 
-/// The address to serve on, checked: (host, port, reachable from the network).
-pub fn parse_bind(bind: &str) -> anyhow::Result<(String, u16, bool)> {
-    let (host, port) =
-        bind.rsplit_once(':').ok_or_else(|| anyhow::anyhow!("--bind {bind}: ADDR:PORT, e.g. 127.0.0.1:8765"))?;
-    let port: u16 = port.parse().map_err(|_| anyhow::anyhow!("--bind {bind}: the port must be 0-65535"))?;
-    let host = host.trim_start_matches('[').trim_end_matches(']');
-    let ip: std::net::IpAddr =
-        host.parse().map_err(|_| anyhow::anyhow!("--bind {bind}: ADDR must be an IP address"))?;
-    Ok((host.to_owned(), port, !ip.is_loopback()))
-}
+use runtime::cli::parse_bind;
 
 /// The Foxglove channels: the JSON ones of run.mcap, then the statistics.
 struct Channels {
@@ -274,7 +265,7 @@ pub fn run(args: &Args) -> anyhow::Result<LoopEnd> {
             anyhow::bail!("{flag} = {v}: must be 0-3600 s");
         }
     }
-    let (host, port, exposed) = parse_bind(&args.bind)?;
+    let (host, port, exposed) = parse_bind(&args.bind).map_err(anyhow::Error::msg)?;
     let scenario = args.stack.scenario()?;
     let stack = Stack::join(&domain, NODE_VIEWER, Clock::Realtime)?;
     let readers = Readers::open(&stack)?;

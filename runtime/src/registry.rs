@@ -65,7 +65,7 @@ fn entry_path(dir: &Path, domain: &str) -> PathBuf {
 /// The start time of process `pid` (clock ticks since boot), if it lives: a zombie (dead,
 /// not yet reaped by its parent) does not.
 pub fn process_start(pid: u32) -> Option<u64> {
-    let stat = runtime::peers::proc_stat(i32::try_from(pid).ok()?)?;
+    let stat = crate::peers::proc_stat(i32::try_from(pid).ok()?)?;
     (!matches!(stat.state, 'Z' | 'X')).then_some(stat.start)
 }
 
@@ -81,9 +81,9 @@ impl Entry {
 
 impl Entry {
     /// A realtime paper run of `domain` by launcher `pid` started at `start`, records in
-    /// `out` (for tests).
-    #[cfg(test)]
-    pub(crate) fn example(domain: &str, pid: u32, start: u64, out: &Path) -> Self {
+    /// `out` (for tests: this crate's and `arm top`'s).
+    #[doc(hidden)]
+    pub fn example(domain: &str, pid: u32, start: u64, out: &Path) -> Self {
         Entry {
             domain: domain.into(),
             launcher_pid: pid,
@@ -182,7 +182,7 @@ pub fn scan(dir: &Path) -> (Vec<(Entry, Liveness)>, Vec<BadEntry>) {
         if !name.ends_with(".json") || name.starts_with('.') {
             continue;
         }
-        let read = monitor::status::read_small_file(&f.path(), ENTRY_LIMIT)
+        let read = crate::files::read_small_file(&f.path(), ENTRY_LIMIT)
             .map_err(|e| e.to_string())
             .and_then(|b| serde_json::from_slice::<Entry>(&b).map_err(|e| format!("not a registry entry: {e}")));
         match read {
