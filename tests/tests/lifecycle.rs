@@ -342,3 +342,27 @@ fn the_python_bindings_merge_event_ids_and_leave_signals_to_python() {
     }
     assert!(tests::shm_leftovers(&domain).is_empty(), "left: {:?}", tests::shm_leftovers(&domain));
 }
+
+/// `arm NAME` runs the program arm-NAME beside it with the arguments untouched (its own
+/// `--help` and errors name `arm NAME`), and where that program is not built it says which
+/// command builds it (exit 1) instead of failing to start it.
+#[test]
+fn arm_runs_its_tools_beside_it_and_names_the_build_of_a_missing_one() {
+    let release = tests::binaries().unwrap();
+    let help = std::process::Command::new(release.join("arm")).args(["top", "--help"]).output().unwrap();
+    let text = String::from_utf8_lossy(&help.stdout);
+    assert!(help.status.success() && text.contains("Usage: arm top") && text.contains("--once"), "{text}");
+    let bad = std::process::Command::new(release.join("arm")).args(["report", "--no-such-flag"]).output().unwrap();
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert_eq!(bad.status.code(), Some(2), "{err}");
+    assert!(err.contains("--no-such-flag") && err.contains("arm report"), "{err}");
+    // An `arm` alone in a directory has no tools beside it.
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::copy(release.join("arm"), dir.path().join("arm")).unwrap();
+    for (tool, package) in [("top", "top"), ("view", "viewer"), ("bench", "report")] {
+        let out = std::process::Command::new(dir.path().join("arm")).args([tool, "--help"]).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "arm {tool}: {err}");
+        assert!(err.contains(&format!("cargo build --release -p {package}")), "arm {tool}: {err}");
+    }
+}
