@@ -143,7 +143,7 @@ impl Bus {
             state: Mutex::new(state),
             port: port.to_owned(),
             policy,
-            period_ns: ((h_s * 1e9).round() as u64).max(1),
+            period_ns: protocol::period_ns(h_s).max(1),
             phase_ns,
         }))
     }

@@ -234,7 +234,7 @@ impl RunArgs {
     /// The plant's tick phase: only a realtime built-in plant on this host takes one (a
     /// `--plant-cmd` driver is not given one: it is no part of the driver contract).
     fn check_tick_phase(&self, scenario: &Scenario) -> Result<TickPhase, Refused> {
-        let period_ns = (scenario.h_s() * 1e9).round() as u64;
+        let period_ns = scenario.period_ns();
         let phase = match self.tick_phase.as_str() {
             "auto" => TickPhase::Auto,
             "none" => TickPhase::Unset,

@@ -316,7 +316,7 @@ fn register(plan: &Plan) -> (Option<runtime::registry::Registration>, Option<u64
     use crate::options::TickPhase;
     use runtime::registry::{self, Liveness};
     let pid = std::process::id();
-    let period_ns = (plan.scenario.h_s() * 1e9).round() as u64;
+    let period_ns = plan.scenario.period_ns();
     let mut entry = registry::Entry {
         domain: plan.domain.clone(),
         launcher_pid: pid,

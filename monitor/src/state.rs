@@ -95,7 +95,7 @@ impl MonitorState {
             h_s,
             stats: RunStats::new(scenario),
             join: TraceJoin::default(),
-            silences: SilenceWatch::new(stall_ns, (h_s * 1e9).round() as u64),
+            silences: SilenceWatch::new(stall_ns, protocol::period_ns(h_s)),
             to_gate: Latency::default(),
             to_plant: Latency::default(),
             jitter: Latency::default(),

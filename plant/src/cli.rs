@@ -115,10 +115,10 @@ pub fn run<D: Driver + 'static>(
 pub fn check(args: &PlantArgs, scenario: &Scenario) -> Result<HostOptions, PlantError> {
     let options = args.options()?;
     let spin_ns = args.spin_us * 1000;
-    if spin_ns >= (scenario.h_s() * 1e9) as u64 && args.stack.clock == protocol::Clock::Realtime {
+    let period_ns = scenario.period_ns();
+    if spin_ns >= period_ns && args.stack.clock == protocol::Clock::Realtime {
         return Err(PlantError::SpinTooLong { spin_us: args.spin_us, period_us: scenario.h_s() * 1e6 });
     }
-    let period_ns = (scenario.h_s() * 1e9).round() as u64;
     if let Some(phase_ns) = args.tick_phase_ns.filter(|p| *p >= period_ns) {
         return Err(PlantError::PhaseTooLong { phase_ns, period_ns });
     }

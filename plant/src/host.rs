@@ -517,7 +517,7 @@ fn run_loop<D: Driver + 'static, L: Link>(
         name,
         safety,
         h,
-        period_ns: (h * 1e9).round() as u64,
+        period_ns: protocol::period_ns(h),
         tolerance_ns: (options.deadline_tolerance * h * 1e9) as u64,
         hold_ticks: (safety.hold_s / h).ceil() as u64,
         restart_ns,

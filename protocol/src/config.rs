@@ -958,6 +958,10 @@ impl Scenario {
     pub fn h_s(&self) -> f64 {
         self.raw.simulation.sample_period_s
     }
+    /// Sample period h, ns: [`period_ns`] of [`Self::h_s`].
+    pub fn period_ns(&self) -> u64 {
+        period_ns(self.h_s())
+    }
     /// Number of ticks N = round(duration / h).
     pub fn ticks(&self) -> u64 {
         self.ticks
@@ -991,9 +995,25 @@ pub fn from_toml_value<T: serde::de::DeserializeOwned>(value: impl Into<toml::Va
     })
 }
 
+/// A sample period of `h_s` seconds in ns, rounded to the nearest: the one conversion
+/// every clock, tick grid and check uses (h = 0.26 ms is 260 000 ns, not the 259 999 a
+/// truncation gives).
+pub fn period_ns(h_s: f64) -> u64 {
+    (h_s * 1e9).round() as u64
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_period_in_ns_is_rounded_not_truncated() {
+        assert_eq!((0.26e-3 * 1e9) as u64, 259_999, "the product truncation gets wrong");
+        assert_eq!(period_ns(0.26e-3), 260_000);
+        assert_eq!(period_ns(1e-3), 1_000_000);
+        let s = RawScenario::from_toml("[simulation]\nsample_period_s = 0.00026\nduration_s = 0.26").unwrap().validate().unwrap();
+        assert_eq!(s.period_ns(), 260_000);
+    }
 
     fn rejects(toml_text: &str, key: &str) {
         let raw = RawScenario::from_toml(toml_text).expect("test TOML parses");

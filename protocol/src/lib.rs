@@ -14,5 +14,5 @@ pub mod reference;
 pub mod services;
 pub mod topology;
 
-pub use config::{ConfigError, RawScenario, Scenario, TriggerRule};
+pub use config::{period_ns, ConfigError, RawScenario, Scenario, TriggerRule};
 pub use services::Clock;
