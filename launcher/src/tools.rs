@@ -26,31 +26,31 @@ pub fn path(name: &str) -> PathBuf {
     dir.join(format!("arm-{name}"))
 }
 
-/// The package that builds `arm-NAME`.
-pub fn package(name: &str) -> &'static str {
-    TOOLS.iter().find(|(n, _)| *n == name).map_or("launcher", |(_, p)| p)
-}
-
-/// Why `arm-NAME` cannot run, if it is not built.
-pub fn missing(name: &str) -> Option<String> {
-    let path = path(name);
+/// Why `arm-NAME` at `path` cannot run, if it is not built.
+fn not_built(name: &str, path: &std::path::Path) -> Option<String> {
+    let package = TOOLS.iter().find(|(n, _)| *n == name).map(|(_, p)| *p)?;
     (!path.is_file()).then(|| {
         format!(
-            "{} is not built (./launch.sh builds only what a run starts): `cargo build --release -p {}` builds it, \
+            "{} is not built (./launch.sh builds only what a run starts): `cargo build --release -p {package}` builds it, \
              ./test.sh builds every tool",
             path.display(),
-            package(name)
         )
     })
 }
 
+/// Why `arm-NAME` cannot run, if it is not built.
+pub fn missing(name: &str) -> Option<String> {
+    not_built(name, &path(name))
+}
+
 /// Replaces this process by `arm-NAME ARGS…`; returns only when that fails (status 1).
 pub fn run(name: &str, args: &ToolArgs) -> i32 {
-    if let Some(why) = missing(name) {
+    let path = path(name);
+    if let Some(why) = not_built(name, &path) {
         eprintln!("arm {name}: {why}");
         return 1;
     }
-    let err = std::process::Command::new(path(name)).args(&args.args).exec();
-    eprintln!("arm {name}: running {}: {err}", path(name).display());
+    let err = std::process::Command::new(&path).args(&args.args).exec();
+    eprintln!("arm {name}: running {}: {err}", path.display());
     1
 }

@@ -28,7 +28,7 @@ pub fn root() -> PathBuf {
 /// Builds every release binary once per test run, so a fresh clone never runs a stale or
 /// missing binary. Under nextest (a process per test) the first test to get here builds
 /// (cargo's lock holds any other meanwhile) and leaves a mark named by the run's id
-/// (`NEXTEST_RUN_ID`, or `ARM_TESTS_RUN_ID` from tests/run_each.py); the others find it
+/// (`NEXTEST_RUN_ID`, or `ARM_TESTS_RUN_ID` from tests/run_suite.py); the others find it
 /// and skip even cargo's no-op check, which costs about a second a test on this
 /// workspace. Under neither: once per test process.
 pub fn binaries() -> Result<PathBuf> {
@@ -267,7 +267,7 @@ pub struct Spawned {
 impl Spawned {
     /// Spawns `cmd` in its own process group (so a timeout can kill all it started).
     pub fn spawn(mut cmd: Command) -> Result<Self> {
-        machine::claim(machine::claim_of(&command_words(&cmd)))?;
+        machine::claim_for(&cmd)?;
         cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped()).process_group(0);
         let mut child = cmd.spawn().map_err(|e| format!("spawning {cmd:?}: {e}"))?;
         let mut out = child.stdout.take().ok_or("no stdout pipe")?;
@@ -469,7 +469,7 @@ impl Stack {
     /// terminal to run as a user would type it (tmux); claims the machine as the launch needs.
     pub fn shell_line(&self) -> Result<String> {
         let cmd = self.command();
-        machine::claim(machine::claim_of(&command_words(&cmd)))?;
+        machine::claim_for(&cmd)?;
         let quote = |s: &std::ffi::OsStr| format!("'{}'", s.to_string_lossy().replace('\'', r"'\''"));
         let mut words = vec!["exec".to_owned(), "env".to_owned()];
         for (k, v) in cmd.get_envs() {
@@ -511,11 +511,6 @@ impl Stack {
 pub mod machine;
 pub mod net;
 pub mod tmux;
-
-/// A command's program and arguments, as text.
-fn command_words(cmd: &Command) -> Vec<String> {
-    std::iter::once(cmd.get_program()).chain(cmd.get_args()).map(|w| w.to_string_lossy().into_owned()).collect()
-}
 
 /// Runs the in-process reference `sim` with `args`; returns its summary and CSV trace.
 pub fn reference(args: &[&str]) -> Result<(Summary, String)> {

@@ -80,6 +80,13 @@ pub fn claim(claim: Claim) -> crate::Result<()> {
     Ok(())
 }
 
+/// Takes what starting `cmd` needs of the machine ([`claim_of`] its words).
+pub fn claim_for(cmd: &std::process::Command) -> crate::Result<()> {
+    let words: Vec<String> =
+        std::iter::once(cmd.get_program()).chain(cmd.get_args()).map(|w| w.to_string_lossy().into_owned()).collect();
+    claim(claim_of(&words))
+}
+
 /// What a command line needs: a launch (`launch.sh`, `arm run`) on the realtime clock has
 /// the machine alone, anything else shares it. `words` are the program and its arguments
 /// (a `bash -c` line is one word holding the whole line).

@@ -9,7 +9,7 @@ use foxglove::{ChannelBuilder, Context, RawChannel, Schema, WebSocketServer};
 use monitor::records::{json_channels, EventRow};
 use protocol::messages::{ControllerCommand, GateActuation, PlantFault, PlantState, Sample};
 use protocol::services::{Clock, MAX_READER_BUFFER, NODE_PLANT};
-use runtime::cli::StackArgs;
+use runtime::cli::{parse_bind, StackArgs};
 use runtime::peers::{NodeTable, PeerState};
 use runtime::{LoopEnd, Reader, Stack};
 
@@ -89,8 +89,6 @@ impl PlantWatch {
         Ok(None)
     }
 }
-
-use runtime::cli::parse_bind;
 
 /// The Foxglove channels: the JSON ones of run.mcap, then the statistics.
 struct Channels {
