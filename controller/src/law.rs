@@ -1,8 +1,9 @@
 //! The extension point for laws: a [`Law`] turns the joint's state and its reference into
 //! ψ and its named diagnostics ([`protocol::law`]'s slot table), and can be checkpointed
 //! and restored for a warm restart. The controller process, `arm sim`, `arm replay` and
-//! `arm bench` hold a `Box<dyn Law>` from [`for_scenario`], so a new law is a module and
-//! one line there.
+//! `arm bench` hold a `Box<dyn Law>` from [`for_scenario`], which the table of laws
+//! ([`protocol::laws!`]) writes: a new law is a module here (its type, with a
+//! `new(&Scenario)`) and one line in that table.
 
 use protocol::law::{LawKind, LAW_SLOTS};
 use protocol::messages::ControllerCommand;
@@ -64,11 +65,17 @@ pub trait Law: Send + std::fmt::Debug {
     fn restore(&mut self, slots: &[f64; LAW_SLOTS]);
 }
 
-/// The law `scenario` names (`controller.law`), at its initial state.
-pub fn for_scenario(scenario: &Scenario) -> Box<dyn Law> {
-    match scenario.controller().law {
-        LawKind::Paper => Box::new(crate::paper::Controller::new(scenario)),
-        LawKind::PaperFrozen => Box::new(crate::frozen::Frozen::new(scenario)),
-        LawKind::Pid => Box::new(crate::pid::Pid::new(scenario)),
-    }
+/// `for_scenario` from the table of laws ([`protocol::laws!`]): each line's type, built
+/// by its `new(&Scenario)`.
+macro_rules! law_for_scenario {
+    ($( $(#[$doc:meta])* $Variant:ident = $name:literal => $module:ident :: $Type:ident with $slots:ident ),+ $(,)?) => {
+        /// The law `scenario` names (`controller.law`), at its initial state.
+        pub fn for_scenario(scenario: &Scenario) -> Box<dyn Law> {
+            match scenario.controller().law {
+                $( LawKind::$Variant => Box::new(crate::$module::$Type::new(scenario)), )+
+            }
+        }
+    };
 }
+
+protocol::laws!(law_for_scenario);

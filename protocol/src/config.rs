@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::reference::Trajectory;
+pub use crate::rule::TriggerRule;
 
 /// Why a scenario could not be loaded.
 #[derive(Debug, thiserror::Error)]
@@ -44,59 +45,6 @@ pub enum ConfigError {
         /// The rule in words.
         rule: String,
     },
-}
-
-/// Which event rule the gate applies (SPEC §3).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum TriggerRule {
-    /// Time-varying threshold, eq. (35): |e| ≥ ν|u| + r1.
-    Relative,
-    /// Fixed threshold (the paper's Fig. 9 comparison): |e| ≥ m.
-    Fixed,
-    /// Every sample is sent (the baseline).
-    Periodic,
-    /// Relative below a magnitude of u, fixed above it (Xing et al., IEEE TAC 2017):
-    /// |e| ≥ ν|u| + r1 while |u| < D, |e| ≥ m_D once |u| ≥ D.
-    Switching,
-    /// The relative rule's margin integrated into an internal variable η ≥ 0 (Girard,
-    /// IEEE TAC 2015): an event only once η + θ·margin < 0, so η's credit lets |e| pass
-    /// the static threshold for a while.
-    Dynamic,
-}
-
-impl TriggerRule {
-    /// Every rule, as the file and the command line name it.
-    pub const NAMES: [&'static str; 5] = ["relative", "fixed", "periodic", "switching", "dynamic"];
-    /// Every rule, in the order of [`TriggerRule::NAMES`].
-    pub const ALL: [TriggerRule; 5] =
-        [TriggerRule::Relative, TriggerRule::Fixed, TriggerRule::Periodic, TriggerRule::Switching, TriggerRule::Dynamic];
-}
-
-impl std::str::FromStr for TriggerRule {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "relative" => Ok(TriggerRule::Relative),
-            "fixed" => Ok(TriggerRule::Fixed),
-            "periodic" => Ok(TriggerRule::Periodic),
-            "switching" => Ok(TriggerRule::Switching),
-            "dynamic" => Ok(TriggerRule::Dynamic),
-            _ => Err(format!("'{s}' is not an event rule: one of {}", Self::NAMES.join(", "))),
-        }
-    }
-}
-
-impl std::fmt::Display for TriggerRule {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            TriggerRule::Relative => "relative",
-            TriggerRule::Fixed => "fixed",
-            TriggerRule::Periodic => "periodic",
-            TriggerRule::Switching => "switching",
-            TriggerRule::Dynamic => "dynamic",
-        })
-    }
 }
 
 /// The manipulator, eq. (1)–(2), Table 1.

@@ -13,6 +13,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::{require, ConfigError};
+use crate::kinds::named_kinds;
 
 /// How many diagnostics a command carries, whatever the law.
 pub const LAW_SLOTS: usize = 3;
@@ -38,58 +39,59 @@ const PID_SLOTS: [Slot; LAW_SLOTS] = [
     Slot { name: "unclamped_nm", unit: "N·m", meaning: "kp e + ki ∫e + kd ė before the output limit" },
 ];
 
-/// Which law computes ψ.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum LawKind {
-    /// The paper's predefined-time adaptive neural law, eq. (10)–(33).
-    #[default]
-    Paper,
-    /// The paper's law with the adaptation off: θ̂ held at θ̂(0), so the network's part is
-    /// what the difference to `paper` shows.
-    PaperFrozen,
-    /// A PID on the tracking error with anti-windup and a filtered derivative (`[pid]`).
-    Pid,
+/// Every law (`controller.law`), one line each: the variant, its name in a scenario and
+/// on the command line, the type in the `controller` crate that implements it (built by
+/// its `new(&Scenario)`), and its slot table above. The table calls `$then!` with its
+/// lines, so each crate writes what it needs from them once; a new law is its module in
+/// `controller` and one line here (and its slot table, if its diagnostics are new).
+#[macro_export]
+macro_rules! laws {
+    ($then:ident) => {
+        $then! {
+            /// The paper's predefined-time adaptive neural law, eq. (10)–(33).
+            Paper = "paper" => paper::Controller with PAPER_SLOTS,
+            /// The paper's law with the adaptation off: θ̂ held at θ̂(0), so the network's
+            /// part is what the difference to `paper` shows.
+            PaperFrozen = "paper-frozen" => frozen::Frozen with PAPER_SLOTS,
+            /// A PID on the tracking error with anti-windup and a filtered derivative (`[pid]`).
+            Pid = "pid" => pid::Pid with PID_SLOTS,
+        }
+    };
+}
+
+macro_rules! law_kinds {
+    ($( $(#[$doc:meta])* $Variant:ident = $name:literal => $module:ident :: $Type:ident with $slots:ident ),+ $(,)?) => {
+        named_kinds! {
+            /// Which law computes ψ.
+            pub enum LawKind is "a law" {
+                $( $(#[$doc])* $Variant = $name ),+
+            }
+        }
+
+        impl LawKind {
+            /// The command's slot table for this law.
+            pub fn slots(self) -> &'static [Slot; LAW_SLOTS] {
+                match self {
+                    $( LawKind::$Variant => &$slots ),+
+                }
+            }
+        }
+    };
+}
+
+laws!(law_kinds);
+
+impl Default for LawKind {
+    fn default() -> Self {
+        LawKind::Paper
+    }
 }
 
 impl LawKind {
-    /// Every law, as the file and the command line name it.
-    pub const NAMES: [&'static str; 3] = ["paper", "paper-frozen", "pid"];
-    /// Every law, in the order of [`LawKind::NAMES`].
-    pub const ALL: [LawKind; 3] = [LawKind::Paper, LawKind::PaperFrozen, LawKind::Pid];
-
-    /// The command's slot table for this law.
-    pub fn slots(self) -> &'static [Slot; LAW_SLOTS] {
-        match self {
-            LawKind::Paper | LawKind::PaperFrozen => &PAPER_SLOTS,
-            LawKind::Pid => &PID_SLOTS,
-        }
-    }
-
-    /// Which slot holds θ̂, for a law that has one (the summary's θ̂ range).
+    /// Which slot holds θ̂ (named `theta_hat`), for a law that has one (the summary's θ̂
+    /// range).
     pub fn theta_slot(self) -> Option<usize> {
-        match self {
-            LawKind::Paper | LawKind::PaperFrozen => Some(2),
-            LawKind::Pid => None,
-        }
-    }
-}
-
-impl std::str::FromStr for LawKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        Self::NAMES
-            .iter()
-            .position(|n| *n == s)
-            .map(|i| Self::ALL[i])
-            .ok_or_else(|| format!("'{s}' is not a law: one of {}", Self::NAMES.join(", ")))
-    }
-}
-
-impl std::fmt::Display for LawKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let i = Self::ALL.iter().position(|k| k == self).unwrap_or(0);
-        f.write_str(Self::NAMES[i])
+        self.slots().iter().position(|s| s.name == "theta_hat")
     }
 }
 
@@ -159,6 +161,7 @@ mod tests {
         let names: Vec<_> = LawKind::Paper.slots().iter().map(|s| s.name).collect();
         assert_eq!(names, ["z2_rad_s", "alpha1_rad_s", "theta_hat"]);
         assert_eq!(LawKind::Pid.theta_slot(), None);
+        assert_eq!(LawKind::PaperFrozen.theta_slot(), Some(2));
     }
 
     #[test]

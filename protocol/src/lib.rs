@@ -6,11 +6,13 @@
 //! No maths lives here.
 
 pub mod chain;
+mod kinds;
 pub mod law;
 pub mod config;
 pub mod live;
 pub mod messages;
 pub mod reference;
+pub mod rule;
 pub mod services;
 pub mod topology;
 

@@ -215,7 +215,8 @@ fn markdown(scored: &[Scored]) -> String {
 
 /// Events against IAE for one motion and plant: a glyph per rule, a colour per law.
 fn pareto(scored: &[Scored], motion: Motion, plant: PlantKind) -> Chart {
-    const GLYPHS: [&str; 5] = ["●", "▲", "■", "◆", "✚"];
+    // A rule or a law beyond these reuses a glyph or a colour (its legend still names it).
+    const GLYPHS: [&str; 8] = ["●", "▲", "■", "◆", "✚", "○", "△", "□"];
     let colours = [BLUE, ORANGE, RED];
     let mut series = Vec::new();
     for (li, law) in LawKind::ALL.iter().enumerate() {
@@ -226,7 +227,7 @@ fn pareto(scored: &[Scored], motion: Motion, plant: PlantKind) -> Chart {
                 .map(|s| (s.score.events as f64, s.score.iae_rad_s))
                 .collect();
             if !points.is_empty() {
-                series.push(Series::new(format!("{law}, {rule}"), points, Style::Glyph(GLYPHS[ri]), colours[li]));
+                series.push(Series::new(format!("{law}, {rule}"), points, Style::Glyph(GLYPHS[ri % GLYPHS.len()]), colours[li % colours.len()]));
             }
         }
     }

@@ -6,7 +6,7 @@
 //! sample's decision (e = 0 after an event): η stays ≥ 0 whenever h (λ + 1/θ) ≤ 1, which
 //! the scenario's validation requires.
 
-use protocol::config::{TriggerParams, TriggerRule};
+use protocol::config::{Scenario, TriggerRule};
 
 use super::relative::Relative;
 use super::{Rule, Seen};
@@ -28,12 +28,13 @@ pub struct Dynamic {
 }
 
 impl Dynamic {
-    pub fn new(p: &TriggerParams, h_s: f64) -> Self {
+    pub fn new(scenario: &Scenario) -> Self {
+        let p = scenario.trigger();
         Self {
-            relative: Relative { nu: p.nu, r1_nm: p.r1_nm },
+            relative: Relative::new(scenario),
             decay_per_s: p.dynamic_decay_per_s,
             weight_s: p.dynamic_weight_s,
-            h_s,
+            h_s: scenario.h_s(),
             eta0_nm_s: p.dynamic_eta0_nm_s,
             eta_nm_s: p.dynamic_eta0_nm_s,
         }

@@ -1,7 +1,7 @@
 //! A fixed threshold (send-on-delta on u, the paper's Fig. 9 comparison): an event when
 //! |ψ − u| ≥ m.
 
-use protocol::config::TriggerRule;
+use protocol::config::{Scenario, TriggerRule};
 
 use super::{Rule, Seen};
 
@@ -9,6 +9,13 @@ use super::{Rule, Seen};
 pub struct Fixed {
     /// m, N·m.
     pub m_nm: f64,
+}
+
+impl Fixed {
+    /// m of `[trigger]` (`fixed_threshold_nm`).
+    pub fn new(scenario: &Scenario) -> Self {
+        Self { m_nm: scenario.trigger().fixed_threshold_nm }
+    }
 }
 
 impl Rule for Fixed {

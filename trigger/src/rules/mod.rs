@@ -1,7 +1,9 @@
 //! The extension point for event rules: a [`Rule`] sees one sample (ψ as the actuator
 //! could hold it, the torque held, the command with t, the errors and the law's slots)
 //! and its own memory, and says whether this sample is an event. The gate holds a
-//! `Box<dyn Rule>` from [`for_scenario`], so a new rule is a module and one line there.
+//! `Box<dyn Rule>` from [`for_scenario`], which the table of rules
+//! ([`protocol::trigger_rules!`]) writes: a new rule is a module here (its type, with a
+//! `new(&Scenario)`) and one line in that table.
 //!
 //! Every rule keeps the one-sample minimum inter-event time: the gate asks once per
 //! sample, so two events are at least h apart.
@@ -44,21 +46,20 @@ pub trait Rule: Send + std::fmt::Debug {
     fn fresh(&self) -> Box<dyn Rule>;
 }
 
-/// The rule `scenario` names (`trigger.rule`), at its initial state.
-pub fn for_scenario(scenario: &Scenario) -> Box<dyn Rule> {
-    let p = scenario.trigger();
-    match p.rule {
-        TriggerRule::Periodic => Box::new(periodic::Periodic),
-        TriggerRule::Relative => Box::new(relative::Relative { nu: p.nu, r1_nm: p.r1_nm }),
-        TriggerRule::Fixed => Box::new(fixed::Fixed { m_nm: p.fixed_threshold_nm }),
-        TriggerRule::Switching => Box::new(switching::Switching {
-            relative: relative::Relative { nu: p.nu, r1_nm: p.r1_nm },
-            above_nm: p.switch_above_nm,
-            m_nm: p.switched_threshold_nm,
-        }),
-        TriggerRule::Dynamic => Box::new(dynamic::Dynamic::new(p, scenario.h_s())),
-    }
+/// `for_scenario` from the table of rules ([`protocol::trigger_rules!`]): each line's
+/// type, built by its `new(&Scenario)`.
+macro_rules! rule_for_scenario {
+    ($( $(#[$doc:meta])* $Variant:ident = $name:literal => $module:ident :: $Type:ident ),+ $(,)?) => {
+        /// The rule `scenario` names (`trigger.rule`), at its initial state.
+        pub fn for_scenario(scenario: &Scenario) -> Box<dyn Rule> {
+            match scenario.trigger().rule {
+                $( TriggerRule::$Variant => Box::new($module::$Type::new(scenario)), )+
+            }
+        }
+    };
 }
+
+protocol::trigger_rules!(rule_for_scenario);
 
 #[cfg(test)]
 mod tests {
@@ -133,7 +134,7 @@ mod tests {
         let mut raw = protocol::RawScenario::default();
         raw.trigger.rule = TriggerRule::Dynamic;
         let scenario = raw.validate().unwrap();
-        let mut rule = dynamic::Dynamic::new(scenario.trigger(), scenario.h_s());
+        let mut rule = dynamic::Dynamic::new(&scenario);
         let stat = rule.relative;
         let mut held: Option<f64> = None;
         let (mut events, mut static_would) = (0, 0);
@@ -153,6 +154,6 @@ mod tests {
         assert!(events > 10 && events < static_would, "{events} events, the static rule at {static_would} samples");
         // A fresh copy starts from η(0) again.
         let fresh = rule.fresh();
-        assert_eq!(format!("{fresh:?}"), format!("{:?}", dynamic::Dynamic::new(scenario.trigger(), scenario.h_s())));
+        assert_eq!(format!("{fresh:?}"), format!("{:?}", dynamic::Dynamic::new(&scenario)));
     }
 }

@@ -1,6 +1,6 @@
 //! The paper's relative threshold, eq. (35): an event when |ψ − u| ≥ ν |u| + r1.
 
-use protocol::config::TriggerRule;
+use protocol::config::{Scenario, TriggerRule};
 
 use super::{Rule, Seen};
 
@@ -13,6 +13,12 @@ pub struct Relative {
 }
 
 impl Relative {
+    /// ν and r̄1 of `[trigger]`.
+    pub fn new(scenario: &Scenario) -> Self {
+        let p = scenario.trigger();
+        Self { nu: p.nu, r1_nm: p.r1_nm }
+    }
+
     /// The threshold on |e| while `u_nm` is held, N·m.
     pub fn threshold_nm(&self, u_nm: f64) -> f64 {
         self.nu * u_nm.abs() + self.r1_nm

@@ -3,7 +3,7 @@
 //! precisely, and a fixed one once |u| ≥ D, so large torques do not buy an ever wider
 //! band: |e| ≥ ν|u| + r1 while |u| < D, |e| ≥ m_D once |u| ≥ D.
 
-use protocol::config::TriggerRule;
+use protocol::config::{Scenario, TriggerRule};
 
 use super::relative::Relative;
 use super::{Rule, Seen};
@@ -19,6 +19,13 @@ pub struct Switching {
 }
 
 impl Switching {
+    /// The relative rule of `[trigger]`, switched to `switched_threshold_nm` from
+    /// `switch_above_nm` on.
+    pub fn new(scenario: &Scenario) -> Self {
+        let p = scenario.trigger();
+        Self { relative: Relative::new(scenario), above_nm: p.switch_above_nm, m_nm: p.switched_threshold_nm }
+    }
+
     /// The threshold on |e| while `u_nm` is held, N·m.
     pub fn threshold_nm(&self, u_nm: f64) -> f64 {
         if u_nm.abs() < self.above_nm {
