@@ -15,6 +15,7 @@ use protocol::Clock;
 
 use crate::options::{override_args, RunArgs};
 use crate::placement::Placement;
+use crate::shutdown::{self, Escalation};
 use crate::signals::{Signals, Wake};
 
 /// How long the rest may take to end once the bus host or the joints have ended.
@@ -238,10 +239,11 @@ fn signal_all(procs: &[Proc], signal: i32) {
 
 /// Waits for every process. Once the bus host or every joint has ended, the rest get
 /// [`SETTLE`] to end by themselves (each stack sees its plant go, the bus host its
-/// peers), then SIGTERM, then SIGKILL a second later.
+/// peers), then they are stopped ([`shutdown::Escalation`]: TERM, KILL a grace later), as
+/// on an interrupt.
 fn wait_all(procs: &mut [Proc], signals: &Signals, joints: usize) {
     let mut settle_from: Option<Instant> = None;
-    let mut termed: Option<Instant> = None;
+    let mut stopping = Escalation::new(shutdown::GRACE);
     loop {
         for p in procs.iter_mut().filter(|p| p.code.is_none()) {
             if let Ok(Some(status)) = p.child.try_wait() {
@@ -257,17 +259,20 @@ fn wait_all(procs: &mut [Proc], signals: &Signals, joints: usize) {
         if host_done || joints_done {
             settle_from.get_or_insert(now);
         }
-        if settle_from.is_some_and(|t| now >= t + SETTLE) && termed.is_none() {
+        if settle_from.is_some_and(|t| now >= t + SETTLE) && !stopping.begun() {
             eprintln!("arm run: stopping what is left {} s after the chain's end", SETTLE.as_secs());
-            signal_all(procs, libc::SIGTERM);
-            termed = Some(now);
+            for &s in stopping.begin(now) {
+                signal_all(procs, s);
+            }
         }
-        if termed.is_some_and(|t| now >= t + Duration::from_secs(1)) {
-            signal_all(procs, libc::SIGKILL);
+        for &s in stopping.due(now) {
+            signal_all(procs, s);
         }
         if signals.wait(Duration::from_millis(100)) == Wake::Stop {
             eprintln!("arm run: interrupted: stopping every joint's stack and the bus host");
-            signal_all(procs, libc::SIGTERM);
+            for &s in stopping.begin(Instant::now()) {
+                signal_all(procs, s);
+            }
         }
     }
 }

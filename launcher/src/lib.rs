@@ -12,6 +12,7 @@ pub mod options;
 pub mod placement;
 pub mod post;
 pub mod run;
+pub mod shutdown;
 pub mod signals;
 pub mod stagger;
 pub mod supervise;

@@ -14,6 +14,7 @@ use crate::idle::IdleHold;
 use crate::keeper::{self, Keeper};
 use crate::options::{override_args, Plan, Refused, RunArgs};
 use crate::placement::Placement;
+use crate::shutdown::{self, Escalation};
 use crate::signals::{Signals, Wake};
 use crate::supervise::{Action, Ended, Outcome, Supervisor, REAP_AFTER, STOPPED_BOUND};
 
@@ -167,13 +168,6 @@ impl Children {
             }
         }
         since.iter().map(|(&name, &t)| (name, now - t)).find(|(_, d)| *d >= STOPPED_BOUND)
-    }
-
-    /// SIGTERM to everyone, then SIGCONT: a stopped process takes its TERM too, and ends
-    /// as a running one does (a driver's safe stop, the monitor's records).
-    fn terminate_all(&self) {
-        self.signal_all(libc::SIGTERM);
-        self.signal_all(libc::SIGCONT);
     }
 
     /// Writes down an end that is the run's cause, for the monitor's records (before the
@@ -393,14 +387,7 @@ fn stop_viewer(mut viewer: Child) {
         }
         std::thread::sleep(Duration::from_millis(20));
     }
-    // SAFETY: kill(2) on our own child, which has not been reaped.
-    unsafe { libc::kill(viewer.id() as i32, libc::SIGTERM) };
-    let until = Instant::now() + Duration::from_secs(1);
-    while Instant::now() < until && viewer.try_wait().ok().flatten().is_none() {
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let _ = viewer.kill();
-    let _ = viewer.wait();
+    shutdown::stop(&mut viewer, shutdown::GRACE, std::thread::sleep);
 }
 
 /// The run's manifest in its records directory (the monitor copies it into run.mcap and
@@ -493,11 +480,13 @@ fn start_all(children: &mut Children, side: Option<&str>) -> Result<(), (&'stati
 /// Waits for the processes' ends and carries out the supervisor's decisions.
 fn watch(children: &mut Children, sup: &mut Supervisor, signals: &Signals) {
     let mut reap_at: Option<Instant> = None;
-    let mut killed_at: Option<Instant> = None;
+    // After a stop the others notice by themselves; whoever is still there after
+    // REAP_AFTER is stopped, with half a second before its KILL.
+    let mut reaping = Escalation::new(Duration::from_millis(500));
     let mut stopped_since = BTreeMap::new();
     while !children.running.is_empty() {
         for (name, end) in children.ended() {
-            let late = killed_at.is_some();
+            let late = reaping.begun();
             let (action, words) = sup.on_exit(name, end, late);
             if let Some(w) = words {
                 eprintln!("arm run: {w}");
@@ -538,16 +527,15 @@ fn watch(children: &mut Children, sup: &mut Supervisor, signals: &Signals) {
                 return;
             }
         }
-        // After a stop the others notice by themselves; whoever is still there after
-        // REAP_AFTER gets SIGTERM (and SIGCONT), and SIGKILL half a second later.
-        if reap_at.is_some_and(|t| now >= t) && killed_at.is_none() {
-            children.terminate_all();
-            killed_at = Some(now);
+        if reap_at.is_some_and(|t| now >= t) {
+            for &s in reaping.begin(now) {
+                children.signal_all(s);
+            }
         }
-        if killed_at.is_some_and(|t| now >= t + Duration::from_millis(500)) {
-            children.signal_all(libc::SIGKILL);
+        for &s in reaping.due(now) {
+            children.signal_all(s);
         }
-        let next = [reap_at, killed_at.map(|t| t + Duration::from_millis(500))]
+        let next = [reap_at, reaping.next()]
             .into_iter()
             .flatten()
             .filter(|t| *t > now)
@@ -562,17 +550,20 @@ fn watch(children: &mut Children, sup: &mut Supervisor, signals: &Signals) {
     }
 }
 
-/// SIGTERM to everyone (the monitor first), SIGKILL to whoever is left after a second.
+/// Everyone stopped now (the monitor first), with [`shutdown::GRACE`] before the KILL.
 fn stop_all(children: &mut Children, signals: &Signals) {
-    children.terminate_all();
-    let until = Instant::now() + Duration::from_secs(1);
-    while !children.running.is_empty() && Instant::now() < until {
-        let _ = children.ended();
-        let _ = signals.wait(Duration::from_millis(50));
+    shutdown::stop(children, shutdown::GRACE, |d| {
+        let _ = signals.wait(d);
+    });
+}
+
+impl shutdown::Group for Children {
+    fn signal(&mut self, signal: i32) {
+        self.signal_all(signal);
     }
-    children.signal_all(libc::SIGKILL);
-    for (_, mut c) in std::mem::take(&mut children.running) {
-        let _ = c.wait();
+    fn reap(&mut self) -> bool {
+        let _ = self.ended();
+        self.running.is_empty()
     }
 }
 

@@ -18,13 +18,6 @@ pub struct Args {
     pub scenario: runtime::cli::ScenarioArgs,
 }
 
-pub fn main() {
-    if let Err(e) = run(&Args::parse()) {
-        eprintln!("recover: error: {e:#}");
-        std::process::exit(1);
-    }
-}
-
 /// Finishes the records `args` names; the summary it wrote.
 pub fn run(args: &Args) -> anyhow::Result<crate::Summary> {
     let scenario = args.scenario.load()?;

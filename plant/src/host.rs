@@ -431,15 +431,36 @@ fn lock<D: Driver>(core: &Mutex<Core<D>>) -> MutexGuard<'_, Core<D>> {
     core.lock().unwrap_or_else(|p| p.into_inner())
 }
 
+/// Which bound a stall passed: the realtime loop's progress bound, or a wait that saw a
+/// peer's process stopped for [`STOPPED_FOR`] (the stepped clock, the last tick's wait).
+#[derive(Debug, Clone, Copy)]
+enum StallBound {
+    /// No tick-done for `safety.stall_s` (s) after a state.
+    Progress(f64),
+    /// The process seen stopped for [`STOPPED_FOR`] while the plant waited for the gate.
+    SeenStopped,
+}
+
+impl std::fmt::Display for StallBound {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StallBound::Progress(stall_s) => write!(f, "safety.stall_s = {stall_s} s"),
+            StallBound::SeenStopped => {
+                write!(f, "seen stopped for {} s while the plant waited for the gate", STOPPED_FOR.as_secs_f64())
+            }
+        }
+    }
+}
+
 /// The fault a stalled loop makes: `process` is the one seen stopped, if any.
-fn stall_fault(process: Option<&'static str>, tick: u64, for_ns: u64, stall_s: f64) -> Fault {
+fn stall_fault(process: Option<&'static str>, tick: u64, for_ns: u64, bound: StallBound) -> Fault {
     let who = process.map_or("the controller or the gate".to_owned(), |p| format!("the {p} (its process is stopped)"));
     Fault {
         kind: FaultKind::PeerStalled,
         process: Some(process.unwrap_or("controller or gate")),
         tick,
         detected_after_ns: for_ns,
-        message: format!("no progress from {who} for {:.1} ms (safety.stall_s = {stall_s} s)", for_ns as f64 / 1e6),
+        message: format!("no progress from {who} for {:.1} ms ({bound})", for_ns as f64 / 1e6),
     }
 }
 
@@ -718,7 +739,7 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         match verdict {
             Verdict::Go => {}
             Verdict::Stalled { process, for_ns } => {
-                self.fault = Some(stall_fault(process, k, for_ns, self.safety.stall_s));
+                self.fault = Some(stall_fault(process, k, for_ns, StallBound::Progress(self.safety.stall_s)));
             }
             Verdict::Lost(lost) => self.fault = Some(lost_fault(lost, k)),
             Verdict::AwaitRestart(lost) => self.await_restart(lost, k, now)?,
@@ -768,7 +789,7 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
                 return Ok(Next::Leave);
             }
             Wake::Stalled { process, for_ns } => {
-                self.fault = Some(stall_fault(Some(process), k, for_ns, self.safety.stall_s));
+                self.fault = Some(stall_fault(Some(process), k, for_ns, StallBound::SeenStopped));
                 return Ok(Next::Leave);
             }
             Wake::Interrupted => return Ok(Next::Return(report(LoopEnd::Interrupted, &self.tally, self.core, None))),
@@ -803,7 +824,7 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
             match self.link.wait_tick_done(true, self.options.step_timeout)? {
                 Wake::Lost(lost) => self.fault = Some(lost_fault(lost, n)),
                 Wake::Stalled { process, for_ns } => {
-                    self.fault = Some(stall_fault(Some(process), n, for_ns, self.safety.stall_s))
+                    self.fault = Some(stall_fault(Some(process), n, for_ns, StallBound::SeenStopped))
                 }
                 Wake::Interrupted => return Ok(report(LoopEnd::Interrupted, &self.tally, self.core, None)),
                 Wake::TimedOut => eprintln!(
@@ -1041,6 +1062,11 @@ mod tests {
             if self.lose_gate_at == Some(tick) {
                 return Ok(Wake::Lost(Lost::here("gate", PeerState::Dead)));
             }
+            if let (Some(from), Some(process)) = (self.stall_from, self.stopped) {
+                if tick >= from {
+                    return Ok(Wake::Stalled { process, for_ns: STOPPED_FOR.as_nanos() as u64 });
+                }
+            }
             Ok(Wake::Ready)
         }
         fn take_actuations(&mut self, take: &mut dyn FnMut(&GateActuation, u64)) -> Result<(), HostError> {
@@ -1243,6 +1269,17 @@ mod tests {
         assert_eq!(link.states.len(), 32, "hold_s = 0: the run stops at the detecting tick");
         assert_eq!(link.faults[0].kind, FaultKind::PeerStalled as u32);
         assert_eq!(log.iter().rev().nth(1), Some(&Call::Write(0.0)));
+    }
+
+    #[test]
+    fn a_stepped_stall_names_the_bound_it_passed_not_stall_s() {
+        let mut link = FakeLink { stall_from: Some(10), stopped: Some("gate"), ..Default::default() };
+        let s = scenario(200);
+        let (result, _) = run_scenario(&s, Clock::Stepped, &mut link, FakeJoint::default());
+        let f = result.unwrap().fault.unwrap();
+        assert_eq!((f.kind, f.process, f.tick), (FaultKind::PeerStalled, Some("gate"), 10));
+        assert!(f.message.contains("seen stopped for 0.5 s while the plant waited for the gate"), "{}", f.message);
+        assert!(!f.message.contains("stall_s"), "the stepped clock has no progress bound: {}", f.message);
     }
 
     #[test]

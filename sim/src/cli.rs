@@ -1,4 +1,4 @@
-//! `sim`: the in-process reference run of a scenario.
+//! `arm sim`: the in-process reference run of a scenario.
 
 use std::fs::File;
 use std::io::BufWriter;
@@ -8,14 +8,6 @@ use anyhow::Context;
 use clap::Parser;
 use monitor::records::TraceWriter;
 use runtime::cli::ScenarioArgs;
-
-pub fn main() {
-    let args = Args::parse();
-    if let Err(e) = run(&args) {
-        eprintln!("sim: error: {e:#}");
-        std::process::exit(1);
-    }
-}
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let scenario = args.scenario.load()?;

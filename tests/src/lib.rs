@@ -512,13 +512,14 @@ pub mod machine;
 pub mod net;
 pub mod tmux;
 
-/// Runs the in-process reference `sim` with `args`; returns its summary and CSV trace.
+/// Runs the in-process reference `arm sim` with `args`; returns its summary and CSV trace.
 pub fn reference(args: &[&str]) -> Result<(Summary, String)> {
-    let bin = binaries()?.join("sim");
+    let bin = binaries()?.join("arm");
     let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
     let csv = dir.path().join("trace.csv");
     let json = dir.path().join("summary.json");
     let out = Command::new(bin)
+        .arg("sim")
         .args(args)
         .arg("--csv")
         .arg(&csv)
@@ -527,9 +528,9 @@ pub fn reference(args: &[&str]) -> Result<(Summary, String)> {
         .arg("-q")
         .current_dir(root())
         .output()
-        .map_err(|e| format!("running sim: {e}"))?;
+        .map_err(|e| format!("running arm sim: {e}"))?;
     if !out.status.success() {
-        return Err(format!("sim {args:?} failed: {}", String::from_utf8_lossy(&out.stderr)));
+        return Err(format!("arm sim {args:?} failed: {}", String::from_utf8_lossy(&out.stderr)));
     }
     let summary = serde_json::from_str(&std::fs::read_to_string(&json).map_err(|e| e.to_string())?)
         .map_err(|e| format!("parsing sim's summary: {e}"))?;
