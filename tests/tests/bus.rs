@@ -2,28 +2,36 @@
 //! stack per joint and one bus host (`plant-dynamixel-bus`), over simulated joints and
 //! over the emulated chain of servos (`dxl-emulator`) on one pseudo-terminal.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use tests::{binaries, processes_in_domain, reference, shm_leftovers, Stack, StackRun, Summary};
+use tests::{binaries, processes_in_domain, reference, shm_leftovers, EmulatorEnd, Stack, StackRun, Summary};
 
 const BOUND: Duration = Duration::from_secs(90);
 
 /// The bus host over the emulated chain, with the wider bus budget the one-servo tests
 /// give their driver (a pseudo-terminal crosses a kernel worker that a real bus does not).
-fn chain_plant_cmd(emulator_args: &str) -> String {
+/// The emulator writes its end (`--end-json`) there.
+fn chain_plant_cmd(emulator_args: &str, end_json: &Path) -> String {
     let bin = binaries().unwrap();
     format!(
-        "{} {emulator_args} --run {} --reply-timeout-ms 20 --retries 7",
+        "{} {emulator_args} --end-json {} --run {} --reply-timeout-ms 20 --retries 7",
         bin.join("dxl-emulator").display(),
+        end_json.display(),
         bin.join("plant-dynamixel-bus").display()
     )
+}
+
+/// Where [`on_emulated_chain`]'s emulator writes its end.
+fn emulator_end_file(stack: &Stack) -> PathBuf {
+    stack.out.path().join("emulator-end.json")
 }
 
 /// `stack` run as the chain `config` for `seconds` over the emulated chain with
 /// `emulator_args`.
 fn on_emulated_chain(stack: Stack, emulator_args: &str, config: &str, seconds: &str) -> Stack {
-    stack.plant(chain_plant_cmd(emulator_args)).args(["--config", config, "--duration", seconds])
+    let cmd = chain_plant_cmd(emulator_args, &emulator_end_file(&stack));
+    stack.plant(cmd).args(["--config", config, "--duration", seconds])
 }
 
 fn joint_dir(stack: &Stack, id: u8) -> PathBuf {
@@ -77,14 +85,9 @@ fn z1_after(trace: &std::path::Path, t0_s: f64) -> (f64, f64) {
 }
 
 /// The emulator's count of Sync Writes that carried servo `id`'s Goal Current.
-fn emulated_sync_writes(stderr: &str, id: u8) -> u64 {
-    let line = stderr
-        .lines()
-        .find(|l| l.starts_with(&format!("dxl-emulator: id {id}: ")))
-        .unwrap_or_else(|| panic!("no count of id {id} in:\n{stderr}"));
-    let words: Vec<&str> = line.split_whitespace().collect();
-    let at = words.windows(4).position(|w| w[1..] == ["in", "Sync", "Writes),"]).expect("the Sync Write count");
-    words[at].parse().unwrap()
+fn emulated_sync_writes(stack: &Stack, id: u8) -> u64 {
+    let end = EmulatorEnd::read(&emulator_end_file(stack)).unwrap();
+    end.servo(id).unwrap().counts.sync_goal_writes
 }
 
 /// Stepped, two simulated joints through the bus host each equal `arm sim` of their own
@@ -146,7 +149,7 @@ fn loops_close_over_one_bus(stack: Stack, config: &str, ids: &[u8]) {
         assert_eq!(b.goal_writes, s.events, "joint {id}: one goal per event, none between");
         assert!(b.goal_writes < 3000 / 2, "joint {id}: {} goals", b.goal_writes);
         // On the servo's side: each event's Goal Current, and the safe torque at the end.
-        assert_eq!(emulated_sync_writes(&run.outcome.stderr, id), s.events + 1, "joint {id}, on the servo's side");
+        assert_eq!(emulated_sync_writes(&stack, id), s.events + 1, "joint {id}, on the servo's side");
         // Closed: over the run's second half |z1| is small. Judged by the RMS and the share
         // of ticks inside 2°, at bounds a loaded machine keeps: quiet, and beside a busy loop
         // per core by hand, 0.31–0.39° and 100 % (the plant hosts missing up to ~240

@@ -201,10 +201,12 @@ fn a_servo_whose_controller_host_comes_3_s_later_holds_no_torque_meanwhile() {
     assert!(widened.contains("stall_s = 0.25") && widened.contains("watchdog_ms = 500"), "the shipped file changed");
     std::fs::write(&scenario, widened).unwrap();
     let scenario = scenario.to_string_lossy().into_owned();
+    let end_json = dir.path().join("emulator-end.json");
+    let end_json_arg = format!("--end-json {}", end_json.display());
     let common = ["--config", scenario.as_str(), "--duration", "2"];
     let a = Stack::new("netdxla")
         .unwrap()
-        .plant(dynamixel_plant_cmd("", "--reply-timeout-ms 20 --retries 8").unwrap())
+        .plant(dynamixel_plant_cmd(&end_json_arg, "--reply-timeout-ms 20 --retries 8").unwrap())
         .within(hosts.on('a'))
         .args(["--side", "plant", "--arm", &arm, "--listen", &hosts.endpoint()])
         .args(common);
@@ -221,15 +223,11 @@ fn a_servo_whose_controller_host_comes_3_s_later_holds_no_torque_meanwhile() {
     ra.expect_code(0, "the servo's host");
     rb.expect_code(0, "the controller's host");
     assert!(!ra.stderr.contains("FAULT") && !rb.stderr.contains("FAULT"), "{}\n{}", ra.stderr, rb.stderr);
-    let line = ra.stderr.lines().find(|l| l.contains("dxl-emulator: the driver exited")).expect("the emulator's count");
-    assert!(line.contains("watchdog expiries 0"), "{line}");
-    let silence_ms: f64 = line
-        .rsplit("longest silence with torque on ")
-        .next()
-        .and_then(|t| t.split(" ms").next())
-        .and_then(|t| t.parse().ok())
-        .unwrap_or_else(|| panic!("no silence figure in {line}"));
-    assert!(silence_ms < 500.0, "the torque was on {silence_ms} ms without traffic: {line}");
+    let end = tests::EmulatorEnd::read(&end_json).unwrap();
+    let servo = end.servo(1).unwrap();
+    assert_eq!((end.driver_status, servo.counts.watchdog_expiries), (0, 0), "{end:?}");
+    let silence_ms = servo.counts.torque_on_silence_max_us as f64 / 1e3;
+    assert!(silence_ms < 500.0, "the torque was on {silence_ms} ms without traffic: {end:?}");
     let s = b.finish(rb).summary.expect("the monitor's summary on the controller's host");
     assert!(s.fault.is_none() && s.incomplete.is_none(), "{:?} {:?}", s.fault, s.incomplete);
     assert_eq!(s.ticks, 2000);

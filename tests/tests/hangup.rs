@@ -59,12 +59,11 @@ fn closing_the_terminal_stops_the_servo_safely_and_keeps_the_records() {
     // The run's figures up to the stop: every state sent was received.
     let sv = s.services.as_ref().expect("the traffic");
     assert!(s.ticks > 0 && sv.state.sent == sv.state.received, "summary.json has no run in it: {s:?}");
-    let text = std::fs::read_to_string(&end_json).expect("the emulator's end file");
-    let servo_end: serde_json::Value = serde_json::from_str(&text).unwrap();
-    assert_eq!(servo_end["driver_status"], 130, "the driver's exit: {text}");
-    let servo = &servo_end["servos"][0];
-    assert_eq!(servo["torque_on"], false, "the driver left the torque on: {text}");
-    assert_eq!(servo["watchdog_stopped"], false, "the watchdog, not the driver, stopped the servo: {text}");
+    let end = tests::EmulatorEnd::read(&end_json).unwrap();
+    assert_eq!(end.driver_status, 130, "the driver's exit: {end:?}");
+    let servo = &end.servos[0];
+    assert!(!servo.torque_on, "the driver left the torque on: {end:?}");
+    assert!(!servo.watchdog_stopped, "the watchdog, not the driver, stopped the servo: {end:?}");
     stack.assert_clean();
 }
 
