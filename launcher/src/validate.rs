@@ -7,6 +7,7 @@ use protocol::Scenario;
 use runtime::cli::ScenarioArgs;
 
 /// A scenario file that passed every check.
+#[allow(clippy::large_enum_variant, reason = "one value a command, made once: its size costs nothing")]
 pub enum Checked {
     One(Scenario),
     Chain(Chain),

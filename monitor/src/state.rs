@@ -18,12 +18,13 @@ use crate::traffic::{Latency, RealtimeFigures};
 use crate::{RunStats, Summary};
 
 /// What the monitor hands its record writer.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub enum Record {
     State(PlantState, Delivery),
     Command(ControllerCommand, Delivery),
     Actuation(GateActuation, Delivery),
-    Notice(protocol::live::ReferenceNotice, Delivery),
+    /// Boxed: a notice is rare and four times the size of the other samples.
+    Notice(Box<protocol::live::ReferenceNotice>, Delivery),
     Row(TickRecord),
     /// One drain of every service is over: the recorder may write what is old enough.
     Batch,
@@ -271,7 +272,7 @@ impl MonitorState {
             fx.lines.push(format!("live post of writer {:#x}: {}", n.post.writer, protocol::live::describe(n)));
         }
         self.stats.follow(n);
-        fx.records.push(Record::Notice(*n, self.delivery(writer)));
+        fx.records.push(Record::Notice(Box::new(*n), self.delivery(writer)));
     }
 
     pub fn on_actuation(&mut self, a: &GateActuation, fx: &mut Effects) {

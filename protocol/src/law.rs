@@ -48,7 +48,8 @@ const PID_SLOTS: [Slot; LAW_SLOTS] = [
 macro_rules! laws {
     ($then:ident) => {
         $then! {
-            /// The paper's predefined-time adaptive neural law, eq. (10)–(33).
+            /// The paper's predefined-time adaptive neural law, eq. (10)–(33); the default.
+            #[default]
             Paper = "paper" => paper::Controller with PAPER_SLOTS,
             /// The paper's law with the adaptation off: θ̂ held at θ̂(0), so the network's
             /// part is what the difference to `paper` shows.
@@ -63,6 +64,7 @@ macro_rules! law_kinds {
     ($( $(#[$doc:meta])* $Variant:ident = $name:literal => $module:ident :: $Type:ident with $slots:ident ),+ $(,)?) => {
         named_kinds! {
             /// Which law computes ψ.
+            #[derive(Default)]
             pub enum LawKind is "a law" {
                 $( $(#[$doc])* $Variant = $name ),+
             }
@@ -80,12 +82,6 @@ macro_rules! law_kinds {
 }
 
 laws!(law_kinds);
-
-impl Default for LawKind {
-    fn default() -> Self {
-        LawKind::Paper
-    }
-}
 
 impl LawKind {
     /// Which slot holds θ̂ (named `theta_hat`), for a law that has one (the summary's θ̂

@@ -293,10 +293,11 @@ impl Trajectory {
         q_dot_limit_rad_s: f64,
     ) -> Result<(), LimitError> {
         let ((ty, y), (tv, v)) = self.peaks_between(from_s, until_s, h_s);
-        if !(y.abs() <= q_limit_rad) {
+        // A NaN peak is beyond every limit.
+        if y.is_nan() || y.abs() > q_limit_rad {
             return Err(LimitError { what: "y_d", value: y, t_s: ty, unit: "rad", limit_key: "q_limit_rad", limit: q_limit_rad });
         }
-        if !(v.abs() <= q_dot_limit_rad_s) {
+        if v.is_nan() || v.abs() > q_dot_limit_rad_s {
             let limit_key = "q_dot_limit_rad_s";
             return Err(LimitError { what: "y_d'", value: v, t_s: tv, unit: "rad/s", limit_key, limit: q_dot_limit_rad_s });
         }

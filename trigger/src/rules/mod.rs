@@ -69,7 +69,7 @@ mod tests {
     /// A deterministic ψ signal with slow swings, fast ripple and jumps.
     fn psi(k: usize) -> f64 {
         let t = k as f64 * 1e-3;
-        let jump = if (k / 700) % 2 == 0 { 0.0 } else { 14.0 };
+        let jump = if (k / 700).is_multiple_of(2) { 0.0 } else { 14.0 };
         12.0 * (1.3 * t).sin() + 0.8 * (97.0 * t).sin() + jump
     }
 
