@@ -1,0 +1,435 @@
+//! The loop of one run, in either clock: each tick's state out and actuation in, the
+//! deadlines, the stall and loss watches, the restart recovery, and the end of the run.
+
+use std::sync::{Arc, Mutex};
+
+use protocol::config::SafetyParams;
+use protocol::messages::{GateActuation, FLAG_AWAITING_RESTART, FLAG_LAST_TICK};
+use protocol::services::Clock;
+use protocol::services::{NODE_CONTROLLER, NODE_GATE};
+use protocol::Scenario;
+use runtime::peers::Lost;
+use runtime::LoopEnd;
+
+use crate::driver::{Driver, DriverError};
+use crate::health::{LoopHealth, Observation, Verdict};
+
+use super::actuator::{lock, retry_once, Core};
+use super::fault::{lost_fault, out_of_limits, stall_fault, Fault, StallBound};
+use super::peers::{HostError, Link, Wake};
+use super::{first_deadline, HostOptions, HostReport};
+
+/// What a run has counted so far.
+pub(super) struct Tally {
+    published: u64,
+    pub(super) missed: u64,
+    pub(super) restarts: u64,
+}
+
+/// The plant waits at the safe action for a restarted controller.
+pub(super) struct Recovery {
+    pub(super) lost: Lost,
+    pub(super) tick: u64,
+    pub(super) since_ns: u64,
+    /// The tick from which the safe torque replaces the held one (`hold_s` after the loss).
+    pub(super) safe_from_tick: u64,
+    pub(super) safe_applied: bool,
+}
+
+/// What one tick of the loop tells the loop.
+pub(super) enum Next {
+    Go,
+    /// Leave the loop for the end of the run (the safe action, if faulted).
+    Leave,
+    /// The run is over now (interrupted, or the peers ended it).
+    Return(HostReport),
+}
+
+/// One run of the loop: the scenario's constants, the driver's core, the stack's link, and
+/// what the run has found so far.
+pub(super) struct Run<'a, D: Driver, L: Link> {
+    pub(super) scenario: &'a Scenario,
+    pub(super) core: &'a Arc<Mutex<Core<D>>>,
+    pub(super) link: &'a mut L,
+    pub(super) options: HostOptions,
+    pub(super) name: &'a str,
+    pub(super) safety: SafetyParams,
+    pub(super) h: f64,
+    pub(super) period_ns: u64,
+    pub(super) tolerance_ns: u64,
+    pub(super) hold_ticks: u64,
+    /// Realtime: how long a dead controller may take to be replaced, ns (0: never).
+    pub(super) restart_ns: u64,
+    pub(super) start_ns: u64,
+    pub(super) tally: Tally,
+    pub(super) recovery: Option<Recovery>,
+    pub(super) health: LoopHealth,
+    pub(super) fault: Option<Fault>,
+    pub(super) stop_at_tick: u64,
+}
+
+pub(super) fn run_loop<D: Driver + 'static, L: Link>(
+    scenario: &Scenario,
+    core: &Arc<Mutex<Core<D>>>,
+    link: &mut L,
+    options: HostOptions,
+    name: &str,
+) -> Result<HostReport, HostError> {
+    let safety = *scenario.safety();
+    let h = scenario.h_s();
+    // Realtime: a dead controller may be replaced (`safety.restart_wait_s`).
+    let restart_ns = if options.clock == Clock::Realtime { (safety.restart_wait_s * 1e9) as u64 } else { 0 };
+    let mut run = Run {
+        scenario,
+        core,
+        link,
+        options,
+        name,
+        safety,
+        h,
+        period_ns: protocol::period_ns(h),
+        tolerance_ns: (options.deadline_tolerance * h * 1e9) as u64,
+        hold_ticks: (safety.hold_s / h).ceil() as u64,
+        restart_ns,
+        start_ns: 0,
+        tally: Tally { published: 0, missed: 0, restarts: 0 },
+        recovery: None,
+        health: LoopHealth::new((safety.stall_s * 1e9) as u64, restart_ns > 0),
+        fault: None,
+        stop_at_tick: scenario.ticks(),
+    };
+    if let Some(end) = run.start()? {
+        return Ok(end);
+    }
+    let n = scenario.ticks();
+    // A bus driver's statistics go out about once a second (and before the end marker).
+    let bus_every = ((1.0 / h).round() as u64).max(1);
+    for k in 0..n {
+        if k >= run.stop_at_tick {
+            break;
+        }
+        if k > 0 && k % bus_every == 0 {
+            run.publish_bus()?;
+        }
+        let last = if k + 1 == n { FLAG_LAST_TICK } else { 0 };
+        let next = match options.clock {
+            Clock::Realtime => run.realtime_tick(k, last)?,
+            Clock::Stepped => run.stepped_tick(k, last)?,
+        };
+        match next {
+            Next::Go => {}
+            Next::Leave => break,
+            Next::Return(report) => return Ok(report),
+        }
+    }
+    run.finish()
+}
+
+impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
+    fn drive(&self) -> impl Fn(DriverError) -> HostError + '_ {
+        |e| HostError::Driver { driver: self.name.to_owned(), source: e }
+    }
+
+    fn report(&mut self, end: LoopEnd) -> HostReport {
+        report(end, &self.tally, self.core, self.fault.take())
+    }
+
+    /// The intake, the peer wait and the driver's activation: `Some` when the run ends
+    /// before tick 0.
+    fn start(&mut self) -> Result<Option<HostReport>, HostError> {
+        // Realtime: each actuation reaches the driver the moment it arrives. Started before
+        // the peer wait so its reader is connected when tick 0 goes out.
+        if self.options.clock == Clock::Realtime {
+            let shared = self.core.clone();
+            self.link.start_intake(Arc::new(move |a: &GateActuation, at_ns: u64| lock(&shared).actuate(a, at_ns)))?;
+        }
+        // No sample may be lost to start-up order: every peer must be connected first.
+        let (wake, missing) = self.link.wait_for_peers(self.options.wait_peers)?;
+        if let Some(end) = wake.end() {
+            return Ok(Some(self.report(end)));
+        }
+        if wake == Wake::TimedOut {
+            return Err(HostError::PeersMissing {
+                waited_s: self.options.wait_peers.as_secs_f64(),
+                missing: missing.join("; "),
+            });
+        }
+        // Across a link the gate's progress comes through the bridges: the bound covers it.
+        if self.options.clock == Clock::Realtime && self.link.gate_beyond_bridge() {
+            let bound = self.safety.stall_s + self.options.link_allowance.as_secs_f64();
+            eprintln!(
+                "plant: the gate is beyond a bridge: stall bound {:.0} ms (safety.stall_s {:.0} ms + {:.0} ms for the link, --link-stall-ms)",
+                bound * 1e3,
+                self.safety.stall_s * 1e3,
+                self.options.link_allowance.as_secs_f64() * 1e3
+            );
+            self.health = LoopHealth::new((bound * 1e9) as u64, self.restart_ns > 0);
+        }
+        // Activate: only now, right before tick 0, may the actuator hold torque.
+        let mut c = lock(self.core);
+        c.driver.activate().map_err(self.drive())?;
+        c.activated = true;
+        drop(c);
+        self.start_ns = first_deadline(self.link.now_ns(), self.period_ns, self.options.tick_phase_ns);
+        Ok(None)
+    }
+
+    fn publish_bus(&mut self) -> Result<(), HostError> {
+        let bus = lock(self.core).driver.bus_stats();
+        if let Some(b) = bus {
+            self.link.publish_bus(b)?;
+        }
+        Ok(())
+    }
+
+    /// A realtime tick: sleep to the deadline, judge the loop (or the wait for a restart),
+    /// then sample, publish and advance.
+    fn realtime_tick(&mut self, k: u64, last: u32) -> Result<Next, HostError> {
+        let deadline = self.start_ns + k * self.period_ns;
+        if let Some(end) = self.link.sleep_until(deadline).end() {
+            return Ok(Next::Return(self.report(end)));
+        }
+        let now = self.link.now_ns();
+        let lateness_ns = now.saturating_sub(deadline);
+        if lateness_ns > self.tolerance_ns {
+            self.tally.missed += 1;
+        }
+        if self.fault.is_none() {
+            if self.recovery.is_some() {
+                self.recovering(k, now)?;
+            } else {
+                self.judge(k, now, lateness_ns)?;
+            }
+        }
+        // The driver is held from the read to the advance: an actuation that arrives
+        // meanwhile is applied from the next interval on.
+        let t = self.scenario.time_of_tick(k);
+        let mut c = lock(self.core);
+        let state = c.sample(self.scenario, k, lateness_ns, self.tally.missed, last).map_err(self.drive())?;
+        self.link.publish(state)?;
+        self.tally.published += 1;
+        if self.recovery.is_none() {
+            self.health.published(self.link.now_ns());
+        }
+        if self.fault.is_none() {
+            if let Some(f) = out_of_limits(&state, &self.safety) {
+                c.faulted = true;
+                self.fault = Some(f);
+                self.stop_at_tick = k + 1 + self.hold_ticks;
+            }
+        }
+        retry_once(&mut c.driver, |d| d.advance(t, self.h)).map_err(self.drive())?;
+        Ok(Next::Go)
+    }
+
+    /// Waiting at the safe action for a restarted controller: resumed, given up, or the
+    /// safe torque once `hold_s` has passed (and the gate's loss ends it).
+    fn recovering(&mut self, k: u64, now: u64) -> Result<(), HostError> {
+        let Some(rec) = self.recovery.as_mut() else { return Ok(()) };
+        let mut c = lock(self.core);
+        if !c.paused {
+            drop(c);
+            self.tally.restarts += 1;
+            eprintln!(
+                "plant: the loop resumed at tick {k} with a restarted controller, {} ticks ({:.3} s) after the loss",
+                k - rec.tick,
+                (now - rec.since_ns) as f64 / 1e9
+            );
+            self.recovery = None;
+            self.health.reset();
+            let _ = self.link.progress()?;
+            return Ok(());
+        }
+        if now.saturating_sub(rec.since_ns) > self.restart_ns {
+            drop(c);
+            self.fault = Some(Fault {
+                message: format!(
+                    "{}, and no restarted controller resumed the loop within {} s (safety.restart_wait_s)",
+                    rec.lost, self.safety.restart_wait_s
+                ),
+                ..lost_fault(rec.lost, rec.tick)
+            });
+            // The safe torque is on already, or goes on now.
+            self.stop_at_tick = k.max(rec.safe_from_tick);
+        } else {
+            if k >= rec.safe_from_tick && !rec.safe_applied {
+                let name = self.name;
+                c.driver
+                    .write(self.safety.safe_torque_nm)
+                    .map_err(|e| HostError::Driver { driver: name.to_owned(), source: e })?;
+                c.act.torque_nm = self.safety.safe_torque_nm;
+                rec.safe_applied = true;
+            }
+            drop(c);
+            // The controller's own loss is known (and may come late from the watch, after
+            // the stall check saw it): only the gate's matters now.
+            if let Some(lost) = self.link.lost_peer()?.filter(|l| l.peer != NODE_CONTROLLER) {
+                self.fault = Some(lost_fault(lost, k));
+                self.stop_at_tick = k + self.hold_ticks;
+            }
+        }
+        if self.fault.is_some() {
+            lock(self.core).faulted = true;
+        }
+        Ok(())
+    }
+
+    /// The loop's health at this tick, carried out: go on, a fault, or the wait for a
+    /// restarted controller.
+    fn judge(&mut self, k: u64, now: u64, lateness_ns: u64) -> Result<(), HostError> {
+        // Liveness without control traffic: the gate's tick-done, which costs no wake-up
+        // here, is the loop's progress; silence on the actuation service is normal under
+        // an event trigger and proves nothing.
+        let seen =
+            Observation { now_ns: now, lateness_ns, progress: self.link.progress()?, lost: self.link.lost_peer()? };
+        let link = &*self.link;
+        let gone = || [NODE_CONTROLLER, NODE_GATE].into_iter().find(|p| link.peer_gone(p));
+        let verdict = self.health.observe(seen, gone, || link.stopped_peer());
+        match verdict {
+            Verdict::Go => {}
+            Verdict::Stalled { process, for_ns } => {
+                self.fault = Some(stall_fault(process, k, for_ns, StallBound::Progress(self.safety.stall_s)));
+            }
+            Verdict::Lost(lost) => self.fault = Some(lost_fault(lost, k)),
+            Verdict::AwaitRestart(lost) => self.await_restart(lost, k, now)?,
+        }
+        if self.fault.is_some() {
+            lock(self.core).faulted = true;
+            self.stop_at_tick = k + self.hold_ticks;
+        }
+        Ok(())
+    }
+
+    /// Hold, then the safe torque, and wait for a restarted controller: the run goes on if
+    /// the gate resumes it in time.
+    fn await_restart(&mut self, lost: Lost, k: u64, now: u64) -> Result<(), HostError> {
+        let mut c = lock(self.core);
+        c.paused = true;
+        let held = c.act.torque_nm;
+        drop(c);
+        let f = lost_fault(lost, k);
+        let (t, safety) = (self.scenario.time_of_tick(k), &self.safety);
+        eprintln!(
+            "plant: FAULT at tick {k} (t = {t:.3} s): {}; holding {held:.3} N·m for {} s, then the \
+             safe torque {} N·m, and waiting up to {} s (safety.restart_wait_s) for a restarted controller",
+            f.message, safety.hold_s, safety.safe_torque_nm, safety.restart_wait_s
+        );
+        self.link.publish_fault(f.record(t, held, safety.safe_torque_nm, FLAG_AWAITING_RESTART))?;
+        self.recovery =
+            Some(Recovery { lost, tick: k, since_ns: now, safe_from_tick: k + self.hold_ticks, safe_applied: false });
+        Ok(())
+    }
+
+    /// A stepped tick: sample and publish, wait for the gate's decision, apply what it
+    /// sent, advance.
+    fn stepped_tick(&mut self, k: u64, last: u32) -> Result<Next, HostError> {
+        let state = lock(self.core).sample(self.scenario, k, 0, 0, last).map_err(self.drive())?;
+        self.link.publish(state)?;
+        self.tally.published += 1;
+        if let Some(f) = out_of_limits(&state, &self.safety) {
+            self.fault = Some(f);
+            return Ok(Next::Leave);
+        }
+        // Tick k+1 starts only when the gate has decided tick k.
+        match self.link.wait_tick_done(false, self.options.step_timeout)? {
+            Wake::Ready => {}
+            Wake::Lost(lost) => {
+                self.fault = Some(lost_fault(lost, k));
+                return Ok(Next::Leave);
+            }
+            Wake::Stalled { process, for_ns } => {
+                self.fault = Some(stall_fault(Some(process), k, for_ns, StallBound::SeenStopped));
+                return Ok(Next::Leave);
+            }
+            Wake::Interrupted => return Ok(Next::Return(report(LoopEnd::Interrupted, &self.tally, self.core, None))),
+            Wake::TimedOut => {
+                return Err(HostError::TickTimeout { tick: k, timeout_s: self.options.step_timeout.as_secs_f64() })
+            }
+        }
+        let t = self.scenario.time_of_tick(k);
+        let mut c = lock(self.core);
+        self.link.take_actuations(&mut |a, at_ns| c.actuate(a, at_ns))?;
+        if let Some(e) = c.failure.take() {
+            return Err((self.drive())(e));
+        }
+        retry_once(&mut c.driver, |d| d.advance(t, self.h)).map_err(self.drive())?;
+        Ok(Next::Go)
+    }
+
+    /// After the last tick: the safe action on a fault (or the last tick's confirmation),
+    /// the bus report, and the end marker.
+    fn finish(mut self) -> Result<HostReport, HostError> {
+        if let (None, Some(rec)) = (&self.fault, &self.recovery) {
+            self.fault = Some(Fault {
+                message: format!("{}, and the run ended before a restarted controller resumed it", rec.lost),
+                ..lost_fault(rec.lost, rec.tick)
+            });
+        }
+        let n = self.scenario.ticks();
+        if self.fault.is_some() {
+            self.safe_action()?;
+        } else if self.options.clock == Clock::Realtime && n > 0 {
+            // Count the last tick's actuation too: wait (bounded) until the gate has decided it.
+            match self.link.wait_tick_done(true, self.options.step_timeout)? {
+                Wake::Lost(lost) => self.fault = Some(lost_fault(lost, n)),
+                Wake::Stalled { process, for_ns } => {
+                    self.fault = Some(stall_fault(Some(process), n, for_ns, StallBound::SeenStopped))
+                }
+                Wake::Interrupted => return Ok(report(LoopEnd::Interrupted, &self.tally, self.core, None)),
+                Wake::TimedOut => eprintln!(
+                    "plant: warning: the gate did not confirm the last tick within {} s",
+                    self.options.step_timeout.as_secs_f64()
+                ),
+                Wake::Ready => {}
+            }
+            self.link.stop_intake()?;
+        }
+        self.publish_bus()?;
+        // The end marker carries the final state and, as its seq, the number of data
+        // samples sent.
+        let end = lock(self.core).sample(self.scenario, self.tally.published, 0, self.tally.missed, 0);
+        let end = end.map_err(self.drive())?;
+        self.link.publish_end(end)?;
+        let end = self.fault.as_ref().map_or(LoopEnd::Finished, |f| LoopEnd::Fault(f.kind));
+        Ok(self.report(end))
+    }
+
+    /// The safe action: the last torque was held for `hold_s`; now the safe torque, the
+    /// fault on its service, and the end marker, so every peer still alive ends.
+    fn safe_action(&mut self) -> Result<(), HostError> {
+        let Some(f) = &self.fault else { return Ok(()) };
+        let safe = self.safety.safe_torque_nm;
+        let mut c = lock(self.core);
+        c.faulted = true;
+        let held = c.act.torque_nm;
+        c.driver.write(safe).map_err(|e| HostError::Driver { driver: self.name.to_owned(), source: e })?;
+        c.act.torque_nm = safe;
+        drop(c);
+        let t = self.scenario.time_of_tick(f.tick);
+        eprintln!(
+            "plant: FAULT at tick {} (t = {t:.3} s): {}; held {held:.3} N·m for {} s, then the safe torque {safe} N·m",
+            f.tick, f.message, self.safety.hold_s
+        );
+        self.link.publish_fault(f.record(t, held, safe, 0))?;
+        Ok(())
+    }
+}
+
+pub(super) fn report<D: Driver>(
+    end: LoopEnd,
+    tally: &Tally,
+    core: &Mutex<Core<D>>,
+    fault: Option<Fault>,
+) -> HostReport {
+    let act = lock(core).act;
+    HostReport {
+        end,
+        ticks_published: tally.published,
+        actuations_received: act.received,
+        actuations_rejected: act.rejected,
+        actuations_clamped: act.clamped,
+        missed_deadlines: tally.missed,
+        fault,
+        restarts: tally.restarts,
+    }
+}
