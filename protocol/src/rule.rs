@@ -49,11 +49,20 @@ mod tests {
     #[test]
     fn the_rules_are_named_as_the_scenarios_write_them() {
         use TriggerRule::*;
-        for (name, rule) in [("relative", Relative), ("fixed", Fixed), ("periodic", Periodic), ("switching", Switching), ("dynamic", Dynamic)] {
+        for (name, rule) in [
+            ("relative", Relative),
+            ("fixed", Fixed),
+            ("periodic", Periodic),
+            ("switching", Switching),
+            ("dynamic", Dynamic),
+        ] {
             assert_eq!(name.parse::<TriggerRule>(), Ok(rule));
             assert_eq!(rule.to_string(), name);
         }
         let err = "Fixed".parse::<TriggerRule>().unwrap_err();
-        assert!(err.starts_with("'Fixed' is not an event rule: one of relative, fixed, periodic, switching, dynamic"), "{err}");
+        assert!(
+            err.starts_with("'Fixed' is not an event rule: one of relative, fixed, periodic, switching, dynamic"),
+            "{err}"
+        );
     }
 }
