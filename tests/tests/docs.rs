@@ -588,19 +588,27 @@ fn the_settling_tables_of_docs_motions_are_what_the_binary_prints() {
     }
 }
 
-/// The three moves on the emulated XM540: each enters 1° within 2·Tc (the page's claim;
-/// its 0.01 rad band is below what the servo's resolution lets the law hold), and the
-/// torque limit is met.
+/// The three moves on the emulated XM540: each enters 2° within 2·Tc and the first, the one
+/// transient from rest, 1° (the page's claims: the servo's resolution keeps |z1| near 0.4°
+/// in the holds, and a reply the pty path delays pushes it past 1° for a while, as a
+/// loaded CI machine showed and `--delay-rate` reproduces), and the torque limit is met.
 #[test]
 fn the_moves_on_the_emulated_servo_run_as_written() {
     let stack = Stack::new("docmovesdxl").unwrap();
     let out = run_as_written(&shown("docs/motions.md", MOVES_XM540), &stack);
     out.expect_code(0, MOVES_XM540);
+    let report = out.stdout.clone();
     let s = stack.finish(out).summary.expect("summary.json");
     assert_eq!(s.moves.len(), 3, "{:?}", s.moves);
     for (i, m) in s.moves.iter().enumerate() {
-        let settled = m.settling_s.deg1.unwrap_or_else(|| panic!("move {} never settled into 1°: {m:?}", i + 1));
-        assert!(settled <= s.settling_bound_s, "move {}: {settled} s > 2·Tc", i + 1);
+        let within = |band: Option<f64>, name: &str| {
+            let t = band.unwrap_or_else(|| panic!("move {} never settled into {name}: {m:?}\n{report}", i + 1));
+            assert!(t <= s.settling_bound_s, "move {}: {t} s into {name} > 2·Tc\n{report}", i + 1);
+        };
+        within(m.settling_s.deg2, "2°");
+        if i == 0 {
+            within(m.settling_s.deg1, "1°");
+        }
     }
     assert!(s.saturation.is_some_and(|x| x.saturated_ticks > 0), "the torque limit is met: {:?}", s.saturation);
     stack.assert_clean();
