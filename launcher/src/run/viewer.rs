@@ -1,0 +1,45 @@
+//! `--view`: `arm view` beside the stack, started and stopped with the run but not one of
+//! its supervised processes.
+
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+use protocol::services::NODE_MONITOR;
+
+use crate::shutdown::{self};
+
+use super::children::Children;
+
+/// `--view`: `arm view` beside the stack, off the loop's CPU, not one of the supervised
+/// processes (its end or failure is not the run's).
+pub(super) fn start_viewer(children: &Children) -> Option<Child> {
+    let plan = &children.plan;
+    let bind = plan.args.view.as_deref()?;
+    let mut cmd = Command::new(children.bin.join("arm"));
+    cmd.arg("view").args(&children.common).args(["--bind", bind]);
+    if let Some(hz) = plan.args.view_rate_hz {
+        cmd.args(["--view-rate-hz", &hz.to_string()]);
+    }
+    children.place(NODE_MONITOR).apply(&mut cmd);
+    match cmd.spawn() {
+        Ok(c) => Some(c),
+        Err(e) => {
+            eprintln!("arm run: --view: starting `arm view` failed: {e}; the run goes on without it");
+            None
+        }
+    }
+}
+
+/// The viewer ends by itself after the run's end markers (and a second of lingering for
+/// its clients); one that does not is stopped, so the domain's clean-up finds it gone.
+pub(super) fn stop_viewer(mut viewer: Child) {
+    let until = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < until {
+        if viewer.try_wait().ok().flatten().is_some() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    shutdown::stop(&mut viewer, shutdown::GRACE, std::thread::sleep);
+}
+
