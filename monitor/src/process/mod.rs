@@ -72,7 +72,6 @@ impl MonitorArgs {
     }
 }
 
-
 /// Runs the monitor until every service's end marker, a termination signal or the loss
 /// of a process; prints the report and writes the records and the summary.
 pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {

@@ -12,7 +12,6 @@ use crate::state::Record;
 
 use super::MonitorArgs;
 
-
 /// How often the records reach the disk.
 pub(super) const FLUSH_EVERY: Duration = Duration::from_secs(1);
 

@@ -54,7 +54,6 @@ pub enum ConfigError {
     },
 }
 
-
 /// A scenario as the file says it, before validation. Every section and key may be
 /// omitted; what is omitted takes the paper's value.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]

@@ -1,0 +1,249 @@
+//! The writer of a whole run's records: trace.csv, events.csv, run.mcap (the JSON channels
+//! and the raw samples, merged in time order) and summary.json.
+
+use std::cmp::Reverse;
+use std::collections::{BTreeMap, BinaryHeap};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use protocol::law::LawKind;
+use protocol::messages::{ControllerCommand, GateActuation, PlantState};
+use serde::Serialize;
+
+use crate::summary::Summary;
+
+use super::*;
+
+/// Writes every record of one run into a directory.
+pub struct RunRecorder {
+    dir: PathBuf,
+    trace: TraceWriter<BufWriter<File>>,
+    events: csv::Writer<BufWriter<File>>,
+    h_s: f64,
+    mcap: mcap::Writer<BufWriter<File>>,
+    /// The JSON channels (state, command, actuation, events), then the raw ones.
+    channels: [u16; 8],
+    sequences: [u32; 8],
+    last_event_tick: Option<u64>,
+    /// Messages waiting to go out in log-time order (they arrive a service at a time).
+    pending: BinaryHeap<Reverse<Pending>>,
+    /// The newest log time seen on the state and the command channels, ns (None: none yet).
+    newest: [Option<u64>; 2],
+}
+
+/// A message held for the log-time merge.
+#[derive(Debug, PartialEq, Eq, PartialOrd, Ord)]
+struct Pending {
+    log_time: u64,
+    channel: usize,
+    sequence: u32,
+    publish_time: u64,
+    data: Vec<u8>,
+}
+
+/// How long (run time) a message is held before it is written: the three services reach
+/// the monitor a drain at a time, an actuation a little after the command it answers.
+const MERGE_HOLD_NS: u64 = 100_000_000;
+
+/// The MCAP writer of every record: zstd chunks (about a fifth of the JSON's size),
+/// compressed on the writing thread.
+pub(super) fn mcap_writer(w: BufWriter<File>) -> mcap::McapResult<mcap::Writer<BufWriter<File>>> {
+    mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).compression_threads(0).create(w)
+}
+
+/// The rows' buffer: large enough (about 20 s of rows at 1 kHz) that rows reach the disk
+/// only when the recorder flushes, at the same moment as the MCAP file's chunk. After a
+/// crash the two files then hold the same run time, the MCAP file less only its last
+/// [`MERGE_HOLD_NS`].
+const ROWS_BUFFER_BYTES: usize = 4 << 20;
+
+fn create(dir: &Path, name: &str) -> Result<BufWriter<File>, RecordError> {
+    let path = dir.join(name);
+    File::create(&path)
+        .map(|f| BufWriter::with_capacity(ROWS_BUFFER_BYTES, f))
+        .map_err(|source| RecordError::Io { path, error: source })
+}
+
+impl RunRecorder {
+    /// Creates `dir` (if needed) and the record files of a run of `law` with sample
+    /// period `h_s`.
+    pub fn create(dir: &Path, h_s: f64, law: LawKind) -> Result<Self, RecordError> {
+        std::fs::create_dir_all(dir).map_err(|source| RecordError::Io { path: dir.to_owned(), error: source })?;
+        let mcap_path = dir.join(RUN_MCAP);
+        let mcap_err = |source| RecordError::Mcap { path: mcap_path.clone(), error: source };
+        let mut mcap = mcap_writer(create(dir, RUN_MCAP)?).map_err(mcap_err)?;
+        let mut channels = [0u16; 8];
+        for (i, (topic, name, schema)) in json_channels()?.iter().enumerate() {
+            let schema_id = mcap.add_schema(name, "jsonschema", schema).map_err(mcap_err)?;
+            channels[i] = mcap.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(mcap_err)?;
+        }
+        for (i, topic) in RAW_TOPICS.iter().enumerate() {
+            channels[4 + i] = mcap.add_channel(0, topic, RAW_ENCODING, &BTreeMap::new()).map_err(mcap_err)?;
+        }
+        Ok(Self {
+            dir: dir.to_owned(),
+            trace: TraceWriter::new(create(dir, TRACE_CSV)?, h_s, law),
+            events: {
+                let mut w = csv::WriterBuilder::new().has_headers(false).from_writer(create(dir, EVENTS_CSV)?);
+                w.write_record(EVENTS_HEADER.split(','))
+                    .map_err(|source| RecordError::Csv { path: dir.join(EVENTS_CSV), error: source })?;
+                w
+            },
+            h_s,
+            mcap,
+            channels,
+            sequences: [0; 8],
+            last_event_tick: None,
+            pending: BinaryHeap::new(),
+            newest: [None; 2],
+        })
+    }
+
+    fn csv_err(&self, name: &str) -> impl Fn(csv::Error) -> RecordError {
+        let path = self.dir.join(name);
+        move |source| RecordError::Csv { path: path.clone(), error: source }
+    }
+
+    pub fn trace_row(&mut self, r: &TickRecord) -> Result<(), RecordError> {
+        let err = self.csv_err(TRACE_CSV);
+        self.trace.write(r).map_err(err)
+    }
+
+    /// Log time is the run time t (so a stepped and a realtime run line up); publish time
+    /// is the sample's CLOCK_MONOTONIC stamp.
+    /// Messages are written in log-time order across channels: each is held until a
+    /// batch ends with the state and command channels [`MERGE_HOLD_NS`] past it.
+    fn message<T: Serialize>(&mut self, i: usize, t_s: f64, publish_ns: u64, msg: &T) -> Result<(), RecordError> {
+        let log_time = (t_s * 1e9).round() as u64;
+        if i < 2 {
+            self.newest[i] = Some(self.newest[i].map_or(log_time, |n| n.max(log_time)));
+        }
+        self.hold(i, log_time, publish_ns, serde_json::to_vec(msg)?);
+        Ok(())
+    }
+
+    /// A sample's bytes as delivered, on raw channel `i` (0 state, 1 command, 2 actuation,
+    /// 3 reference notice).
+    fn raw<T: bytemuck::Pod>(&mut self, i: usize, t_s: f64, publish_ns: u64, d: Delivery, sample: &T) {
+        let mut data = bytemuck::bytes_of(&d).to_vec();
+        data.extend_from_slice(bytemuck::bytes_of(sample));
+        self.hold(4 + i, (t_s * 1e9).round() as u64, publish_ns, data);
+    }
+
+    fn hold(&mut self, i: usize, log_time: u64, publish_ns: u64, data: Vec<u8>) {
+        self.pending.push(Reverse(Pending {
+            log_time,
+            channel: i,
+            sequence: self.sequences[i],
+            publish_time: publish_ns,
+            data,
+        }));
+        self.sequences[i] = self.sequences[i].wrapping_add(1);
+    }
+
+    /// The writer of the messages has handed over everything it had (the monitor: one
+    /// drain of every service): what is old enough goes out, in log-time order.
+    pub fn end_of_batch(&mut self) -> Result<(), RecordError> {
+        self.write_pending(Some(self.watermark()))
+    }
+
+    /// Held messages at or before this log time can go out: the slower of the state and
+    /// command channels (of those that have any) is [`MERGE_HOLD_NS`] past it.
+    fn watermark(&self) -> u64 {
+        self.newest.iter().flatten().min().map_or(0, |n| n.saturating_sub(MERGE_HOLD_NS))
+    }
+
+    /// Writes the held messages up to `until` (all of them for None), oldest first.
+    fn write_pending(&mut self, until: Option<u64>) -> Result<(), RecordError> {
+        while self.pending.peek().is_some_and(|Reverse(p)| until.is_none_or(|u| p.log_time <= u)) {
+            let Some(Reverse(p)) = self.pending.pop() else { break };
+            let header = mcap::records::MessageHeader {
+                channel_id: self.channels[p.channel],
+                sequence: p.sequence,
+                log_time: p.log_time,
+                publish_time: p.publish_time,
+            };
+            let path = self.dir.join(RUN_MCAP);
+            self.mcap.write_to_known_channel(&header, &p.data).map_err(|source| RecordError::Mcap { path, error: source })?;
+        }
+        Ok(())
+    }
+
+    /// A state as delivered: its JSON message and its raw bytes.
+    pub fn state(&mut self, s: &PlantState, d: Delivery) -> Result<(), RecordError> {
+        self.raw(0, s.t_s, s.publish_ns, d, s);
+        self.message(0, s.t_s, s.publish_ns, s)
+    }
+
+    pub fn command(&mut self, c: &ControllerCommand, d: Delivery) -> Result<(), RecordError> {
+        self.raw(1, c.t_s, c.publish_ns, d, c);
+        self.message(1, c.t_s, c.publish_ns, c)
+    }
+
+    /// The controller's answer to a live post (raw only: the post's points are for the
+    /// replay; the trace's y_d shows what they did).
+    pub fn notice(&mut self, n: &protocol::live::ReferenceNotice, d: Delivery) -> Result<(), RecordError> {
+        self.raw(3, n.t_s, n.publish_ns, d, n);
+        Ok(())
+    }
+
+    /// An event: into the MCAP file (JSON and raw) and `events.csv`.
+    pub fn actuation(&mut self, a: &GateActuation, d: Delivery) -> Result<(), RecordError> {
+        self.raw(2, a.t_s, a.publish_ns, d, a);
+        self.message(2, a.t_s, a.publish_ns, a)?;
+        // The interval from ticks, not from differences of floats.
+        let d = self.trace.decimals;
+        let ticks_since = self.last_event_tick.map(|k| a.tick.saturating_sub(k));
+        let interval = ticks_since.map(|n| fixed(n as f64 * self.h_s, d));
+        let row = EventRow::of(a, self.last_event_tick, self.h_s);
+        self.last_event_tick = Some(a.tick);
+        self.message(3, a.t_s, a.publish_ns, &row)?;
+        let err = self.csv_err(EVENTS_CSV);
+        self.events
+            .write_record([
+                a.event_index.to_string(),
+                a.tick.to_string(),
+                fixed(a.t_s, d),
+                shortest(a.u_nm),
+                interval.unwrap_or_default(),
+            ])
+            .map_err(err)
+    }
+
+    /// Puts everything written so far on disk: the CSV rows, and the MCAP file's open
+    /// chunk, closed, so a streaming reader gets every message up to here (but the last
+    /// [`MERGE_HOLD_NS`] of run time, still held for the time order) even if the process
+    /// dies next (`recover` then finishes the file).
+    pub fn flush(&mut self) -> Result<(), RecordError> {
+        self.end_of_batch()?;
+        // The MCAP chunk first: a crash between the two leaves the MCAP file ahead of the
+        // rows, never a flush period behind them.
+        let mcap_path = self.dir.join(RUN_MCAP);
+        self.mcap.flush().map_err(|source| RecordError::Mcap { path: mcap_path, error: source })?;
+        let io = |path: PathBuf| move |source| RecordError::Io { path: path.clone(), error: source };
+        self.trace.flush().map_err(io(self.dir.join(TRACE_CSV)))?;
+        self.events.flush().map_err(io(self.dir.join(EVENTS_CSV)))
+    }
+
+    /// Writes `summary.json` and closes every file.
+    pub fn finish(mut self, summary: &Summary) -> Result<(), RecordError> {
+        let io = |path: PathBuf| move |source| RecordError::Io { path: path.clone(), error: source };
+        self.trace.flush().map_err(io(self.dir.join(TRACE_CSV)))?;
+        self.events.flush().map_err(io(self.dir.join(EVENTS_CSV)))?;
+        self.write_pending(None)?;
+        let mcap_path = self.dir.join(RUN_MCAP);
+        if let Some(m) = &summary.manifest {
+            let metadata =
+                mcap::records::Metadata { name: crate::manifest::MCAP_METADATA.into(), metadata: m.metadata() };
+            self.mcap
+                .write_metadata(&metadata)
+                .map_err(|source| RecordError::Mcap { path: mcap_path.clone(), error: source })?;
+        }
+        self.mcap.finish().map_err(|source| RecordError::Mcap { path: mcap_path, error: source })?;
+        let path = self.dir.join(SUMMARY_JSON);
+        let text = serde_json::to_string_pretty(summary)? + "\n";
+        std::fs::write(&path, text).map_err(io(path))
+    }
+}
+

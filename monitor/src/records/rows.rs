@@ -1,0 +1,158 @@
+//! The rows of a run's records: one a tick (trace.csv) and one an event (events.csv), and
+//! the trace's writer.
+
+use protocol::law::{LawKind, LAW_SLOTS};
+use protocol::messages::{ControllerCommand, GateActuation};
+use serde::{Deserialize, Serialize};
+
+/// The CSV header, in column order (serde writes the fields in declaration order).
+pub const TRACE_HEADER: &str =
+    "t_s,x1_rad,x2_rad_s,yd_rad,yd_dot_rad_s,z1_rad,z2_rad_s,alpha1_rad_s,psi_nm,u_nm,theta_hat,event";
+
+/// The trace's header for `law`: [`TRACE_HEADER`] with the law's slot names in the columns
+/// of z2, α1 and θ̂ (the paper's law: [`TRACE_HEADER`] itself). The psi_nm column sits
+/// between slots 1 and 2, where it always has.
+pub fn trace_header(law: LawKind) -> [&'static str; 12] {
+    let [a, b, c] = law.slots().map(|s| s.name);
+    ["t_s", "x1_rad", "x2_rad_s", "yd_rad", "yd_dot_rad_s", "z1_rad", a, b, "psi_nm", "u_nm", c, "event"]
+}
+
+/// A trace row as its columns read, by position (the slot columns are named by the law).
+type TraceColumns = (f64, f64, f64, f64, f64, f64, f64, f64, f64, f64, f64, u8);
+
+/// One tick: values at the tick, the law's slots (θ̂ before its update for the paper's
+/// law), u after the gate's decision.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(from = "TraceColumns")]
+pub struct TickRecord {
+    pub t_s: f64,
+    pub x1_rad: f64,
+    pub x2_rad_s: f64,
+    pub yd_rad: f64,
+    pub yd_dot_rad_s: f64,
+    pub z1_rad: f64,
+    /// The law's diagnostics ([`LawKind::slots`]).
+    pub slots: [f64; LAW_SLOTS],
+    pub psi_nm: f64,
+    pub u_nm: f64,
+    /// 1 on ticks where the gate sent, else 0.
+    pub event: u8,
+}
+
+impl From<TraceColumns> for TickRecord {
+    fn from(c: TraceColumns) -> Self {
+        let (t_s, x1_rad, x2_rad_s, yd_rad, yd_dot_rad_s, z1_rad, s0, s1, psi_nm, u_nm, s2, event) = c;
+        Self { t_s, x1_rad, x2_rad_s, yd_rad, yd_dot_rad_s, z1_rad, slots: [s0, s1, s2], psi_nm, u_nm, event }
+    }
+}
+
+impl TickRecord {
+    /// The row of one tick: the state `x` the command answered, the command's values, the
+    /// torque held after the gate's decision. The one constructor of a row, for the
+    /// monitor's join and the in-process reference alike.
+    pub fn new(x: (f64, f64), c: &ControllerCommand, u_nm: f64, event: bool) -> Self {
+        Self {
+            t_s: c.t_s,
+            x1_rad: x.0,
+            x2_rad_s: x.1,
+            yd_rad: c.yd_rad,
+            yd_dot_rad_s: c.yd_dot_rad_s,
+            z1_rad: c.z1_rad,
+            slots: c.slots,
+            psi_nm: c.psi_nm,
+            u_nm,
+            event: event as u8,
+        }
+    }
+}
+
+/// Decimals that write every multiple of `h_s` exactly: 3 for 1 ms, 5 for 0.25 ms (at
+/// most 9, a nanosecond).
+pub fn time_decimals(h_s: f64) -> usize {
+    (0..=9)
+        .find(|&d| {
+            let scaled = h_s * 10f64.powi(d as i32);
+            (scaled - scaled.round()).abs() < 1e-6 * scaled.max(1.0)
+        })
+        .unwrap_or(9)
+}
+
+/// A time in the records: fixed decimals (no float noise: `0.004`, never
+/// `0.003999999999997783`).
+pub(super) fn fixed(t_s: f64, decimals: usize) -> String {
+    format!("{t_s:.decimals$}")
+}
+
+pub(super) fn shortest(v: f64) -> String {
+    ryu::Buffer::new().format(v).to_owned()
+}
+
+/// Writes trace rows as CSV with the law's [`trace_header`]: `t_s` in fixed decimals chosen from
+/// the sample period, every other float in shortest round-trip form (bit for bit).
+pub struct TraceWriter<W: std::io::Write> {
+    pub(super) csv: csv::Writer<W>,
+    pub(super) decimals: usize,
+    header: Option<[&'static str; 12]>,
+}
+
+impl<W: std::io::Write> TraceWriter<W> {
+    /// A trace of a run of `law` with sample period `h_s`.
+    pub fn new(w: W, h_s: f64, law: LawKind) -> Self {
+        Self {
+            csv: csv::WriterBuilder::new().has_headers(false).from_writer(w),
+            decimals: time_decimals(h_s),
+            header: Some(trace_header(law)),
+        }
+    }
+    pub fn write(&mut self, r: &TickRecord) -> Result<(), csv::Error> {
+        if let Some(header) = self.header.take() {
+            self.csv.write_record(header)?;
+        }
+        self.csv.write_record([
+            fixed(r.t_s, self.decimals),
+            shortest(r.x1_rad),
+            shortest(r.x2_rad_s),
+            shortest(r.yd_rad),
+            shortest(r.yd_dot_rad_s),
+            shortest(r.z1_rad),
+            shortest(r.slots[0]),
+            shortest(r.slots[1]),
+            shortest(r.psi_nm),
+            shortest(r.u_nm),
+            shortest(r.slots[2]),
+            r.event.to_string(),
+        ])
+    }
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        self.csv.flush()
+    }
+}
+
+/// One row of `events.csv`, and one message of the records' derived channel
+/// [`EVENTS_TOPIC`] in run.mcap.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct EventRow {
+    /// 0 for the first event (at t = 0).
+    pub event_index: u64,
+    pub tick: u64,
+    pub t_s: f64,
+    /// The torque sent, N·m.
+    pub u_nm: f64,
+    /// t_k − t_(k−1) = (k − k_prev)·h, s; empty for the first event.
+    pub interval_s: Option<f64>,
+}
+
+impl EventRow {
+    /// The row of event `a`, which came after the event at tick `previous` (None: it is
+    /// the first), in a run with sample period `h_s`.
+    pub fn of(a: &GateActuation, previous: Option<u64>, h_s: f64) -> Self {
+        Self {
+            event_index: a.event_index,
+            tick: a.tick,
+            t_s: a.t_s,
+            u_nm: a.u_nm,
+            interval_s: previous.map(|k| a.tick.saturating_sub(k) as f64 * h_s),
+        }
+    }
+}
+
