@@ -88,9 +88,8 @@ pub struct Bus {
     state: Mutex<State>,
     port: String,
     policy: OnJointFault,
-    /// The joints' ticks: every `period_ns` of CLOCK_MONOTONIC from `phase_ns` on.
-    period_ns: u64,
-    phase_ns: u64,
+    /// The joints' ticks: every period of CLOCK_MONOTONIC at the host's phase.
+    grid: protocol::TickGrid,
 }
 
 /// One joint's per-joint settings: its id and its scenario's `[dynamixel]`.
@@ -143,14 +142,8 @@ impl Bus {
             state: Mutex::new(state),
             port: port.to_owned(),
             policy,
-            period_ns: protocol::period_ns(h_s).max(1),
-            phase_ns,
+            grid: protocol::TickGrid::of_period_s(h_s, phase_ns),
         }))
-    }
-
-    /// The period of the clock that `now_ns` falls in, counted from the ticks' phase.
-    fn slot(&self, now_ns: u64) -> u64 {
-        now_ns.saturating_sub(self.phase_ns % self.period_ns) / self.period_ns
     }
 
     fn lock(&self) -> MutexGuard<'_, State> {
@@ -327,7 +320,7 @@ impl Driver for BusJoint {
     /// the same period (taken when this tick began, before waiting for the bus), else
     /// from a Sync Read of its own.
     fn read(&mut self, _t_s: f64) -> Result<JointState, DriverError> {
-        let slot = self.bus.slot(monotonic_ns());
+        let slot = self.bus.grid.slot(monotonic_ns());
         let mut s = self.bus.lock();
         self.stopped(&s)?;
         let mine = &s.joints[self.index];

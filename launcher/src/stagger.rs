@@ -7,6 +7,8 @@
 //! of the period (base-2 van der Corput). Any first N stacks are so spread evenly over
 //! the period: two are half a period apart, four a quarter.
 
+use protocol::TickGrid;
+
 /// Slots per period.
 pub const SLOTS: u64 = 8;
 
@@ -31,12 +33,11 @@ pub fn choose(period_ns: u64, cpus: &[usize], running: &[Loop]) -> u64 {
     let mut used = [0u32; SLOTS as usize];
     for l in running.iter().filter(|l| l.period_ns == period && shares_a_cpu(cpus, &l.cpus)) {
         // The nearest slot to its phase.
-        let slot = ((l.phase_ns % period) * SLOTS + period / 2) / period % SLOTS;
-        used[slot as usize] += 1;
+        used[TickGrid::new(period, l.phase_ns).nearest_part(SLOTS) as usize] += 1;
     }
     let least = used.iter().copied().min().unwrap_or(0);
     let slot = ORDER.iter().copied().find(|&s| used[s as usize] == least).unwrap_or(0);
-    slot * period / SLOTS
+    TickGrid::part_phase_ns(period, slot, SLOTS)
 }
 
 #[cfg(test)]

@@ -14,7 +14,9 @@ pub mod messages;
 pub mod reference;
 pub mod rule;
 pub mod services;
+pub mod tick;
 pub mod topology;
 
 pub use config::{period_ns, ConfigError, RawScenario, Scenario, TriggerRule};
 pub use services::Clock;
+pub use tick::TickGrid;

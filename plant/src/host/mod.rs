@@ -49,21 +49,6 @@ pub struct HostOptions {
     pub tick_phase_ns: Option<u64>,
 }
 
-/// The first tick's deadline after a start at `now_ns`: one period on, or with a phase
-/// the first instant at least a period on whose remainder modulo the period is `phase_ns`
-/// (so stacks started apart keep the phases they were given).
-pub fn first_deadline(now_ns: u64, period_ns: u64, phase_ns: Option<u64>) -> u64 {
-    let earliest = now_ns + period_ns;
-    let Some(phase) = phase_ns else { return earliest };
-    let period = period_ns.max(1);
-    let base = earliest - earliest % period + phase % period;
-    if base >= earliest {
-        base
-    } else {
-        base + period
-    }
-}
-
 /// What a finished host run reports.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HostReport {

@@ -17,7 +17,7 @@ use crate::health::{LoopHealth, Observation, Verdict};
 use super::actuator::{lock, retry_once, Core};
 use super::fault::{lost_fault, out_of_limits, stall_fault, Fault, StallBound};
 use super::peers::{HostError, Link, Wake};
-use super::{first_deadline, HostOptions, HostReport};
+use super::{HostOptions, HostReport};
 
 /// What a run has counted so far.
 pub(super) struct Tally {
@@ -60,7 +60,8 @@ pub(super) struct Run<'a, D: Driver, L: Link> {
     pub(super) hold_ticks: u64,
     /// Realtime: how long a dead controller may take to be replaced, ns (0: never).
     pub(super) restart_ns: u64,
-    pub(super) start_ns: u64,
+    /// The ticks' deadlines (realtime), set right before tick 0.
+    pub(super) grid: protocol::TickGrid,
     pub(super) tally: Tally,
     pub(super) recovery: Option<Recovery>,
     pub(super) health: LoopHealth,
@@ -91,7 +92,7 @@ pub(super) fn run_loop<D: Driver + 'static, L: Link>(
         tolerance_ns: (options.deadline_tolerance * h * 1e9) as u64,
         hold_ticks: (safety.hold_s / h).ceil() as u64,
         restart_ns,
-        start_ns: 0,
+        grid: protocol::TickGrid::new(protocol::period_ns(h), 0),
         tally: Tally { published: 0, missed: 0, restarts: 0 },
         recovery: None,
         health: LoopHealth::new((safety.stall_s * 1e9) as u64, restart_ns > 0),
@@ -170,7 +171,7 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         c.driver.activate().map_err(self.drive())?;
         c.activated = true;
         drop(c);
-        self.start_ns = first_deadline(self.link.now_ns(), self.period_ns, self.options.tick_phase_ns);
+        self.grid = protocol::TickGrid::starting(self.link.now_ns(), self.period_ns, self.options.tick_phase_ns);
         Ok(None)
     }
 
@@ -185,7 +186,7 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
     /// A realtime tick: sleep to the deadline, judge the loop (or the wait for a restart),
     /// then sample, publish and advance.
     fn realtime_tick(&mut self, k: u64, last: u32) -> Result<Next, HostError> {
-        let deadline = self.start_ns + k * self.period_ns;
+        let deadline = self.grid.deadline(k);
         if let Some(end) = self.link.sleep_until(deadline).end() {
             return Ok(Next::Return(self.report(end)));
         }

@@ -592,19 +592,3 @@ fn an_interrupt_stops_the_actuator() {
     assert_eq!(stops(&log), vec![StopReason::Interrupted]);
 }
 
-#[test]
-fn a_phase_puts_the_first_deadline_on_its_grid_at_least_a_period_on() {
-    let h = 1_000_000;
-    assert_eq!(first_deadline(5_300_000, h, None), 6_300_000);
-    // Phase 250 µs: the first instant ≥ now + h with t mod h = 250 µs.
-    assert_eq!(first_deadline(5_300_000, h, Some(250_000)), 7_250_000);
-    assert_eq!(first_deadline(5_200_000, h, Some(250_000)), 6_250_000);
-    assert_eq!(first_deadline(5_250_000, h, Some(250_000)), 6_250_000, "exactly on the grid");
-    for now in [0u64, 1, 999_999, 123_456_789] {
-        for phase in [0u64, 1, 500_000, 999_999] {
-            let d = first_deadline(now, h, Some(phase));
-            assert_eq!(d % h, phase);
-            assert!(d >= now + h && d < now + 2 * h, "now {now}, phase {phase}: {d}");
-        }
-    }
-}
