@@ -101,22 +101,24 @@ fn launch(args: RunArgs, chain: &Chain) -> anyhow::Result<i32> {
     let bound = Duration::from_secs_f64(args.wait_readers_s.unwrap_or(STACK_UP_S));
     if let Err(why) = wait_stacks_up(&mut procs, &domains, &signals, bound) {
         eprintln!("arm run: {why}: the bus host is not started and no joint moves; stopping the chain");
-        signal_all(&procs, libc::SIGTERM);
-        wait_all(&mut procs, &signals, chain.joints.len());
+        wait_all(&mut procs, &signals, chain.joints.len(), Stop::Now);
         clean_up(&domains);
         conclude(chain, &out, &procs);
         return Ok(procs.iter().filter_map(|p| p.code).find(|&c| c == 2).unwrap_or(1));
     }
     let mut host = bus_command(&args, &bin, &config, chain, &domains, &out, phase_ns);
     bus_placement(&args, &out, chain).apply(&mut host);
-    match host.spawn() {
-        Ok(child) => procs.push(Proc { what: "the bus host".into(), child, code: None }),
+    let stop = match host.spawn() {
+        Ok(child) => {
+            procs.push(Proc { what: "the bus host".into(), child, code: None });
+            Stop::AtTheEnd
+        }
         Err(e) => {
             eprintln!("arm run: starting the bus host ({:?}): {e}; stopping the joints' stacks", host.get_program());
-            signal_all(&procs, libc::SIGTERM);
+            Stop::Now
         }
-    }
-    wait_all(&mut procs, &signals, chain.joints.len());
+    };
+    wait_all(&mut procs, &signals, chain.joints.len(), stop);
     clean_up(&domains);
     Ok(conclude(chain, &out, &procs))
 }
@@ -237,13 +239,27 @@ fn signal_all(procs: &[Proc], signal: i32) {
     }
 }
 
+/// When [`wait_all`] stops the chain's processes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stop {
+    /// At once: the chain could not start.
+    Now,
+    /// After the chain's end, or on an interrupt.
+    AtTheEnd,
+}
+
 /// Waits for every process. Once the bus host or every joint has ended, the rest get
 /// [`SETTLE`] to end by themselves (each stack sees its plant go, the bus host its
 /// peers), then they are stopped ([`shutdown::Escalation`]: TERM, KILL a grace later), as
-/// on an interrupt.
-fn wait_all(procs: &mut [Proc], signals: &Signals, joints: usize) {
+/// on an interrupt; with [`Stop::Now`] the escalation begins at once.
+fn wait_all(procs: &mut [Proc], signals: &Signals, joints: usize, stop: Stop) {
     let mut settle_from: Option<Instant> = None;
     let mut stopping = Escalation::new(shutdown::GRACE);
+    if stop == Stop::Now {
+        for &s in stopping.begin(Instant::now()) {
+            signal_all(procs, s);
+        }
+    }
     loop {
         for p in procs.iter_mut().filter(|p| p.code.is_none()) {
             if let Ok(Some(status)) = p.child.try_wait() {
