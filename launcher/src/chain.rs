@@ -70,7 +70,7 @@ fn launch(args: RunArgs, chain: &Chain) -> anyhow::Result<i32> {
         (Clock::Realtime, Err(_)) => Some(0),
         (Clock::Stepped, _) => None,
     };
-    let bin = std::env::current_exe()?.parent().map(Path::to_path_buf).unwrap_or_default();
+    let bin = runtime::cli::binaries_dir()?;
     let domains: Vec<String> = chain.joints.iter().map(|j| format!("{base}-j{}", j.id)).collect();
     eprintln!(
         "arm run: chain of {} joints ({}), on_joint_fault = {}, clock {}{}, records in {}",

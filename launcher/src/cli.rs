@@ -102,20 +102,11 @@ pub fn main() -> ExitCode {
 /// A post's status: the controller's answer's, or 1 with the error.
 fn posted(what: &str, post: impl FnOnce() -> anyhow::Result<i32>) -> i32 {
     runtime::hangup::install();
-    post().unwrap_or_else(|e| {
-        eprintln!("{what}: error: {e:#}");
-        1
-    })
+    post().unwrap_or_else(|e| runtime::cli::say_error(what, e))
 }
 
 fn report_err(what: &str, r: anyhow::Result<()>) -> i32 {
-    match r {
-        Ok(()) => 0,
-        Err(e) => {
-            eprintln!("{what}: error: {e:#}");
-            1
-        }
-    }
+    r.map_or_else(|e| runtime::cli::say_error(what, e), |()| 0)
 }
 
 fn check(a: &CheckArgs) -> anyhow::Result<()> {

@@ -22,8 +22,7 @@ pub const TOOLS: [(&str, &str); 5] =
 
 /// Where `arm-NAME` is: beside this `arm`.
 pub fn path(name: &str) -> PathBuf {
-    let dir = std::env::current_exe().ok().and_then(|p| p.parent().map(PathBuf::from)).unwrap_or_default();
-    dir.join(format!("arm-{name}"))
+    runtime::cli::binaries_dir().unwrap_or_default().join(format!("arm-{name}"))
 }
 
 /// Why `arm-NAME` at `path` cannot run, if it is not built.

@@ -221,8 +221,7 @@ fn processes(args: &Args, rec: &Recorded, scenario: &Scenario) -> anyhow::Result
     let out = args.out.clone().unwrap_or_else(|| crate::processes::default_out(&records));
     std::fs::create_dir_all(&out).with_context(|| format!("--out {}", out.display()))?;
     let out = std::fs::canonicalize(&out)?;
-    let exe = std::env::current_exe().context("finding the arm binary")?;
-    let bin = exe.parent().context("finding the arm binary's directory")?;
+    let bin = &runtime::cli::binaries_dir().context("finding the arm binary's directory")?;
     if [&records, &out, &bin.to_path_buf()].iter().any(|p| p.to_string_lossy().contains(char::is_whitespace)) {
         anyhow::bail!("--processes: the records, --out and the binaries' paths must not contain blanks (a plant command line is split on them)");
     }

@@ -183,8 +183,7 @@ fn through_processes(cell: &Cell, expected: &Score, dir: &Path, index: usize) ->
     let file = dir.join(format!("{}.toml", cell.id()));
     let out = dir.join(format!("{}.processes", cell.id()));
     // `arm` is beside this program (arm-bench), as it runs us.
-    let exe = std::env::current_exe().context("finding the arm binary")?;
-    let arm = exe.with_file_name("arm");
+    let arm = runtime::cli::binaries_dir().context("finding the arm binary")?.join("arm");
     let domain = format!("bench{}c{index}", std::process::id());
     let ran = Command::new(&arm)
         .args(["run", "--clock", "stepped", "--domain", &domain, "--config"])

@@ -199,11 +199,24 @@ pub fn exit<E: std::fmt::Display>(process: &str, outcome: Result<LoopEnd, E>) ->
             eprintln!("{process}: stopping: {lost}");
             std::process::exit(exit_peer_lost(lost.peer))
         }
-        Err(e) => {
-            eprintln!("{process}: error: {e:#}");
-            std::process::exit(EXIT_FAILED);
-        }
+        Err(e) => std::process::exit(say_error(process, e)),
     }
+}
+
+/// Says a command's error once, `WHAT: error: …` (an anyhow error with its causes), and
+/// returns the failure status, 1: how every process, tool and `arm` subcommand ends on one.
+pub fn say_error(what: &str, e: impl std::fmt::Display) -> i32 {
+    eprintln!("{what}: error: {e:#}");
+    EXIT_FAILED
+}
+
+/// The directory this program runs from: where its sibling binaries (`arm`, the stack's
+/// processes, the `arm-NAME` tools) are built beside it.
+pub fn binaries_dir() -> std::io::Result<PathBuf> {
+    let exe = std::env::current_exe()?;
+    exe.parent()
+        .map(Path::to_path_buf)
+        .ok_or_else(|| std::io::Error::other(format!("the program {} has no directory", exe.display())))
 }
 
 /// CPU time this process has used so far (all its threads, user and system), s: each
@@ -265,10 +278,7 @@ where
     crate::hangup::install();
     match run(&args) {
         Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("{bin}: error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
+        Err(e) => std::process::ExitCode::from(say_error(bin, e) as u8),
     }
 }
 

@@ -10,7 +10,6 @@ mod children;
 mod viewer;
 
 use std::collections::BTreeMap;
-use std::path::Path;
 use std::time::{Duration, Instant};
 
 use protocol::services::{NODE_BRIDGE, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_PLANT};
@@ -65,7 +64,7 @@ pub fn run(args: RunArgs) -> i32 {
 }
 
 fn supervise(plan: Plan) -> anyhow::Result<i32> {
-    let bin = std::env::current_exe()?.parent().map(Path::to_path_buf).unwrap_or_default();
+    let bin = runtime::cli::binaries_dir()?;
     let in_use = domain::stack_nodes(&domain::live_nodes(&plan.domain)?);
     if !in_use.is_empty() {
         eprintln!("arm run: --domain {} is in use by live processes (name pid): {}", plan.domain, in_use.join(", "));
