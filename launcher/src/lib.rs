@@ -4,7 +4,7 @@
 //! their own that `arm` runs ([`tools`]).
 
 pub mod chain;
-pub mod cli;
+pub mod command;
 pub mod domain;
 pub mod idle;
 pub mod keeper;

@@ -1,5 +1,5 @@
-//! `arm`: the stack's one command ([`launcher::cli`]).
+//! `arm`: the stack's one command ([`launcher::command`]).
 
 fn main() -> std::process::ExitCode {
-    launcher::cli::main()
+    launcher::command::main()
 }

@@ -1,10 +1,25 @@
-//! `arm`'s command line: the subcommands and what each runs.
+//! `arm`'s command line: the subcommands, and a dispatch to the module that runs each.
+//!
+//! | subcommand | module |
+//! |---|---|
+//! | `run` | [`crate::run`] (one stack), [`crate::chain`] (a chain and its bus host) |
+//! | `check` | `check` (the rules: [`crate::validate`]) |
+//! | `sim` | `sim::cli` |
+//! | `report`, `sweep`, `bench`, `view`, `top` | programs of their own, run by [`crate::tools`] |
+//! | `recover` | `monitor::recover` |
+//! | `replay` | `replay::cli` |
+//! | `goto`, `follow` | [`crate::post`] |
+//! | `nodes` | `nodes` |
+//! | `keep` (hidden) | [`crate::keeper`] |
 
 use std::process::ExitCode;
 
 use clap::{CommandFactory, Parser, Subcommand};
 
 use crate::tools::{self, ToolArgs};
+
+mod check;
+mod nodes;
 
 /// A zero-copy multi-process control stack for a single-link arm: plant, controller,
 /// trigger gate and monitor as separate processes over iceoryx2 shared memory.
@@ -21,7 +36,7 @@ enum Cmd {
     #[command(args_override_self = true)]
     Run(Box<crate::options::RunArgs>),
     /// Check a scenario: validation, then the reference run stays finite
-    Check(CheckArgs),
+    Check(check::CheckArgs),
     /// The in-process reference run of a scenario (the stepped stack equals it bit for bit)
     Sim(sim::cli::Args),
     /// The paper's figures and the comparison report (the program arm-report)
@@ -67,18 +82,12 @@ enum Cmd {
     Keep(crate::keeper::KeepArgs),
 }
 
-#[derive(Debug, clap::Args)]
-struct CheckArgs {
-    #[command(flatten)]
-    scenario: runtime::cli::ScenarioArgs,
-}
-
 /// Parses the command line and runs the subcommand; the process's exit status.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let code = match cli.command {
         Cmd::Run(args) => crate::run::run(*args),
-        Cmd::Check(a) => report_err("arm check", check(&a)),
+        Cmd::Check(a) => report_err("arm check", check::check(&a)),
         Cmd::Sim(a) => report_err("arm sim", sim::cli::run(&a)),
         Cmd::Report(a) => tools::run("report", &a),
         Cmd::Sweep(a) => tools::run("sweep", &a),
@@ -89,7 +98,7 @@ pub fn main() -> ExitCode {
         Cmd::Top(a) => tools::run("top", &a),
         Cmd::Goto(a) => posted("arm goto", || crate::post::goto(&a)),
         Cmd::Follow(a) => posted("arm follow", || crate::post::follow(&a)),
-        Cmd::Nodes { domain } => report_err("arm nodes", nodes(&domain)),
+        Cmd::Nodes { domain } => report_err("arm nodes", nodes::nodes(&domain)),
         Cmd::Keep(a) => crate::keeper::keep(&a),
         Cmd::Completions { shell } => {
             clap_complete::generate(shell, &mut Cli::command(), "arm", &mut std::io::stdout());
@@ -107,31 +116,6 @@ fn posted(what: &str, post: impl FnOnce() -> anyhow::Result<i32>) -> i32 {
 
 fn report_err(what: &str, r: anyhow::Result<()>) -> i32 {
     r.map_or_else(|e| runtime::cli::say_error(what, e), |()| 0)
-}
-
-fn check(a: &CheckArgs) -> anyhow::Result<()> {
-    match crate::validate::scenario_file(&a.scenario)? {
-        crate::validate::Checked::Chain(chain) => {
-            let names: Vec<&str> = chain.joints.iter().map(|j| j.name.as_str()).collect();
-            eprintln!(
-                "arm check: {}: a valid chain of {} joints ({}), each joint's reference run stays finite",
-                a.scenario.config.display(),
-                names.len(),
-                names.join(", ")
-            );
-        }
-        crate::validate::Checked::One(_) => {
-            eprintln!("arm check: {}: valid, and the reference run stays finite", a.scenario.config.display());
-        }
-    }
-    Ok(())
-}
-
-fn nodes(domain: &str) -> anyhow::Result<()> {
-    for (name, pid) in crate::domain::live_nodes(domain)? {
-        println!("{name} {pid}");
-    }
-    Ok(())
 }
 
 #[cfg(test)]
