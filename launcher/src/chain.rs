@@ -13,7 +13,7 @@ use protocol::chain::Chain;
 use protocol::services::{NODE_CONTROLLER, NODE_GATE, NODE_MONITOR};
 use protocol::Clock;
 
-use crate::options::{override_args, RunArgs};
+use crate::options::RunArgs;
 use crate::placement::Placement;
 use crate::shutdown::{self, Escalation};
 use crate::signals::{Signals, Wake};
@@ -203,7 +203,7 @@ fn bus_command(
     };
     cmd.arg("--config").arg(config).args(["--clock", &args.clock.to_string()]);
     cmd.args(["--domains", &domains.join(",")]).arg("--report").arg(out.join("bus.json"));
-    cmd.args(override_args(&args.scenario.overrides));
+    cmd.args(args.scenario.overrides.to_args());
     for (flag, v) in [
         ("--tick-phase-ns", phase_ns.map(|p| p.to_string())),
         ("--wait-readers-s", args.wait_readers_s.map(|s| s.to_string())),

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use protocol::services::Clock;
 use protocol::Scenario;
-use runtime::cli::{one_of, Overrides, ScenarioArgs};
+use runtime::cli::{one_of, ScenarioArgs};
 
 use crate::placement::{fifo_permitted, online_cpus, Cpus, Placement};
 
@@ -372,30 +372,3 @@ pub fn fresh_domain() -> String {
     format!("arm{}_{:06}", std::process::id(), ns % 1_000_000)
 }
 
-/// The scenario overrides as the processes' command line takes them.
-pub fn override_args(o: &Overrides) -> Vec<String> {
-    let mut v = Vec::new();
-    let mut num = |flag: &str, x: Option<f64>| {
-        if let Some(x) = x {
-            v.push(flag.to_owned());
-            v.push(x.to_string());
-        }
-    };
-    num("--tc", o.tc);
-    num("--threshold", o.threshold);
-    num("--duration", o.duration);
-    num("--sample-period", o.sample_period);
-    num("--q0", o.q0);
-    num("--q-dot0", o.q_dot0);
-    num("--restart-wait-s", o.restart_wait_s);
-    if let Some(r) = o.rule {
-        v.extend(["--rule".to_owned(), r.to_string()]);
-    }
-    if let Some(l) = o.law {
-        v.extend(["--law".to_owned(), l.to_string()]);
-    }
-    if let Some(n) = o.substeps {
-        v.extend(["--substeps".to_owned(), n.to_string()]);
-    }
-    v
-}

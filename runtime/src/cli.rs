@@ -3,7 +3,9 @@
 
 use std::path::{Path, PathBuf};
 
-use protocol::config::{ConfigError, RawScenario, Scenario, TriggerRule};
+use protocol::config::{ConfigError, RawScenario, Scenario};
+
+pub use crate::flags::Overrides;
 use protocol::services::{exit_peer_lost, Clock, EXIT_FAILED, EXIT_FAULT, EXIT_FINISHED, EXIT_INTERRUPTED};
 
 use crate::react::LoopEnd;
@@ -54,85 +56,11 @@ impl StackArgs {
     }
 }
 
-/// Command-line overrides shared by `sim` and every process of the stack, so one flag
-/// means the same thing everywhere.
-#[derive(Debug, Clone, Default, PartialEq, clap::Args)]
-pub struct Overrides {
-    /// Predefined-time constant Tc, s (settling bound 2·Tc) [file: controller.tc_s]
-    #[arg(long, value_name = "S", allow_hyphen_values = true)]
-    pub tc: Option<f64>,
-    /// Event rule [file: trigger.rule]
-    #[arg(long, value_parser = one_of::<TriggerRule>(&TriggerRule::NAMES))]
-    pub rule: Option<TriggerRule>,
-    /// The law that computes ψ [file: controller.law]
-    #[arg(long, value_parser = one_of::<protocol::law::LawKind>(&protocol::law::LawKind::NAMES))]
-    pub law: Option<protocol::law::LawKind>,
-    /// Fixed-rule threshold m, N·m [file: trigger.fixed_threshold_nm]
-    #[arg(long, value_name = "NM", allow_hyphen_values = true)]
-    pub threshold: Option<f64>,
-    /// Run length, s [file: simulation.duration_s]
-    #[arg(long, value_name = "S", allow_hyphen_values = true)]
-    pub duration: Option<f64>,
-    /// Sample period h, s [file: simulation.sample_period_s]
-    #[arg(long, value_name = "S", allow_hyphen_values = true)]
-    pub sample_period: Option<f64>,
-    /// RK4 sub-steps per sample [file: simulation.rk4_substeps]
-    #[arg(long, value_name = "N")]
-    pub substeps: Option<u32>,
-    /// Initial joint angle q(0), rad [file: initial.q_rad]
-    #[arg(long, value_name = "RAD", allow_hyphen_values = true)]
-    pub q0: Option<f64>,
-    /// Initial joint velocity q'(0), rad/s [file: initial.q_dot_rad_s]
-    #[arg(long, value_name = "RAD_S", allow_hyphen_values = true)]
-    pub q_dot0: Option<f64>,
-    /// How long the plant waits at the safe action for a restarted controller, s; 0: a
-    /// lost controller ends the run [file: safety.restart_wait_s]
-    #[arg(long, value_name = "S", allow_hyphen_values = true)]
-    pub restart_wait_s: Option<f64>,
-}
-
 impl Overrides {
-    /// Applies the command-line overrides on top of the file's values.
-    pub fn apply(&self, raw: &mut RawScenario) {
-        let o = self;
-        if let Some(v) = o.tc {
-            raw.controller.tc_s = v;
-        }
-        if let Some(v) = o.rule {
-            raw.trigger.rule = v;
-        }
-        if let Some(v) = o.law {
-            raw.controller.law = v;
-        }
-        if let Some(v) = o.threshold {
-            raw.trigger.fixed_threshold_nm = v;
-        }
-        if let Some(v) = o.duration {
-            raw.simulation.duration_s = v;
-        }
-        if let Some(v) = o.sample_period {
-            raw.simulation.sample_period_s = v;
-        }
-        if let Some(v) = o.substeps {
-            raw.simulation.rk4_substeps = v;
-        }
-        if let Some(v) = o.q0 {
-            raw.initial.q_rad = v;
-        }
-        if let Some(v) = o.q_dot0 {
-            raw.initial.q_dot_rad_s = v;
-        }
-        if let Some(v) = o.restart_wait_s {
-            raw.safety.restart_wait_s = v;
-        }
-    }
-
     /// Reads the scenario file `path` (found by [`find`]), applies these overrides on
-    /// top of the file's values, validates.
+    /// top of the file's values, validates: [`ScenarioArgs::load`] of `path`.
     pub fn load(&self, path: &Path) -> Result<Scenario, ConfigError> {
-        let mut raw = RawScenario::from_file(&find(path)?)?;
-        self.apply(&mut raw);
-        raw.validate()
+        ScenarioArgs { config: path.to_owned(), overrides: self.clone() }.load()
     }
 }
 
@@ -284,6 +212,8 @@ where
 
 #[cfg(test)]
 mod tests {
+    use protocol::config::TriggerRule;
+
     use super::*;
 
     #[test]

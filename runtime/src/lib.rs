@@ -13,6 +13,7 @@
 
 pub mod cli;
 pub mod files;
+pub mod flags;
 pub mod hangup;
 pub mod peers;
 pub mod registry;

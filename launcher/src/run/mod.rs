@@ -17,7 +17,7 @@ use protocol::services::{NODE_BRIDGE, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, 
 use crate::domain::{self, DomainLock};
 use crate::idle::IdleHold;
 use crate::keeper::{self, Keeper};
-use crate::options::{override_args, Plan, Refused, RunArgs};
+use crate::options::{Plan, Refused, RunArgs};
 use crate::shutdown::{self, Escalation};
 use crate::signals::{Signals, Wake};
 use crate::supervise::{Action, Outcome, Supervisor, REAP_AFTER};
@@ -103,7 +103,7 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
     let mut common =
         vec!["--config".to_owned(), plan.config.display().to_string(), "--clock".into(), plan.args.clock.to_string()];
     common.extend(["--domain".to_owned(), plan.domain.clone()]);
-    common.extend(override_args(&plan.args.scenario.overrides));
+    common.extend(plan.args.scenario.overrides.to_args());
     if let Some(w) = plan.restart_wait_s {
         common.extend(["--restart-wait-s".to_owned(), w.to_string()]);
     }
