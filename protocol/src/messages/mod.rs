@@ -7,6 +7,12 @@
 //! Timestamps are CLOCK_MONOTONIC nanoseconds ([`monotonic_ns`]), comparable across the
 //! processes of one machine. The serde/JSON-schema derives are for records (MCAP), not
 //! for the wire, which is the `repr(C)` layout itself.
+//!
+//! The loop's own samples are here; `faults` holds the plant's fault record and the
+//! controller's checkpoint, `telemetry` the bus host's and the bridge's counts.
+
+mod faults;
+mod telemetry;
 
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -108,63 +114,8 @@ sample!(
     crate::services::CHECKPOINT_HISTORY_SIZE
 );
 
-/// Why the plant stopped a run. The codes travel in [`PlantFault::kind`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
-#[serde(rename_all = "kebab-case")]
-#[repr(u32)]
-pub enum FaultKind {
-    /// A peer's process died (kill -9, a crash) without its end marker.
-    PeerDied = 1,
-    /// A peer left (exited) without its end marker.
-    PeerLeft = 2,
-    /// No sign of progress from the controller and the gate for `safety.stall_s`.
-    PeerStalled = 3,
-    /// The joint went outside `safety.q_limit_rad` / `q_dot_limit_rad_s`, or read non-finite.
-    StateOutOfLimits = 4,
-    /// The driver failed.
-    DriverFailed = 5,
-    /// A joint of a chain (several servos on one bus) stopped because another joint on
-    /// the bus faulted, as `chain.on_joint_fault = "stop_all"` says: not its own fault.
-    JointStopped = 6,
-}
-
-impl FaultKind {
-    pub fn from_code(code: u32) -> Option<Self> {
-        [
-            Self::PeerDied,
-            Self::PeerLeft,
-            Self::PeerStalled,
-            Self::StateOutOfLimits,
-            Self::DriverFailed,
-            Self::JointStopped,
-        ]
-        .into_iter()
-        .find(|k| *k as u32 == code)
-    }
-}
-
-/// The process a fault names, in [`PlantFault::process`]: 0 the plant itself (its joint
-/// or its driver), 2 controller, 3 gate, 4 monitor, 5 "the controller or the gate".
-pub fn fault_process_code(node: Option<&str>) -> u32 {
-    match node {
-        Some(crate::services::NODE_CONTROLLER) => 2,
-        Some(crate::services::NODE_GATE) => 3,
-        Some(crate::services::NODE_MONITOR) => 4,
-        Some(_) => 5,
-        None => 0,
-    }
-}
-
-/// The process named by a fault's `process` code.
-pub fn fault_process_name(code: u32) -> &'static str {
-    match code {
-        2 => crate::services::NODE_CONTROLLER,
-        3 => crate::services::NODE_GATE,
-        4 => crate::services::NODE_MONITOR,
-        5 => "controller or gate",
-        _ => crate::services::NODE_PLANT,
-    }
-}
+pub use faults::*;
+pub use telemetry::*;
 
 /// Published by the plant (simulated or a hardware driver) every tick on
 /// [`crate::services::PLANT_STATE`].
@@ -339,142 +290,6 @@ pub struct GateActuation {
     pub publish_ns: u64,
     /// [`FLAG_LAST_TICK`] (the event fired on the last tick), [`FLAG_SAFE_ACTION`],
     /// [`FLAG_RESUME`], [`FLAG_END`].
-    pub flags: u32,
-    #[serde(skip)]
-    pub _reserved: u32,
-}
-
-/// Published by the plant on [`crate::services::PLANT_FAULT`], once, when it stops the
-/// run on a fault and takes the safe action.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, schemars::JsonSchema)]
-#[repr(C)]
-#[type_name("ArmPlantFault")]
-pub struct PlantFault {
-    /// Publisher sequence number (0: one fault per run).
-    pub seq: u64,
-    /// Tick at which the fault was detected.
-    pub tick: u64,
-    /// Its run time, s.
-    pub t_s: f64,
-    /// How long the fault had lasted when it was detected, ns: since the first state no
-    /// one answered (a stall), since the peer was last seen (a loss); 0 for the plant's own.
-    pub detected_after_ns: u64,
-    /// Torque held from the fault until the safe torque, N·m.
-    pub torque_held_nm: f64,
-    /// The safe torque applied after `safety.hold_s`, N·m.
-    pub safe_torque_nm: f64,
-    /// CLOCK_MONOTONIC time of publication, ns.
-    pub publish_ns: u64,
-    /// A [`FaultKind`] code.
-    pub kind: u32,
-    /// The process at fault ([`fault_process_name`]).
-    pub process: u32,
-    /// [`FLAG_AWAITING_RESTART`]: the run goes on if the controller comes back.
-    pub flags: u32,
-    #[serde(skip)]
-    pub _reserved: u32,
-}
-
-/// Published by the gate on [`crate::services::GATE_CHECKPOINT`] when it has lost the
-/// controller and restarts are allowed: what a restarted controller resumes from.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, schemars::JsonSchema)]
-#[repr(C)]
-#[type_name("ArmControllerCheckpoint")]
-pub struct ControllerCheckpoint {
-    /// Publisher sequence number (one per controller loss).
-    pub seq: u64,
-    /// Tick of the last command the gate accepted from the lost controller.
-    pub tick: u64,
-    /// Its run time, s.
-    pub t_s: f64,
-    /// The slots of that command (for the paper's law θ̂ in slot 2, the value its ψ used):
-    /// what the restarted law resumes from.
-    pub slots: [f64; crate::law::LAW_SLOTS],
-    /// Commands the gate had accepted from the lost controller.
-    pub commands: u64,
-    /// CLOCK_MONOTONIC time of publication, ns.
-    pub publish_ns: u64,
-    pub flags: u32,
-    #[serde(skip)]
-    pub _reserved: u32,
-}
-
-/// Published by a plant whose driver talks to a device over a bus (the Dynamixel
-/// backend) on [`crate::services::PLANT_BUS`], about once a second and before its end
-/// marker: the bus traffic so far, so the trigger's saving shows on the bus too.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
-)]
-#[repr(C)]
-#[type_name("ArmPlantBus")]
-pub struct PlantBus {
-    pub seq: u64,
-    /// Answered state reads (one per tick).
-    pub state_reads: u64,
-    /// Answered goal writes (one per applied actuation).
-    pub goal_writes: u64,
-    /// Answered other transactions (set-up, safe stop).
-    pub other: u64,
-    pub packets_written: u64,
-    pub bytes_written: u64,
-    pub packets_read: u64,
-    pub bytes_read: u64,
-    pub retries: u64,
-    pub timeouts: u64,
-    pub crc_errors: u64,
-    /// Status packets that refused an instruction.
-    pub status_errors: u64,
-    /// Goal values clamped to the device's limit.
-    pub clamped: u64,
-    /// Round trip per transaction, µs.
-    pub round_trip_p50_us: f64,
-    pub round_trip_p99_us: f64,
-    pub round_trip_max_us: f64,
-    /// CLOCK_MONOTONIC time of publication, ns.
-    pub publish_ns: u64,
-    pub flags: u32,
-    #[serde(skip)]
-    pub _reserved: u32,
-}
-
-/// The link channels a bridge counts, in this order in [`BridgeTraffic`]'s arrays:
-/// state, fault, bus, command, actuation, tick-done, then the live trajectories' post and
-/// the controller's answers.
-pub const LINK_CHANNELS: [&str; 8] = [
-    "plant/state",
-    "plant/fault",
-    "plant/bus",
-    "controller/command",
-    "gate/actuation",
-    "gate/tick-done",
-    "reference/post",
-    "controller/reference",
-];
-
-/// Published by a bridge (`bridge`, a local iceoryx2 domain joined to a Zenoh session) on
-/// [`crate::services::BRIDGE_TRAFFIC`] about once a second and before it hands the last
-/// end marker on: what crossed the network link, per channel ([`LINK_CHANNELS`]), data
-/// samples and tick-done events only (end markers are not counted, as on the services).
-#[derive(
-    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
-)]
-#[repr(C)]
-#[type_name("ArmBridgeTraffic")]
-pub struct BridgeTraffic {
-    pub seq: u64,
-    /// Messages this bridge put on the link, per channel.
-    pub sent_messages: [u64; 8],
-    /// Their payload bytes (the samples' `repr(C)` bytes; 8 per tick-done).
-    pub sent_bytes: [u64; 8],
-    /// Messages this bridge took from the link, per channel.
-    pub received_messages: [u64; 8],
-    pub received_bytes: [u64; 8],
-    /// Messages from the link refused: a payload whose size is not its type's.
-    pub refused: u64,
-    /// The Zenoh link lease, ms: a dead link or far bridge is noticed within it.
-    pub lease_ms: u64,
-    /// CLOCK_MONOTONIC time of publication, ns.
-    pub publish_ns: u64,
     pub flags: u32,
     #[serde(skip)]
     pub _reserved: u32,
