@@ -2,7 +2,7 @@
 //! one servo on its bus. `protocol` passes the table through as written, so the contract
 //! crate carries no device settings.
 
-use protocol::config::{require, ConfigError};
+use protocol::config::{require, ConfigError, DeviceTable};
 use protocol::Scenario;
 use serde::{Deserialize, Serialize};
 
@@ -68,21 +68,34 @@ impl Default for DynamixelParams {
     }
 }
 
+/// The Dynamixel backend's device table. It is `[dynamixel]` (older than the scenario's
+/// `[device.NAME]` tables, and kept where every shipped scenario has it).
+impl DeviceTable for DynamixelParams {
+    const NAME: &'static str = "dynamixel";
+
+    fn path() -> String {
+        Self::NAME.into()
+    }
+
+    fn table(scenario: &Scenario) -> Option<&toml::Table> {
+        scenario.dynamixel()
+    }
+
+    /// The rules of the servo's control table.
+    fn check(&self) -> Result<(), ConfigError> {
+        self.check_rules()
+    }
+}
+
 impl DynamixelParams {
     /// The scenario's `[dynamixel]` table, typed (unknown keys and wrong types refused)
     /// and checked against the rules of the servo's control table; the defaults when the
     /// scenario has no such table.
     pub fn from_scenario(scenario: &Scenario) -> Result<Self, ConfigError> {
-        let d: Self = match scenario.dynamixel() {
-            Some(table) => protocol::config::from_toml_value(table.clone())
-                .map_err(|message| ConfigError::Table { table: "dynamixel", message })?,
-            None => Self::default(),
-        };
-        d.check()?;
-        Ok(d)
+        <Self as DeviceTable>::from_scenario(scenario)
     }
 
-    fn check(&self) -> Result<(), ConfigError> {
+    fn check_rules(&self) -> Result<(), ConfigError> {
         let d = self;
         require(
             d.baud_rate >= 9600 && d.baud_rate <= 10_500_000,

@@ -2,6 +2,7 @@
 
 use std::time::Duration;
 
+use protocol::config::DeviceTable;
 use protocol::Scenario;
 use runtime::cli::StackArgs;
 use runtime::LoopEnd;
@@ -42,6 +43,10 @@ pub struct PlantArgs {
     /// first tick one period after start-up, whatever its phase
     #[arg(long, value_name = "NS")]
     pub tick_phase_ns: Option<u64>,
+    /// Check the scenario, these options and the driver's device table, say so, and exit
+    /// without opening anything (what `arm check --plant-cmd` asks of a driver)
+    #[arg(long)]
+    pub check: bool,
 }
 
 /// Why a plant process failed before or while running.
@@ -106,8 +111,45 @@ pub fn run<D: Driver + 'static>(
     runtime::hangup::install();
     let scenario = args.stack.scenario()?;
     check(args, &scenario)?;
+    if args.check {
+        return Ok(say_valid(args, None));
+    }
     let driver = make(&scenario, args)?;
     run_joint(args, &scenario, &args.stack.domain, driver, "plant")
+}
+
+/// [`main`] for a driver with a device table of its own, `[device.NAME]` ([`DeviceTable`]):
+/// the table is read and checked before anything opens (and alone with `--check`), and
+/// `make` gets it typed.
+pub fn main_with_table<T: DeviceTable, D: Driver + 'static>(
+    make: impl FnOnce(&Scenario, T, &PlantArgs) -> Result<D, DriverError>,
+) -> ! {
+    use clap::Parser;
+    let args = PlantArgs::parse();
+    runtime::cli::exit("plant", run_with_table(&args, make));
+}
+
+/// [`main_with_table`] without the exit.
+pub fn run_with_table<T: DeviceTable, D: Driver + 'static>(
+    args: &PlantArgs,
+    make: impl FnOnce(&Scenario, T, &PlantArgs) -> Result<D, DriverError>,
+) -> Result<LoopEnd, PlantError> {
+    runtime::hangup::install();
+    let scenario = args.stack.scenario()?;
+    check(args, &scenario)?;
+    let table = T::from_scenario(&scenario)?;
+    if args.check {
+        return Ok(say_valid(args, Some(&T::path())));
+    }
+    let driver = make(&scenario, table, args)?;
+    run_joint(args, &scenario, &args.stack.domain, driver, "plant")
+}
+
+/// `--check`'s answer: the scenario (and the driver's table) valid.
+fn say_valid(args: &PlantArgs, table: Option<&str>) -> LoopEnd {
+    let table = table.map_or(String::new(), |t| format!(" and its [{t}]"));
+    eprintln!("plant: {}{table}: valid for this driver", args.stack.scenario.config.display());
+    LoopEnd::Finished
 }
 
 /// Checks `args` against `scenario` before anything opens: the spin and the phase fit

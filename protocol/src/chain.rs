@@ -84,11 +84,11 @@ pub struct Chain {
 }
 
 /// The sections a joint may set for itself.
-const JOINT_SECTIONS: [&str; 9] =
-    ["plant", "disturbance", "reference", "initial", "controller", "rbf", "trigger", "safety", "dynamixel"];
+const JOINT_SECTIONS: [&str; 10] =
+    ["plant", "disturbance", "reference", "initial", "controller", "rbf", "trigger", "safety", "dynamixel", "device"];
 
 fn bad(message: String) -> ConfigError {
-    ConfigError::Table { table: JOINTS, message }
+    ConfigError::Table { table: JOINTS.into(), message }
 }
 
 impl Chain {
@@ -108,7 +108,7 @@ impl Chain {
     /// The chain a parsed file describes.
     pub fn from_table(mut table: toml::Table, adjust: &dyn Fn(&mut RawScenario)) -> Result<Chain, ConfigError> {
         let params: ChainParams = match table.remove(CHAIN) {
-            Some(v) => crate::config::from_toml_value(v).map_err(|message| ConfigError::Table { table: CHAIN, message })?,
+            Some(v) => crate::config::from_toml_value(v).map_err(|message| ConfigError::Table { table: CHAIN.into(), message })?,
             None => ChainParams::default(),
         };
         let Some(toml::Value::Array(list)) = table.remove(JOINTS) else {

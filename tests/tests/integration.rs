@@ -32,3 +32,5 @@ mod hangup;
 mod disk;
 // the pages' commands run as written
 mod docs;
+// a driver with a device table of its own, added without touching the contract
+mod drivers;

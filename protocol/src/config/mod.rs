@@ -32,10 +32,10 @@ pub enum ConfigError {
     /// The scenario file is not valid TOML or has unknown keys / wrong types.
     #[error("parsing scenario file {path}: {message}")]
     Parse { path: PathBuf, message: String },
-    /// A table passed through to the crate that reads it (`[dynamixel]`) is not what that
-    /// crate expects: an unknown key, a wrong type.
+    /// A table passed through to the crate that reads it (`[dynamixel]`, a driver's
+    /// `[device.NAME]`) is not what that crate expects: an unknown key, a wrong type.
     #[error("scenario table [{table}]: {message}")]
-    Table { table: &'static str, message: String },
+    Table { table: String, message: String },
     /// The scenario file is larger than [`MAX_SCENARIO_BYTES`].
     #[error("scenario file {path} is {bytes} bytes: a scenario is at most {MAX_SCENARIO_BYTES} bytes (1 MiB)")]
     TooLarge { path: PathBuf, bytes: u64 },
@@ -76,6 +76,10 @@ pub struct RawScenario {
     /// Dynamixel backend, read and checked by the `dynamixel` crate (the simulated plant
     /// ignores them).
     pub dynamixel: Option<toml::Table>,
+    /// `[device.NAME]`: each driver's own table, passed through as written to the driver
+    /// that names it ([`DeviceTable`]), so a new driver adds no field here.
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub device: std::collections::BTreeMap<String, toml::Table>,
 }
 
 impl RawScenario {
@@ -238,6 +242,11 @@ impl Scenario {
     pub fn simulation(&self) -> &SimulationParams {
         &self.raw.simulation
     }
+    /// The `[device.NAME]` table as written, if the file has one.
+    pub fn device(&self, name: &str) -> Option<&toml::Table> {
+        self.raw.device.get(name)
+    }
+
     /// The `[dynamixel]` table as written, if the file has one.
     pub fn dynamixel(&self) -> Option<&toml::Table> {
         self.raw.dynamixel.as_ref()
@@ -285,6 +294,43 @@ pub fn from_toml_value<T: serde::de::DeserializeOwned>(value: impl Into<toml::Va
             format!("{path}: {}", inner.message())
         }
     })
+}
+
+/// A driver's own settings, owned by the driver's crate: the scenario's `[device.NAME]`
+/// table typed (unknown keys and wrong types refused by serde) and checked by the driver's
+/// rules. `arm check` and the driver's `--check` read it the same way; the simulated
+/// plant ignores every device table.
+pub trait DeviceTable: serde::de::DeserializeOwned + Default {
+    /// The driver's name: its table is `[device.NAME]`.
+    const NAME: &'static str;
+
+    /// The table's path in the scenario, for errors: `device.NAME`.
+    fn path() -> String {
+        format!("device.{}", Self::NAME)
+    }
+
+    /// The table as written in `scenario`, if it has one.
+    fn table(scenario: &Scenario) -> Option<&toml::Table> {
+        scenario.device(Self::NAME)
+    }
+
+    /// The driver's rules over its values (the types are serde's): a value that breaks
+    /// one is refused with its key, the value and the rule ([`require`]).
+    fn check(&self) -> Result<(), ConfigError> {
+        Ok(())
+    }
+
+    /// The table of `scenario`, typed and checked; the defaults when it has none.
+    fn from_scenario(scenario: &Scenario) -> Result<Self, ConfigError> {
+        let table: Self = match Self::table(scenario) {
+            Some(t) => {
+                from_toml_value(t.clone()).map_err(|message| ConfigError::Table { table: Self::path(), message })?
+            }
+            None => Self::default(),
+        };
+        table.check()?;
+        Ok(table)
+    }
 }
 
 /// A sample period of `h_s` seconds in ns, rounded to the nearest: the one conversion
