@@ -86,6 +86,21 @@ pub fn stop(group: &mut impl Group, grace: Duration, mut wait: impl FnMut(Durati
     }
 }
 
+/// Waits for `child` to end by itself, at most `bound` (polled every 20 ms); its status if
+/// it did.
+pub fn wait_for(child: &mut std::process::Child, bound: Duration) -> Option<std::process::ExitStatus> {
+    let until = Instant::now() + bound;
+    loop {
+        if let Ok(Some(status)) = child.try_wait() {
+            return Some(status);
+        }
+        if Instant::now() >= until {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 impl Group for std::process::Child {
     fn signal(&mut self, signal: i32) {
         if self.try_wait().ok().flatten().is_none() {

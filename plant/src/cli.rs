@@ -108,12 +108,7 @@ pub fn run<D: Driver + 'static>(
     args: &PlantArgs,
     make: impl FnOnce(&Scenario, &PlantArgs) -> Result<D, DriverError>,
 ) -> Result<LoopEnd, PlantError> {
-    runtime::hangup::install();
-    let scenario = args.stack.scenario()?;
-    check(args, &scenario)?;
-    if args.check {
-        return Ok(say_valid(args, None));
-    }
+    let Some((scenario, ())) = prepare(args, None, |_| Ok(()))? else { return Ok(LoopEnd::Finished) };
     let driver = make(&scenario, args)?;
     run_joint(args, &scenario, &args.stack.domain, driver, "plant")
 }
@@ -134,22 +129,32 @@ pub fn run_with_table<T: DeviceTable, D: Driver + 'static>(
     args: &PlantArgs,
     make: impl FnOnce(&Scenario, T, &PlantArgs) -> Result<D, DriverError>,
 ) -> Result<LoopEnd, PlantError> {
-    runtime::hangup::install();
-    let scenario = args.stack.scenario()?;
-    check(args, &scenario)?;
-    let table = T::from_scenario(&scenario)?;
-    if args.check {
-        return Ok(say_valid(args, Some(&T::path())));
-    }
+    let path = T::path();
+    let Some((scenario, table)) = prepare(args, Some(&path), |s| Ok(T::from_scenario(s)?))? else {
+        return Ok(LoopEnd::Finished);
+    };
     let driver = make(&scenario, table, args)?;
     run_joint(args, &scenario, &args.stack.domain, driver, "plant")
 }
 
-/// `--check`'s answer: the scenario (and the driver's table) valid.
-fn say_valid(args: &PlantArgs, table: Option<&str>) -> LoopEnd {
-    let table = table.map_or(String::new(), |t| format!(" and its [{t}]"));
-    eprintln!("plant: {}{table}: valid for this driver", args.stack.scenario.config.display());
-    LoopEnd::Finished
+/// What a plant run reads and checks before anything opens: the scenario, these options
+/// and the driver's table (`read`, named `table` in `--check`'s answer). None when
+/// `--check` asked for only that, answered on stderr.
+fn prepare<T>(
+    args: &PlantArgs,
+    table: Option<&str>,
+    read: impl FnOnce(&Scenario) -> Result<T, PlantError>,
+) -> Result<Option<(Scenario, T)>, PlantError> {
+    runtime::hangup::install();
+    let scenario = args.stack.scenario()?;
+    check(args, &scenario)?;
+    let read = read(&scenario)?;
+    if args.check {
+        let table = table.map_or(String::new(), |t| format!(" and its [{t}]"));
+        eprintln!("plant: {}{table}: valid for this driver", args.stack.scenario.config.display());
+        return Ok(None);
+    }
+    Ok(Some((scenario, read)))
 }
 
 /// Checks `args` against `scenario` before anything opens: the spin and the phase fit

@@ -1,7 +1,7 @@
 //! `arm check`: everything a launch checks, before a single process starts; with
 //! `--plant-cmd`, the driver's own check of its device table too.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 #[derive(Debug, clap::Args)]
 pub(super) struct CheckArgs {
@@ -51,17 +51,9 @@ fn ask_the_driver(line: &str, scenario: &runtime::cli::ScenarioArgs) -> anyhow::
     let mut cmd = crate::run::command_line(line);
     cmd.arg("--config").arg(&config).args(scenario.overrides.to_args()).arg("--check");
     let mut child = cmd.spawn().map_err(|e| anyhow::anyhow!("--plant-cmd: starting {line:?}: {e}"))?;
-    let until = Instant::now() + DRIVER_CHECK_BOUND;
-    let status = loop {
-        if let Some(status) = child.try_wait()? {
-            break status;
-        }
-        if Instant::now() >= until {
-            let _ = child.kill();
-            let _ = child.wait();
-            anyhow::bail!("--plant-cmd: {line:?} gave no answer to --check within {} s", DRIVER_CHECK_BOUND.as_secs());
-        }
-        std::thread::sleep(Duration::from_millis(20));
+    let Some(status) = crate::shutdown::wait_for(&mut child, DRIVER_CHECK_BOUND) else {
+        crate::shutdown::stop(&mut child, crate::shutdown::GRACE, std::thread::sleep);
+        anyhow::bail!("--plant-cmd: {line:?} gave no answer to --check within {} s", DRIVER_CHECK_BOUND.as_secs());
     };
     if !status.success() {
         anyhow::bail!("--plant-cmd: the driver {line:?} refused the scenario ({status}): its reason is above");

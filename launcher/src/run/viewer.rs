@@ -2,7 +2,7 @@
 //! its supervised processes.
 
 use std::process::{Child, Command};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use protocol::services::NODE_MONITOR;
 
@@ -33,13 +33,8 @@ pub(super) fn start_viewer(children: &Children) -> Option<Child> {
 /// The viewer ends by itself after the run's end markers (and a second of lingering for
 /// its clients); one that does not is stopped, so the domain's clean-up finds it gone.
 pub(super) fn stop_viewer(mut viewer: Child) {
-    let until = Instant::now() + Duration::from_secs(5);
-    while Instant::now() < until {
-        if viewer.try_wait().ok().flatten().is_some() {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(20));
+    if shutdown::wait_for(&mut viewer, Duration::from_secs(5)).is_none() {
+        shutdown::stop(&mut viewer, shutdown::GRACE, std::thread::sleep);
     }
-    shutdown::stop(&mut viewer, shutdown::GRACE, std::thread::sleep);
 }
 

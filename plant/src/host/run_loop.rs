@@ -55,12 +55,11 @@ pub(super) struct Run<'a, D: Driver, L: Link> {
     pub(super) name: &'a str,
     pub(super) safety: SafetyParams,
     pub(super) h: f64,
-    pub(super) period_ns: u64,
     pub(super) tolerance_ns: u64,
     pub(super) hold_ticks: u64,
     /// Realtime: how long a dead controller may take to be replaced, ns (0: never).
     pub(super) restart_ns: u64,
-    /// The ticks' deadlines (realtime), set right before tick 0.
+    /// The ticks' period and, from right before tick 0 (realtime), their deadlines.
     pub(super) grid: protocol::TickGrid,
     pub(super) tally: Tally,
     pub(super) recovery: Option<Recovery>,
@@ -88,7 +87,6 @@ pub(super) fn run_loop<D: Driver + 'static, L: Link>(
         name,
         safety,
         h,
-        period_ns: protocol::period_ns(h),
         tolerance_ns: (options.deadline_tolerance * h * 1e9) as u64,
         hold_ticks: (safety.hold_s / h).ceil() as u64,
         restart_ns,
@@ -171,7 +169,7 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         c.driver.activate().map_err(self.drive())?;
         c.activated = true;
         drop(c);
-        self.grid = protocol::TickGrid::starting(self.link.now_ns(), self.period_ns, self.options.tick_phase_ns);
+        self.grid = protocol::TickGrid::starting(self.link.now_ns(), self.grid.period_ns(), self.options.tick_phase_ns);
         Ok(None)
     }
 
