@@ -75,6 +75,10 @@ pub struct BridgeArgs {
     /// one. The stepped clock hands on every one: the plant waits for each
     #[arg(long, value_name = "MS", default_value_t = 5.0)]
     pub progress_every_ms: f64,
+    /// At the end, write what crossed the link (the last traffic counts, per channel of
+    /// `arm/<ARM>/…`) to this file as JSON, beside the line on stderr for people
+    #[arg(long, value_name = "FILE")]
+    pub counts_json: Option<std::path::PathBuf>,
     #[command(flatten)]
     pub link: session::LinkArgs,
 }
@@ -212,7 +216,13 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
     let code = RunWatch { stack: &stack, args, arm: &arm, flags: &flags, ports: &ports }.until_done()?;
     flags.stop.store(true, Ordering::Release);
     let code = join(code, ports);
-    eprintln!("bridge: {}; {}", traffic_line(&counters.snapshot(lease_ms)), cpu_line(begun.elapsed()));
+    let counts = counters.snapshot(lease_ms);
+    eprintln!("bridge: {}; {}", traffic_line(&counts), cpu_line(begun.elapsed()));
+    if let Some(path) = &args.counts_json {
+        if let Err(e) = report::write_counts(path, &counts) {
+            eprintln!("bridge: --counts-json {}: {e}", path.display());
+        }
+    }
     let _ = session.close().wait();
     Ok(code)
 }

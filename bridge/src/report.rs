@@ -1,4 +1,5 @@
-//! The bridge's lines for people: its CPU and its link traffic.
+//! The bridge's closing words: its CPU and its link traffic in a line for people, and the
+//! traffic as JSON for programs (`--counts-json`).
 
 use std::time::Duration;
 
@@ -43,4 +44,11 @@ pub fn traffic_line(t: &BridgeTraffic) -> String {
         parts.push("nothing".into());
     }
     format!("link traffic: {}; refused {}", parts.join(", "), t.refused)
+}
+
+/// The link traffic `t` as JSON at `path` (the fields of [`BridgeTraffic`], its arrays in
+/// [`protocol::messages::LINK_CHANNELS`]' order).
+pub(crate) fn write_counts(path: &std::path::Path, t: &BridgeTraffic) -> std::io::Result<()> {
+    let text = serde_json::to_string_pretty(t).map_err(std::io::Error::other)?;
+    std::fs::write(path, text)
 }

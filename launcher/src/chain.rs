@@ -202,7 +202,7 @@ fn bus_command(
         }
     };
     cmd.arg("--config").arg(config).args(["--clock", &args.clock.to_string()]);
-    cmd.args(["--domains", &domains.join(",")]).arg("--report").arg(out.join("bus.json"));
+    cmd.args(["--domains", &domains.join(",")]).arg("--report").arg(out.join(monitor::records::BUS_JSON));
     cmd.args(args.scenario.overrides.to_args());
     for (flag, v) in [
         ("--tick-phase-ns", phase_ns.map(|p| p.to_string())),
@@ -308,7 +308,7 @@ fn conclude(chain: &Chain, out: &Path, procs: &[Proc]) -> i32 {
         };
         eprintln!("arm run: {}: {how}", p.what);
     }
-    let bus = out.join("bus.json");
+    let bus = out.join(monitor::records::BUS_JSON);
     if let Ok(text) = std::fs::read_to_string(&bus) {
         // The first joint's fault, in the bus host's words: the chain's cause.
         let first = serde_json::from_str::<serde_json::Value>(&text)

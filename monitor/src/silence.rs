@@ -14,6 +14,7 @@
 //! starts: a monitor preempted after a drain does not take the wait for a silence.
 
 use crate::summary::{MonitorLate, PlantStall};
+use protocol::TickGrid;
 
 /// What the watch tells the monitor.
 #[derive(Debug, Clone, PartialEq)]
@@ -38,7 +39,7 @@ struct Last {
 #[derive(Debug)]
 pub struct SilenceWatch {
     bound_ns: u64,
-    period_ns: u64,
+    grid: TickGrid,
     last: Option<Last>,
     /// A silence told live and not yet judged: whether the plant's process was stopped.
     open: Option<bool>,
@@ -51,9 +52,9 @@ fn ms(ns: u64) -> f64 {
 }
 
 impl SilenceWatch {
-    /// A silence is one longer than `bound_ns`; the plant ticks every `period_ns`.
-    pub fn new(bound_ns: u64, period_ns: u64) -> Self {
-        Self { bound_ns, period_ns, last: None, open: None, stalls: Vec::new(), late: Vec::new() }
+    /// A silence is one longer than `bound_ns`; the plant ticks on `grid`.
+    pub fn new(bound_ns: u64, grid: TickGrid) -> Self {
+        Self { bound_ns, grid, last: None, open: None, stalls: Vec::new(), late: Vec::new() }
     }
 
     /// A data state taken by the drain that started at `drain_ns` (the monitor's
@@ -76,7 +77,7 @@ impl SilenceWatch {
         let received_gap_ns = drain_ns.saturating_sub(prev.received_ns);
         // Ticks the monitor lost in between were published at the plant's pace, if the
         // plant kept it: only the excess over that is the plant's silence.
-        let nominal_ns = (tick - prev.tick - 1).saturating_mul(self.period_ns);
+        let nominal_ns = self.grid.span_ns(tick - prev.tick - 1);
         let plant_gap_ns = publish_ns.saturating_sub(prev.publish_ns).saturating_sub(nominal_ns);
         if plant_gap_ns > self.bound_ns {
             let st = PlantStall {
@@ -134,7 +135,7 @@ mod tests {
 
     /// A watch with a 20 ms bound at 1 kHz.
     fn watch() -> SilenceWatch {
-        SilenceWatch::new(20 * MS, MS)
+        SilenceWatch::new(20 * MS, TickGrid::new(MS, 0))
     }
 
     /// Ticks `from..to` published on time from `t0`, each received at the drain that

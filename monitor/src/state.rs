@@ -96,7 +96,7 @@ impl MonitorState {
             h_s,
             stats: RunStats::new(scenario),
             join: TraceJoin::default(),
-            silences: SilenceWatch::new(stall_ns, protocol::period_ns(h_s)),
+            silences: SilenceWatch::new(stall_ns, protocol::TickGrid::of_period_s(h_s, 0)),
             to_gate: Latency::default(),
             to_plant: Latency::default(),
             jitter: Latency::default(),

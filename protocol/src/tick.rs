@@ -34,6 +34,12 @@ impl TickGrid {
         self.origin_ns % self.period_ns
     }
 
+    /// How long `ticks` periods last, ns (saturating): the time a stream that keeps the
+    /// grid takes to publish that many ticks.
+    pub fn span_ns(&self, ticks: u64) -> u64 {
+        ticks.saturating_mul(self.period_ns)
+    }
+
     /// The deadline of tick `k`, CLOCK_MONOTONIC ns.
     pub fn deadline(&self, k: u64) -> u64 {
         self.origin_ns + k * self.period_ns
@@ -110,6 +116,14 @@ mod tests {
         assert_eq!((g.deadline(0), g.deadline(3), g.phase_ns()), (6_300_000, 9_300_000, 300_000));
         let g = TickGrid::starting(5_300_000, H, Some(250_000));
         assert_eq!((g.deadline(0), g.deadline(1), g.phase_ns()), (7_250_000, 8_250_000, 250_000));
+    }
+
+    #[test]
+    fn a_span_of_ticks_is_that_many_periods_and_saturates() {
+        let g = TickGrid::new(H, 250_000);
+        assert_eq!(g.span_ns(0), 0);
+        assert_eq!(g.span_ns(3), g.deadline(3) - g.deadline(0));
+        assert_eq!(g.span_ns(u64::MAX), u64::MAX);
     }
 
     #[test]

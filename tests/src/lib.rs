@@ -7,8 +7,8 @@
 //! the simulated arm itself (bit-identity with `sim`) always use the built-in plant.
 
 pub mod anchors;
+pub mod closing;
 pub mod domain;
-pub mod emulator;
 pub mod machine;
 pub mod net;
 pub mod programs;
@@ -20,8 +20,8 @@ pub mod tmux;
 use std::path::{Path, PathBuf};
 
 pub use anchors::*;
+pub use closing::*;
 pub use domain::*;
-pub use emulator::*;
 pub use programs::*;
 pub use records::*;
 pub use spawned::*;

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use tests::{binaries, processes_in_domain, reference, shm_leftovers, EmulatorEnd, Stack, StackRun, Summary};
+use tests::{binaries, processes_in_domain, reference, shm_leftovers, BusEnd, EmulatorEnd, Stack, StackRun, Summary};
 
 const BOUND: Duration = Duration::from_secs(90);
 
@@ -46,10 +46,8 @@ fn summary_of(stack: &Stack, run: &StackRun, id: u8) -> Summary {
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
-fn bus_report(stack: &Stack) -> serde_json::Value {
-    let path = stack.out.path().join("bus.json");
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap()
+fn bus_report(stack: &Stack) -> BusEnd {
+    BusEnd::of_run(stack.out.path()).unwrap()
 }
 
 /// Nothing left of any joint's domain: no process, no iceoryx2 file.
@@ -139,7 +137,7 @@ fn loops_close_over_one_bus(stack: Stack, config: &str, ids: &[u8]) {
     let run = stack.run(BOUND).unwrap();
     run.outcome.expect_code(0, "a 3 s run of servos on one bus");
     let bus = bus_report(&stack);
-    let totals = &bus["totals"];
+    let totals = &bus.totals;
     let mut events = 0;
     for &id in ids {
         let s = summary_of(&stack, &run, id);
@@ -172,16 +170,16 @@ fn loops_close_over_one_bus(stack: Stack, config: &str, ids: &[u8]) {
         events += s.events;
     }
     let n = ids.len() as u64;
-    assert_eq!(totals["joints_written"].as_u64(), Some(events + n), "the events and each joint's safe torque: {bus}");
-    let (reads, shared) = (totals["sync_reads"].as_u64().unwrap(), totals["shared_reads"].as_u64().unwrap());
+    assert_eq!(totals.joints_written, events + n, "the events and each joint's safe torque: {bus:?}");
+    let (reads, shared) = (totals.sync_reads, totals.shared_reads);
     // Every state is one joint's read, from a Sync Read of its own or from another joint's
     // of the same period. Four joints here shared 92–99 % of the (n - 1)·ticks reads that
     // could be, quiet and beside a CPU hog per core alike. Bounded at a quarter: a bus
     // that shared nothing fails, a late servo does not.
-    assert!(reads + shared >= n * 3000, "every joint read each tick: {reads} Sync Reads, {shared} shared: {bus}");
+    assert!(reads + shared >= n * 3000, "every joint read each tick: {reads} Sync Reads, {shared} shared: {bus:?}");
     assert!(
         4 * shared >= (n - 1) * 3000,
-        "one Sync Read serves several joints: {reads} Sync Reads, {shared} shared: {bus}"
+        "one Sync Read serves several joints: {reads} Sync Reads, {shared} shared: {bus:?}"
     );
     assert_chain_clean(&stack, ids);
 }
@@ -224,7 +222,7 @@ fn an_overloaded_servo_faults_its_joint_and_stops_all_four() {
     }
     assert!(!err.contains("WARNING: the driver left the servo with torque on"), "{err}");
     let bus = bus_report(&stack);
-    assert!(bus["first_fault"].as_str().is_some_and(|f| f.contains("elbow")), "{bus}");
+    assert!(bus.first_fault.as_deref().is_some_and(|f| f.contains("elbow")), "{bus:?}");
     assert_chain_clean(&stack, &[1, 2, 3, 4]);
 }
 

@@ -69,17 +69,12 @@ fn a_split_stepped_run_equals_the_reference_and_sends_actuations_only_on_events(
         expected.events,
         expected.ticks
     );
-    // The plant's host reports the same from its end.
-    assert!(
-        ra.stderr.contains(&format!(
-            "plant/state out {} ({} B)",
-            expected.ticks,
-            expected.ticks * protocol::messages::PLANT_STATE_BYTES
-        )),
-        "{}",
-        ra.stderr
-    );
-    assert!(ra.stderr.contains(&format!("gate/actuation out 0 (0 B) in {}", expected.events)), "{}", ra.stderr);
+    // The plant's host counts the same from its end (its bridge's closing counts).
+    let far = tests::bridge_end(a.out.path()).unwrap();
+    assert_eq!(far.sent_messages[state], expected.ticks, "{far:?}");
+    assert_eq!(far.sent_bytes[state], expected.ticks * protocol::messages::PLANT_STATE_BYTES, "{far:?}");
+    assert_eq!((far.sent_messages[actuation], far.received_messages[actuation]), (0, expected.events), "{far:?}");
+    assert_eq!(far.received_messages[tick_done], expected.ticks, "{far:?}");
     a.assert_clean();
     b.assert_clean();
 }

@@ -99,6 +99,7 @@ impl Children {
         cmd.args(["--domain", &self.plan.domain, "--clock", &self.plan.args.clock.to_string()]);
         cmd.args(["--side", a.side.as_deref().unwrap_or_default(), "--arm", &a.arm]);
         cmd.args(["--ready-wait-s", &self.plan.wait_readers_s.unwrap_or(60.0).to_string()]);
+        cmd.arg("--counts-json").arg(self.plan.out.join(monitor::records::BRIDGE_JSON));
         for (flag, v) in [
             ("--listen", &a.listen),
             ("--connect", &a.connect),

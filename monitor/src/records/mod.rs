@@ -63,6 +63,10 @@ pub const TRACE_CSV: &str = "trace.csv";
 pub const EVENTS_CSV: &str = "events.csv";
 pub const RUN_MCAP: &str = "run.mcap";
 pub const SUMMARY_JSON: &str = "summary.json";
+/// The bridge's closing link counts (`bridge --counts-json`), where `arm run` puts them.
+pub const BRIDGE_JSON: &str = "bridge.json";
+/// The bus host's report (its closing counts), where `arm run` puts a chain's.
+pub const BUS_JSON: &str = "bus.json";
 
 /// How a sample reached the monitor, kept beside its bytes for a replay: when the drain
 /// that took it began (CLOCK_MONOTONIC ns), and from which writer of its service (1;
