@@ -12,6 +12,7 @@ set -euo pipefail
 cd "$(dirname "$0")"
 echo "test.sh: building the release binaries and the tests (the first time on a fresh 2-core machine: a few minutes)" >&2
 cargo build --release --workspace --bins
+echo "test.sh: the release binaries built (${SECONDS} s so far)" >&2
 if [ ! -f target/py-venv/.ready ]; then
   echo "test.sh: making the Python environment target/py-venv (iceoryx2, mcap)" >&2
   python3 -m venv target/py-venv
@@ -25,4 +26,5 @@ echo "test.sh: cargo-nextest is not installed: the suite runs under tests/run_su
 # The test binaries of the same selection as the build above and nextest's (--workspace),
 # so nothing is built with other features; cargo lists them in its JSON messages.
 cargo test --workspace --release --no-run --message-format=json-render-diagnostics >target/test-binaries.json
+echo "test.sh: the test binaries built (${SECONDS} s so far)" >&2
 exec python3 tests/run_suite.py target/test-binaries.json "$@"
