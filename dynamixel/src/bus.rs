@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 use plant::{Driver, DriverError, JointState, StopReason};
 use protocol::chain::OnJointFault;
 use protocol::messages::{monotonic_ns, PlantBus};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::arm::{configure, driver_error, goal_units, joint_state, open_bus, setup_error, CurrentMap};
 use crate::client::{BusError, BusStats, Kind, Servo, SyncReply};
@@ -56,7 +56,7 @@ struct Slot {
 }
 
 /// What the whole bus did, for the bus report.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct BusTotals {
     pub sync_reads: u64,
     pub sync_writes: u64,
@@ -174,7 +174,7 @@ impl Bus {
 }
 
 /// What `plant-dynamixel-bus` writes and prints at the end.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct BusReport {
     pub port: String,
     pub baud_rate: u32,
@@ -186,7 +186,7 @@ pub struct BusReport {
 }
 
 /// One joint's part of the bus report.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct JointReport {
     pub id: u8,
     pub name: String,

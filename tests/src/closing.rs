@@ -56,31 +56,12 @@ impl EmulatorEnd {
     }
 }
 
+/// What the bus host wrote to `--report FILE` when it stopped: its own report type.
+pub type BusEnd = dynamixel::bus::BusReport;
 
-/// What the bus host wrote to `--report FILE` when it stopped (`dynamixel::bus::BusReport`):
-/// the fields the tests read.
-#[derive(Debug, serde::Deserialize)]
-pub struct BusEnd {
-    pub totals: BusTotals,
-    /// The first joint's fault, and what it did to the others.
-    pub first_fault: Option<String>,
-}
-
-/// The bus host's totals over every joint (`dynamixel::bus::BusTotals`).
-#[derive(Debug, serde::Deserialize)]
-pub struct BusTotals {
-    pub sync_reads: u64,
-    /// Joints carried by the Sync Writes, summed.
-    pub joints_written: u64,
-    /// Reads a joint took from another joint's Sync Read of the same tick.
-    pub shared_reads: u64,
-}
-
-impl BusEnd {
-    /// A chain's bus report: `bus.json` in the directory `arm run --out` was given.
-    pub fn of_run(out: &Path) -> Result<Self> {
-        read_json("the bus host's --report", &out.join(monitor::records::BUS_JSON))
-    }
+/// A chain's bus report: `bus.json` in the directory `arm run --out` was given.
+pub fn bus_end(out: &Path) -> Result<BusEnd> {
+    read_json("the bus host's --report", &out.join(monitor::records::BUS_JSON))
 }
 
 /// What a bridge wrote to `--counts-json FILE` when it stopped: its link traffic per

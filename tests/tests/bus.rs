@@ -47,7 +47,7 @@ fn summary_of(stack: &Stack, run: &StackRun, id: u8) -> Summary {
 }
 
 fn bus_report(stack: &Stack) -> BusEnd {
-    BusEnd::of_run(stack.out.path()).unwrap()
+    tests::bus_end(stack.out.path()).unwrap()
 }
 
 /// Nothing left of any joint's domain: no process, no iceoryx2 file.
