@@ -11,7 +11,8 @@ use protocol::messages::{
 use protocol::services::{LOOP_READER_BUFFER, NODE_CONTROLLER, NODE_GATE, NODE_PLANT};
 use protocol::Scenario;
 use runtime::peers::{Watch, WATCH_EVERY};
-use runtime::{react, LoopEnd, Stack, StackError};
+use protocol::chain::Chain;
+use runtime::{react, LoopEnd, Reader, Stack, StackError, Writer};
 
 use crate::Law;
 
@@ -63,6 +64,8 @@ pub struct ControllerArgs {
     /// With --resume: how long to wait for the gate's checkpoint, s
     #[arg(long, default_value_t = 5.0, value_name = "S")]
     pub resume_wait_s: f64,
+    #[command(flatten)]
+    pub joints: runtime::cli::JointsArgs,
 }
 
 /// Errors of a resuming controller that are not the stack's.
@@ -133,46 +136,99 @@ pub fn run(
             law.restore(&cp.slots);
         }
     }
-    let mut states = stack.reader::<PlantState>(LOOP_READER_BUFFER)?;
     let wake = stack.listener_of::<PlantState>()?;
-    let mut commands = stack.writer::<ControllerCommand>()?;
-    let mut posts = stack.reader::<TrajectoryPost>(POST_READER_BUFFER)?;
-    let mut notices = stack.writer::<ReferenceNotice>()?;
-    let mut live = LiveInput::new(scenario);
-    let mut watch = Watch::new(&[NODE_PLANT, NODE_GATE], WATCH_EVERY);
-    let safety = *scenario.safety();
-    let mut rejects = [0u64; 3];
-    react(&[&wake], Some(WATCH_EVERY), || -> Result<Option<LoopEnd>, ResumeError> {
-        while let Some(s) = states.take()? {
+    let mut joint = JointController::open(stack, law, scenario, "controller".into())?;
+    react(&[&wake], Some(WATCH_EVERY), || joint.on_wake())
+}
+
+/// Runs one controller for every joint of a chain, each joint on its own domain: one
+/// wait for all, and on each wake every joint's states drained through its own law.
+/// Ends once every joint has ended (the worst joint's end) or on a termination signal.
+pub fn run_chain(chain: &Chain, domains: &[String], clock: protocol::Clock) -> Result<LoopEnd, ResumeError> {
+    let mut served = Vec::with_capacity(domains.len());
+    let mut wakes = Vec::with_capacity(domains.len());
+    for (joint, domain) in chain.joints.iter().zip(domains) {
+        let stack = Stack::join(domain, NODE_CONTROLLER, clock)?;
+        wakes.push(stack.listener_of::<PlantState>()?);
+        let law = crate::for_scenario(&joint.scenario);
+        served.push(JointController::open(stack, law, &joint.scenario, format!("controller: {}", joint.name))?);
+    }
+    let listeners: Vec<_> = wakes.iter().collect();
+    let mut ends = vec![None; served.len()];
+    react(&listeners, Some(WATCH_EVERY), || -> Result<Option<LoopEnd>, ResumeError> {
+        for (joint, end) in served.iter_mut().zip(ends.iter_mut()).filter(|(_, e)| e.is_none()) {
+            *end = joint.on_wake()?;
+        }
+        Ok(ends.iter().all(Option::is_some).then(|| LoopEnd::worst(ends.iter().flatten().copied())).flatten())
+    })
+}
+
+/// One joint's controller: its node's ports, its law, its live input and its peers.
+struct JointController {
+    /// How its lines on stderr begin: `controller`, or `controller: NAME` in a chain.
+    who: String,
+    stack: Stack,
+    law: Box<dyn Law>,
+    states: Reader<PlantState>,
+    commands: Writer<ControllerCommand>,
+    posts: Reader<TrajectoryPost>,
+    notices: Writer<ReferenceNotice>,
+    live: LiveInput,
+    watch: Watch,
+    safety: SafetyParams,
+    rejects: [u64; 3],
+}
+
+impl JointController {
+    fn open(stack: Stack, law: Box<dyn Law>, scenario: &Scenario, who: String) -> Result<Self, StackError> {
+        Ok(Self {
+            who,
+            states: stack.reader::<PlantState>(LOOP_READER_BUFFER)?,
+            commands: stack.writer::<ControllerCommand>()?,
+            posts: stack.reader::<TrajectoryPost>(POST_READER_BUFFER)?,
+            notices: stack.writer::<ReferenceNotice>()?,
+            live: LiveInput::new(scenario),
+            watch: Watch::new(&[NODE_PLANT, NODE_GATE], WATCH_EVERY),
+            safety: *scenario.safety(),
+            rejects: [0; 3],
+            law,
+            stack,
+        })
+    }
+
+    /// One wake: every state queued answered by one command, then the peers' watch.
+    fn on_wake(&mut self) -> Result<Option<LoopEnd>, ResumeError> {
+        while let Some(s) = self.states.take()? {
             if s.is_end() {
                 // The end marker answers with the law's state after the last update (θ̂
                 // for the paper's); its seq is the count.
-                commands.send_end(ControllerCommand {
+                self.commands.send_end(ControllerCommand {
                     tick: s.tick,
                     t_s: s.t_s,
-                    slots: law.state(),
+                    slots: self.law.state(),
                     ..Default::default()
                 })?;
-                report_rejects(&rejects);
-                report_posts(&live);
+                report_rejects(&self.who, &self.rejects);
+                report_posts(&self.who, &self.live);
                 return Ok(Some(LoopEnd::Finished));
             }
             // At most one post a tick, before the law: its cost per tick is bounded
             // whatever a poster does (a flood overflows the queue, counted from seq).
-            if let Some(post) = posts.take_as_is()? {
-                let n = live.decide(law.reference_mut(), &post, s.tick, s.t_s);
+            if let Some(post) = self.posts.take_as_is()? {
+                let n = self.live.decide(self.law.reference_mut(), &post, s.tick, s.t_s);
                 if n.verdict == 0 {
-                    eprintln!("controller: live post of writer {:#x}: {}", post.writer, describe(&n));
+                    eprintln!("{}: live post of writer {:#x}: {}", self.who, post.writer, describe(&n));
                 }
                 // Its readers poll (the monitor, a poster): no wake-up from the loop.
-                notices.send_unannounced(n)?;
+                self.notices.send_unannounced(n)?;
             }
-            let c = command_for(law.as_mut(), &s, &safety);
+            let c = command_for(self.law.as_mut(), &s, &self.safety);
             if c.reject_reason != 0 {
-                rejects[c.reject_reason as usize - 1] += 1;
-                if rejects.iter().sum::<u64>() == 1 {
+                self.rejects[c.reject_reason as usize - 1] += 1;
+                if self.rejects.iter().sum::<u64>() == 1 {
                     eprintln!(
-                        "controller: rejected the state of tick {} (q = {}, q' = {}): {}",
+                        "{}: rejected the state of tick {} (q = {}, q' = {}): {}",
+                        self.who,
                         s.tick,
                         s.q_rad,
                         s.q_dot_rad_s,
@@ -180,10 +236,10 @@ pub fn run(
                     );
                 }
             }
-            commands.send(c)?;
+            self.commands.send(c)?;
         }
-        Ok(watch.check(&stack)?.map(LoopEnd::PeerLost))
-    })
+        Ok(self.watch.check(&self.stack)?.map(LoopEnd::PeerLost))
+    }
 }
 
 /// A law's state in words, `θ̂ = 0.93` or `integral_rad_s = 0.01, derivative_rad_s = 0.2`:
@@ -200,11 +256,11 @@ fn slots_in_words(law: protocol::law::LawKind, slots: &[f64; protocol::law::LAW_
 const POST_READER_BUFFER: usize = 8;
 
 /// Says on stderr how many live posts came, accepted and refused (nothing when none did).
-fn report_posts(live: &LiveInput) {
+fn report_posts(who: &str, live: &LiveInput) {
     let c = live.counts;
     if c.accepted + c.refused_total() > 0 {
         eprintln!(
-            "controller: live posts: {} accepted, {} refused ({}), {} unread",
+            "{who}: live posts: {} accepted, {} refused ({}), {} unread",
             c.accepted,
             c.refused_total(),
             c.refusals_in_words(),
@@ -214,11 +270,11 @@ fn report_posts(live: &LiveInput) {
 }
 
 /// Says on stderr how many states were rejected, per reason (nothing when none were).
-fn report_rejects(rejects: &[u64; 3]) {
+fn report_rejects(who: &str, rejects: &[u64; 3]) {
     if rejects.iter().any(|&n| n > 0) {
         let parts: Vec<String> =
             RejectReason::ALL.iter().zip(rejects).map(|(r, n)| format!("{n} {}", r.name())).collect();
-        eprintln!("controller: states rejected: {}", parts.join(", "));
+        eprintln!("{who}: states rejected: {}", parts.join(", "));
     }
 }
 

@@ -5,7 +5,11 @@ fn main() {
     runtime::hangup::install();
     use clap::Parser;
     let args = monitor::process::MonitorArgs::parse();
-    match monitor::process::run_recording(&args) {
+    let outcome = match args.joints.serves_a_chain() {
+        true => monitor::process::run_chain(&args),
+        false => monitor::process::run_recording(&args),
+    };
+    match outcome {
         // The run went through; its records did not all reach the disk.
         Ok((runtime::LoopEnd::Finished, Some(why))) => {
             eprintln!("monitor: cpu {:.3} s", runtime::cli::cpu_seconds());

@@ -76,6 +76,18 @@ pub struct Joint {
     pub toml: String,
 }
 
+impl Joint {
+    /// The joint's domain in a chain run on `base`: `BASE-jID`.
+    pub fn domain(&self, base: &str) -> String {
+        format!("{base}-j{}", self.id)
+    }
+
+    /// The joint's records directory in a chain's records directory: `joint-ID`.
+    pub fn dir_name(&self) -> String {
+        format!("joint-{}", self.id)
+    }
+}
+
 /// A chain file, checked: every joint's scenario is valid on its own.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Chain {

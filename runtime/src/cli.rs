@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
+use protocol::chain::Chain;
 use protocol::config::{ConfigError, RawScenario, Scenario};
 
 pub use crate::flags::Overrides;
@@ -53,6 +54,48 @@ pub struct StackArgs {
 impl StackArgs {
     pub fn scenario(&self) -> Result<Scenario, ConfigError> {
         self.scenario.load()
+    }
+
+    /// The chain in `--config` (each joint's scenario with the overrides applied, as
+    /// `arm run` reads it) and its joints' domains ([`JointsArgs`]), in the chain's order.
+    pub fn chain(&self, joints: &JointsArgs) -> Result<(Chain, Vec<String>), ConfigError> {
+        let path = find(&self.scenario.config)?;
+        let overrides = &self.scenario.overrides;
+        let Some(chain) = Chain::from_file(&path, &|raw| overrides.apply(raw))? else {
+            return Err(ConfigError::Table {
+                table: protocol::chain::JOINTS.into(),
+                message: format!("{} lists none: this process serves the joints of a chain", path.display()),
+            });
+        };
+        let domains: Vec<String> = if joints.domains.is_empty() {
+            chain.joints.iter().map(|j| j.domain(&self.domain)).collect()
+        } else if joints.domains.len() == chain.joints.len() {
+            joints.domains.clone()
+        } else {
+            return Err(ConfigError::Invalid {
+                key: "--domains",
+                value: joints.domains.join(","),
+                rule: format!("one domain per joint: the chain has {} joints", chain.joints.len()),
+            });
+        };
+        Ok((chain, domains))
+    }
+}
+
+/// The joints a process serves when it serves a chain: one process per role for every
+/// joint, each joint on its own domain.
+#[derive(Debug, Clone, Default, PartialEq, clap::Args)]
+pub struct JointsArgs {
+    /// Serve every joint of the chain in --config, each on its own domain, in the chain's
+    /// order, comma-separated (`arm run` of a chain passes `BASE-jID` for each joint)
+    #[arg(long, value_delimiter = ',', value_name = "DOMAIN,…")]
+    pub domains: Vec<String>,
+}
+
+impl JointsArgs {
+    /// Whether the process serves a chain's joints rather than one stack.
+    pub fn serves_a_chain(&self) -> bool {
+        !self.domains.is_empty()
     }
 }
 
@@ -160,22 +203,29 @@ pub fn cpu_seconds() -> f64 {
     secs(u.ru_utime) + secs(u.ru_stime)
 }
 
-/// The command line of a process that takes only the stack's arguments.
+/// The command line of a process that takes only the stack's arguments, and the joints
+/// of a chain it may serve.
 #[derive(Debug, clap::Parser)]
 #[command(version)]
 struct ProcessArgs {
     #[command(flatten)]
     stack: StackArgs,
+    #[command(flatten)]
+    joints: JointsArgs,
 }
 
-/// The whole `main` of a process that takes only the stack's arguments (the controller,
-/// the gate): parses them (`--help` says `about`), loads the scenario, runs `body` and
+/// What such a process runs: one stack, or every joint of a chain.
+pub enum Serve<'a> {
+    /// One stack: its scenario, in `--domain`.
+    One(&'a Scenario),
+    /// A chain's joints (`--domains`), each in its own domain.
+    Chain(&'a Chain, &'a [String]),
+}
+
+/// The whole `main` of a process that takes only the stack's arguments (the gate):
+/// parses them (`--help` says `about`), loads the scenario or the chain, runs `body` and
 /// exits by the stack's convention.
-pub fn main<E>(
-    process: &'static str,
-    about: &'static str,
-    body: impl FnOnce(&Scenario, &StackArgs) -> Result<LoopEnd, E>,
-) -> !
+pub fn main<E>(process: &'static str, about: &'static str, body: impl FnOnce(Serve, &StackArgs) -> Result<LoopEnd, E>) -> !
 where
     E: std::fmt::Display + From<ConfigError>,
 {
@@ -186,7 +236,11 @@ where
         Ok(a) => a,
         Err(e) => e.exit(),
     };
-    let outcome = args.stack.scenario().map_err(E::from).and_then(|scenario| body(&scenario, &args.stack));
+    let outcome = if args.joints.serves_a_chain() {
+        args.stack.chain(&args.joints).map_err(E::from).and_then(|(c, d)| body(Serve::Chain(&c, &d), &args.stack))
+    } else {
+        args.stack.scenario().map_err(E::from).and_then(|scenario| body(Serve::One(&scenario), &args.stack))
+    };
     exit(process, outcome)
 }
 

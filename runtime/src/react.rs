@@ -22,6 +22,23 @@ pub enum LoopEnd {
     Fault(protocol::messages::FaultKind),
 }
 
+impl LoopEnd {
+    /// The worst of several joints' ends, the one a process serving them all exits with:
+    /// a fault, then a lost peer, an interrupt, the finish. None of no end.
+    pub fn worst(ends: impl IntoIterator<Item = LoopEnd>) -> Option<LoopEnd> {
+        let rank = |e: &LoopEnd| match e {
+            LoopEnd::Fault(_) => 3,
+            LoopEnd::PeerLost(_) => 2,
+            LoopEnd::Interrupted => 1,
+            LoopEnd::Finished => 0,
+        };
+        ends.into_iter().fold(None, |worst: Option<LoopEnd>, e| match worst {
+            Some(w) if rank(&w) >= rank(&e) => Some(w),
+            _ => Some(e),
+        })
+    }
+}
+
 /// What a wake's handler says.
 pub type Step = Option<LoopEnd>;
 

@@ -13,6 +13,7 @@ use protocol::services::{
     Clock, EVENT_LAST_TICK_DONE, EVENT_TICK_DONE, GATE_TICK_DONE, LOOP_READER_BUFFER, NODE_CONTROLLER, NODE_GATE,
     NODE_PLANT,
 };
+use protocol::chain::Chain;
 use protocol::Scenario;
 use runtime::peers::{Lost, PeerState, Watch, WATCH_EVERY};
 use runtime::{react, LoopEnd, Reader, Stack, StackError, Writer};
@@ -21,6 +22,8 @@ use crate::policy::{GateStep, Quiet, Restarts};
 
 /// The gate's ports and policies: what one pass of its loop works on.
 struct GateProcess<'a> {
+    /// How its lines on stderr begin: `gate`, or `gate: NAME` in a chain.
+    who: String,
     stack: &'a Stack,
     commands: Reader<ControllerCommand>,
     actuations: Writer<GateActuation>,
@@ -38,32 +41,63 @@ struct GateProcess<'a> {
 /// on the realtime clock, the gate survives: it hands the last θ̂ on and waits).
 pub fn run(scenario: &Scenario, domain: &str, clock: Clock) -> Result<LoopEnd, StackError> {
     let stack = Stack::join(domain, NODE_GATE, clock)?;
-    let safety = *scenario.safety();
-    let restarts = if safety.restart_wait_s > 0.0 && clock == Clock::Realtime {
-        let wait = Duration::from_secs_f64(safety.restart_wait_s);
-        Some((Restarts::new(wait), stack.writer::<ControllerCheckpoint>()?))
-    } else {
-        None
-    };
-    let mut p = GateProcess {
-        stack: &stack,
-        commands: stack.reader::<ControllerCommand>(LOOP_READER_BUFFER)?,
-        actuations: stack.writer::<GateActuation>()?,
-        tick_done: stack.notifier(GATE_TICK_DONE)?,
-        watch: Watch::new(&[NODE_PLANT, NODE_CONTROLLER], WATCH_EVERY),
-        step: GateStep::new(scenario),
-        safety,
-        restarts,
-    };
+    let mut p = GateProcess::open(&stack, scenario, "gate".into())?;
     let wake = stack.listener_of::<ControllerCommand>()?;
-    react(&[&wake], Some(WATCH_EVERY), || -> Result<Option<LoopEnd>, StackError> {
-        while let Some(c) = p.commands.take()? {
-            if let Some(end) = p.on_command(&c)? {
+    react(&[&wake], Some(WATCH_EVERY), || p.on_wake())
+}
+
+/// Runs one gate for every joint of a chain, each joint on its own domain: one wait for
+/// all, and on each wake every joint's commands decided by its own rule. Ends once every
+/// joint has ended (the worst joint's end) or on a termination signal.
+pub fn run_chain(chain: &Chain, domains: &[String], clock: Clock) -> Result<LoopEnd, StackError> {
+    let stacks = domains.iter().map(|d| Stack::join(d, NODE_GATE, clock)).collect::<Result<Vec<_>, _>>()?;
+    let mut gates = Vec::with_capacity(stacks.len());
+    let mut wakes = Vec::with_capacity(stacks.len());
+    for (joint, stack) in chain.joints.iter().zip(&stacks) {
+        gates.push(GateProcess::open(stack, &joint.scenario, format!("gate: {}", joint.name))?);
+        wakes.push(stack.listener_of::<ControllerCommand>()?);
+    }
+    let listeners: Vec<_> = wakes.iter().collect();
+    let mut ends = vec![None; gates.len()];
+    react(&listeners, Some(WATCH_EVERY), || -> Result<Option<LoopEnd>, StackError> {
+        for (gate, end) in gates.iter_mut().zip(ends.iter_mut()).filter(|(_, e)| e.is_none()) {
+            *end = gate.on_wake()?;
+        }
+        Ok(ends.iter().all(Option::is_some).then(|| LoopEnd::worst(ends.iter().flatten().copied())).flatten())
+    })
+}
+
+impl<'a> GateProcess<'a> {
+    fn open(stack: &'a Stack, scenario: &Scenario, who: String) -> Result<Self, StackError> {
+        let safety = *scenario.safety();
+        let restarts = if safety.restart_wait_s > 0.0 && stack.clock == Clock::Realtime {
+            let wait = Duration::from_secs_f64(safety.restart_wait_s);
+            Some((Restarts::new(wait), stack.writer::<ControllerCheckpoint>()?))
+        } else {
+            None
+        };
+        Ok(GateProcess {
+            who,
+            stack,
+            commands: stack.reader::<ControllerCommand>(LOOP_READER_BUFFER)?,
+            actuations: stack.writer::<GateActuation>()?,
+            tick_done: stack.notifier(GATE_TICK_DONE)?,
+            watch: Watch::new(&[NODE_PLANT, NODE_CONTROLLER], WATCH_EVERY),
+            step: GateStep::new(scenario),
+            safety,
+            restarts,
+        })
+    }
+
+    /// One wake: every command queued decided, then the peers' watch.
+    fn on_wake(&mut self) -> Result<Option<LoopEnd>, StackError> {
+        while let Some(c) = self.commands.take()? {
+            if let Some(end) = self.on_command(&c)? {
                 return Ok(Some(end));
             }
         }
-        p.after_drain()
-    })
+        self.after_drain()
+    }
 }
 
 impl GateProcess<'_> {
@@ -73,7 +107,8 @@ impl GateProcess<'_> {
         let writers = self.commands.writers();
         if let Some(lost_for) = self.restarts.as_mut().and_then(|(r, _)| r.on_command(writers, Instant::now())) {
             eprintln!(
-                "gate: a new controller is sending (tick {}, {:.3} s after the loss): the next command is an event",
+                "{}: a new controller is sending (tick {}, {:.3} s after the loss): the next command is an event",
+                self.who,
                 c.tick,
                 lost_for.as_secs_f64()
             );
@@ -85,7 +120,7 @@ impl GateProcess<'_> {
         if c.is_end() {
             let rejects = &self.step.rejects;
             if rejects.rejected > 0 {
-                eprintln!("gate: {} rejected commands, {} safe actions", rejects.rejected, rejects.safe_actions);
+                eprintln!("{}: {} rejected commands, {} safe actions", self.who, rejects.rejected, rejects.safe_actions);
             }
             self.actuations.send_end(GateActuation { tick: c.tick, t_s: c.t_s, ..Default::default() })?;
             return Ok(Some(LoopEnd::Finished));
@@ -96,7 +131,8 @@ impl GateProcess<'_> {
         match self.step.on_command(c) {
             Some(send) if send.flags & FLAG_SAFE_ACTION != 0 => {
                 eprintln!(
-                    "gate: {} rejected commands in a row (safety.max_rejects) at tick {}: sending the safe torque {} N·m",
+                    "{}: {} rejected commands in a row (safety.max_rejects) at tick {}: sending the safe torque {} N·m",
+                    self.who,
                     self.step.rejects.in_a_row(),
                     c.tick,
                     send.u_nm
@@ -149,8 +185,9 @@ impl GateProcess<'_> {
                 let cp = r.on_lost(Instant::now());
                 checkpoint.send(cp)?;
                 eprintln!(
-                    "gate: {l}: waiting up to {} s (safety.restart_wait_s) for a restarted controller; \
+                    "{}: {l}: waiting up to {} s (safety.restart_wait_s) for a restarted controller; \
                      checkpoint: the law's slots {:?} after tick {} ({} commands)",
+                    self.who,
                     self.safety.restart_wait_s, cp.slots, cp.tick, cp.commands
                 );
                 self.watch.forget(NODE_CONTROLLER);

@@ -8,7 +8,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::{bail, Context};
+use anyhow::Context;
 use clap::{CommandFactory, FromArgMatches};
 use dynamixel::bus::{Bus, BusReport, JointSpec};
 use plant::cli::PlantArgs;
@@ -23,10 +23,9 @@ use runtime::LoopEnd;
 struct Args {
     #[command(flatten)]
     plant: PlantArgs,
-    /// Each joint's domain, in the chain's order, comma-separated (default: the --domain
-    /// followed by -j and the joint's id)
-    #[arg(long, value_delimiter = ',', value_name = "DOMAIN,…")]
-    domains: Vec<String>,
+    /// Each joint's domain (default: the --domain followed by -j and the joint's id)
+    #[command(flatten)]
+    joints: runtime::cli::JointsArgs,
     /// Serial port of the bus, e.g. /dev/ttyUSB0 (overrides dynamixel.port)
     #[arg(long)]
     port: Option<String>,
@@ -63,15 +62,7 @@ fn main() {
 
 fn run(args: &Args) -> anyhow::Result<LoopEnd> {
     let stack = &args.plant.stack;
-    let path = runtime::cli::find(&stack.scenario.config)?;
-    let overrides = &stack.scenario.overrides;
-    let Some(chain) = Chain::from_file(&path, &|raw| overrides.apply(raw))? else {
-        bail!(
-            "{}: lists no [[joints]]: the bus host serves a chain (plant-dynamixel drives one servo)",
-            path.display()
-        );
-    };
-    let domains = domains(args, &chain)?;
+    let (chain, domains) = stack.chain(&args.joints)?;
     let mut plant = args.plant.clone();
     if stack.clock == Clock::Realtime && plant.tick_phase_ns.is_none() {
         // One Sync Read serves every joint only if they tick at the same instants.
@@ -124,21 +115,6 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
         report(&b.report(), &chain, args.report.as_deref())?;
     }
     worst(ends)
-}
-
-/// The joints' domains: as given, or `DOMAIN-jID`.
-fn domains(args: &Args, chain: &Chain) -> anyhow::Result<Vec<String>> {
-    if args.domains.is_empty() {
-        return Ok(chain.joints.iter().map(|j| format!("{}-j{}", args.plant.stack.domain, j.id)).collect());
-    }
-    if args.domains.len() != chain.joints.len() {
-        bail!(
-            "--domains lists {} domains for the chain's {} joints: one per joint",
-            args.domains.len(),
-            chain.joints.len()
-        );
-    }
-    Ok(args.domains.clone())
 }
 
 fn simulated(joint: &Joint, args: &PlantArgs) -> plant::SimulatedArm {
@@ -209,18 +185,6 @@ fn report(r: &BusReport, chain: &Chain, file: Option<&std::path::Path>) -> anyho
 /// The process's outcome: the worst joint's (a failure, then a fault, a lost peer, an
 /// interrupt).
 fn worst(ends: Vec<anyhow::Result<LoopEnd>>) -> anyhow::Result<LoopEnd> {
-    let rank = |e: &LoopEnd| match e {
-        LoopEnd::Fault(_) => 3,
-        LoopEnd::PeerLost(_) => 2,
-        LoopEnd::Interrupted => 1,
-        LoopEnd::Finished => 0,
-    };
-    let mut best: Option<LoopEnd> = None;
-    for end in ends {
-        let end = end?;
-        if best.as_ref().is_none_or(|b| rank(&end) > rank(b)) {
-            best = Some(end);
-        }
-    }
-    best.ok_or_else(|| anyhow::anyhow!("no joint ran"))
+    let ends = ends.into_iter().collect::<anyhow::Result<Vec<_>>>()?;
+    LoopEnd::worst(ends).ok_or_else(|| anyhow::anyhow!("no joint ran"))
 }

@@ -14,6 +14,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use protocol::messages::monotonic_ns;
+use protocol::Scenario;
 use protocol::services::{Clock, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_PLANT};
 use runtime::cli::StackArgs;
 use runtime::peers::{Watch, WATCH_EVERY};
@@ -27,7 +28,7 @@ use writer::{Records, StatusWriter};
 
 /// The stack's monitor: counts every service's samples, computes the trigger and tracking
 /// statistics (the same code as `sim`), prints a live line and a final report.
-#[derive(Debug, clap::Parser)]
+#[derive(Debug, Clone, clap::Parser)]
 #[command(version)]
 pub struct MonitorArgs {
     #[command(flatten)]
@@ -51,6 +52,8 @@ pub struct MonitorArgs {
     /// Seconds between live status files (live.json in --out, read by `arm top`); 0: none
     #[arg(long, env = "ARM_STATUS_EVERY_S", default_value_t = 0.25, value_name = "S")]
     pub status_every_s: f64,
+    #[command(flatten)]
+    pub joints: runtime::cli::JointsArgs,
 }
 
 impl MonitorArgs {
@@ -82,77 +85,153 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
 pub fn run_recording(args: &MonitorArgs) -> anyhow::Result<(LoopEnd, Option<String>)> {
     args.check()?;
     let scenario = args.stack.scenario()?;
-    let clock = args.stack.clock;
-    let stack = Stack::join(&args.stack.domain, NODE_MONITOR, clock)?;
-    let mut r = Readers::open(&stack)?;
-    let started_ns = monotonic_ns();
-    let records = match &args.out {
-        Some(dir) => Some(
-            Records::start(dir, scenario.h_s(), scenario.controller().law)
-                .with_context(|| format!("creating records in --out {}", dir.display()))?,
-        ),
-        None => None,
-    };
-    // A silent plant (realtime): reported, and the run goes on when it does.
-    // At least three drains: the monitor sees states in batches, one per drain.
-    let stall_after = Duration::from_secs_f64(scenario.safety().stall_s.max(3.0 * args.poll_ms / 1e3));
-    let mut m = MonitorState::new(&scenario, clock, stall_after.as_nanos() as u64);
-    let mut lp = Loop {
-        watch: Watch::new(&[NODE_PLANT, NODE_CONTROLLER, NODE_GATE], WATCH_EVERY).listing_every(WATCH_EVERY),
-        started: Instant::now(),
-        last_live: Instant::now(),
-        live_every: Duration::from_secs_f64(args.live_every_s.clamp(0.05, 1e6)),
-        quiet: args.quiet,
-        stall_s: scenario.safety().stall_s,
-        // A controller loss the run may go on through (`safety.restart_wait_s`, realtime).
-        restart_allowed: scenario.safety().restart_wait_s > 0.0 && clock == Clock::Realtime,
-        fault_ended_at: None,
-        stopped_here: None,
-        status: StatusWriter::new(args),
-    };
-    let end = react(&[], Some(Duration::from_secs_f64(args.poll_ms / 1e3)), || {
-        let mut fx = Effects::default();
-        let step = lp.step(&stack, &mut r, &mut m, &mut fx);
-        carry_out(fx, &mut lp.watch, &mut r, records.as_ref());
-        step
-    })?;
-
-    let mut fx = Effects::default();
-    // A loop peer the watch saw go: the plant saw it too, and its fault record (the
-    // cause's first witness) is a moment behind.
-    if matches!(&end, LoopEnd::PeerLost(l) if l.peer != NODE_PLANT) {
-        r.await_fault(&mut m, &mut fx, FAULT_RECORD_WAIT)?;
-    }
-    let (plant_received, odd) = (m.plant_received, m.odd);
-    let history = m.history().clone();
-    let (mut summary, fault_kind) = m.finish(monotonic_ns(), &mut fx);
-    carry_out(fx, &mut lp.watch, &mut r, records.as_ref());
-    summary.services = Some(r.services(plant_received, &odd));
-    r.close(&mut summary, end);
-    let mut seen = witnesses(args.out.as_deref(), &end, r.fault_seen_ns, started_ns);
-    seen.stopped_here = lp.stopped_here.map(str::to_owned);
-    crate::cause::settle(&mut summary, seen);
-    summary.manifest = args.out.as_deref().and_then(crate::manifest::Manifest::read);
-    let records_lost = match records {
-        Some(w) => w.finish(&mut summary)?,
-        None => None,
-    };
-    if let Some(w) = &mut lp.status {
-        w.write(summary.clone(), history, true);
-    }
-    if let Some(p) = &args.summary {
-        let text = serde_json::to_string_pretty(&summary)?;
-        std::fs::write(p, text + "\n").with_context(|| format!("writing --summary {}", p.display()))?;
-    }
-    print!("{}", crate::report::render(&summary));
-    println!("clock        {clock}, domain {}", args.stack.domain);
-    // A run that ended on the plant's fault ends the monitor on it too: its host's
-    // launcher reports the FAULT and exits non-zero, whichever host the plant is on.
-    let end = match (end, fault_kind) {
-        (LoopEnd::Finished, Some(kind)) => LoopEnd::Fault(kind),
-        (end, _) => end,
-    };
+    let mut m = JointMonitor::open(args, &scenario, "monitor".into())?;
+    let end = react(&[], Some(Duration::from_secs_f64(args.poll_ms / 1e3)), || m.wake())?;
+    let (end, records_lost, report) = m.finish(end)?;
+    print!("{report}");
     Ok((end, records_lost))
+}
+
+/// Runs one monitor for every joint of a chain, each joint on its own domain with its
+/// records in `--out`'s `joint-ID/` (its report there in `report.txt`): one wake for all
+/// every `--poll-ms`. Ends once every joint has ended (the worst joint's end; what of any
+/// joint's records could not be written) or on a termination signal.
+pub fn run_chain(args: &MonitorArgs) -> anyhow::Result<(LoopEnd, Option<String>)> {
+    args.check()?;
+    let (chain, domains) = args.stack.chain(&args.joints)?;
+    let mut served = Vec::with_capacity(domains.len());
+    for (joint, domain) in chain.joints.iter().zip(&domains) {
+        let mut one = args.clone();
+        one.stack.domain.clone_from(domain);
+        one.out = args.out.as_ref().map(|dir| dir.join(joint.dir_name()));
+        one.summary = None;
+        served.push(JointMonitor::open(&one, &joint.scenario, format!("monitor: {}", joint.name))?);
+    }
+    let mut ends: Vec<Option<LoopEnd>> = vec![None; served.len()];
+    let mut records_lost = None;
+    let interval = Some(Duration::from_secs_f64(args.poll_ms / 1e3));
+    let end = react(&[], interval, || -> anyhow::Result<Option<LoopEnd>> {
+        for (m, end) in served.iter_mut().zip(ends.iter_mut()).filter(|(_, e)| e.is_none()) {
+            *end = m.wake()?;
+        }
+        Ok(ends.iter().all(Option::is_some).then(|| LoopEnd::worst(ends.iter().flatten().copied())).flatten())
+    })?;
+    // Each joint's records closed in the chain's order: the ones that ended, with their
+    // end; the others (an interrupt) with the run's.
+    for (i, m) in served.into_iter().enumerate() {
+        let (_, lost, report) = m.finish(ends[i].unwrap_or(end))?;
+        if let Some(dir) = &args.out {
+            let path = dir.join(chain.joints[i].dir_name()).join(REPORT_TXT);
+            std::fs::write(&path, report).with_context(|| format!("writing {}", path.display()))?;
+        }
+        records_lost = records_lost.or(lost);
+    }
+    Ok((end, records_lost))
+}
+
+/// A chain joint's report, in its records directory.
+pub const REPORT_TXT: &str = "report.txt";
+
+/// One stack's monitor (one joint's of a chain): its node's readers, its state, its
+/// records and its loop's own state.
+struct JointMonitor {
+    args: MonitorArgs,
+    stack: Stack,
+    r: Readers,
+    m: MonitorState,
+    lp: Loop,
+    records: Option<Records>,
+    started_ns: u64,
+}
+
+impl JointMonitor {
+    fn open(args: &MonitorArgs, scenario: &Scenario, who: String) -> anyhow::Result<Self> {
+        let clock = args.stack.clock;
+        let stack = Stack::join(&args.stack.domain, NODE_MONITOR, clock)?;
+        let r = Readers::open(&stack)?;
+        let started_ns = monotonic_ns();
+        let records = match &args.out {
+            Some(dir) => Some(
+                Records::start(dir, scenario.h_s(), scenario.controller().law)
+                    .with_context(|| format!("creating records in --out {}", dir.display()))?,
+            ),
+            None => None,
+        };
+        // A silent plant (realtime): reported, and the run goes on when it does.
+        // At least three drains: the monitor sees states in batches, one per drain.
+        let stall_after = Duration::from_secs_f64(scenario.safety().stall_s.max(3.0 * args.poll_ms / 1e3));
+        let m = MonitorState::new(scenario, clock, stall_after.as_nanos() as u64);
+        let lp = Loop {
+            who,
+            watch: Watch::new(&[NODE_PLANT, NODE_CONTROLLER, NODE_GATE], WATCH_EVERY).listing_every(WATCH_EVERY),
+            started: Instant::now(),
+            last_live: Instant::now(),
+            live_every: Duration::from_secs_f64(args.live_every_s.clamp(0.05, 1e6)),
+            quiet: args.quiet,
+            stall_s: scenario.safety().stall_s,
+            // A controller loss the run may go on through (`safety.restart_wait_s`, realtime).
+            restart_allowed: scenario.safety().restart_wait_s > 0.0 && clock == Clock::Realtime,
+            fault_ended_at: None,
+            stopped_here: None,
+            status: StatusWriter::new(args),
+        };
+        Ok(Self { args: args.clone(), stack, r, m, lp, records, started_ns })
+    }
+
+    /// One wake of the loop: drain, judge, carry out.
+    fn wake(&mut self) -> anyhow::Result<Option<LoopEnd>> {
+        let mut fx = Effects::default();
+        let step = self.lp.step(&self.stack, &mut self.r, &mut self.m, &mut fx);
+        carry_out(fx, &self.lp.who, &mut self.lp.watch, &mut self.r, self.records.as_ref());
+        step
+    }
+
+    /// The run's end: the summary settled, the records and the status closed, the
+    /// summary file written; the end as the launcher reads it, what of the records could
+    /// not be written, and the report.
+    fn finish(self, end: LoopEnd) -> anyhow::Result<(LoopEnd, Option<String>, String)> {
+        let Self { args, stack: _stack, mut r, mut m, mut lp, records, started_ns } = self;
+        let mut fx = Effects::default();
+        // A loop peer the watch saw go: the plant saw it too, and its fault record (the
+        // cause's first witness) is a moment behind.
+        if matches!(&end, LoopEnd::PeerLost(l) if l.peer != NODE_PLANT) {
+            r.await_fault(&mut m, &mut fx, FAULT_RECORD_WAIT)?;
+        }
+        let (plant_received, odd) = (m.plant_received, m.odd);
+        let history = m.history().clone();
+        let (mut summary, fault_kind) = m.finish(monotonic_ns(), &mut fx);
+        carry_out(fx, &lp.who, &mut lp.watch, &mut r, records.as_ref());
+        summary.services = Some(r.services(plant_received, &odd));
+        r.close(&mut summary, end);
+        let mut seen = witnesses(args.out.as_deref(), &end, r.fault_seen_ns, started_ns);
+        seen.stopped_here = lp.stopped_here.map(str::to_owned);
+        crate::cause::settle(&mut summary, seen);
+        summary.manifest = args.out.as_deref().and_then(crate::manifest::Manifest::read);
+        let records_lost = match records {
+            Some(w) => w.finish(&mut summary)?,
+            None => None,
+        };
+        if let Some(w) = &mut lp.status {
+            w.write(summary.clone(), history, true);
+        }
+        if let Some(p) = &args.summary {
+            let text = serde_json::to_string_pretty(&summary)?;
+            std::fs::write(p, text + "\n").with_context(|| format!("writing --summary {}", p.display()))?;
+        }
+        let report = format!(
+            "{}clock        {}, domain {}\n",
+            crate::report::render(&summary),
+            args.stack.clock,
+            args.stack.domain
+        );
+        // A run that ended on the plant's fault ends the monitor on it too: its host's
+        // launcher reports the FAULT and exits non-zero, whichever host the plant is on.
+        let end = match (end, fault_kind) {
+            (LoopEnd::Finished, Some(kind)) => LoopEnd::Fault(kind),
+            (end, _) => end,
+        };
+        Ok((end, records_lost, report))
+    }
 }
 
 /// What the monitor knows of the run's cause besides its summary. The launcher's account

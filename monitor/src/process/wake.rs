@@ -18,6 +18,8 @@ const FAULT_GRACE: Duration = Duration::from_secs(1);
 
 /// The monitor loop's own state: the peer watch and the live line.
 pub(super) struct Loop {
+    /// How its lines on stderr begin: `monitor`, or `monitor: NAME` in a chain.
+    pub(super) who: String,
     pub(super) watch: Watch,
     pub(super) started: Instant,
     pub(super) last_live: Instant,
@@ -150,9 +152,9 @@ pub(super) fn watch_effects(fx: &mut Effects, watch: &mut Watch, r: &mut Readers
 }
 
 /// Carries out what the state asked for.
-pub(super) fn carry_out(mut fx: Effects, watch: &mut Watch, r: &mut Readers, records: Option<&Records>) {
+pub(super) fn carry_out(mut fx: Effects, who: &str, watch: &mut Watch, r: &mut Readers, records: Option<&Records>) {
     for line in fx.lines.drain(..) {
-        eprintln!("monitor: {line}");
+        eprintln!("{who}: {line}");
     }
     watch_effects(&mut fx, watch, r);
     if let Some(w) = records {
