@@ -1,6 +1,7 @@
 //! Several joints on one bus: a chain scenario (`[[joints]]`) launched by `arm run` as one
-//! stack per joint and one bus host (`plant-dynamixel-bus`), over simulated joints and
-//! over the emulated chain of servos (`dxl-emulator`) on one pseudo-terminal.
+//! controller, gate and monitor for every joint and one bus host (`plant-dynamixel-bus`),
+//! over simulated joints and over the emulated chain of servos (`dxl-emulator`) on one
+//! pseudo-terminal.
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -263,9 +264,9 @@ fn a_pulled_cable_stops_every_joint_on_a_dead_bus() {
     assert_chain_clean(&stack, &[1, 2]);
 }
 
-/// A joint whose stack cannot start (its domain is taken by a stack already running
-/// there): the chain stops before the bus host starts, so no joint moves and nothing is
-/// published into the other stack's domain, which runs on undisturbed.
+/// A joint whose domain is taken by a stack already running there: the chain starts no
+/// process, so no joint moves and nothing is published into the other stack's domain,
+/// which runs on undisturbed.
 #[test]
 fn a_joint_whose_stack_cannot_start_keeps_every_joint_still() {
     let stack = Stack::new("chainblk").unwrap().builtin_plant();
@@ -277,9 +278,8 @@ fn a_joint_whose_stack_cannot_start_keeps_every_joint_still() {
     let run = stack.run(BOUND).unwrap();
     let err = &run.outcome.stderr;
     assert_eq!(run.outcome.code(), Some(2), "{err}");
-    assert!(err.contains(&format!("--domain {} is in use", blocker.domain)), "{err}");
-    assert!(err.contains("the stack of joint 2 (id 2) ended before it was up"), "{err}");
-    assert!(err.contains("the bus host is not started and no joint moves"), "{err}");
+    assert!(err.contains(&format!("--domain {} of joint 2 (id 2) is in use", blocker.domain)), "{err}");
+    assert!(err.contains("no process of the chain is started and no joint moves"), "{err}");
     assert!(!err.contains("ticks published"), "no joint's plant ran: {err}");
     let one = std::fs::read_to_string(joint_dir(&stack, 1).join("summary.json")).ok();
     let ticks = one.and_then(|t| serde_json::from_str::<Summary>(&t).ok()).map_or(0, |s| s.ticks);

@@ -13,7 +13,7 @@ use super::children::{here, program_path};
 /// The run in this host's registry of runs (what `arm top` lists) until the launcher
 /// ends, and the plant's tick phase (`--tick-phase auto`: chosen beside the running
 /// stacks, under the registry's lock). A run that cannot be registered goes on unlisted.
-pub(super) fn register(plan: &Plan) -> (Option<runtime::registry::Registration>, Option<u64>) {
+pub(crate) fn register(plan: &Plan) -> (Option<runtime::registry::Registration>, Option<u64>) {
     use crate::options::TickPhase;
     use runtime::registry::{self, Liveness};
     let pid = std::process::id();
@@ -66,7 +66,7 @@ pub(super) fn register(plan: &Plan) -> (Option<runtime::registry::Registration>,
 
 /// The run's manifest in its records directory (the monitor copies it into run.mcap and
 /// summary.json): the binaries this host runs, hashed, with the build and the scenario.
-pub(super) fn write_manifest(plan: &Plan, bin: &Path) {
+pub(crate) fn write_manifest(plan: &Plan, bin: &Path) {
     let side = plan.args.side.as_deref();
     let mut binaries: Vec<(&str, PathBuf)> = Vec::new();
     binaries.push(("arm", std::env::current_exe().unwrap_or_default()));

@@ -28,17 +28,33 @@ pub(super) fn here(side: Option<&str>, process: &str) -> bool {
 }
 
 /// The running processes, by name.
-pub(super) struct Children {
-    pub(super) bin: PathBuf,
-    pub(super) plan: Plan,
+pub(crate) struct Children {
+    pub(crate) bin: PathBuf,
+    pub(crate) plan: Plan,
     /// The plant's tick phase, ns, as chosen at registration.
-    pub(super) tick_phase_ns: Option<u64>,
-    pub(super) common: Vec<String>,
-    pub(super) running: BTreeMap<&'static str, Child>,
+    pub(crate) tick_phase_ns: Option<u64>,
+    pub(crate) common: Vec<String>,
+    pub(crate) running: BTreeMap<&'static str, Child>,
+    /// A chain's: one process per role serves every joint.
+    pub(crate) chain: Option<ChainRun>,
+}
+
+/// What a chain's processes need beyond one stack's.
+pub(crate) struct ChainRun {
+    /// Each joint's records directory, where a cause is written for every joint.
+    pub(crate) dirs: Vec<PathBuf>,
+    /// The bus host: its program and arguments (it takes its own, not the stack's).
+    pub(crate) bus_host: Command,
 }
 
 impl Children {
     pub(super) fn command(&self, process: &'static str) -> Command {
+        if let (NODE_PLANT, Some(chain)) = (process, &self.chain) {
+            let mut cmd = Command::new(chain.bus_host.get_program());
+            cmd.args(chain.bus_host.get_args());
+            self.place(process).apply(&mut cmd);
+            return cmd;
+        }
         let path = |b: &str| self.bin.join(b);
         let mut cmd = match (process, &self.plan.args.plant_cmd) {
             (NODE_PLANT, Some(line)) => command_line(line),
@@ -84,7 +100,7 @@ impl Children {
         }
     }
 
-    pub(super) fn start(&mut self, process: &'static str, extra: &[&str]) -> anyhow::Result<()> {
+    pub(crate) fn start(&mut self, process: &'static str, extra: &[&str]) -> anyhow::Result<()> {
         let mut cmd = self.command(process);
         cmd.args(extra);
         let child =
@@ -130,7 +146,7 @@ impl Children {
     }
 
     /// Reaps every child that has ended.
-    pub(super) fn ended(&mut self) -> Vec<(&'static str, Ended)> {
+    pub(crate) fn ended(&mut self) -> Vec<(&'static str, Ended)> {
         let mut done = Vec::new();
         for (&name, child) in self.running.iter_mut() {
             if let Ok(Some(status)) = child.try_wait() {
@@ -176,8 +192,14 @@ impl Children {
             how,
             seen_ns: protocol::messages::monotonic_ns(),
         };
-        if let Err(e) = cause.write(&self.plan.out) {
-            eprintln!("arm run: writing the cause into {}: {e}", self.plan.out.display());
+        let dirs = match &self.chain {
+            Some(c) => c.dirs.iter().collect(),
+            None => vec![&self.plan.out],
+        };
+        for dir in dirs {
+            if let Err(e) = cause.write(dir) {
+                eprintln!("arm run: writing the cause into {}: {e}", dir.display());
+            }
         }
     }
 

@@ -6,7 +6,7 @@
 //! world before it starts (registry, manifest, announcement), `viewer` the `--view` beside it.
 
 mod announce;
-mod children;
+pub(crate) mod children;
 mod viewer;
 
 use std::collections::BTreeMap;
@@ -22,10 +22,11 @@ use crate::shutdown::{self, Escalation};
 use crate::signals::{Signals, Wake};
 use crate::supervise::{Action, Outcome, Supervisor, REAP_AFTER};
 
-use announce::{announce, register, write_manifest};
+use announce::announce;
 use children::{here, Children};
 use viewer::{start_viewer, stop_viewer};
 
+pub(crate) use announce::{register, write_manifest};
 pub(crate) use children::command_line;
 
 /// Runs a stack, or a chain of stacks with their bus host; returns the launcher's exit
@@ -107,7 +108,7 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
     if let Some(w) = plan.restart_wait_s {
         common.extend(["--restart-wait-s".to_owned(), w.to_string()]);
     }
-    let mut children = Children { bin, plan: plan.clone(), tick_phase_ns, common, running: BTreeMap::new() };
+    let mut children = Children { bin, plan: plan.clone(), tick_phase_ns, common, running: BTreeMap::new(), chain: None };
     let side = plan.args.side.as_deref();
     let started = start_all(&mut children, side);
     let mut sup = Supervisor::new(plan.args.restart.is_some(), plan.args.max_restarts);
@@ -150,7 +151,7 @@ fn start_all(children: &mut Children, side: Option<&str>) -> Result<(), (&'stati
 }
 
 /// Waits for the processes' ends and carries out the supervisor's decisions.
-fn watch(children: &mut Children, sup: &mut Supervisor, signals: &Signals) {
+pub(crate) fn watch(children: &mut Children, sup: &mut Supervisor, signals: &Signals) {
     let mut reap_at: Option<Instant> = None;
     // After a stop the others notice by themselves; whoever is still there after
     // REAP_AFTER is stopped, with half a second before its KILL.
@@ -223,7 +224,7 @@ fn watch(children: &mut Children, sup: &mut Supervisor, signals: &Signals) {
 }
 
 /// Everyone stopped now (the monitor first), with [`shutdown::GRACE`] before the KILL.
-fn stop_all(children: &mut Children, signals: &Signals) {
+pub(crate) fn stop_all(children: &mut Children, signals: &Signals) {
     shutdown::stop(children, shutdown::GRACE, |d| {
         let _ = signals.wait(d);
     });
