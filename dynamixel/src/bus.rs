@@ -78,8 +78,6 @@ struct State {
     /// the last one began.
     round: u64,
     round_slot: Option<u64>,
-    /// Why every joint stops, once one has.
-    stop_all: Option<String>,
     totals: BusTotals,
 }
 
@@ -137,7 +135,7 @@ impl Bus {
         }
         servo.set_return_delay(Duration::from_micros(u64::from(return_delay_us)));
         let state =
-            State { servo, joints: slots, round: 0, round_slot: None, stop_all: None, totals: BusTotals::default() };
+            State { servo, joints: slots, round: 0, round_slot: None, totals: BusTotals::default() };
         Ok(Arc::new(Bus {
             state: Mutex::new(state),
             port: port.to_owned(),
@@ -168,7 +166,8 @@ impl Bus {
                 .iter()
                 .map(|j| JointReport { id: j.id, name: j.name.clone(), bus: j.stats.sample() })
                 .collect(),
-            first_fault: s.stop_all.clone(),
+            // The bus host fills it in from the chain's start line, which keeps it.
+            first_fault: None,
         }
     }
 }
@@ -286,15 +285,6 @@ impl State {
     }
 }
 
-impl BusJoint {
-    fn stopped(&self, s: &State) -> Result<(), DriverError> {
-        match &s.stop_all {
-            Some(why) if self.bus.policy == OnJointFault::StopAll => Err(DriverError::stopped_with_chain(why.clone())),
-            _ => Ok(()),
-        }
-    }
-}
-
 impl Driver for BusJoint {
     fn name(&self) -> String {
         let s = self.bus.lock();
@@ -305,7 +295,6 @@ impl Driver for BusJoint {
     /// Arms this servo's Bus Watchdog and enables its torque (Goal Current is 0).
     fn activate(&mut self) -> Result<(), DriverError> {
         let mut s = self.bus.lock();
-        self.stopped(&s)?;
         let (id, watchdog_ms) = (s.joints[self.index].id, s.joints[self.index].watchdog_ms);
         s.servo.id = id;
         let units = (watchdog_ms / table::WATCHDOG_UNIT_MS) as u8;
@@ -322,7 +311,6 @@ impl Driver for BusJoint {
     fn read(&mut self, _t_s: f64) -> Result<JointState, DriverError> {
         let slot = self.bus.grid.slot(monotonic_ns());
         let mut s = self.bus.lock();
-        self.stopped(&s)?;
         let mine = &s.joints[self.index];
         // A tick in the period of the last Sync Read takes this joint's state from it,
         // also a tick catching up on a late one (the host runs them back to back until
@@ -343,7 +331,6 @@ impl Driver for BusJoint {
 
     fn write(&mut self, torque_nm: f64) -> Result<(), DriverError> {
         let mut s = self.bus.lock();
-        self.stopped(&s)?;
         let j = &mut s.joints[self.index];
         let (units, clamped) = goal_units(&j.map, j.limit_units, torque_nm);
         if clamped {
@@ -355,7 +342,7 @@ impl Driver for BusJoint {
 
     fn safe_stop(&mut self, reason: &StopReason) {
         let mut s = self.bus.lock();
-        let (id, name) = (s.joints[self.index].id, s.joints[self.index].name.clone());
+        let id = s.joints[self.index].id;
         s.joints[self.index].queued = None;
         s.joints[self.index].phase = Phase::Ended;
         s.servo.id = id;
@@ -369,15 +356,6 @@ impl Driver for BusJoint {
             Err(e) => eprintln!(
                 "plant: dynamixel id {id}: torque off at the safe stop ({reason}) failed: {e}; its Bus Watchdog stops it"
             ),
-        }
-        let faulted = !matches!(reason, StopReason::Finished | StopReason::Interrupted);
-        if faulted && s.stop_all.is_none() {
-            let then = match self.bus.policy {
-                OnJointFault::StopAll => "chain.on_joint_fault = \"stop_all\": every joint stops",
-                OnJointFault::Continue => "chain.on_joint_fault = \"continue\": the other joints go on",
-            };
-            s.stop_all = Some(format!("{name} (dynamixel id {id}) stopped: {reason}; {then}"));
-            eprintln!("plant: {name} (dynamixel id {id}) stopped: {reason}; {then}");
         }
     }
 

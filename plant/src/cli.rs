@@ -90,6 +90,7 @@ impl PlantArgs {
             deadline_tolerance: self.deadline_tolerance,
             link_allowance: Duration::from_secs_f64(self.link_stall_ms / 1e3),
             tick_phase_ns: self.tick_phase_ns,
+            safe_action_faults: false,
         })
     }
 }
@@ -181,7 +182,8 @@ pub fn run_joint<D: Driver + 'static>(
     driver: D,
     who: &str,
 ) -> Result<LoopEnd, PlantError> {
-    let options = check(args, scenario)?;
+    // A joint of a chain: its gate giving up on its commands is its fault, and the chain's.
+    let options = HostOptions { safe_action_faults: true, ..check(args, scenario)? };
     let restart = scenario.safety().restart_wait_s > 0.0 && args.stack.clock == protocol::Clock::Realtime;
     let mut link = StackLink::open(domain, args.stack.clock, restart)?.spinning(args.spin_us * 1000);
     let started = std::time::Instant::now();

@@ -5,6 +5,10 @@
 //! A joint that ends before it reaches the line (its stack never came up) never will:
 //! with `all_or_none` (a chain's `on_joint_fault = "stop_all"`) the others then fail their
 //! activation, naming it, and hold no torque; otherwise they start without it.
+//!
+//! The line also keeps the chain's first fault: a joint whose run stops on a fault (its
+//! limits, its driver, its peers, its gate's safe action) names it there, and with
+//! `all_or_none` every other joint stops at its next driver call, as `joint-stopped`.
 
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -20,6 +24,8 @@ struct Line {
     arrived: Vec<String>,
     /// Joints that ended without reaching the line.
     gone: Vec<String>,
+    /// The first joint's fault, in words, and that joint.
+    first_fault: Option<(String, String)>,
 }
 
 /// The line `joints` joints start from.
@@ -87,6 +93,37 @@ impl StartLine {
         }
     }
 
+    /// Joint `name` stopped on `reason`: the chain's first fault if it is a fault and the
+    /// first, said once on stderr with what the other joints do.
+    pub fn stopped(&self, name: &str, reason: &StopReason) {
+        if matches!(reason, StopReason::Finished | StopReason::Interrupted) {
+            return;
+        }
+        let mut line = self.lock();
+        if line.first_fault.is_none() {
+            let then = match self.all_or_none {
+                true => "chain.on_joint_fault = \"stop_all\": every joint stops",
+                false => "chain.on_joint_fault = \"continue\": the other joints go on",
+            };
+            let words = format!("{name} stopped: {reason}; {then}");
+            eprintln!("plant: {words}");
+            line.first_fault = Some((name.to_owned(), words));
+        }
+    }
+
+    /// The chain's first fault, in words.
+    pub fn first_fault(&self) -> Option<String> {
+        self.lock().first_fault.as_ref().map(|(_, words)| words.clone())
+    }
+
+    /// Why joint `name` must stop with the chain: another joint's fault, when all stop.
+    fn stops(&self, name: &str) -> Result<(), DriverError> {
+        match &self.lock().first_fault {
+            Some((joint, words)) if self.all_or_none && joint != name => Err(DriverError::stopped_with_chain(words)),
+            _ => Ok(()),
+        }
+    }
+
     /// Joint `name`'s run ended: if it had not reached the line, it never will.
     pub fn leave(&self, name: &str) {
         let mut line = self.lock();
@@ -120,16 +157,20 @@ impl<D: Driver> Driver for AtStartLine<D> {
         self.driver.activate()
     }
     fn read(&mut self, t_s: f64) -> Result<JointState, DriverError> {
+        self.line.stops(&self.joint)?;
         self.driver.read(t_s)
     }
     fn write(&mut self, torque_nm: f64) -> Result<(), DriverError> {
+        self.line.stops(&self.joint)?;
         self.driver.write(torque_nm)
     }
     fn advance(&mut self, t_s: f64, h_s: f64) -> Result<(), DriverError> {
+        self.line.stops(&self.joint)?;
         self.driver.advance(t_s, h_s)
     }
     fn safe_stop(&mut self, reason: &StopReason) {
-        self.driver.safe_stop(reason)
+        self.driver.safe_stop(reason);
+        self.line.stopped(&self.joint, reason);
     }
     fn bus_stats(&self) -> Option<protocol::messages::PlantBus> {
         self.driver.bus_stats()

@@ -208,7 +208,7 @@ fn an_overloaded_servo_faults_its_joint_and_stops_all_four() {
     assert_ne!(run.outcome.code(), Some(0), "a chain with a fault is no complete run");
     let err = &run.outcome.stderr;
     assert!(err.contains("overload (hardware error status 0x20)"), "{err}");
-    assert!(err.contains("elbow (dynamixel id 2) stopped"), "{err}");
+    assert!(err.contains("plant: elbow stopped:"), "{err}");
     for id in [1u8, 2, 3, 4] {
         let s = summary_of(&stack, &run, id);
         let f = s.fault.unwrap_or_else(|| panic!("joint {id} ended on a fault"));

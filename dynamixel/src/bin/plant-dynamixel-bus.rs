@@ -13,6 +13,7 @@ use clap::{CommandFactory, FromArgMatches};
 use dynamixel::bus::{Bus, BusReport, JointSpec};
 use plant::cli::PlantArgs;
 use plant::start::{AtStartLine, StartLine};
+use plant::driver::{Driver, JointState, StopReason};
 use plant::DriverError;
 use protocol::chain::{Chain, Joint, OnJointFault};
 use protocol::Clock;
@@ -33,6 +34,10 @@ struct Args {
     /// reproduces N `sim` runs bit for bit
     #[arg(long)]
     simulated: bool,
+    /// With --simulated: joint ID's simulated sensor reads q = NaN from T s on (a broken
+    /// encoder), to see what the chain does with one joint's fault
+    #[arg(long, value_name = "ID:S", requires = "simulated", value_parser = nan_from)]
+    nan_from: Option<(u8, f64)>,
     /// Write the bus report here (JSON)
     #[arg(long, value_name = "FILE")]
     report: Option<PathBuf>,
@@ -93,13 +98,11 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
                     let (s, name) = (&joint.scenario, &joint.name);
                     let end = match bus {
                         Some(b) => plant::cli::run_joint(plant, s, domain, at_line(b.joint(i)), &who),
-                        None => plant::cli::run_joint(
-                            plant,
-                            s,
-                            domain,
-                            AtStartLine::new(simulated(joint, plant), line.clone(), name),
-                            &who,
-                        ),
+                        None => {
+                            let broken_from_s = args.nan_from.filter(|(id, _)| *id == joint.id).map(|(_, t)| t);
+                            let arm = BrokenSensor { arm: simulated(joint, plant), broken_from_s };
+                            plant::cli::run_joint(plant, s, domain, AtStartLine::new(arm, line.clone(), name), &who)
+                        }
                     };
                     line.leave(name);
                     end.map_err(|e| anyhow::anyhow!("{who}: {e}"))
@@ -112,7 +115,8 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
             .collect()
     });
     if let Some(b) = &bus {
-        report(&b.report(), &chain, args.report.as_deref())?;
+        let r = BusReport { first_fault: line.first_fault(), ..b.report() };
+        report(&r, &chain, args.report.as_deref())?;
     }
     worst(ends)
 }
@@ -122,6 +126,52 @@ fn simulated(joint: &Joint, args: &PlantArgs) -> plant::SimulatedArm {
     match args.stack.clock {
         Clock::Realtime => arm.switching_on_arrival(),
         Clock::Stepped => arm,
+    }
+}
+
+/// `--nan-from ID:S`.
+fn nan_from(text: &str) -> Result<(u8, f64), String> {
+    let bad = || format!("{text:?}: ID:S, a joint's id and a time in seconds ≥ 0, e.g. 2:0.5");
+    let (id, t) = text.split_once(':').ok_or_else(bad)?;
+    let (id, t) = (id.parse::<u8>().map_err(|_| bad())?, t.parse::<f64>().map_err(|_| bad())?);
+    if !(t.is_finite() && t >= 0.0) {
+        return Err(bad());
+    }
+    Ok((id, t))
+}
+
+/// A simulated joint whose sensor may break (`--nan-from`): from `broken_from_s` on it
+/// reads q = NaN; the arm itself moves on as simulated.
+struct BrokenSensor {
+    arm: plant::SimulatedArm,
+    broken_from_s: Option<f64>,
+}
+
+impl Driver for BrokenSensor {
+    fn name(&self) -> String {
+        match self.broken_from_s {
+            Some(t) => format!("{} (its sensor reads NaN from {t} s on, --nan-from)", self.arm.name()),
+            None => self.arm.name(),
+        }
+    }
+    fn read(&mut self, t_s: f64) -> Result<JointState, DriverError> {
+        let x = self.arm.read(t_s)?;
+        Ok(match self.broken_from_s {
+            Some(from) if t_s >= from => JointState { q_rad: f64::NAN, ..x },
+            _ => x,
+        })
+    }
+    fn write(&mut self, torque_nm: f64) -> Result<(), DriverError> {
+        self.arm.write(torque_nm)
+    }
+    fn advance(&mut self, t_s: f64, h_s: f64) -> Result<(), DriverError> {
+        self.arm.advance(t_s, h_s)
+    }
+    fn safe_stop(&mut self, reason: &StopReason) {
+        self.arm.safe_stop(reason)
+    }
+    fn interval(&self) -> Option<&plant::arm::Interval> {
+        self.arm.interval()
     }
 }
 

@@ -51,10 +51,18 @@ pub struct ThetaRange {
     pub last: Option<f64>,
 }
 
+/// The joint's last state: a non-finite value (a broken sensor's NaN) is null in JSON, and
+/// reads back as NaN.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct FinalState {
+    #[serde(deserialize_with = "null_as_nan")]
     pub x1_rad: f64,
+    #[serde(deserialize_with = "null_as_nan")]
     pub x2_rad_s: f64,
+}
+
+fn null_as_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// The run's summary, written by `sim --json` and `monitor --summary` alike.
@@ -182,6 +190,11 @@ impl Cause {
             "peer-stalled" => format!("stalled: no progress for {:.1} ms", f.detected_after_ms),
             "state-out-of-limits" => format!("joint left its limits at tick {}", f.tick),
             "driver-failed" => "driver failed".to_owned(),
+            "commands-rejected" => format!(
+                "gave up at tick {}: its law went non-finite or its states could not reach it, and the gate sent \
+                 the safe torque after safety.max_rejects rejected commands in a row",
+                f.tick
+            ),
             "joint-stopped" => {
                 "stopped with its chain: another joint on the bus faulted (the bus report names it)".to_owned()
             }
@@ -298,6 +311,14 @@ mod tests {
 
     fn stats() -> RunStats {
         RunStats::new(&Scenario::paper())
+    }
+
+    #[test]
+    fn a_non_finite_final_state_reads_back_as_nan() {
+        let text = serde_json::to_string(&FinalState { x1_rad: f64::NAN, x2_rad_s: 0.25 }).unwrap();
+        assert_eq!(text, r#"{"x1_rad":null,"x2_rad_s":0.25}"#);
+        let back: FinalState = serde_json::from_str(&text).unwrap();
+        assert!(back.x1_rad.is_nan() && back.x2_rad_s == 0.25, "{back:?}");
     }
 
     #[test]

@@ -3,7 +3,7 @@
 
 use std::sync::{Mutex, MutexGuard};
 
-use protocol::messages::{GateActuation, PlantState, FLAG_RESUME};
+use protocol::messages::{GateActuation, PlantState, FLAG_RESUME, FLAG_SAFE_ACTION};
 use protocol::Scenario;
 
 use crate::driver::{Driver, DriverError, FailureKind};
@@ -38,6 +38,10 @@ pub(super) struct Core<D: Driver> {
     pub(super) paused: bool,
     /// The driver was activated (tick 0 came): before it, no torque is ever written.
     pub(super) activated: bool,
+    /// [`super::HostOptions::safe_action_faults`].
+    pub(super) safe_action_faults: bool,
+    /// With it: the tick of the first safe action the gate sent.
+    pub(super) safe_action_tick: Option<u64>,
 }
 
 /// Makes a driver call, and once more if it failed with [`FailureKind::Retry`].
@@ -78,6 +82,9 @@ impl<D: Driver> Core<D> {
         self.act.received += 1;
         self.act.seq_applied = Some(a.seq);
         self.act.fresh = Some((received_ns, a.state_publish_ns));
+        if self.safe_action_faults && a.flags & FLAG_SAFE_ACTION != 0 {
+            self.safe_action_tick.get_or_insert(a.tick);
+        }
     }
 
     pub(super) fn sample(

@@ -122,6 +122,21 @@ pub(super) fn lost_fault(lost: Lost, tick: u64) -> Fault {
 }
 
 /// A state outside the scenario's joint limits (or not finite) is a fault of the plant's own.
+/// A chain joint's gate sent the safe action at `tick`: the joint's own loop gave up on
+/// its commands, which is that joint's fault.
+pub(super) fn commands_rejected(tick: u64, max_rejects: u32) -> Fault {
+    Fault {
+        kind: FaultKind::CommandsRejected,
+        process: Some(protocol::services::NODE_CONTROLLER),
+        tick,
+        detected_after_ns: 0,
+        message: format!(
+            "the gate sent the safe torque after {max_rejects} rejected commands in a row (safety.max_rejects): \
+             the controller's law went non-finite, or its states could not reach it"
+        ),
+    }
+}
+
 pub(super) fn out_of_limits(s: &PlantState, safety: &protocol::config::SafetyParams) -> Option<Fault> {
     let q_ok = s.q_rad.is_finite() && s.q_rad.abs() <= safety.q_limit_rad;
     let w_ok = s.q_dot_rad_s.is_finite() && s.q_dot_rad_s.abs() <= safety.q_dot_limit_rad_s;

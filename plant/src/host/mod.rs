@@ -47,6 +47,10 @@ pub struct HostOptions {
     /// Realtime: the ticks' phase on CLOCK_MONOTONIC, ns (deadlines t with t mod h =
     /// phase); None: the first deadline one period after the start.
     pub tick_phase_ns: Option<u64>,
+    /// A joint of a chain: the gate's safe action (`safety.max_rejects` rejected commands
+    /// in a row) is the joint's fault, which `chain.on_joint_fault` takes to the others.
+    /// One stack's run goes on at the safe torque until its commands come back.
+    pub safe_action_faults: bool,
 }
 
 /// What a finished host run reports.
@@ -81,6 +85,8 @@ pub fn run<D: Driver + 'static, L: Link>(
         faulted: false,
         paused: false,
         activated: false,
+        safe_action_faults: options.safe_action_faults,
+        safe_action_tick: None,
     }));
     let result = run_loop(scenario, &core, link, options, &name);
     // The intake may still hold the core: stop it before taking the driver back.

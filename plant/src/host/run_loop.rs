@@ -15,7 +15,7 @@ use crate::driver::{Driver, DriverError};
 use crate::health::{LoopHealth, Observation, Verdict};
 
 use super::actuator::{lock, retry_once, Core};
-use super::fault::{lost_fault, out_of_limits, stall_fault, Fault, StallBound};
+use super::fault::{commands_rejected, lost_fault, out_of_limits, stall_fault, Fault, StallBound};
 use super::peers::{HostError, Link, Wake};
 use super::{HostOptions, HostReport};
 
@@ -211,7 +211,8 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
             self.health.published(self.link.now_ns());
         }
         if self.fault.is_none() {
-            if let Some(f) = out_of_limits(&state, &self.safety) {
+            let rejected = c.safe_action_tick.map(|tick| commands_rejected(tick, self.safety.max_rejects));
+            if let Some(f) = out_of_limits(&state, &self.safety).or(rejected) {
                 c.faulted = true;
                 self.fault = Some(f);
                 self.stop_at_tick = k + 1 + self.hold_ticks;
@@ -350,6 +351,10 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         self.link.take_actuations(&mut |a, at_ns| c.actuate(a, at_ns))?;
         if let Some(e) = c.failure.take() {
             return Err((self.drive())(e));
+        }
+        if let Some(tick) = c.safe_action_tick {
+            self.fault = Some(commands_rejected(tick, self.safety.max_rejects));
+            return Ok(Next::Leave);
         }
         retry_once(&mut c.driver, |d| d.advance(t, self.h)).map_err(self.drive())?;
         Ok(Next::Go)

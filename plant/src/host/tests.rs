@@ -252,6 +252,7 @@ fn scenario_with(ticks: u32, extra: &str) -> Scenario {
 
 fn options(clock: Clock) -> HostOptions {
     HostOptions {
+        safe_action_faults: false,
         clock,
         wait_peers: Duration::from_secs(1),
         step_timeout: Duration::from_secs(1),

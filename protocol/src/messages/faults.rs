@@ -21,6 +21,10 @@ pub enum FaultKind {
     /// A joint of a chain (several servos on one bus) stopped because another joint on
     /// the bus faulted, as `chain.on_joint_fault = "stop_all"` says: not its own fault.
     JointStopped = 6,
+    /// A joint of a chain: the gate sent its safe torque after `safety.max_rejects`
+    /// rejected commands in a row (the joint's law went non-finite, or its states could
+    /// not reach the law): the joint stops, and `chain.on_joint_fault` decides the others.
+    CommandsRejected = 7,
 }
 
 impl FaultKind {
@@ -32,6 +36,7 @@ impl FaultKind {
             Self::StateOutOfLimits,
             Self::DriverFailed,
             Self::JointStopped,
+            Self::CommandsRejected,
         ]
         .into_iter()
         .find(|k| *k as u32 == code)
