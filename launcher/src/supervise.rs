@@ -4,7 +4,7 @@
 //! actions out.
 
 use protocol::services::{
-    lost_peer_of_exit, EXIT_FAULT, EXIT_INTERRUPTED, EXIT_LINK_LOST, EXIT_RECORDS_LOST, NODE_BRIDGE, NODE_CONTROLLER, NODE_MONITOR,
+    lost_peer_of_exit, EXIT_FAULT, EXIT_INTERRUPTED, EXIT_LINK_LOST, EXIT_RECORDS_LOST, NODE_BRIDGE, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR,
 };
 
 /// How a process ended.
@@ -240,6 +240,12 @@ impl Supervisor {
             return self
                 .reap(format!("the bridge died ({end}): this host's processes lose the far side and fail safe"));
         }
+        if [NODE_CONTROLLER, NODE_GATE].contains(&name) {
+            // A loop process: the plant (every joint's, in a chain) judges its loss itself
+            // within safety.stall_s, takes the safe action and records its fault; a stop
+            // of ours now would race it.
+            return self.reap(format!("{name} died ({end}): the plant takes the safe action on its loss"));
+        }
         (Action::StopAll, Some(format!("{name} died ({end}): stopping the others")))
     }
 
@@ -308,7 +314,7 @@ impl Supervisor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use protocol::services::{exit_peer_lost, NODE_GATE, NODE_PLANT};
+    use protocol::services::{exit_peer_lost, NODE_PLANT};
 
     #[test]
     fn an_end_is_said_in_the_shells_words() {
@@ -340,10 +346,27 @@ mod tests {
     #[test]
     fn a_killed_process_stops_the_others_and_is_named() {
         let mut s = Supervisor::new(false, 3);
-        let (a, words) = s.on_exit(NODE_GATE, Ended::Signal(9), false);
+        let (a, words) = s.on_exit(NODE_MONITOR, Ended::Signal(9), false);
         assert_eq!(a, Action::StopAll);
-        assert_eq!(words.as_deref(), Some("gate died (killed by signal 9 (KILL)): stopping the others"));
+        assert_eq!(words.as_deref(), Some("monitor died (killed by signal 9 (KILL)): stopping the others"));
+        assert_eq!(s.take_cause(), Some((NODE_MONITOR, "died (killed by signal 9 (KILL))".to_owned())));
+        assert_eq!(s.outcome(), Outcome::Failed(NODE_MONITOR));
+    }
+
+    /// A dead loop process is the plant's to judge: the others are reaped, not stopped at
+    /// once, so that the plant's own fault (its safe action) comes first.
+    #[test]
+    fn a_killed_loop_process_is_named_and_left_to_the_plant() {
+        let mut s = Supervisor::new(false, 3);
+        let (a, words) = s.on_exit(NODE_GATE, Ended::Signal(9), false);
+        assert_eq!(a, Action::Reap);
+        assert_eq!(
+            words.as_deref(),
+            Some("gate died (killed by signal 9 (KILL)): the plant takes the safe action on its loss")
+        );
         assert_eq!(s.take_cause(), Some((NODE_GATE, "died (killed by signal 9 (KILL))".to_owned())));
+        // The plant's fault after it is no second cause.
+        assert_eq!(s.on_exit(NODE_PLANT, Ended::Code(EXIT_FAULT), false), (Action::Continue, None));
         assert_eq!(s.take_cause(), None, "written down once");
         // What the others do after that is no second cause.
         assert_eq!(s.on_exit(NODE_PLANT, Ended::Code(exit_peer_lost(NODE_GATE)), false), (Action::Continue, None));

@@ -54,7 +54,14 @@ pub fn processes_in_domain(domain: &str) -> Vec<(u32, String)> {
         let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
         let Ok(raw) = std::fs::read(e.path().join("cmdline")) else { continue };
         let args: Vec<String> = raw.split(|&b| b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
-        if args.windows(2).any(|w| w[0] == "--domain" && w[1] == domain)
+        // One stack's process (`--domain D`), or a chain's, serving D among its joints'
+        // domains (`--domains D1,D2,…`).
+        let serves = |w: &[String]| match w[0].as_str() {
+            "--domain" => w[1] == domain,
+            "--domains" => w[1].split(',').any(|d| d == domain),
+            _ => false,
+        };
+        if args.windows(2).any(serves)
             && !args.iter().any(|a| a.ends_with("launch.sh"))
         {
             found.push((pid, args.join(" ")));

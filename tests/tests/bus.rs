@@ -89,23 +89,33 @@ fn emulated_sync_writes(stack: &Stack, id: u8) -> u64 {
     end.servo(id).unwrap().counts.sync_goal_writes
 }
 
-/// Stepped, two simulated joints through the bus host each equal `arm sim` of their own
-/// scenario bit for bit: the summary and every row of the trace. The two joints differ
-/// (their own initial state and Tc), so one joint run twice would not pass.
-#[test]
-fn a_stepped_chain_of_simulated_joints_equals_one_sim_run_per_joint() {
-    let stack = Stack::new("chainsim").unwrap().builtin_plant().args([
-        "--clock",
-        "stepped",
-        "--config",
-        "config/chain-sim.toml",
-        "--duration",
-        "2",
-    ]);
+/// `arm replay ARGS…` from the workspace, bounded.
+fn replay(args: &[&str]) -> tests::Outcome {
+    let mut cmd = std::process::Command::new(binaries().unwrap().join("arm"));
+    cmd.arg("replay").args(args).current_dir(tests::root());
+    tests::Spawned::spawn(cmd).unwrap().wait(BOUND).unwrap()
+}
+
+/// The chain's stderr shows one controller, one gate and one monitor process (each says
+/// its CPU time once, at its exit) and one bus host: one process per role, whatever the
+/// joints.
+fn assert_one_process_per_role(stderr: &str) {
+    for role in ["controller", "gate", "monitor", "plant-dynamixel-bus"] {
+        let n = stderr.lines().filter(|l| l.starts_with(&format!("{role}: cpu "))).count();
+        assert_eq!(n, 1, "{role} processes that said their CPU time:\n{stderr}");
+    }
+}
+
+/// Stepped, the chain `config` of simulated joints `ids` through one controller, gate
+/// and monitor for all and the bus host: each joint equals `arm sim` of its own scenario
+/// bit for bit, the summary and every row of the trace. The joints differ (their own
+/// initial state or Tc), so one joint run N times would not pass.
+fn stepped_chain_equals_one_sim_run_per_joint(stack: Stack, config: &str, ids: &[u8]) -> Stack {
+    let stack = stack.builtin_plant().args(["--clock", "stepped", "--config", config, "--duration", "2"]);
     let run = stack.run(BOUND).unwrap();
-    run.outcome.expect_code(0, "a stepped chain of two simulated joints");
+    run.outcome.expect_code(0, "a stepped chain of simulated joints");
     let mut traces = Vec::new();
-    for id in [1, 2] {
+    for &id in ids {
         let scenario = joint_dir(&stack, id).join("scenario.toml");
         let (expected, expected_trace) = reference(&["--config", &scenario.display().to_string()]).unwrap();
         let mut got = summary_of(&stack, &run, id);
@@ -115,11 +125,33 @@ fn a_stepped_chain_of_simulated_joints_equals_one_sim_run_per_joint() {
         let trace = std::fs::read_to_string(joint_dir(&stack, id).join("trace.csv")).unwrap();
         assert!(trace == expected_trace, "joint {id}'s trace differs from its sim reference");
         assert_eq!((services.state.sent, services.actuation.received), (expected.ticks, expected.events));
+        assert!(!traces.contains(&trace), "joint {id} has a scenario of its own");
         traces.push(trace);
+        assert!(run.outcome.stdout.contains(&format!("(id {id}): ")), "joint {id}'s report:\n{}", run.outcome.stdout);
     }
-    assert_ne!(traces[0], traces[1], "two joints with their own scenarios");
-    assert!(run.outcome.stdout.contains("── joint 1 (id 1)") && run.outcome.stdout.contains("── joint 2"));
-    assert_chain_clean(&stack, &[1, 2]);
+    assert_one_process_per_role(&run.outcome.stderr);
+    assert_chain_clean(&stack, ids);
+    stack
+}
+
+#[test]
+fn a_stepped_chain_of_simulated_joints_equals_one_sim_run_per_joint() {
+    let stack = Stack::new("chainsim").unwrap();
+    let stack = stepped_chain_equals_one_sim_run_per_joint(stack, "config/chain-sim.toml", &[1, 2]);
+    // A joint's records replay on their own, through the law and the gate, bit for bit.
+    let out = replay(&[joint_dir(&stack, 2).to_str().unwrap()]);
+    assert_eq!(out.code(), Some(0), "{}\n{}", out.stdout, out.stderr);
+    assert!(out.stdout.contains("identical: 2000 commands"), "{}", out.stdout);
+}
+
+/// Four simulated joints, each with a scenario of its own, in one process per role.
+#[test]
+fn a_stepped_chain_of_four_simulated_joints_equals_four_sim_runs() {
+    let stack = Stack::new("chainsim4").unwrap();
+    let config = chain_file(&stack, "config/chain-sim.toml", |t| {
+        t + "\n[[joints]]\nid = 3\ninitial = { q_rad = -0.5 }\n\n[[joints]]\nid = 4\ncontroller = { tc_s = 4.0 }\n"
+    });
+    stepped_chain_equals_one_sim_run_per_joint(stack, &config, &[1, 2, 3, 4]);
 }
 
 /// The chain file with two more joints (ids 3 and 4), in the run's directory.
@@ -309,5 +341,99 @@ fn each_joint_of_a_chain_follows_its_own_moves() {
             assert!(settled <= s.settling_bound_s, "joint {id}, move to {}: {:?}", m.target_rad, m.settling_s);
         }
     }
+    assert_chain_clean(&stack, &[1, 2]);
+}
+
+/// The bus host over simulated joints, joint 2's sensor reading NaN from 0.5 s on.
+fn broken_sensor_bus_host() -> String {
+    format!("{} --simulated --nan-from 2:0.5", binaries().unwrap().join("plant-dynamixel-bus").display())
+}
+
+/// Realtime, two simulated joints in one process per role, joint 2's sensor broken at
+/// 0.5 s: joint 2 faults on its own state (its controller rejects the NaN, its plant stops
+/// at the safe torque); what joint 1 does is `chain.on_joint_fault`'s.
+fn a_broken_sensor(tag: &str, policy: &str) -> (Stack, StackRun) {
+    let stack = Stack::new(tag).unwrap();
+    let config = chain_file(&stack, "config/chain-sim.toml", |t| t.replace("\"stop_all\"", &format!("\"{policy}\"")));
+    let stack = stack.plant(broken_sensor_bus_host()).args(["--config", &config, "--duration", "2"]);
+    let run = stack.run(BOUND).unwrap();
+    let two = summary_of(&stack, &run, 2);
+    let f = two.fault.as_ref().unwrap_or_else(|| panic!("joint 2 faulted: {}", run.outcome.stderr));
+    assert_eq!((f.kind.as_str(), f.tick, f.safe_torque_nm), ("state-out-of-limits", 500, 0.0), "{f:?}");
+    assert_eq!(two.ticks, 500, "joint 2 ended at its fault");
+    assert!(run.outcome.stderr.contains("controller: joint 2: rejected the state of tick 500"), "{}", run.outcome.stderr);
+    assert_one_process_per_role(&run.outcome.stderr);
+    assert_chain_clean(&stack, &[1, 2]);
+    (stack, run)
+}
+
+#[test]
+fn a_joint_whose_sensor_breaks_stops_every_joint_of_the_chain() {
+    let (stack, run) = a_broken_sensor("chainnan", "stop_all");
+    assert_ne!(run.outcome.code(), Some(0), "a chain with a fault is no complete run");
+    let one = summary_of(&stack, &run, 1);
+    let f = one.fault.unwrap_or_else(|| panic!("joint 1 stopped with the chain: {}", run.outcome.stderr));
+    assert_eq!((f.kind.as_str(), f.safe_torque_nm), ("joint-stopped", 0.0), "joint 1");
+    // Within a few ticks of joint 2's fault, not at its own end (2000 ticks).
+    assert!(one.ticks >= 500 && one.ticks < 1000, "joint 1 stopped with the chain at tick {}", one.ticks);
+    assert!(one.cause.expect("joint 1's cause").words().contains("another joint on the bus faulted"));
+    assert!(run.outcome.stderr.contains("plant: joint 2 stopped: fault: the joint is out of limits: q = NaN"));
+}
+
+#[test]
+fn with_continue_the_other_joint_runs_on_past_a_broken_sensor() {
+    let (stack, run) = a_broken_sensor("chainnanc", "continue");
+    let one = summary_of(&stack, &run, 1);
+    assert!(one.fault.is_none() && one.ticks == 2000, "joint 1 went on: {:?}, {} ticks", one.fault, one.ticks);
+    assert!(run.outcome.stderr.contains("the other joints go on"), "{}", run.outcome.stderr);
+    assert!(run.outcome.stderr.contains("arm run: joint 1 (id 1): complete"), "{}", run.outcome.stderr);
+    // The joint that ran on replays on its own, its controller and gate bit for bit.
+    let out = replay(&[joint_dir(&stack, 1).to_str().unwrap()]);
+    assert!(matches!(out.code(), Some(0 | 3)), "{}\n{}", out.stdout, out.stderr);
+    assert!(out.stdout.contains("identical: "), "{}", out.stdout);
+}
+
+/// kill -9 of the one controller of a two-joint chain: every joint's plant takes its
+/// safe torque, and every joint's records name the one cause, the controller's death, as
+/// the launcher saw it (and said once).
+#[test]
+fn a_killed_shared_controller_stops_every_joint_at_its_safe_torque() {
+    let stack = Stack::new("chainkill").unwrap().builtin_plant().args(["--config", "config/chain-sim.toml", "--duration", "10"]);
+    let mut running = stack.spawn().unwrap();
+    running.wait_for_stderr("monitor: joint 2: t ", BOUND).unwrap();
+    let domain = format!("{}-j1", stack.domain);
+    let controller = tests::pid_of(&domain, "controller").expect("the chain's controller");
+    assert_eq!(tests::pid_of(&format!("{}-j2", stack.domain), "controller"), Some(controller), "one controller");
+    // SAFETY: kill(2) on a process this test's chain started.
+    unsafe { libc::kill(controller, libc::SIGKILL) };
+    let outcome = running.wait(BOUND).unwrap();
+    assert_eq!(outcome.code(), Some(1), "{}", outcome.stderr);
+    let run = stack.finish(outcome);
+    let err = &run.outcome.stderr;
+    // Each joint's plant took the fault on the controller's loss and its safe torque (the
+    // launcher's stop may reach the monitor before the plant's fault record does, so the
+    // plant's own line is the witness).
+    let faults: Vec<&str> = err.lines().filter(|l| l.starts_with("plant: FAULT at tick ")).collect();
+    assert_eq!(faults.len(), 2, "one fault per joint:\n{err}");
+    for line in &faults {
+        assert!(line.contains("the controller") && line.ends_with("then the safe torque 0 N·m"), "{line}");
+    }
+    // Both joints' loops lost the one controller at once: their faults a few ticks apart
+    // (the plant judges its loop every tick, a loss within safety.stall_s = 20 ticks).
+    let ticks: Vec<u64> = faults
+        .iter()
+        .filter_map(|l| l.strip_prefix("plant: FAULT at tick ")?.split(' ').next()?.parse().ok())
+        .collect();
+    assert!(ticks.len() == 2 && ticks[0].abs_diff(ticks[1]) <= 20, "the joints' fault ticks: {ticks:?}");
+    for id in [1u8, 2] {
+        let s = summary_of(&stack, &run, id);
+        assert!(s.ticks < 10_000, "joint {id} stopped at the loss: {} ticks", s.ticks);
+        let c = s.cause.unwrap_or_else(|| panic!("joint {id}'s cause: {err}"));
+        assert_eq!((c.process.as_str(), c.seen_by.as_str()), ("controller", "launcher"), "joint {id}: {c:?}");
+        assert!(c.how.starts_with("died (killed by signal 9 (KILL))"), "joint {id}: {c:?}");
+        assert!(!s.interrupted && s.incomplete.is_none(), "joint {id}: a consequence is not a cause");
+    }
+    let said = err.lines().filter(|l| l.starts_with("arm run: controller died")).count();
+    assert_eq!(said, 1, "the launcher names the death once:\n{err}");
     assert_chain_clean(&stack, &[1, 2]);
 }
