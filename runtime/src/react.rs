@@ -42,10 +42,12 @@ impl LoopEnd {
 /// What a wake's handler says.
 pub type Step = Option<LoopEnd>;
 
-/// Waits on `listeners` (and at least every `wake_every`), drains their events and calls
-/// `on_wake`, which drains the readers and returns `Some(end)` to stop. Only SIGINT and
-/// SIGTERM end the loop from outside: an interrupted wait (EINTR, e.g. after SIGSTOP and
-/// SIGCONT) is resumed.
+/// Waits on `listeners` (and at least every `wake_every`), drains the events of the ones
+/// that fired and calls `on_wake` once per wait, however many fired (a process serving
+/// every joint of a chain wakes once for the joints whose samples came together), which
+/// drains the readers and returns `Some(end)` to stop. Only SIGINT and SIGTERM end the
+/// loop from outside: an interrupted wait (EINTR, e.g. after SIGSTOP and SIGCONT) is
+/// resumed.
 pub fn react<E: From<StackError>>(
     listeners: &[&Listener<ipc::Service>],
     wake_every: Option<Duration>,
@@ -63,29 +65,21 @@ pub fn react<E: From<StackError>>(
         None => None,
     };
     loop {
-        let mut outcome: Option<Result<LoopEnd, E>> = None;
-        let result = waitset.wait_and_process(|_| {
-            for l in listeners {
-                if let Err(e) = l.try_wait(|_| {}) {
-                    outcome = Some(Err(StackError::on("draining a listener")(e).into()));
-                    return CallbackProgression::Stop;
+        let mut woke = false;
+        let mut drained = Ok(());
+        let result = waitset.wait_and_process_once(|id| {
+            woke = true;
+            for (l, guard) in listeners.iter().zip(&guards) {
+                if id.has_event_from(guard) {
+                    if let Err(e) = l.try_wait(|_| {}) {
+                        drained = Err(StackError::on("draining a listener")(e));
+                        return CallbackProgression::Stop;
+                    }
                 }
             }
-            match on_wake() {
-                Ok(None) => CallbackProgression::Continue,
-                Ok(Some(end)) => {
-                    outcome = Some(Ok(end));
-                    CallbackProgression::Stop
-                }
-                Err(e) => {
-                    outcome = Some(Err(e));
-                    CallbackProgression::Stop
-                }
-            }
+            CallbackProgression::Continue
         });
-        if let Some(o) = outcome {
-            return o;
-        }
+        drained?;
         match result.map_err(StackError::on("waiting in the wait set"))? {
             WaitSetRunResult::TerminationRequest => {
                 crate::hangup::detach_hung_up_streams();
@@ -98,7 +92,13 @@ pub fn react<E: From<StackError>>(
                     return Ok(LoopEnd::Interrupted);
                 }
             }
-            WaitSetRunResult::StopRequest | WaitSetRunResult::AllEventsHandled => return Ok(LoopEnd::Finished),
+            WaitSetRunResult::StopRequest | WaitSetRunResult::AllEventsHandled => {
+                if woke {
+                    if let Some(end) = on_wake()? {
+                        return Ok(end);
+                    }
+                }
+            }
         }
     }
 }

@@ -22,7 +22,7 @@
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-use tests::{binaries, unique_domain, Stack};
+use tests::{binaries, cpu_by_process, cyclictest_beside, unique_domain, Stack};
 
 #[derive(Debug, Default, Clone)]
 struct Round {
@@ -142,19 +142,6 @@ fn stack_realtime() -> Option<RealtimeFigures> {
 }
 
 /// CPU seconds each process said at exit ("<name>: cpu S s"), summed per name.
-fn cpu_by_process(stderr: &str) -> Vec<(String, f64)> {
-    let mut v: Vec<(String, f64)> = Vec::new();
-    for line in stderr.lines() {
-        let Some((name, rest)) = line.split_once(": cpu ") else { continue };
-        let Some(secs) = rest.strip_suffix(" s").and_then(|x| x.parse::<f64>().ok()) else { continue };
-        match v.iter_mut().find(|(n, _)| n == name) {
-            Some(e) => e.1 += secs,
-            None => v.push((name.to_owned(), secs)),
-        }
-    }
-    v
-}
-
 /// One realtime run of `seconds` with `args`: (summary, CPU per process in % of one core
 /// over the run's length).
 fn realtime_run(tag: &str, seconds: f64, args: &[&str]) -> Option<(tests::Summary, Vec<(String, f64)>)> {
@@ -285,25 +272,6 @@ fn rates() {
     }
 }
 
-/// cyclictest for `loops` wakes on `cpus` (one thread per CPU) at the plant's priority,
-/// started beside other work: (p99 µs, wakes later than 500 µs), over all its threads.
-fn cyclictest_beside(cpus: &str, loops: u64) -> Option<Child> {
-    let threads = cpus.split(',').count().to_string();
-    Command::new("cyclictest")
-        .args(["-m", "-p", "50", "-i", "1000", "-l", &loops.to_string(), "-q", "-h", "2000"])
-        .args(["-t", &threads, "-a", cpus])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .ok()
-}
-
-fn cyclictest_figures(child: Child) -> Option<(f64, u64)> {
-    let out = child.wait_with_output().ok()?;
-    let c = tests::Cyclictest::parse(&String::from_utf8_lossy(&out.stdout));
-    Some((c.quantile_us(0.99)?, c.later_than(500)))
-}
-
 /// N stacks at once in their own domains, 5 s realtime each, staggered (the launch
 /// default, `--tick-phase auto`) and not (`--tick-phase none`), on the launch placement
 /// and spread over both CPUs, with cyclictest beside them on the loops' CPUs.
@@ -347,7 +315,7 @@ fn arms() {
                 }
             }
             let cyclic = cyclic
-                .and_then(cyclictest_figures)
+                .and_then(tests::Cyclictest::beside_figures)
                 .map_or("-".into(), |(p99, late)| format!("p99 {p99:.0} µs, {late} > 500 µs"));
             println!(
                 "{n} stacks {name:<24} {} finished; missed per 5 000 ticks {}; jitter p99 {} µs; state → plant p99 {} µs; CPU per stack {} %; cyclictest {cyclic}",

@@ -63,6 +63,44 @@ impl Cyclictest {
     }
 }
 
+/// cyclictest for `loops` wakes of 1 ms on `cpus` (one thread per CPU, "1" or "0,1") at the
+/// plant's priority, started beside other work; [`Cyclictest::beside_figures`] reads it.
+pub fn cyclictest_beside(cpus: &str, loops: u64) -> Option<std::process::Child> {
+    let threads = cpus.split(',').count().to_string();
+    std::process::Command::new("cyclictest")
+        .args(["-m", "-p", "50", "-i", "1000", "-l", &loops.to_string(), "-q", "-h", "2000"])
+        .args(["-t", &threads, "-a", cpus])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .ok()
+}
+
+impl Cyclictest {
+    /// A [`cyclictest_beside`] run's figures once it ends: (p99 µs, wakes later than
+    /// 500 µs), over all its threads.
+    pub fn beside_figures(child: std::process::Child) -> Option<(f64, u64)> {
+        let out = child.wait_with_output().ok()?;
+        let c = Self::parse(&String::from_utf8_lossy(&out.stdout));
+        Some((c.quantile_us(0.99)?, c.later_than(500)))
+    }
+}
+
+/// The CPU time each process says at its exit (`NAME: cpu S s` on stderr), summed by name
+/// over a launcher's stderr: (name, s).
+pub fn cpu_by_process(stderr: &str) -> Vec<(String, f64)> {
+    let mut v: Vec<(String, f64)> = Vec::new();
+    for line in stderr.lines() {
+        let Some((name, rest)) = line.split_once(": cpu ") else { continue };
+        let Some(secs) = rest.strip_suffix(" s").and_then(|x| x.parse::<f64>().ok()) else { continue };
+        match v.iter_mut().find(|(n, _)| n == name) {
+            Some(e) => e.1 += secs,
+            None => v.push((name.to_owned(), secs)),
+        }
+    }
+    v
+}
+
 #[cfg(test)]
 mod cyclictest_tests {
     use super::Cyclictest;
@@ -80,6 +118,12 @@ mod cyclictest_tests {
         assert_eq!(c.quantile_us(0.999), Some(2417.0));
         assert_eq!(c.later_than(1), 30);
         assert_eq!(Cyclictest::parse("").quantile_us(0.99), None);
+    }
+
+    #[test]
+    fn each_process_cpu_line_is_summed_by_name() {
+        let err = "gate: cpu 0.5 s\nmonitor: joint 1: t 1 s\ngate: cpu 0.25 s\ncontroller: cpu 1 s\nplant: cpu x s\n";
+        assert_eq!(super::cpu_by_process(err), [("gate".to_owned(), 0.75), ("controller".to_owned(), 1.0)]);
     }
 }
 
