@@ -117,6 +117,19 @@ impl Outcome {
     }
 }
 
+/// A death the remaining processes notice by themselves and fail safe on, in words: the
+/// bridge's (the processes it stood for are gone with it; the ones here lose the far
+/// side), a loop process's (the plant, every joint's in a chain, judges its loss within
+/// safety.stall_s, takes the safe action and records its fault; a stop of ours now would
+/// race it). None for the others, whose death stops the run at once.
+fn left_to_the_others(name: &str, end: Ended) -> Option<String> {
+    match name {
+        NODE_BRIDGE => Some(format!("the bridge died ({end}): this host's processes lose the far side and fail safe")),
+        NODE_CONTROLLER | NODE_GATE => Some(format!("{name} died ({end}): the plant takes the safe action on its loss")),
+        _ => None,
+    }
+}
+
 /// The policy's state.
 #[derive(Debug, Default)]
 pub struct Supervisor {
@@ -234,19 +247,10 @@ impl Supervisor {
         }
         self.failed = Some(name);
         self.cause = Some((name, format!("died ({end})")));
-        if name == NODE_BRIDGE {
-            // The processes it stood for are gone with it: the ones here notice by
-            // themselves, fail safe and record why.
-            return self
-                .reap(format!("the bridge died ({end}): this host's processes lose the far side and fail safe"));
+        match left_to_the_others(name, end) {
+            Some(words) => self.reap(words),
+            None => (Action::StopAll, Some(format!("{name} died ({end}): stopping the others"))),
         }
-        if [NODE_CONTROLLER, NODE_GATE].contains(&name) {
-            // A loop process: the plant (every joint's, in a chain) judges its loss itself
-            // within safety.stall_s, takes the safe action and records its fault; a stop
-            // of ours now would race it.
-            return self.reap(format!("{name} died ({end}): the plant takes the safe action on its loss"));
-        }
-        (Action::StopAll, Some(format!("{name} died ({end}): stopping the others")))
     }
 
     /// `name` has been seen stopped for `for_` (at least [`STOPPED_BOUND`]): the run's

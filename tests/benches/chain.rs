@@ -38,7 +38,7 @@ struct Figures {
 
 impl Figures {
     fn add(&mut self, s: &Summary, ticks: u64) {
-        let rt = s.realtime.clone().unwrap_or_default();
+        let rt = s.realtime.unwrap_or_default();
         self.missed.push(rt.missed_deadlines as f64 * 10_000.0 / s.ticks.max(1) as f64);
         self.jitter_p99_us.push(rt.tick_jitter_us.p99_us.unwrap_or(f64::NAN));
         self.latency_p99_us.push(rt.latency_state_to_plant_us.p99_us.unwrap_or(f64::NAN));
@@ -69,7 +69,7 @@ impl Figures {
 /// initial angle (and `extra`, a joint's own lines).
 fn chain_of(base: &str, n: u8, extra: &str, dir: &Path) -> String {
     let text = std::fs::read_to_string(root().join(base)).expect("the shipped chain file");
-    let shared = text.split("[[joints]]").next().unwrap_or_default().to_owned();
+    let shared = text.split("\n[[joints]]").next().unwrap_or_default().to_owned() + "\n";
     let mut out = shared;
     for id in 1..=n {
         let q = 0.5 - 0.06 * f64::from(id);

@@ -91,6 +91,11 @@ impl Children {
     /// plant (a busy SCHED_OTHER process beside it cannot starve the link into a stall).
     pub(super) fn place(&self, process: &str) -> Placement {
         let rt = |offset| self.plan.rt.map(|p| p + offset);
+        if self.chain.is_some() {
+            if let Some(offset) = chain_priority(process) {
+                return Placement { fifo: rt(offset), ..self.plan.loop_place.clone() };
+            }
+        }
         match process {
             NODE_PLANT => Placement { fifo: rt(0), ..self.plan.loop_place.clone() },
             NODE_CONTROLLER => Placement { fifo: rt(1), ..self.plan.loop_place.clone() },
@@ -215,6 +220,21 @@ impl Children {
             // SAFETY: kill(2) on a child of ours that has not been reaped.
             unsafe { libc::kill(child.id() as i32, signal) };
         }
+    }
+}
+
+/// A chain's loop priorities, above the run's base: the bus host on top, the controller
+/// and the gate one below it, equal. At a tick every joint's plant thread publishes before
+/// the controller runs, which then answers all the joints in one wake; the gate runs once
+/// the controller sleeps and decides them all in one wake. One stack's rising order (each
+/// stage preempting the one that fed it) would wake the controller and the gate once per
+/// joint: at 8 joints that missed about 60× more deadlines (docs/performance.md, "A whole
+/// arm in one process per role").
+fn chain_priority(process: &str) -> Option<i32> {
+    match process {
+        NODE_PLANT => Some(2),
+        NODE_CONTROLLER | NODE_GATE => Some(1),
+        _ => None,
     }
 }
 

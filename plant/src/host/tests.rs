@@ -4,7 +4,7 @@ use std::time::Duration;
 
 use protocol::messages::{
     fault_process_code, FaultKind, GateActuation, PlantFault, PlantState, FLAG_AWAITING_RESTART, FLAG_LAST_TICK,
-    FLAG_RESUME,
+    FLAG_RESUME, FLAG_SAFE_ACTION,
 };
 use protocol::services::Clock;
 use protocol::services::NODE_CONTROLLER;
@@ -117,6 +117,8 @@ struct FakeLink {
     controller_back_at: Option<u64>,
     /// An actuation without the resume flag at this tick (a stray sample in the gap).
     stray_at: Option<u64>,
+    /// The gate's event at this tick is its safe action (after `safety.max_rejects`).
+    safe_action_at: Option<u64>,
 }
 
 impl FakeLink {
@@ -135,6 +137,7 @@ impl FakeLink {
             return;
         }
         let resume = if self.controller_back_at == Some(s.tick) { FLAG_RESUME } else { 0 };
+        let resume = resume | if self.safe_action_at == Some(s.tick) { FLAG_SAFE_ACTION } else { 0 };
         if s.tick.is_multiple_of(3) {
             let n = self.events_sent;
             self.events_sent += 1;
@@ -484,6 +487,29 @@ fn the_joint_out_of_limits_stops_the_run() {
     assert_eq!(link.states.len(), 52);
 }
 
+/// A chain's joint: the gate's safe action is the joint's fault (commands-rejected), named
+/// at the tick of that action; one stack's run goes on at the safe torque.
+#[test]
+fn in_a_chain_the_gates_safe_action_is_the_joints_fault() {
+    for clock in [Clock::Stepped, Clock::Realtime] {
+        let mut link = FakeLink { safe_action_at: Some(6), ..Default::default() };
+        let joint = FakeJoint::default();
+        let calls = joint.calls.clone();
+        let (result, _) = run(&scenario(10), joint, &mut link, HostOptions { safe_action_faults: true, ..options(clock) });
+        let r = result.unwrap();
+        let f = r.fault.unwrap_or_else(|| panic!("{clock}: a fault"));
+        assert_eq!((f.kind, f.process, f.tick), (FaultKind::CommandsRejected, Some(NODE_CONTROLLER), 6), "{clock}");
+        assert_eq!(r.end, LoopEnd::Fault(FaultKind::CommandsRejected), "{clock}");
+        assert!(r.ticks_published < 10, "{clock}: the run stopped at the fault, {} ticks", r.ticks_published);
+        assert!(matches!(stops(&calls.lock().unwrap())[..], [StopReason::Fault(_)]), "{clock}");
+        // One stack (no chain): the same safe action, and the run goes on to its end.
+        let mut link = FakeLink { safe_action_at: Some(6), ..Default::default() };
+        let (result, _) = run_scenario(&scenario(10), clock, &mut link, FakeJoint::default());
+        let r = result.unwrap();
+        assert_eq!((r.end, r.fault.is_none(), r.ticks_published), (LoopEnd::Finished, true, 10), "{clock}");
+    }
+}
+
 #[test]
 fn no_non_finite_torque_reaches_the_driver_and_the_limit_clamps() {
     let s = scenario_with(10, "[safety]\ntorque_limit_nm = 11.0");
@@ -495,6 +521,8 @@ fn no_non_finite_torque_reaches_the_driver_and_the_limit_clamps() {
         faulted: false,
         paused: false,
         activated: true,
+        safe_action_faults: false,
+        safe_action_tick: None,
     });
     let mut c = lock(&core);
     for u in [f64::NAN, f64::INFINITY, -f64::INFINITY, 20.0, -30.0, 3.0] {
