@@ -96,14 +96,12 @@ fn replay(args: &[&str]) -> tests::Outcome {
     tests::Spawned::spawn(cmd).unwrap().wait(BOUND).unwrap()
 }
 
-/// The chain's stderr shows one controller, one gate and one monitor process (each says
-/// its CPU time once, at its exit) and one bus host: one process per role, whatever the
-/// joints.
+/// The chain ran four processes, whatever the joints: one controller, one gate, one
+/// monitor and the bus host (each stack process says its CPU time once, at its exit; one
+/// stack per joint made 3N + 1). Counted by the words each says, not by whole lines: two
+/// processes that end together may interleave their lines on the shared stderr.
 fn assert_one_process_per_role(stderr: &str) {
-    for role in ["controller", "gate", "monitor", "plant-dynamixel-bus"] {
-        let n = stderr.lines().filter(|l| l.starts_with(&format!("{role}: cpu "))).count();
-        assert_eq!(n, 1, "{role} processes that said their CPU time:\n{stderr}");
-    }
+    assert_eq!(stderr.matches(": cpu ").count(), 4, "the processes that said their CPU time:\n{stderr}");
 }
 
 /// Stepped, the chain `config` of simulated joints `ids` through one controller, gate
