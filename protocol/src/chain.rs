@@ -1,5 +1,6 @@
-//! A chain: several joints on one bus, each joint the plant of its own stack (its own
-//! domain, controller, gate and monitor), all served by one bus host.
+//! A chain: several joints on one bus, each joint on its own domain with its own law,
+//! rule and records, served by one controller, one gate and one monitor for all, and one
+//! bus host.
 //!
 //! A chain file is a scenario with a `[[joints]]` list and an optional `[chain]` table.
 //! Its sections (`[plant]`, `[controller]`, `[dynamixel]`, …) are what the joints share;

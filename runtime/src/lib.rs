@@ -22,7 +22,7 @@ mod react;
 mod stack;
 
 pub use ports::{Reader, ReaderCounts, SeqCheck, SeqVerdict, Writer};
-pub use react::{react, LoopEnd};
+pub use react::{each_joint, react, LoopEnd};
 pub use stack::{domain_config, domain_config_file, Stack, StackError};
 
 pub use iceoryx2_bb_posix::signal::SignalHandler;

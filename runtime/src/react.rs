@@ -39,6 +39,20 @@ impl LoopEnd {
     }
 }
 
+/// One wake of a process serving a chain's joints: `wake` for every joint still running,
+/// each joint's end kept in `ends`; the process's end once every joint has ended (the
+/// worst of them), else None.
+pub fn each_joint<T, E>(
+    joints: &mut [T],
+    ends: &mut [Option<LoopEnd>],
+    mut wake: impl FnMut(&mut T) -> Result<Step, E>,
+) -> Result<Step, E> {
+    for (joint, end) in joints.iter_mut().zip(ends.iter_mut()).filter(|(_, e)| e.is_none()) {
+        *end = wake(joint)?;
+    }
+    Ok(ends.iter().all(Option::is_some).then(|| LoopEnd::worst(ends.iter().flatten().copied())).flatten())
+}
+
 /// What a wake's handler says.
 pub type Step = Option<LoopEnd>;
 

@@ -16,7 +16,7 @@ use protocol::services::{
 use protocol::chain::Chain;
 use protocol::Scenario;
 use runtime::peers::{Lost, PeerState, Watch, WATCH_EVERY};
-use runtime::{react, LoopEnd, Reader, Stack, StackError, Writer};
+use runtime::{each_joint, react, LoopEnd, Reader, Stack, StackError, Writer};
 
 use crate::policy::{GateStep, Quiet, Restarts};
 
@@ -59,12 +59,7 @@ pub fn run_chain(chain: &Chain, domains: &[String], clock: Clock) -> Result<Loop
     }
     let listeners: Vec<_> = wakes.iter().collect();
     let mut ends = vec![None; gates.len()];
-    react(&listeners, Some(WATCH_EVERY), || -> Result<Option<LoopEnd>, StackError> {
-        for (gate, end) in gates.iter_mut().zip(ends.iter_mut()).filter(|(_, e)| e.is_none()) {
-            *end = gate.on_wake()?;
-        }
-        Ok(ends.iter().all(Option::is_some).then(|| LoopEnd::worst(ends.iter().flatten().copied())).flatten())
-    })
+    react(&listeners, Some(WATCH_EVERY), || each_joint(&mut gates, &mut ends, GateProcess::on_wake))
 }
 
 impl<'a> GateProcess<'a> {

@@ -29,7 +29,7 @@ use viewer::{start_viewer, stop_viewer};
 pub(crate) use announce::{register, write_manifest};
 pub(crate) use children::command_line;
 
-/// Runs a stack, or a chain of stacks with their bus host; returns the launcher's exit
+/// Runs a stack, or a chain (one process per role for its joints, and the bus host); returns the launcher's exit
 /// status.
 pub fn run(args: RunArgs) -> i32 {
     // Everything `arm check` checks, before a single process starts; a chain runs as

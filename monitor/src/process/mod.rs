@@ -18,7 +18,7 @@ use protocol::Scenario;
 use protocol::services::{Clock, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR, NODE_PLANT};
 use runtime::cli::StackArgs;
 use runtime::peers::{Watch, WATCH_EVERY};
-use runtime::{react, LoopEnd, Stack};
+use runtime::{each_joint, react, LoopEnd, Stack};
 
 use crate::state::{Effects, MonitorState};
 
@@ -110,12 +110,7 @@ pub fn run_chain(args: &MonitorArgs) -> anyhow::Result<(LoopEnd, Option<String>)
     let mut ends: Vec<Option<LoopEnd>> = vec![None; served.len()];
     let mut records_lost = None;
     let interval = Some(Duration::from_secs_f64(args.poll_ms / 1e3));
-    let end = react(&[], interval, || -> anyhow::Result<Option<LoopEnd>> {
-        for (m, end) in served.iter_mut().zip(ends.iter_mut()).filter(|(_, e)| e.is_none()) {
-            *end = m.wake()?;
-        }
-        Ok(ends.iter().all(Option::is_some).then(|| LoopEnd::worst(ends.iter().flatten().copied())).flatten())
-    })?;
+    let end = react(&[], interval, || each_joint(&mut served, &mut ends, JointMonitor::wake))?;
     // Each joint's records closed in the chain's order: the ones that ended, with their
     // end; the others (an interrupt) with the run's.
     for (i, m) in served.into_iter().enumerate() {
