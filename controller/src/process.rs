@@ -193,6 +193,18 @@ impl JointController {
 
     /// One wake: every state queued answered by one command, then the peers' watch.
     fn on_wake(&mut self) -> Result<Option<LoopEnd>, ResumeError> {
+        if let Some(end) = self.answer_states()? {
+            return Ok(Some(end));
+        }
+        match self.watch.check(&self.stack)? {
+            // Its end marker may have come after the drain, and it left right after.
+            Some(l) if l.peer == NODE_PLANT => Ok(Some(self.answer_states()?.unwrap_or(LoopEnd::PeerLost(l)))),
+            lost => Ok(lost.map(LoopEnd::PeerLost)),
+        }
+    }
+
+    /// Every state queued answered by one command; Finished at the end marker.
+    fn answer_states(&mut self) -> Result<Option<LoopEnd>, ResumeError> {
         while let Some(s) = self.states.take()? {
             if s.is_end() {
                 // The end marker answers with the law's state after the last update (θ̂
@@ -233,7 +245,7 @@ impl JointController {
             }
             self.commands.send(c)?;
         }
-        Ok(self.watch.check(&self.stack)?.map(LoopEnd::PeerLost))
+        Ok(None)
     }
 }
 

@@ -366,6 +366,8 @@ impl IntakeThread {
                         }
                     }
                     if stopping {
+                        // The node's teardown follows: off the loop's priority.
+                        runtime::sched::leave_realtime();
                         return Ok(());
                     }
                     if let Some(l) = watch.check(&stack)? {

@@ -17,6 +17,7 @@ pub mod flags;
 pub mod hangup;
 pub mod peers;
 pub mod registry;
+pub mod sched;
 mod ports;
 mod react;
 mod stack;

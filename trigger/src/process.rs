@@ -34,7 +34,16 @@ struct GateProcess<'a> {
     /// With `safety.restart_wait_s` > 0 on the realtime clock: the restart policy and the
     /// checkpoint's writer.
     restarts: Option<(Restarts, Writer<ControllerCheckpoint>)>,
+    /// When the plant was first seen gone while the controller was still there.
+    plant_gone_at: Option<Instant>,
 }
+
+/// How long a gate waits, after the plant left, for the controller's end marker: the
+/// plant's end comes to the gate through the controller, and a plant may leave right
+/// after sending it (a bus host exits once its last joint has), before the controller
+/// has passed it on. A controller that sees the plant leave without it exits within its
+/// own watch.
+const PLANT_END_GRACE: Duration = Duration::from_millis(100);
 
 /// Runs the gate in `domain` until the controller's end marker, a termination signal,
 /// or the loss of the plant or the controller (which, with `safety.restart_wait_s` > 0
@@ -81,17 +90,26 @@ impl<'a> GateProcess<'a> {
             step: GateStep::new(scenario),
             safety,
             restarts,
+            plant_gone_at: None,
         })
     }
 
     /// One wake: every command queued decided, then the peers' watch.
     fn on_wake(&mut self) -> Result<Option<LoopEnd>, StackError> {
+        if let Some(end) = self.decide_queued()? {
+            return Ok(Some(end));
+        }
+        self.after_drain()
+    }
+
+    /// Every command queued decided; the end once its marker is among them.
+    fn decide_queued(&mut self) -> Result<Option<LoopEnd>, StackError> {
         while let Some(c) = self.commands.take()? {
             if let Some(end) = self.on_command(&c)? {
                 return Ok(Some(end));
             }
         }
-        self.after_drain()
+        Ok(None)
     }
 }
 
@@ -155,6 +173,16 @@ impl GateProcess<'_> {
             .map_err(StackError::on_with(|| format!("notifying {GATE_TICK_DONE}")))
     }
 
+    /// The plant's leaving `l` as the gate's loss, unless the controller, still there, may
+    /// yet bring its end marker (within [`PLANT_END_GRACE`] of the first sight).
+    fn plant_end_in_flight(&mut self, l: Lost) -> Option<Lost> {
+        if !self.watch.process(NODE_CONTROLLER).is_some_and(|p| p.alive()) {
+            return Some(l);
+        }
+        let since = *self.plant_gone_at.get_or_insert_with(Instant::now);
+        (since.elapsed() >= PLANT_END_GRACE).then_some(l)
+    }
+
     /// An actuation answering `c` (the writer's seq counts events: it is the event index).
     fn send(&mut self, c: &ControllerCommand, u_nm: f64, flags: u32) -> Result<(), StackError> {
         self.actuations.send(GateActuation {
@@ -171,7 +199,16 @@ impl GateProcess<'_> {
 
     /// After the queue is drained: the peers' watch, and the restart policy's answer.
     fn after_drain(&mut self) -> Result<Option<LoopEnd>, StackError> {
-        let lost = self.watch.check(self.stack)?;
+        let lost = match self.watch.check(self.stack)? {
+            Some(l) if l.peer == NODE_PLANT => {
+                // The controller may have passed the plant's end on since the drain.
+                if let Some(end) = self.decide_queued()? {
+                    return Ok(Some(end));
+                }
+                self.plant_end_in_flight(l)
+            }
+            other => other,
+        };
         let Some((r, checkpoint)) = self.restarts.as_mut() else { return Ok(lost.map(LoopEnd::PeerLost)) };
         match lost {
             Some(l) if l.peer == NODE_CONTROLLER => {

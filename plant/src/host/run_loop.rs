@@ -388,6 +388,9 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
             }
             self.link.stop_intake()?;
         }
+        // Nothing is timed from here on: the ports' teardown must not hold the peers off
+        // the CPU while they pass the end marker on.
+        runtime::sched::leave_realtime();
         self.publish_bus()?;
         // The end marker carries the final state and, as its seq, the number of data
         // samples sent.

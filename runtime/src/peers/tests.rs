@@ -137,3 +137,31 @@ fn every_peer_learned_is_all_seen() {
     w.learn(&table(&[("plant", 3)]));
     assert!(w.all_seen() && w.unseen().is_empty());
 }
+
+/// A peer seen dead stays the same loss at every later look (its node list was read
+/// once, at the first), and a rewatch of it starts over.
+#[test]
+fn a_lost_peer_is_the_same_loss_at_every_look_until_rewatched() {
+    let domain = format!("rtlost{}", std::process::id());
+    let me = Stack::join(&domain, NODE_GATE, protocol::Clock::Stepped).unwrap();
+    let mut child = std::process::Command::new("true").spawn().unwrap();
+    let pid = child.id() as i32;
+    child.wait().unwrap();
+    let mut w = Watch::new(&["plant"], Duration::ZERO);
+    w.learn(&table(&[("plant", pid)]));
+    let first = w.check(&me).unwrap().expect("the plant's process is gone");
+    assert_eq!((first.peer, first.state), ("plant", PeerState::Absent));
+    for _ in 0..3 {
+        assert_eq!(w.check(&me).unwrap(), Some(first), "a later look");
+    }
+    w.rewatch("plant");
+    w.learn(&table(&[("plant", std::process::id() as i32)]));
+    assert_eq!(w.check(&me).unwrap(), None, "the rewatched plant is this live process");
+    drop(me);
+    let prefix = protocol::services::domain_prefix(&domain);
+    for e in std::fs::read_dir("/dev/shm").into_iter().flatten().flatten() {
+        if e.file_name().to_string_lossy().starts_with(&prefix) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}

@@ -61,11 +61,13 @@ pub struct Watch {
     pub(super) first_heard: Option<Instant>,
 }
 
-/// Lists the domain's nodes on a thread of its own, at SCHED_OTHER: a realtime loop
-/// process (SCHED_FIFO on the loop's CPU) must not spend a millisecond in `Node::list`,
-/// which would hold the plant's tick off that CPU.
+/// A watch's way to the process's one lister thread, which reads node lists off the
+/// loop: a realtime loop process (SCHED_FIFO on the loop's CPU) must not spend a
+/// millisecond in `Node::list`, which would hold the plant's tick off that CPU.
 pub(super) struct Lister {
-    pub(super) ask: std::sync::mpsc::Sender<()>,
+    config: iceoryx2::config::Config,
+    ask: std::sync::mpsc::Sender<Ask>,
+    reply: std::sync::mpsc::Sender<Result<NodeTable, StackError>>,
     pub(super) answers: std::sync::mpsc::Receiver<Result<NodeTable, StackError>>,
     pub(super) pending: bool,
     /// The pending answer was asked for before a [`Watch::rewatch`]: it is dropped.
@@ -74,26 +76,50 @@ pub(super) struct Lister {
     pub(super) asked_at: Option<Instant>,
 }
 
+/// One list asked of the lister thread: the domain's config and where the answer goes.
+type Ask = (iceoryx2::config::Config, std::sync::mpsc::Sender<Result<NodeTable, StackError>>);
+
+/// The process's lister thread, started by the first watch that lists (None: it could
+/// not be started, and the watches list on their own thread).
+///
+/// One thread for the whole process, however many watches (a process serving a chain has
+/// one per joint): every thread started costs its stack and its first allocations, and
+/// under `mlockall(MCL_FUTURE)` each of those populates memory while holding the
+/// process's address-space lock, which a loop thread mapping a new connection then
+/// waits for. For the same lock the thread runs at SCHED_FIFO 1 in a realtime process
+/// ([`crate::sched::below_the_loop`]): SCHED_OTHER threads kept it, lock held, off the CPU
+/// for tens of milliseconds while a loop thread waited (measured: a chain's gate blocked
+/// 66 ms on its first actuation).
+fn lister_thread() -> Option<&'static std::sync::mpsc::Sender<Ask>> {
+    static THREAD: std::sync::OnceLock<Option<std::sync::mpsc::Sender<Ask>>> = std::sync::OnceLock::new();
+    THREAD
+        .get_or_init(|| {
+            let (ask, asked) = std::sync::mpsc::channel::<Ask>();
+            std::thread::Builder::new()
+                .name("node-list".into())
+                .spawn(move || {
+                    crate::sched::below_the_loop();
+                    while let Ok((config, reply)) = asked.recv() {
+                        // A watch that went away no longer needs its answer.
+                        let _ = reply.send(NodeTable::read_config(&config));
+                    }
+                })
+                .ok()?;
+            Some(ask)
+        })
+        .as_ref()
+}
+
 impl Lister {
     pub(super) fn start(config: iceoryx2::config::Config) -> Option<Self> {
-        let (ask, asked) = std::sync::mpsc::channel::<()>();
-        let (answer, answers) = std::sync::mpsc::channel();
-        std::thread::Builder::new()
-            .name("node-list".into())
-            .spawn(move || {
-                // SAFETY: sched_setscheduler on the calling thread with a valid parameter.
-                unsafe {
-                    let param = libc::sched_param { sched_priority: 0 };
-                    libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
-                }
-                while asked.recv().is_ok() {
-                    if answer.send(NodeTable::read_config(&config)).is_err() {
-                        return;
-                    }
-                }
-            })
-            .ok()?;
-        Some(Self { ask, answers, pending: false, stale: false, asked_at: None })
+        let ask = lister_thread()?.clone();
+        let (reply, answers) = std::sync::mpsc::channel();
+        Some(Self { config, ask, reply, answers, pending: false, stale: false, asked_at: None })
+    }
+
+    /// Asks for one list of the watch's domain; false if the thread is gone.
+    pub(super) fn ask(&self) -> bool {
+        self.ask.send((self.config.clone(), self.reply.clone())).is_ok()
     }
 }
 
@@ -106,6 +132,9 @@ pub(super) struct Peer {
     pub(super) heard: bool,
     /// Not running here: the bridge that carries it is watched instead.
     pub(super) beyond_bridge: bool,
+    /// Seen gone without its end marker: how the node list showed it then (read once, on
+    /// the caller's thread; later looks report the same loss at no cost).
+    pub(super) gone: Option<PeerState>,
 }
 
 /// How often a process looks at its peers by default: a lost peer is noticed within this
@@ -130,7 +159,7 @@ impl Watch {
         Self {
             peers: peers
                 .iter()
-                .map(|&name| Peer { name, process: None, ended: false, heard: false, beyond_bridge: false })
+                .map(|&name| Peer { name, process: None, ended: false, heard: false, beyond_bridge: false, gone: None })
                 .collect(),
             every,
             last_check: None,
@@ -199,6 +228,7 @@ impl Watch {
         for p in &mut self.peers {
             if p.name == peer {
                 p.process = None;
+                p.gone = None;
                 p.ended = true;
             }
         }
@@ -210,6 +240,7 @@ impl Watch {
         for p in &mut self.peers {
             if p.name == peer {
                 p.process = None;
+                p.gone = None;
                 p.ended = false;
             }
         }
@@ -256,7 +287,7 @@ impl Watch {
             match self.lister.as_mut() {
                 Some(l) if !l.pending => {
                     l.asked_at = Some(Instant::now());
-                    l.pending = l.ask.send(()).is_ok();
+                    l.pending = l.ask();
                 }
                 Some(_) => {}
                 // No thread: list here.
@@ -270,15 +301,17 @@ impl Watch {
                 }
             }
         }
-        for p in &self.peers {
+        for p in &mut self.peers {
             if let (Some(process), false) = (p.process, p.ended) {
-                if !process.alive() {
+                if p.gone.is_none() && !process.alive() {
                     if crate::termination_requested() {
                         return Ok(None);
                     }
                     let name = if p.beyond_bridge { bridge_for(p.name) } else { p.name.to_owned() };
                     let state = NodeTable::read(stack)?.state(&name);
-                    let state = if state == PeerState::Alive { PeerState::Absent } else { state };
+                    p.gone = Some(if state == PeerState::Alive { PeerState::Absent } else { state });
+                }
+                if let Some(state) = p.gone {
                     return Ok(Some(Lost { peer: p.name, state, beyond_bridge: p.beyond_bridge }));
                 }
             }
