@@ -18,7 +18,7 @@
 use std::path::Path;
 use std::time::Duration;
 
-use tests::{binaries, cpu_by_process, cyclictest_beside, root, spread, Cyclictest, Stack, Summary};
+use tests::{binaries, cpu_by_process, cyclictest_beside, root, spread, steady_cpu_pct, Cyclictest, Stack, Summary};
 
 /// What one run measured.
 #[derive(Debug, Default)]
@@ -31,8 +31,10 @@ struct Figures {
     /// Joints (or stacks) that ran every tick without a fault.
     complete: usize,
     joints: usize,
-    /// All the run's processes, % of one core over the run.
+    /// All the run's processes, % of one core over the run (start-up and end included).
     cpu_pct: f64,
+    /// The same between 3 s after the start and 2 s before the end: what a long run pays.
+    steady_cpu_pct: Option<f64>,
     cyclictest: Option<(f64, u64)>,
 }
 
@@ -54,13 +56,14 @@ impl Figures {
     fn line(&self, what: &str) -> String {
         let cyclic = self.cyclictest.map_or("-".into(), |(p99, late)| format!("p99 {p99:.0} µs, {late} > 500 µs"));
         format!(
-            "{what:<28} {:>2}/{:<2} complete | missed per 10 000 {:>22} | jitter p99 µs {:>22} | state → plant p99 µs {:>22} | CPU {:6.1} % | cyclictest {cyclic}",
+            "{what:<28} {:>2}/{:<2} complete | missed per 10 000 {:>22} | jitter p99 µs {:>22} | state → plant p99 µs {:>22} | CPU {:6.1} % (steady {}) | cyclictest {cyclic}",
             self.complete,
             self.joints,
             spread(self.missed.iter().copied(), 1),
             spread(self.jitter_p99_us.iter().copied(), 1),
             spread(self.latency_p99_us.iter().copied(), 1),
-            self.cpu_pct
+            self.cpu_pct,
+            self.steady_cpu_pct.map_or("-".into(), |c| format!("{c:5.1} %"))
         )
     }
 }
@@ -88,8 +91,18 @@ fn chain_run(config: &str, n: usize, seconds: f64, plant: Option<String>) -> Opt
         None => stack.builtin_plant(),
     };
     let cyclic = cyclictest_beside("1", (seconds * 1000.0) as u64 - 500);
-    let run = stack.run(Duration::from_secs(300)).ok()?;
-    let mut f = Figures { joints: n, cyclictest: cyclic.and_then(Cyclictest::beside_figures), ..Default::default() };
+    let running = stack.spawn().ok()?;
+    // The launcher's own domain, and each joint's (its processes serve them all).
+    let domains: Vec<String> =
+        std::iter::once(stack.domain.clone()).chain((1..=n).map(|id| format!("{}-j{id}", stack.domain))).collect();
+    let steady_cpu_pct = steady_cpu_pct(&domains, seconds);
+    let run = stack.finish(running.wait(Duration::from_secs(300)).ok()?);
+    let mut f = Figures {
+        joints: n,
+        cyclictest: cyclic.and_then(Cyclictest::beside_figures),
+        steady_cpu_pct,
+        ..Default::default()
+    };
     let ticks = (seconds * 1000.0).round() as u64;
     for id in 1..=n {
         let path = stack.out.path().join(format!("joint-{id}")).join("summary.json");
@@ -114,7 +127,8 @@ fn stacks_run(n: usize, seconds: f64) -> Figures {
         }
     }
     let cyclic = cyclictest_beside("1", (seconds * 1000.0) as u64 - 500);
-    let mut f = Figures { joints: n, ..Default::default() };
+    let domains: Vec<String> = running.iter().map(|(stack, _)| stack.domain.clone()).collect();
+    let mut f = Figures { joints: n, steady_cpu_pct: steady_cpu_pct(&domains, seconds), ..Default::default() };
     let mut cpu_s = 0.0;
     let ticks = (seconds * 1000.0).round() as u64;
     for (stack, p) in running {
@@ -173,8 +187,12 @@ fn main() {
         let sixteen = chains.iter().find(|(n, _)| *n == 16).map(|(_, f)| f);
         if let (Some(one), Some(eight)) = (one, eight) {
             println!(
-                "goals: CPU of 8 joints / one stack = {:.2} (at most 2); median missed per 10 000: 8 joints {:.1}, one stack {:.1}",
+                "goals: CPU of 8 joints / one stack = {:.2}, steady {} (at most 2); median missed per 10 000: 8 joints {:.1}, one stack {:.1}",
                 eight.cpu_pct / one.cpu_pct,
+                match (eight.steady_cpu_pct, one.steady_cpu_pct) {
+                    (Some(e), Some(o)) => format!("{:.2}", e / o),
+                    _ => "-".into(),
+                },
                 eight.median_missed(),
                 one.median_missed()
             );

@@ -101,6 +101,32 @@ pub fn cpu_by_process(stderr: &str) -> Vec<(String, f64)> {
     v
 }
 
+/// The CPU time so far, in seconds, of every process serving one of `domains` (a run's
+/// launcher and its processes; a chain's serve all its joints' domains, counted once).
+pub fn cpu_seconds_serving(domains: &[String]) -> f64 {
+    let mut pids: Vec<u32> = domains.iter().flat_map(|d| crate::processes_in_domain(d)).map(|(pid, _)| pid).collect();
+    pids.sort_unstable();
+    pids.dedup();
+    // SAFETY: sysconf has no preconditions.
+    let per_s = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+    pids.iter().filter_map(|&p| runtime::peers::proc_stat(p as i32)).map(|s| s.cpu_ticks as f64 / per_s).sum()
+}
+
+/// The steady CPU of runs started now and lasting `seconds`, in % of one core: the CPU
+/// time their processes take between 3 s after the start and 2 s before the end (so the
+/// start-up and the teardown, which a long run pays once, are left out). None for runs
+/// shorter than 8 s.
+pub fn steady_cpu_pct(domains: &[String], seconds: f64) -> Option<f64> {
+    if seconds < 8.0 {
+        return None;
+    }
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let (t0, c0) = (std::time::Instant::now(), cpu_seconds_serving(domains));
+    std::thread::sleep(std::time::Duration::from_secs_f64(seconds - 5.0));
+    let (t1, c1) = (std::time::Instant::now(), cpu_seconds_serving(domains));
+    Some((c1 - c0) * 100.0 / (t1 - t0).as_secs_f64())
+}
+
 #[cfg(test)]
 mod cyclictest_tests {
     use super::Cyclictest;
