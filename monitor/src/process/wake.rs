@@ -158,8 +158,6 @@ pub(super) fn carry_out(mut fx: Effects, who: &str, watch: &mut Watch, r: &mut R
     }
     watch_effects(&mut fx, watch, r);
     if let Some(w) = records {
-        for rec in fx.records {
-            w.send(rec);
-        }
+        w.send(fx.records);
     }
 }

@@ -19,7 +19,10 @@ pub(super) const FLUSH_EVERY: Duration = Duration::from_secs(1);
 /// draining of its queues (and the queues never back up into the control loop).
 pub(super) struct Records {
     pub(super) dir: PathBuf,
-    pub(super) tx: mpsc::Sender<Record>,
+    /// A wake's records, in one message: one hand-over (and at most one wake-up of the
+    /// writer) per wake, not one per sample (at 8 joints, 40 000 a second cost a fifth of
+    /// a core in futex calls and context switches).
+    pub(super) tx: mpsc::Sender<Vec<Record>>,
     pub(super) handle: std::thread::JoinHandle<Written>,
 }
 
@@ -34,7 +37,7 @@ pub(super) struct Written {
 impl Records {
     pub(super) fn start(dir: &Path, h_s: f64, law: protocol::law::LawKind) -> Result<Self, RecordError> {
         let mut rec = RunRecorder::create(dir, h_s, law)?;
-        let (tx, rx) = mpsc::channel::<Record>();
+        let (tx, rx) = mpsc::channel::<Vec<Record>>();
         let handle = std::thread::Builder::new()
             .name("records".into())
             .spawn(move || {
@@ -43,23 +46,22 @@ impl Records {
                 let mut flushed = Instant::now();
                 let mut failed = None;
                 loop {
-                    let record = match rx.recv_timeout(FLUSH_EVERY.saturating_sub(flushed.elapsed())) {
-                        Ok(r) => Some(r),
-                        Err(mpsc::RecvTimeoutError::Timeout) => None,
+                    let records = match rx.recv_timeout(FLUSH_EVERY.saturating_sub(flushed.elapsed())) {
+                        Ok(r) => r,
+                        Err(mpsc::RecvTimeoutError::Timeout) => Vec::new(),
                         Err(mpsc::RecvTimeoutError::Disconnected) => return Written { rec, failed },
                     };
                     if failed.is_some() {
                         continue;
                     }
-                    let wrote = match record {
-                        Some(Record::State(s, d)) => rec.state(&s, d),
-                        Some(Record::Command(c, d)) => rec.command(&c, d),
-                        Some(Record::Actuation(a, d)) => rec.actuation(&a, d),
-                        Some(Record::Notice(n, d)) => rec.notice(&n, d),
-                        Some(Record::Row(row)) => rec.trace_row(&row),
-                        Some(Record::Batch) => rec.end_of_batch(),
-                        None => Ok(()),
-                    };
+                    let wrote = records.into_iter().try_for_each(|record| match record {
+                        Record::State(s, d) => rec.state(&s, d),
+                        Record::Command(c, d) => rec.command(&c, d),
+                        Record::Actuation(a, d) => rec.actuation(&a, d),
+                        Record::Notice(n, d) => rec.notice(&n, d),
+                        Record::Row(row) => rec.trace_row(&row),
+                        Record::Batch => rec.end_of_batch(),
+                    });
                     let wrote = wrote.and_then(|()| {
                         if flushed.elapsed() >= FLUSH_EVERY {
                             flushed = Instant::now();
@@ -79,8 +81,11 @@ impl Records {
     }
 
     /// Queues a record; if the writer has failed, `finish` reports why.
-    pub(super) fn send(&self, r: Record) {
-        let _ = self.tx.send(r);
+    /// Hands a wake's records to the writer (none: nothing to hand).
+    pub(super) fn send(&self, records: Vec<Record>) {
+        if !records.is_empty() {
+            let _ = self.tx.send(records);
+        }
     }
 
     /// Closes the records with `summary`; what could not be written is said in it
