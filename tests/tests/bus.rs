@@ -435,3 +435,46 @@ fn a_killed_shared_controller_stops_every_joint_at_its_safe_torque() {
     assert_eq!(said, 1, "the launcher names the death once:\n{err}");
     assert_chain_clean(&stack, &[1, 2]);
 }
+
+/// `arm top` lists each joint of a running chain as its own row (each joint's domain
+/// registered by the launcher), running and counting its own ticks, and the launcher
+/// removes every joint's entry at the end.
+#[test]
+fn arm_top_lists_each_joint_of_a_running_chain() {
+    let bin = tests::binaries().unwrap();
+    let runs = tempfile::tempdir().unwrap();
+    let registry = runs.path().display().to_string();
+    let stack = Stack::new("chaintop")
+        .unwrap()
+        .builtin_plant()
+        .env(runtime::registry::DIR_ENV, &registry)
+        .args(["--config", "config/chain-sim.toml", "--duration", "3"]);
+    let mut running = stack.spawn().unwrap();
+    running.wait_for_stderr("monitor: joint 2: t ", BOUND).unwrap();
+    let top = std::process::Command::new(bin.join("arm"))
+        .args(["top", "--once"])
+        .env(runtime::registry::DIR_ENV, &registry)
+        .output()
+        .unwrap();
+    let screen = String::from_utf8_lossy(&top.stdout).into_owned();
+    assert!(top.status.success(), "arm top --once: {}", String::from_utf8_lossy(&top.stderr));
+    for id in [1, 2] {
+        let domain = format!("{}-j{id}", stack.domain);
+        let row: Vec<&str> = screen
+            .lines()
+            .find(|l| l.split_whitespace().next() == Some(domain.as_str()))
+            .unwrap_or_else(|| panic!("no row for joint {id} ({domain}):\n{screen}"))
+            .split_whitespace()
+            .collect();
+        // DOMAIN CLOCK STATE T_S TICKS …, the scenario's words last.
+        assert_eq!((row[1], row[2]), ("realtime", "running"), "joint {id}:\n{screen}");
+        assert!(row[4].parse::<u64>().is_ok_and(|t| t > 0), "joint {id} counts its ticks:\n{screen}");
+        let id_word = id.to_string();
+        assert!(row.ends_with(&["joint", id_word.as_str()]), "joint {id}'s scenario:\n{screen}");
+    }
+    assert_eq!(screen.lines().filter(|l| l.contains(&stack.domain)).count(), 2, "one row per joint:\n{screen}");
+    running.wait(BOUND).unwrap().expect_code(0, "the watched chain");
+    let entries = runtime::registry::list(runs.path());
+    assert!(entries.is_empty(), "the launcher removed every joint's entry: {entries:?}");
+    assert_chain_clean(&stack, &[1, 2]);
+}
