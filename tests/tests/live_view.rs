@@ -218,3 +218,41 @@ fn a_stepped_run_is_refused_a_live_view() {
     out.expect_code(2, "a stepped run with --view");
     assert!(out.stderr.contains("--view needs --clock realtime"), "{}", out.stderr);
 }
+
+/// `--view` on a chain: one viewer per joint, each on its own port and serving its own
+/// joint: a client of each receives that joint's states, equal to its own trace.csv at
+/// the same ticks (the joints start from different angles, so a mix-up shows).
+#[test]
+fn each_joint_of_a_viewed_chain_has_its_own_viewer() {
+    let stack = Stack::new("viewchain")
+        .unwrap()
+        .builtin_plant()
+        .args(["--config", "config/chain-sim.toml", "--duration", "3", "--view", "127.0.0.1:0"]);
+    let mut running = stack.spawn().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let mut clients = Vec::new();
+    for id in [1, 2] {
+        let needle = format!("arm view: domain {}-j{id} on ", stack.domain);
+        let url = url_of(&running.wait_for_stderr(&needle, BOUND).unwrap());
+        let out = dir.path().join(format!("joint-{id}.jsonl"));
+        clients.push((id, client(&url, &out, &["--timeout-s", "50"]), out));
+    }
+    let run = stack.finish(running.wait(BOUND).unwrap());
+    run.outcome.expect_code(0, "the viewed chain");
+    let mut first_q = Vec::new();
+    for (id, c, out) in clients {
+        c.wait(BOUND).unwrap().expect_code(0, &format!("joint {id}'s client (all channels ended)"));
+        let lines = read_lines(&out);
+        let states = topic(&lines, PLANT_STATE);
+        assert!(states.len() >= 100, "joint {id}: {} states of a 3 s run at 100 Hz", states.len());
+        let trace = stack.out.path().join(format!("joint-{id}")).join("trace.csv");
+        let rows: Vec<TickRecord> = csv::Reader::from_path(&trace).unwrap().deserialize().collect::<Result<_, _>>().unwrap();
+        for (_, _, m) in &states {
+            let r = &rows[f(m, "tick") as usize];
+            assert_eq!((f(m, "q_rad"), f(m, "q_dot_rad_s")), (r.x1_rad, r.x2_rad_s), "joint {id}'s state {m}");
+        }
+        first_q.push(rows[0].x1_rad);
+    }
+    assert_ne!(first_q[0], first_q[1], "the two joints start apart");
+    stack.assert_clean();
+}

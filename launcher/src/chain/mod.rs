@@ -8,6 +8,7 @@
 //! `joints` holds what the run keeps for each joint (its domain, registration, records).
 
 mod joints;
+mod view;
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -40,9 +41,7 @@ pub fn run(args: RunArgs, chain: Chain) -> i32 {
 }
 
 fn refuse_options(args: &RunArgs) -> Result<(), String> {
-    for (given, flag) in
-        [(args.side.is_some(), "--side"), (args.restart.is_some(), "--restart"), (args.view.is_some(), "--view")]
-    {
+    for (given, flag) in [(args.side.is_some(), "--side"), (args.restart.is_some(), "--restart")] {
         if given {
             return Err(format!("{flag} is for one stack; a chain runs its processes and the bus host on this host"));
         }
@@ -87,6 +86,15 @@ fn launch(args: RunArgs, chain: &Chain) -> anyhow::Result<i32> {
         }
     }
     let Some(first) = plans.first().cloned() else { anyhow::bail!("the chain lists no joint") };
+    let view_binds = match args.view.as_deref().map(|b| view::binds(b, plans.len())).transpose() {
+        Ok(b) => b.unwrap_or_default(),
+        Err(why) => {
+            eprintln!("arm run: {why}");
+            return Ok(2);
+        }
+    };
+    let view_joints: Vec<(String, String)> =
+        plans.iter().map(|p| (p.domain.clone(), p.config.display().to_string())).collect();
     let held = match joints::hold(chain, plans, &bin) {
         Ok(h) => h,
         Err(why) => {
@@ -118,7 +126,9 @@ fn launch(args: RunArgs, chain: &Chain) -> anyhow::Result<i32> {
         sup.failed_to_start(NODE_MONITOR);
         crate::run::stop_all(&mut children, &signals);
     } else {
+        let viewers = view::start(&children, &view_joints, &view_binds);
         crate::run::watch(&mut children, &mut sup, &signals);
+        view::stop(viewers);
     }
     for d in &domains {
         if let Err(why) = crate::domain::clean_up(d) {

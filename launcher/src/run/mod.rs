@@ -24,7 +24,8 @@ use crate::supervise::{Action, Outcome, Supervisor, REAP_AFTER};
 
 use announce::announce;
 use children::{here, Children};
-use viewer::{start_viewer, stop_viewer};
+pub(crate) use viewer::{stop_viewer, view};
+use viewer::start_viewer;
 
 pub(crate) use announce::{register, write_manifest};
 pub(crate) use children::command_line;

@@ -13,10 +13,16 @@ use super::children::Children;
 /// `--view`: `arm view` beside the stack, off the loop's CPU, not one of the supervised
 /// processes (its end or failure is not the run's).
 pub(super) fn start_viewer(children: &Children) -> Option<Child> {
+    let bind = children.plan.args.view.as_deref()?;
+    view(children, &children.common, bind)
+}
+
+/// `arm view` of the stack `stack_args` name (its --config, --domain, --clock) on `bind`,
+/// on the monitor's CPU; None (said) if it could not be started.
+pub(crate) fn view(children: &Children, stack_args: &[String], bind: &str) -> Option<Child> {
     let plan = &children.plan;
-    let bind = plan.args.view.as_deref()?;
     let mut cmd = Command::new(children.bin.join("arm"));
-    cmd.arg("view").args(&children.common).args(["--bind", bind]);
+    cmd.arg("view").args(stack_args).args(["--bind", bind]);
     if let Some(hz) = plan.args.view_rate_hz {
         cmd.args(["--view-rate-hz", &hz.to_string()]);
     }
@@ -32,7 +38,7 @@ pub(super) fn start_viewer(children: &Children) -> Option<Child> {
 
 /// The viewer ends by itself after the run's end markers (and a second of lingering for
 /// its clients); one that does not is stopped, so the domain's clean-up finds it gone.
-pub(super) fn stop_viewer(mut viewer: Child) {
+pub(crate) fn stop_viewer(mut viewer: Child) {
     if shutdown::wait_for(&mut viewer, Duration::from_secs(5)).is_none() {
         shutdown::stop(&mut viewer, shutdown::GRACE, std::thread::sleep);
     }
