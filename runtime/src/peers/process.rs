@@ -11,6 +11,9 @@ pub struct Process {
     pub(super) start: Option<u64>,
 }
 
+/// How long an answer of [`Process::alive_kept`] is kept: far below the watches' 20 ms.
+pub const ALIVE_KEPT: std::time::Duration = std::time::Duration::from_millis(1);
+
 impl Process {
     /// Process `pid` as it is now.
     pub fn of(pid: i32) -> Self {
@@ -31,6 +34,27 @@ impl Process {
             // /proc unreadable (another mount namespace): the pid's existence alone.
             None => true,
         }
+    }
+
+    /// [`Process::alive`], its answer kept for [`ALIVE_KEPT`] on the asking thread: the
+    /// peer watch's look. A process serving a chain's joints looks at the same peer
+    /// process once per joint in one wake, and each look is two system calls and a read
+    /// of /proc.
+    pub fn alive_kept(&self) -> bool {
+        thread_local! {
+            static KEPT: std::cell::RefCell<Vec<(Process, std::time::Instant, bool)>> = const { std::cell::RefCell::new(Vec::new()) };
+        }
+        let now = std::time::Instant::now();
+        let kept = KEPT.with_borrow(|k| k.iter().find(|(p, at, _)| p == self && now - *at < ALIVE_KEPT).map(|e| e.2));
+        if let Some(alive) = kept {
+            return alive;
+        }
+        let alive = self.alive();
+        KEPT.with_borrow_mut(|k| {
+            k.retain(|(p, at, _)| p != self && now - *at < ALIVE_KEPT);
+            k.push((*self, now, alive));
+        });
+        alive
     }
 
     /// Whether it is stopped (SIGSTOP, a debugger): state `T` or `t`. A stopped process's

@@ -165,3 +165,17 @@ fn a_lost_peer_is_the_same_loss_at_every_look_until_rewatched() {
         }
     }
 }
+
+/// The watch's kept answer lasts only `ALIVE_KEPT`: a process that dies is dead to the
+/// next look after that (and to `alive` at once).
+#[test]
+fn a_kept_answer_of_alive_expires() {
+    let mut child = std::process::Command::new("sleep").arg("30").spawn().unwrap();
+    let p = Process::of(child.id() as i32);
+    assert!(p.alive_kept());
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!p.alive(), "alive is never kept");
+    std::thread::sleep(ALIVE_KEPT * 2);
+    assert!(!p.alive_kept(), "the killed and reaped process is dead once the kept answer is old");
+}

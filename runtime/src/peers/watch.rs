@@ -303,7 +303,7 @@ impl Watch {
         }
         for p in &mut self.peers {
             if let (Some(process), false) = (p.process, p.ended) {
-                if p.gone.is_none() && !process.alive() {
+                if p.gone.is_none() && !process.alive_kept() {
                     if crate::termination_requested() {
                         return Ok(None);
                     }
