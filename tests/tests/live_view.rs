@@ -230,13 +230,19 @@ fn each_joint_of_a_viewed_chain_has_its_own_viewer() {
         .args(["--config", "config/chain-sim.toml", "--duration", "3", "--view", "127.0.0.1:0"]);
     let mut running = stack.spawn().unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let mut clients = Vec::new();
-    for id in [1, 2] {
-        let needle = format!("arm view: domain {}-j{id} on ", stack.domain);
-        let url = url_of(&running.wait_for_stderr(&needle, BOUND).unwrap());
+    let mut clients: Vec<(u8, Spawned, std::path::PathBuf)> = Vec::new();
+    // The viewers start together and say where they serve in either order.
+    for _ in [1, 2] {
+        let line = running.wait_for_stderr("arm view: domain ", BOUND).unwrap();
+        let id = [1, 2]
+            .into_iter()
+            .find(|id| line.contains(&format!("domain {}-j{id} on ", stack.domain)))
+            .unwrap_or_else(|| panic!("a viewer of no joint: {line}"));
+        assert!(clients.iter().all(|(other, ..)| *other != id), "two viewers of joint {id}");
         let out = dir.path().join(format!("joint-{id}.jsonl"));
-        clients.push((id, client(&url, &out, &["--timeout-s", "50"]), out));
+        clients.push((id, client(&url_of(&line), &out, &["--timeout-s", "50"]), out));
     }
+    clients.sort_by_key(|(id, ..)| *id);
     let run = stack.finish(running.wait(BOUND).unwrap());
     run.outcome.expect_code(0, "the viewed chain");
     let mut first_q = Vec::new();

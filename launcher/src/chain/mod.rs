@@ -75,26 +75,15 @@ fn launch(args: RunArgs, chain: &Chain) -> anyhow::Result<i32> {
         phase_ns.map_or(String::new(), |ns| format!(", every joint ticks at phase {:.1} µs", ns as f64 / 1e3)),
         out.display()
     );
-    let mut plans = Vec::with_capacity(chain.joints.len());
-    for (j, domain) in chain.joints.iter().zip(&domains) {
-        match joints::plan(&args, j, &config, domain, &out) {
-            Ok(p) => plans.push(p),
-            Err(why) => {
-                eprintln!("arm run: {why:#}");
-                return Ok(2);
-            }
-        }
-    }
-    let Some(first) = plans.first().cloned() else { anyhow::bail!("the chain lists no joint") };
-    let view_binds = match args.view.as_deref().map(|b| view::binds(b, plans.len())).transpose() {
-        Ok(b) => b.unwrap_or_default(),
+    let planned = chain.joints.iter().zip(&domains).map(|(j, d)| joints::plan(&args, j, &config, d, &out));
+    let (plans, viewers) = match planned.collect::<anyhow::Result<Vec<_>>>().and_then(|p| view::plan(&args, p)) {
+        Ok(p) => p,
         Err(why) => {
-            eprintln!("arm run: {why}");
+            eprintln!("arm run: {why:#}");
             return Ok(2);
         }
     };
-    let view_joints: Vec<(String, String)> =
-        plans.iter().map(|p| (p.domain.clone(), p.config.display().to_string())).collect();
+    let Some(first) = plans.first().cloned() else { anyhow::bail!("the chain lists no joint") };
     let held = match joints::hold(chain, plans, &bin) {
         Ok(h) => h,
         Err(why) => {
@@ -126,7 +115,7 @@ fn launch(args: RunArgs, chain: &Chain) -> anyhow::Result<i32> {
         sup.failed_to_start(NODE_MONITOR);
         crate::run::stop_all(&mut children, &signals);
     } else {
-        let viewers = view::start(&children, &view_joints, &view_binds);
+        let viewers = view::start(&children, &viewers);
         crate::run::watch(&mut children, &mut sup, &signals);
         view::stop(viewers);
     }

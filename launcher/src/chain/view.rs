@@ -5,10 +5,31 @@
 
 use std::process::Child;
 
+use crate::options::{Plan, RunArgs};
 use crate::run::children::Children;
 
+/// One joint's viewer to start: its domain, its scenario file, its ADDR:PORT.
+pub(super) struct JointView {
+    domain: String,
+    scenario: String,
+    bind: String,
+}
+
+/// The joints' plans, and with --view each joint's viewer; an error names --view and the
+/// rule.
+pub(super) fn plan(args: &RunArgs, plans: Vec<Plan>) -> anyhow::Result<(Vec<Plan>, Vec<JointView>)> {
+    let Some(bind) = args.view.as_deref() else { return Ok((plans, Vec::new())) };
+    let binds = binds(bind, plans.len()).map_err(anyhow::Error::msg)?;
+    let views = plans
+        .iter()
+        .zip(binds)
+        .map(|(p, bind)| JointView { domain: p.domain.clone(), scenario: p.config.display().to_string(), bind })
+        .collect();
+    Ok((plans, views))
+}
+
 /// Each joint's ADDR:PORT for `--view bind`, or why the chain cannot have them.
-pub(super) fn binds(bind: &str, joints: usize) -> Result<Vec<String>, String> {
+fn binds(bind: &str, joints: usize) -> Result<Vec<String>, String> {
     let (host, port, _) = runtime::cli::parse_bind(bind).map_err(|e| e.replace("--bind", "--view"))?;
     let host = if host.contains(':') { format!("[{host}]") } else { host };
     if port == 0 {
@@ -23,15 +44,14 @@ pub(super) fn binds(bind: &str, joints: usize) -> Result<Vec<String>, String> {
     Ok((0..joints as u16).map(|i| format!("{host}:{}", port + i)).collect())
 }
 
-/// Starts each joint's viewer: `joints` are each joint's domain and scenario file.
-pub(super) fn start(children: &Children, joints: &[(String, String)], binds: &[String]) -> Vec<Child> {
+/// Starts each joint's viewer.
+pub(super) fn start(children: &Children, views: &[JointView]) -> Vec<Child> {
     let clock = children.plan.args.clock.to_string();
-    joints
+    views
         .iter()
-        .zip(binds)
-        .filter_map(|((domain, scenario), bind)| {
-            let args = ["--config", scenario, "--clock", &clock, "--domain", domain].map(str::to_owned);
-            crate::run::view(children, &args, bind)
+        .filter_map(|v| {
+            let args = ["--config", &v.scenario, "--clock", &clock, "--domain", &v.domain].map(str::to_owned);
+            crate::run::view(children, &args, &v.bind)
         })
         .collect()
 }
