@@ -28,17 +28,8 @@ fn above_the_gate() {
     if std::env::var("ARM_INTAKE_BOOST").is_ok_and(|v| v == "0") {
         return;
     }
-    // SAFETY: plain scheduler calls on the calling thread (id 0) with a valid sched_param.
-    unsafe {
-        if libc::sched_getscheduler(0) != libc::SCHED_FIFO {
-            return;
-        }
-        let mut param: libc::sched_param = std::mem::zeroed();
-        if libc::sched_getparam(0, &mut param) == 0 {
-            param.sched_priority = (param.sched_priority + 3).min(libc::sched_get_priority_max(libc::SCHED_FIFO));
-            libc::sched_setscheduler(0, libc::SCHED_FIFO, &param);
-        }
-    }
+    // SAFETY: sched_get_priority_max reads a constant.
+    runtime::sched::raise_fifo(3, unsafe { libc::sched_get_priority_max(libc::SCHED_FIFO) });
 }
 
 /// How long one blocking wait lasts before the host looks at signals and peers again.

@@ -1,19 +1,38 @@
 //! The scheduling of a loop process's threads that are not its loop.
 
+/// The calling thread's SCHED_FIFO priority; None under another policy.
+pub fn fifo_priority() -> Option<i32> {
+    // SAFETY: reads of the calling thread's (id 0) scheduling into a zeroed sched_param.
+    unsafe {
+        let mut param: libc::sched_param = std::mem::zeroed();
+        (libc::sched_getscheduler(0) == libc::SCHED_FIFO && libc::sched_getparam(0, &mut param) == 0)
+            .then_some(param.sched_priority)
+    }
+}
+
+/// Puts the calling thread under `policy` at `priority`; false if refused.
+fn set(policy: libc::c_int, priority: i32) -> bool {
+    // SAFETY: sched_setscheduler on the calling thread (id 0) with a valid sched_param.
+    unsafe { libc::sched_setscheduler(0, policy, &libc::sched_param { sched_priority: priority }) == 0 }
+}
+
+/// Under SCHED_FIFO, raises the calling thread `by` priorities, to at most `at_most`
+/// (a thread that must preempt the process it serves); nothing under another policy.
+pub fn raise_fifo(by: i32, at_most: i32) {
+    if let Some(p) = fifo_priority() {
+        set(libc::SCHED_FIFO, (p + by).min(at_most));
+    }
+}
+
 /// Moves the calling thread to SCHED_FIFO 1 when it runs under SCHED_FIFO above 1 (a
 /// helper thread of a realtime loop process: below every loop thread, which preempt it
 /// at once, and above the SCHED_OTHER threads, which would otherwise keep it off the CPU
 /// while it holds a lock a loop thread waits for), else to SCHED_OTHER.
 pub fn below_the_loop() {
-    // SAFETY: plain scheduler calls on the calling thread (id 0) with a valid sched_param.
-    unsafe {
-        let mut param: libc::sched_param = std::mem::zeroed();
-        let fifo_above_1 = libc::sched_getscheduler(0) == libc::SCHED_FIFO
-            && libc::sched_getparam(0, &mut param) == 0
-            && param.sched_priority > 1;
-        let (policy, priority) = if fifo_above_1 { (libc::SCHED_FIFO, 1) } else { (libc::SCHED_OTHER, 0) };
-        libc::sched_setscheduler(0, policy, &libc::sched_param { sched_priority: priority });
-    }
+    match fifo_priority() {
+        Some(p) if p > 1 => set(libc::SCHED_FIFO, 1),
+        _ => set(libc::SCHED_OTHER, 0),
+    };
 }
 
 /// Moves the calling thread to SCHED_OTHER: its realtime part is over (a plant after its
@@ -21,11 +40,8 @@ pub fn below_the_loop() {
 /// took a bus host of 16 joints 260 ms at its priority) must not hold the loop's other
 /// processes off the CPU while they still pass the end-of-run marker on.
 pub fn leave_realtime() {
-    // SAFETY: as above.
-    unsafe {
-        if libc::sched_getscheduler(0) == libc::SCHED_FIFO {
-            libc::sched_setscheduler(0, libc::SCHED_OTHER, &libc::sched_param { sched_priority: 0 });
-        }
+    if fifo_priority().is_some() {
+        set(libc::SCHED_OTHER, 0);
     }
 }
 

@@ -107,9 +107,7 @@ pub fn cpu_seconds_serving(domains: &[String]) -> f64 {
     let mut pids: Vec<u32> = domains.iter().flat_map(|d| crate::processes_in_domain(d)).map(|(pid, _)| pid).collect();
     pids.sort_unstable();
     pids.dedup();
-    // SAFETY: sysconf has no preconditions.
-    let per_s = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
-    pids.iter().filter_map(|&p| runtime::peers::proc_stat(p as i32)).map(|s| s.cpu_ticks as f64 / per_s).sum()
+    pids.iter().filter_map(|&p| runtime::peers::proc_stat(p as i32)).map(|s| s.cpu_s()).sum()
 }
 
 /// The steady CPU of runs started now and lasting `seconds`, in % of one core: the CPU

@@ -303,7 +303,7 @@ fn answer(device: &mut serial2::SerialPort, chain: &mut Chain, parser: &mut Pack
 /// CPU, its SCHED_FIFO priority); the emulator moves to the other CPUs and, under
 /// SCHED_FIFO, 10 above the driver, so it answers as promptly as hardware would.
 fn move_off_the_loop() {
-    // SAFETY: sched and affinity calls on this process with valid, initialised arguments.
+    // SAFETY: affinity calls on this process with valid, initialised arguments.
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
         if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) == 0 {
@@ -320,14 +320,8 @@ fn move_off_the_loop() {
                 libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &others);
             }
         }
-        if libc::sched_getscheduler(0) == libc::SCHED_FIFO {
-            let mut param: libc::sched_param = std::mem::zeroed();
-            if libc::sched_getparam(0, &mut param) == 0 {
-                param.sched_priority = (param.sched_priority + 10).min(98);
-                libc::sched_setscheduler(0, libc::SCHED_FIFO, &param);
-            }
-        }
     }
+    runtime::sched::raise_fifo(10, 98);
 }
 
 fn counts_line(s: &EmulatedServo) -> String {
