@@ -93,6 +93,9 @@ pub const NODE_GATE: &str = "gate";
 pub const NODE_MONITOR: &str = "monitor";
 /// The node of a bridge to another host (`bridge`), which owns its ports.
 pub const NODE_BRIDGE: &str = "bridge";
+/// The node of a live viewer (`arm view`): any name but the stack's own, so no start-up
+/// wait counts it; a chain's launcher waits for it before the bus host starts.
+pub const NODE_VIEWER: &str = "viewer";
 
 /// The node by which a bridge says it carries `process`, which runs on the far side: a
 /// process of the stack that is not running here while this node is, is beyond the

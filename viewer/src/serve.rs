@@ -15,8 +15,7 @@ use runtime::{LoopEnd, Reader, Stack};
 
 use crate::live::{Live, LiveStats, STATS_TOPIC};
 
-/// The viewer's node name: any name but the stack's own, so no start-up wait counts it.
-pub const NODE_VIEWER: &str = "viewer";
+pub use protocol::services::NODE_VIEWER;
 
 /// Serves a running stack live to Foxglove (its WebSocket protocol): the topics and JSON
 /// schemas of run.mcap, and a statistics topic a few times a second. Off the loop: it

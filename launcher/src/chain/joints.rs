@@ -90,7 +90,7 @@ pub(super) fn wait_up(children: &mut Children, domains: &[String], signals: &Sig
         if let Some((name, end)) = children.ended().into_iter().next() {
             return Err(format!("the {name} ended before every joint was up ({end})"));
         }
-        let late: Vec<&String> = domains.iter().filter(|d| !roles_up(d, me)).collect();
+        let late: Vec<&String> = domains.iter().filter(|d| !up(d, &[NODE_CONTROLLER, NODE_GATE, NODE_MONITOR], me)).collect();
         if late.is_empty() {
             return Ok(());
         }
@@ -108,11 +108,11 @@ pub(super) fn wait_up(children: &mut Children, domains: &[String], signals: &Sig
     }
 }
 
-/// Whether the controller, gate and monitor in `domain` are live nodes there, children
-/// of `launcher` (a stack already running in the domain is not this chain's).
-fn roles_up(domain: &str, launcher: u32) -> bool {
+/// Whether every one of `roles` in `domain` is a live node there, a child of `launcher` (a
+/// stack already running in the domain is not this chain's).
+pub(super) fn up(domain: &str, roles: &[&str], launcher: u32) -> bool {
     let Ok(nodes) = domain::live_nodes(domain) else { return false };
-    [NODE_CONTROLLER, NODE_GATE, NODE_MONITOR].iter().all(|want| {
+    roles.iter().all(|want| {
         nodes.iter().any(|(name, pid)| {
             name == want && runtime::peers::proc_stat(*pid).is_some_and(|s| s.parent as u32 == launcher)
         })

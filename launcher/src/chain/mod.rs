@@ -110,14 +110,17 @@ fn launch(args: RunArgs, chain: &Chain) -> anyhow::Result<i32> {
     };
     let mut sup = Supervisor::new(false, 0);
     let bound = Duration::from_secs_f64(args.wait_readers_s.unwrap_or(STACK_UP_S));
-    if let Err(why) = start(&mut children, &domains, &signals, bound) {
-        eprintln!("arm run: {why}: no joint moves; stopping the chain");
-        sup.failed_to_start(NODE_MONITOR);
-        crate::run::stop_all(&mut children, &signals);
-    } else {
-        let viewers = view::start(&children, &viewers);
-        crate::run::watch(&mut children, &mut sup, &signals);
-        view::stop(viewers);
+    match start(&mut children, &domains, &viewers, &signals, bound) {
+        Err((why, viewers)) => {
+            eprintln!("arm run: {why}: no joint moves; stopping the chain");
+            sup.failed_to_start(NODE_MONITOR);
+            crate::run::stop_all(&mut children, &signals);
+            view::stop(viewers);
+        }
+        Ok(viewers) => {
+            crate::run::watch(&mut children, &mut sup, &signals);
+            view::stop(viewers);
+        }
     }
     for d in &domains {
         if let Err(why) = crate::domain::clean_up(d) {
@@ -130,14 +133,27 @@ fn launch(args: RunArgs, chain: &Chain) -> anyhow::Result<i32> {
 }
 
 /// Starts the monitor, the gate and the controller, waits until they are up in every
-/// joint's domain, then starts the bus host: no joint moves before every joint's loop is
-/// there, and none finds its domain taken by the host's plant node.
-fn start(children: &mut Children, domains: &[String], signals: &Signals, bound: Duration) -> Result<(), String> {
+/// joint's domain, starts the viewers (--view) and waits for them, then starts the bus
+/// host: no joint moves before every joint's loop is there, and none finds its domain
+/// taken by the host's plant node. The viewers started, or why the chain did not start
+/// and the viewers to stop.
+fn start(
+    children: &mut Children,
+    domains: &[String],
+    views: &[view::JointView],
+    signals: &Signals,
+    bound: Duration,
+) -> Result<Vec<view::Viewer>, (String, Vec<view::Viewer>)> {
     for p in [NODE_MONITOR, NODE_GATE, NODE_CONTROLLER] {
-        children.start(p, &[]).map_err(|e| format!("{e:#}"))?;
+        children.start(p, &[]).map_err(|e| (format!("{e:#}"), Vec::new()))?;
     }
-    joints::wait_up(children, domains, signals, bound)?;
-    children.start(NODE_PLANT, &[]).map_err(|e| format!("{e:#}: the bus host is not started"))
+    joints::wait_up(children, domains, signals, bound).map_err(|e| (e, Vec::new()))?;
+    let mut viewers = view::start(children, views);
+    view::wait_up(&mut viewers, signals, bound);
+    match children.start(NODE_PLANT, &[]) {
+        Ok(()) => Ok(viewers),
+        Err(e) => Err((format!("{e:#}: the bus host is not started"), viewers)),
+    }
 }
 
 /// The bus host's command: `--plant-cmd` or `plant-dynamixel-bus` (with `--simulated`

@@ -1,12 +1,23 @@
 //! `--view` for a chain: one `arm view` per joint, each serving its joint's domain as a
 //! one-joint run (its own topics and statistics, as Foxglove shows one stack), the first
 //! joint on --view's port and each next one a port above; port 0: each on any free port,
-//! which it prints.
+//! which it prints. The viewers are up before the bus host starts: each sees its joint from
+//! the first tick, and none joins a domain while the loop's first connections are made.
 
 use std::process::Child;
+use std::time::{Duration, Instant};
+
+use protocol::services::NODE_VIEWER;
 
 use crate::options::{Plan, RunArgs};
 use crate::run::children::Children;
+use crate::signals::{Signals, Wake};
+
+/// A started viewer and the domain it serves.
+pub(super) struct Viewer {
+    child: Child,
+    domain: String,
+}
 
 /// One joint's viewer to start: its domain, its scenario file, its ADDR:PORT.
 pub(super) struct JointView {
@@ -45,21 +56,52 @@ fn binds(bind: &str, joints: usize) -> Result<Vec<String>, String> {
 }
 
 /// Starts each joint's viewer.
-pub(super) fn start(children: &Children, views: &[JointView]) -> Vec<Child> {
+pub(super) fn start(children: &Children, views: &[JointView]) -> Vec<Viewer> {
     let clock = children.plan.args.clock.to_string();
     views
         .iter()
         .filter_map(|v| {
             let args = ["--config", &v.scenario, "--clock", &clock, "--domain", &v.domain].map(str::to_owned);
-            crate::run::view(children, &args, &v.bind)
+            let child = crate::run::view(children, &args, &v.bind)?;
+            Some(Viewer { child, domain: v.domain.clone() })
         })
         .collect()
 }
 
+/// Waits, up to `bound`, until every viewer is a live node in its joint's domain or has
+/// ended (its own message says why). A viewer still late is said and the run goes on: a
+/// viewer is beside the run, not one of its processes.
+pub(super) fn wait_up(viewers: &mut [Viewer], signals: &Signals, bound: Duration) {
+    let until = Instant::now() + bound;
+    let me = std::process::id();
+    loop {
+        let mut late = Vec::new();
+        for v in viewers.iter_mut() {
+            if matches!(v.child.try_wait(), Ok(None)) && !super::joints::up(&v.domain, &[NODE_VIEWER], me) {
+                late.push(v.domain.as_str());
+            }
+        }
+        if late.is_empty() {
+            return;
+        }
+        if Instant::now() >= until {
+            eprintln!(
+                "arm run: --view: the viewer of {} was not up after {:.1} s; the run starts without waiting for it",
+                late.join(", "),
+                bound.as_secs_f64()
+            );
+            return;
+        }
+        if signals.wait(Duration::from_millis(5)) == Wake::Stop {
+            return;
+        }
+    }
+}
+
 /// Stops every joint's viewer (each ends by itself after its joint's end markers).
-pub(super) fn stop(viewers: Vec<Child>) {
+pub(super) fn stop(viewers: Vec<Viewer>) {
     for v in viewers {
-        crate::run::stop_viewer(v);
+        crate::run::stop_viewer(v.child);
     }
 }
 
