@@ -1,6 +1,7 @@
-//! What zstd costs the monitor: the messages of a recorded `run.mcap` written again with
-//! and without zstd chunks, as the monitor's record writer does (one thread), timing
-//! each and printing the file sizes and the writer's CPU share of a run.
+//! What zstd costs the monitor: the messages of a recorded `run.mcap` written again
+//! uncompressed, with the monitor's own options (`records::mcap_options`, zstd level 1)
+//! and at zstd's default level 3, each on one thread as the monitor's record writer does,
+//! timing each and printing the file sizes and the writer's CPU share of a run.
 //!
 //! `cargo run --release -p monitor --example mcap_cost -- out/<run>/run.mcap`
 
@@ -8,9 +9,8 @@ use std::collections::BTreeMap;
 use std::io::Cursor;
 use std::time::Instant;
 
-fn write(messages: &[mcap::Message], zstd: bool) -> anyhow::Result<(usize, f64)> {
+fn write(messages: &[mcap::Message], options: mcap::WriteOptions) -> anyhow::Result<(usize, f64)> {
     let start = Instant::now();
-    let options = mcap::WriteOptions::new().compression(zstd.then_some(mcap::Compression::Zstd)).compression_threads(0);
     let mut w = options.create(Cursor::new(Vec::new()))?;
     let mut channels = BTreeMap::new();
     for m in messages {
@@ -47,9 +47,13 @@ fn main() -> anyhow::Result<()> {
     let messages: Vec<mcap::Message> = mcap::MessageStream::new(&bytes)?.collect::<Result<_, _>>()?;
     let run_s = messages.iter().map(|m| m.log_time).max().unwrap_or(0) as f64 / 1e9;
     println!("{path}: {} messages, {run_s:.1} s of run", messages.len());
-    let (plain, t_plain) = write(&messages, false)?;
-    let (zstd, t_zstd) = write(&messages, true)?;
-    for (label, size, t) in [("uncompressed", plain, t_plain), ("zstd chunks", zstd, t_zstd)] {
+    let ours = monitor::records::mcap_options;
+    let (plain, t_plain) = write(&messages, ours().compression(None))?;
+    let (zstd, t_zstd) = write(&messages, ours())?;
+    let (zstd3, t_zstd3) = write(&messages, ours().compression_level(3))?;
+    for (label, size, t) in
+        [("uncompressed", plain, t_plain), ("zstd level 1", zstd, t_zstd), ("zstd level 3", zstd3, t_zstd3)]
+    {
         println!(
             "{label:<13} {:>9.2} MB  written in {:>6.1} ms = {:.2} % of one CPU over the run",
             size as f64 / 1e6,

@@ -15,7 +15,7 @@ use std::path::PathBuf;
 use protocol::messages::{ControllerCommand, GateActuation, PlantState};
 use protocol::services::{CONTROLLER_COMMAND, GATE_ACTUATION, PLANT_STATE};
 
-pub use recorder::RunRecorder;
+pub use recorder::{mcap_options, RunRecorder};
 pub use rows::*;
 pub use salvage::{recover, Recovered};
 

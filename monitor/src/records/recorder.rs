@@ -46,10 +46,17 @@ struct Pending {
 /// the monitor a drain at a time, an actuation a little after the command it answers.
 const MERGE_HOLD_NS: u64 = 100_000_000;
 
-/// The MCAP writer of every record: zstd chunks (about a fifth of the JSON's size),
-/// compressed on the writing thread.
+/// How every record's MCAP file is written: zstd chunks at level 1, compressed on the
+/// writing thread. Level 1 writes a run's messages in about half the CPU of zstd's
+/// default level 3, at about the same size (docs/records.md, `mcap_cost`): at 8 joints
+/// the records are the monitor's largest cost.
+pub fn mcap_options() -> mcap::WriteOptions {
+    mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).compression_level(1).compression_threads(0)
+}
+
+/// The MCAP writer of every record ([`mcap_options`]).
 pub(super) fn mcap_writer(w: BufWriter<File>) -> mcap::McapResult<mcap::Writer<BufWriter<File>>> {
-    mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).compression_threads(0).create(w)
+    mcap_options().create(w)
 }
 
 /// The rows' buffer: large enough (about 20 s of rows at 1 kHz) that rows reach the disk
