@@ -116,9 +116,9 @@ pub struct RunArgs {
     /// tick one period after start-up, any phase; or NS, below the period
     #[arg(long, default_value = "auto", value_name = "NS")]
     pub tick_phase: String,
-    /// (set by `arm run` for each joint of a chain) This stack's plant is a thread of the
-    /// chain's bus host: start no plant
-    #[arg(long, hide = true)]
+    /// Set by a chain's launch in each joint's plan, never an option: the joint's plant is a
+    /// thread of the chain's bus host (no plant of its own, no tick phase of its own).
+    #[arg(skip)]
     pub bus_joint: bool,
 }
 

@@ -143,3 +143,10 @@ impl Drop for Spawned {
     }
 }
 
+/// `arm ARGS…` (a replay, a post, a check) run from the workspace root, at most `bound`:
+/// its outcome, or why it could not be started or did not end in time.
+pub fn arm(args: &[&str], bound: Duration) -> Result<Outcome> {
+    let mut cmd = Command::new(crate::binaries()?.join("arm"));
+    cmd.args(args).current_dir(crate::root());
+    Spawned::spawn(cmd)?.wait(bound)
+}

@@ -90,10 +90,8 @@ fn emulated_sync_writes(stack: &Stack, id: u8) -> u64 {
 }
 
 /// `arm replay ARGS…` from the workspace, bounded.
-fn replay(args: &[&str]) -> tests::Outcome {
-    let mut cmd = std::process::Command::new(binaries().unwrap().join("arm"));
-    cmd.arg("replay").args(args).current_dir(tests::root());
-    tests::Spawned::spawn(cmd).unwrap().wait(BOUND).unwrap()
+fn replay(dir: &Path) -> tests::Outcome {
+    tests::arm(&["replay", dir.to_str().unwrap()], BOUND).unwrap()
 }
 
 /// The chain ran four processes, whatever the joints: one controller, one gate, one
@@ -137,7 +135,7 @@ fn a_stepped_chain_of_simulated_joints_equals_one_sim_run_per_joint() {
     let stack = Stack::new("chainsim").unwrap();
     let stack = stepped_chain_equals_one_sim_run_per_joint(stack, "config/chain-sim.toml", &[1, 2]);
     // A joint's records replay on their own, through the law and the gate, bit for bit.
-    let out = replay(&[joint_dir(&stack, 2).to_str().unwrap()]);
+    let out = replay(&joint_dir(&stack, 2));
     assert_eq!(out.code(), Some(0), "{}\n{}", out.stdout, out.stderr);
     assert!(out.stdout.contains("identical: 2000 commands"), "{}", out.stdout);
 }
@@ -386,7 +384,7 @@ fn with_continue_the_other_joint_runs_on_past_a_broken_sensor() {
     assert!(run.outcome.stderr.contains("the other joints go on"), "{}", run.outcome.stderr);
     assert!(run.outcome.stderr.contains("arm run: joint 1 (id 1): complete"), "{}", run.outcome.stderr);
     // The joint that ran on replays on its own, its controller and gate bit for bit.
-    let out = replay(&[joint_dir(&stack, 1).to_str().unwrap()]);
+    let out = replay(&joint_dir(&stack, 1));
     assert!(matches!(out.code(), Some(0 | 3)), "{}\n{}", out.stdout, out.stderr);
     assert!(out.stdout.contains("identical: "), "{}", out.stdout);
 }

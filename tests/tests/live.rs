@@ -5,15 +5,13 @@ use std::process::Command;
 use std::time::Duration;
 
 use protocol::live::Refusal;
-use tests::{binaries, root, Outcome, Spawned, Stack};
+use tests::{root, Outcome, Spawned, Stack};
 
 const BOUND: Duration = Duration::from_secs(60);
 
 /// `arm ARGS…` (a post, a replay), bounded.
 fn arm(args: &[&str]) -> Outcome {
-    let mut cmd = Command::new(binaries().unwrap().join("arm"));
-    cmd.args(args).current_dir(root());
-    Spawned::spawn(cmd).unwrap().wait(BOUND).unwrap()
+    tests::arm(args, BOUND).unwrap()
 }
 
 /// A realtime run of `duration` s, started and running (its monitor's first live line).

@@ -294,9 +294,7 @@ fn a_split_run_takes_its_target_from_the_plants_host() {
     let link = s.link.expect("link report");
     let [post, notice] = [6, 7];
     assert_eq!((link.received_messages[post], link.sent_messages[notice]), (1, 1), "{link:?}");
-    let mut replay = std::process::Command::new(tests::binaries().unwrap().join("arm"));
-    replay.args(["replay", b.out.path().to_str().unwrap()]).current_dir(tests::root());
-    let out = Spawned::spawn(replay).unwrap().wait(BOUND).unwrap();
+    let out = tests::arm(&["replay", b.out.path().to_str().unwrap()], BOUND).unwrap();
     assert!(out.stdout.contains("identical") && out.stdout.contains("1 live posts"), "{}\n{}", out.stdout, out.stderr);
     a.assert_clean();
     b.assert_clean();

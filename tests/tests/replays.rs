@@ -2,19 +2,16 @@
 //! step (`arm replay RUN_DIR`), compared with what the processes sent, bit for bit.
 
 use std::path::Path;
-use std::process::Command;
 use std::time::Duration;
 
 use tests::net::Hosts;
-use tests::{binaries, dynamixel_plant_cmd, pid_of, python, root, Outcome, Spawned, Stack};
+use tests::{dynamixel_plant_cmd, pid_of, python, root, Outcome, Stack};
 
 const BOUND: Duration = Duration::from_secs(60);
 
 /// `arm replay ARGS…`, bounded.
 fn replay(args: &[&str]) -> Outcome {
-    let mut cmd = Command::new(binaries().unwrap().join("arm"));
-    cmd.arg("replay").args(args).current_dir(root());
-    Spawned::spawn(cmd).unwrap().wait(BOUND).unwrap()
+    tests::arm(&[&["replay"][..], args].concat(), BOUND).unwrap()
 }
 
 fn dir_of(stack: &Stack) -> &str {

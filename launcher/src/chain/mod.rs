@@ -220,9 +220,7 @@ fn conclude(chain: &Chain, out: &Path, args: &RunArgs, sup: &Supervisor) -> i32 
     let bus = out.join(monitor::records::BUS_JSON);
     if let Ok(text) = std::fs::read_to_string(&bus) {
         // The first joint's fault, in the bus host's words: the chain's cause.
-        let first = serde_json::from_str::<serde_json::Value>(&text)
-            .ok()
-            .and_then(|v| v.get("first_fault").and_then(|f| f.as_str()).map(str::to_owned));
+        let first = serde_json::from_str::<dynamixel::bus::BusReport>(&text).ok().and_then(|r| r.first_fault);
         if let Some(cause) = first {
             eprintln!("arm run: the chain's cause: {cause}");
         }

@@ -40,7 +40,7 @@ pub fn run(args: RunArgs) -> i32 {
             eprintln!("arm run: {e:#}");
             return 2;
         }
-        Ok(crate::validate::Checked::Chain(chain)) if !args.bus_joint => {
+        Ok(crate::validate::Checked::Chain(chain)) => {
             if let Some(why) = args.plant_cmd.is_none().then(|| crate::validate::missing_port(&chain)).flatten() {
                 eprintln!("arm run: {why}");
                 return 2;
@@ -140,10 +140,6 @@ fn start_all(children: &mut Children, side: Option<&str>) -> Result<(), (&'stati
         children.start_bridge().map_err(|e| (NODE_BRIDGE, e))?;
     }
     for p in [NODE_MONITOR, NODE_GATE, NODE_CONTROLLER, NODE_PLANT] {
-        // A chain's joint: its plant is a thread of the bus host the chain starts.
-        if p == NODE_PLANT && children.plan.args.bus_joint {
-            continue;
-        }
         if here(side, p) {
             children.start(p, &[]).map_err(|e| (p, e))?;
         }
@@ -232,12 +228,8 @@ pub(crate) fn stop_all(children: &mut Children, signals: &Signals) {
 }
 
 fn finish(plan: &Plan, sup: &Supervisor, side: Option<&str>) -> anyhow::Result<i32> {
-    // A chain's joint: the bus host may still be in the domain; the chain's launcher
-    // cleans it up once the bus host has ended.
-    if !plan.args.bus_joint {
-        if let Err(why) = domain::clean_up(&plan.domain) {
-            eprintln!("arm run: {why}");
-        }
+    if let Err(why) = domain::clean_up(&plan.domain) {
+        eprintln!("arm run: {why}");
     }
     let out = plan.out.display();
     // A monitor that died wrote no summary: finish its records from what is on disk
