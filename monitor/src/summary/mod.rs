@@ -196,7 +196,9 @@ impl Cause {
                 f.tick
             ),
             "joint-stopped" => {
-                "stopped with its chain: another joint on the bus faulted (the bus report names it)".to_owned()
+                "stopped with its chain: another joint on the bus faulted first (that joint's own cause names the \
+                 fault, and on a servo bus the bus report too)"
+                    .to_owned()
             }
             other => format!("fault {other}"),
         };
