@@ -108,20 +108,8 @@ fn launch(args: RunArgs, chain: &Chain) -> anyhow::Result<i32> {
         running: BTreeMap::new(),
         chain: Some(ChainRun { dirs, bus_host }),
     };
-    let mut sup = Supervisor::new(false, 0);
     let bound = Duration::from_secs_f64(args.wait_readers_s.unwrap_or(STACK_UP_S));
-    match start(&mut children, &domains, &viewers, &signals, bound) {
-        Err((why, viewers)) => {
-            eprintln!("arm run: {why}: no joint moves; stopping the chain");
-            sup.failed_to_start(NODE_MONITOR);
-            crate::run::stop_all(&mut children, &signals);
-            view::stop(viewers);
-        }
-        Ok(viewers) => {
-            crate::run::watch(&mut children, &mut sup, &signals);
-            view::stop(viewers);
-        }
-    }
+    let sup = supervise(&mut children, &domains, &viewers, &signals, bound);
     for d in &domains {
         if let Err(why) = crate::domain::clean_up(d) {
             eprintln!("arm run: {why}");
@@ -130,6 +118,32 @@ fn launch(args: RunArgs, chain: &Chain) -> anyhow::Result<i32> {
     let code = conclude(chain, &out, &args, &sup);
     drop(held);
     Ok(code)
+}
+
+/// Starts the chain and supervises it to its end (or stops what started when it could
+/// not start); the viewers stop after it.
+fn supervise(
+    children: &mut Children,
+    domains: &[String],
+    views: &[view::JointView],
+    signals: &Signals,
+    bound: Duration,
+) -> Supervisor {
+    let mut sup = Supervisor::new(false, 0);
+    let viewers = match start(children, domains, views, signals, bound) {
+        Err((why, viewers)) => {
+            eprintln!("arm run: {why}: no joint moves; stopping the chain");
+            sup.failed_to_start(NODE_MONITOR);
+            crate::run::stop_all(children, signals);
+            viewers
+        }
+        Ok(viewers) => {
+            crate::run::watch(children, &mut sup, signals);
+            viewers
+        }
+    };
+    view::stop(viewers);
+    sup
 }
 
 /// Starts the monitor, the gate and the controller, waits until they are up in every
