@@ -134,6 +134,10 @@ pub trait Driver: Send {
     /// with the reason, right after the host wrote the scenario's safe torque; it must not
     /// fail, so it reports trouble itself.
     fn safe_stop(&mut self, reason: &StopReason);
+    /// The joint has faulted (`reason`) and its safe torque goes out now: said at once,
+    /// before the intake's stop and the ports' teardown, so whatever waits on this joint's
+    /// fault (a chain's other joints) need not wait for the run's end. `safe_stop` follows.
+    fn faulted(&mut self, _reason: &StopReason) {}
     /// The traffic on the device's bus so far, for a driver that has one (the host
     /// publishes it on arm/plant/bus about once a second and at the end).
     fn bus_stats(&self) -> Option<protocol::messages::PlantBus> {

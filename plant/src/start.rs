@@ -172,6 +172,12 @@ impl<D: Driver> Driver for AtStartLine<D> {
         self.driver.safe_stop(reason);
         self.line.stopped(&self.joint, reason);
     }
+    /// The line learns of the fault at the safe torque, not at the run's end: with
+    /// `stop_all` the other joints stop at their next tick.
+    fn faulted(&mut self, reason: &StopReason) {
+        self.driver.faulted(reason);
+        self.line.stopped(&self.joint, reason);
+    }
     fn bus_stats(&self) -> Option<protocol::messages::PlantBus> {
         self.driver.bus_stats()
     }
@@ -237,6 +243,27 @@ mod tests {
         let l = StartLine::new(2, true, Duration::from_millis(120), never);
         let why = l.arrive("a").unwrap_err();
         assert!(why.contains("only a of the 2 joints"), "{why}");
+    }
+
+    /// A joint's fault reaches the others at its safe torque (`faulted`), while it still
+    /// runs: with stop_all their next driver call fails naming it; with continue it does not.
+    #[test]
+    fn a_fault_stops_the_others_at_the_safe_torque_not_at_its_end() {
+        let scenario = protocol::Scenario::paper();
+        for (all_or_none, others_stop) in [(true, true), (false, false)] {
+            let l = line(2, all_or_none);
+            let mut a = AtStartLine::new(crate::SimulatedArm::new(&scenario), l.clone(), "a");
+            let mut b = AtStartLine::new(crate::SimulatedArm::new(&scenario), l.clone(), "b");
+            assert!(b.read(0.0).is_ok());
+            a.faulted(&StopReason::Fault("q = NaN".into()));
+            let read = b.read(0.001);
+            assert_eq!(read.is_err(), others_stop, "all_or_none {all_or_none}: {read:?}");
+            if let Err(e) = read {
+                assert!(e.with_chain && e.to_string().contains("a stopped: fault: q = NaN"), "{e}");
+            }
+            assert!(a.read(0.001).is_ok(), "the faulted joint itself is not stopped by the line");
+            assert!(l.first_fault().is_some_and(|f| f.starts_with("a stopped")));
+        }
     }
 
     #[test]

@@ -237,8 +237,11 @@ fn an_overloaded_servo_faults_its_joint_and_stops_all_four() {
     let err = &run.outcome.stderr;
     assert!(err.contains("overload (hardware error status 0x20)"), "{err}");
     assert!(err.contains("plant: elbow stopped:"), "{err}");
+    let overloaded_ticks = summary_of(&stack, &run, 2).ticks;
     for id in [1u8, 2, 3, 4] {
         let s = summary_of(&stack, &run, id);
+        // The others stop within a few ticks of the fault, not at the faulted joint's end.
+        assert!(s.ticks <= overloaded_ticks + 20, "joint {id}: {} ticks, the overloaded joint {overloaded_ticks}", s.ticks);
         let f = s.fault.unwrap_or_else(|| panic!("joint {id} ended on a fault"));
         // The overloaded servo's joint failed; the others stopped with the chain, and say so.
         let kind = if id == 2 { "driver-failed" } else { "joint-stopped" };
@@ -370,8 +373,9 @@ fn a_joint_whose_sensor_breaks_stops_every_joint_of_the_chain() {
     let one = summary_of(&stack, &run, 1);
     let f = one.fault.unwrap_or_else(|| panic!("joint 1 stopped with the chain: {}", run.outcome.stderr));
     assert_eq!((f.kind.as_str(), f.safe_torque_nm), ("joint-stopped", 0.0), "joint 1");
-    // Within a few ticks of joint 2's fault, not at its own end (2000 ticks).
-    assert!(one.ticks >= 500 && one.ticks < 1000, "joint 1 stopped with the chain at tick {}", one.ticks);
+    // Within a few ticks of joint 2's fault (the line learns of it at the safe torque),
+    // not at its own end (2000 ticks) nor after joint 2's teardown.
+    assert!(one.ticks >= 500 && one.ticks < 520, "joint 1 stopped with the chain at tick {}", one.ticks);
     assert!(one.cause.expect("joint 1's cause").words().contains("another joint on the bus faulted"));
     assert!(run.outcome.stderr.contains("plant: joint 2 stopped: fault: the joint is out of limits: q = NaN"));
 }

@@ -89,8 +89,6 @@ pub fn run<D: Driver + 'static, L: Link>(
         safe_action_tick: None,
     }));
     let result = run_loop(scenario, &core, link, options, &name);
-    // The intake may still hold the core: stop it before taking the driver back.
-    let stopped = link.stop_intake();
     // A device that stopped itself takes no more commands: straight to its safe stop.
     let may_write = lock(&core).activated
         && !matches!(&result, Err(HostError::Driver { source, .. }) if source.kind == FailureKind::Deactivate);
@@ -103,7 +101,13 @@ pub fn run<D: Driver + 'static, L: Link>(
             if let Some(b) = bus {
                 let _ = link.publish_bus(b);
             }
-            Ok(driver_fault(scenario, link, &act, &driver, &source))
+            let r = driver_fault(scenario, link, &act, &driver, &source);
+            // Said before the intake's stop (up to one of its wait slices) and the teardown,
+            // as the loop's own faults are at their safe torque.
+            if let Some(f) = &r.fault {
+                lock(&core).driver.faulted(&StopReason::Fault(f.message.clone()));
+            }
+            Ok(r)
         }
         other => other,
     };
@@ -116,6 +120,8 @@ pub fn run<D: Driver + 'static, L: Link>(
         },
         Err(e) => StopReason::Failed(e.to_string()),
     };
+    // The intake may still hold the core: stop it before taking the driver back.
+    let stopped = link.stop_intake();
     let safe_torque_nm = scenario.safety().safe_torque_nm;
     let core = match Arc::try_unwrap(core) {
         Ok(m) => m.into_inner().unwrap_or_else(|p| p.into_inner()),

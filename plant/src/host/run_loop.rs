@@ -11,7 +11,7 @@ use protocol::Scenario;
 use runtime::peers::Lost;
 use runtime::LoopEnd;
 
-use crate::driver::{Driver, DriverError};
+use crate::driver::{Driver, DriverError, StopReason};
 use crate::health::{LoopHealth, Observation, Verdict};
 
 use super::actuator::{lock, retry_once, Core};
@@ -411,6 +411,7 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         let held = c.act.torque_nm;
         c.driver.write(safe).map_err(|e| HostError::Driver { driver: self.name.to_owned(), source: e })?;
         c.act.torque_nm = safe;
+        c.driver.faulted(&StopReason::Fault(f.message.clone()));
         drop(c);
         let t = self.scenario.time_of_tick(f.tick);
         eprintln!(

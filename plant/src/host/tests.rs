@@ -27,6 +27,7 @@ enum Call {
     Write(f64),
     Advance(f64),
     SafeStop(StopReason),
+    Faulted(StopReason),
 }
 
 /// A joint whose angle counts the intervals it advanced and whose velocity is the
@@ -87,6 +88,9 @@ impl Driver for FakeJoint {
     fn safe_stop(&mut self, reason: &StopReason) {
         self.calls.lock().unwrap().push(Call::SafeStop(reason.clone()));
         self.torque_nm = 0.0;
+    }
+    fn faulted(&mut self, reason: &StopReason) {
+        self.calls.lock().unwrap().push(Call::Faulted(reason.clone()));
     }
 }
 
@@ -480,11 +484,23 @@ fn the_joint_out_of_limits_stops_the_run() {
     // 0.125 rad per tick passes q_limit = 2π at tick 51.
     let joint = FakeJoint::default();
     let mut link = FakeLink::default();
-    let (result, _) = run_scenario(&scenario(100), Clock::Stepped, &mut link, joint);
+    let (result, log) = run_scenario(&scenario(100), Clock::Stepped, &mut link, joint);
     let r = result.unwrap();
     let f = r.fault.unwrap();
     assert_eq!((f.kind, f.process, f.tick), (FaultKind::StateOutOfLimits, None, 51));
     assert_eq!(link.states.len(), 52);
+    told_at_the_safe_torque(&log, &f.message);
+}
+
+/// The driver heard of the fault once, right after the safe torque and before its safe
+/// stop, in the words of the fault (a chain's start line stops the others on it).
+fn told_at_the_safe_torque(log: &[Call], message: &str) {
+    let at = |want: fn(&Call) -> bool| log.iter().position(want);
+    let told = at(|c| matches!(c, Call::Faulted(_))).expect("the driver was told of the fault");
+    let stop = at(|c| matches!(c, Call::SafeStop(_))).expect("the safe stop");
+    assert_eq!(log.iter().filter(|c| matches!(c, Call::Faulted(_))).count(), 1, "{log:?}");
+    assert!(told < stop, "told at {told}, safe stop at {stop}: {log:?}");
+    assert!(matches!(&log[told], Call::Faulted(StopReason::Fault(m)) if m == message), "{:?}", log[told]);
 }
 
 /// A chain's joint: the gate's safe action is the joint's fault (commands-rejected), named
@@ -557,6 +573,7 @@ fn a_driver_failure_ends_the_run_at_the_safe_stop() {
     assert_eq!((link.faults.len(), link.faults[0].kind), (1, FaultKind::DriverFailed as u32));
     assert_eq!(link.end.map(|e| e.tick), Some(2));
     assert!(matches!(&stops(&log)[..], [StopReason::Fault(why)] if why.contains("encoder")));
+    told_at_the_safe_torque(&log, &f.message);
 }
 
 #[test]
