@@ -84,10 +84,13 @@ pub fn settle(summary: &mut Summary, w: Witnesses) {
         _ => true,
     };
     // The plant's record of a lost peer and the launcher's account of the same process's
-    // death are one event: the launcher, which reaped it, knows how it ended.
+    // death are one event: the launcher, which reaped it, knows how it ended. A chain's
+    // joint stopped with the others is a consequence too: every process of the chain
+    // serves every joint, and the launcher accounts only for a death before any other
+    // fault, so its account is that joint's cause, whichever reached the monitor first.
     let same_loss = |f: &Cause, l: &Cause| {
-        f.process == l.process
-            && summary.fault.as_ref().is_some_and(|x| matches!(x.kind.as_str(), "peer-died" | "peer-left"))
+        let kind = summary.fault.as_ref().map(|x| x.kind.as_str());
+        (f.process == l.process && matches!(kind, Some("peer-died" | "peer-left"))) || kind == Some("joint-stopped")
     };
     let cause = match (from_fault, from_launcher) {
         (Some(f), Some(l)) => Some(if fault_first && !same_loss(&f, &l) { f } else { l }),
@@ -204,6 +207,23 @@ mod tests {
         s.fault = Some(FaultSummary { kind: "peer-left".into(), ..stall("controller") });
         settle(&mut s, Witnesses { fault_seen_ns: Some(10), launcher: Some(died("gate", 20)), ..Witnesses::default() });
         assert_eq!(s.cause.unwrap().process, "controller");
+    }
+
+    /// kill -9 of a chain's one controller: the joint that saw the loss first stopped the
+    /// other with the chain, and that record may reach the other's monitor before the
+    /// launcher's account; the account is the cause. Without one, the stop stands.
+    #[test]
+    fn a_joint_stopped_with_its_chain_on_a_death_is_caused_by_the_death() {
+        let stopped = || FaultSummary { kind: "joint-stopped".into(), ..stall("plant") };
+        let mut s = summary();
+        s.fault = Some(stopped());
+        settle(&mut s, Witnesses { fault_seen_ns: Some(10), launcher: Some(died("controller", 20)), ..Witnesses::default() });
+        let c = s.cause.unwrap();
+        assert_eq!((c.process.as_str(), c.seen_by.as_str()), ("controller", "launcher"));
+        let mut s = summary();
+        s.fault = Some(stopped());
+        settle(&mut s, Witnesses { fault_seen_ns: Some(10), ..Witnesses::default() });
+        assert_eq!(s.cause.unwrap().process, "plant");
     }
 
     /// A split run: the plant cannot see the far host's processes; the monitor there saw

@@ -412,11 +412,15 @@ fn a_killed_shared_controller_stops_every_joint_at_its_safe_torque() {
     let err = &run.outcome.stderr;
     // Each joint's plant took the fault on the controller's loss and its safe torque (the
     // launcher's stop may reach the monitor before the plant's fault record does, so the
-    // plant's own line is the witness).
+    // plant's own line is the witness): its own loop saw the loss, or (stop_all) the
+    // joint that saw it first stopped it with the chain, naming the loss.
     let faults: Vec<&str> = err.lines().filter(|l| l.starts_with("plant: FAULT at tick ")).collect();
     assert_eq!(faults.len(), 2, "one fault per joint:\n{err}");
     for line in &faults {
-        assert!(line.contains("the controller") && line.ends_with("then the safe torque 0 N·m"), "{line}");
+        let own = line.ends_with("then the safe torque 0 N·m");
+        let with_chain = line.contains("stopped with its chain")
+            && line.ends_with("the safe torque 0 N·m and the driver's safe stop follow");
+        assert!(line.contains("the controller") && (own || with_chain), "{line}");
     }
     // Both joints' loops lost the one controller at once: their faults a few ticks apart
     // (the plant judges its loop every tick, a loss within safety.stall_s = 20 ticks).
