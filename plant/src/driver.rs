@@ -134,8 +134,8 @@ pub trait Driver: Send {
     /// with the reason, right after the host wrote the scenario's safe torque; it must not
     /// fail, so it reports trouble itself.
     fn safe_stop(&mut self, reason: &StopReason);
-    /// The joint has faulted (`reason`) and its safe torque goes out now: said at once,
-    /// before the intake's stop and the ports' teardown, so whatever waits on this joint's
+    /// The joint has faulted (`reason`): said once, at its safe action (before the safe
+    /// torque, the intake's stop and the ports' teardown), so whatever waits on this joint's
     /// fault (a chain's other joints) need not wait for the run's end. `safe_stop` follows.
     fn faulted(&mut self, _reason: &StopReason) {}
     /// The traffic on the device's bus so far, for a driver that has one (the host

@@ -26,6 +26,9 @@ struct Line {
     gone: Vec<String>,
     /// The first joint's fault, in words, and that joint.
     first_fault: Option<(String, String)>,
+    /// Joints that stopped on their own fault: at their safe torque already, so another
+    /// joint's fault stops none of their remaining calls (the safe torque, the end marker).
+    faulted: Vec<String>,
 }
 
 /// The line `joints` joints start from.
@@ -100,6 +103,9 @@ impl StartLine {
             return;
         }
         let mut line = self.lock();
+        if !line.faulted.iter().any(|f| f == name) {
+            line.faulted.push(name.to_owned());
+        }
         if line.first_fault.is_none() {
             let then = match self.all_or_none {
                 true => "chain.on_joint_fault = \"stop_all\": every joint stops",
@@ -116,10 +122,14 @@ impl StartLine {
         self.lock().first_fault.as_ref().map(|(_, words)| words.clone())
     }
 
-    /// Why joint `name` must stop with the chain: another joint's fault, when all stop.
+    /// Why joint `name` must stop with the chain: another joint's fault, when all stop,
+    /// unless `name` has stopped on a fault of its own.
     fn stops(&self, name: &str) -> Result<(), DriverError> {
-        match &self.lock().first_fault {
-            Some((joint, words)) if self.all_or_none && joint != name => Err(DriverError::stopped_with_chain(words)),
+        let line = self.lock();
+        match &line.first_fault {
+            Some((joint, words)) if self.all_or_none && joint != name && !line.faulted.iter().any(|f| f == name) => {
+                Err(DriverError::stopped_with_chain(words))
+            }
             _ => Ok(()),
         }
     }
@@ -172,8 +182,9 @@ impl<D: Driver> Driver for AtStartLine<D> {
         self.driver.safe_stop(reason);
         self.line.stopped(&self.joint, reason);
     }
-    /// The line learns of the fault at the safe torque, not at the run's end: with
-    /// `stop_all` the other joints stop at their next tick.
+    /// The line learns of the fault before the safe torque, not at the run's end: with
+    /// `stop_all` the other joints stop at their next tick, and this one's own safe torque
+    /// and end marker are not stopped by a fault another joint told meanwhile.
     fn faulted(&mut self, reason: &StopReason) {
         self.driver.faulted(reason);
         self.line.stopped(&self.joint, reason);
@@ -245,7 +256,7 @@ mod tests {
         assert!(why.contains("only a of the 2 joints"), "{why}");
     }
 
-    /// A joint's fault reaches the others at its safe torque (`faulted`), while it still
+    /// A joint's fault reaches the others at its safe action (`faulted`), while it still
     /// runs: with stop_all their next driver call fails naming it; with continue it does not.
     #[test]
     fn a_fault_stops_the_others_at_the_safe_torque_not_at_its_end() {
@@ -263,6 +274,9 @@ mod tests {
             }
             assert!(a.read(0.001).is_ok(), "the faulted joint itself is not stopped by the line");
             assert!(l.first_fault().is_some_and(|f| f.starts_with("a stopped")));
+            // b faults too (the same loss, a tick later): its own safe torque still goes out.
+            b.faulted(&StopReason::Fault("the controller died".into()));
+            assert!(b.write(0.0).is_ok() && b.read(0.002).is_ok(), "a joint at its own fault is not stopped");
         }
     }
 

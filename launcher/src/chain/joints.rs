@@ -84,26 +84,55 @@ pub(super) fn hold(chain: &Chain, plans: Vec<Plan>, bin: &Path) -> Result<Vec<Jo
 /// live nodes in every joint's domain, at most `bound`; the process that ended first, or
 /// the joints not up in time, in words.
 pub(super) fn wait_up(children: &mut Children, domains: &[String], signals: &Signals, bound: Duration) -> Result<(), String> {
-    let until = Instant::now() + bound;
     let me = std::process::id();
-    loop {
+    let polled = poll(signals, bound, Duration::from_millis(20), || {
         if let Some((name, end)) = children.ended().into_iter().next() {
             return Err(format!("the {name} ended before every joint was up ({end})"));
         }
-        let late: Vec<&String> = domains.iter().filter(|d| !up(d, &[NODE_CONTROLLER, NODE_GATE, NODE_MONITOR], me)).collect();
-        if late.is_empty() {
-            return Ok(());
+        Ok(domains.iter().filter(|d| !up(d, &[NODE_CONTROLLER, NODE_GATE, NODE_MONITOR], me)).cloned().collect())
+    });
+    match polled {
+        Polled::Up => Ok(()),
+        Polled::Failed(why) => Err(why),
+        Polled::Late(late) => Err(format!(
+            "the controller, gate and monitor were not up in {} after {:.1} s",
+            late.join(", "),
+            bound.as_secs_f64()
+        )),
+        Polled::Stopped => Err("interrupted while the chain's processes started".into()),
+    }
+}
+
+/// How a bounded wait of the chain's start ended.
+pub(super) enum Polled {
+    /// Nothing was late any more.
+    Up,
+    /// Still late when the bound passed: what was.
+    Late(Vec<String>),
+    /// A stop signal (SIGINT, SIGTERM) came first.
+    Stopped,
+    /// The look said why the wait is over.
+    Failed(String),
+}
+
+/// Looks at `late` (what is not up yet, or why the wait is over) every `every` until
+/// nothing is late, `bound` has passed, or a stop signal came.
+pub(super) fn poll(
+    signals: &Signals,
+    bound: Duration,
+    every: Duration,
+    mut late: impl FnMut() -> Result<Vec<String>, String>,
+) -> Polled {
+    let until = Instant::now() + bound;
+    loop {
+        match late() {
+            Err(why) => return Polled::Failed(why),
+            Ok(l) if l.is_empty() => return Polled::Up,
+            Ok(l) if Instant::now() >= until => return Polled::Late(l),
+            Ok(_) => {}
         }
-        if Instant::now() >= until {
-            let late: Vec<&str> = late.iter().map(|d| d.as_str()).collect();
-            return Err(format!(
-                "the controller, gate and monitor were not up in {} after {:.1} s",
-                late.join(", "),
-                bound.as_secs_f64()
-            ));
-        }
-        if signals.wait(Duration::from_millis(20)) == Wake::Stop {
-            return Err("interrupted while the chain's processes started".into());
+        if signals.wait(every) == Wake::Stop {
+            return Polled::Stopped;
         }
     }
 }

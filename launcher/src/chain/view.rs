@@ -5,13 +5,15 @@
 //! the first tick, and none joins a domain while the loop's first connections are made.
 
 use std::process::Child;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use protocol::services::NODE_VIEWER;
 
 use crate::options::{Plan, RunArgs};
 use crate::run::children::Children;
-use crate::signals::{Signals, Wake};
+use crate::signals::Signals;
+
+use super::joints::{poll, Polled};
 
 /// A started viewer and the domain it serves.
 pub(super) struct Viewer {
@@ -72,29 +74,17 @@ pub(super) fn start(children: &Children, views: &[JointView]) -> Vec<Viewer> {
 /// ended (its own message says why). A viewer still late is said and the run goes on: a
 /// viewer is beside the run, not one of its processes.
 pub(super) fn wait_up(viewers: &mut [Viewer], signals: &Signals, bound: Duration) {
-    let until = Instant::now() + bound;
     let me = std::process::id();
-    loop {
-        let mut late = Vec::new();
-        for v in viewers.iter_mut() {
-            if matches!(v.child.try_wait(), Ok(None)) && !super::joints::up(&v.domain, &[NODE_VIEWER], me) {
-                late.push(v.domain.as_str());
-            }
-        }
-        if late.is_empty() {
-            return;
-        }
-        if Instant::now() >= until {
-            eprintln!(
-                "arm run: --view: the viewer of {} was not up after {:.1} s; the run starts without waiting for it",
-                late.join(", "),
-                bound.as_secs_f64()
-            );
-            return;
-        }
-        if signals.wait(Duration::from_millis(5)) == Wake::Stop {
-            return;
-        }
+    let polled = poll(signals, bound, Duration::from_millis(5), || {
+        let running = viewers.iter_mut().filter_map(|v| matches!(v.child.try_wait(), Ok(None)).then_some(&v.domain));
+        Ok(running.filter(|d| !super::joints::up(d, &[NODE_VIEWER], me)).cloned().collect())
+    });
+    if let Polled::Late(late) = polled {
+        eprintln!(
+            "arm run: --view: the viewer of {} was not up after {:.1} s; the run starts without waiting for it",
+            late.join(", "),
+            bound.as_secs_f64()
+        );
     }
 }
 

@@ -80,8 +80,8 @@ impl Records {
         Ok(Self { dir: dir.to_owned(), tx, handle })
     }
 
-    /// Queues a record; if the writer has failed, `finish` reports why.
-    /// Hands a wake's records to the writer (none: nothing to hand).
+    /// Hands a wake's records to the writer (none: nothing to hand); if the writer has
+    /// failed, `finish` reports why.
     pub(super) fn send(&self, records: Vec<Record>) {
         if !records.is_empty() {
             let _ = self.tx.send(records);

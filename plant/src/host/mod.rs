@@ -102,8 +102,8 @@ pub fn run<D: Driver + 'static, L: Link>(
                 let _ = link.publish_bus(b);
             }
             let r = driver_fault(scenario, link, &act, &driver, &source);
-            // Said before the intake's stop (up to one of its wait slices) and the teardown,
-            // as the loop's own faults are at their safe torque.
+            // The loop's own faults are told at their safe action; a driver's failure here,
+            // before the intake's stop (up to one of its wait slices) and the teardown.
             if let Some(f) = &r.fault {
                 lock(&core).driver.faulted(&StopReason::Fault(f.message.clone()));
             }

@@ -409,9 +409,9 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         let mut c = lock(self.core);
         c.faulted = true;
         let held = c.act.torque_nm;
+        c.driver.faulted(&StopReason::Fault(f.message.clone()));
         c.driver.write(safe).map_err(|e| HostError::Driver { driver: self.name.to_owned(), source: e })?;
         c.act.torque_nm = safe;
-        c.driver.faulted(&StopReason::Fault(f.message.clone()));
         drop(c);
         let t = self.scenario.time_of_tick(f.tick);
         eprintln!(

@@ -489,12 +489,11 @@ fn the_joint_out_of_limits_stops_the_run() {
     let f = r.fault.unwrap();
     assert_eq!((f.kind, f.process, f.tick), (FaultKind::StateOutOfLimits, None, 51));
     assert_eq!(link.states.len(), 52);
-    told_at_the_safe_torque(&log, &f.message);
+    told_once_before_the_safe_stop(&log, &f.message);
 }
 
-/// The driver heard of the fault once, right after the safe torque and before its safe
-/// stop, in the words of the fault (a chain's start line stops the others on it).
-fn told_at_the_safe_torque(log: &[Call], message: &str) {
+/// The driver heard of the fault once, before its safe stop, in the words of the fault (a chain's start line stops the others on it).
+fn told_once_before_the_safe_stop(log: &[Call], message: &str) {
     let at = |want: fn(&Call) -> bool| log.iter().position(want);
     let told = at(|c| matches!(c, Call::Faulted(_))).expect("the driver was told of the fault");
     let stop = at(|c| matches!(c, Call::SafeStop(_))).expect("the safe stop");
@@ -573,7 +572,7 @@ fn a_driver_failure_ends_the_run_at_the_safe_stop() {
     assert_eq!((link.faults.len(), link.faults[0].kind), (1, FaultKind::DriverFailed as u32));
     assert_eq!(link.end.map(|e| e.tick), Some(2));
     assert!(matches!(&stops(&log)[..], [StopReason::Fault(why)] if why.contains("encoder")));
-    told_at_the_safe_torque(&log, &f.message);
+    told_once_before_the_safe_stop(&log, &f.message);
 }
 
 #[test]
