@@ -6,14 +6,13 @@ use std::sync::mpsc;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use protocol::live::{ReferenceNotice, TrajectoryPost};
 use protocol::messages::{BridgeTraffic, ControllerCommand, GateActuation, PlantBus, PlantFault, PlantState, Sample};
 use protocol::services::{
-    Clock, EVENT_LAST_TICK_DONE, GATE_TICK_DONE, LOOP_READER_BUFFER, NODE_BRIDGE, PLANT_STATE_NOTIFY,
+    Clock, EVENT_LAST_TICK_DONE, EVENT_TICK_DONE, GATE_TICK_DONE, LOOP_READER_BUFFER, NODE_BRIDGE, PLANT_STATE_NOTIFY,
 };
-use runtime::{Reader, Stack, StackError, Writer};
+use runtime::{Notify, Reader, Stack, StackError, Writer};
 use zenoh::Wait;
 
 use crate::wire::{self, Channel, Counters, Side};
@@ -52,7 +51,7 @@ pub(crate) struct Writers {
     pub(crate) bus: Option<Writer<PlantBus>>,
     pub(crate) command: Option<Writer<ControllerCommand>>,
     pub(crate) actuation: Option<Writer<GateActuation>>,
-    pub(crate) tick_done: Option<Notifier<ipc::Service>>,
+    pub(crate) tick_done: Option<Notify>,
     pub(crate) post: Option<Writer<TrajectoryPost>>,
     pub(crate) notice: Option<Writer<ReferenceNotice>>,
 }
@@ -281,7 +280,7 @@ impl Threads {
                 Channel::Bus => w.bus = Some(stack.writer::<PlantBus>()?),
                 Channel::Command => w.command = Some(stack.writer::<ControllerCommand>()?),
                 Channel::Actuation => w.actuation = Some(stack.writer::<GateActuation>()?),
-                Channel::TickDone => w.tick_done = Some(stack.notifier(GATE_TICK_DONE)?),
+                Channel::TickDone => w.tick_done = Some(stack.notifier(GATE_TICK_DONE, EVENT_TICK_DONE)?),
                 Channel::Post => w.post = Some(stack.writer::<TrajectoryPost>()?),
                 Channel::Notice => w.notice = Some(stack.writer::<ReferenceNotice>()?),
             }
@@ -326,14 +325,13 @@ impl Threads {
     /// A tick-done event from the link, notified here with its id.
     pub(crate) fn notify_tick_done(
         &self,
-        n: Option<&Notifier<ipc::Service>>,
+        n: Option<&Notify>,
         bytes: &[u8],
     ) -> Result<Took, StackError> {
         let (Ok(b), Some(n)) = (<[u8; 8]>::try_from(bytes), n) else { return Ok(Took::Refused) };
         let id = u64::from_le_bytes(b);
         self.counters.received(Channel::TickDone, 8);
-        n.notify_with_custom_event_id(iceoryx2::port::event_id::EventId::new(id as usize))
-            .map_err(StackError::on_with(|| format!("notifying {GATE_TICK_DONE}")))?;
+        n.notify_with(iceoryx2::port::event_id::EventId::new(id as usize))?;
         Ok(if id == EVENT_LAST_TICK_DONE.as_value() as u64 { Took::End } else { Took::Data })
     }
 }

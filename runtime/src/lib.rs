@@ -18,10 +18,12 @@ pub mod hangup;
 pub mod peers;
 pub mod registry;
 pub mod sched;
+mod notify;
 mod ports;
 mod react;
 mod stack;
 
+pub use notify::Notify;
 pub use ports::{Reader, ReaderCounts, SeqCheck, SeqVerdict, Writer};
 pub use react::{each_joint, react, LoopEnd};
 pub use stack::{domain_config, domain_config_file, Stack, StackError};

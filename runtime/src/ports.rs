@@ -4,16 +4,16 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
-use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::port::{DegradationAction, DegradationCause};
 use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
+use iceoryx2::service::port_factory::publish_subscribe as pubsub_factory;
 use protocol::messages::{monotonic_ns, Sample};
 use protocol::services::EVENT_NEW_SAMPLE;
 
+use crate::notify::Notify;
 use crate::StackError;
 
 use crate::stack::Stack;
@@ -22,25 +22,20 @@ use crate::stack::Stack;
 /// numbered 0, 1, 2, … and the end marker carries the number of data samples sent.
 pub struct Writer<T: Sample> {
     publisher: Publisher<ipc::Service, T, ()>,
-    notifier: Notifier<ipc::Service>,
+    notify: Notify,
     next_seq: u64,
-    _services: (pubsub_factory::PortFactory<ipc::Service, T, ()>, event_factory::PortFactory<ipc::Service>),
+    _service: pubsub_factory::PortFactory<ipc::Service, T, ()>,
 }
 
 impl<T: Sample> Writer<T> {
     pub(crate) fn open(stack: &Stack) -> Result<Self, StackError> {
         let service = stack.pubsub::<T>()?;
-        let notify = stack.event(T::NOTIFY)?;
         let publisher = service
             .publisher_builder()
             .create()
             .map_err(StackError::on(format!("creating the {} publisher", T::SERVICE)))?;
-        let notifier = notify
-            .notifier_builder()
-            .default_event_id(EVENT_NEW_SAMPLE)
-            .create()
-            .map_err(StackError::on(format!("creating the {} notifier", T::NOTIFY)))?;
-        Ok(Self { publisher, notifier, next_seq: 0, _services: (service, notify) })
+        let notify = Notify::open(stack.event(T::NOTIFY)?, T::NOTIFY, EVENT_NEW_SAMPLE)?;
+        Ok(Self { publisher, notify, next_seq: 0, _service: service })
     }
 
     /// Publishes a data sample (stamped with the next `seq` and the time now) and wakes
@@ -98,8 +93,7 @@ impl<T: Sample> Writer<T> {
 
     fn send_as_is(&self, sample: T) -> Result<(), StackError> {
         self.deliver(sample)?;
-        self.notifier.notify().map_err(StackError::on_with(|| format!("notifying {}", T::NOTIFY)))?;
-        Ok(())
+        self.notify.notify()
     }
 
     /// Loan, write, send: the sample into its readers' queues, waking no one.

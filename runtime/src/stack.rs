@@ -2,7 +2,7 @@
 
 use iceoryx2::config::Config;
 use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
+use crate::notify::Notify;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
 use iceoryx2_bb_system_types::file_name::FileName;
@@ -156,9 +156,20 @@ impl Stack {
         self.event(name)?.listener_builder().create().map_err(StackError::on(format!("listening to {name}")))
     }
 
-    /// A notifier on the event service `name`.
-    pub fn notifier(&self, name: &str) -> Result<Notifier<ipc::Service>, StackError> {
-        self.event(name)?.notifier_builder().create().map_err(StackError::on(format!("creating the {name} notifier")))
+    /// A notifier on the event service `name`, sending `id` unless told another: made
+    /// afresh when it cannot reach every listener ([`Notify`]).
+    pub fn notifier(&self, name: &str, id: EventId) -> Result<Notify, StackError> {
+        Notify::open(self.event(name)?, name, id)
+    }
+}
+
+#[cfg(test)]
+pub(crate) fn remove_domain_files(domain: &str) {
+    let prefix = services::domain_prefix(domain);
+    for e in std::fs::read_dir("/dev/shm").into_iter().flatten().flatten() {
+        if e.file_name().to_string_lossy().starts_with(&prefix) {
+            let _ = std::fs::remove_file(e.path());
+        }
     }
 }
 

@@ -3,8 +3,6 @@
 
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::prelude::ipc;
 use protocol::config::SafetyParams;
 use protocol::messages::{
     ControllerCheckpoint, ControllerCommand, GateActuation, Sample, FLAG_LAST_TICK, FLAG_RESUME, FLAG_SAFE_ACTION,
@@ -16,7 +14,7 @@ use protocol::services::{
 use protocol::chain::Chain;
 use protocol::Scenario;
 use runtime::peers::{Lost, PeerState, Watch, WATCH_EVERY};
-use runtime::{each_joint, react, LoopEnd, Reader, Stack, StackError, Writer};
+use runtime::{each_joint, react, LoopEnd, Notify, Reader, Stack, StackError, Writer};
 
 use crate::policy::{GateStep, Quiet, Restarts};
 
@@ -27,7 +25,7 @@ struct GateProcess<'a> {
     stack: &'a Stack,
     commands: Reader<ControllerCommand>,
     actuations: Writer<GateActuation>,
-    tick_done: Notifier<ipc::Service>,
+    tick_done: Notify,
     watch: Watch,
     step: GateStep,
     safety: SafetyParams,
@@ -85,7 +83,7 @@ impl<'a> GateProcess<'a> {
             stack,
             commands: stack.reader::<ControllerCommand>(LOOP_READER_BUFFER)?,
             actuations: stack.writer::<GateActuation>()?,
-            tick_done: stack.notifier(GATE_TICK_DONE)?,
+            tick_done: stack.notifier(GATE_TICK_DONE, EVENT_TICK_DONE)?,
             watch: Watch::new(&[NODE_PLANT, NODE_CONTROLLER], WATCH_EVERY),
             step: GateStep::new(scenario),
             safety,
@@ -167,10 +165,7 @@ impl GateProcess<'_> {
         // last tick's actuation (if any) is out, and is the loop's sign of progress (the
         // realtime plant reads it at its tick, without waking for it).
         let id = if c.flags & FLAG_LAST_TICK != 0 { EVENT_LAST_TICK_DONE } else { EVENT_TICK_DONE };
-        self.tick_done
-            .notify_with_custom_event_id(id)
-            .map(|_| None)
-            .map_err(StackError::on_with(|| format!("notifying {GATE_TICK_DONE}")))
+        self.tick_done.notify_with(id).map(|_| None)
     }
 
     /// The plant's leaving `l` as the gate's loss, unless the controller, still there, may

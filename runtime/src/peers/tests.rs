@@ -80,13 +80,7 @@ fn the_wait_reads_the_topology_table() {
     let missing = check.missing_of(&plant, &[NODE_CONTROLLER]).unwrap();
     assert!(missing[0].contains("its listener on arm/plant/state/notify, writer of"), "{missing:?}");
     drop((_reader, controller, check, plant));
-    // The domain's management segment outlives its nodes (the launcher removes it).
-    let prefix = protocol::services::domain_prefix(&domain);
-    for e in std::fs::read_dir("/dev/shm").into_iter().flatten().flatten() {
-        if e.file_name().to_string_lossy().starts_with(&prefix) {
-            let _ = std::fs::remove_file(e.path());
-        }
-    }
+    crate::stack::remove_domain_files(&domain);
 }
 
 fn table(alive: &[(&str, i32)]) -> NodeTable {
@@ -158,12 +152,7 @@ fn a_lost_peer_is_the_same_loss_at_every_look_until_rewatched() {
     w.learn(&table(&[("plant", std::process::id() as i32)]));
     assert_eq!(w.check(&me).unwrap(), None, "the rewatched plant is this live process");
     drop(me);
-    let prefix = protocol::services::domain_prefix(&domain);
-    for e in std::fs::read_dir("/dev/shm").into_iter().flatten().flatten() {
-        if e.file_name().to_string_lossy().starts_with(&prefix) {
-            let _ = std::fs::remove_file(e.path());
-        }
-    }
+    crate::stack::remove_domain_files(&domain);
 }
 
 /// The watch's kept answer lasts only `ALIVE_KEPT`: a process that dies is dead to the
