@@ -12,7 +12,7 @@ use protocol::services::{LOOP_READER_BUFFER, NODE_CONTROLLER, NODE_GATE, NODE_PL
 use protocol::Scenario;
 use runtime::peers::{Watch, WATCH_EVERY};
 use protocol::chain::Chain;
-use runtime::{each_joint, react, LoopEnd, Reader, Stack, StackError, Writer};
+use runtime::{each_joint, react, say_joint_stops, LoopEnd, Reader, Stack, StackError, Writer};
 
 use crate::Law;
 
@@ -155,7 +155,7 @@ pub fn run_chain(chain: &Chain, domains: &[String], clock: protocol::Clock) -> R
     }
     let listeners: Vec<_> = wakes.iter().collect();
     let mut ends = vec![None; served.len()];
-    react(&listeners, Some(WATCH_EVERY), || each_joint(&mut served, &mut ends, JointController::on_wake))
+    react(&listeners, Some(WATCH_EVERY), || each_joint(&mut served, &mut ends, |j, l| say_joint_stops(&j.who, l), JointController::on_wake))
 }
 
 /// One joint's controller: its node's ports, its law, its live input and its peers.

@@ -25,7 +25,7 @@ mod stack;
 
 pub use notify::Notify;
 pub use ports::{Reader, ReaderCounts, SeqCheck, SeqVerdict, Writer};
-pub use react::{each_joint, react, LoopEnd};
+pub use react::{each_joint, react, say_joint_stops, LoopEnd};
 pub use stack::{domain_config, domain_config_file, Stack, StackError};
 
 pub use iceoryx2_bb_posix::signal::SignalHandler;

@@ -41,16 +41,34 @@ impl LoopEnd {
 
 /// One wake of a process serving a chain's joints: `wake` for every joint still running,
 /// each joint's end kept in `ends`; the process's end once every joint has ended (the
-/// worst of them), else None.
+/// worst of them), else None. A joint that lost a peer while others go on is handed to
+/// `say_lost` (the gate and the controller say it on stderr: that joint's plant sees only
+/// the silence, and the process's exit names the worst end alone).
 pub fn each_joint<T, E>(
     joints: &mut [T],
     ends: &mut [Option<LoopEnd>],
+    say_lost: impl Fn(&T, &Lost),
     mut wake: impl FnMut(&mut T) -> Result<Step, E>,
 ) -> Result<Step, E> {
-    for (joint, end) in joints.iter_mut().zip(ends.iter_mut()).filter(|(_, e)| e.is_none()) {
+    let mut lost_now = Vec::new();
+    for (i, (joint, end)) in joints.iter_mut().zip(ends.iter_mut()).enumerate().filter(|(_, (_, e))| e.is_none()) {
         *end = wake(joint)?;
+        if let Some(LoopEnd::PeerLost(l)) = end {
+            lost_now.push((i, *l));
+        }
     }
-    Ok(ends.iter().all(Option::is_some).then(|| LoopEnd::worst(ends.iter().flatten().copied())).flatten())
+    let all_ended = ends.iter().all(Option::is_some);
+    if !all_ended {
+        for (i, lost) in lost_now {
+            say_lost(&joints[i], &lost);
+        }
+    }
+    Ok(all_ended.then(|| LoopEnd::worst(ends.iter().flatten().copied())).flatten())
+}
+
+/// How the gate and the controller say a joint's loss while they serve the others.
+pub fn say_joint_stops(who: &str, lost: &Lost) {
+    eprintln!("{who}: this joint stops: {lost}");
 }
 
 /// What a wake's handler says.
@@ -114,5 +132,28 @@ pub fn react<E: From<StackError>>(
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::peers::PeerState;
+
+    /// Joint 2 loses its plant while joint 1 runs on: said once, for joint 2; when the
+    /// last joint ends, the process's end (the worst) is what is left to say.
+    #[test]
+    fn a_joint_that_loses_a_peer_while_others_run_is_said_once() {
+        let lost = Lost::here("plant", PeerState::Dead);
+        let mut joints = [(1, None), (2, Some(LoopEnd::PeerLost(lost)))];
+        let mut ends = [None, None];
+        let said = std::cell::RefCell::new(Vec::new());
+        let say = |j: &(i32, Option<LoopEnd>), l: &Lost| said.borrow_mut().push((j.0, l.peer));
+        let step = each_joint(&mut joints, &mut ends, say, |j| Ok::<_, StackError>(j.1.take())).unwrap();
+        assert_eq!((step, said.take()), (None, vec![(2, "plant")]));
+        joints[0].1 = Some(LoopEnd::PeerLost(lost));
+        let step = each_joint(&mut joints, &mut ends, say, |j| Ok::<_, StackError>(j.1.take())).unwrap();
+        assert_eq!(step, Some(LoopEnd::PeerLost(lost)), "the process's end");
+        assert!(said.take().is_empty(), "the last joint's loss is the process's end, said at its exit");
     }
 }

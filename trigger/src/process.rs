@@ -14,7 +14,7 @@ use protocol::services::{
 use protocol::chain::Chain;
 use protocol::Scenario;
 use runtime::peers::{Lost, PeerState, Watch, WATCH_EVERY};
-use runtime::{each_joint, react, LoopEnd, Notify, Reader, Stack, StackError, Writer};
+use runtime::{each_joint, react, say_joint_stops, LoopEnd, Notify, Reader, Stack, StackError, Writer};
 
 use crate::policy::{GateStep, Quiet, Restarts};
 
@@ -66,7 +66,7 @@ pub fn run_chain(chain: &Chain, domains: &[String], clock: Clock) -> Result<Loop
     }
     let listeners: Vec<_> = wakes.iter().collect();
     let mut ends = vec![None; gates.len()];
-    react(&listeners, Some(WATCH_EVERY), || each_joint(&mut gates, &mut ends, GateProcess::on_wake))
+    react(&listeners, Some(WATCH_EVERY), || each_joint(&mut gates, &mut ends, |g, l| say_joint_stops(&g.who, l), GateProcess::on_wake))
 }
 
 impl<'a> GateProcess<'a> {

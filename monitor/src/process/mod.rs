@@ -110,7 +110,7 @@ pub fn run_chain(args: &MonitorArgs) -> anyhow::Result<(LoopEnd, Option<String>)
     let mut ends: Vec<Option<LoopEnd>> = vec![None; served.len()];
     let mut records_lost = None;
     let interval = Some(Duration::from_secs_f64(args.poll_ms / 1e3));
-    let end = react(&[], interval, || each_joint(&mut served, &mut ends, JointMonitor::wake))?;
+    let end = react(&[], interval, || each_joint(&mut served, &mut ends, |_, _| {}, JointMonitor::wake))?;
     // Each joint's records closed in the chain's order: the ones that ended, with their
     // end; the others (an interrupt) with the run's.
     for (i, m) in served.into_iter().enumerate() {
