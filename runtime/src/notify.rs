@@ -10,25 +10,32 @@
 use std::cell::{Cell, RefCell};
 use std::time::{Duration, Instant};
 
+use iceoryx2::identifiers::UniqueListenerId;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::event as event_factory;
 
 use crate::StackError;
 
-/// The least time between two fresh notifiers of one service: a listener whose process
-/// died stays registered until its node is cleaned up, and no new notifier can reach it.
-const REMAKE_EVERY: Duration = Duration::from_millis(100);
+/// How long a listener that a fresh notifier could not reach is left before another
+/// try: one whose process died stays registered until its node is cleaned up, and each
+/// try makes a port (and its files) on the loop's thread.
+const RETRY_UNREACHABLE: Duration = Duration::from_secs(1);
 
-/// A notifier on one event service that is made afresh when a notification reached fewer
-/// listeners than the service has; the listeners the old one missed are woken through
-/// the new one, so no notification is lost to a missing connection.
+/// A notifier on one event service that is made afresh when a notification missed a
+/// listener the service has: the listeners the old one was not connected to are woken
+/// through the new one, so no notification is lost to a missing connection.
 pub struct Notify {
     notifier: RefCell<Notifier<ipc::Service>>,
     service: event_factory::PortFactory<ipc::Service>,
     default_id: EventId,
     name: String,
-    remade_at: Cell<Option<Instant>>,
+    /// Listeners the last fresh notifier could not reach either, and when it was made:
+    /// tried again only after [`RETRY_UNREACHABLE`].
+    unreachable: RefCell<Vec<UniqueListenerId>>,
+    made_at: Cell<Option<Instant>>,
+    /// Notifiers made afresh so far.
+    remade: Cell<u64>,
 }
 
 impl Notify {
@@ -40,7 +47,15 @@ impl Notify {
         default_id: EventId,
     ) -> Result<Self, StackError> {
         let notifier = Self::make(&service, name, default_id)?;
-        Ok(Self { notifier: RefCell::new(notifier), service, default_id, name: name.to_owned(), remade_at: Cell::new(None) })
+        Ok(Self {
+            notifier: RefCell::new(notifier),
+            service,
+            default_id,
+            name: name.to_owned(),
+            unreachable: RefCell::new(Vec::new()),
+            made_at: Cell::new(None),
+            remade: Cell::new(0),
+        })
     }
 
     fn make(
@@ -73,27 +88,41 @@ impl Notify {
         self.remake(id)
     }
 
-    /// A notification reached fewer listeners than the service has: a fresh notifier
-    /// connects to each of them as it is made, and wakes those the old one missed.
+    /// A notification reached fewer listeners than the service has (a full queue of a
+    /// listener that is connected counts too): a listener the notifier is not connected
+    /// to is reached by a fresh one, which connects to each listener as it is made;
+    /// one that the last fresh notifier could not reach either, only after
+    /// [`RETRY_UNREACHABLE`].
     fn remake(&self, id: EventId) -> Result<(), StackError> {
-        if self.remade_at.get().is_some_and(|at| at.elapsed() < REMAKE_EVERY) {
-            return Ok(());
-        }
-        self.remade_at.set(Some(Instant::now()));
-        let mut reached = Vec::new();
+        let mut connected = Vec::new();
         self.notifier.borrow().for_each_listener(|_, listener| {
-            reached.push(listener.listener_id);
+            connected.push(listener.listener_id);
             CallbackProgression::Continue
         });
+        let mut missing = Vec::new();
+        self.service.dynamic_config().list_listeners(|listener| {
+            if !connected.contains(&listener.listener_id) {
+                missing.push(listener.listener_id);
+            }
+            CallbackProgression::Continue
+        });
+        let retry = self.made_at.get().is_none_or(|at| at.elapsed() >= RETRY_UNREACHABLE);
+        if !retry && missing.iter().all(|l| self.unreachable.borrow().contains(l)) {
+            return Ok(());
+        }
         let fresh = Self::make(&self.service, &self.name, self.default_id)?;
-        let mut woken = 0;
+        let (mut reached, mut woken) = (Vec::new(), 0);
         fresh.for_each_listener(|listener, details| {
-            if !reached.contains(&details.listener_id) && listener.notify_with_custom_event_id(id).is_ok() {
+            reached.push(details.listener_id);
+            if missing.contains(&details.listener_id) && listener.notify_with_custom_event_id(id).is_ok() {
                 woken += 1;
             }
             CallbackProgression::Continue
         });
+        *self.unreachable.borrow_mut() = missing.into_iter().filter(|l| !reached.contains(l)).collect();
         *self.notifier.borrow_mut() = fresh;
+        self.made_at.set(Some(Instant::now()));
+        self.remade.set(self.remade.get() + 1);
         if woken > 0 {
             eprintln!(
                 "warning: the notifier of {} was not connected to {woken} of its listeners: made afresh, and they were woken",
@@ -150,7 +179,19 @@ mod tests {
         assert_eq!(woken(&listener), vec![2], "woken once, through the fresh notifier");
         notify.notify_with(EventId::new(3)).unwrap();
         assert_eq!(woken(&listener), vec![3], "and connected from then on");
-        drop((listener, notify, stack));
+        // A listener no notifier can reach (its socket gone for good): one fresh notifier,
+        // then none for it until RETRY_UNREACHABLE, however many notifications follow.
+        let before = sockets(&stack);
+        let lost = stack.listener("t/notify").unwrap();
+        let [theirs] = sockets(&stack).into_iter().filter(|p| !before.contains(p)).collect::<Vec<_>>().try_into().expect("its socket");
+        std::fs::remove_file(&theirs).unwrap();
+        let made = notify.remade.get();
+        for _ in 0..50 {
+            notify.notify().unwrap();
+        }
+        assert_eq!(notify.remade.get(), made + 1, "one fresh notifier for the unreachable listener");
+        assert_eq!(woken(&listener).len(), 1, "the reachable one woken all along (the events of one id merge)");
+        drop((lost, listener, notify, stack));
         crate::stack::remove_domain_files(&domain);
     }
 }
