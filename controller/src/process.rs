@@ -153,9 +153,23 @@ pub fn run_chain(chain: &Chain, domains: &[String], clock: protocol::Clock) -> R
         let law = crate::for_scenario(&joint.scenario);
         served.push(JointController::open(stack, law, &joint.scenario, format!("controller: {}", joint.name))?);
     }
+    for joint in &mut served {
+        joint.announce = false;
+    }
     let listeners: Vec<_> = wakes.iter().collect();
     let mut ends = vec![None; served.len()];
-    react(&listeners, Some(WATCH_EVERY), || each_joint(&mut served, &mut ends, |j, l| say_joint_stops(&j.who, l), JointController::on_wake))
+    react(&listeners, Some(WATCH_EVERY), || {
+        let step = each_joint(&mut served, &mut ends, |j, l| say_joint_stops(&j.who, l), JointController::on_wake)?;
+        // One wake-up of the gate for every joint's commands of this wake: it drains
+        // every joint's commands on each wake, so one joint's listener is enough.
+        if let Some(joint) = served.iter().rev().find(|j| j.unannounced) {
+            joint.commands.wake_readers()?;
+        }
+        for joint in &mut served {
+            joint.unannounced = false;
+        }
+        Ok(step)
+    })
 }
 
 /// One joint's controller: its node's ports, its law, its live input and its peers.
@@ -172,6 +186,11 @@ struct JointController {
     watch: Watch,
     safety: SafetyParams,
     rejects: [u64; 3],
+    /// Whether each command wakes the gate (one stack); a chain's controller sends every
+    /// joint's commands unannounced and wakes the gate once a wake.
+    announce: bool,
+    /// A command went out unannounced since the last wake-up of the gate.
+    unannounced: bool,
 }
 
 impl JointController {
@@ -186,6 +205,8 @@ impl JointController {
             watch: Watch::new(&[NODE_PLANT, NODE_GATE], WATCH_EVERY),
             safety: *scenario.safety(),
             rejects: [0; 3],
+            announce: true,
+            unannounced: false,
             law,
             stack,
         })
@@ -243,7 +264,12 @@ impl JointController {
                     );
                 }
             }
-            self.commands.send(c)?;
+            if self.announce {
+                self.commands.send(c)?;
+            } else {
+                self.commands.send_unannounced(c)?;
+                self.unannounced = true;
+            }
         }
         Ok(None)
     }

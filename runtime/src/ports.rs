@@ -59,6 +59,12 @@ impl<T: Sample> Writer<T> {
         Ok(seq)
     }
 
+    /// Wakes the readers for what was sent unannounced: a process serving a chain's
+    /// joints sends each joint's sample without a wake-up and wakes the next stage once.
+    pub fn wake_readers(&self) -> Result<(), StackError> {
+        self.notify.notify()
+    }
+
     /// Publishes the end-of-run marker: `seq` is the number of data samples sent.
     pub fn send_end(&mut self, mut sample: T) -> Result<(), StackError> {
         sample.mark_end();
