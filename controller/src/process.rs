@@ -137,7 +137,7 @@ pub fn run(
         }
     }
     let wake = stack.listener_of::<PlantState>()?;
-    let mut joint = JointController::open(stack, law, scenario, "controller".into())?;
+    let mut joint = JointController::open(stack, law, scenario, "controller".into(), true)?;
     react(&[&wake], Some(WATCH_EVERY), || joint.on_wake())
 }
 
@@ -151,10 +151,7 @@ pub fn run_chain(chain: &Chain, domains: &[String], clock: protocol::Clock) -> R
         let stack = Stack::join(domain, NODE_CONTROLLER, clock)?;
         wakes.push(stack.listener_of::<PlantState>()?);
         let law = crate::for_scenario(&joint.scenario);
-        served.push(JointController::open(stack, law, &joint.scenario, format!("controller: {}", joint.name))?);
-    }
-    for joint in &mut served {
-        joint.announce = false;
+        served.push(JointController::open(stack, law, &joint.scenario, format!("controller: {}", joint.name), false)?);
     }
     let listeners: Vec<_> = wakes.iter().collect();
     let mut ends = vec![None; served.len()];
@@ -162,11 +159,9 @@ pub fn run_chain(chain: &Chain, domains: &[String], clock: protocol::Clock) -> R
         let step = each_joint(&mut served, &mut ends, |j, l| say_joint_stops(&j.who, l), JointController::on_wake)?;
         // One wake-up of the gate for every joint's commands of this wake: it drains
         // every joint's commands on each wake, so one joint's listener is enough.
-        if let Some(joint) = served.iter().rev().find(|j| j.unannounced) {
+        let sent = served.iter_mut().filter_map(|j| std::mem::take(&mut j.unannounced).then_some(j)).last();
+        if let Some(joint) = sent {
             joint.commands.wake_readers()?;
-        }
-        for joint in &mut served {
-            joint.unannounced = false;
         }
         Ok(step)
     })
@@ -194,7 +189,9 @@ struct JointController {
 }
 
 impl JointController {
-    fn open(stack: Stack, law: Box<dyn Law>, scenario: &Scenario, who: String) -> Result<Self, StackError> {
+    /// `announce`: each command wakes the gate (one stack), or not (a chain's controller,
+    /// which wakes the gate once a wake).
+    fn open(stack: Stack, law: Box<dyn Law>, scenario: &Scenario, who: String, announce: bool) -> Result<Self, StackError> {
         Ok(Self {
             who,
             states: stack.reader::<PlantState>(LOOP_READER_BUFFER)?,
@@ -205,7 +202,7 @@ impl JointController {
             watch: Watch::new(&[NODE_PLANT, NODE_GATE], WATCH_EVERY),
             safety: *scenario.safety(),
             rejects: [0; 3],
-            announce: true,
+            announce,
             unannounced: false,
             law,
             stack,
