@@ -174,7 +174,7 @@ pub fn check(args: &PlantArgs, scenario: &Scenario) -> Result<HostOptions, Plant
 }
 
 /// One joint's plant on `domain`: joins the stack there, runs the host with `driver`, and
-/// says how it went, as `who`. A bus host runs one per joint, each in its own thread.
+/// says how it went, as `who`.
 pub fn run_joint<D: Driver + 'static>(
     args: &PlantArgs,
     scenario: &Scenario,
@@ -182,13 +182,68 @@ pub fn run_joint<D: Driver + 'static>(
     driver: D,
     who: &str,
 ) -> Result<LoopEnd, PlantError> {
-    // A joint of a chain: its gate giving up on its commands is its fault, and the chain's.
     let options = HostOptions { safe_action_faults: true, ..check(args, scenario)? };
-    let restart = scenario.safety().restart_wait_s > 0.0 && args.stack.clock == protocol::Clock::Realtime;
-    let mut link = StackLink::open(domain, args.stack.clock, restart)?.spinning(args.spin_us * 1000);
+    let mut link = open_link(args, scenario, domain)?;
     let started = std::time::Instant::now();
     let (result, _) = host::run(scenario, driver, &mut link, options);
     let r = result?;
+    say_run(who, &r, started);
+    Ok(r.end)
+}
+
+/// A joint served by [`run_joints`]: its scenario, its domain, its driver and how its
+/// lines on stderr begin.
+pub struct ServedJoint<'a, D> {
+    pub scenario: &'a Scenario,
+    pub domain: &'a str,
+    pub driver: D,
+    pub who: String,
+}
+
+/// Every joint's plant in this thread (a bus host's): each joins its own stack, all tick
+/// on one sleep ([`host::joints`]), and each says how it went. `connected(i)`: joint `i`'s
+/// stack is up. Each joint's end in their order; `Err((i, why))` when joint `i`'s options
+/// or ports could not be had, before any joint ran.
+pub fn run_joints<D: Driver + 'static>(
+    args: &PlantArgs,
+    joints: Vec<ServedJoint<'_, D>>,
+    connected: impl FnMut(usize),
+) -> Result<Vec<Result<LoopEnd, PlantError>>, (usize, PlantError)> {
+    let mut links = Vec::with_capacity(joints.len());
+    let mut options = None;
+    for (i, j) in joints.iter().enumerate() {
+        let o = check(args, j.scenario).map_err(|e| (i, e))?;
+        options.get_or_insert(HostOptions { safe_action_faults: true, ..o });
+        links.push(open_link(args, j.scenario, j.domain).map_err(|e| (i, e))?);
+    }
+    let Some(options) = options else { return Ok(Vec::new()) };
+    let whos: Vec<String> = joints.iter().map(|j| j.who.clone()).collect();
+    let started = std::time::Instant::now();
+    let served = joints
+        .into_iter()
+        .zip(links.iter_mut())
+        .map(|(j, link)| host::joints::Joint { scenario: j.scenario, driver: j.driver, link })
+        .collect();
+    let ends = host::joints::run_joints(served, options, connected);
+    Ok(ends
+        .into_iter()
+        .zip(&whos)
+        .map(|((result, _), who)| {
+            let r = result?;
+            say_run(who, &r, started);
+            Ok(r.end)
+        })
+        .collect())
+}
+
+/// A joint's link to its stack on `domain`.
+fn open_link(args: &PlantArgs, scenario: &Scenario, domain: &str) -> Result<StackLink, PlantError> {
+    let restart = scenario.safety().restart_wait_s > 0.0 && args.stack.clock == protocol::Clock::Realtime;
+    Ok(StackLink::open(domain, args.stack.clock, restart)?.spinning(args.spin_us * 1000))
+}
+
+/// How a joint's run went, on stderr.
+fn say_run(who: &str, r: &host::HostReport, started: std::time::Instant) {
     eprintln!(
         "{who}: {} ticks published in {:.1} ms, {} actuations received ({} non-finite refused, {} clamped), {} missed deadlines{}",
         r.ticks_published,
@@ -204,5 +259,4 @@ pub fn run_joint<D: Driver + 'static>(
             LoopEnd::Fault(_) => " (stopped on a fault)",
         }
     );
-    Ok(r.end)
 }

@@ -134,6 +134,16 @@ impl Link for StackLink {
         Ok(())
     }
 
+    fn publish_quiet(&mut self, state: PlantState) -> Result<(), HostError> {
+        self.state.send_unannounced(state)?;
+        self.last = Some(state);
+        Ok(())
+    }
+
+    fn wake_readers(&mut self) -> Result<(), HostError> {
+        Ok(self.state.wake_readers()?)
+    }
+
     fn last_published(&self) -> Option<PlantState> {
         self.last
     }

@@ -66,9 +66,8 @@ impl StartLine {
     /// bound, or when the process was told to stop.
     pub fn arrive(&self, name: &str) -> Result<(), String> {
         let until = Instant::now() + self.bound;
+        self.register(name);
         let mut line = self.lock();
-        line.arrived.push(name.to_owned());
-        self.moved.notify_all();
         loop {
             if self.all_or_none && !line.gone.is_empty() {
                 return Err(format!(
@@ -93,6 +92,17 @@ impl StartLine {
                 ));
             }
             line = self.moved.wait_timeout(line, LOOK_EVERY.min(until - now)).unwrap_or_else(|p| p.into_inner()).0;
+        }
+    }
+
+    /// Joint `name` will arrive: its stack is up. One thread serving every joint registers
+    /// each before it activates any, so no joint's [`StartLine::arrive`] waits for a joint
+    /// the same thread has yet to activate.
+    pub fn register(&self, name: &str) {
+        let mut line = self.lock();
+        if !line.arrived.iter().any(|a| a == name) {
+            line.arrived.push(name.to_owned());
+            self.moved.notify_all();
         }
     }
 
@@ -178,9 +188,11 @@ impl<D: Driver> Driver for AtStartLine<D> {
         self.line.stops(&self.joint)?;
         self.driver.advance(t_s, h_s)
     }
+    /// Every way out of a joint's run: a joint that had not reached the line never will.
     fn safe_stop(&mut self, reason: &StopReason) {
         self.driver.safe_stop(reason);
         self.line.stopped(&self.joint, reason);
+        self.line.leave(&self.joint);
     }
     /// The line learns of the fault before the safe torque, not at the run's end: with
     /// `stop_all` the other joints stop at their next tick, and this one's own safe torque
@@ -278,6 +290,26 @@ mod tests {
             b.faulted(&StopReason::Fault("the controller died".into()));
             assert!(b.write(0.0).is_ok() && b.read(0.002).is_ok(), "a joint at its own fault is not stopped");
         }
+    }
+
+    /// One thread serving every joint registers them all, then activates each in turn:
+    /// no activation waits for a joint yet to be activated; a joint that never came still
+    /// stops all under all_or_none.
+    #[test]
+    fn joints_registered_by_one_thread_arrive_without_waiting_for_each_other() {
+        // A wait would end at the bound, in an error.
+        let l = StartLine::new(3, true, Duration::from_secs(2), never);
+        for n in ["a", "b", "c"] {
+            l.register(n);
+        }
+        for n in ["a", "b", "c"] {
+            assert_eq!(l.arrive(n), Ok(()));
+        }
+        let l = StartLine::new(3, true, Duration::from_secs(2), never);
+        l.register("a");
+        l.register("b");
+        l.leave("c");
+        assert!(l.arrive("a").unwrap_err().contains("c ended before its tick 0"));
     }
 
     #[test]

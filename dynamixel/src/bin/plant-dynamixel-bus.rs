@@ -1,17 +1,19 @@
 //! `plant-dynamixel-bus`: the bus host. One process that owns one serial port and is the
 //! plant of N stacks, one per joint of a chain scenario (`[[joints]]`), each on its own
-//! domain. Each joint runs the ordinary plant host in its own thread, over a
-//! [`dynamixel::bus::BusJoint`] (or, with `--simulated`, the simulated arm of its own
-//! scenario: N joints through this host equal N `sim` runs). `arm run` starts it for a
+//! domain. Every joint runs the ordinary plant host, all in one thread that sleeps once a
+//! tick for all of them (`plant::host::joints`), each over a [`dynamixel::bus::BusJoint`]
+//! (or, with `--simulated`, the simulated arm of its own scenario: N joints through this
+//! host equal N `sim` runs). `arm run` starts it for a
 //! chain; the bus report goes to `--report` and stderr at the end.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context;
 use clap::{CommandFactory, FromArgMatches};
 use dynamixel::bus::{Bus, BusReport, JointSpec};
-use plant::cli::PlantArgs;
+use plant::cli::{PlantArgs, ServedJoint};
 use plant::start::{AtStartLine, StartLine};
 use plant::driver::{Driver, JointState, StopReason};
 use plant::DriverError;
@@ -84,41 +86,47 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
         Duration::from_secs_f64(plant.wait_readers_s) + LINE_MARGIN,
         runtime::termination_requested,
     );
-    let ends: Vec<anyhow::Result<LoopEnd>> = std::thread::scope(|scope| {
-        let threads: Vec<_> = chain
-            .joints
-            .iter()
-            .zip(&domains)
-            .enumerate()
-            .map(|(i, (joint, domain))| {
-                let (plant, bus, line) = (&plant, &bus, &line);
-                scope.spawn(move || -> anyhow::Result<LoopEnd> {
-                    let who = format!("plant {}", joint.name);
-                    let at_line = |d| AtStartLine::new(d, line.clone(), joint.name.clone());
-                    let (s, name) = (&joint.scenario, &joint.name);
-                    let end = match bus {
-                        Some(b) => plant::cli::run_joint(plant, s, domain, at_line(b.joint(i)), &who),
-                        None => {
-                            let broken_from_s = args.nan_from.filter(|(id, _)| *id == joint.id).map(|(_, t)| t);
-                            let arm = BrokenSensor { arm: simulated(joint, plant), broken_from_s };
-                            plant::cli::run_joint(plant, s, domain, AtStartLine::new(arm, line.clone(), name), &who)
-                        }
-                    };
-                    line.leave(name);
-                    end.map_err(|e| anyhow::anyhow!("{who}: {e}"))
-                })
-            })
-            .collect();
-        threads
-            .into_iter()
-            .map(|t| t.join().unwrap_or_else(|_| Err(anyhow::anyhow!("a joint's thread panicked"))))
-            .collect()
-    });
+    let served = Served { plant: &plant, chain: &chain, domains: &domains, line: &line };
+    let ends = match &bus {
+        Some(b) => served.run(|i, _| b.joint(i))?,
+        None => served.run(|_, joint| {
+            let broken_from_s = args.nan_from.filter(|(id, _)| *id == joint.id).map(|(_, t)| t);
+            BrokenSensor { arm: simulated(joint, &plant), broken_from_s }
+        })?,
+    };
     if let Some(b) = &bus {
         let r = BusReport { first_fault: line.first_fault(), ..b.report() };
         report(&r, &chain, args.report.as_deref())?;
     }
     worst(ends)
+}
+
+/// What every joint's plant is run with.
+struct Served<'a> {
+    plant: &'a PlantArgs,
+    chain: &'a Chain,
+    domains: &'a [String],
+    line: &'a Arc<StartLine>,
+}
+
+impl Served<'_> {
+    /// Every joint's plant in this thread, over the driver `make` gives it, from the start
+    /// line; each joint's end, named.
+    fn run<D: Driver + 'static>(&self, make: impl Fn(usize, &Joint) -> D) -> anyhow::Result<Vec<anyhow::Result<LoopEnd>>> {
+        let joints = self.chain.joints.iter().zip(self.domains).enumerate();
+        let joints = joints
+            .map(|(i, (joint, domain))| ServedJoint {
+                scenario: &joint.scenario,
+                domain,
+                driver: AtStartLine::new(make(i, joint), self.line.clone(), joint.name.clone()),
+                who: format!("plant {}", joint.name),
+            })
+            .collect();
+        let name = |i: usize| self.chain.joints.get(i).map_or("?", |j| j.name.as_str());
+        let ends = plant::cli::run_joints(self.plant, joints, |i| self.line.register(name(i)))
+            .map_err(|(i, e)| anyhow::anyhow!("plant {}: {e}", name(i)))?;
+        Ok(ends.into_iter().enumerate().map(|(i, end)| end.map_err(|e| anyhow::anyhow!("plant {}: {e}", name(i)))).collect())
+    }
 }
 
 fn simulated(joint: &Joint, args: &PlantArgs) -> plant::SimulatedArm {

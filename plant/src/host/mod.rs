@@ -8,10 +8,12 @@
 //! - [`peers`]: the [`Link`], what a wait returns, the host's errors;
 //! - [`actuator`]: the driver and the actuations, shared with the intake thread;
 //! - [`fault`]: the faults the host detects;
-//! - [`run_loop`]: one run's loop, in either clock.
+//! - [`run_loop`]: one run's loop, in either clock;
+//! - [`joints`]: several joints' runs in one thread, one sleep a tick for all.
 
 pub mod actuator;
 pub mod fault;
+pub mod joints;
 pub mod peers;
 pub mod run_loop;
 
@@ -77,7 +79,15 @@ pub fn run<D: Driver + 'static, L: Link>(
     options: HostOptions,
 ) -> (Result<HostReport, HostError>, Option<D>) {
     let name = driver.name();
-    let core = Arc::new(Mutex::new(Core {
+    let core = core_of(scenario, driver, options);
+    let result = run_loop(scenario, &core, link, options, &name);
+    let result = conclude(scenario, &core, link, result);
+    take_back(core, result)
+}
+
+/// The driver and what the host knows of it, to share with the realtime intake.
+fn core_of<D: Driver>(scenario: &Scenario, driver: D, options: HostOptions) -> Arc<Mutex<Core<D>>> {
+    Arc::new(Mutex::new(Core {
         driver,
         act: Actuator::default(),
         failure: None,
@@ -87,15 +97,24 @@ pub fn run<D: Driver + 'static, L: Link>(
         activated: false,
         safe_action_faults: options.safe_action_faults,
         safe_action_tick: None,
-    }));
-    let result = run_loop(scenario, &core, link, options, &name);
+    }))
+}
+
+/// The end of a run, whichever way the loop left: a driver's failure told as the fault
+/// it is, the intake stopped, then the safe torque and the driver's own safe stop.
+fn conclude<D: Driver, L: Link>(
+    scenario: &Scenario,
+    core: &Arc<Mutex<Core<D>>>,
+    link: &mut L,
+    result: Result<HostReport, HostError>,
+) -> Result<HostReport, HostError> {
     // A device that stopped itself takes no more commands: straight to its safe stop.
-    let may_write = lock(&core).activated
+    let may_write = lock(core).activated
         && !matches!(&result, Err(HostError::Driver { source, .. }) if source.kind == FailureKind::Deactivate);
     let result = match result {
         Err(HostError::Driver { driver, source }) if link.last_published().is_some() => {
             let (act, bus) = {
-                let c = lock(&core);
+                let c = lock(core);
                 (c.act, c.driver.bus_stats())
             };
             if let Some(b) = bus {
@@ -105,7 +124,7 @@ pub fn run<D: Driver + 'static, L: Link>(
             // The loop's own faults are told at their safe action; a driver's failure here,
             // before the intake's stop (up to one of its wait slices) and the teardown.
             if let Some(f) = &r.fault {
-                lock(&core).driver.faulted(&StopReason::Fault(f.message.clone()));
+                lock(core).driver.faulted(&StopReason::Fault(f.message.clone()));
             }
             Ok(r)
         }
@@ -120,35 +139,33 @@ pub fn run<D: Driver + 'static, L: Link>(
         },
         Err(e) => StopReason::Failed(e.to_string()),
     };
-    // The intake may still hold the core: stop it before taking the driver back.
+    // The intake may still hold the core: stop it before the safe torque, so no
+    // actuation follows it.
     let stopped = link.stop_intake();
-    let safe_torque_nm = scenario.safety().safe_torque_nm;
-    let core = match Arc::try_unwrap(core) {
-        Ok(m) => m.into_inner().unwrap_or_else(|p| p.into_inner()),
-        // A link that kept its intake after stop_intake: stop the actuator through the
-        // shared core, and say so.
-        Err(shared) => {
-            let mut c = lock(&shared);
-            if may_write {
-                let _ = c.driver.write(safe_torque_nm);
-            }
-            c.driver.safe_stop(&reason);
-            let e = HostError::Intake("the link kept the actuation intake after stopping it".into());
-            return (Err(e), None);
-        }
-    };
-    let mut driver = core.driver;
     // Every way out: the safe torque first (a failing driver may refuse it; its safe
     // stop still runs), then the driver's own safe stop.
+    let mut c = lock(core);
     if may_write {
-        let _ = driver.write(safe_torque_nm);
+        let _ = c.driver.write(scenario.safety().safe_torque_nm);
     }
-    driver.safe_stop(&reason);
-    let result = match (result, stopped) {
+    c.driver.safe_stop(&reason);
+    drop(c);
+    if Arc::strong_count(core) > 1 {
+        return Err(HostError::Intake("the link kept the actuation intake after stopping it".into()));
+    }
+    match (result, stopped) {
         (Ok(r), Ok(())) => Ok(r),
         (Err(e), _) | (Ok(_), Err(e)) => Err(e),
-    };
-    (result, Some(driver))
+    }
+}
+
+/// The driver back from a concluded run (None if the link kept a reference to it).
+fn take_back<D: Driver>(
+    core: Arc<Mutex<Core<D>>>,
+    result: Result<HostReport, HostError>,
+) -> (Result<HostReport, HostError>, Option<D>) {
+    let driver = Arc::try_unwrap(core).ok().map(|m| m.into_inner().unwrap_or_else(|p| p.into_inner()).driver);
+    (result, driver)
 }
 
 #[cfg(test)]

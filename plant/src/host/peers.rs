@@ -75,6 +75,16 @@ pub trait Link {
     fn wait_for_peers(&mut self, bound: Duration) -> Result<(Wake, Vec<String>), HostError>;
     /// Publishes a data sample of arm/plant/state and wakes its readers.
     fn publish(&mut self, state: PlantState) -> Result<(), HostError>;
+    /// [`Link::publish`] without the wake-up: a host serving several joints publishes
+    /// every joint's state of a tick, then wakes the controller once
+    /// ([`Link::wake_readers`]).
+    fn publish_quiet(&mut self, state: PlantState) -> Result<(), HostError> {
+        self.publish(state)
+    }
+    /// Wakes the state's readers for what [`Link::publish_quiet`] sent.
+    fn wake_readers(&mut self) -> Result<(), HostError> {
+        Ok(())
+    }
     /// Publishes the end-of-run marker.
     fn publish_end(&mut self, state: PlantState) -> Result<(), HostError>;
     /// Waits until the gate has decided the tick just published (`last_only`: only the

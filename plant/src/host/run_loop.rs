@@ -4,7 +4,7 @@
 use std::sync::{Arc, Mutex};
 
 use protocol::config::SafetyParams;
-use protocol::messages::{GateActuation, FLAG_AWAITING_RESTART, FLAG_LAST_TICK};
+use protocol::messages::{GateActuation, PlantState, FLAG_AWAITING_RESTART, FLAG_LAST_TICK};
 use protocol::services::Clock;
 use protocol::services::{NODE_CONTROLLER, NODE_GATE};
 use protocol::Scenario;
@@ -21,7 +21,7 @@ use super::{HostOptions, HostReport};
 
 /// What a run has counted so far.
 pub(super) struct Tally {
-    published: u64,
+    pub(super) published: u64,
     pub(super) missed: u64,
     pub(super) restarts: u64,
 }
@@ -66,6 +66,11 @@ pub(super) struct Run<'a, D: Driver, L: Link> {
     pub(super) health: LoopHealth,
     pub(super) fault: Option<Fault>,
     pub(super) stop_at_tick: u64,
+    /// Ticks between two publications of the driver's bus statistics.
+    bus_every: u64,
+    /// States go out without waking their readers: a host serving several joints wakes
+    /// the controller once a tick, for all of them ([`Link::wake_readers`]).
+    pub(super) quiet: bool,
 }
 
 pub(super) fn run_loop<D: Driver + 'static, L: Link>(
@@ -75,47 +80,12 @@ pub(super) fn run_loop<D: Driver + 'static, L: Link>(
     options: HostOptions,
     name: &str,
 ) -> Result<HostReport, HostError> {
-    let safety = *scenario.safety();
-    let h = scenario.h_s();
-    // Realtime: a dead controller may be replaced (`safety.restart_wait_s`).
-    let restart_ns = if options.clock == Clock::Realtime { (safety.restart_wait_s * 1e9) as u64 } else { 0 };
-    let mut run = Run {
-        scenario,
-        core,
-        link,
-        options,
-        name,
-        safety,
-        h,
-        tolerance_ns: (options.deadline_tolerance * h * 1e9) as u64,
-        hold_ticks: (safety.hold_s / h).ceil() as u64,
-        restart_ns,
-        grid: protocol::TickGrid::new(protocol::period_ns(h), 0),
-        tally: Tally { published: 0, missed: 0, restarts: 0 },
-        recovery: None,
-        health: LoopHealth::new((safety.stall_s * 1e9) as u64, restart_ns > 0),
-        fault: None,
-        stop_at_tick: scenario.ticks(),
-    };
+    let mut run = Run::new(scenario, core, link, options, name);
     if let Some(end) = run.start()? {
         return Ok(end);
     }
-    let n = scenario.ticks();
-    // A bus driver's statistics go out about once a second (and before the end marker).
-    let bus_every = ((1.0 / h).round() as u64).max(1);
-    for k in 0..n {
-        if k >= run.stop_at_tick {
-            break;
-        }
-        if k > 0 && k % bus_every == 0 {
-            run.publish_bus()?;
-        }
-        let last = if k + 1 == n { FLAG_LAST_TICK } else { 0 };
-        let next = match options.clock {
-            Clock::Realtime => run.realtime_tick(k, last)?,
-            Clock::Stepped => run.stepped_tick(k, last)?,
-        };
-        match next {
+    for k in 0..scenario.ticks() {
+        match run.tick(k, None)? {
             Next::Go => {}
             Next::Leave => break,
             Next::Return(report) => return Ok(report),
@@ -124,18 +94,63 @@ pub(super) fn run_loop<D: Driver + 'static, L: Link>(
     run.finish()
 }
 
+impl<'a, D: Driver + 'static, L: Link> Run<'a, D, L> {
+    pub(super) fn new(
+        scenario: &'a Scenario,
+        core: &'a Arc<Mutex<Core<D>>>,
+        link: &'a mut L,
+        options: HostOptions,
+        name: &'a str,
+    ) -> Self {
+        let safety = *scenario.safety();
+        let h = scenario.h_s();
+        // Realtime: a dead controller may be replaced (`safety.restart_wait_s`).
+        let restart_ns = if options.clock == Clock::Realtime { (safety.restart_wait_s * 1e9) as u64 } else { 0 };
+        Run {
+            scenario,
+            core,
+            link,
+            options,
+            name,
+            safety,
+            h,
+            tolerance_ns: (options.deadline_tolerance * h * 1e9) as u64,
+            hold_ticks: (safety.hold_s / h).ceil() as u64,
+            restart_ns,
+            grid: protocol::TickGrid::new(protocol::period_ns(h), 0),
+            tally: Tally { published: 0, missed: 0, restarts: 0 },
+            recovery: None,
+            health: LoopHealth::new((safety.stall_s * 1e9) as u64, restart_ns > 0),
+            fault: None,
+            stop_at_tick: scenario.ticks(),
+            // A bus driver's statistics go out about once a second (and before the end marker).
+            bus_every: ((1.0 / h).round() as u64).max(1),
+            quiet: false,
+        }
+    }
+}
+
 impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
     fn drive(&self) -> impl Fn(DriverError) -> HostError + '_ {
         |e| HostError::Driver { driver: self.name.to_owned(), source: e }
     }
 
-    fn report(&mut self, end: LoopEnd) -> HostReport {
+    pub(super) fn report(&mut self, end: LoopEnd) -> HostReport {
         report(end, &self.tally, self.core, self.fault.take())
     }
 
     /// The intake, the peer wait and the driver's activation: `Some` when the run ends
     /// before tick 0.
     fn start(&mut self) -> Result<Option<HostReport>, HostError> {
+        if let Some(end) = self.connect()? {
+            return Ok(Some(end));
+        }
+        self.activate()?;
+        Ok(None)
+    }
+
+    /// The intake and the peer wait: `Some` when the run ends before tick 0.
+    pub(super) fn connect(&mut self) -> Result<Option<HostReport>, HostError> {
         // Realtime: each actuation reaches the driver the moment it arrives. Started before
         // the peer wait so its reader is connected when tick 0 goes out.
         if self.options.clock == Clock::Realtime {
@@ -164,13 +179,61 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
             );
             self.health = LoopHealth::new((bound * 1e9) as u64, self.restart_ns > 0);
         }
-        // Activate: only now, right before tick 0, may the actuator hold torque.
+        Ok(None)
+    }
+
+    /// The driver's activation (only now, right before tick 0, may the actuator hold
+    /// torque), and the ticks' deadlines from now on.
+    pub(super) fn activate(&mut self) -> Result<(), HostError> {
         let mut c = lock(self.core);
         c.driver.activate().map_err(self.drive())?;
         c.activated = true;
         drop(c);
         self.grid = protocol::TickGrid::starting(self.link.now_ns(), self.grid.period_ns(), self.options.tick_phase_ns);
-        Ok(None)
+        Ok(())
+    }
+
+    /// Tick `k`: `woke` is the sleep to its deadline when the caller slept for several
+    /// joints at once (realtime), None to sleep here.
+    pub(super) fn tick(&mut self, k: u64, woke: Option<Wake>) -> Result<Next, HostError> {
+        if !self.before_tick(k)? {
+            return Ok(Next::Leave);
+        }
+        match self.options.clock {
+            Clock::Realtime => self.realtime_tick(k, woke),
+            Clock::Stepped => match self.stepped_publish(k)? {
+                Some(next) => Ok(next),
+                None => self.stepped_settle(k),
+            },
+        }
+    }
+
+    /// Whether tick `k` runs (a fault's hold may end the run before its last tick); the
+    /// driver's bus statistics, when they are due.
+    pub(super) fn before_tick(&mut self, k: u64) -> Result<bool, HostError> {
+        if k >= self.stop_at_tick {
+            return Ok(false);
+        }
+        if k > 0 && k.is_multiple_of(self.bus_every) {
+            self.publish_bus()?;
+        }
+        Ok(true)
+    }
+
+    /// The last tick's flag on tick `k`'s state.
+    fn last_flag(&self, k: u64) -> u32 {
+        if k + 1 == self.scenario.ticks() {
+            FLAG_LAST_TICK
+        } else {
+            0
+        }
+    }
+
+    fn publish(&mut self, state: PlantState) -> Result<(), HostError> {
+        match self.quiet {
+            true => self.link.publish_quiet(state),
+            false => self.link.publish(state),
+        }
     }
 
     fn publish_bus(&mut self) -> Result<(), HostError> {
@@ -183,9 +246,10 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
 
     /// A realtime tick: sleep to the deadline, judge the loop (or the wait for a restart),
     /// then sample, publish and advance.
-    fn realtime_tick(&mut self, k: u64, last: u32) -> Result<Next, HostError> {
+    fn realtime_tick(&mut self, k: u64, woke: Option<Wake>) -> Result<Next, HostError> {
         let deadline = self.grid.deadline(k);
-        if let Some(end) = self.link.sleep_until(deadline).end() {
+        let woke = woke.unwrap_or_else(|| self.link.sleep_until(deadline));
+        if let Some(end) = woke.end() {
             return Ok(Next::Return(self.report(end)));
         }
         let now = self.link.now_ns();
@@ -204,8 +268,9 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         // meanwhile is applied from the next interval on.
         let t = self.scenario.time_of_tick(k);
         let mut c = lock(self.core);
-        let state = c.sample(self.scenario, k, lateness_ns, self.tally.missed, last).map_err(self.drive())?;
-        self.link.publish(state)?;
+        let state = c.sample(self.scenario, k, lateness_ns, self.tally.missed, self.last_flag(k));
+        let state = state.map_err(self.drive())?;
+        self.publish(state)?;
         self.tally.published += 1;
         if self.recovery.is_none() {
             self.health.published(self.link.now_ns());
@@ -320,17 +385,22 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         Ok(())
     }
 
-    /// A stepped tick: sample and publish, wait for the gate's decision, apply what it
-    /// sent, advance.
-    fn stepped_tick(&mut self, k: u64, last: u32) -> Result<Next, HostError> {
-        let state = lock(self.core).sample(self.scenario, k, 0, 0, last).map_err(self.drive())?;
-        self.link.publish(state)?;
+    /// A stepped tick's first half: sample and publish (Some: the run leaves, out of
+    /// its limits).
+    pub(super) fn stepped_publish(&mut self, k: u64) -> Result<Option<Next>, HostError> {
+        let state = lock(self.core).sample(self.scenario, k, 0, 0, self.last_flag(k)).map_err(self.drive())?;
+        self.publish(state)?;
         self.tally.published += 1;
         if let Some(f) = out_of_limits(&state, &self.safety) {
             self.fault = Some(f);
-            return Ok(Next::Leave);
+            return Ok(Some(Next::Leave));
         }
-        // Tick k+1 starts only when the gate has decided tick k.
+        Ok(None)
+    }
+
+    /// A stepped tick's second half: wait for the gate's decision, apply what it sent,
+    /// advance. Tick k+1 starts only when the gate has decided tick k.
+    pub(super) fn stepped_settle(&mut self, k: u64) -> Result<Next, HostError> {
         match self.link.wait_tick_done(false, self.options.step_timeout)? {
             Wake::Ready => {}
             Wake::Lost(lost) => {
@@ -362,7 +432,7 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
 
     /// After the last tick: the safe action on a fault (or the last tick's confirmation),
     /// the bus report, and the end marker.
-    fn finish(mut self) -> Result<HostReport, HostError> {
+    pub(super) fn finish(&mut self) -> Result<HostReport, HostError> {
         if let (None, Some(rec)) = (&self.fault, &self.recovery) {
             self.fault = Some(Fault {
                 message: format!("{}, and the run ended before a restarted controller resumed it", rec.lost),

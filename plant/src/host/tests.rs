@@ -123,6 +123,9 @@ struct FakeLink {
     stray_at: Option<u64>,
     /// The gate's event at this tick is its safe action (after `safety.max_rejects`).
     safe_action_at: Option<u64>,
+    /// States published without a wake-up, and wake-ups of the readers.
+    quiet: u64,
+    wakes: u64,
 }
 
 impl FakeLink {
@@ -167,6 +170,14 @@ impl Link for FakeLink {
     fn publish(&mut self, state: PlantState) -> Result<(), HostError> {
         self.states.push(state);
         self.gate(&state);
+        Ok(())
+    }
+    fn publish_quiet(&mut self, state: PlantState) -> Result<(), HostError> {
+        self.quiet += 1;
+        self.publish(state)
+    }
+    fn wake_readers(&mut self) -> Result<(), HostError> {
+        self.wakes += 1;
         Ok(())
     }
     fn publish_end(&mut self, state: PlantState) -> Result<(), HostError> {
@@ -637,3 +648,42 @@ fn an_interrupt_stops_the_actuator() {
     assert_eq!(stops(&log), vec![StopReason::Interrupted]);
 }
 
+
+/// Three joints in one thread, stepped: each is the run it would be alone (the same
+/// states, bit for bit, and its own end); a joint whose driver fails ends at its safe
+/// stop while the others go on; every state goes out quietly, and the controller is
+/// woken once a tick for all of them.
+#[test]
+fn joints_served_by_one_thread_each_run_as_alone_with_one_wake_a_tick() {
+    let s = scenario(10);
+    let mut alone = FakeLink::default();
+    let (result, _) = run_fake(Clock::Stepped, &mut alone, FakeJoint::default());
+    assert_eq!(result.unwrap().ticks_published, 10);
+    let mut failing_alone = FakeLink::default();
+    let fails = || FakeJoint { fail_read_at: Some(3), ..Default::default() };
+    let (result, _) = run_fake(Clock::Stepped, &mut failing_alone, fails());
+    assert_eq!(result.unwrap().fault.map(|f| f.tick), Some(2));
+
+    let mut links = [FakeLink::default(), FakeLink::default(), FakeLink::default()];
+    let drivers = [FakeJoint::default(), fails(), FakeJoint::default()];
+    let logs: Vec<_> = drivers.iter().map(|d| d.calls.clone()).collect();
+    let joints = drivers.into_iter().zip(links.iter_mut()).map(|(driver, link)| joints::Joint { scenario: &s, driver, link });
+    let mut connected = Vec::new();
+    let ends = joints::run_joints(joints.collect(), options(Clock::Stepped), |i| connected.push(i));
+    assert_eq!(connected, [0, 1, 2], "each joint's stack up before any activation");
+    let ends: Vec<_> = ends.into_iter().map(|(r, d)| (r.unwrap(), d.is_some())).collect();
+    assert!(ends.iter().all(|(_, back)| *back), "every driver handed back");
+    assert_eq!((ends[0].0.end, ends[2].0.end), (LoopEnd::Finished, LoopEnd::Finished));
+    assert_eq!(ends[1].0.end, LoopEnd::Fault(FaultKind::DriverFailed));
+    for (link, like) in [(&links[0], &alone), (&links[1], &failing_alone), (&links[2], &alone)] {
+        assert_eq!(link.states, like.states, "each joint's states are its run alone");
+        assert_eq!(link.end, like.end);
+    }
+    assert_eq!(links.iter().map(|l| l.quiet).collect::<Vec<_>>(), [10, 3, 10], "every state quietly");
+    assert_eq!(links.iter().map(|l| l.wakes).sum::<u64>(), 10, "one wake-up of the controller a tick");
+    for log in &logs {
+        let log = log.lock().unwrap().clone();
+        assert_eq!(log.iter().filter(|c| **c == Call::Activate).count(), 1);
+        assert_eq!(stops(&log).len(), 1, "one safe stop each: {log:?}");
+    }
+}
