@@ -103,15 +103,8 @@ pub fn clean_up(domain: &str) -> Result<(), String> {
         let who: Vec<String> = live.iter().map(|(n, p)| format!("{n} {p}")).collect();
         return Err(format!("left domain {domain}'s shared memory alone: still used by {}", who.join(", ")));
     }
-    let prefix = format!("{domain}_");
-    if let Ok(entries) = fs::read_dir("/dev/shm") {
-        for e in entries.flatten() {
-            if e.file_name().to_string_lossy().starts_with(&prefix) {
-                let _ = fs::remove_file(e.path());
-            }
-        }
-    }
-    remove_prefixed(Path::new("/tmp/iceoryx2"), &prefix);
+    runtime::remove_domain_files(domain);
+    remove_prefixed(Path::new("/tmp/iceoryx2"), &protocol::services::domain_prefix(domain));
     Ok(())
 }
 

@@ -216,6 +216,12 @@ pub fn run_joints<D: Driver + 'static>(
         options.get_or_insert(HostOptions { safe_action_faults: true, ..o });
         links.push(open_link(args, j.scenario, j.domain).map_err(|e| (i, e))?);
     }
+    // Realtime: one intake thread takes every joint's actuations.
+    if args.stack.clock == protocol::Clock::Realtime {
+        let domains: Vec<_> = joints.iter().map(|j| (j.domain.to_owned(), restarts(args, j.scenario))).collect();
+        let intakes = crate::intake::start(&domains, args.stack.clock).map_err(|e| (0, e.into()))?;
+        links = links.into_iter().zip(intakes).map(|(link, intake)| link.with_intake(intake)).collect();
+    }
     let Some(options) = options else { return Ok(Vec::new()) };
     let whos: Vec<String> = joints.iter().map(|j| j.who.clone()).collect();
     let started = std::time::Instant::now();
@@ -238,8 +244,12 @@ pub fn run_joints<D: Driver + 'static>(
 
 /// A joint's link to its stack on `domain`.
 fn open_link(args: &PlantArgs, scenario: &Scenario, domain: &str) -> Result<StackLink, PlantError> {
-    let restart = scenario.safety().restart_wait_s > 0.0 && args.stack.clock == protocol::Clock::Realtime;
-    Ok(StackLink::open(domain, args.stack.clock, restart)?.spinning(args.spin_us * 1000))
+    Ok(StackLink::open(domain, args.stack.clock, restarts(args, scenario))?.spinning(args.spin_us * 1000))
+}
+
+/// Whether a lost controller may be replaced (realtime, `safety.restart_wait_s` > 0).
+fn restarts(args: &PlantArgs, scenario: &Scenario) -> bool {
+    scenario.safety().restart_wait_s > 0.0 && args.stack.clock == protocol::Clock::Realtime
 }
 
 /// How a joint's run went, on stderr.

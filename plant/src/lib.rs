@@ -6,6 +6,7 @@
 //! - [`host`]: everything else a plant process does, for any driver: both clocks, the
 //!   newest actuation, telemetry, the end-of-run handshake and every exit path;
 //! - [`link`]: the host's ports on the stack (iceoryx2);
+//! - [`intake`]: the realtime actuation intake, one thread for one joint or several;
 //! - [`cli`]: the plant's arguments and the `main` of a plant process;
 //! - [`start`]: the start line of several joints served by one host.
 //!
@@ -17,6 +18,7 @@ pub mod cli;
 pub mod driver;
 pub mod health;
 pub mod host;
+pub mod intake;
 pub mod link;
 pub mod start;
 

@@ -1,36 +1,19 @@
 //! The plant host's ports on the stack, over iceoryx2.
 
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::prelude::*;
-use protocol::messages::{monotonic_ns, GateActuation, PlantFault, PlantState, Sample, FLAG_RESUME};
+use protocol::messages::{monotonic_ns, GateActuation, PlantFault, PlantState, Sample};
 use protocol::services::{
     Clock, EVENT_LAST_TICK_DONE, EVENT_TICK_DONE, GATE_TICK_DONE, LOOP_READER_BUFFER, NODE_CONTROLLER, NODE_GATE,
     NODE_PLANT,
 };
-use runtime::peers::{Lost, Process, StartupCheck, Watch, WATCH_EVERY};
+use runtime::peers::{Lost, StartupCheck, Watch, WATCH_EVERY};
 use runtime::{termination_requested, Reader, Stack, StackError, Writer};
 
 use crate::host::{HostError, Intake, Link, Wake, STOPPED_FOR};
-
-/// The peers whose loss stops the plant: without them no torque reaches the arm.
-const LOOP_PEERS: [&str; 2] = [NODE_CONTROLLER, NODE_GATE];
-
-/// Under SCHED_FIFO (launch.sh: plant P, controller P + 1, gate P + 2) the calling thread
-/// goes to P + 3, above the gate: an actuation is taken the moment the gate notifies it,
-/// not when the gate has finished its tick and sleeps. The thread does little per wake (it
-/// takes the sample and stamps its arrival). `ARM_INTAKE_BOOST=0` leaves it at P (to
-/// measure what it buys).
-fn above_the_gate() {
-    if std::env::var("ARM_INTAKE_BOOST").is_ok_and(|v| v == "0") {
-        return;
-    }
-    // SAFETY: sched_get_priority_max reads a constant.
-    runtime::sched::raise_fifo(3, unsafe { libc::sched_get_priority_max(libc::SCHED_FIFO) });
-}
+use crate::intake::{JointIntake, LOOP_PEERS};
 
 /// How long one blocking wait lasts before the host looks at signals and peers again.
 const WAIT_SLICE: Duration = Duration::from_millis(20);
@@ -43,7 +26,9 @@ pub struct StackLink {
     fault: Writer<PlantFault>,
     tick_done: Listener<ipc::Service>,
     actuations: Option<Reader<GateActuation>>,
-    intake: Option<IntakeThread>,
+    /// Realtime: the actuation intake (its thread started by `start_intake`, or given a
+    /// share of a thread serving several joints, [`StackLink::with_intake`]).
+    intake: Option<JointIntake>,
     watch: Watch,
     restart_controller: bool,
     /// Opened before tick 0 (opening ports mid-run would hold a tick up), used only by
@@ -95,6 +80,13 @@ impl StackLink {
     /// the tick starts at the deadline however late the timer's wake-up is, up to `spin_ns`.
     pub fn spinning(mut self, spin_ns: u64) -> Self {
         self.spin_ns = spin_ns;
+        self
+    }
+
+    /// Realtime: this joint's share of an intake thread that serves several joints
+    /// ([`crate::intake::start`]); `start_intake` then starts no thread of its own.
+    pub fn with_intake(mut self, intake: JointIntake) -> Self {
+        self.intake = Some(intake);
         self
     }
 
@@ -181,7 +173,7 @@ impl Link for StackLink {
             if let Some(lost) = self.lost()? {
                 return Ok(Wake::Lost(lost));
             }
-            if let Some(lost) = self.intake.as_ref().and_then(IntakeThread::take_lost) {
+            if let Some(lost) = self.intake.as_ref().and_then(JointIntake::take_lost) {
                 return Ok(Wake::Lost(lost));
             }
             let now = Instant::now();
@@ -211,7 +203,14 @@ impl Link for StackLink {
     }
 
     fn start_intake(&mut self, intake: Intake) -> Result<(), HostError> {
-        self.intake = Some(IntakeThread::start(&self.stack.domain, self.stack.clock, intake, self.restart_controller)?);
+        if self.intake.is_none() {
+            let joint = [(self.stack.domain.clone(), self.restart_controller)];
+            self.intake = crate::intake::start(&joint, self.stack.clock)?.pop();
+        }
+        let Some(joint) = &self.intake else {
+            return Err(HostError::Intake("the intake thread served no joint".into()));
+        };
+        joint.begin(intake);
         Ok(())
     }
 
@@ -247,7 +246,7 @@ impl Link for StackLink {
     }
 
     fn lost_peer(&mut self) -> Result<Option<Lost>, HostError> {
-        Ok(self.intake.as_ref().and_then(IntakeThread::take_lost))
+        Ok(self.intake.as_ref().and_then(JointIntake::take_lost))
     }
 
     fn progress(&mut self) -> Result<bool, HostError> {
@@ -270,7 +269,7 @@ impl Link for StackLink {
     fn peer_gone(&self, peer: &str) -> bool {
         // Realtime: the intake's watch follows a restarted controller; this one does not.
         let process = match (&self.intake, peer) {
-            (Some(intake), NODE_CONTROLLER) => *intake.controller.lock().unwrap_or_else(|p| p.into_inner()),
+            (Some(intake), NODE_CONTROLLER) => intake.controller(),
             _ => self.watch.process(peer),
         };
         process.is_some_and(|p| !p.alive())
@@ -293,113 +292,5 @@ fn interrupted_is_a_wake(e: ListenerWaitError) -> Result<u64, ListenerWaitError>
     match e {
         ListenerWaitError::InterruptSignal => Ok(0),
         other => Err(other),
-    }
-}
-
-/// The realtime plant's actuation receiver: a thread with its own node (iceoryx2 ports
-/// stay on the thread that made them) that sleeps until the gate notifies, hands each
-/// actuation to the host at once, and watches the loop's peers between wakes.
-struct IntakeThread {
-    stop: Arc<AtomicBool>,
-    lost: Arc<Mutex<Option<Lost>>>,
-    /// The watched controller's process id (0 while not known).
-    /// The controller's process as the intake's watch last knew it (a restarted one too).
-    controller: Arc<Mutex<Option<Process>>>,
-    handle: Option<std::thread::JoinHandle<Result<(), StackError>>>,
-}
-
-impl Drop for IntakeThread {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Release);
-        if let Some(h) = self.handle.take() {
-            let _ = h.join();
-        }
-    }
-}
-
-impl IntakeThread {
-    /// Starts the thread and returns once its reader exists (so the start-up wait counts it).
-    fn start(domain: &str, clock: Clock, intake: Intake, restart_controller: bool) -> Result<Self, HostError> {
-        let stop = Arc::new(AtomicBool::new(false));
-        let lost = Arc::new(Mutex::new(None));
-        let controller = Arc::new(Mutex::new(None));
-        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-        let (domain, thread_stop, thread_lost) = (domain.to_owned(), stop.clone(), lost.clone());
-        let thread_controller = controller.clone();
-        let handle = std::thread::Builder::new()
-            .name("actuation".into())
-            .spawn(move || -> Result<(), StackError> {
-                let setup = || -> Result<_, StackError> {
-                    let stack = Stack::join(&domain, NODE_PLANT, clock)?;
-                    let reader = stack.reader::<GateActuation>(LOOP_READER_BUFFER)?;
-                    let listener = stack.listener_of::<GateActuation>()?;
-                    Ok((stack, reader, listener))
-                };
-                let (stack, mut reader, listener) = match setup() {
-                    Ok(v) => {
-                        let _ = ready_tx.send(Ok(()));
-                        v
-                    }
-                    Err(e) => {
-                        let _ = ready_tx.send(Err(e));
-                        return Ok(());
-                    }
-                };
-                if clock == Clock::Realtime {
-                    above_the_gate();
-                }
-                let mut watch = Watch::new(&LOOP_PEERS, WATCH_EVERY);
-                loop {
-                    let stopping = thread_stop.load(Ordering::Acquire);
-                    // Woken at once by a notification; the slice bounds how late `stop`
-                    // and a lost peer are seen.
-                    listener
-                        .timed_wait(|_| {}, WAIT_SLICE)
-                        .or_else(interrupted_is_a_wake)
-                        .map_err(StackError::on_with(|| format!("waiting on {}", GateActuation::NOTIFY)))?;
-                    while let Some(a) = reader.take()? {
-                        if !a.is_end() {
-                            intake(&a, monotonic_ns());
-                            if restart_controller && a.flags & FLAG_RESUME != 0 {
-                                // The gate resumed the loop with a new controller: watch it.
-                                watch.rewatch(NODE_CONTROLLER);
-                            }
-                        }
-                    }
-                    if stopping {
-                        // The node's teardown follows: off the loop's priority.
-                        runtime::sched::leave_realtime();
-                        return Ok(());
-                    }
-                    if let Some(l) = watch.check(&stack)? {
-                        if restart_controller && l.peer == NODE_CONTROLLER {
-                            watch.forget(NODE_CONTROLLER);
-                        }
-                        *thread_lost.lock().unwrap_or_else(|p| p.into_inner()) = Some(l);
-                    }
-                    *thread_controller.lock().unwrap_or_else(|p| p.into_inner()) = watch.process(NODE_CONTROLLER);
-                }
-            })
-            .map_err(|e| HostError::Intake(format!("starting the thread: {e}")))?;
-        match ready_rx.recv() {
-            Ok(Ok(())) => Ok(Self { stop, lost, controller, handle: Some(handle) }),
-            Ok(Err(e)) => Err(e.into()),
-            Err(_) => Err(HostError::Intake("the thread ended during start-up".into())),
-        }
-    }
-
-    /// The loss seen since the last call, reported once.
-    fn take_lost(&self) -> Option<Lost> {
-        self.lost.lock().unwrap_or_else(|p| p.into_inner()).take()
-    }
-
-    /// Stops the thread after a last drain.
-    fn finish(mut self) -> Result<(), HostError> {
-        self.stop.store(true, Ordering::Release);
-        match self.handle.take().map(|h| h.join()) {
-            Some(Ok(result)) => Ok(result?),
-            Some(Err(_)) => Err(HostError::Intake("the thread panicked".into())),
-            None => Ok(()),
-        }
     }
 }

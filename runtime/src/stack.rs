@@ -163,8 +163,10 @@ impl Stack {
     }
 }
 
-#[cfg(test)]
-pub(crate) fn remove_domain_files(domain: &str) {
+/// Removes a domain's files from /dev/shm. iceoryx2 removes a service when its last user
+/// leaves, but each domain's management file stays after a clean exit; only whoever owns
+/// the domain may remove it, once no process uses it (the launcher after a run, a test).
+pub fn remove_domain_files(domain: &str) {
     let prefix = services::domain_prefix(domain);
     for e in std::fs::read_dir("/dev/shm").into_iter().flatten().flatten() {
         if e.file_name().to_string_lossy().starts_with(&prefix) {

@@ -101,13 +101,7 @@ fn ring(period_us: u64, rounds: u64) -> Option<Vec<(String, String)>> {
         let _ = child.wait();
     }
     // The domain's management file is the launcher's to remove; here it is ours.
-    if let Ok(entries) = std::fs::read_dir("/dev/shm") {
-        for e in entries.flatten() {
-            if e.file_name().to_string_lossy().starts_with(&format!("{domain}_")) {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
-    }
+    runtime::remove_domain_files(&domain);
     let a = a?;
     if !a.status.success() {
         return None;
