@@ -168,3 +168,35 @@ fn a_kept_answer_of_alive_expires() {
     std::thread::sleep(ALIVE_KEPT * 2);
     assert!(!p.alive_kept(), "the killed and reaped process is dead once the kept answer is old");
 }
+
+/// Two watches whose first looks were 7 ms apart look in the same period from then on
+/// (one grid for every watch of a process), so a process serving a chain's joints looks
+/// at a shared peer once a period, not once for each group of watches.
+#[test]
+fn watches_begun_apart_look_in_the_same_period() {
+    let domain = format!("rtgrid{}", std::process::id());
+    let stack = Stack::join(&domain, NODE_CONTROLLER, protocol::Clock::Stepped).unwrap();
+    let mut first = Watch::new(&[NODE_GATE], WATCH_EVERY);
+    let mut second = Watch::new(&[NODE_GATE], WATCH_EVERY);
+    first.check(&stack).unwrap();
+    std::thread::sleep(Duration::from_millis(7));
+    second.check(&stack).unwrap();
+    let (mut together, mut apart) = (0, 0);
+    let until = Instant::now() + 4 * WATCH_EVERY;
+    while Instant::now() < until {
+        let (a, b) = (first.last_check, second.last_check);
+        first.check(&stack).unwrap();
+        second.check(&stack).unwrap();
+        match (first.last_check != a, second.last_check != b) {
+            (true, true) => together += 1,
+            (false, false) => {}
+            // A period's start between the two calls, microseconds apart (rare): one looks
+            // at this call, the other at the next.
+            _ => apart += 1,
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    assert!(together >= 3 && apart <= 2, "{together} looks together and {apart} apart in 4 periods");
+    drop(stack);
+    crate::stack::remove_domain_files(&domain);
+}

@@ -53,7 +53,8 @@ impl std::fmt::Display for Lost {
 pub struct Watch {
     pub(super) peers: Vec<Peer>,
     pub(super) every: Duration,
-    pub(super) last_check: Option<Instant>,
+    /// The period of `every` (on CLOCK_MONOTONIC) of the last look.
+    pub(super) last_check: Option<u64>,
     pub(super) last_list: Option<Instant>,
     pub(super) list_every: Duration,
     pub(super) lister: Option<Lister>,
@@ -251,15 +252,20 @@ impl Watch {
         }
     }
 
-    /// Looks at the peers if `every` has passed since the last look. A peer that leaves
+    /// Looks at the peers once in each period `every` of CLOCK_MONOTONIC (the first call
+    /// in a period looks). Every watch of a process is on the same grid, so the watches of
+    /// a process serving a chain's joints look in the same wake and share one look at each
+    /// peer process ([`Process::alive_kept`]); timed from each watch's own last look, they
+    /// drifted apart into groups a few wakes apart, each group looking again. A peer that leaves
     /// once this process has a termination request of its own (Ctrl-C reaches the whole
     /// process group; the launcher stops them all) left for the same stop: no loss, and the
     /// caller's loop ends on the request at its next wait (SIGINT/SIGTERM end every wait).
     pub fn check(&mut self, stack: &Stack) -> Result<Option<Lost>, StackError> {
-        if self.last_check.is_some_and(|t| t.elapsed() < self.every) {
+        let period = protocol::messages::monotonic_ns() / (self.every.as_nanos() as u64).max(1);
+        if self.last_check == Some(period) {
             return Ok(None);
         }
-        self.last_check = Some(Instant::now());
+        self.last_check = Some(period);
         let unseen = self.peers.iter().any(|p| p.process.is_none() && !p.ended);
         // The list is read off the loop (see [`Lister`]); its answer is taken at a later look.
         let answer = self.lister.as_mut().and_then(|l| {
