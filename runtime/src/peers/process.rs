@@ -11,8 +11,9 @@ pub struct Process {
     pub(super) start: Option<u64>,
 }
 
-/// How long an answer of [`Process::alive_kept`] is kept: far below the watches' 20 ms.
-pub const ALIVE_KEPT: std::time::Duration = std::time::Duration::from_millis(1);
+/// One look of a peer watch: its period `every` (ns) and the period's index on
+/// CLOCK_MONOTONIC ([`crate::peers::Watch::check`]).
+pub type Look = (u64, u64);
 
 impl Process {
     /// Process `pid` as it is now.
@@ -36,23 +37,23 @@ impl Process {
         }
     }
 
-    /// [`Process::alive`], its answer kept for [`ALIVE_KEPT`] on the asking thread: the
-    /// peer watch's look. A process serving a chain's joints looks at the same peer
-    /// process once per joint in one wake, and each look is two system calls and a read
-    /// of /proc.
-    pub fn alive_kept(&self) -> bool {
+    /// [`Process::alive`], its answer kept on the asking thread for the rest of `look`:
+    /// the peer watch's look. A process serving a chain's joints looks at the same peer
+    /// process once per joint in one look, and each look is two system calls and a read
+    /// of /proc; the watches of a process look in the same period, so the first asks and
+    /// the others take its answer, however long the wake between them took.
+    pub fn alive_kept(&self, look: Look) -> bool {
         thread_local! {
-            static KEPT: std::cell::RefCell<Vec<(Process, std::time::Instant, bool)>> = const { std::cell::RefCell::new(Vec::new()) };
+            static KEPT: std::cell::RefCell<Vec<(Process, Look, bool)>> = const { std::cell::RefCell::new(Vec::new()) };
         }
-        let now = std::time::Instant::now();
-        let kept = KEPT.with_borrow(|k| k.iter().find(|(p, at, _)| p == self && now - *at < ALIVE_KEPT).map(|e| e.2));
+        let kept = KEPT.with_borrow(|k| k.iter().find(|(p, at, _)| p == self && *at == look).map(|e| e.2));
         if let Some(alive) = kept {
             return alive;
         }
         let alive = self.alive();
         KEPT.with_borrow_mut(|k| {
-            k.retain(|(p, at, _)| p != self && now - *at < ALIVE_KEPT);
-            k.push((*self, now, alive));
+            k.retain(|(p, at, _)| p != self && *at == look);
+            k.push((*self, look, alive));
         });
         alive
     }

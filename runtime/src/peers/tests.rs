@@ -155,18 +155,18 @@ fn a_lost_peer_is_the_same_loss_at_every_look_until_rewatched() {
     crate::stack::remove_domain_files(&domain);
 }
 
-/// The watch's kept answer lasts only `ALIVE_KEPT`: a process that dies is dead to the
-/// next look after that (and to `alive` at once).
+/// The watch's kept answer lasts for its look only: a process that dies is dead to the
+/// next look (and to `alive` at once).
 #[test]
-fn a_kept_answer_of_alive_expires() {
+fn a_kept_answer_of_alive_lasts_one_look() {
     let mut child = std::process::Command::new("sleep").arg("30").spawn().unwrap();
     let p = Process::of(child.id() as i32);
-    assert!(p.alive_kept());
+    assert!(p.alive_kept((20, 1)));
     child.kill().unwrap();
     child.wait().unwrap();
     assert!(!p.alive(), "alive is never kept");
-    std::thread::sleep(ALIVE_KEPT * 2);
-    assert!(!p.alive_kept(), "the killed and reaped process is dead once the kept answer is old");
+    assert!(p.alive_kept((20, 1)), "the look's own answer is kept for the rest of it");
+    assert!(!p.alive_kept((20, 2)), "the killed and reaped process is dead to the next look");
 }
 
 /// Two watches whose first looks were 7 ms apart look in the same period from then on

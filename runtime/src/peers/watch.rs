@@ -261,7 +261,8 @@ impl Watch {
     /// process group; the launcher stops them all) left for the same stop: no loss, and the
     /// caller's loop ends on the request at its next wait (SIGINT/SIGTERM end every wait).
     pub fn check(&mut self, stack: &Stack) -> Result<Option<Lost>, StackError> {
-        let period = protocol::messages::monotonic_ns() / (self.every.as_nanos() as u64).max(1);
+        let every_ns = (self.every.as_nanos() as u64).max(1);
+        let period = protocol::messages::monotonic_ns() / every_ns;
         if self.last_check == Some(period) {
             return Ok(None);
         }
@@ -309,7 +310,7 @@ impl Watch {
         }
         for p in &mut self.peers {
             if let (Some(process), false) = (p.process, p.ended) {
-                if p.gone.is_none() && !process.alive_kept() {
+                if p.gone.is_none() && !process.alive_kept((every_ns, period)) {
                     if crate::termination_requested() {
                         return Ok(None);
                     }
