@@ -24,7 +24,7 @@ use crate::state::{Effects, MonitorState};
 
 use readers::Readers;
 use wake::{carry_out, Loop};
-use writer::{Records, StatusWriter};
+use writer::{Records, RecordsWriter, StatusWriter};
 
 /// The stack's monitor: counts every service's samples, computes the trigger and tracking
 /// statistics (the same code as `sim`), prints a live line and a final report.
@@ -85,8 +85,13 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
 pub fn run_recording(args: &MonitorArgs) -> anyhow::Result<(LoopEnd, Option<String>)> {
     args.check()?;
     let scenario = args.stack.scenario()?;
-    let mut m = JointMonitor::open(args, &scenario, "monitor".into())?;
-    let end = react(&[], Some(Duration::from_secs_f64(args.poll_ms / 1e3)), || m.wake())?;
+    let mut records = start_records(args.out.iter().map(|dir| (dir.clone(), &scenario)))?.into_iter();
+    let mut m = JointMonitor::open(args, &scenario, "monitor".into(), records.next())?;
+    let end = react(&[], Some(Duration::from_secs_f64(args.poll_ms / 1e3)), || {
+        let step = m.wake();
+        m.hand_over();
+        step
+    })?;
     let (end, records_lost, report) = m.finish(end)?;
     print!("{report}");
     Ok((end, records_lost))
@@ -99,18 +104,26 @@ pub fn run_recording(args: &MonitorArgs) -> anyhow::Result<(LoopEnd, Option<Stri
 pub fn run_chain(args: &MonitorArgs) -> anyhow::Result<(LoopEnd, Option<String>)> {
     args.check()?;
     let (chain, domains) = args.stack.chain(&args.joints)?;
+    // One record writer for every joint's records.
+    let dirs = args.out.iter().flat_map(|dir| chain.joints.iter().map(|j| (dir.join(j.dir_name()), &j.scenario)));
+    let mut records = start_records(dirs)?.into_iter();
     let mut served = Vec::with_capacity(domains.len());
     for (joint, domain) in chain.joints.iter().zip(&domains) {
         let mut one = args.clone();
         one.stack.domain.clone_from(domain);
         one.out = args.out.as_ref().map(|dir| dir.join(joint.dir_name()));
         one.summary = None;
-        served.push(JointMonitor::open(&one, &joint.scenario, format!("monitor: {}", joint.name))?);
+        let who = format!("monitor: {}", joint.name);
+        served.push(JointMonitor::open(&one, &joint.scenario, who, records.next())?);
     }
     let mut ends: Vec<Option<LoopEnd>> = vec![None; served.len()];
     let mut records_lost = None;
     let interval = Some(Duration::from_secs_f64(args.poll_ms / 1e3));
-    let end = react(&[], interval, || each_joint(&mut served, &mut ends, |_, _| {}, JointMonitor::wake))?;
+    let end = react(&[], interval, || {
+        let step = each_joint(&mut served, &mut ends, |_, _| {}, JointMonitor::wake);
+        served.first().inspect(|m| m.hand_over());
+        step
+    })?;
     // Each joint's records closed in the chain's order: the ones that ended, with their
     // end; the others (an interrupt) with the run's.
     for (i, m) in served.into_iter().enumerate() {
@@ -122,6 +135,18 @@ pub fn run_chain(args: &MonitorArgs) -> anyhow::Result<(LoopEnd, Option<String>)
         records_lost = records_lost.or(lost);
     }
     Ok((end, records_lost))
+}
+
+/// The records of each (directory, scenario), one writer for all.
+fn start_records<'a>(runs: impl Iterator<Item = (PathBuf, &'a Scenario)>) -> anyhow::Result<Vec<Records>> {
+    let runs: Vec<_> = runs.map(|(dir, s)| (dir, s.h_s(), s.controller().law)).collect();
+    if runs.is_empty() {
+        return Ok(Vec::new());
+    }
+    RecordsWriter::start(&runs).with_context(|| {
+        let dirs: Vec<_> = runs.iter().map(|r| r.0.display().to_string()).collect();
+        format!("creating records in --out {}", dirs.join(", "))
+    })
 }
 
 /// A chain joint's report, in its records directory.
@@ -140,18 +165,11 @@ struct JointMonitor {
 }
 
 impl JointMonitor {
-    fn open(args: &MonitorArgs, scenario: &Scenario, who: String) -> anyhow::Result<Self> {
+    fn open(args: &MonitorArgs, scenario: &Scenario, who: String, records: Option<Records>) -> anyhow::Result<Self> {
         let clock = args.stack.clock;
         let stack = Stack::join(&args.stack.domain, NODE_MONITOR, clock)?;
         let r = Readers::open(&stack)?;
         let started_ns = monotonic_ns();
-        let records = match &args.out {
-            Some(dir) => Some(
-                Records::start(dir, scenario.h_s(), scenario.controller().law)
-                    .with_context(|| format!("creating records in --out {}", dir.display()))?,
-            ),
-            None => None,
-        };
         // A silent plant (realtime): reported, and the run goes on when it does.
         // At least three drains: the monitor sees states in batches, one per drain.
         let stall_after = Duration::from_secs_f64(scenario.safety().stall_s.max(3.0 * args.poll_ms / 1e3));
@@ -179,6 +197,13 @@ impl JointMonitor {
         let step = self.lp.step(&self.stack, &mut self.r, &mut self.m, &mut fx);
         carry_out(fx, &self.lp.who, &mut self.lp.watch, &mut self.r, self.records.as_ref());
         step
+    }
+
+    /// Hands the wake's records (every joint's, through the shared writer) to the writer.
+    fn hand_over(&self) {
+        if let Some(r) = &self.records {
+            r.writer().hand_over();
+        }
     }
 
     /// The run's end: the summary settled, the records and the status closed, the

@@ -1,7 +1,9 @@
 //! The monitor's two writers: the records, on a thread of their own so file I/O never
 //! delays a drain, and the live status file `arm top` reads.
 
-use std::path::{Path, PathBuf};
+use std::cell::RefCell;
+use std::path::PathBuf;
+use std::rc::Rc;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
@@ -15,91 +17,154 @@ use super::MonitorArgs;
 /// How often the records reach the disk.
 pub(super) const FLUSH_EVERY: Duration = Duration::from_secs(1);
 
-/// The record writer runs on its own thread, so file I/O never delays the monitor's
-/// draining of its queues (and the queues never back up into the control loop).
-pub(super) struct Records {
-    pub(super) dir: PathBuf,
-    /// A wake's records, in one message: one hand-over (and at most one wake-up of the
-    /// writer) per wake, not one per sample (at 8 joints, 40 000 a second cost a fifth of
-    /// a core in futex calls and context switches).
-    pub(super) tx: mpsc::Sender<Vec<Record>>,
-    pub(super) handle: std::thread::JoinHandle<Written>,
+/// What the monitor's thread hands the record writer.
+enum ToWriter {
+    /// A wake's records, each joint's (its index, its records in order).
+    Records(Vec<(usize, Vec<Record>)>),
+    /// Close a joint's records with this summary; the answer is the first write that
+    /// failed, if one did.
+    Finish(usize, Box<crate::Summary>, mpsc::Sender<Option<RecordError>>),
 }
 
-/// What the record writer leaves: the recorder, and the first write that failed (a full
-/// or read-only disk). After a failure nothing more is written, and the monitor goes on
-/// counting: the loop never waits for its disk.
-pub(super) struct Written {
-    pub(super) rec: RunRecorder,
-    pub(super) failed: Option<RecordError>,
+/// The record writer of one run, or of every joint of a chain: one thread of its own, so
+/// file I/O never delays a drain (and the queues never back up into the control loop),
+/// fed once a wake for every joint (at 8 joints a thread and a hand-over per joint cost
+/// the monitor a futex wake-up and the writers a context switch each, every wake).
+pub(super) struct RecordsWriter {
+    tx: Option<mpsc::Sender<ToWriter>>,
+    /// This wake's records, handed over at its end ([`RecordsWriter::hand_over`]).
+    pending: RefCell<Vec<(usize, Vec<Record>)>>,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+/// One joint's records: the shared writer, and which of its recorders is this joint's.
+pub(super) struct Records {
+    pub(super) dir: PathBuf,
+    joint: usize,
+    writer: Rc<RecordsWriter>,
+}
+
+impl RecordsWriter {
+    /// The records of each run in `runs` (its directory, its sample period and law), one
+    /// thread writing all of them; each run's [`Records`], in their order.
+    pub(super) fn start(runs: &[(PathBuf, f64, protocol::law::LawKind)]) -> Result<Vec<Records>, RecordError> {
+        let mut recs = Vec::with_capacity(runs.len());
+        for (dir, h_s, law) in runs {
+            recs.push(RunRecorder::create(dir, *h_s, *law)?);
+        }
+        let (tx, rx) = mpsc::channel::<ToWriter>();
+        let handle = std::thread::Builder::new()
+            .name("records".into())
+            .spawn(move || write(recs, &rx))
+            .map_err(|source| RecordError::Io { path: runs.first().map(|r| r.0.clone()).unwrap_or_default(), error: source })?;
+        let writer = Rc::new(Self { tx: Some(tx), pending: RefCell::new(Vec::new()), handle: Some(handle) });
+        Ok(runs.iter().enumerate().map(|(joint, r)| Records { dir: r.0.clone(), joint, writer: writer.clone() }).collect())
+    }
+
+    /// Hands this wake's records of every joint to the writer, in one message (none: nothing
+    /// to hand).
+    pub(super) fn hand_over(&self) {
+        let batch = std::mem::take(&mut *self.pending.borrow_mut());
+        if let (false, Some(tx)) = (batch.is_empty(), &self.tx) {
+            let _ = tx.send(ToWriter::Records(batch));
+        }
+    }
+}
+
+impl Drop for RecordsWriter {
+    fn drop(&mut self) {
+        self.tx = None;
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+/// The writer's thread. Everything received is on disk within [`FLUSH_EVERY`], so a
+/// monitor killed with -9 loses at most that (`recover` finishes the files). After a
+/// joint's first failed write (a full or read-only disk) nothing more of it is written,
+/// and the monitor goes on counting: the loop never waits for its disk.
+fn write(recs: Vec<RunRecorder>, rx: &mpsc::Receiver<ToWriter>) {
+    let mut recs: Vec<Option<RunRecorder>> = recs.into_iter().map(Some).collect();
+    let mut failed: Vec<Option<RecordError>> = recs.iter().map(|_| None).collect();
+    let mut flushed = Instant::now();
+    loop {
+        match rx.recv_timeout(FLUSH_EVERY.saturating_sub(flushed.elapsed())) {
+            Ok(ToWriter::Records(batch)) => {
+                for (joint, records) in batch {
+                    if let (Some(rec), None) = (recs.get_mut(joint).and_then(Option::as_mut), failed.get(joint).and_then(Option::as_ref)) {
+                        if let Err(e) = records.into_iter().try_for_each(|r| put(rec, r)) {
+                            said_failed(&e);
+                            failed[joint] = Some(e);
+                        }
+                    }
+                }
+            }
+            Ok(ToWriter::Finish(joint, summary, answer)) => {
+                let rec = recs.get_mut(joint).and_then(Option::take);
+                let fail = failed.get_mut(joint).and_then(Option::take);
+                let fail = match (rec, fail) {
+                    (Some(rec), None) => rec.finish(&summary).err(),
+                    (_, fail) => fail,
+                };
+                let _ = answer.send(fail);
+            }
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+            Err(mpsc::RecvTimeoutError::Disconnected) => return,
+        }
+        if flushed.elapsed() >= FLUSH_EVERY {
+            flushed = Instant::now();
+            for (rec, fail) in recs.iter_mut().zip(failed.iter_mut()) {
+                if let (Some(r), None) = (rec.as_mut(), fail.as_ref()) {
+                    if let Err(e) = r.flush() {
+                        said_failed(&e);
+                        *fail = Some(e);
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn put(rec: &mut RunRecorder, record: Record) -> Result<(), RecordError> {
+    match record {
+        Record::State(s, d) => rec.state(&s, d),
+        Record::Command(c, d) => rec.command(&c, d),
+        Record::Actuation(a, d) => rec.actuation(&a, d),
+        Record::Notice(n, d) => rec.notice(&n, d),
+        Record::Row(row) => rec.trace_row(&row),
+        Record::Batch => rec.end_of_batch(),
+    }
+}
+
+fn said_failed(e: &RecordError) {
+    eprintln!("monitor: writing the records: {e}; no more records are written, the run goes on");
 }
 
 impl Records {
-    pub(super) fn start(dir: &Path, h_s: f64, law: protocol::law::LawKind) -> Result<Self, RecordError> {
-        let mut rec = RunRecorder::create(dir, h_s, law)?;
-        let (tx, rx) = mpsc::channel::<Vec<Record>>();
-        let handle = std::thread::Builder::new()
-            .name("records".into())
-            .spawn(move || {
-                // Everything received is on disk within FLUSH_EVERY, so a monitor killed
-                // with -9 loses at most that (`recover` finishes the files).
-                let mut flushed = Instant::now();
-                let mut failed = None;
-                loop {
-                    let records = match rx.recv_timeout(FLUSH_EVERY.saturating_sub(flushed.elapsed())) {
-                        Ok(r) => r,
-                        Err(mpsc::RecvTimeoutError::Timeout) => Vec::new(),
-                        Err(mpsc::RecvTimeoutError::Disconnected) => return Written { rec, failed },
-                    };
-                    if failed.is_some() {
-                        continue;
-                    }
-                    let wrote = records.into_iter().try_for_each(|record| match record {
-                        Record::State(s, d) => rec.state(&s, d),
-                        Record::Command(c, d) => rec.command(&c, d),
-                        Record::Actuation(a, d) => rec.actuation(&a, d),
-                        Record::Notice(n, d) => rec.notice(&n, d),
-                        Record::Row(row) => rec.trace_row(&row),
-                        Record::Batch => rec.end_of_batch(),
-                    });
-                    let wrote = wrote.and_then(|()| {
-                        if flushed.elapsed() >= FLUSH_EVERY {
-                            flushed = Instant::now();
-                            rec.flush()
-                        } else {
-                            Ok(())
-                        }
-                    });
-                    if let Err(e) = wrote {
-                        eprintln!("monitor: writing the records: {e}; no more records are written, the run goes on");
-                        failed = Some(e);
-                    }
-                }
-            })
-            .map_err(|source| RecordError::Io { path: dir.to_owned(), error: source })?;
-        Ok(Self { dir: dir.to_owned(), tx, handle })
-    }
-
-    /// Hands a wake's records to the writer (none: nothing to hand); if the writer has
-    /// failed, `finish` reports why.
+    /// Queues a wake's records of this joint for the writer ([`RecordsWriter::hand_over`]
+    /// at the wake's end); if the writer has failed, `finish` reports why.
     pub(super) fn send(&self, records: Vec<Record>) {
         if !records.is_empty() {
-            let _ = self.tx.send(records);
+            self.writer.pending.borrow_mut().push((self.joint, records));
         }
+    }
+
+    /// The writer this joint's records go through.
+    pub(super) fn writer(&self) -> &RecordsWriter {
+        &self.writer
     }
 
     /// Closes the records with `summary`; what could not be written is said in it
     /// (`records_lost`) and returned. A summary.json that cannot be written either is
     /// said on stderr with its path.
     pub(super) fn finish(self, summary: &mut crate::Summary) -> anyhow::Result<Option<String>> {
-        drop(self.tx);
-        let Written { rec, failed } = self.handle.join().map_err(|_| anyhow::anyhow!("the record writer panicked"))?;
-        let failed = match failed {
-            None => rec.finish(summary).err(),
-            Some(e) => {
-                drop(rec);
-                Some(e)
-            }
+        self.writer.hand_over();
+        let (answer, reply) = mpsc::channel();
+        let asked = self.writer.tx.as_ref().map(|tx| tx.send(ToWriter::Finish(self.joint, Box::new(summary.clone()), answer)));
+        let failed = match (asked, reply.recv()) {
+            (Some(Ok(())), Ok(failed)) => failed,
+            _ => return Err(anyhow::anyhow!("the record writer ended before the records were closed")),
         };
         let Some(e) = failed else { return Ok(None) };
         let why = format!("writing the records failed ({e}): they stop where it failed");
