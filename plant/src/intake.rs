@@ -18,14 +18,11 @@ use runtime::peers::{Lost, Process, Watch, WATCH_EVERY};
 use runtime::{Reader, Stack, StackError};
 
 use crate::host::{HostError, Intake};
+use crate::link::WAIT_SLICE;
 
 /// The peers whose loss stops the plant: without them no torque reaches the arm.
 pub(crate) const LOOP_PEERS: [&str; 2] = [NODE_CONTROLLER, protocol::services::NODE_GATE];
 
-/// How long one wait of a one-joint intake lasts before it looks at its stop flag and its
-/// peers again; a thread serving N joints waits a slice N times shorter, so a joint's stop
-/// is seen as soon, and the thread wakes as often as N threads would.
-const WAIT_SLICE: Duration = Duration::from_millis(20);
 
 /// Under SCHED_FIFO (launch.sh: plant P, controller P + 1, gate P + 2) the calling thread
 /// goes to P + 3, above the gate: an actuation is taken the moment the gate notifies it,
@@ -103,6 +100,9 @@ pub fn start(domains: &[(String, bool)], clock: Clock) -> Result<Vec<JointIntake
     let (dones, done_rxs): (Vec<_>, Vec<_>) = domains.iter().map(|_| mpsc::channel()).unzip();
     let (ready_tx, ready_rx) = mpsc::channel();
     let (domains, thread_joints) = (domains.to_vec(), joints.clone());
+    // One joint's wait lasts a slice before it looks at its stop flag and its peers again;
+    // a thread serving N joints waits a slice N times shorter, so a joint's stop is seen as
+    // soon, and the thread wakes as often as N threads would.
     let slice = WAIT_SLICE / (domains.len().max(1) as u32);
     let handle = std::thread::Builder::new()
         .name("actuation".into())

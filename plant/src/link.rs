@@ -16,7 +16,7 @@ use crate::host::{HostError, Intake, Link, Wake, STOPPED_FOR};
 use crate::intake::{JointIntake, LOOP_PEERS};
 
 /// How long one blocking wait lasts before the host looks at signals and peers again.
-const WAIT_SLICE: Duration = Duration::from_millis(20);
+pub(crate) const WAIT_SLICE: Duration = Duration::from_millis(20);
 
 /// The plant's ports: the state writer, the gate's tick-done listener, and the actuation
 /// reader (stepped: read by the tick loop; realtime: by a receiving thread).

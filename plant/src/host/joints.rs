@@ -124,21 +124,17 @@ impl<'a, D: Driver + 'static, L: Link> Shared<'a, D, L> {
         }
     }
 
-    /// One sleep to the deadline, then each joint's tick; the controller woken once.
+    /// One sleep to the deadline, then each joint's tick; the controller woken once (every
+    /// joint still running has published its state: a realtime tick that goes on did).
     fn realtime_tick(&mut self, k: u64) {
         let Some(first) = self.runs.iter_mut().flatten().next() else { return };
         let woke = first.link.sleep_until(first.grid.deadline(k));
-        let mut published = false;
         for i in 0..self.runs.len() {
             let Some(run) = self.runs[i].as_mut() else { continue };
-            let before = run.tally.published;
             let next = run.tick(k, Some(woke));
-            published |= run.tally.published > before;
             self.carry_out(i, next);
         }
-        if published {
-            self.wake_controller();
-        }
+        self.wake_controller();
     }
 
     /// Every joint's state out, the controller woken once, then each joint's wait for its
@@ -158,9 +154,7 @@ impl<'a, D: Driver + 'static, L: Link> Shared<'a, D, L> {
                 Err(e) => self.carry_out(i, Err(e)),
             }
         }
-        if !waiting.is_empty() {
-            self.wake_controller();
-        }
+        self.wake_controller();
         for i in waiting {
             if let Some(run) = self.runs[i].as_mut() {
                 let next = run.stepped_settle(k);
@@ -170,8 +164,8 @@ impl<'a, D: Driver + 'static, L: Link> Shared<'a, D, L> {
     }
 
     /// The controller's one wake-up for the states published quietly this tick, through
-    /// the last joint still running (a joint that ended woke it with its end marker); a
-    /// failure is that joint's.
+    /// the last joint still running (none: nothing to wake for; a joint that ended woke it
+    /// with its end marker); a failure is that joint's.
     fn wake_controller(&mut self) {
         let Some(i) = self.runs.iter().rposition(Option::is_some) else { return };
         let Some(run) = self.runs[i].as_mut() else { return };

@@ -21,7 +21,7 @@ use super::{HostOptions, HostReport};
 
 /// What a run has counted so far.
 pub(super) struct Tally {
-    pub(super) published: u64,
+    published: u64,
     pub(super) missed: u64,
     pub(super) restarts: u64,
 }
