@@ -68,7 +68,7 @@ pub(crate) fn open_link(args: &BridgeArgs, arm: &str, flags: &Arc<Flags>) -> Res
 }
 
 pub(crate) fn waiting_for(args: &BridgeArgs, what: &str) {
-    eprintln!("bridge: waiting for {what} (--ready-wait-s {})", args.ready_wait_s);
+    runtime::say!("bridge: waiting for {what} (--ready-wait-s {})", args.ready_wait_s);
 }
 
 /// On the controller's (or an observer's) host: waits until this host's processes have
@@ -127,7 +127,7 @@ pub(crate) fn wait_far(
     if let Some(why) = Hello::of(args.side).refuses(&far_hello) {
         return Err(BridgeError::Refused(format!("refusing the far bridge: {why}")));
     }
-    eprintln!(
+    runtime::say!(
         "bridge: --side {} linked to --side {} (arm {arm}, lease {} ms) after {:.0} ms",
         args.side.name(),
         far.name(),

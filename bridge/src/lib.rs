@@ -217,10 +217,10 @@ pub fn run(args: &BridgeArgs) -> Result<i32, BridgeError> {
     flags.stop.store(true, Ordering::Release);
     let code = join(code, ports);
     let counts = counters.snapshot(lease_ms);
-    eprintln!("bridge: {}; {}", traffic_line(&counts), cpu_line(begun.elapsed()));
+    runtime::say!("bridge: {}; {}", traffic_line(&counts), cpu_line(begun.elapsed()));
     if let Some(path) = &args.counts_json {
         if let Err(e) = report::write_counts(path, &counts) {
-            eprintln!("bridge: --counts-json {}: {e}", path.display());
+            runtime::say!("bridge: --counts-json {}: {e}", path.display());
         }
     }
     let _ = session.close().wait();
@@ -246,7 +246,7 @@ pub(crate) fn join(mut code: i32, (incoming, outgoing): Ports) -> i32 {
         match r {
             Ok(Ok(())) => {}
             Ok(Err(e)) => {
-                eprintln!("bridge: {e}");
+                runtime::say!("bridge: {e}");
                 if code == EXIT_FINISHED {
                     code = EXIT_FAILED;
                 }

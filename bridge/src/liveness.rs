@@ -37,7 +37,7 @@ impl RunWatch<'_> {
             }
             let ended = self.flags.state_ended.load(Ordering::Acquire);
             if self.flags.far_lost.load(Ordering::Acquire) && !ended {
-                eprintln!(
+                runtime::say!(
                     "bridge: FAULT: the far bridge (--side {}, arm {}) is gone before the end of the run: the link is \
                      down or the far host's bridge died (no liveliness within the {} ms lease); stopping, so this \
                      host's processes fail safe",
@@ -53,7 +53,7 @@ impl RunWatch<'_> {
             if let Some((gone, _)) = local.iter().find(|(_, process)| !process.alive()) {
                 if !ended {
                     // A process here that left before the end: the far side must not wait.
-                    eprintln!("bridge: the {gone} on this host left before the end of the run: stopping the link");
+                    runtime::say!("bridge: the {gone} on this host left before the end of the run: stopping the link");
                     return Ok(exit_peer_lost(gone));
                 }
             }
@@ -66,7 +66,7 @@ impl RunWatch<'_> {
             let (incoming, outgoing) = self.ports;
             if outgoing.is_finished() || incoming.is_finished() {
                 let which = if outgoing.is_finished() { "to-link" } else { "from-link" };
-                eprintln!("bridge: its {which} thread stopped before the end");
+                runtime::say!("bridge: its {which} thread stopped before the end");
                 return Ok(EXIT_FAILED);
             }
         }
@@ -94,7 +94,7 @@ impl RunWatch<'_> {
             }
         }
         if local.is_empty() && linked.elapsed().as_secs_f64() >= self.args.ready_wait_s {
-            eprintln!(
+            runtime::say!(
                 "bridge: no {} started on this host within --ready-wait-s {} s",
                 side.local().join(", "),
                 self.args.ready_wait_s
@@ -115,7 +115,7 @@ impl RunWatch<'_> {
         if !f.in_done.load(Ordering::Acquire)
             && self.args.side.incoming().iter().any(|c| c.has_end() || *c == Channel::TickDone)
         {
-            eprintln!(
+            runtime::say!(
                 "bridge: the far side (--side {}) had not ended its streams {} ms after the end here: the run here \
                  ended on its own fault, or the link is down",
                 self.args.side.far().name(),

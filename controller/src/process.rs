@@ -96,7 +96,7 @@ fn resume(stack: &Stack, scenario: &Scenario, wait_s: f64) -> Result<ControllerC
     let start = Instant::now();
     loop {
         if let Some(cp) = checkpoints.take()? {
-            eprintln!(
+            runtime::say!(
                 "controller: resuming: {} from the gate's checkpoint (last command at tick {}, t = {:.3} s)",
                 slots_in_words(scenario.controller().law, &cp.slots),
                 cp.tick,
@@ -242,7 +242,7 @@ impl JointController {
             if let Some(post) = self.posts.take_as_is()? {
                 let n = self.live.decide(self.law.reference_mut(), &post, s.tick, s.t_s);
                 if n.verdict == 0 {
-                    eprintln!("{}: live post of writer {:#x}: {}", self.who, post.writer, describe(&n));
+                    runtime::say!("{}: live post of writer {:#x}: {}", self.who, post.writer, describe(&n));
                 }
                 // Its readers poll (the monitor, a poster): no wake-up from the loop.
                 self.notices.send_unannounced(n)?;
@@ -251,7 +251,7 @@ impl JointController {
             if c.reject_reason != 0 {
                 self.rejects[c.reject_reason as usize - 1] += 1;
                 if self.rejects.iter().sum::<u64>() == 1 {
-                    eprintln!(
+                    runtime::say!(
                         "{}: rejected the state of tick {} (q = {}, q' = {}): {}",
                         self.who,
                         s.tick,
@@ -289,7 +289,7 @@ const POST_READER_BUFFER: usize = 8;
 fn report_posts(who: &str, live: &LiveInput) {
     let c = live.counts;
     if c.accepted + c.refused_total() > 0 {
-        eprintln!(
+        runtime::say!(
             "{who}: live posts: {} accepted, {} refused ({}), {} unread",
             c.accepted,
             c.refused_total(),
@@ -304,7 +304,7 @@ fn report_rejects(who: &str, rejects: &[u64; 3]) {
     if rejects.iter().any(|&n| n > 0) {
         let parts: Vec<String> =
             RejectReason::ALL.iter().zip(rejects).map(|(r, n)| format!("{n} {}", r.name())).collect();
-        eprintln!("{who}: states rejected: {}", parts.join(", "));
+        runtime::say!("{who}: states rejected: {}", parts.join(", "));
     }
 }
 

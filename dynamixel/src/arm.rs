@@ -223,7 +223,7 @@ impl Driver for DynamixelArm {
         // reported, not returned: the next line of defence is the Bus Watchdog.
         if let Err(e) = self.servo.write(Kind::Other, table::GOAL_CURRENT, &0i16.to_le_bytes()) {
             if !matches!(e, BusError::Hardware(_)) {
-                eprintln!("plant: dynamixel id {}: zero Goal Current at the safe stop failed: {e}", self.servo.id);
+                runtime::say!("plant: dynamixel id {}: zero Goal Current at the safe stop failed: {e}", self.servo.id);
             }
         }
         match self.servo.write(Kind::Other, table::TORQUE_ENABLE, &[0]) {
@@ -231,13 +231,13 @@ impl Driver for DynamixelArm {
             // The write went through; the alert says the servo shut down by itself.
             Err(BusError::Hardware(h)) => {
                 self.torque_on = false;
-                eprintln!(
+                runtime::say!(
                     "plant: dynamixel id {}: {h}: the servo turned its torque off; reboot it (power, or the Reboot \
                      instruction) once the cause is fixed",
                     self.servo.id
                 );
             }
-            Err(e) => eprintln!(
+            Err(e) => runtime::say!(
                 "plant: dynamixel id {}: torque off at the safe stop ({reason}) failed: {e}; the Bus Watchdog stops the servo",
                 self.servo.id
             ),

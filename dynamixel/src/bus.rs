@@ -348,12 +348,12 @@ impl Driver for BusJoint {
         s.servo.id = id;
         if let Err(e) = s.servo.write(Kind::Other, table::GOAL_CURRENT, &0i16.to_le_bytes()) {
             if !matches!(e, BusError::Hardware(_)) {
-                eprintln!("plant: dynamixel id {id}: zero Goal Current at the safe stop failed: {e}");
+                runtime::say!("plant: dynamixel id {id}: zero Goal Current at the safe stop failed: {e}");
             }
         }
         match s.servo.write(Kind::Other, table::TORQUE_ENABLE, &[0]) {
             Ok(()) | Err(BusError::Hardware(_)) => {}
-            Err(e) => eprintln!(
+            Err(e) => runtime::say!(
                 "plant: dynamixel id {id}: torque off at the safe stop ({reason}) failed: {e}; its Bus Watchdog stops it"
             ),
         }

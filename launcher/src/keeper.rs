@@ -85,7 +85,7 @@ pub fn keep(args: &KeepArgs) -> i32 {
     if said == DONE {
         return 0;
     }
-    eprintln!(
+    runtime::say!(
         "arm keep: the launcher (pid {}) is gone without cleaning up: the stack's processes in domain {} run to \
          their end, then its files, lock and idle-state hold are released",
         args.launcher, args.domain
@@ -96,7 +96,7 @@ pub fn keep(args: &KeepArgs) -> i32 {
     let mut released = Vec::new();
     match domain::clean_up(&args.domain) {
         Ok(()) => released.push(format!("domain {}'s shared memory", args.domain)),
-        Err(why) => eprintln!("arm keep: {why}"),
+        Err(why) => runtime::say!("arm keep: {why}"),
     }
     if domain::release_lock(&domain::lock_path(&args.domain)) {
         released.push("the domain lock".into());
@@ -107,10 +107,10 @@ pub fn keep(args: &KeepArgs) -> i32 {
     if !args.idle_cpus.is_empty() {
         match idle::release(&args.idle_cpus, args.launcher) {
             Ok(()) => released.push(format!("the idle-state hold of CPU(s) {:?}", args.idle_cpus)),
-            Err(e) => eprintln!("arm keep: releasing the idle-state hold: {e}"),
+            Err(e) => runtime::say!("arm keep: releasing the idle-state hold: {e}"),
         }
     }
-    eprintln!("arm keep: released {}", released.join(", "));
+    runtime::say!("arm keep: released {}", released.join(", "));
     0
 }
 

@@ -220,7 +220,7 @@ impl RunArgs {
                     return refuse(format!("--max-restarts must be 1-100, not {}", self.max_restarts));
                 }
                 if scenario.safety().restart_wait_s == 0.0 {
-                    eprintln!("arm run: --restart controller: the scenario sets no safety.restart_wait_s; the plant waits up to 5 s for a restarted controller (--restart-wait-s)");
+                    runtime::say!("arm run: --restart controller: the scenario sets no safety.restart_wait_s; the plant waits up to 5 s for a restarted controller (--restart-wait-s)");
                     return Ok(Some(5.0));
                 }
                 Ok(None)

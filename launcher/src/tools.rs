@@ -46,10 +46,10 @@ pub fn missing(name: &str) -> Option<String> {
 pub fn run(name: &str, args: &ToolArgs) -> i32 {
     let path = path(name);
     if let Some(why) = not_built(name, &path) {
-        eprintln!("arm {name}: {why}");
+        runtime::say!("arm {name}: {why}");
         return 1;
     }
     let err = std::process::Command::new(&path).args(&args.args).exec();
-    eprintln!("arm {name}: running {}: {err}", path.display());
+    runtime::say!("arm {name}: running {}: {err}", path.display());
     1
 }

@@ -45,7 +45,7 @@ impl LauncherCause {
             match std::fs::read_to_string(&path) {
                 Ok(text) => {
                     return serde_json::from_str(&text)
-                        .map_err(|e| eprintln!("monitor: {} is not the launcher's account: {e}", path.display()))
+                        .map_err(|e| runtime::say!("monitor: {} is not the launcher's account: {e}", path.display()))
                         .ok()
                 }
                 Err(_) if Instant::now() < until => std::thread::sleep(Duration::from_millis(10)),

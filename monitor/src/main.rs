@@ -12,8 +12,8 @@ fn main() {
     match outcome {
         // The run went through; its records did not all reach the disk.
         Ok((runtime::LoopEnd::Finished, Some(why))) => {
-            eprintln!("monitor: cpu {:.3} s", runtime::cli::cpu_seconds());
-            eprintln!("monitor: {why}");
+            runtime::say!("monitor: cpu {:.3} s", runtime::cli::cpu_seconds());
+            runtime::say!("monitor: {why}");
             std::process::exit(protocol::services::EXIT_RECORDS_LOST);
         }
         outcome => runtime::cli::exit("monitor", outcome.map(|(end, _)| end)),

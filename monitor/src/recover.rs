@@ -22,7 +22,7 @@ pub struct Args {
 pub fn run(args: &Args) -> anyhow::Result<crate::Summary> {
     let scenario = args.scenario.load()?;
     let got = crate::records::recover(&args.out, &scenario)?;
-    eprintln!(
+    runtime::say!(
         "recover: {}: {} ticks and {} events from the rows, {} MCAP messages kept, {} cut row(s) dropped; summary.json marked incomplete",
         args.out.display(),
         got.summary.ticks,

@@ -152,7 +152,7 @@ fn prepare<T>(
     let read = read(&scenario)?;
     if args.check {
         let table = table.map_or(String::new(), |t| format!(" and its [{t}]"));
-        eprintln!("plant: {}{table}: valid for this driver", args.stack.scenario.config.display());
+        runtime::say!("plant: {}{table}: valid for this driver", args.stack.scenario.config.display());
         return Ok(None);
     }
     Ok(Some((scenario, read)))
@@ -254,14 +254,18 @@ fn restarts(args: &PlantArgs, scenario: &Scenario) -> bool {
 
 /// How a joint's run went, on stderr.
 fn say_run(who: &str, r: &host::HostReport, started: std::time::Instant) {
-    eprintln!(
-        "{who}: {} ticks published in {:.1} ms, {} actuations received ({} non-finite refused, {} clamped), {} missed deadlines{}",
+    runtime::say!(
+        "{who}: {} ticks published in {:.1} ms, {} actuations received ({} non-finite refused, {} clamped), {} missed deadlines{}{}",
         r.ticks_published,
         started.elapsed().as_secs_f64() * 1e3,
         r.actuations_received,
         r.actuations_rejected,
         r.actuations_clamped,
         r.missed_deadlines,
+        match r.longest_wait_ns {
+            0 => String::new(),
+            ns => format!(", longest wait for the gate {:.1} ms", ns as f64 / 1e6),
+        },
         match r.end {
             LoopEnd::Finished => "",
             LoopEnd::Interrupted => " (interrupted)",

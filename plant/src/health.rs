@@ -1,10 +1,24 @@
 //! The plant's loop health (realtime clock) as a pure value: fed what one tick shows,
 //! it says whether the loop goes on, stalled, lost a peer, or may wait for a restarted
 //! controller. The host gathers the inputs and carries the verdict out.
+//!
+//! The run's first ticks have a bound of their own ([`START_WINDOW`], [`START_BOUND`]):
+//! iceoryx2 connects a port to its peers on its first sample, so the first tick of each
+//! service maps the other side's shared memory (every page of it, under `mlockall`), and
+//! a process serving a chain's joints does it once per joint in one thread. On a loaded
+//! machine the first answers have taken longer than `safety.stall_s` (seen: 20 ms at
+//! ticks 22 and 30 of a two-joint chain) while the loop was sound. The torque held
+//! meanwhile is the first decision's; a peer that dies is still seen at once by the watch.
 
 use runtime::peers::{Lost, PeerState};
 
 use protocol::services::NODE_CONTROLLER;
+
+/// How long from tick 0 the start bound applies.
+pub const START_WINDOW: std::time::Duration = std::time::Duration::from_millis(250);
+
+/// The stall bound in the start window, when it is longer than `safety.stall_s`.
+pub const START_BOUND: std::time::Duration = std::time::Duration::from_millis(100);
 
 /// What one tick shows about the loop.
 #[derive(Debug, Clone, Copy)]
@@ -40,18 +54,52 @@ pub struct LoopHealth {
     stall_ns: u64,
     restart_allowed: bool,
     unanswered_since: Option<u64>,
+    /// The longest the loop has waited for an answer so far, ns (as the stall is judged:
+    /// from a state's publication to the plant's tick that saw the gate's answer).
+    longest_wait_ns: u64,
+    /// Until when (CLOCK_MONOTONIC ns) the start bound applies, and that bound, ns.
+    start: Option<(u64, u64)>,
+    /// An answer that came later than `stall_ns` without a stall (in the start window, or
+    /// seen by a plant that was late itself), ns, until taken.
+    slow_answer: Option<u64>,
 }
 
 impl LoopHealth {
     /// A stall is no progress for longer than `stall_ns`; `restart_allowed` when a dead
     /// controller may be replaced (`safety.restart_wait_s` > 0, realtime).
     pub fn new(stall_ns: u64, restart_allowed: bool) -> Self {
-        Self { stall_ns, restart_allowed, unanswered_since: None }
+        Self { stall_ns, restart_allowed, unanswered_since: None, longest_wait_ns: 0, start: None, slow_answer: None }
     }
 
     /// A state went out at `now_ns`: the gate owes an answer from then on.
     pub fn published(&mut self, now_ns: u64) {
         self.unanswered_since.get_or_insert(now_ns);
+    }
+
+    /// From tick 0 (at `tick0_ns`) for [`START_WINDOW`], a stall is no progress for longer
+    /// than [`START_BOUND`] (if longer than the steady bound).
+    pub fn start_at(&mut self, tick0_ns: u64) {
+        let bound = self.stall_ns.max(START_BOUND.as_nanos() as u64);
+        self.start = Some((tick0_ns + START_WINDOW.as_nanos() as u64, bound));
+    }
+
+    /// An answer that came later than the steady bound without a stall, ns (once).
+    pub fn take_slow_answer(&mut self) -> Option<u64> {
+        self.slow_answer.take()
+    }
+
+    /// The bound at `now_ns`: the start bound in the start window, else `stall_ns`.
+    fn bound_at(&self, now_ns: u64) -> u64 {
+        match self.start {
+            Some((until, bound)) if now_ns < until => bound,
+            _ => self.stall_ns,
+        }
+    }
+
+    /// The longest wait for an answer the loop has had, ns: its margin to the stall
+    /// bound.
+    pub fn longest_wait_ns(&self) -> u64 {
+        self.longest_wait_ns
     }
 
     /// The loop starts afresh (a restarted controller resumed it).
@@ -71,9 +119,16 @@ impl LoopHealth {
         stopped_peer: impl FnOnce() -> Option<&'static str>,
     ) -> Verdict {
         let mut lost = o.lost;
-        let overdue = |since: &u64| o.now_ns.saturating_sub(*since) > self.stall_ns;
+        let bound = self.bound_at(o.now_ns);
+        let overdue = |since: &u64| o.now_ns.saturating_sub(*since) > bound;
         if o.progress {
-            self.unanswered_since = None;
+            if let Some(since) = self.unanswered_since.take() {
+                let waited = o.now_ns.saturating_sub(since);
+                self.longest_wait_ns = self.longest_wait_ns.max(waited);
+                if waited > self.stall_ns {
+                    self.slow_answer = Some(waited);
+                }
+            }
         } else if o.lateness_ns > self.stall_ns {
             // The plant itself was stopped (SIGSTOP, a long preemption): the silence is
             // its own, so the peers' time starts again now.
@@ -114,6 +169,48 @@ mod tests {
         assert_eq!(h.observe(at(20 * MS), never, || panic!("no stall")), Verdict::Go);
         let v = h.observe(at(20 * MS + 1), || None, || Some(NODE_GATE));
         assert_eq!(v, Verdict::Stalled { process: Some(NODE_GATE), for_ns: 20 * MS + 1 });
+    }
+
+    #[test]
+    fn the_longest_wait_is_the_longest_from_a_publication_to_its_answer_seen() {
+        let mut h = LoopHealth::new(20 * MS, false);
+        assert_eq!(h.longest_wait_ns(), 0);
+        h.published(0);
+        h.published(MS);
+        assert_eq!(h.observe(Observation { progress: true, ..at(3 * MS) }, never, || None), Verdict::Go);
+        assert_eq!(h.longest_wait_ns(), 3 * MS, "from the oldest state unanswered");
+        h.published(10 * MS);
+        assert_eq!(h.observe(Observation { progress: true, ..at(11 * MS) }, never, || None), Verdict::Go);
+        assert_eq!(h.longest_wait_ns(), 3 * MS, "a shorter wait leaves it");
+        // An answer with nothing unanswered (a second notice of one tick) is no wait.
+        assert_eq!(h.observe(Observation { progress: true, ..at(40 * MS) }, never, || None), Verdict::Go);
+        assert_eq!(h.longest_wait_ns(), 3 * MS);
+    }
+
+    #[test]
+    fn in_the_start_window_the_bound_is_the_start_bound_then_the_steady_one() {
+        let (window, start) = (START_WINDOW.as_nanos() as u64, START_BOUND.as_nanos() as u64);
+        let mut h = LoopHealth::new(20 * MS, false);
+        h.start_at(0);
+        h.published(0);
+        // 30 ms without an answer at the start is no stall; the answer, late, is told once.
+        assert_eq!(h.observe(at(30 * MS), never, || panic!("no stall")), Verdict::Go);
+        assert_eq!(h.observe(Observation { progress: true, ..at(31 * MS) }, never, || None), Verdict::Go);
+        assert_eq!((h.take_slow_answer(), h.take_slow_answer()), (Some(31 * MS), None));
+        // Past the start bound, a stall even in the window.
+        h.published(40 * MS);
+        let v = h.observe(at(40 * MS + start + 1), || None, || None);
+        assert_eq!(v, Verdict::Stalled { process: None, for_ns: start + 1 });
+        // After the window, the steady bound.
+        let mut h = LoopHealth::new(20 * MS, false);
+        h.start_at(0);
+        h.published(window);
+        assert!(matches!(h.observe(at(window + 21 * MS), || None, || None), Verdict::Stalled { .. }));
+        // A steady bound longer than the start bound is kept.
+        let mut h = LoopHealth::new(2 * start, false);
+        h.start_at(0);
+        h.published(0);
+        assert_eq!(h.observe(at(start + MS), never, || panic!("no stall")), Verdict::Go);
     }
 
     #[test]

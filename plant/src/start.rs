@@ -122,7 +122,7 @@ impl StartLine {
                 false => "chain.on_joint_fault = \"continue\": the other joints go on",
             };
             let words = format!("{name} stopped: {reason}; {then}");
-            eprintln!("plant: {words}");
+            runtime::say!("plant: {words}");
             line.first_fault = Some((name.to_owned(), words));
         }
     }

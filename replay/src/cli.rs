@@ -69,7 +69,7 @@ pub fn run(args: &Args) -> i32 {
     match go(args) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("arm replay: {e:#}");
+            runtime::say!("arm replay: {e:#}");
             EXIT_REFUSED
         }
     }
@@ -112,7 +112,7 @@ fn go(args: &Args) -> anyhow::Result<i32> {
                  --any-build replays them anyway"
             );
         }
-        eprintln!("arm replay: another build ({field} {there}, this build: {here}): replaying anyway (--any-build)");
+        runtime::say!("arm replay: another build ({field} {there}, this build: {here}): replaying anyway (--any-build)");
     }
     let scenario = scenario(args, &manifest)?;
     if args.out.is_some() && args.fork_at.is_none() && !args.processes {
@@ -251,8 +251,8 @@ fn processes(args: &Args, rec: &Recorded, scenario: &Scenario) -> anyhow::Result
     if !ran.status.success() {
         let err = String::from_utf8_lossy(&ran.stderr);
         let tail: Vec<&str> = err.lines().rev().take(12).collect();
-        eprintln!("arm replay --processes: the replayed run failed ({}):", ran.status);
-        tail.iter().rev().for_each(|l| eprintln!("  {l}"));
+        runtime::say!("arm replay --processes: the replayed run failed ({}):", ran.status);
+        tail.iter().rev().for_each(|l| runtime::say!("  {l}"));
     }
     let got = Recorded::read(&out)?;
     let verdict = crate::processes::compare(rec, &got, span.ticks, span.why.is_none(), scenario.controller().law);

@@ -162,7 +162,7 @@ fn score_all(cells: &[Cell], bases: &Bases, dir: &Path, args: &Args) -> anyhow::
     if args.processes {
         for (i, s) in scored.iter_mut().enumerate() {
             let verdict = through_processes(&s.cell, &s.score, dir, i)?;
-            eprintln!("arm bench: {} through the processes: {}", s.cell.id(), verdict.as_ref().err().map_or("identical", |e| e));
+            runtime::say!("arm bench: {} through the processes: {}", s.cell.id(), verdict.as_ref().err().map_or("identical", |e| e));
             s.processes = Some(verdict);
         }
     }

@@ -61,7 +61,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             sim::run_recorded(&scenario, &dir, |r| ticks.push(*r))
                 .with_context(|| format!("recording {label} in {}", dir.display()))?
         };
-        eprintln!("report: ran {} ({} ticks, {} events)", scenario.name(), summary.ticks, summary.events);
+        runtime::say!("report: ran {} ({} ticks, {} events)", scenario.name(), summary.ticks, summary.events);
         runs.push(Run { label, path, scenario, summary, ticks });
     }
     let [tc3, tc6, fixed, periodic] = &runs[..] else { unreachable!("four scenarios") };

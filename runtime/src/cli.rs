@@ -161,13 +161,13 @@ pub fn shell_status(status: std::process::ExitStatus) -> i32 {
 /// error and its causes on stderr.
 pub fn exit<E: std::fmt::Display>(process: &str, outcome: Result<LoopEnd, E>) -> ! {
     crate::hangup::detach_hung_up_streams();
-    eprintln!("{process}: cpu {:.3} s", cpu_seconds());
+    crate::say!("{process}: cpu {:.3} s", cpu_seconds());
     match outcome {
         Ok(LoopEnd::Finished) => std::process::exit(EXIT_FINISHED),
         Ok(LoopEnd::Interrupted) => std::process::exit(EXIT_INTERRUPTED),
         Ok(LoopEnd::Fault(_)) => std::process::exit(EXIT_FAULT),
         Ok(LoopEnd::PeerLost(lost)) => {
-            eprintln!("{process}: stopping: {lost}");
+            crate::say!("{process}: stopping: {lost}");
             std::process::exit(exit_peer_lost(lost.peer))
         }
         Err(e) => std::process::exit(say_error(process, e)),
@@ -177,7 +177,7 @@ pub fn exit<E: std::fmt::Display>(process: &str, outcome: Result<LoopEnd, E>) ->
 /// Says a command's error once, `WHAT: error: …` (an anyhow error with its causes), and
 /// returns the failure status, 1: how every process, tool and `arm` subcommand ends on one.
 pub fn say_error(what: &str, e: impl std::fmt::Display) -> i32 {
-    eprintln!("{what}: error: {e:#}");
+    crate::say!("{what}: error: {e:#}");
     EXIT_FAILED
 }
 

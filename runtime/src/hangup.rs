@@ -55,7 +55,7 @@ pub fn install() {
     // Nothing can have been caught before the handler is in, so the flag it returns is false.
     crate::SignalHandler::termination_requested();
     if let Err(e) = try_install() {
-        eprintln!("warning: SIGHUP will end this process without its safe stop: installing its handler: {e}");
+        crate::say!("warning: SIGHUP will end this process without its safe stop: installing its handler: {e}");
     }
 }
 

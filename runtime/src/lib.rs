@@ -9,7 +9,8 @@
 //! - [`cli`]: the arguments every process takes and the exit convention;
 //! - [`hangup`]: SIGHUP (a closed terminal) taken as SIGTERM;
 //! - [`files`]: small files another process writes, read without trusting them;
-//! - [`registry`]: the runs a user has started on this machine (what `arm top` lists).
+//! - [`registry`]: the runs a user has started on this machine (what `arm top` lists);
+//! - [`say!`]: a line on stderr in one write, never mixed with another process's.
 
 pub mod cli;
 pub mod files;
@@ -17,6 +18,7 @@ pub mod flags;
 pub mod hangup;
 pub mod peers;
 pub mod registry;
+pub mod say;
 pub mod sched;
 mod notify;
 mod ports;

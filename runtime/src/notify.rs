@@ -124,7 +124,7 @@ impl Notify {
         self.made_at.set(Some(Instant::now()));
         self.remade.set(self.remade.get() + 1);
         if woken > 0 {
-            eprintln!(
+            crate::say!(
                 "warning: the notifier of {} was not connected to {woken} of its listeners: made afresh, and they were woken",
                 self.name
             );

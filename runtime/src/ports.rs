@@ -254,7 +254,7 @@ impl<T: Sample> Reader<T> {
             return Ok(());
         }
         self.answered = failed;
-        eprintln!("warning: a connection to the writer of {} failed: subscribing afresh", T::SERVICE);
+        crate::say!("warning: a connection to the writer of {} failed: subscribing afresh", T::SERVICE);
         self.subscriber = Self::subscribe(&self._service, self.buffer, &self.failed)?;
         Ok(())
     }

@@ -68,7 +68,7 @@ pub fn each_joint<T, E>(
 
 /// How the gate and the controller say a joint's loss while they serve the others.
 pub fn say_joint_stops(who: &str, lost: &Lost) {
-    eprintln!("{who}: this joint stops: {lost}");
+    crate::say!("{who}: this joint stops: {lost}");
 }
 
 /// What a wake's handler says.

@@ -73,7 +73,7 @@ mod tests {
     fn a_helper_of_a_realtime_thread_goes_to_fifo_1_and_of_another_stays_other() {
         assert_eq!(on_a_thread(|| { below_the_loop(); policy() }), (libc::SCHED_OTHER, 0));
         let Some(after) = on_a_thread(|| fifo(52).then(|| { below_the_loop(); policy() })) else {
-            eprintln!("SCHED_FIFO is not permitted here: only the SCHED_OTHER case ran");
+            crate::say!("SCHED_FIFO is not permitted here: only the SCHED_OTHER case ran");
             return;
         };
         assert_eq!(after, (libc::SCHED_FIFO, 1));

@@ -70,7 +70,7 @@ fn lock_memory(name: &str) {
         }
         // SAFETY: mlockall has no memory-safety preconditions.
         if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
-            eprintln!(
+            crate::say!(
                 "{name}: warning: mlockall failed ({}): ticks may wait on page faults",
                 std::io::Error::last_os_error()
             );

@@ -358,7 +358,7 @@ fn a_broken_sensor(tag: &str, policy: &str) -> (Stack, StackRun) {
     let run = stack.run(BOUND).unwrap();
     let two = summary_of(&stack, &run, 2);
     let f = two.fault.as_ref().unwrap_or_else(|| panic!("joint 2 faulted: {}", run.outcome.stderr));
-    assert_eq!((f.kind.as_str(), f.tick, f.safe_torque_nm), ("state-out-of-limits", 500, 0.0), "{f:?}");
+    assert_eq!((f.kind.as_str(), f.tick, f.safe_torque_nm), ("state-out-of-limits", 500, 0.0), "{f:?}\n{}", run.outcome.stderr);
     assert_eq!(two.ticks, 500, "joint 2 ended at its fault");
     assert!(run.outcome.stderr.contains("controller: joint 2: rejected the state of tick 500"), "{}", run.outcome.stderr);
     assert_one_process_per_role(&run.outcome.stderr);

@@ -117,7 +117,7 @@ impl GateProcess<'_> {
     fn on_command(&mut self, c: &ControllerCommand) -> Result<Option<LoopEnd>, StackError> {
         let writers = self.commands.writers();
         if let Some(lost_for) = self.restarts.as_mut().and_then(|(r, _)| r.on_command(writers, Instant::now())) {
-            eprintln!(
+            runtime::say!(
                 "{}: a new controller is sending (tick {}, {:.3} s after the loss): the next command is an event",
                 self.who,
                 c.tick,
@@ -131,7 +131,7 @@ impl GateProcess<'_> {
         if c.is_end() {
             let rejects = &self.step.rejects;
             if rejects.rejected > 0 {
-                eprintln!("{}: {} rejected commands, {} safe actions", self.who, rejects.rejected, rejects.safe_actions);
+                runtime::say!("{}: {} rejected commands, {} safe actions", self.who, rejects.rejected, rejects.safe_actions);
             }
             self.actuations.send_end(GateActuation { tick: c.tick, t_s: c.t_s, ..Default::default() })?;
             return Ok(Some(LoopEnd::Finished));
@@ -141,7 +141,7 @@ impl GateProcess<'_> {
         // it gets the safe torque.
         match self.step.on_command(c) {
             Some(send) if send.flags & FLAG_SAFE_ACTION != 0 => {
-                eprintln!(
+                runtime::say!(
                     "{}: {} rejected commands in a row (safety.max_rejects) at tick {}: sending the safe torque {} N·m",
                     self.who,
                     self.step.rejects.in_a_row(),
@@ -211,7 +211,7 @@ impl GateProcess<'_> {
                 // take the next writer's commands as a new stream.
                 let cp = r.on_lost(Instant::now());
                 checkpoint.send(cp)?;
-                eprintln!(
+                runtime::say!(
                     "{}: {l}: waiting up to {} s (safety.restart_wait_s) for a restarted controller; \
                      checkpoint: the law's slots {:?} after tick {} ({} commands)",
                     self.who,

@@ -270,9 +270,9 @@ pub fn run(args: &Args) -> anyhow::Result<LoopEnd> {
     let channels = Channels::new(&ctx)?;
     let (server, door_port) = serve(&ctx, &domain, &host, port, &args.bind)?;
     if exposed {
-        eprintln!("arm view: warning: {host} is reachable from the network, and the stream is unauthenticated");
+        runtime::say!("arm view: warning: {host} is reachable from the network, and the stream is unauthenticated");
     }
-    eprintln!(
+    runtime::say!(
         "arm view: domain {domain} on ws://{host}:{door_port} (Foxglove: Open connection → Foxglove WebSocket)"
     );
     let stride = ((1.0 / (args.view_rate_hz * scenario.h_s())).round() as u64).max(1);
@@ -302,7 +302,7 @@ pub fn run(args: &Args) -> anyhow::Result<LoopEnd> {
             return Ok(Some(LoopEnd::Finished));
         }
         if let Some(words) = watch.check(&stack, view.readers.state.counts().ended)? {
-            eprintln!("arm view: {words}");
+            runtime::say!("arm view: {words}");
             return Ok(Some(LoopEnd::Finished));
         }
         Ok(None)
@@ -316,7 +316,7 @@ pub fn run(args: &Args) -> anyhow::Result<LoopEnd> {
     // The unadvertisements on their way to the clients before the server goes.
     std::thread::sleep(Duration::from_millis(200));
     server.stop().detach_all();
-    eprintln!("arm view: {}", view.summary_words());
+    runtime::say!("arm view: {}", view.summary_words());
     Ok(end)
 }
 

@@ -23,11 +23,11 @@ fn main() {
     let code = match bridge::run(&cli.args) {
         Ok(code) => code,
         Err(e @ bridge::BridgeError::Config(_)) => {
-            eprintln!("bridge: {e}");
+            runtime::say!("bridge: {e}");
             2
         }
         Err(e) => {
-            eprintln!("bridge: {e}");
+            runtime::say!("bridge: {e}");
             protocol::services::EXIT_FAILED
         }
     };

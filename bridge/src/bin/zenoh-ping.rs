@@ -32,7 +32,7 @@ struct Args {
 fn main() {
     let args = Args::parse();
     if let Err(e) = run(&args) {
-        eprintln!("zenoh-ping: {e}");
+        runtime::say!("zenoh-ping: {e}");
         std::process::exit(1);
     }
 }

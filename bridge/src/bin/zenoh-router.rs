@@ -30,22 +30,22 @@ fn main() {
     let mut config = match args.link.config() {
         Ok(c) => c,
         Err(e) => {
-            eprintln!("zenoh-router: {e}");
+            runtime::say!("zenoh-router: {e}");
             std::process::exit(2);
         }
     };
     if let Err(e) = config.insert_json5("mode", "\"router\"") {
-        eprintln!("zenoh-router: mode: {e}");
+        runtime::say!("zenoh-router: mode: {e}");
         std::process::exit(2);
     }
     let session = match zenoh::open(config).wait() {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("zenoh-router: opening the session: {e}");
+            runtime::say!("zenoh-router: opening the session: {e}");
             std::process::exit(1);
         }
     };
-    eprintln!("zenoh-router: routing on {}", args.link.listen.join(", "));
+    runtime::say!("zenoh-router: routing on {}", args.link.listen.join(", "));
     let mut sig = 0;
     // SAFETY: `set` holds the two blocked signals; `sig` is writable.
     unsafe { libc::sigwait(&set, &mut sig) };

@@ -107,7 +107,7 @@ fn main() {
     match run() {
         Ok(code) => std::process::exit(code),
         Err(e) => {
-            eprintln!("dxl-emulator: error: {e:#}");
+            runtime::say!("dxl-emulator: error: {e:#}");
             std::process::exit(1);
         }
     }
@@ -162,7 +162,7 @@ fn run() -> anyhow::Result<i32> {
         move_off_the_loop();
     }
     let ids: Vec<String> = chain.servos.iter().map(|s| s.id().to_string()).collect();
-    eprintln!("dxl-emulator: servo id {} on {}", ids.join(", "), port.display());
+    runtime::say!("dxl-emulator: servo id {} on {}", ids.join(", "), port.display());
 
     serve(&mut device, &mut chain, child.as_mut(), args.end_json.as_deref())
 }
@@ -268,10 +268,10 @@ fn serve(
         }
     }
     match chain.servos.as_slice() {
-        [s] => eprintln!("dxl-emulator: stopped; {}", counts_line(s)),
+        [s] => runtime::say!("dxl-emulator: stopped; {}", counts_line(s)),
         many => {
             for s in many {
-                eprintln!("dxl-emulator: stopped; id {}: {}", s.id(), counts_line(s));
+                runtime::say!("dxl-emulator: stopped; id {}: {}", s.id(), counts_line(s));
             }
         }
     }
@@ -376,19 +376,19 @@ fn write_end_json(path: &std::path::Path, chain: &Chain, status: ExitStatus) -> 
 fn report_end(chain: &Chain, status: ExitStatus) {
     let one = chain.servos.len() == 1;
     if !one {
-        eprintln!("dxl-emulator: the driver exited ({status})");
+        runtime::say!("dxl-emulator: the driver exited ({status})");
     }
     for s in &chain.servos {
         let who = if one { String::new() } else { format!("id {}: ", s.id()) };
         if one {
-            eprintln!("dxl-emulator: the driver exited ({status}); {}", counts_line(s));
+            runtime::say!("dxl-emulator: the driver exited ({status}); {}", counts_line(s));
         } else {
-            eprintln!("dxl-emulator: {who}{}", counts_line(s));
+            runtime::say!("dxl-emulator: {who}{}", counts_line(s));
         }
         if s.counts.watchdog_expiries > 0 {
-            eprintln!("dxl-emulator: {who}the Bus Watchdog stopped the servo (the driver left it with torque on)");
+            runtime::say!("dxl-emulator: {who}the Bus Watchdog stopped the servo (the driver left it with torque on)");
         } else if s.driving() {
-            eprintln!("dxl-emulator: {who}WARNING: the driver left the servo with torque on");
+            runtime::say!("dxl-emulator: {who}WARNING: the driver left the servo with torque on");
         }
     }
 }

@@ -199,7 +199,7 @@ fn open(args: &Args, chain: &Chain, phase_ns: u64) -> anyhow::Result<std::sync::
         .or_else(|| specs.first().and_then(|s| s.params.port.clone()))
         .ok_or_else(|| anyhow::anyhow!("no serial port: pass --port (e.g. /dev/ttyUSB0) or set dynamixel.port"))?;
     if let Some(warning) = dynamixel::latency_timer_warning(&port) {
-        eprintln!("plant-dynamixel-bus: warning: {warning}");
+        runtime::say!("plant-dynamixel-bus: warning: {warning}");
     }
     Bus::open(&port, &specs, chain.params.on_joint_fault, chain.h_s(), phase_ns)
         .map_err(|e: DriverError| anyhow::anyhow!("{e}"))
@@ -209,7 +209,7 @@ fn open(args: &Args, chain: &Chain, phase_ns: u64) -> anyhow::Result<std::sync::
 fn report(r: &BusReport, chain: &Chain, file: Option<&std::path::Path>) -> anyhow::Result<()> {
     let ticks = chain.joints.first().map_or(0, |j| j.scenario.ticks());
     let t = &r.totals;
-    eprintln!(
+    runtime::say!(
         "plant-dynamixel-bus: bus {} at {} bit/s: {} Sync Reads ({} reads shared), {} Sync Writes carrying {} goals; \
          {} bytes out, {} in; {:.1} µs on the wire per tick; {} retries, {} timeouts, {} CRC errors",
         r.port,
@@ -227,7 +227,7 @@ fn report(r: &BusReport, chain: &Chain, file: Option<&std::path::Path>) -> anyho
     );
     for j in &r.joints {
         let b = &j.bus;
-        eprintln!(
+        runtime::say!(
             "plant-dynamixel-bus: {} (id {}): {} state reads, {} goals written, {} bytes out, {} in, {} retries, \
              {} timeouts, {} clamped",
             j.name, j.id, b.state_reads, b.goal_writes, b.bytes_written, b.bytes_read, b.retries, b.timeouts, b.clamped

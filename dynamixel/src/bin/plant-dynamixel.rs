@@ -39,7 +39,7 @@ fn main() {
             DriverError::stop("no serial port: pass --port (e.g. /dev/ttyUSB0) or set dynamixel.port in the scenario")
         })?;
         if let Some(warning) = dynamixel::latency_timer_warning(&port) {
-            eprintln!("plant: warning: {warning}");
+            runtime::say!("plant: warning: {warning}");
         }
         DynamixelArm::open(&d, &port)
     });

@@ -73,7 +73,7 @@ pub(super) fn hold(chain: &Chain, plans: Vec<Plan>, bin: &Path) -> Result<Vec<Jo
         let (registration, _) = crate::run::register(&plan);
         crate::run::write_manifest(&plan, bin);
         if let Err(e) = domain::write_config_file(&plan.domain, &plan.out) {
-            eprintln!("arm run: {who}: {e:#}");
+            runtime::say!("arm run: {who}: {e:#}");
         }
         held.push(JointRun { plan, _registration: registration, _lock: lock, _keeper: keeper });
     }

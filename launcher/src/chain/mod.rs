@@ -34,7 +34,7 @@ pub fn run(args: RunArgs, chain: Chain) -> i32 {
     match launch(args, &chain) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("arm run: {e:#}");
+            runtime::say!("arm run: {e:#}");
             2
         }
     }
@@ -51,7 +51,7 @@ fn refuse_options(args: &RunArgs) -> Result<(), String> {
 
 fn launch(args: RunArgs, chain: &Chain) -> anyhow::Result<i32> {
     if let Err(why) = refuse_options(&args) {
-        eprintln!("arm run: {why}");
+        runtime::say!("arm run: {why}");
         return Ok(2);
     }
     let config = runtime::cli::find(&args.scenario.config)?;
@@ -66,7 +66,7 @@ fn launch(args: RunArgs, chain: &Chain) -> anyhow::Result<i32> {
     };
     let bin = runtime::cli::binaries_dir()?;
     let domains: Vec<String> = chain.joints.iter().map(|j| j.domain(&base)).collect();
-    eprintln!(
+    runtime::say!(
         "arm run: chain of {} joints ({}), on_joint_fault = {}, clock {}{}, records in {}",
         chain.joints.len(),
         chain.joints.iter().map(|j| format!("{} id {}", j.name, j.id)).collect::<Vec<_>>().join(", "),
@@ -79,7 +79,7 @@ fn launch(args: RunArgs, chain: &Chain) -> anyhow::Result<i32> {
     let (plans, viewers) = match planned.collect::<anyhow::Result<Vec<_>>>().and_then(|p| view::plan(&args, p)) {
         Ok(p) => p,
         Err(why) => {
-            eprintln!("arm run: {why:#}");
+            runtime::say!("arm run: {why:#}");
             return Ok(2);
         }
     };
@@ -87,7 +87,7 @@ fn launch(args: RunArgs, chain: &Chain) -> anyhow::Result<i32> {
     let held = match joints::hold(chain, plans, &bin) {
         Ok(h) => h,
         Err(why) => {
-            eprintln!("arm run: {why}: no process of the chain is started and no joint moves");
+            runtime::say!("arm run: {why}: no process of the chain is started and no joint moves");
             return Ok(2);
         }
     };
@@ -112,7 +112,7 @@ fn launch(args: RunArgs, chain: &Chain) -> anyhow::Result<i32> {
     let sup = supervise(&mut children, &domains, &viewers, &signals, bound);
     for d in &domains {
         if let Err(why) = crate::domain::clean_up(d) {
-            eprintln!("arm run: {why}");
+            runtime::say!("arm run: {why}");
         }
     }
     let code = conclude(chain, &out, &args, &sup);
@@ -132,7 +132,7 @@ fn supervise(
     let mut sup = Supervisor::new(false, 0);
     let viewers = match start(children, domains, views, signals, bound) {
         Err((why, viewers)) => {
-            eprintln!("arm run: {why}: no joint moves; stopping the chain");
+            runtime::say!("arm run: {why}: no joint moves; stopping the chain");
             sup.failed_to_start(NODE_MONITOR);
             crate::run::stop_all(children, signals);
             viewers
@@ -229,16 +229,16 @@ fn conclude(chain: &Chain, out: &Path, args: &RunArgs, sup: &Supervisor) -> i32 
                 None => "ended".to_owned(),
             },
         };
-        eprintln!("arm run: {} (id {}): {how}", j.name, j.id);
+        runtime::say!("arm run: {} (id {}): {how}", j.name, j.id);
     }
     let bus = out.join(monitor::records::BUS_JSON);
     if let Ok(text) = std::fs::read_to_string(&bus) {
         // The first joint's fault, in the bus host's words: the chain's cause.
         let first = serde_json::from_str::<dynamixel::bus::BusReport>(&text).ok().and_then(|r| r.first_fault);
         if let Some(cause) = first {
-            eprintln!("arm run: the chain's cause: {cause}");
+            runtime::say!("arm run: the chain's cause: {cause}");
         }
-        eprintln!("arm run: the bus report: {}", bus.display());
+        runtime::say!("arm run: the bus report: {}", bus.display());
     }
     let outcome = sup.outcome().status();
     if sup.records_lost() {
@@ -254,7 +254,7 @@ fn recover(dir: &Path, args: &RunArgs) {
     if !dir.join("trace.csv").exists() {
         return;
     }
-    eprintln!("arm run: the monitor left no summary: recovering the records in {}", dir.display());
+    runtime::say!("arm run: the monitor left no summary: recovering the records in {}", dir.display());
     let recovery = monitor::recover::Args {
         out: dir.to_owned(),
         scenario: runtime::cli::ScenarioArgs {
@@ -264,6 +264,6 @@ fn recover(dir: &Path, args: &RunArgs) {
     };
     match monitor::recover::run(&recovery) {
         Ok(summary) => print!("{}", monitor::report::render(&summary)),
-        Err(e) => eprintln!("arm run: recovering the records failed: {e:#}"),
+        Err(e) => runtime::say!("arm run: recovering the records failed: {e:#}"),
     }
 }

@@ -80,7 +80,7 @@ pub(super) fn wait_up(viewers: &mut [Viewer], signals: &Signals, bound: Duration
         Ok(running.filter(|d| !super::joints::up(d, &[NODE_VIEWER], me)).cloned().collect())
     });
     if let Polled::Late(late) = polled {
-        eprintln!(
+        runtime::say!(
             "arm run: --view: the viewer of {} was not up after {:.1} s; the run starts without waiting for it",
             late.join(", "),
             bound.as_secs_f64()

@@ -27,7 +27,7 @@ pub(super) fn check(a: &CheckArgs) -> anyhow::Result<()> {
                 );
             }
             let names: Vec<&str> = chain.joints.iter().map(|j| j.name.as_str()).collect();
-            eprintln!(
+            runtime::say!(
                 "arm check: {}: a valid chain of {} joints ({}), each joint's reference run stays finite",
                 a.scenario.config.display(),
                 names.len(),
@@ -35,7 +35,7 @@ pub(super) fn check(a: &CheckArgs) -> anyhow::Result<()> {
             );
         }
         crate::validate::Checked::One(_) => {
-            eprintln!("arm check: {}: valid, and the reference run stays finite", a.scenario.config.display());
+            runtime::say!("arm check: {}: valid, and the reference run stays finite", a.scenario.config.display());
             if let Some(line) = &a.plant_cmd {
                 ask_the_driver(line, &a.scenario)?;
             }
@@ -58,6 +58,6 @@ fn ask_the_driver(line: &str, scenario: &runtime::cli::ScenarioArgs) -> anyhow::
     if !status.success() {
         anyhow::bail!("--plant-cmd: the driver {line:?} refused the scenario ({status}): its reason is above");
     }
-    eprintln!("arm check: the driver {line:?} accepts it");
+    runtime::say!("arm check: the driver {line:?} accepts it");
     Ok(())
 }

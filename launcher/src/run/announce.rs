@@ -57,7 +57,7 @@ pub(crate) fn register(plan: &Plan) -> (Option<runtime::registry::Registration>,
     match registered {
         Ok(r) => (Some(r), entry.tick_phase_ns),
         Err(e) => {
-            eprintln!("arm run: registering the run in {} failed: {e}; `arm top` will not list it", dir.display());
+            runtime::say!("arm run: registering the run in {} failed: {e}; `arm top` will not list it", dir.display());
             // Unregistered, a stack still ticks at the phase it was asked for.
             (None, if let TickPhase::Fixed(ns) = plan.tick_phase { Some(ns) } else { None })
         }
@@ -87,7 +87,7 @@ pub(crate) fn write_manifest(plan: &Plan, bin: &Path) {
     let binaries: Vec<(&str, &Path)> = binaries.iter().map(|(n, p)| (*n, p.as_path())).collect();
     let m = monitor::manifest::Manifest::new(&plan.scenario, &plan.config, plan.args.clock, &binaries);
     if let Err(e) = m.write(&plan.out) {
-        eprintln!("arm run: writing the manifest into {}: {e}", plan.out.display());
+        runtime::say!("arm run: writing the manifest into {}: {e}", plan.out.display());
     }
 }
 
@@ -102,7 +102,7 @@ pub(super) fn announce(plan: &Plan, config_file: &Path, tick_phase_ns: Option<u6
         format!(", CPU {} idle exit ≤ {us} µs", cpus.join(","))
     });
     let phase = tick_phase_ns.map_or(String::new(), |ns| format!(", ticks at phase {:.1} µs", ns as f64 / 1e3));
-    eprintln!(
+    runtime::say!(
         "arm run: domain {}, clock {}, config {}, pinned to CPU(s) {}, {rt_words}{idle}{phase}, records in {}",
         plan.domain,
         plan.args.clock,
@@ -110,7 +110,7 @@ pub(super) fn announce(plan: &Plan, config_file: &Path, tick_phase_ns: Option<u6
         plan.pin_words,
         plan.out.display()
     );
-    eprintln!(
+    runtime::say!(
         "arm run: to watch from outside: cd {} && iox2 service list   (iceoryx2 config: {})",
         plan.out.display(),
         config_file.display()

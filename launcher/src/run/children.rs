@@ -203,7 +203,7 @@ impl Children {
         };
         for dir in dirs {
             if let Err(e) = cause.write(dir) {
-                eprintln!("arm run: writing the cause into {}: {e}", dir.display());
+                runtime::say!("arm run: writing the cause into {}: {e}", dir.display());
             }
         }
     }

@@ -37,12 +37,12 @@ pub fn run(args: RunArgs) -> i32 {
     // it was checked.
     match crate::validate::scenario_file(&args.scenario) {
         Err(e) => {
-            eprintln!("arm run: {e:#}");
+            runtime::say!("arm run: {e:#}");
             return 2;
         }
         Ok(crate::validate::Checked::Chain(chain)) => {
             if let Some(why) = args.plant_cmd.is_none().then(|| crate::validate::missing_port(&chain)).flatten() {
-                eprintln!("arm run: {why}");
+                runtime::say!("arm run: {why}");
                 return 2;
             }
             return crate::chain::run(args, chain);
@@ -52,14 +52,14 @@ pub fn run(args: RunArgs) -> i32 {
     let plan = match args.plan() {
         Ok(p) => p,
         Err(Refused(why)) => {
-            eprintln!("arm run: {why}");
+            runtime::say!("arm run: {why}");
             return 2;
         }
     };
     match supervise(plan) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("arm run: {e:#}");
+            runtime::say!("arm run: {e:#}");
             2
         }
     }
@@ -69,8 +69,8 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
     let bin = runtime::cli::binaries_dir()?;
     let in_use = domain::stack_nodes(&domain::live_nodes(&plan.domain)?);
     if !in_use.is_empty() {
-        eprintln!("arm run: --domain {} is in use by live processes (name pid): {}", plan.domain, in_use.join(", "));
-        eprintln!("arm run: choose another --domain, or stop that stack first");
+        runtime::say!("arm run: --domain {} is in use by live processes (name pid): {}", plan.domain, in_use.join(", "));
+        runtime::say!("arm run: choose another --domain, or stop that stack first");
         return Ok(2);
     }
     // Declared before what it guards, so it is dropped (told `done`) after them: the
@@ -82,7 +82,7 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
     let _lock = match DomainLock::take(&plan.domain) {
         Ok(l) => l,
         Err(why) => {
-            eprintln!("arm run: {why}");
+            runtime::say!("arm run: {why}");
             return Ok(2);
         }
     };
@@ -114,7 +114,7 @@ fn supervise(plan: Plan) -> anyhow::Result<i32> {
     let started = start_all(&mut children, side);
     let mut sup = Supervisor::new(plan.args.restart.is_some(), plan.args.max_restarts);
     if let Err((process, e)) = started {
-        eprintln!("arm run: {e:#}: stopping the others");
+        runtime::say!("arm run: {e:#}: stopping the others");
         sup.failed_to_start(process);
         stop_all(&mut children, &signals);
         return finish(&plan, &sup, side);
@@ -132,7 +132,7 @@ fn start_all(children: &mut Children, side: Option<&str>) -> Result<(), (&'stati
     if let Some(s) = side {
         let runs: Vec<&str> =
             [NODE_PLANT, NODE_CONTROLLER, NODE_GATE, NODE_MONITOR].into_iter().filter(|p| here(side, p)).collect();
-        eprintln!(
+        runtime::say!(
             "arm run: --side {s}, arm {}: this host runs {} and the bridge",
             children.plan.args.arm,
             runs.join(" ")
@@ -159,7 +159,7 @@ pub(crate) fn watch(children: &mut Children, sup: &mut Supervisor, signals: &Sig
             let late = reaping.begun();
             let (action, words) = sup.on_exit(name, end, late);
             if let Some(w) = words {
-                eprintln!("arm run: {w}");
+                runtime::say!("arm run: {w}");
             }
             if let Some((process, how)) = sup.take_cause() {
                 children.write_cause(process, how);
@@ -168,7 +168,7 @@ pub(crate) fn watch(children: &mut Children, sup: &mut Supervisor, signals: &Sig
                 Action::Continue => {}
                 Action::Restart => {
                     if let Err(e) = children.start(NODE_CONTROLLER, &["--resume"]) {
-                        eprintln!("arm run: {e:#}");
+                        runtime::say!("arm run: {e:#}");
                     }
                 }
                 Action::Reap => {
@@ -187,7 +187,7 @@ pub(crate) fn watch(children: &mut Children, sup: &mut Supervisor, signals: &Sig
         if let Some((name, for_)) = children.stopped_past(&mut stopped_since, now) {
             let (action, words) = sup.on_stopped(name, for_);
             if let Some(w) = words {
-                eprintln!("arm run: {w}");
+                runtime::say!("arm run: {w}");
             }
             if let Some((process, how)) = sup.take_cause() {
                 children.write_cause(process, how);
@@ -212,7 +212,7 @@ pub(crate) fn watch(children: &mut Children, sup: &mut Supervisor, signals: &Sig
             .min()
             .map_or(Duration::from_millis(200), |t| t - now);
         if signals.wait(next) == Wake::Stop {
-            eprintln!("arm run: interrupted: stopping every process");
+            runtime::say!("arm run: interrupted: stopping every process");
             sup.interrupt();
             stop_all(children, signals);
             return;
@@ -229,19 +229,19 @@ pub(crate) fn stop_all(children: &mut Children, signals: &Signals) {
 
 fn finish(plan: &Plan, sup: &Supervisor, side: Option<&str>) -> anyhow::Result<i32> {
     if let Err(why) = domain::clean_up(&plan.domain) {
-        eprintln!("arm run: {why}");
+        runtime::say!("arm run: {why}");
     }
     let out = plan.out.display();
     // A monitor that died wrote no summary: finish its records from what is on disk
     // (every row and message up to its last flush, at most a second old).
     if sup.records_lost() {
-        eprintln!(
+        runtime::say!(
             "arm run: RECORDS LOST: the monitor could not write all of the run's records in {out} (its message is above); \
              its report covers the whole run"
         );
     } else if here(side, NODE_MONITOR) && !plan.out.join("summary.json").exists() && plan.out.join("trace.csv").exists()
     {
-        eprintln!("arm run: the monitor left no summary: recovering the records in {out}");
+        runtime::say!("arm run: the monitor left no summary: recovering the records in {out}");
         let args = monitor::recover::Args {
             out: plan.out.clone(),
             scenario: runtime::cli::ScenarioArgs {
@@ -252,7 +252,7 @@ fn finish(plan: &Plan, sup: &Supervisor, side: Option<&str>) -> anyhow::Result<i
         match monitor::recover::run(&args) {
             // The report the monitor did not live to print, from the recovered records.
             Ok(summary) => print!("{}", monitor::report::render(&summary)),
-            Err(e) => eprintln!("arm run: recovering the records failed: {e:#}"),
+            Err(e) => runtime::say!("arm run: recovering the records failed: {e:#}"),
         }
     }
     let outcome = sup.outcome();
@@ -266,31 +266,31 @@ fn finish(plan: &Plan, sup: &Supervisor, side: Option<&str>) -> anyhow::Result<i
     let said = |fallback: String| cause.clone().unwrap_or(fallback);
     match &outcome {
         Outcome::Failed(name) => {
-            eprintln!(
+            runtime::say!(
                 "arm run: run stopped: {}; records in {out}",
                 said(format!("the {name} failed (its message is above)"))
             )
         }
-        Outcome::Fault(name) => eprintln!(
+        Outcome::Fault(name) => runtime::say!(
             "arm run: run stopped on a FAULT: {}; records in {out}",
             said(format!("the {name} reported it (see its message and the monitor's report)"))
         ),
         Outcome::LinkLost => {
-            eprintln!("arm run: run stopped: {}; records in {out}", said("the link to the far host was lost".into()))
+            runtime::say!("arm run: run stopped: {}; records in {out}", said("the link to the far host was lost".into()))
         }
-        Outcome::Incomplete(p) => eprintln!(
+        Outcome::Incomplete(p) => runtime::say!(
             "arm run: run INCOMPLETE: {}; records in {out}",
             said(format!("the {p} left the run without its end-of-run marker"))
         ),
         Outcome::Interrupted => {}
         Outcome::Complete { restarts } => {
             if *restarts > 0 {
-                eprintln!("arm run: the controller was restarted {restarts} time(s); the report lists each gap");
+                runtime::say!("arm run: the controller was restarted {restarts} time(s); the report lists each gap");
             }
             if here(side, NODE_MONITOR) {
-                eprintln!("arm run: run complete; records in {out} (summary.json, trace.csv, events.csv, run.mcap)");
+                runtime::say!("arm run: run complete; records in {out} (summary.json, trace.csv, events.csv, run.mcap)");
             } else {
-                eprintln!("arm run: run complete on this host; the monitor's report and records are on the other host");
+                runtime::say!("arm run: run complete on this host; the monitor's report and records are on the other host");
             }
         }
     }

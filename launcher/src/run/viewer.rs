@@ -30,7 +30,7 @@ pub(crate) fn view(children: &Children, stack_args: &[String], bind: &str) -> Op
     match cmd.spawn() {
         Ok(c) => Some(c),
         Err(e) => {
-            eprintln!("arm run: --view: starting `arm view` failed: {e}; the run goes on without it");
+            runtime::say!("arm run: --view: starting `arm view` failed: {e}; the run goes on without it");
             None
         }
     }

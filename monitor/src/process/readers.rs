@@ -65,7 +65,7 @@ impl Readers {
             self.actuation.resubscribe()?;
         }
         if !watch.all_seen() {
-            eprintln!(
+            runtime::say!(
                 "monitor: warning: the {} not seen within {} s: a peer that leaves before it is seen is noticed only once a sample of the run arrives",
                 watch.unseen().join(", "),
                 PEERS_WAIT.as_secs()

@@ -154,7 +154,7 @@ pub(super) fn watch_effects(fx: &mut Effects, watch: &mut Watch, r: &mut Readers
 /// Carries out what the state asked for.
 pub(super) fn carry_out(mut fx: Effects, who: &str, watch: &mut Watch, r: &mut Readers, records: Option<&Records>) {
     for line in fx.lines.drain(..) {
-        eprintln!("{who}: {line}");
+        runtime::say!("{who}: {line}");
     }
     watch_effects(&mut fx, watch, r);
     if let Some(w) = records {

@@ -138,7 +138,7 @@ fn put(rec: &mut RunRecorder, record: Record) -> Result<(), RecordError> {
 }
 
 fn said_failed(e: &RecordError) {
-    eprintln!("monitor: writing the records: {e}; no more records are written, the run goes on");
+    runtime::say!("monitor: writing the records: {e}; no more records are written, the run goes on");
 }
 
 impl Records {
@@ -172,7 +172,7 @@ impl Records {
         let path = self.dir.join(crate::records::SUMMARY_JSON);
         if let Err(e) = std::fs::write(&path, serde_json::to_string_pretty(summary)? + "\n") {
             let _ = std::fs::remove_file(&path);
-            eprintln!("monitor: {}: {e}; the report below is the only copy of the run's figures", path.display());
+            runtime::say!("monitor: {}: {e}; the report below is the only copy of the run's figures", path.display());
         }
         Ok(Some(why))
     }
@@ -216,7 +216,7 @@ impl StatusWriter {
             history,
         };
         if let Err(e) = status.write(&self.dir) {
-            eprintln!(
+            runtime::say!(
                 "monitor: writing {} into {}: {e}; no more live status",
                 crate::status::STATUS_FILE,
                 self.dir.display()

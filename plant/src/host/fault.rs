@@ -61,14 +61,14 @@ pub(super) fn driver_fault<L: Link>(
     } else {
         (FaultKind::DriverFailed, format!("the driver failed: {driver}: {e}"))
     };
-    eprintln!(
+    runtime::say!(
         "plant: FAULT at tick {} (t = {:.3} s): {message}; the safe torque {} N·m and the driver's safe stop follow",
         last.tick, last.t_s, safety.safe_torque_nm
     );
     let fault = Fault { kind, process: None, tick: last.tick, detected_after_ns: 0, message };
     let record = fault.record(last.t_s, act.torque_nm, safety.safe_torque_nm, 0);
     if let Err(e) = link.publish_fault(record).and_then(|()| link.publish_end(last)) {
-        eprintln!("plant: publishing the fault failed: {e}");
+        runtime::say!("plant: publishing the fault failed: {e}");
     }
     HostReport {
         end: LoopEnd::Fault(kind),
@@ -79,6 +79,7 @@ pub(super) fn driver_fault<L: Link>(
         missed_deadlines: last.missed_deadlines,
         fault: Some(fault),
         restarts: 0,
+        longest_wait_ns: 0,
     }
 }
 

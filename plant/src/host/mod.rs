@@ -67,6 +67,9 @@ pub struct HostReport {
     pub fault: Option<Fault>,
     /// Controller restarts the loop resumed from.
     pub restarts: u64,
+    /// Realtime: the longest the loop waited for the gate's answer, ns (its margin to
+    /// `safety.stall_s`); 0 on the stepped clock, which has no stall bound.
+    pub longest_wait_ns: u64,
 }
 
 /// Runs `driver` through `scenario` on `link`, and stops it safely on every way out.

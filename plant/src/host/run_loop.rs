@@ -136,7 +136,8 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
     }
 
     pub(super) fn report(&mut self, end: LoopEnd) -> HostReport {
-        report(end, &self.tally, self.core, self.fault.take())
+        let longest_wait_ns = self.health.longest_wait_ns();
+        HostReport { longest_wait_ns, ..report(end, &self.tally, self.core, self.fault.take()) }
     }
 
     /// The intake, the peer wait and the driver's activation: `Some` when the run ends
@@ -171,7 +172,7 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         // Across a link the gate's progress comes through the bridges: the bound covers it.
         if self.options.clock == Clock::Realtime && self.link.gate_beyond_bridge() {
             let bound = self.safety.stall_s + self.options.link_allowance.as_secs_f64();
-            eprintln!(
+            runtime::say!(
                 "plant: the gate is beyond a bridge: stall bound {:.0} ms (safety.stall_s {:.0} ms + {:.0} ms for the link, --link-stall-ms)",
                 bound * 1e3,
                 self.safety.stall_s * 1e3,
@@ -190,6 +191,7 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         c.activated = true;
         drop(c);
         self.grid = protocol::TickGrid::starting(self.link.now_ns(), self.grid.period_ns(), self.options.tick_phase_ns);
+        self.health.start_at(self.grid.deadline(0));
         Ok(())
     }
 
@@ -295,7 +297,7 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         if !c.paused {
             drop(c);
             self.tally.restarts += 1;
-            eprintln!(
+            runtime::say!(
                 "plant: the loop resumed at tick {k} with a restarted controller, {} ticks ({:.3} s) after the loss",
                 k - rec.tick,
                 (now - rec.since_ns) as f64 / 1e9
@@ -350,6 +352,17 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         let link = &*self.link;
         let gone = || [NODE_CONTROLLER, NODE_GATE].into_iter().find(|p| link.peer_gone(p));
         let verdict = self.health.observe(seen, gone, || link.stopped_peer());
+        if let Some(ns) = self.health.take_slow_answer() {
+            runtime::say!(
+                "plant: warning: {}: the gate's answer took {:.1} ms at tick {k}, more than safety.stall_s = {:.0} ms \
+                 (the run's first {:.0} ms allow {:.0} ms: the peers map each other's shared memory on their first samples)",
+                self.name,
+                ns as f64 / 1e6,
+                self.safety.stall_s * 1e3,
+                crate::health::START_WINDOW.as_secs_f64() * 1e3,
+                crate::health::START_BOUND.as_secs_f64() * 1e3
+            );
+        }
         match verdict {
             Verdict::Go => {}
             Verdict::Stalled { process, for_ns } => {
@@ -374,7 +387,7 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         drop(c);
         let f = lost_fault(lost, k);
         let (t, safety) = (self.scenario.time_of_tick(k), &self.safety);
-        eprintln!(
+        runtime::say!(
             "plant: FAULT at tick {k} (t = {t:.3} s): {}; holding {held:.3} N·m for {} s, then the \
              safe torque {} N·m, and waiting up to {} s (safety.restart_wait_s) for a restarted controller",
             f.message, safety.hold_s, safety.safe_torque_nm, safety.restart_wait_s
@@ -411,7 +424,7 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
                 self.fault = Some(stall_fault(Some(process), k, for_ns, StallBound::SeenStopped));
                 return Ok(Next::Leave);
             }
-            Wake::Interrupted => return Ok(Next::Return(report(LoopEnd::Interrupted, &self.tally, self.core, None))),
+            Wake::Interrupted => return Ok(Next::Return(self.report(LoopEnd::Interrupted))),
             Wake::TimedOut => {
                 return Err(HostError::TickTimeout { tick: k, timeout_s: self.options.step_timeout.as_secs_f64() })
             }
@@ -449,8 +462,8 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
                 Wake::Stalled { process, for_ns } => {
                     self.fault = Some(stall_fault(Some(process), n, for_ns, StallBound::SeenStopped))
                 }
-                Wake::Interrupted => return Ok(report(LoopEnd::Interrupted, &self.tally, self.core, None)),
-                Wake::TimedOut => eprintln!(
+                Wake::Interrupted => return Ok(self.report(LoopEnd::Interrupted)),
+                Wake::TimedOut => runtime::say!(
                     "plant: warning: the gate did not confirm the last tick within {} s",
                     self.options.step_timeout.as_secs_f64()
                 ),
@@ -484,7 +497,7 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         c.act.torque_nm = safe;
         drop(c);
         let t = self.scenario.time_of_tick(f.tick);
-        eprintln!(
+        runtime::say!(
             "plant: FAULT at tick {} (t = {t:.3} s): {}; held {held:.3} N·m for {} s, then the safe torque {safe} N·m",
             f.tick, f.message, self.safety.hold_s
         );
@@ -509,5 +522,6 @@ pub(super) fn report<D: Driver>(
         missed_deadlines: tally.missed,
         fault,
         restarts: tally.restarts,
+        longest_wait_ns: 0,
     }
 }

@@ -381,22 +381,33 @@ fn a_lost_gate_is_a_fault_that_ends_at_the_safe_torque() {
 
 #[test]
 fn a_stalled_loop_is_detected_within_the_bound_and_named() {
-    // The gate answers ticks 0..9, then nothing; the controller's process is stopped.
-    let mut link = FakeLink { stall_from: Some(10), stopped: Some("controller"), ..Default::default() };
-    let s = scenario(200);
-    let (result, log) = run_scenario(&s, Clock::Realtime, &mut link, FakeJoint::default());
+    // The gate answers ticks 0..299, then nothing; the controller's process is stopped.
+    let mut link = FakeLink { stall_from: Some(300), stopped: Some("controller"), ..Default::default() };
+    let s = scenario_with(500, "[safety]\nq_dot_limit_rad_s = 1000.0");
+    let (result, log) = run_scenario(&s, Clock::Realtime, &mut link, slow_joint());
     let r = result.unwrap();
     assert_eq!(r.end, LoopEnd::Fault(FaultKind::PeerStalled));
     let f = r.fault.unwrap();
     assert_eq!(f.process, Some("controller"));
     assert!(f.message.contains("the controller (its process is stopped)"), "{}", f.message);
-    // The first unanswered state is tick 10; stall_s = 20 ms at h = 1 ms: detected at
-    // the first tick more than 20 ms later, tick 31, having lasted 21 ms.
-    assert_eq!(f.tick, 31);
+    // The first unanswered state is tick 300 (past the start window); stall_s = 20 ms at
+    // h = 1 ms: detected at the first tick more than 20 ms later, tick 321, having lasted
+    // 21 ms.
+    assert_eq!(f.tick, 321);
     assert_eq!(f.detected_after_ns, 21_000_000);
-    assert_eq!(link.states.len(), 32, "hold_s = 0: the run stops at the detecting tick");
+    assert_eq!(link.states.len(), 322, "hold_s = 0: the run stops at the detecting tick");
     assert_eq!(link.faults[0].kind, FaultKind::PeerStalled as u32);
     assert_eq!(log.iter().rev().nth(1), Some(&Call::Write(0.0)));
+}
+
+#[test]
+fn a_stall_in_the_run_s_first_ticks_is_judged_against_the_start_bound() {
+    // The gate answers ticks 0..9, then nothing: in the start window the bound is
+    // START_BOUND (100 ms), so the stall is tick 111's, having lasted 101 ms.
+    let mut link = FakeLink { stall_from: Some(10), stopped: Some("controller"), ..Default::default() };
+    let (result, _) = run_scenario(&scenario(400), Clock::Realtime, &mut link, slow_joint());
+    let f = result.unwrap().fault.unwrap();
+    assert_eq!((f.kind, f.tick, f.detected_after_ns), (FaultKind::PeerStalled, 111, 101_000_000));
 }
 
 #[test]
@@ -412,16 +423,16 @@ fn a_stepped_stall_names_the_bound_it_passed_not_stall_s() {
 
 #[test]
 fn after_a_fault_the_torque_is_held_for_hold_s_and_nothing_new_is_applied() {
-    let s = scenario_with(200, "[safety]\nhold_s = 0.005\nsafe_torque_nm = 1.5");
-    let mut link = FakeLink { stall_from: Some(10), ..Default::default() };
-    let (result, log) = run_scenario(&s, Clock::Realtime, &mut link, FakeJoint::default());
+    let s = scenario_with(500, "[safety]\nhold_s = 0.005\nsafe_torque_nm = 1.5\nq_dot_limit_rad_s = 1000.0");
+    let mut link = FakeLink { stall_from: Some(300), ..Default::default() };
+    let (result, log) = run_scenario(&s, Clock::Realtime, &mut link, slow_joint());
     let r = result.unwrap();
     let f = r.fault.unwrap();
-    assert_eq!((f.tick, f.process), (31, Some("controller or gate")));
-    // Ticks 31..35 go out with the last torque held, then the safe torque.
-    assert_eq!(link.states.len(), 36);
-    let held = link.states[31].torque_applied_nm;
-    assert!(link.states[31..].iter().all(|s| s.torque_applied_nm == held));
+    assert_eq!((f.tick, f.process), (321, Some("controller or gate")));
+    // Ticks 321..325 go out with the last torque held, then the safe torque.
+    assert_eq!(link.states.len(), 326);
+    let held = link.states[321].torque_applied_nm;
+    assert!(link.states[321..].iter().all(|s| s.torque_applied_nm == held));
     assert_eq!(link.faults[0].torque_held_nm, held);
     assert_eq!(link.faults[0].safe_torque_nm, 1.5);
     assert_eq!(log.iter().rev().nth(1), Some(&Call::Write(1.5)));

@@ -52,7 +52,7 @@ fn main() {
         other => Err(StackError::on("--role")(format!("{other:?}: one of a, b, c"))),
     };
     if let Err(e) = outcome {
-        eprintln!("arm-ring: error: {e}");
+        runtime::say!("arm-ring: error: {e}");
         std::process::exit(1);
     }
 }
