@@ -1,6 +1,7 @@
-//! The start line of several joints served by one host (a bus host): each joint's plant
-//! host waits for its own stack, then, at its activation, for every other joint, so that
-//! the joints of one robot take their torque at the same tick 0, or none does.
+//! The start line of several joints served by one host (a bus host): the host's one
+//! thread brings up every joint's stack first ([`StartLine::register`]), then activates
+//! each joint ([`StartLine::arrive`]), so that the joints of one robot take their torque
+//! at the same tick 0, or none does.
 //!
 //! A joint that ends before it reaches the line (its stack never came up) never will:
 //! with `all_or_none` (a chain's `on_joint_fault = "stop_all"`) the others then fail their
@@ -10,14 +11,10 @@
 //! limits, its driver, its peers, its gate's safe action) names it there, and with
 //! `all_or_none` every other joint stops at its next driver call, as `joint-stopped`.
 
-use std::sync::{Arc, Condvar, Mutex, MutexGuard};
-use std::time::{Duration, Instant};
+use std::sync::{Arc, Mutex, MutexGuard};
 
 use crate::arm::Interval;
 use crate::driver::{Driver, DriverError, JointState, StopReason};
-
-/// How often a joint waiting at the line looks whether the process was told to stop.
-const LOOK_EVERY: Duration = Duration::from_millis(50);
 
 #[derive(Debug, Default)]
 struct Line {
@@ -35,74 +32,49 @@ struct Line {
 #[derive(Debug)]
 pub struct StartLine {
     line: Mutex<Line>,
-    moved: Condvar,
     joints: usize,
     all_or_none: bool,
-    bound: Duration,
-    stop_requested: fn() -> bool,
 }
 
 impl StartLine {
-    /// `bound`: the longest a joint waits at the line for the others (they each wait
-    /// for their own stack first, within their own bound); `stop_requested`: whether the
-    /// process was told to stop (SIGINT, SIGTERM), which ends the wait.
-    pub fn new(joints: usize, all_or_none: bool, bound: Duration, stop_requested: fn() -> bool) -> Arc<Self> {
-        Arc::new(Self {
-            line: Mutex::new(Line::default()),
-            moved: Condvar::new(),
-            joints,
-            all_or_none,
-            bound,
-            stop_requested,
-        })
+    pub fn new(joints: usize, all_or_none: bool) -> Arc<Self> {
+        Arc::new(Self { line: Mutex::new(Line::default()), joints, all_or_none })
     }
 
     fn lock(&self) -> MutexGuard<'_, Line> {
         self.line.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    /// Joint `name` is ready for its tick 0: waits until every joint has arrived or gone.
-    /// An error, in words, when a joint went and all must start, when the wait passed its
-    /// bound, or when the process was told to stop.
+    /// Joint `name` is ready for its tick 0, once every joint's stack is up or gone. An
+    /// error, in words, when a joint went and all must start, or when a joint is activated
+    /// before every joint was registered or gone (the host's order broken: no joint may
+    /// take torque before it knows the others will).
     pub fn arrive(&self, name: &str) -> Result<(), String> {
-        let until = Instant::now() + self.bound;
         self.register(name);
-        let mut line = self.lock();
-        loop {
-            if self.all_or_none && !line.gone.is_empty() {
-                return Err(format!(
-                    "{} ended before its tick 0, and the joints of a chain start together \
-                     (chain.on_joint_fault = \"stop_all\")",
-                    line.gone.join(", ")
-                ));
-            }
-            if line.arrived.len() + line.gone.len() >= self.joints {
-                return Ok(());
-            }
-            if (self.stop_requested)() {
-                return Err("told to stop while waiting for the other joints".into());
-            }
-            let now = Instant::now();
-            if now >= until {
-                return Err(format!(
-                    "after {:.1} s only {} of the {} joints were ready for tick 0",
-                    self.bound.as_secs_f64(),
-                    line.arrived.join(", "),
-                    self.joints
-                ));
-            }
-            line = self.moved.wait_timeout(line, LOOK_EVERY.min(until - now)).unwrap_or_else(|p| p.into_inner()).0;
+        let line = self.lock();
+        if self.all_or_none && !line.gone.is_empty() {
+            return Err(format!(
+                "{} ended before its tick 0, and the joints of a chain start together \
+                 (chain.on_joint_fault = \"stop_all\")",
+                line.gone.join(", ")
+            ));
         }
+        if line.arrived.len() + line.gone.len() < self.joints {
+            return Err(format!(
+                "activated while only {} of the {} joints' stacks were up",
+                line.arrived.join(", "),
+                self.joints
+            ));
+        }
+        Ok(())
     }
 
-    /// Joint `name` will arrive: its stack is up. One thread serving every joint registers
-    /// each before it activates any, so no joint's [`StartLine::arrive`] waits for a joint
-    /// the same thread has yet to activate.
+    /// Joint `name` will arrive: its stack is up. The host registers every joint before
+    /// it activates any.
     pub fn register(&self, name: &str) {
         let mut line = self.lock();
         if !line.arrived.iter().any(|a| a == name) {
             line.arrived.push(name.to_owned());
-            self.moved.notify_all();
         }
     }
 
@@ -149,7 +121,6 @@ impl StartLine {
         let mut line = self.lock();
         if !line.arrived.iter().any(|a| a == name) && !line.gone.iter().any(|g| g == name) {
             line.gone.push(name.to_owned());
-            self.moved.notify_all();
         }
     }
 }
@@ -213,44 +184,36 @@ impl<D: Driver> Driver for AtStartLine<D> {
 mod tests {
     use super::*;
 
-    fn never() -> bool {
-        false
-    }
-
     fn line(joints: usize, all_or_none: bool) -> Arc<StartLine> {
-        StartLine::new(joints, all_or_none, Duration::from_secs(5), never)
-    }
-
-    /// Runs `arrive` for each name in its own thread; their results in order.
-    fn arrive_all(line: &Arc<StartLine>, names: &[&str]) -> Vec<Result<(), String>> {
-        let threads: Vec<_> = names
-            .iter()
-            .map(|n| {
-                let (line, n) = (line.clone(), n.to_string());
-                std::thread::spawn(move || line.arrive(&n))
-            })
-            .collect();
-        threads.into_iter().map(|t| t.join().unwrap()).collect()
+        StartLine::new(joints, all_or_none)
     }
 
     #[test]
-    fn every_joint_starts_once_all_have_arrived() {
+    fn every_joint_starts_once_all_are_registered() {
         let l = line(3, true);
-        assert!(arrive_all(&l, &["a", "b", "c"]).iter().all(Result::is_ok));
+        for n in ["a", "b", "c"] {
+            l.register(n);
+        }
+        for n in ["a", "b", "c"] {
+            assert_eq!(l.arrive(n), Ok(()));
+        }
     }
 
     #[test]
     fn a_joint_that_never_came_stops_all_or_is_left_behind() {
         let l = line(3, true);
+        l.register("a");
+        l.register("b");
         l.leave("c");
-        let ends = arrive_all(&l, &["a", "b"]);
-        for e in &ends {
-            let why = e.as_ref().unwrap_err();
+        for n in ["a", "b"] {
+            let why = l.arrive(n).unwrap_err();
             assert!(why.contains("c ended before its tick 0"), "{why}");
         }
         let l = line(3, false);
+        l.register("a");
+        l.register("b");
         l.leave("c");
-        assert!(arrive_all(&l, &["a", "b"]).iter().all(Result::is_ok));
+        assert_eq!((l.arrive("a"), l.arrive("b")), (Ok(()), Ok(())));
     }
 
     #[test]
@@ -262,10 +225,11 @@ mod tests {
     }
 
     #[test]
-    fn the_wait_is_bounded_and_names_who_arrived() {
-        let l = StartLine::new(2, true, Duration::from_millis(120), never);
-        let why = l.arrive("a").unwrap_err();
-        assert!(why.contains("only a of the 2 joints"), "{why}");
+    fn an_activation_before_every_stack_is_up_is_refused_naming_who_was() {
+        let l = line(3, false);
+        l.register("a");
+        let why = l.arrive("b").unwrap_err();
+        assert!(why.contains("only a, b of the 3 joints"), "{why}");
     }
 
     /// A joint's fault reaches the others at its safe action (`faulted`), while it still
@@ -290,34 +254,5 @@ mod tests {
             b.faulted(&StopReason::Fault("the controller died".into()));
             assert!(b.write(0.0).is_ok() && b.read(0.002).is_ok(), "a joint at its own fault is not stopped");
         }
-    }
-
-    /// One thread serving every joint registers them all, then activates each in turn:
-    /// no activation waits for a joint yet to be activated; a joint that never came still
-    /// stops all under all_or_none.
-    #[test]
-    fn joints_registered_by_one_thread_arrive_without_waiting_for_each_other() {
-        // A wait would end at the bound, in an error.
-        let l = StartLine::new(3, true, Duration::from_secs(2), never);
-        for n in ["a", "b", "c"] {
-            l.register(n);
-        }
-        for n in ["a", "b", "c"] {
-            assert_eq!(l.arrive(n), Ok(()));
-        }
-        let l = StartLine::new(3, true, Duration::from_secs(2), never);
-        l.register("a");
-        l.register("b");
-        l.leave("c");
-        assert!(l.arrive("a").unwrap_err().contains("c ended before its tick 0"));
-    }
-
-    #[test]
-    fn a_stop_request_ends_the_wait() {
-        fn always() -> bool {
-            true
-        }
-        let l = StartLine::new(2, true, Duration::from_secs(60), always);
-        assert!(l.arrive("a").unwrap_err().contains("told to stop"));
     }
 }

@@ -8,7 +8,6 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::Duration;
 
 use anyhow::Context;
 use clap::{CommandFactory, FromArgMatches};
@@ -53,9 +52,6 @@ struct Args {
     retries: Option<u32>,
 }
 
-/// How much longer than its own stack's wait a joint waits at the start line for the others.
-const LINE_MARGIN: Duration = Duration::from_secs(5);
-
 const ABOUT: &str = "The bus host: one serial port, N Dynamixel servos daisy-chained on it, each the plant of its \
                      own stack. Per tick one Sync Read of every joint's state; one Sync Write of Goal Current for \
                      exactly the joints whose gate sent an event. A joint's fault stops it at its safe torque, and \
@@ -79,13 +75,8 @@ fn run(args: &Args) -> anyhow::Result<LoopEnd> {
         plant::cli::check(&plant, &j.scenario).map_err(|e| anyhow::anyhow!("{}: {e}", j.name))?;
     }
     let bus = if args.simulated { None } else { Some(open(args, &chain, plant.tick_phase_ns.unwrap_or(0))?) };
-    // Each joint waits for its own stack, then for the others: one tick 0 for all.
-    let line = StartLine::new(
-        chain.joints.len(),
-        chain.params.on_joint_fault == OnJointFault::StopAll,
-        Duration::from_secs_f64(plant.wait_readers_s) + LINE_MARGIN,
-        runtime::termination_requested,
-    );
+    // Every joint's stack first, then every joint's activation: one tick 0 for all.
+    let line = StartLine::new(chain.joints.len(), chain.params.on_joint_fault == OnJointFault::StopAll);
     let served = Served { plant: &plant, chain: &chain, domains: &domains, line: &line };
     let ends = match &bus {
         Some(b) => served.run(|i, _| b.joint(i))?,
