@@ -219,7 +219,7 @@ pub fn run_joints<D: Driver + 'static>(
     // Realtime: one intake thread takes every joint's actuations.
     if args.stack.clock == protocol::Clock::Realtime {
         let domains: Vec<_> = joints.iter().map(|j| (j.domain.to_owned(), restarts(args, j.scenario))).collect();
-        let intakes = crate::intake::start(&domains, args.stack.clock).map_err(|e| (0, e.into()))?;
+        let intakes = crate::intake::start(&domains, args.stack.clock).map_err(|(i, e)| (i, e.into()))?;
         links = links.into_iter().zip(intakes).map(|(link, intake)| link.with_intake(intake)).collect();
     }
     let Some(options) = options else { return Ok(Vec::new()) };

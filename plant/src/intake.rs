@@ -94,8 +94,10 @@ struct Slot {
 
 /// Starts one intake thread for the joints on `domains` (each with whether a lost
 /// controller may be replaced), and returns once each joint's reader exists (so each
-/// stack's start-up wait counts it). Each joint's side, in their order.
-pub fn start(domains: &[(String, bool)], clock: Clock) -> Result<Vec<JointIntake>, HostError> {
+/// stack's start-up wait counts it). Each joint's side, in their order; on a failure, the
+/// index of the joint whose ports could not be made (0 when the thread itself could not
+/// start) with the error.
+pub fn start(domains: &[(String, bool)], clock: Clock) -> Result<Vec<JointIntake>, (usize, HostError)> {
     let joints: Vec<Arc<Shared>> = domains.iter().map(|_| Arc::default()).collect();
     let (dones, done_rxs): (Vec<_>, Vec<_>) = domains.iter().map(|_| mpsc::channel()).unzip();
     let (ready_tx, ready_rx) = mpsc::channel();
@@ -111,7 +113,10 @@ pub fn start(domains: &[(String, bool)], clock: Clock) -> Result<Vec<JointIntake
                 .iter()
                 .zip(thread_joints)
                 .zip(dones)
-                .map(|(((domain, restart), shared), done)| Slot::open(domain, clock, *restart, shared, done))
+                .enumerate()
+                .map(|(i, (((domain, restart), shared), done))| {
+                    Slot::open(domain, clock, *restart, shared, done).map_err(|e| (i, e))
+                })
                 .collect::<Result<Vec<_>, _>>();
             match slots {
                 Ok(slots) => {
@@ -124,7 +129,7 @@ pub fn start(domains: &[(String, bool)], clock: Clock) -> Result<Vec<JointIntake
                 }
             }
         })
-        .map_err(|e| HostError::Intake(format!("starting the thread: {e}")))?;
+        .map_err(|e| (0, HostError::Intake(format!("starting the thread: {e}"))))?;
     let thread = Arc::new(IntakeThread { handle: Mutex::new(Some(handle)), joints: joints.clone() });
     match ready_rx.recv() {
         Ok(Ok(())) => Ok(joints
@@ -132,8 +137,8 @@ pub fn start(domains: &[(String, bool)], clock: Clock) -> Result<Vec<JointIntake
             .zip(done_rxs)
             .map(|(shared, done)| JointIntake { shared, done, _thread: thread.clone() })
             .collect()),
-        Ok(Err(e)) => Err(e.into()),
-        Err(_) => Err(HostError::Intake("the thread ended during start-up".into())),
+        Ok(Err((i, e))) => Err((i, e.into())),
+        Err(_) => Err((0, HostError::Intake("the thread ended during start-up".into()))),
     }
 }
 
@@ -308,6 +313,17 @@ impl Drop for JointIntake {
 mod tests {
     use super::*;
     use protocol::services::NODE_GATE;
+
+    /// A joint whose ports cannot be made is named by its index, not the first joint.
+    #[test]
+    fn a_joint_whose_ports_cannot_be_made_is_the_one_named() {
+        let good = format!("intakebad{}_{}", std::process::id(), monotonic_ns() % 1_000_000);
+        let Err((i, e)) = start(&[(good.clone(), false), ("no/such domain".into(), false)], Clock::Stepped) else {
+            panic!("a domain name with a slash and a space was taken");
+        };
+        assert_eq!(i, 1, "{e}");
+        runtime::remove_domain_files(&good);
+    }
 
     /// Two joints' actuations through one intake thread: each reaches its own joint's
     /// intake, one sent before the host began it is held for it, and each joint's stop

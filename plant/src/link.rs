@@ -205,7 +205,7 @@ impl Link for StackLink {
     fn start_intake(&mut self, intake: Intake) -> Result<(), HostError> {
         if self.intake.is_none() {
             let joint = [(self.stack.domain.clone(), self.restart_controller)];
-            self.intake = crate::intake::start(&joint, self.stack.clock)?.pop();
+            self.intake = crate::intake::start(&joint, self.stack.clock).map_err(|(_, e)| e)?.pop();
         }
         let Some(joint) = &self.intake else {
             return Err(HostError::Intake("the intake thread served no joint".into()));
