@@ -57,8 +57,8 @@ pub struct LoopHealth {
     /// The longest the loop has waited for an answer so far, ns (as the stall is judged:
     /// from a state's publication to the plant's tick that saw the gate's answer).
     longest_wait_ns: u64,
-    /// Until when (CLOCK_MONOTONIC ns) the start bound applies, and that bound, ns.
-    start: Option<(u64, u64)>,
+    /// Until when (CLOCK_MONOTONIC ns) the start bound applies.
+    start_until_ns: Option<u64>,
     /// An answer that came later than `stall_ns` without a stall (in the start window, or
     /// seen by a plant that was late itself), ns, until taken.
     slow_answer: Option<u64>,
@@ -68,7 +68,7 @@ impl LoopHealth {
     /// A stall is no progress for longer than `stall_ns`; `restart_allowed` when a dead
     /// controller may be replaced (`safety.restart_wait_s` > 0, realtime).
     pub fn new(stall_ns: u64, restart_allowed: bool) -> Self {
-        Self { stall_ns, restart_allowed, unanswered_since: None, longest_wait_ns: 0, start: None, slow_answer: None }
+        Self { stall_ns, restart_allowed, unanswered_since: None, longest_wait_ns: 0, start_until_ns: None, slow_answer: None }
     }
 
     /// A state went out at `now_ns`: the gate owes an answer from then on.
@@ -79,8 +79,7 @@ impl LoopHealth {
     /// From tick 0 (at `tick0_ns`) for [`START_WINDOW`], a stall is no progress for longer
     /// than [`START_BOUND`] (if longer than the steady bound).
     pub fn start_at(&mut self, tick0_ns: u64) {
-        let bound = self.stall_ns.max(START_BOUND.as_nanos() as u64);
-        self.start = Some((tick0_ns + START_WINDOW.as_nanos() as u64, bound));
+        self.start_until_ns = Some(tick0_ns + START_WINDOW.as_nanos() as u64);
     }
 
     /// An answer that came later than the steady bound without a stall, ns (once).
@@ -90,8 +89,8 @@ impl LoopHealth {
 
     /// The bound at `now_ns`: the start bound in the start window, else `stall_ns`.
     fn bound_at(&self, now_ns: u64) -> u64 {
-        match self.start {
-            Some((until, bound)) if now_ns < until => bound,
+        match self.start_until_ns {
+            Some(until) if now_ns < until => self.stall_ns.max(START_BOUND.as_nanos() as u64),
             _ => self.stall_ns,
         }
     }

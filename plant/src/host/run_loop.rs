@@ -135,9 +135,20 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         |e| HostError::Driver { driver: self.name.to_owned(), source: e }
     }
 
+    /// What the run came to, ending with `end` (and the fault it found, if any).
     pub(super) fn report(&mut self, end: LoopEnd) -> HostReport {
-        let longest_wait_ns = self.health.longest_wait_ns();
-        HostReport { longest_wait_ns, ..report(end, &self.tally, self.core, self.fault.take()) }
+        let act = lock(self.core).act;
+        HostReport {
+            end,
+            ticks_published: self.tally.published,
+            actuations_received: act.received,
+            actuations_rejected: act.rejected,
+            actuations_clamped: act.clamped,
+            missed_deadlines: self.tally.missed,
+            fault: self.fault.take(),
+            restarts: self.tally.restarts,
+            longest_wait_ns: self.health.longest_wait_ns(),
+        }
     }
 
     /// The intake, the peer wait and the driver's activation: `Some` when the run ends
@@ -503,25 +514,5 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         );
         self.link.publish_fault(f.record(t, held, safe, 0))?;
         Ok(())
-    }
-}
-
-pub(super) fn report<D: Driver>(
-    end: LoopEnd,
-    tally: &Tally,
-    core: &Mutex<Core<D>>,
-    fault: Option<Fault>,
-) -> HostReport {
-    let act = lock(core).act;
-    HostReport {
-        end,
-        ticks_published: tally.published,
-        actuations_received: act.received,
-        actuations_rejected: act.rejected,
-        actuations_clamped: act.clamped,
-        missed_deadlines: tally.missed,
-        fault,
-        restarts: tally.restarts,
-        longest_wait_ns: 0,
     }
 }
