@@ -59,17 +59,20 @@ fn conformance_realtime_holds_the_period() {
     let stack = Stack::new("crt").unwrap().args(["--duration", "3"]);
     let run = stack.run(BOUND).unwrap();
     run.outcome.expect_code(0, "realtime run");
+    // What the plant and its helpers said (its ticks' lateness, its bus's timeouts and
+    // retries), for a failure to show.
+    let said = &run.outcome.stderr;
     let s = run.summary.expect("summary.json");
     let sv = s.services.expect("traffic");
-    assert_eq!((sv.state.sent, sv.state.lost, sv.actuation.lost), (3000, 0, 0));
-    assert_eq!(sv.actuation_received_by_plant, Some(sv.actuation.sent));
+    assert_eq!((sv.state.sent, sv.state.lost, sv.actuation.lost), (3000, 0, 0), "{said}");
+    assert_eq!(sv.actuation_received_by_plant, Some(sv.actuation.sent), "{said}");
     let states = mcap_messages(&stack.out.path().join("run.mcap"), "arm/plant/state").unwrap();
     let stamps: Vec<u64> = states.iter().map(|m| field(m, "publish_ns")).collect();
     assert!(stamps.windows(2).all(|w| w[1] > w[0]), "publication times must rise");
     let mean_period_s = (stamps[stamps.len() - 1] - stamps[0]) as f64 / (stamps.len() - 1) as f64 / 1e9;
     // Absolute deadlines cannot drift: over 3 s the mean period is h within 1 %, however
     // noisy the machine (a late tick is late, not a longer period).
-    assert!((mean_period_s - 1e-3).abs() < 1e-5, "mean period {mean_period_s} s for h = 1 ms");
+    assert!((mean_period_s - 1e-3).abs() < 1e-5, "mean period {mean_period_s} s for h = 1 ms; the run said:\n{said}");
     stack.assert_clean();
 }
 
