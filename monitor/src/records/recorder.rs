@@ -30,6 +30,9 @@ pub struct RunRecorder {
     pending: BinaryHeap<Reverse<Pending>>,
     /// The newest log time seen on the state and the command channels, ns (None: none yet).
     newest: [Option<u64>; 2],
+    /// Buffers of messages written, emptied, for the next messages to fill: a chain's
+    /// monitor holds about seven a tick a joint, which would be as many allocations.
+    spare: Vec<Vec<u8>>,
 }
 
 /// A message held for the log-time merge.
@@ -104,17 +107,22 @@ impl RunRecorder {
             last_event_tick: None,
             pending: BinaryHeap::new(),
             newest: [None; 2],
+            spare: Vec::new(),
         })
     }
 
-    fn csv_err(&self, name: &str) -> impl Fn(csv::Error) -> RecordError {
-        let path = self.dir.join(name);
-        move |source| RecordError::Csv { path: path.clone(), error: source }
+    /// The error of CSV file `name` (its path made only when there is one).
+    fn csv_err(dir: &Path, name: &str, source: csv::Error) -> RecordError {
+        RecordError::Csv { path: dir.join(name), error: source }
     }
 
     pub fn trace_row(&mut self, r: &TickRecord) -> Result<(), RecordError> {
-        let err = self.csv_err(TRACE_CSV);
-        self.trace.write(r).map_err(err)
+        self.trace.write(r).map_err(|e| Self::csv_err(&self.dir, TRACE_CSV, e))
+    }
+
+    /// An empty buffer for a message: one written before, or a new one.
+    fn buffer(&mut self) -> Vec<u8> {
+        self.spare.pop().unwrap_or_default()
     }
 
     /// Log time is the run time t (so a stepped and a realtime run line up); publish time
@@ -126,14 +134,17 @@ impl RunRecorder {
         if i < 2 {
             self.newest[i] = Some(self.newest[i].map_or(log_time, |n| n.max(log_time)));
         }
-        self.hold(i, log_time, publish_ns, serde_json::to_vec(msg)?);
+        let mut data = self.buffer();
+        serde_json::to_writer(&mut data, msg)?;
+        self.hold(i, log_time, publish_ns, data);
         Ok(())
     }
 
     /// A sample's bytes as delivered, on raw channel `i` (0 state, 1 command, 2 actuation,
     /// 3 reference notice).
     fn raw<T: bytemuck::Pod>(&mut self, i: usize, t_s: f64, publish_ns: u64, d: Delivery, sample: &T) {
-        let mut data = bytemuck::bytes_of(&d).to_vec();
+        let mut data = self.buffer();
+        data.extend_from_slice(bytemuck::bytes_of(&d));
         data.extend_from_slice(bytemuck::bytes_of(sample));
         self.hold(4 + i, (t_s * 1e9).round() as u64, publish_ns, data);
     }
@@ -171,8 +182,12 @@ impl RunRecorder {
                 log_time: p.log_time,
                 publish_time: p.publish_time,
             };
-            let path = self.dir.join(RUN_MCAP);
-            self.mcap.write_to_known_channel(&header, &p.data).map_err(|source| RecordError::Mcap { path, error: source })?;
+            self.mcap
+                .write_to_known_channel(&header, &p.data)
+                .map_err(|source| RecordError::Mcap { path: self.dir.join(RUN_MCAP), error: source })?;
+            let mut data = p.data;
+            data.clear();
+            self.spare.push(data);
         }
         Ok(())
     }
@@ -206,7 +221,6 @@ impl RunRecorder {
         let row = EventRow::of(a, self.last_event_tick, self.h_s);
         self.last_event_tick = Some(a.tick);
         self.message(3, a.t_s, a.publish_ns, &row)?;
-        let err = self.csv_err(EVENTS_CSV);
         self.events
             .write_record([
                 a.event_index.to_string(),
@@ -215,7 +229,7 @@ impl RunRecorder {
                 shortest(a.u_nm),
                 interval.unwrap_or_default(),
             ])
-            .map_err(err)
+            .map_err(|e| Self::csv_err(&self.dir, EVENTS_CSV, e))
     }
 
     /// Puts everything written so far on disk: the CSV rows, and the MCAP file's open

@@ -93,6 +93,8 @@ pub struct TraceWriter<W: std::io::Write> {
     pub(super) csv: csv::Writer<W>,
     pub(super) decimals: usize,
     header: Option<[&'static str; 12]>,
+    /// The row's time, formatted: kept so a row allocates nothing.
+    time: String,
 }
 
 impl<W: std::io::Write> TraceWriter<W> {
@@ -102,26 +104,27 @@ impl<W: std::io::Write> TraceWriter<W> {
             csv: csv::WriterBuilder::new().has_headers(false).from_writer(w),
             decimals: time_decimals(h_s),
             header: Some(trace_header(law)),
+            time: String::new(),
         }
     }
+    /// Writes one row, field by field from stack buffers (a chain's monitor writes one a
+    /// tick a joint): the same text as [`fixed`] and [`shortest`] give.
     pub fn write(&mut self, r: &TickRecord) -> Result<(), csv::Error> {
+        use std::fmt::Write as _;
         if let Some(header) = self.header.take() {
             self.csv.write_record(header)?;
         }
-        self.csv.write_record([
-            fixed(r.t_s, self.decimals),
-            shortest(r.x1_rad),
-            shortest(r.x2_rad_s),
-            shortest(r.yd_rad),
-            shortest(r.yd_dot_rad_s),
-            shortest(r.z1_rad),
-            shortest(r.slots[0]),
-            shortest(r.slots[1]),
-            shortest(r.psi_nm),
-            shortest(r.u_nm),
-            shortest(r.slots[2]),
-            r.event.to_string(),
-        ])
+        self.time.clear();
+        let _ = write!(self.time, "{:.*}", self.decimals, r.t_s);
+        self.csv.write_field(&self.time)?;
+        let mut b = ryu::Buffer::new();
+        let [s0, s1, s2] = r.slots;
+        for v in [r.x1_rad, r.x2_rad_s, r.yd_rad, r.yd_dot_rad_s, r.z1_rad, s0, s1, r.psi_nm, r.u_nm, s2] {
+            self.csv.write_field(b.format(v))?;
+        }
+        let mut e = itoa::Buffer::new();
+        self.csv.write_field(e.format(r.event))?;
+        self.csv.write_record(None::<&[u8]>)
     }
     pub fn flush(&mut self) -> std::io::Result<()> {
         self.csv.flush()
