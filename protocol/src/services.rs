@@ -60,6 +60,12 @@ pub const EVENT_NEW_SAMPLE: EventId = EventId::new(1);
 pub const EVENT_TICK_DONE: EventId = EventId::new(2);
 /// The event id of [`GATE_TICK_DONE`] for the last tick (both clocks).
 pub const EVENT_LAST_TICK_DONE: EventId = EventId::new(3);
+/// The largest event id an event service of the stack carries (the ids above, with room).
+/// A listener's every wait, a `try_wait` too, swaps one counter per possible id in the
+/// service's shared memory: iceoryx2's default of 255 is 256 atomic swaps over 2 KiB a
+/// look, where 8 counters are one cache line. A service created elsewhere with a larger
+/// bound (a driver on iceoryx2's defaults) is opened as it is.
+pub const EVENT_ID_MAX: usize = 7;
 
 /// The most samples a reader may queue; a realtime reader that falls further behind
 /// loses its oldest samples (counted from `seq`), a stepped writer waits for it.

@@ -132,6 +132,7 @@ impl Stack {
         self.node
             .service_builder(&service_name)
             .event()
+            .event_id_max_value(services::EVENT_ID_MAX)
             .open_or_create()
             .map_err(StackError::on(format!("opening event service {name}")))
     }

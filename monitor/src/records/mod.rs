@@ -4,8 +4,10 @@
 //! `summary.json`.
 //!
 //! `rows` holds the rows (a tick, an event) and their CSV writer, `recorder` the writer of
-//! a whole run, `salvage` the finishing of a run whose monitor died.
+//! a whole run, `merge` its log-time order of run.mcap's messages, `salvage` the
+//! finishing of a run whose monitor died.
 
+mod merge;
 mod recorder;
 mod rows;
 mod salvage;

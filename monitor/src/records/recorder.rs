@@ -1,8 +1,7 @@
 //! The writer of a whole run's records: trace.csv, events.csv, run.mcap (the JSON channels
 //! and the raw samples, merged in time order) and summary.json.
 
-use std::cmp::Reverse;
-use std::collections::{BTreeMap, BinaryHeap};
+use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -13,6 +12,7 @@ use serde::Serialize;
 
 use crate::summary::Summary;
 
+use super::merge::{Held, Merge};
 use super::*;
 
 /// Writes every record of one run into a directory.
@@ -27,22 +27,12 @@ pub struct RunRecorder {
     sequences: [u32; 8],
     last_event_tick: Option<u64>,
     /// Messages waiting to go out in log-time order (they arrive a service at a time).
-    pending: BinaryHeap<Reverse<Pending>>,
+    pending: Merge<8>,
     /// The newest log time seen on the state and the command channels, ns (None: none yet).
     newest: [Option<u64>; 2],
     /// Buffers of messages written, emptied, for the next messages to fill: a chain's
     /// monitor holds about seven a tick a joint, which would be as many allocations.
     spare: Vec<Vec<u8>>,
-}
-
-/// A message held for the log-time merge.
-#[derive(Debug, PartialEq, Eq, PartialOrd, Ord)]
-struct Pending {
-    log_time: u64,
-    channel: usize,
-    sequence: u32,
-    publish_time: u64,
-    data: Vec<u8>,
 }
 
 /// How long (run time) a message is held before it is written: the three services reach
@@ -105,7 +95,7 @@ impl RunRecorder {
             channels,
             sequences: [0; 8],
             last_event_tick: None,
-            pending: BinaryHeap::new(),
+            pending: Merge::default(),
             newest: [None; 2],
             spare: Vec::new(),
         })
@@ -150,13 +140,7 @@ impl RunRecorder {
     }
 
     fn hold(&mut self, i: usize, log_time: u64, publish_ns: u64, data: Vec<u8>) {
-        self.pending.push(Reverse(Pending {
-            log_time,
-            channel: i,
-            sequence: self.sequences[i],
-            publish_time: publish_ns,
-            data,
-        }));
+        self.pending.push(i, Held { log_time, sequence: self.sequences[i], publish_time: publish_ns, data });
         self.sequences[i] = self.sequences[i].wrapping_add(1);
     }
 
@@ -174,10 +158,9 @@ impl RunRecorder {
 
     /// Writes the held messages up to `until` (all of them for None), oldest first.
     fn write_pending(&mut self, until: Option<u64>) -> Result<(), RecordError> {
-        while self.pending.peek().is_some_and(|Reverse(p)| until.is_none_or(|u| p.log_time <= u)) {
-            let Some(Reverse(p)) = self.pending.pop() else { break };
+        while let Some((channel, p)) = self.pending.pop(until) {
             let header = mcap::records::MessageHeader {
-                channel_id: self.channels[p.channel],
+                channel_id: self.channels[channel],
                 sequence: p.sequence,
                 log_time: p.log_time,
                 publish_time: p.publish_time,
