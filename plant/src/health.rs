@@ -27,6 +27,10 @@ pub struct Observation {
     pub now_ns: u64,
     /// How late this tick woke against its deadline, ns.
     pub lateness_ns: u64,
+    /// This tick woke more than a period late: the plant went from its last tick
+    /// straight into this one, catching up, without sleeping, so its peers below it on
+    /// its CPU could not run in between.
+    pub behind: bool,
     /// Whether the gate finished a tick since the last look (its tick-done).
     pub progress: bool,
     /// A peer the watch reports lost.
@@ -62,13 +66,31 @@ pub struct LoopHealth {
     /// An answer that came later than `stall_ns` without a stall (in the start window, or
     /// seen by a plant that was late itself), ns, until taken.
     slow_answer: Option<u64>,
+    /// When the last tick was judged, ns.
+    last_look_ns: Option<u64>,
+    /// How long the plant has been behind its period without a break, ns.
+    behind_for_ns: u64,
 }
+
+/// A plant behind its period for longer than this judges its peers' silence as usual,
+/// its own time included: a plant that cannot keep up for that long still stops on a
+/// stalled gate, and its missed deadlines say why it was behind.
+pub const BEHIND_LIMIT: std::time::Duration = std::time::Duration::from_millis(100);
 
 impl LoopHealth {
     /// A stall is no progress for longer than `stall_ns`; `restart_allowed` when a dead
     /// controller may be replaced (`safety.restart_wait_s` > 0, realtime).
     pub fn new(stall_ns: u64, restart_allowed: bool) -> Self {
-        Self { stall_ns, restart_allowed, unanswered_since: None, longest_wait_ns: 0, start_until_ns: None, slow_answer: None }
+        Self {
+            stall_ns,
+            restart_allowed,
+            unanswered_since: None,
+            longest_wait_ns: 0,
+            start_until_ns: None,
+            slow_answer: None,
+            last_look_ns: None,
+            behind_for_ns: 0,
+        }
     }
 
     /// A state went out at `now_ns`: the gate owes an answer from then on.
@@ -106,6 +128,26 @@ impl LoopHealth {
         self.unanswered_since = None;
     }
 
+    /// A plant catching up (a tick more than a period late: it ran from the last one
+    /// straight into this one, at its priority above its peers) kept its peers on its CPU
+    /// from running: the time since the last look was the plant's own, not its peers'
+    /// silence, up to [`BEHIND_LIMIT`] of catching up in a row. Seen on this machine: a
+    /// chain's plant whose ticks took 1.5 ms each for 20 ms stopped its own run on a stall.
+    fn discount_catching_up(&mut self, o: &Observation) {
+        let since_last = self.last_look_ns.map_or(0, |t| o.now_ns.saturating_sub(t));
+        self.last_look_ns = Some(o.now_ns);
+        if !o.behind {
+            self.behind_for_ns = 0;
+            return;
+        }
+        self.behind_for_ns += since_last;
+        if self.behind_for_ns <= BEHIND_LIMIT.as_nanos() as u64 {
+            if let Some(since) = self.unanswered_since.as_mut() {
+                *since = (*since + since_last).min(o.now_ns);
+            }
+        }
+    }
+
     /// Judges one tick. `gone_peer` names a loop peer (the controller or the gate) whose
     /// process is gone (asked only when a stall could be its death: a dead peer stops
     /// the progress too, and the stall bound may run out before the watch reports the
@@ -118,6 +160,7 @@ impl LoopHealth {
         stopped_peer: impl FnOnce() -> Option<&'static str>,
     ) -> Verdict {
         let mut lost = o.lost;
+        self.discount_catching_up(&o);
         let bound = self.bound_at(o.now_ns);
         let overdue = |since: &u64| o.now_ns.saturating_sub(*since) > bound;
         if o.progress {
@@ -154,7 +197,7 @@ mod tests {
     const MS: u64 = 1_000_000;
 
     fn at(now_ns: u64) -> Observation {
-        Observation { now_ns, lateness_ns: 0, progress: false, lost: None }
+        Observation { now_ns, lateness_ns: 0, behind: false, progress: false, lost: None }
     }
 
     fn never() -> Option<&'static str> {
@@ -210,6 +253,53 @@ mod tests {
         h.start_at(0);
         h.published(0);
         assert_eq!(h.observe(at(start + MS), never, || panic!("no stall")), Verdict::Go);
+    }
+
+    #[test]
+    fn a_plant_catching_up_does_not_count_its_own_time_as_its_peers_silence() {
+        // What a chain showed: answered ticks to 25 ms, then each tick took 1.5 ms, every
+        // one more than a period late, for 22.5 ms; the peers below the plant never ran.
+        let mut h = LoopHealth::new(20 * MS, false);
+        for k in 0..=25 {
+            assert_eq!(h.observe(Observation { progress: true, ..at(k * MS) }, never, || None), Verdict::Go);
+            h.published(k * MS);
+        }
+        let behind = |now| Observation { behind: true, lateness_ns: 2 * MS, ..at(now) };
+        for j in 1..=15 {
+            let v = h.observe(behind(25 * MS + j * 1_500_000), never, || panic!("no stall while catching up"));
+            assert_eq!(v, Verdict::Go, "tick {j} of the catch-up");
+        }
+        // On time again at 48.5 ms: the peers' silence so far is 1 ms, not 23.5.
+        assert_eq!(h.observe(at(48 * MS + MS / 2), never, || None), Verdict::Go);
+        // Silent peers with the plant on time: a stall 20 ms after the catch-up.
+        assert_eq!(h.observe(at(67 * MS), never, || None), Verdict::Go);
+        let v = h.observe(at(68 * MS), || None, || None);
+        assert_eq!(v, Verdict::Stalled { process: None, for_ns: 20 * MS + MS / 2 });
+        // The same ticks on time throughout: a stall at 46 ms.
+        let mut h = LoopHealth::new(20 * MS, false);
+        h.published(25 * MS);
+        assert_eq!(h.observe(at(45 * MS), never, || None), Verdict::Go);
+        assert!(matches!(h.observe(at(46 * MS), || None, || None), Verdict::Stalled { .. }));
+    }
+
+    #[test]
+    fn a_plant_behind_for_longer_than_the_limit_judges_its_peers_as_usual() {
+        let mut h = LoopHealth::new(20 * MS, false);
+        h.published(0);
+        let limit = BEHIND_LIMIT.as_nanos() as u64;
+        let behind = |now| Observation { behind: true, lateness_ns: 2 * MS, ..at(now) };
+        assert_eq!(h.observe(at(0), never, || None), Verdict::Go);
+        let mut now = 0;
+        let verdict = loop {
+            now += 2 * MS;
+            match h.observe(behind(now), || None, || None) {
+                Verdict::Go => assert!(now < limit + 21 * MS, "no stall after {now} ns behind"),
+                v => break v,
+            }
+        };
+        // Discounted up to the limit, then 20 ms of silence more.
+        assert!(now > limit + 20 * MS, "a stall at {now} ns, within the limit");
+        assert!(matches!(verdict, Verdict::Stalled { .. }), "{verdict:?}");
     }
 
     #[test]

@@ -358,8 +358,13 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         // Liveness without control traffic: the gate's tick-done, which costs no wake-up
         // here, is the loop's progress; silence on the actuation service is normal under
         // an event trigger and proves nothing.
-        let seen =
-            Observation { now_ns: now, lateness_ns, progress: self.link.progress()?, lost: self.link.lost_peer()? };
+        let seen = Observation {
+            now_ns: now,
+            lateness_ns,
+            behind: lateness_ns > self.grid.period_ns(),
+            progress: self.link.progress()?,
+            lost: self.link.lost_peer()?,
+        };
         let link = &*self.link;
         let gone = || [NODE_CONTROLLER, NODE_GATE].into_iter().find(|p| link.peer_gone(p));
         let verdict = self.health.observe(seen, gone, || link.stopped_peer());
