@@ -80,7 +80,16 @@ pub fn time_decimals(h_s: f64) -> usize {
 /// A time in the records: fixed decimals (no float noise: `0.004`, never
 /// `0.003999999999997783`).
 pub(super) fn fixed(t_s: f64, decimals: usize) -> String {
-    format!("{t_s:.decimals$}")
+    let mut out = String::new();
+    write_fixed(&mut out, t_s, decimals);
+    out
+}
+
+/// [`fixed`] into `out`, emptied first (a row's buffer, kept between rows).
+fn write_fixed(out: &mut String, t_s: f64, decimals: usize) {
+    use std::fmt::Write as _;
+    out.clear();
+    let _ = write!(out, "{t_s:.decimals$}");
 }
 
 pub(super) fn shortest(v: f64) -> String {
@@ -110,12 +119,10 @@ impl<W: std::io::Write> TraceWriter<W> {
     /// Writes one row, field by field from stack buffers (a chain's monitor writes one a
     /// tick a joint): the same text as [`fixed`] and [`shortest`] give.
     pub fn write(&mut self, r: &TickRecord) -> Result<(), csv::Error> {
-        use std::fmt::Write as _;
         if let Some(header) = self.header.take() {
             self.csv.write_record(header)?;
         }
-        self.time.clear();
-        let _ = write!(self.time, "{:.*}", self.decimals, r.t_s);
+        write_fixed(&mut self.time, r.t_s, self.decimals);
         self.csv.write_field(&self.time)?;
         let mut b = ryu::Buffer::new();
         let [s0, s1, s2] = r.slots;
