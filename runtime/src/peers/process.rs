@@ -25,6 +25,55 @@ impl Process {
     /// only for its parent to reap it, late or never; `kill(pid, 0)` still answers for
     /// it), and is still this process, not a newer one given the same pid.
     pub fn alive(&self) -> bool {
+        self.alive_by_pidfd().unwrap_or_else(|| self.alive_by_proc())
+    }
+
+    /// [`Process::alive`] through a pidfd (pidfd_open(2)), opened once and kept for the
+    /// process's life: one `poll` a look, where `/proc` costs `kill`, an open, reads and a
+    /// close (measured: a chain's controller spent a tenth of its CPU on them). A pidfd
+    /// refers to one process, never to a newer one given the same pid, and is readable
+    /// once that process has exited, a zombie too. None: no pidfd here (a kernel before
+    /// 5.3, a filter that refuses the call), and `/proc` answers.
+    fn alive_by_pidfd(&self) -> Option<bool> {
+        use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+        static OPEN: std::sync::Mutex<Vec<(Process, OwnedFd)>> = std::sync::Mutex::new(Vec::new());
+        let mut open = OPEN.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        let fd = match open.iter().find(|(p, _)| p == self) {
+            Some((_, fd)) => fd.as_raw_fd(),
+            None => {
+                // SAFETY: pidfd_open(2) takes a pid and flags and returns a new fd or -1.
+                let raw = unsafe { libc::syscall(libc::SYS_pidfd_open, self.pid, 0) };
+                if raw < 0 {
+                    let gone = std::io::Error::last_os_error().raw_os_error() == Some(libc::ESRCH);
+                    return gone.then_some(false);
+                }
+                // SAFETY: a new fd of ours, owned from here on.
+                let fd = unsafe { OwnedFd::from_raw_fd(raw as i32) };
+                // The pidfd is of whichever process holds the pid now: it is this one only
+                // if that one started when this one did, and no zombie.
+                if !self.alive_by_proc() {
+                    return Some(false);
+                }
+                let raw = fd.as_raw_fd();
+                open.push((*self, fd));
+                raw
+            }
+        };
+        let mut poll = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+        // SAFETY: one valid pollfd, no wait.
+        let ready = unsafe { libc::poll(&mut poll, 1, 0) };
+        if ready < 0 {
+            return None;
+        }
+        if ready > 0 {
+            // Exited: its fd is of no more use.
+            open.retain(|(p, _)| p != self);
+        }
+        Some(ready == 0)
+    }
+
+    /// [`Process::alive`] from `/proc`.
+    fn alive_by_proc(&self) -> bool {
         // SAFETY: kill(2) with signal 0 only checks that the process exists.
         let rc = unsafe { libc::kill(self.pid, 0) };
         if rc != 0 && std::io::Error::last_os_error().raw_os_error() == Some(libc::ESRCH) {
@@ -39,8 +88,8 @@ impl Process {
 
     /// [`Process::alive`], its answer kept on the asking thread for the rest of `look`:
     /// the peer watch's look. A process serving a chain's joints looks at the same peer
-    /// process once per joint in one look, and each look is two system calls and a read
-    /// of /proc; the watches of a process look in the same period, so the first asks and
+    /// process once per joint in one look, and each look is a system call at least; the
+    /// watches of a process look in the same period, so the first asks and
     /// the others take its answer, however long the wake between them took.
     pub fn alive_kept(&self, look: Look) -> bool {
         thread_local! {

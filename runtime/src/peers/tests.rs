@@ -32,6 +32,27 @@ fn a_zombie_is_not_alive() {
     assert!(process_exists(std::process::id() as i32));
 }
 
+/// A process seen alive (its pidfd kept) that then exits is dead at the next look,
+/// before its parent reaps it, and after.
+#[test]
+fn a_peer_seen_alive_is_dead_once_it_exits() {
+    let mut child = std::process::Command::new("sleep").arg("30").spawn().unwrap();
+    let p = Process::of(child.id() as i32);
+    assert!(p.alive());
+    // SAFETY: a signal to our own child.
+    unsafe { libc::kill(p.pid, libc::SIGKILL) };
+    // Wait for the exit without reaping it (WNOWAIT leaves the zombie in place).
+    // SAFETY: waitid on our own child with a zeroed siginfo to fill.
+    let rc = unsafe {
+        let mut info: libc::siginfo_t = std::mem::zeroed();
+        libc::waitid(libc::P_PID, p.pid as libc::id_t, &mut info, libc::WEXITED | libc::WNOWAIT)
+    };
+    assert_eq!(rc, 0);
+    assert!(!p.alive(), "a peer that exited counted as alive while a zombie");
+    child.wait().unwrap();
+    assert!(!p.alive(), "a reaped peer counted as alive");
+}
+
 /// A pid the kernel has given to a newer process is not the peer: the start time
 /// kept when the peer was seen no longer matches. (The kernel cannot be made to hand
 /// out a given pid, so the newer process is this one, seen with another start.)
