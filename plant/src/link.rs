@@ -262,6 +262,10 @@ impl Link for StackLink {
         self.watch.beyond_bridge(NODE_GATE)
     }
 
+    fn gate_process(&self) -> Option<runtime::peers::Process> {
+        self.watch.process(NODE_GATE)
+    }
+
     fn stopped_peer(&self) -> Option<&'static str> {
         LOOP_PEERS.into_iter().find(|p| self.watch.process(p).is_some_and(|p| p.stopped()))
     }

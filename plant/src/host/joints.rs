@@ -63,6 +63,9 @@ struct Shared<'a, D: Driver, L: Link> {
     runs: Vec<Option<Run<'a, D, L>>>,
     results: Vec<Option<Result<HostReport, HostError>>>,
     clock: Clock,
+    /// Every joint's gate is one process, seen by each joint's watch: its progress is one
+    /// fact, read once a tick ([`Shared::chain_progress`]).
+    one_gate: bool,
 }
 
 impl<'a, D: Driver + 'static, L: Link> Shared<'a, D, L> {
@@ -81,7 +84,7 @@ impl<'a, D: Driver + 'static, L: Link> Shared<'a, D, L> {
             })
             .collect();
         let results = runs.iter().map(|_| None).collect();
-        Self { runs, results, clock: options.clock }
+        Self { runs, results, clock: options.clock, one_gate: false }
     }
 
     /// Every joint's stack, then every joint's activation and one grid of deadlines for
@@ -101,6 +104,9 @@ impl<'a, D: Driver + 'static, L: Link> Shared<'a, D, L> {
                 self.end(i, Err(e));
             }
         }
+        let mut gates = self.runs.iter().flatten().map(|r| r.link.gate_process());
+        let first = gates.next().flatten();
+        self.one_gate = first.is_some() && gates.all(|g| g == first);
         // One tick k for every joint: the first joint's deadlines are everyone's.
         let Some(grid) = self.runs.iter().flatten().next().map(|r| r.grid) else { return };
         for run in self.runs.iter_mut().flatten() {
@@ -129,12 +135,33 @@ impl<'a, D: Driver + 'static, L: Link> Shared<'a, D, L> {
     fn realtime_tick(&mut self, k: u64) {
         let Some(first) = self.runs.iter_mut().flatten().next() else { return };
         let woke = first.link.sleep_until(first.grid.deadline(k));
+        let progress = self.chain_progress();
         for i in 0..self.runs.len() {
             let Some(run) = self.runs[i].as_mut() else { continue };
+            run.progress_of_chain = progress;
             let next = run.tick(k, Some(woke));
             self.carry_out(i, next);
         }
         self.wake_controller();
+    }
+
+    /// A realtime tick's progress for every joint, when one gate process serves them all:
+    /// a chain's gate tells every command of a wake once, on the first joint still running
+    /// (docs/bus.md, "Progress"), so that joint's tick-done alone is read (None: each joint
+    /// reads its own; a failure is that joint's, and the others read their own).
+    fn chain_progress(&mut self) -> Option<bool> {
+        if !self.one_gate {
+            return None;
+        }
+        let i = self.runs.iter().position(Option::is_some)?;
+        let run = self.runs[i].as_mut()?;
+        match run.link.progress() {
+            Ok(seen) => Some(seen),
+            Err(e) => {
+                self.end(i, Err(e));
+                None
+            }
+        }
     }
 
     /// Every joint's state out, the controller woken once, then each joint's wait for its

@@ -123,4 +123,8 @@ pub trait Link {
     fn gate_beyond_bridge(&self) -> bool {
         false
     }
+    /// The gate's process, once seen (None where the link cannot tell).
+    fn gate_process(&self) -> Option<runtime::peers::Process> {
+        None
+    }
 }

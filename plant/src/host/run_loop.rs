@@ -71,6 +71,9 @@ pub(super) struct Run<'a, D: Driver, L: Link> {
     /// States go out without waking their readers: a host serving several joints wakes
     /// the controller once a tick, for all of them ([`Link::wake_readers`]).
     pub(super) quiet: bool,
+    /// Realtime: this tick's progress, read for every joint of a chain by the host that
+    /// serves them (None: the tick reads its own, [`Link::progress`]).
+    pub(super) progress_of_chain: Option<bool>,
 }
 
 pub(super) fn run_loop<D: Driver + 'static, L: Link>(
@@ -126,6 +129,7 @@ impl<'a, D: Driver + 'static, L: Link> Run<'a, D, L> {
             // A bus driver's statistics go out about once a second (and before the end marker).
             bus_every: ((1.0 / h).round() as u64).max(1),
             quiet: false,
+            progress_of_chain: None,
         }
     }
 }
@@ -362,7 +366,10 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
             now_ns: now,
             lateness_ns,
             behind: lateness_ns > self.grid.period_ns(),
-            progress: self.link.progress()?,
+            progress: match self.progress_of_chain.take() {
+                Some(seen) => seen,
+                None => self.link.progress()?,
+            },
             lost: self.link.lost_peer()?,
         };
         let link = &*self.link;
