@@ -126,6 +126,9 @@ struct FakeLink {
     /// States published without a wake-up, and wake-ups of the readers.
     quiet: u64,
     wakes: u64,
+    /// The gate's process as the link's watch saw it, and the looks at its progress.
+    gate_process: Option<runtime::peers::Process>,
+    progress_reads: u64,
 }
 
 impl FakeLink {
@@ -238,6 +241,7 @@ impl Link for FakeLink {
         Ok((self.lose_gate_at == Some(tick)).then_some(Lost::here("gate", PeerState::Absent)))
     }
     fn progress(&mut self) -> Result<bool, HostError> {
+        self.progress_reads += 1;
         // Called at the start of tick k: did the gate answer tick k - 1?
         let k = self.states.len() as u64;
         Ok(k > 0 && self.stall_from.is_none_or(|t| k - 1 < t) && !self.controller_gone(k - 1))
@@ -254,6 +258,9 @@ impl Link for FakeLink {
     }
     fn last_published(&self) -> Option<PlantState> {
         self.states.last().copied()
+    }
+    fn gate_process(&self) -> Option<runtime::peers::Process> {
+        self.gate_process
     }
 }
 
@@ -697,4 +704,37 @@ fn joints_served_by_one_thread_each_run_as_alone_with_one_wake_a_tick() {
         assert_eq!(log.iter().filter(|c| **c == Call::Activate).count(), 1);
         assert_eq!(stops(&log).len(), 1, "one safe stop each: {log:?}");
     }
+}
+
+/// Realtime joints whose watches saw one gate process: its progress is read once a tick,
+/// on the first joint still running (the joint after it once it has ended), and counts for
+/// every joint; joints with gates of their own each read their own.
+#[test]
+fn joints_with_one_gate_process_read_its_progress_once_a_tick() {
+    let s = scenario(10);
+    let run = |gates: [i32; 3], first_fails_at: Option<u64>| {
+        let mut links = gates.map(|pid| FakeLink {
+            gate_process: Some(runtime::peers::Process::of(pid)),
+            ..Default::default()
+        });
+        let first = FakeJoint { fail_read_at: first_fails_at, ..Default::default() };
+        let drivers = [first, FakeJoint::default(), FakeJoint::default()];
+        let joints = drivers.into_iter().zip(links.iter_mut()).map(|(driver, link)| joints::Joint { scenario: &s, driver, link });
+        let ends = joints::run_joints(joints.collect(), options(Clock::Realtime), |_| {});
+        let ends: Vec<_> = ends.into_iter().map(|(r, _)| r.unwrap().end).collect();
+        (ends, links.map(|l| l.progress_reads))
+    };
+    let me = std::process::id() as i32;
+    let (ends, reads) = run([me; 3], None);
+    assert_eq!(ends, [LoopEnd::Finished; 3]);
+    assert_eq!(reads, [10, 0, 0], "one look a tick, on the first joint, for all three");
+    let (ends, reads) = run([me; 3], Some(3));
+    assert_eq!(ends[1..], [LoopEnd::Finished; 2]);
+    assert_eq!(ends[0], LoopEnd::Fault(FaultKind::DriverFailed));
+    // The first joint's ticks 0 to 3 (its driver fails at tick 3's read), then the
+    // second joint's 4 to 9.
+    assert_eq!(reads, [4, 6, 0], "the second joint reads from the first one's end on");
+    let (ends, reads) = run([me, 1, me], None);
+    assert_eq!(ends, [LoopEnd::Finished; 3]);
+    assert_eq!(reads, [10, 10, 10], "gates of their own: each joint reads its own");
 }
