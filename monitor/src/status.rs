@@ -91,7 +91,7 @@ impl LiveStatus {
             let mut f = std::fs::File::create(&tmp)?;
             f.write_all(&serde_json::to_vec(self)?)?;
             drop(f);
-            std::fs::rename(&tmp, dir.join(STATUS_FILE))
+            runtime::files::replace_file(&tmp, &dir.join(STATUS_FILE))
         };
         // A failed write (a full disk) leaves no temporary file behind.
         write().inspect_err(|_| {
