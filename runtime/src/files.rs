@@ -36,9 +36,10 @@ pub fn unix_ms() -> u64 {
 /// For a file rewritten a few times a second (the live status). A `rename` over an
 /// existing file makes ext4 write the new file's data to the disk at once (its
 /// `auto_da_alloc` guard against zero-length files after a crash), each time: measured
-/// here, 590 µs a rename of 21 kB and every byte written, where an exchange of the two
-/// names (`renameat2(RENAME_EXCHANGE)`) and the removal of the old file take 60 µs and
-/// write nothing, the old data dropped before it reaches the disk. Where there is nothing
+/// here (`cargo run --release -p runtime --example replace_cost`), 180–600 µs a rename of
+/// 21 kB and every byte written, where an exchange of the two names
+/// (`renameat2(RENAME_EXCHANGE)`) and the removal of the old file take 50–70 µs and write
+/// nothing, the old data dropped before it reaches the disk. Where there is nothing
 /// to exchange with (the first time) or the file system cannot exchange, a `rename`.
 pub fn replace_file(new: &Path, target: &Path) -> std::io::Result<()> {
     use std::os::unix::ffi::OsStrExt;
