@@ -104,9 +104,11 @@ impl<'a, D: Driver + 'static, L: Link> Shared<'a, D, L> {
                 self.end(i, Err(e));
             }
         }
+        // Seen here, on this host: a gate beyond a bridge is the bridge's process.
+        let here = self.runs.iter().flatten().all(|r| !r.link.gate_beyond_bridge());
         let mut gates = self.runs.iter().flatten().map(|r| r.link.gate_process());
         let first = gates.next().flatten();
-        self.one_gate = first.is_some() && gates.all(|g| g == first);
+        self.one_gate = here && first.is_some() && gates.all(|g| g == first);
         // One tick k for every joint: the first joint's deadlines are everyone's.
         let Some(grid) = self.runs.iter().flatten().next().map(|r| r.grid) else { return };
         for run in self.runs.iter_mut().flatten() {
@@ -146,9 +148,9 @@ impl<'a, D: Driver + 'static, L: Link> Shared<'a, D, L> {
     }
 
     /// A realtime tick's progress for every joint, when one gate process serves them all:
-    /// a chain's gate tells every command of a wake once, on the first joint still running
-    /// (docs/bus.md, "Progress"), so that joint's tick-done alone is read (None: each joint
-    /// reads its own; a failure is that joint's, and the others read their own).
+    /// it decides every joint's commands in each of its wakes, so the tick-done of the
+    /// first joint still running is read alone, as every joint's (docs/bus.md). None: each
+    /// joint reads its own; a failure is that joint's, and the others read their own.
     fn chain_progress(&mut self) -> Option<bool> {
         if !self.one_gate {
             return None;
