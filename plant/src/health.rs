@@ -52,6 +52,16 @@ pub enum Verdict {
     AwaitRestart(Lost),
 }
 
+/// An answer later than the steady bound that was no stall: in the start window (whose
+/// bound is [`START_BOUND`]), or after it, seen at a look that came later than the bound
+/// where the look before it was within it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SlowAnswer {
+    /// From the state's publication to the look that saw the answer, ns.
+    pub waited_ns: u64,
+    pub in_start_window: bool,
+}
+
 /// The loop's health: when the oldest state the gate has not answered went out.
 #[derive(Debug, Clone)]
 pub struct LoopHealth {
@@ -63,9 +73,8 @@ pub struct LoopHealth {
     longest_wait_ns: u64,
     /// Until when (CLOCK_MONOTONIC ns) the start bound applies.
     start_until_ns: Option<u64>,
-    /// An answer that came later than `stall_ns` without a stall (in the start window, or
-    /// seen by a plant that was late itself), ns, until taken.
-    slow_answer: Option<u64>,
+    /// An answer that came later than `stall_ns` without a stall, until taken.
+    slow_answer: Option<SlowAnswer>,
     /// When the last tick was judged, ns.
     last_look_ns: Option<u64>,
     /// How long the plant has been behind its period without a break, ns.
@@ -104,8 +113,8 @@ impl LoopHealth {
         self.start_until_ns = Some(tick0_ns + START_WINDOW.as_nanos() as u64);
     }
 
-    /// An answer that came later than the steady bound without a stall, ns (once).
-    pub fn take_slow_answer(&mut self) -> Option<u64> {
+    /// An answer that came later than the steady bound without a stall (once).
+    pub fn take_slow_answer(&mut self) -> Option<SlowAnswer> {
         self.slow_answer.take()
     }
 
@@ -168,7 +177,8 @@ impl LoopHealth {
                 let waited = o.now_ns.saturating_sub(since);
                 self.longest_wait_ns = self.longest_wait_ns.max(waited);
                 if waited > self.stall_ns {
-                    self.slow_answer = Some(waited);
+                    let in_start_window = self.start_until_ns.is_some_and(|until| o.now_ns < until);
+                    self.slow_answer = Some(SlowAnswer { waited_ns: waited, in_start_window });
                 }
             }
         } else if o.lateness_ns > self.stall_ns {
@@ -229,6 +239,18 @@ mod tests {
         assert_eq!(h.longest_wait_ns(), 3 * MS);
     }
 
+    /// After the start window an answer can still come later than the bound without a
+    /// stall: the look before it was within the bound. It is told, as out of the window.
+    #[test]
+    fn a_late_answer_after_the_start_window_is_told_as_such() {
+        let mut h = LoopHealth::new(20 * MS, false);
+        h.published(0);
+        assert_eq!(h.observe(at(20 * MS), never, || panic!("no stall at the bound")), Verdict::Go);
+        assert_eq!(h.observe(Observation { progress: true, ..at(21 * MS) }, never, || None), Verdict::Go);
+        let slow = SlowAnswer { waited_ns: 21 * MS, in_start_window: false };
+        assert_eq!(h.take_slow_answer(), Some(slow));
+    }
+
     #[test]
     fn in_the_start_window_the_bound_is_the_start_bound_then_the_steady_one() {
         let (window, start) = (START_WINDOW.as_nanos() as u64, START_BOUND.as_nanos() as u64);
@@ -238,7 +260,8 @@ mod tests {
         // 30 ms without an answer at the start is no stall; the answer, late, is told once.
         assert_eq!(h.observe(at(30 * MS), never, || panic!("no stall")), Verdict::Go);
         assert_eq!(h.observe(Observation { progress: true, ..at(31 * MS) }, never, || None), Verdict::Go);
-        assert_eq!((h.take_slow_answer(), h.take_slow_answer()), (Some(31 * MS), None));
+        let slow = SlowAnswer { waited_ns: 31 * MS, in_start_window: true };
+        assert_eq!((h.take_slow_answer(), h.take_slow_answer()), (Some(slow), None));
         // Past the start bound, a stall even in the window.
         h.published(40 * MS);
         let v = h.observe(at(40 * MS + start + 1), || None, || None);

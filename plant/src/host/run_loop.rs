@@ -375,15 +375,21 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         let link = &*self.link;
         let gone = || [NODE_CONTROLLER, NODE_GATE].into_iter().find(|p| link.peer_gone(p));
         let verdict = self.health.observe(seen, gone, || link.stopped_peer());
-        if let Some(ns) = self.health.take_slow_answer() {
+        if let Some(slow) = self.health.take_slow_answer() {
+            let why = if slow.in_start_window {
+                format!(
+                    "the run's first {:.0} ms allow {:.0} ms: the peers map each other's shared memory on their first samples",
+                    crate::health::START_WINDOW.as_secs_f64() * 1e3,
+                    crate::health::START_BOUND.as_secs_f64() * 1e3
+                )
+            } else {
+                "no stall: the plant's look before this one was within the bound".to_owned()
+            };
             runtime::say!(
-                "plant: warning: {}: the gate's answer took {:.1} ms at tick {k}, more than safety.stall_s = {:.0} ms \
-                 (the run's first {:.0} ms allow {:.0} ms: the peers map each other's shared memory on their first samples)",
+                "plant: warning: {}: the gate's answer took {:.1} ms at tick {k}, more than safety.stall_s = {:.0} ms ({why})",
                 self.name,
-                ns as f64 / 1e6,
+                slow.waited_ns as f64 / 1e6,
                 self.safety.stall_s * 1e3,
-                crate::health::START_WINDOW.as_secs_f64() * 1e3,
-                crate::health::START_BOUND.as_secs_f64() * 1e3
             );
         }
         match verdict {
