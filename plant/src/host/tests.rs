@@ -390,7 +390,7 @@ fn a_lost_gate_is_a_fault_that_ends_at_the_safe_torque() {
 fn a_stalled_loop_is_detected_within_the_bound_and_named() {
     // The gate answers ticks 0..299, then nothing; the controller's process is stopped.
     let mut link = FakeLink { stall_from: Some(300), stopped: Some("controller"), ..Default::default() };
-    let s = scenario_with(500, "[safety]\nq_dot_limit_rad_s = 1000.0");
+    let s = scenario_with(500, &fast_safety(""));
     let (result, log) = run_scenario(&s, Clock::Realtime, &mut link, slow_joint());
     let r = result.unwrap();
     assert_eq!(r.end, LoopEnd::Fault(FaultKind::PeerStalled));
@@ -430,7 +430,7 @@ fn a_stepped_stall_names_the_bound_it_passed_not_stall_s() {
 
 #[test]
 fn after_a_fault_the_torque_is_held_for_hold_s_and_nothing_new_is_applied() {
-    let s = scenario_with(500, "[safety]\nhold_s = 0.005\nsafe_torque_nm = 1.5\nq_dot_limit_rad_s = 1000.0");
+    let s = scenario_with(500, &fast_safety("hold_s = 0.005\nsafe_torque_nm = 1.5"));
     let mut link = FakeLink { stall_from: Some(300), ..Default::default() };
     let (result, log) = run_scenario(&s, Clock::Realtime, &mut link, slow_joint());
     let r = result.unwrap();
@@ -445,8 +445,14 @@ fn after_a_fault_the_torque_is_held_for_hold_s_and_nothing_new_is_applied() {
     assert_eq!(log.iter().rev().nth(1), Some(&Call::Write(1.5)));
 }
 
-const RESTART: &str =
-    "[safety]\nhold_s = 0.005\nsafe_torque_nm = 1.5\nrestart_wait_s = 0.1\nq_dot_limit_rad_s = 1000.0";
+/// A `[safety]` section with `settings` and a speed limit the fake joint stays within:
+/// it reports the torque it holds as its speed, and the fake gate's torques (10 + tick
+/// N·m) pass the default limit within a few hundred ticks.
+fn fast_safety(settings: &str) -> String {
+    format!("[safety]\n{settings}\nq_dot_limit_rad_s = 1000.0")
+}
+
+const RESTART: &str = "hold_s = 0.005\nsafe_torque_nm = 1.5\nrestart_wait_s = 0.1";
 
 /// A joint that stays far inside the limits for the whole test.
 fn slow_joint() -> FakeJoint {
@@ -455,7 +461,7 @@ fn slow_joint() -> FakeJoint {
 
 #[test]
 fn a_dead_controller_is_held_safe_until_the_gate_resumes_with_a_new_one() {
-    let s = scenario_with(200, RESTART);
+    let s = scenario_with(200, &fast_safety(RESTART));
     let mut link = FakeLink {
         lose_controller_at: Some(20),
         controller_back_at: Some(60),
@@ -482,7 +488,7 @@ fn a_dead_controller_is_held_safe_until_the_gate_resumes_with_a_new_one() {
 
 #[test]
 fn a_controller_that_does_not_come_back_in_time_ends_the_run_on_the_fault() {
-    let s = scenario_with(300, RESTART);
+    let s = scenario_with(300, &fast_safety(RESTART));
     let mut link = FakeLink { lose_controller_at: Some(20), ..Default::default() };
     let (result, log) = run_scenario(&s, Clock::Realtime, &mut link, slow_joint());
     let r = result.unwrap();
