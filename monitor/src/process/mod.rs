@@ -85,11 +85,12 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
 pub fn run_recording(args: &MonitorArgs) -> anyhow::Result<(LoopEnd, Option<String>)> {
     args.check()?;
     let scenario = args.stack.scenario()?;
-    let mut records = start_records(args.out.iter().map(|dir| (dir.clone(), &scenario)))?.into_iter();
-    let mut m = JointMonitor::open(args, &scenario, "monitor".into(), records.next())?;
+    let records = start_records(args.out.iter().map(|dir| (dir.clone(), &scenario)))?;
+    let writer = records.first().map(Records::shared_writer);
+    let mut m = JointMonitor::open(args, &scenario, "monitor".into(), records.into_iter().next())?;
     let end = react(&[], Some(Duration::from_secs_f64(args.poll_ms / 1e3)), || {
         let step = m.wake();
-        m.hand_over();
+        writer.as_ref().inspect(|w| w.hand_over());
         step
     })?;
     let (end, records_lost, report) = m.finish(end)?;
@@ -106,7 +107,9 @@ pub fn run_chain(args: &MonitorArgs) -> anyhow::Result<(LoopEnd, Option<String>)
     let (chain, domains) = args.stack.chain(&args.joints)?;
     // One record writer for every joint's records.
     let dirs = args.out.iter().flat_map(|dir| chain.joints.iter().map(|j| (dir.join(j.dir_name()), &j.scenario)));
-    let mut records = start_records(dirs)?.into_iter();
+    let records = start_records(dirs)?;
+    let writer = records.first().map(Records::shared_writer);
+    let mut records = records.into_iter();
     let mut served = Vec::with_capacity(domains.len());
     for (joint, domain) in chain.joints.iter().zip(&domains) {
         let mut one = args.clone();
@@ -121,7 +124,8 @@ pub fn run_chain(args: &MonitorArgs) -> anyhow::Result<(LoopEnd, Option<String>)
     let interval = Some(Duration::from_secs_f64(args.poll_ms / 1e3));
     let end = react(&[], interval, || {
         let step = each_joint(&mut served, &mut ends, |_, _| {}, JointMonitor::wake);
-        served.first().inspect(|m| m.hand_over());
+        // Every joint's records of this wake, in one hand-over.
+        writer.as_ref().inspect(|w| w.hand_over());
         step
     })?;
     // Each joint's records closed in the chain's order: the ones that ended, with their
@@ -197,13 +201,6 @@ impl JointMonitor {
         let step = self.lp.step(&self.stack, &mut self.r, &mut self.m, &mut fx);
         carry_out(fx, &self.lp.who, &mut self.lp.watch, &mut self.r, self.records.as_ref());
         step
-    }
-
-    /// Hands the wake's records (every joint's, through the shared writer) to the writer.
-    fn hand_over(&self) {
-        if let Some(r) = &self.records {
-            r.writer().hand_over();
-        }
     }
 
     /// The run's end: the summary settled, the records and the status closed, the

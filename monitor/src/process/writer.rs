@@ -150,9 +150,10 @@ impl Records {
         }
     }
 
-    /// The writer this joint's records go through.
-    pub(super) fn writer(&self) -> &RecordsWriter {
-        &self.writer
+    /// The writer this joint's records go through (every joint's of a chain): the monitor's
+    /// loop hands it each wake's records once.
+    pub(super) fn shared_writer(&self) -> Rc<RecordsWriter> {
+        self.writer.clone()
     }
 
     /// Closes the records with `summary`; what could not be written is said in it
