@@ -83,6 +83,25 @@ pub fn sha256(bytes: &[u8]) -> String {
     Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
 }
 
+/// The SHA-256 of the file at `path`, kept for the rest of the process while the file's
+/// size and modification time stay what they were: a chain's launcher writes a manifest
+/// for every joint, each naming the same binaries (tens of MB each with their debug
+/// info), and hashing them again for every joint took most of its start-up.
+fn file_sha256(path: &Path) -> std::io::Result<String> {
+    type Kept = (std::path::PathBuf, u64, std::time::SystemTime, String);
+    static KEPT: std::sync::Mutex<Vec<Kept>> = std::sync::Mutex::new(Vec::new());
+    let meta = std::fs::metadata(path)?;
+    let (len, modified) = (meta.len(), meta.modified()?);
+    let mut kept = KEPT.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    if let Some((.., hash)) = kept.iter().find(|(p, l, m, _)| p == path && *l == len && *m == modified) {
+        return Ok(hash.clone());
+    }
+    let hash = sha256(&std::fs::read(path)?);
+    kept.retain(|(p, ..)| p != path);
+    kept.push((path.to_owned(), len, modified, hash.clone()));
+    Ok(hash)
+}
+
 impl Manifest {
     /// The manifest of a run of `scenario` (read from `scenario_file`) in `clock`, by
     /// the binaries `binaries` (process name, path; one that cannot be read is hashed as
@@ -98,7 +117,7 @@ impl Manifest {
         let binaries = binaries
             .iter()
             .map(|(name, path)| {
-                let hash = std::fs::read(path).map_or_else(|e| format!("unreadable: {e}"), |b| sha256(&b));
+                let hash = file_sha256(path).unwrap_or_else(|e| format!("unreadable: {e}"));
                 ((*name).to_owned(), hash)
             })
             .collect();
@@ -184,5 +203,19 @@ mod tests {
         other.commit = "0000".into();
         assert_eq!(m.build.difference(&other).map(|d| d.0), Some("commit"));
         assert_eq!(sha256(b""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+    }
+
+    /// A binary's hash is kept while the file stays as it was, and made again once it
+    /// changed (a rebuild between two runs of one process).
+    #[test]
+    fn a_kept_hash_is_the_files_until_the_file_changes() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("binary");
+        std::fs::write(&file, "one").unwrap();
+        assert_eq!(file_sha256(&file).unwrap(), sha256(b"one"));
+        assert_eq!(file_sha256(&file).unwrap(), sha256(b"one"));
+        std::fs::write(&file, "three").unwrap();
+        assert_eq!(file_sha256(&file).unwrap(), sha256(b"three"));
+        assert!(file_sha256(&dir.path().join("none")).is_err());
     }
 }
