@@ -29,11 +29,10 @@ pub struct LauncherCause {
 }
 
 impl LauncherCause {
-    /// Writes the file whole (a temporary file renamed over it): a reader never sees half.
+    /// Writes the file whole ([`runtime::files::write_whole`]): a reader never sees half.
     pub fn write(&self, dir: &Path) -> std::io::Result<()> {
-        let tmp = dir.join(format!(".{LAUNCHER_CAUSE_FILE}.tmp"));
-        std::fs::write(&tmp, serde_json::to_string(self).map_err(std::io::Error::other)?)?;
-        std::fs::rename(tmp, dir.join(LAUNCHER_CAUSE_FILE))
+        let text = serde_json::to_string(self).map_err(std::io::Error::other)?;
+        runtime::files::write_whole(&dir.join(LAUNCHER_CAUSE_FILE), text.as_bytes())
     }
 
     /// Reads the file in `dir`, waiting up to `wait` for it to appear (the launcher may

@@ -3,7 +3,6 @@
 //! `arm top`. A file, so a reader never joins the stack's domain.
 
 use std::collections::VecDeque;
-use std::io::Write;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
@@ -86,17 +85,7 @@ impl History {
 impl LiveStatus {
     /// Writes the status into `dir` whole: a reader sees the old file or the new one.
     pub fn write(&self, dir: &Path) -> std::io::Result<()> {
-        let tmp = dir.join(format!(".{STATUS_FILE}.tmp"));
-        let write = || -> std::io::Result<()> {
-            let mut f = std::fs::File::create(&tmp)?;
-            f.write_all(&serde_json::to_vec(self)?)?;
-            drop(f);
-            runtime::files::replace_file(&tmp, &dir.join(STATUS_FILE))
-        };
-        // A failed write (a full disk) leaves no temporary file behind.
-        write().inspect_err(|_| {
-            let _ = std::fs::remove_file(&tmp);
-        })
+        runtime::files::write_whole(&dir.join(STATUS_FILE), &serde_json::to_vec(self)?)
     }
 
     /// The status in `dir`, if there is one that reads.

@@ -59,6 +59,17 @@ pub fn replace_file(new: &Path, target: &Path) -> std::io::Result<()> {
     }
 }
 
+/// Writes `bytes` into `path` whole: into `.NAME.tmp` beside it first, then put in its
+/// place ([`replace_file`]), so a reader sees the old file or the new one. A failed write
+/// (a full disk) leaves no temporary file behind.
+pub fn write_whole(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.tmp"));
+    std::fs::write(&tmp, bytes).and_then(|()| replace_file(&tmp, path)).inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

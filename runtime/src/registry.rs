@@ -123,9 +123,7 @@ pub fn register(dir: &Path, entry: &Entry, is_over: impl Fn(&Entry) -> bool) -> 
         }
     }
     let path = entry_path(dir, &entry.domain);
-    let tmp = dir.join(format!(".{}.tmp", entry.domain));
-    std::fs::write(&tmp, serde_json::to_vec_pretty(entry)?)?;
-    std::fs::rename(&tmp, &path)?;
+    crate::files::write_whole(&path, &serde_json::to_vec_pretty(entry)?)?;
     Ok(Registration { path })
 }
 

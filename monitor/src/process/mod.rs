@@ -10,6 +10,7 @@ mod wake;
 mod writer;
 
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
@@ -85,8 +86,7 @@ pub fn run(args: &MonitorArgs) -> anyhow::Result<LoopEnd> {
 pub fn run_recording(args: &MonitorArgs) -> anyhow::Result<(LoopEnd, Option<String>)> {
     args.check()?;
     let scenario = args.stack.scenario()?;
-    let records = start_records(args.out.iter().map(|dir| (dir.clone(), &scenario)))?;
-    let writer = records.first().map(Records::shared_writer);
+    let (records, writer) = start_records(args.out.iter().map(|dir| (dir.clone(), &scenario)))?;
     let mut m = JointMonitor::open(args, &scenario, "monitor".into(), records.into_iter().next())?;
     let end = react(&[], Some(Duration::from_secs_f64(args.poll_ms / 1e3)), || {
         let step = m.wake();
@@ -107,8 +107,7 @@ pub fn run_chain(args: &MonitorArgs) -> anyhow::Result<(LoopEnd, Option<String>)
     let (chain, domains) = args.stack.chain(&args.joints)?;
     // One record writer for every joint's records.
     let dirs = args.out.iter().flat_map(|dir| chain.joints.iter().map(|j| (dir.join(j.dir_name()), &j.scenario)));
-    let records = start_records(dirs)?;
-    let writer = records.first().map(Records::shared_writer);
+    let (records, writer) = start_records(dirs)?;
     let mut records = records.into_iter();
     let mut served = Vec::with_capacity(domains.len());
     for (joint, domain) in chain.joints.iter().zip(&domains) {
@@ -141,16 +140,21 @@ pub fn run_chain(args: &MonitorArgs) -> anyhow::Result<(LoopEnd, Option<String>)
     Ok((end, records_lost))
 }
 
-/// The records of each (directory, scenario), one writer for all.
-fn start_records<'a>(runs: impl Iterator<Item = (PathBuf, &'a Scenario)>) -> anyhow::Result<Vec<Records>> {
+/// The records of each (directory, scenario), and the one writer of all of them, which the
+/// monitor's loop hands each wake's records once (None: no records).
+fn start_records<'a>(
+    runs: impl Iterator<Item = (PathBuf, &'a Scenario)>,
+) -> anyhow::Result<(Vec<Records>, Option<Rc<RecordsWriter>>)> {
     let runs: Vec<_> = runs.map(|(dir, s)| (dir, s.h_s(), s.controller().law)).collect();
     if runs.is_empty() {
-        return Ok(Vec::new());
+        return Ok((Vec::new(), None));
     }
-    RecordsWriter::start(&runs).with_context(|| {
+    let records = RecordsWriter::start(&runs).with_context(|| {
         let dirs: Vec<_> = runs.iter().map(|r| r.0.display().to_string()).collect();
         format!("creating records in --out {}", dirs.join(", "))
-    })
+    })?;
+    let writer = records.first().map(Records::shared_writer);
+    Ok((records, writer))
 }
 
 /// A chain joint's report, in its records directory.

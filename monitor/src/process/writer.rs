@@ -150,8 +150,7 @@ impl Records {
         }
     }
 
-    /// The writer this joint's records go through (every joint's of a chain): the monitor's
-    /// loop hands it each wake's records once.
+    /// The writer this joint's records go through (every joint's of a chain).
     pub(super) fn shared_writer(&self) -> Rc<RecordsWriter> {
         self.writer.clone()
     }
