@@ -63,6 +63,30 @@ pub(crate) fn driver_error(e: &BusError, message: String) -> DriverError {
     }
 }
 
+/// Whether a silence of the bus this long may have let a Bus Watchdog of `watchdog_ms`
+/// fire: half of it or more. The servo times the gap between packets as they arrive, the
+/// host between sending them; the margin covers the difference (a packet's transfer, a
+/// late write), and a false alarm costs one read.
+pub(crate) fn may_have_fired(silence: Option<Duration>, watchdog_ms: u32) -> bool {
+    silence.is_some_and(|s| s.as_micros() * 2 >= u128::from(watchdog_ms) * 1000)
+}
+
+/// What was being done when the driver found its servo stopped by the Bus Watchdog after
+/// a `silence` of the bus.
+pub(crate) fn after_silence(silence: Option<Duration>) -> String {
+    let ms = silence.map_or(0.0, |s| s.as_secs_f64() * 1e3);
+    format!("reading the state after {ms:.0} ms without a packet")
+}
+
+/// The servo's Bus Watchdog has stopped it (found while `what`): it takes no Goal Current
+/// until the watchdog is cleared, so the joint is deactivated.
+pub(crate) fn watchdog_stopped(what: &str, watchdog_ms: u32) -> DriverError {
+    DriverError::deactivate(format!(
+        "{what}: the servo's Bus Watchdog has stopped it: no packet reached it for longer than \
+         dynamixel.watchdog_ms = {watchdog_ms} ms (the host stalled)"
+    ))
+}
+
 /// Before tick 0 nothing names the driver yet: a set-up error names the servo.
 pub(crate) fn setup_error<'a>(id: u8, port: &'a str, what: &'static str) -> impl Fn(BusError) -> DriverError + 'a {
     move |err: BusError| driver_error(&err, format!("dynamixel id {id} on {port}: {what}: {err}"))
@@ -191,8 +215,20 @@ impl Driver for DynamixelArm {
         Ok(())
     }
 
+    /// The state; after a silence the servo's Bus Watchdog may have counted
+    /// ([`may_have_fired`]), the Bus Watchdog too: a servo it stopped still answers reads,
+    /// and only a Goal Current write would say so, which a run whose gate sends no event
+    /// after the stall would never make.
     fn read(&mut self, _t_s: f64) -> Result<JointState, DriverError> {
-        self.read_state()
+        let silence = self.servo.silence();
+        let state = self.read_state()?;
+        if self.torque_on && may_have_fired(silence, self.watchdog_ms) {
+            let w = self.servo.read_u8(table::BUS_WATCHDOG).map_err(fail("reading the Bus Watchdog"))?;
+            if w == table::WATCHDOG_FIRED {
+                return Err(watchdog_stopped(&after_silence(silence), self.watchdog_ms));
+            }
+        }
+        Ok(state)
     }
 
     fn write(&mut self, torque_nm: f64) -> Result<(), DriverError> {
@@ -203,13 +239,9 @@ impl Driver for DynamixelArm {
         match self.servo.write(Kind::GoalWrite, table::GOAL_CURRENT, &units.to_le_bytes()) {
             // Goal Current refuses writes after the Bus Watchdog fired: say that.
             Err(BusError::Refused(e)) if e == table::StatusError::DataRangeError.name() => {
-                let fired = self.servo.read_u8(table::BUS_WATCHDOG).is_ok_and(|w| w == 255);
+                let fired = self.servo.read_u8(table::BUS_WATCHDOG).is_ok_and(|w| w == table::WATCHDOG_FIRED);
                 Err(if fired {
-                    DriverError::deactivate(format!(
-                        "writing Goal Current: the servo's Bus Watchdog has stopped it: no packet reached it for \
-                         longer than dynamixel.watchdog_ms = {} ms (the host stalled)",
-                        self.watchdog_ms
-                    ))
+                    watchdog_stopped("writing Goal Current", self.watchdog_ms)
                 } else {
                     DriverError::stop(format!("writing Goal Current {units}: the servo refused it: {e}"))
                 })
@@ -252,6 +284,18 @@ impl Driver for DynamixelArm {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The Bus Watchdog is read after a silence of half its period or more, never
+    /// before the first packet.
+    #[test]
+    fn a_silence_of_half_the_watchdog_may_have_fired_it() {
+        let ms = |m| Some(Duration::from_millis(m));
+        assert!(!may_have_fired(None, 100));
+        assert!(!may_have_fired(ms(49), 100));
+        assert!(may_have_fired(ms(50), 100));
+        assert!(may_have_fired(ms(300), 100));
+        assert!(!may_have_fired(ms(300), 1000));
+    }
 
     #[test]
     fn the_linear_map_is_the_torque_constant_and_the_table_interpolates() {

@@ -23,7 +23,10 @@ use protocol::chain::OnJointFault;
 use protocol::messages::{monotonic_ns, PlantBus};
 use serde::{Deserialize, Serialize};
 
-use crate::arm::{configure, driver_error, goal_units, joint_state, open_bus, setup_error, CurrentMap};
+use crate::arm::{
+    after_silence, configure, driver_error, goal_units, joint_state, may_have_fired, open_bus, setup_error,
+    watchdog_stopped, CurrentMap,
+};
 use crate::client::{BusError, BusStats, Kind, Servo, SyncReply};
 use crate::params::DynamixelParams;
 use crate::table::{self, HardwareError};
@@ -212,6 +215,7 @@ impl State {
     fn round(&mut self, slot: u64) {
         let ids: Vec<u8> = self.joints.iter().filter(|j| j.phase == Phase::Running).map(|j| j.id).collect();
         let (address, len) = table::STATE_BLOCK;
+        let silence = self.servo.silence();
         let started = Instant::now();
         let (replies, traffic) = self.servo.sync_read(&ids, address, len);
         let round_trip_us = started.elapsed().as_micros().max(1) as u64;
@@ -260,6 +264,29 @@ impl State {
             }
             j.latest = Some((self.round, result));
         }
+        self.check_watchdogs(silence);
+    }
+
+    /// After a `silence` of the bus that a running joint's Bus Watchdog may have counted
+    /// ([`may_have_fired`]), reads that servo's Bus Watchdog: one it stopped still answers
+    /// the Sync Read, and a Sync Write has no status to refuse with, so this read is the
+    /// only way the joint learns of it. Such a joint's state becomes its fault.
+    fn check_watchdogs(&mut self, silence: Option<Duration>) {
+        let keep = self.servo.id;
+        for j in self.joints.iter_mut() {
+            let read_well = matches!(j.latest, Some((r, Ok(_))) if r == self.round);
+            if j.phase != Phase::Running || !read_well || !may_have_fired(silence, j.watchdog_ms) {
+                continue;
+            }
+            self.servo.id = j.id;
+            let fault = match self.servo.read_u8(table::BUS_WATCHDOG) {
+                Ok(table::WATCHDOG_FIRED) => watchdog_stopped(&after_silence(silence), j.watchdog_ms),
+                Ok(_) => continue,
+                Err(e) => driver_error(&e, format!("reading the Bus Watchdog: {e}")),
+            };
+            j.latest = Some((self.round, Err(fault)));
+        }
+        self.servo.id = keep;
     }
 
     /// One Sync Write of every queued torque, if any is queued.

@@ -91,6 +91,8 @@ pub struct Servo {
     return_delay: Duration,
     retries: u32,
     pub stats: BusStats,
+    /// When the last instruction packet went out (None: none yet).
+    last_sent: Option<Instant>,
 }
 
 /// Bytes of an instruction packet with `params` parameters (header 4, id, length 2,
@@ -112,12 +114,33 @@ impl Servo {
     /// Opens `port` at `baud` for servo `id`.
     pub fn open(port: &str, baud: u32, id: u8, reply_timeout: Duration, retries: u32) -> Result<Self, BusError> {
         let bus = Bus::open(port, baud).map_err(|e| BusError::Io(format!("opening {port} at {baud} bit/s: {e}")))?;
-        Ok(Self { bus, id, baud, reply_timeout, return_delay: Duration::ZERO, retries, stats: BusStats::default() })
+        Ok(Self {
+            bus,
+            id,
+            baud,
+            reply_timeout,
+            return_delay: Duration::ZERO,
+            retries,
+            stats: BusStats::default(),
+            last_sent: None,
+        })
     }
 
     /// The servo answers after this delay (its Return Delay Time); waits include it.
     pub fn set_return_delay(&mut self, delay: Duration) {
         self.return_delay = delay;
+    }
+
+    /// How long the bus has been silent: since the last instruction packet went out (None
+    /// before the first). A servo's Bus Watchdog counts the same silence from its side.
+    pub fn silence(&self) -> Option<Duration> {
+        self.last_sent.map(|t| t.elapsed())
+    }
+
+    /// Writes one instruction packet to `id` (0xFE: every servo), and notes when.
+    fn send(&mut self, id: u8, instr: u8, params: &[u8]) -> Result<(), dynamixel2::WriteError> {
+        self.last_sent = Some(Instant::now());
+        self.bus.write_instruction(id, instr, params.len(), |buf| buf.copy_from_slice(params))
     }
 
     /// How long one attempt waits for its reply.
@@ -138,8 +161,7 @@ impl Servo {
                 self.stats.counts.retries += 1;
             }
             let start = Instant::now();
-            self.bus
-                .write_instruction(self.id, instr, params.len(), |buf| buf.copy_from_slice(params))
+            self.send(self.id, instr, params)
                 .map_err(|e| BusError::Io(format!("writing to the bus: {e}")))?;
             self.stats.counts.packets_written += 1;
             self.stats.counts.bytes_written += instruction_bytes(params.len());
@@ -204,7 +226,7 @@ impl Servo {
         // The reply to this read carries the alert bit too: take its data as is.
         let wait = self.attempt_wait(4, 1);
         let start = Instant::now();
-        if self.bus.write_instruction(self.id, instruction::READ, 4, |b| b.copy_from_slice(&params)).is_err() {
+        if self.send(self.id, instruction::READ, &params).is_err() {
             return HardwareError(0);
         }
         match self.bus.read_status_response_deadline(start + wait) {
@@ -309,9 +331,7 @@ impl Servo {
                 + each * pending.len() as u32
                 + self.reply_timeout;
             let start = Instant::now();
-            if let Err(e) =
-                self.bus.write_instruction(0xFE, instruction::SYNC_READ, params.len(), |b| b.copy_from_slice(&params))
-            {
+            if let Err(e) = self.send(0xFE, instruction::SYNC_READ, &params) {
                 last = format!("writing to the bus: {e}");
                 break;
             }
@@ -393,8 +413,7 @@ impl Servo {
             params.push(*id);
             params.extend_from_slice(data);
         }
-        self.bus
-            .write_instruction(0xFE, instruction::SYNC_WRITE, params.len(), |b| b.copy_from_slice(&params))
+        self.send(0xFE, instruction::SYNC_WRITE, &params)
             .map_err(|e| BusError::Io(format!("writing to the bus: {e}")))?;
         let bytes = instruction_bytes(params.len());
         self.stats.counts.packets_written += 1;

@@ -144,7 +144,7 @@ impl EmulatedServo {
     }
 
     fn watchdog_expired(&self) -> bool {
-        self.u8_at(table::BUS_WATCHDOG) == 255
+        self.u8_at(table::BUS_WATCHDOG) == table::WATCHDOG_FIRED
     }
 
     /// The current the motor drives now, A.
@@ -164,7 +164,7 @@ impl EmulatedServo {
         if self.torque_enabled() && (1..=127).contains(&wd) {
             let limit = Duration::from_millis(u64::from(wd) * u64::from(table::WATCHDOG_UNIT_MS));
             if now.duration_since(self.last_packet) > limit {
-                self.ram[table::BUS_WATCHDOG as usize] = 255;
+                self.ram[table::BUS_WATCHDOG as usize] = table::WATCHDOG_FIRED;
                 self.ram[table::GOAL_CURRENT as usize..][..2].copy_from_slice(&0i16.to_le_bytes());
                 self.counts.watchdog_expiries += 1;
             }

@@ -23,6 +23,8 @@ pub const HARDWARE_ERROR_STATUS: u16 = 70;
 /// between instruction packets longer than this stops the servo and sets the watchdog to
 /// −1 (255); Goal values then refuse writes with a Data Range Error until 0 is written.
 pub const BUS_WATCHDOG: u16 = 98;
+/// The Bus Watchdog's value once it has stopped the servo (−1).
+pub const WATCHDOG_FIRED: u8 = 255;
 /// Goal Current (102, 2 bytes signed, RW): units of 2.69 mA.
 pub const GOAL_CURRENT: u16 = 102;
 /// Present Current (126, 2 bytes signed, R): units of 2.69 mA.

@@ -295,6 +295,39 @@ fn a_pulled_cable_stops_every_joint_on_a_dead_bus() {
     assert_chain_clean(&stack, &[1, 2]);
 }
 
+/// The bus host stopped for longer than the servos' Bus Watchdog (SIGSTOP, 300 ms against
+/// 100 ms): both servos stop by themselves. A Sync Write has no status to refuse with, so
+/// only the host's own read of each Bus Watchdog, made after such a silence, tells it:
+/// each joint ends on that fault (or stops with the chain, naming it), never "complete"
+/// with its servo off.
+#[test]
+fn a_stalled_bus_host_finds_every_servo_stopped_by_its_watchdog() {
+    let stack =
+        on_emulated_chain(Stack::new("chainstall").unwrap(), "", "config/chain-xm540.toml", "6");
+    let mut running = stack.spawn().unwrap();
+    running.wait_for_stderr("monitor: elbow: t ", BOUND).unwrap();
+    let domain = format!("{}-j1", stack.domain);
+    let host = tests::pid_of(&domain, "plant-dynamixel-bus").expect("the bus host runs");
+    // SAFETY: kill(2) on a process this test's chain started.
+    unsafe { libc::kill(host, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(300)); // the stall itself is what is tested
+    unsafe { libc::kill(host, libc::SIGCONT) };
+    let outcome = running.wait(BOUND).unwrap();
+    assert_eq!(outcome.code(), Some(1), "{}", outcome.stderr);
+    let run = stack.finish(outcome);
+    let err = &run.outcome.stderr;
+    assert!(err.contains("the servo's Bus Watchdog has stopped it"), "{err}");
+    for id in [1u8, 2] {
+        let s = summary_of(&stack, &run, id);
+        let kind = s.fault.map(|f| f.kind).unwrap_or_default();
+        assert!(["driver-failed", "joint-stopped"].contains(&kind.as_str()), "joint {id}: {kind}");
+        assert!(s.ticks < 6000, "joint {id} stopped at the stall: {} ticks", s.ticks);
+    }
+    let end = EmulatorEnd::read(&emulator_end_file(&stack)).unwrap();
+    assert!(end.servos.iter().all(|s| s.counts.watchdog_expiries == 1), "{end:?}");
+    assert_chain_clean(&stack, &[1, 2]);
+}
+
 /// A joint whose domain is taken by a stack already running there: the chain starts no
 /// process, so no joint moves and nothing is published into the other stack's domain,
 /// which runs on undisturbed.

@@ -23,9 +23,13 @@ const BOUND: Duration = Duration::from_secs(60);
 const DRIVER_ARGS: &str = "--reply-timeout-ms 20 --retries 7";
 
 fn servo_stack(tag: &str, emulator_args: &str, seconds: &str) -> Stack {
+    servo_stack_of(tag, emulator_args, "config/dynamixel-xm540.toml", seconds)
+}
+
+fn servo_stack_of(tag: &str, emulator_args: &str, config: &str, seconds: &str) -> Stack {
     Stack::new(tag).unwrap().plant(dynamixel_plant_cmd(emulator_args, DRIVER_ARGS).unwrap()).args([
         "--config",
-        "config/dynamixel-xm540.toml",
+        config,
         "--duration",
         seconds,
     ])
@@ -158,11 +162,29 @@ fn an_interrupted_run_turns_the_torque_off() {
 }
 
 /// A driver stopped for longer than the Bus Watchdog (SIGSTOP, 300 ms against 100 ms):
-/// the servo stops by itself, and when the driver comes back its next Goal Current is
-/// refused, which it names as the watchdog's doing; the run ends on the fault.
+/// the servo stops by itself, and when the driver comes back its first state read finds
+/// the watchdog fired, which it names; the run ends on the fault. The gate sends no event
+/// after t = 0 here (the arm at rest on a still reference, a fixed threshold no torque
+/// reaches), so no refused Goal Current can say it: on a loaded host a saturated loop
+/// sent none after the stall either, and the run ended "complete" with the servo off.
 #[test]
 fn a_stalled_driver_is_stopped_by_the_servo_watchdog_and_says_so() {
-    let stack = servo_stack("dxlstall", "", "6");
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("servo-no-events.toml");
+    let text = std::fs::read_to_string(tests::root().join("config/dynamixel-xm540.toml")).unwrap();
+    let mut still = text.clone();
+    for (from, to) in [
+        ("amplitude_rad = 0.72", "amplitude_rad = 0.0"),
+        ("q_rad = 1.0", "q_rad = 0.0"),
+        ("q_dot_rad_s = 1.5", "q_dot_rad_s = 0.0"),
+        ("rule = \"relative\"", "rule = \"fixed\""),
+        ("fixed_threshold_nm = 0.5", "fixed_threshold_nm = 1e9"),
+    ] {
+        assert!(still.contains(from), "the shipped file changed: no {from}");
+        still = still.replacen(from, to, 1);
+    }
+    std::fs::write(&scenario, still).unwrap();
+    let stack = servo_stack_of("dxlstall", "", &scenario.to_string_lossy(), "6");
     let mut running = stack.spawn().unwrap();
     running.wait_for_stderr("monitor: t", BOUND).unwrap();
     let driver = tests::pid_of(&stack.domain, "plant-dynamixel").expect("the driver runs");
@@ -173,7 +195,10 @@ fn a_stalled_driver_is_stopped_by_the_servo_watchdog_and_says_so() {
     let out = running.wait(BOUND).unwrap();
     out.expect_code(1, "a run whose servo's watchdog fired");
     assert!(out.stderr.contains("the servo's Bus Watchdog has stopped it"), "{}", out.stderr);
-    let f = stack.finish(out).summary.expect("summary").fault.expect("the fault record");
+    assert!(out.stderr.contains("reading the state after"), "found by the read, not a write: {}", out.stderr);
+    let summary = stack.finish(out).summary.expect("summary");
+    assert_eq!(summary.events, 1, "the one event at t = 0, none after the stall");
+    let f = summary.fault.expect("the fault record");
     assert_eq!(f.kind, "driver-failed");
     stack.assert_clean();
 }
