@@ -33,11 +33,22 @@ pub struct RunRecorder {
     /// Buffers of messages written, emptied, for the next messages to fill: a chain's
     /// monitor holds about seven a tick a joint, which would be as many allocations.
     spare: Vec<Vec<u8>>,
+    /// The log time up to which held messages were written, ns.
+    written_until: u64,
 }
 
 /// How long (run time) a message is held before it is written: the three services reach
 /// the monitor a drain at a time, an actuation a little after the command it answers.
 const MERGE_HOLD_NS: u64 = 100_000_000;
+
+/// How much run time of messages is written at once, ns: a batch writes nothing until
+/// the held messages old enough to go out span this much. A chain's writer then works on
+/// one joint's MCAP file (its chunk buffer, its zstd stream) for 20 ms of messages before
+/// the next joint's, not for one wake's. The messages and their order are the same (a
+/// message later than [`MERGE_HOLD_NS`] is, if anything, more often in its place), and a
+/// [`RunRecorder::flush`] writes everything due, so a streaming reader and the salvage
+/// see what they saw before.
+const WRITE_BURST_NS: u64 = 20_000_000;
 
 /// How every record's MCAP file is written: zstd chunks at level 1, compressed on the
 /// writing thread. Level 1 writes a run's messages in about half the CPU of zstd's
@@ -98,6 +109,7 @@ impl RunRecorder {
             pending: Merge::default(),
             newest: [None; 2],
             spare: Vec::new(),
+            written_until: 0,
         })
     }
 
@@ -145,9 +157,21 @@ impl RunRecorder {
     }
 
     /// The writer of the messages has handed over everything it had (the monitor: one
-    /// drain of every service): what is old enough goes out, in log-time order.
+    /// drain of every service): what is old enough goes out, in log-time order, once it
+    /// spans [`WRITE_BURST_NS`].
     pub fn end_of_batch(&mut self) -> Result<(), RecordError> {
-        self.write_pending(Some(self.watermark()))
+        if self.watermark() >= self.written_until.saturating_add(WRITE_BURST_NS) {
+            self.write_due()?;
+        }
+        Ok(())
+    }
+
+    /// Writes every held message old enough to go out ([`Self::watermark`]).
+    fn write_due(&mut self) -> Result<(), RecordError> {
+        let until = self.watermark();
+        self.write_pending(Some(until))?;
+        self.written_until = self.written_until.max(until);
+        Ok(())
     }
 
     /// Held messages at or before this log time can go out: the slower of the state and
@@ -220,7 +244,7 @@ impl RunRecorder {
     /// [`MERGE_HOLD_NS`] of run time, still held for the time order) even if the process
     /// dies next (`recover` then finishes the file).
     pub fn flush(&mut self) -> Result<(), RecordError> {
-        self.end_of_batch()?;
+        self.write_due()?;
         // The MCAP chunk first: a crash between the two leaves the MCAP file ahead of the
         // rows, never a flush period behind them.
         let mcap_path = self.dir.join(RUN_MCAP);
