@@ -164,9 +164,11 @@ fn an_interrupted_run_turns_the_torque_off() {
 /// A driver stopped for longer than the Bus Watchdog (SIGSTOP, 300 ms against 100 ms):
 /// the servo stops by itself, and when the driver comes back its first state read finds
 /// the watchdog fired, which it names; the run ends on the fault. The gate sends no event
-/// after t = 0 here (the arm at rest on a still reference, a fixed threshold no torque
-/// reaches), so no refused Goal Current can say it: on a loaded host a saturated loop
-/// sent none after the stall either, and the run ended "complete" with the servo off.
+/// after t = 0 here, so no refused Goal Current can say it: on a loaded host a saturated
+/// loop sent none after the stall either, and the run ended "complete" with the servo
+/// off. Nothing moves this arm (no gravity, no disturbance, at rest on a still
+/// reference): the law asks −0 N·m at t = 0 and every tick after, and the fixed
+/// threshold of 1e9 N·m never fires again.
 #[test]
 fn a_stalled_driver_is_stopped_by_the_servo_watchdog_and_says_so() {
     let dir = tempfile::tempdir().unwrap();
@@ -174,6 +176,8 @@ fn a_stalled_driver_is_stopped_by_the_servo_watchdog_and_says_so() {
     let text = std::fs::read_to_string(tests::root().join("config/dynamixel-xm540.toml")).unwrap();
     let mut still = text.clone();
     for (from, to) in [
+        ("gravity_m_s2 = 9.8", "gravity_m_s2 = 0.0"),
+        ("amplitude_nm = 1.0", "amplitude_nm = 0.0"),
         ("amplitude_rad = 0.72", "amplitude_rad = 0.0"),
         ("q_rad = 1.0", "q_rad = 0.0"),
         ("q_dot_rad_s = 1.5", "q_dot_rad_s = 0.0"),
