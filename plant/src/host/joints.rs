@@ -16,7 +16,7 @@ use protocol::Scenario;
 use crate::driver::Driver;
 
 use super::actuator::Core;
-use super::run_loop::{Next, Run};
+use super::run_loop::{ChainTick, Next, Run};
 use super::{conclude, core_of, take_back, HostError, HostOptions, HostReport, Link};
 
 /// One joint of a shared run: its scenario, its driver and its link to its own stack.
@@ -140,8 +140,7 @@ impl<'a, D: Driver + 'static, L: Link> Shared<'a, D, L> {
         let progress = self.chain_progress();
         for i in 0..self.runs.len() {
             let Some(run) = self.runs[i].as_mut() else { continue };
-            run.progress_of_chain = progress;
-            let next = run.tick(k, Some(woke));
+            let next = run.tick(k, Some(ChainTick { woke, progress }));
             self.carry_out(i, next);
         }
         self.wake_controller();

@@ -71,9 +71,15 @@ pub(super) struct Run<'a, D: Driver, L: Link> {
     /// States go out without waking their readers: a host serving several joints wakes
     /// the controller once a tick, for all of them ([`Link::wake_readers`]).
     pub(super) quiet: bool,
-    /// Realtime: this tick's progress, read for every joint of a chain by the host that
-    /// serves them (None: the tick reads its own, [`Link::progress`]).
-    pub(super) progress_of_chain: Option<bool>,
+}
+
+/// What the host of several joints did once for every joint's realtime tick: the sleep to
+/// the tick's deadline, and (when one gate process serves them all) the read of the gate's
+/// progress (None: each joint reads its own, [`Link::progress`]).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct ChainTick {
+    pub(super) woke: Wake,
+    pub(super) progress: Option<bool>,
 }
 
 pub(super) fn run_loop<D: Driver + 'static, L: Link>(
@@ -129,7 +135,6 @@ impl<'a, D: Driver + 'static, L: Link> Run<'a, D, L> {
             // A bus driver's statistics go out about once a second (and before the end marker).
             bus_every: ((1.0 / h).round() as u64).max(1),
             quiet: false,
-            progress_of_chain: None,
         }
     }
 }
@@ -210,14 +215,14 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
         Ok(())
     }
 
-    /// Tick `k`: `woke` is the sleep to its deadline when the caller slept for several
-    /// joints at once (realtime), None to sleep here.
-    pub(super) fn tick(&mut self, k: u64, woke: Option<Wake>) -> Result<Next, HostError> {
+    /// Tick `k`: `chain` is what the caller did once for several joints (realtime: the
+    /// sleep to the deadline, the gate's progress), None to do it here.
+    pub(super) fn tick(&mut self, k: u64, chain: Option<ChainTick>) -> Result<Next, HostError> {
         if !self.before_tick(k)? {
             return Ok(Next::Leave);
         }
         match self.options.clock {
-            Clock::Realtime => self.realtime_tick(k, woke),
+            Clock::Realtime => self.realtime_tick(k, chain),
             Clock::Stepped => match self.stepped_publish(k)? {
                 Some(next) => Ok(next),
                 None => self.stepped_settle(k),
@@ -263,9 +268,9 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
 
     /// A realtime tick: sleep to the deadline, judge the loop (or the wait for a restart),
     /// then sample, publish and advance.
-    fn realtime_tick(&mut self, k: u64, woke: Option<Wake>) -> Result<Next, HostError> {
+    fn realtime_tick(&mut self, k: u64, chain: Option<ChainTick>) -> Result<Next, HostError> {
         let deadline = self.grid.deadline(k);
-        let woke = woke.unwrap_or_else(|| self.link.sleep_until(deadline));
+        let woke = chain.map_or_else(|| self.link.sleep_until(deadline), |c| c.woke);
         if let Some(end) = woke.end() {
             return Ok(Next::Return(self.report(end)));
         }
@@ -278,7 +283,7 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
             if self.recovery.is_some() {
                 self.recovering(k, now)?;
             } else {
-                self.judge(k, now, lateness_ns)?;
+                self.judge(k, now, lateness_ns, chain.and_then(|c| c.progress))?;
             }
         }
         // The driver is held from the read to the advance: an actuation that arrives
@@ -358,7 +363,9 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
 
     /// The loop's health at this tick, carried out: go on, a fault, or the wait for a
     /// restarted controller.
-    fn judge(&mut self, k: u64, now: u64, lateness_ns: u64) -> Result<(), HostError> {
+    /// `progress`: the gate's progress as the host of several joints read it for all of
+    /// them (None: read here).
+    fn judge(&mut self, k: u64, now: u64, lateness_ns: u64, progress: Option<bool>) -> Result<(), HostError> {
         // Liveness without control traffic: the gate's tick-done, which costs no wake-up
         // here, is the loop's progress; silence on the actuation service is normal under
         // an event trigger and proves nothing.
@@ -366,7 +373,7 @@ impl<D: Driver + 'static, L: Link> Run<'_, D, L> {
             now_ns: now,
             lateness_ns,
             behind: lateness_ns > self.grid.period_ns(),
-            progress: match self.progress_of_chain.take() {
+            progress: match progress {
                 Some(seen) => seen,
                 None => self.link.progress()?,
             },
