@@ -67,20 +67,36 @@ pub(crate) fn driver_error(e: &BusError, message: String) -> DriverError {
 /// fire: half of it or more. The servo times the gap between packets as they arrive, the
 /// host between sending them; the margin covers the difference (a packet's transfer, a
 /// late write), and a false alarm costs one read.
-pub(crate) fn may_have_fired(silence: Option<Duration>, watchdog_ms: u32) -> bool {
+fn may_have_fired(silence: Option<Duration>, watchdog_ms: u32) -> bool {
     silence.is_some_and(|s| s.as_micros() * 2 >= u128::from(watchdog_ms) * 1000)
 }
 
-/// What was being done when the driver found its servo stopped by the Bus Watchdog after
-/// a `silence` of the bus.
-pub(crate) fn after_silence(silence: Option<Duration>) -> String {
-    let ms = silence.map_or(0.0, |s| s.as_secs_f64() * 1e3);
-    format!("reading the state after {ms:.0} ms without a packet")
+/// After a `silence` of the bus that servo `id`'s Bus Watchdog of `watchdog_ms` may have
+/// counted ([`may_have_fired`]), reads that watchdog: a servo it stopped still answers its
+/// state reads, so this read, not a refused Goal Current, tells it. The fault if it fired
+/// (or if the read failed); nothing is read after a shorter silence.
+pub(crate) fn check_watchdog(
+    servo: &mut Servo,
+    id: u8,
+    silence: Option<Duration>,
+    watchdog_ms: u32,
+) -> Result<(), DriverError> {
+    if !may_have_fired(silence, watchdog_ms) {
+        return Ok(());
+    }
+    match servo.watchdog_fired(id) {
+        Ok(false) => Ok(()),
+        Ok(true) => {
+            let ms = silence.map_or(0.0, |s| s.as_secs_f64() * 1e3);
+            Err(watchdog_stopped(&format!("reading the state after {ms:.0} ms without a packet"), watchdog_ms))
+        }
+        Err(e) => Err(driver_error(&e, format!("reading the Bus Watchdog: {e}"))),
+    }
 }
 
 /// The servo's Bus Watchdog has stopped it (found while `what`): it takes no Goal Current
 /// until the watchdog is cleared, so the joint is deactivated.
-pub(crate) fn watchdog_stopped(what: &str, watchdog_ms: u32) -> DriverError {
+fn watchdog_stopped(what: &str, watchdog_ms: u32) -> DriverError {
     DriverError::deactivate(format!(
         "{what}: the servo's Bus Watchdog has stopped it: no packet reached it for longer than \
          dynamixel.watchdog_ms = {watchdog_ms} ms (the host stalled)"
@@ -215,18 +231,14 @@ impl Driver for DynamixelArm {
         Ok(())
     }
 
-    /// The state; after a silence the servo's Bus Watchdog may have counted
-    /// ([`may_have_fired`]), the Bus Watchdog too: a servo it stopped still answers reads,
-    /// and only a Goal Current write would say so, which a run whose gate sends no event
-    /// after the stall would never make.
+    /// The state, and after a silence the Bus Watchdog ([`check_watchdog`]): a run whose
+    /// gate sends no event after a stall writes no Goal Current that could be refused.
     fn read(&mut self, _t_s: f64) -> Result<JointState, DriverError> {
         let silence = self.servo.silence();
         let state = self.read_state()?;
-        if self.torque_on && may_have_fired(silence, self.watchdog_ms) {
-            let w = self.servo.read_u8(table::BUS_WATCHDOG).map_err(fail("reading the Bus Watchdog"))?;
-            if w == table::WATCHDOG_FIRED {
-                return Err(watchdog_stopped(&after_silence(silence), self.watchdog_ms));
-            }
+        if self.torque_on {
+            let id = self.servo.id;
+            check_watchdog(&mut self.servo, id, silence, self.watchdog_ms)?;
         }
         Ok(state)
     }
@@ -239,7 +251,7 @@ impl Driver for DynamixelArm {
         match self.servo.write(Kind::GoalWrite, table::GOAL_CURRENT, &units.to_le_bytes()) {
             // Goal Current refuses writes after the Bus Watchdog fired: say that.
             Err(BusError::Refused(e)) if e == table::StatusError::DataRangeError.name() => {
-                let fired = self.servo.read_u8(table::BUS_WATCHDOG).is_ok_and(|w| w == table::WATCHDOG_FIRED);
+                let fired = self.servo.watchdog_fired(self.servo.id).is_ok_and(|f| f);
                 Err(if fired {
                     watchdog_stopped("writing Goal Current", self.watchdog_ms)
                 } else {

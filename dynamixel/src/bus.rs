@@ -24,8 +24,7 @@ use protocol::messages::{monotonic_ns, PlantBus};
 use serde::{Deserialize, Serialize};
 
 use crate::arm::{
-    after_silence, configure, driver_error, goal_units, joint_state, may_have_fired, open_bus, setup_error,
-    watchdog_stopped, CurrentMap,
+    check_watchdog, configure, driver_error, goal_units, joint_state, open_bus, setup_error, CurrentMap,
 };
 use crate::client::{BusError, BusStats, Kind, Servo, SyncReply};
 use crate::params::DynamixelParams;
@@ -267,26 +266,21 @@ impl State {
         self.check_watchdogs(silence);
     }
 
-    /// After a `silence` of the bus that a running joint's Bus Watchdog may have counted
-    /// ([`may_have_fired`]), reads that servo's Bus Watchdog: one it stopped still answers
-    /// the Sync Read, and a Sync Write has no status to refuse with, so this read is the
-    /// only way the joint learns of it. Such a joint's state becomes its fault.
+    /// After a `silence` of the bus, each running joint's Bus Watchdog ([`check_watchdog`]):
+    /// a servo it stopped still answers the Sync Read, and a Sync Write has no status to
+    /// refuse with, so this read is the only way the joint learns of it. Such a joint's
+    /// state becomes its fault.
     fn check_watchdogs(&mut self, silence: Option<Duration>) {
-        let keep = self.servo.id;
+        let round = self.round;
         for j in self.joints.iter_mut() {
-            let read_well = matches!(j.latest, Some((r, Ok(_))) if r == self.round);
-            if j.phase != Phase::Running || !read_well || !may_have_fired(silence, j.watchdog_ms) {
+            let read_well = matches!(j.latest, Some((r, Ok(_))) if r == round);
+            if j.phase != Phase::Running || !read_well {
                 continue;
             }
-            self.servo.id = j.id;
-            let fault = match self.servo.read_u8(table::BUS_WATCHDOG) {
-                Ok(table::WATCHDOG_FIRED) => watchdog_stopped(&after_silence(silence), j.watchdog_ms),
-                Ok(_) => continue,
-                Err(e) => driver_error(&e, format!("reading the Bus Watchdog: {e}")),
-            };
-            j.latest = Some((self.round, Err(fault)));
+            if let Err(fault) = check_watchdog(&mut self.servo, j.id, silence, j.watchdog_ms) {
+                j.latest = Some((round, Err(fault)));
+            }
         }
-        self.servo.id = keep;
     }
 
     /// One Sync Write of every queued torque, if any is queued.

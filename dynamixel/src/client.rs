@@ -422,6 +422,15 @@ impl Servo {
         Ok(SyncTraffic { packets_written: 1, bytes_written: bytes, ..SyncTraffic::default() })
     }
 
+    /// Whether servo `id`'s Bus Watchdog has stopped it (it reads −1).
+    pub fn watchdog_fired(&mut self, id: u8) -> Result<bool, BusError> {
+        let keep = self.id;
+        self.id = id;
+        let w = self.read_u8(table::BUS_WATCHDOG);
+        self.id = keep;
+        Ok(w? == table::WATCHDOG_FIRED)
+    }
+
     /// The Hardware Error Status of servo `id` (after its status carried the alert bit).
     pub fn hardware_error_of(&mut self, id: u8) -> HardwareError {
         let keep = self.id;

@@ -35,6 +35,17 @@ fn servo_stack_of(tag: &str, emulator_args: &str, config: &str, seconds: &str) -
     ])
 }
 
+/// config/dynamixel-xm540.toml with each `(from, to)` of `edits` made once, written to
+/// `path`; a panic when the shipped file no longer has a `from`.
+fn edited_scenario(path: &std::path::Path, edits: &[(&str, &str)]) {
+    let mut text = std::fs::read_to_string(tests::root().join("config/dynamixel-xm540.toml")).unwrap();
+    for (from, to) in edits {
+        assert!(text.contains(from), "the shipped file changed: no {from}");
+        text = text.replacen(from, to, 1);
+    }
+    std::fs::write(path, text).unwrap();
+}
+
 /// A realtime 5 s run: the loop closes over the bus and settles, and the bus carries a
 /// read per tick and a write per event only.
 #[test]
@@ -173,21 +184,18 @@ fn an_interrupted_run_turns_the_torque_off() {
 fn a_stalled_driver_is_stopped_by_the_servo_watchdog_and_says_so() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = dir.path().join("servo-no-events.toml");
-    let text = std::fs::read_to_string(tests::root().join("config/dynamixel-xm540.toml")).unwrap();
-    let mut still = text.clone();
-    for (from, to) in [
-        ("gravity_m_s2 = 9.8", "gravity_m_s2 = 0.0"),
-        ("amplitude_nm = 1.0", "amplitude_nm = 0.0"),
-        ("amplitude_rad = 0.72", "amplitude_rad = 0.0"),
-        ("q_rad = 1.0", "q_rad = 0.0"),
-        ("q_dot_rad_s = 1.5", "q_dot_rad_s = 0.0"),
-        ("rule = \"relative\"", "rule = \"fixed\""),
-        ("fixed_threshold_nm = 0.5", "fixed_threshold_nm = 1e9"),
-    ] {
-        assert!(still.contains(from), "the shipped file changed: no {from}");
-        still = still.replacen(from, to, 1);
-    }
-    std::fs::write(&scenario, still).unwrap();
+    edited_scenario(
+        &scenario,
+        &[
+            ("gravity_m_s2 = 9.8", "gravity_m_s2 = 0.0"),
+            ("amplitude_nm = 1.0", "amplitude_nm = 0.0"),
+            ("amplitude_rad = 0.72", "amplitude_rad = 0.0"),
+            ("q_rad = 1.0", "q_rad = 0.0"),
+            ("q_dot_rad_s = 1.5", "q_dot_rad_s = 0.0"),
+            ("rule = \"relative\"", "rule = \"fixed\""),
+            ("fixed_threshold_nm = 0.5", "fixed_threshold_nm = 1e9"),
+        ],
+    );
     let stack = servo_stack_of("dxlstall", "", &scenario.to_string_lossy(), "6");
     let mut running = stack.spawn().unwrap();
     running.wait_for_stderr("monitor: t", BOUND).unwrap();
@@ -224,11 +232,7 @@ fn a_servo_whose_controller_host_comes_3_s_later_holds_no_torque_meanwhile() {
     let arm = tests::unique_domain("netdxl");
     let dir = tempfile::tempdir().unwrap();
     let scenario = dir.path().join("servo-lifecycle.toml");
-    let text = std::fs::read_to_string(tests::root().join("config/dynamixel-xm540.toml")).unwrap();
-    let widened =
-        text.replace("stall_s = 0.02 ", "stall_s = 0.25 ").replace("watchdog_ms = 100 ", "watchdog_ms = 500 ");
-    assert!(widened.contains("stall_s = 0.25") && widened.contains("watchdog_ms = 500"), "the shipped file changed");
-    std::fs::write(&scenario, widened).unwrap();
+    edited_scenario(&scenario, &[("stall_s = 0.02 ", "stall_s = 0.25 "), ("watchdog_ms = 100 ", "watchdog_ms = 500 ")]);
     let scenario = scenario.to_string_lossy().into_owned();
     let end_json = dir.path().join("emulator-end.json");
     let end_json_arg = format!("--end-json {}", end_json.display());
