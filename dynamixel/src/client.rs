@@ -422,22 +422,22 @@ impl Servo {
         Ok(SyncTraffic { packets_written: 1, bytes_written: bytes, ..SyncTraffic::default() })
     }
 
+    /// `ask` of servo `id` on this bus, then back to the servo this one addresses.
+    fn of_servo<T>(&mut self, id: u8, ask: impl FnOnce(&mut Self) -> T) -> T {
+        let keep = std::mem::replace(&mut self.id, id);
+        let answer = ask(self);
+        self.id = keep;
+        answer
+    }
+
     /// Whether servo `id`'s Bus Watchdog has stopped it (it reads −1).
     pub fn watchdog_fired(&mut self, id: u8) -> Result<bool, BusError> {
-        let keep = self.id;
-        self.id = id;
-        let w = self.read_u8(table::BUS_WATCHDOG);
-        self.id = keep;
-        Ok(w? == table::WATCHDOG_FIRED)
+        Ok(self.of_servo(id, |s| s.read_u8(table::BUS_WATCHDOG))? == table::WATCHDOG_FIRED)
     }
 
     /// The Hardware Error Status of servo `id` (after its status carried the alert bit).
     pub fn hardware_error_of(&mut self, id: u8) -> HardwareError {
-        let keep = self.id;
-        self.id = id;
-        let h = self.hardware_error();
-        self.id = keep;
-        h
+        self.of_servo(id, Self::hardware_error)
     }
 }
 
