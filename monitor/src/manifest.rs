@@ -16,9 +16,10 @@ pub const MANIFEST_JSON: &str = "manifest.json";
 pub const MCAP_METADATA: &str = "arm.manifest";
 
 /// How the records hold floats, in words.
-pub const FLOATS: &str = "raw/* channels of run.mcap: each sample's #[repr(C)] bytes, little-endian, \
-                          exact (NaN payloads too); JSON channels, trace.csv and events.csv: shortest \
-                          round-trip decimals (a non-finite float is null in JSON)";
+pub const FLOATS: &str = "the samples' channels of run.mcap (ROS 1 schemas, and raw/*): each sample's \
+                          #[repr(C)] bytes, little-endian, exact (NaN payloads too); the events' JSON \
+                          channel, trace.csv and events.csv: shortest round-trip decimals (a non-finite \
+                          float is null in JSON)";
 
 /// What this build is: the stack's version, its commit, the compiler, the target and
 /// its CPU features (no `-C target-cpu` is set: the baseline of the target, so FMA is

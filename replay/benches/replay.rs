@@ -59,7 +59,7 @@ fn main() -> anyhow::Result<()> {
         n.commands, n.actuations
     );
     println!("  sim (in-process reference, no records)  {:8.1} ms   1.00 × sim", ms(sim_t));
-    println!("  read run.mcap's raw channels             {:8.1} ms {:6.2} × sim", ms(read_t), ms(read_t) / ms(sim_t));
+    println!("  read run.mcap's samples' channels       {:8.1} ms {:6.2} × sim", ms(read_t), ms(read_t) / ms(sim_t));
     println!(
         "  verify (controller and gate)             {:8.1} ms {:6.2} × sim",
         ms(verify_t),

@@ -1,11 +1,11 @@
-//! Reading a run's records back: the raw channels of `run.mcap` (every state, command
-//! and actuation as the monitor received it, with its bytes exact), the manifest, and
-//! the trace rows.
+//! Reading a run's records back: the samples' channels of `run.mcap` (every state,
+//! command and actuation as the monitor received it, with its bytes exact; an older
+//! file's raw channels too), the manifest, and the trace rows.
 
 use std::path::{Path, PathBuf};
 
 use monitor::manifest::Manifest;
-use monitor::records::{Delivery, TickRecord, RAW_ENCODING, RAW_TOPICS, RUN_MCAP, TRACE_CSV};
+use monitor::records::{sample_channel, Delivery, TickRecord, RUN_MCAP, SAMPLE_TOPICS, TRACE_CSV};
 use protocol::live::ReferenceNotice;
 use protocol::messages::{ControllerCommand, GateActuation, PlantState};
 
@@ -41,16 +41,16 @@ pub enum ReadError {
     #[error("{}: message {index} of {topic} has {len} bytes; a delivery and a sample are {want}", path.display())]
     Size { path: PathBuf, topic: String, index: usize, len: usize, want: usize },
     #[error(
-        "{}: no raw channels ({}): these records are from before record and replay; run again to record them",
+        "{}: no samples' channels ({}): these records are from before record and replay; run again to record them",
         path.display(),
-        RAW_TOPICS.join(", ")
+        SAMPLE_TOPICS.join(", ")
     )]
     NoRaw { path: PathBuf },
     #[error("{}: {error}", path.display())]
     Csv { path: PathBuf, error: csv::Error },
 }
 
-/// A message of a raw channel: the delivery, then the sample's bytes.
+/// A message of a samples' channel: the delivery, then the sample's bytes.
 fn delivered<T: bytemuck::Pod>(path: &Path, topic: &str, index: usize, data: &[u8]) -> Result<Delivered<T>, ReadError> {
     let head = std::mem::size_of::<Delivery>();
     let want = head + std::mem::size_of::<T>();
@@ -80,7 +80,7 @@ fn checked_reading() -> mcap::sans_io::LinearReaderOptions {
         .with_check_finishes_after_end_magic(true)
 }
 
-/// One raw channel's messages (`(mcap sequence, publish time, bytes)`, in sequence
+/// One samples' channel's messages (`(mcap sequence, publish time, bytes)`, in sequence
 /// order) as samples, checked for the consistency no law recomputes: per writer, `seq`
 /// and `tick` only go up (a skip is a loss the replay reports; a step back is damage), and
 /// the message's publish time is the sample's own stamp.
@@ -90,7 +90,7 @@ fn channel<T: bytemuck::Pod>(
     messages: Vec<(u32, u64, Vec<u8>)>,
     stamps: impl Fn(&T) -> (u64, u64, u64),
 ) -> Result<Vec<Delivered<T>>, ReadError> {
-    let topic = RAW_TOPICS[i];
+    let topic = SAMPLE_TOPICS[i];
     let mut last: std::collections::HashMap<u64, (u64, u64)> = std::collections::HashMap::new();
     let mut out = Vec::with_capacity(messages.len());
     for (k, (_, publish_time, data)) in messages.into_iter().enumerate() {
@@ -114,8 +114,8 @@ fn channel<T: bytemuck::Pod>(
 }
 
 impl Recorded {
-    /// Reads the records in `dir`: `run.mcap` (its raw channels, each in the order it
-    /// was written, which is the order of delivery) and the manifest.
+    /// Reads the records in `dir`: `run.mcap` (its samples' channels, each in the order
+    /// it was written, which is the order of delivery) and the manifest.
     pub fn read(dir: &Path) -> Result<Self, ReadError> {
         let path = dir.join(RUN_MCAP);
         let bytes = std::fs::read(&path).map_err(|source| ReadError::Io { path: path.clone(), error: source })?;
@@ -124,10 +124,7 @@ impl Recorded {
         let mut seen_raw = false;
         for m in mcap::io::MessageReader::new_with_options(std::io::Cursor::new(&bytes), checked_reading()) {
             let m = m.map_err(mcap_err)?;
-            if m.channel.message_encoding != RAW_ENCODING {
-                continue;
-            }
-            if let Some(i) = RAW_TOPICS.iter().position(|t| *t == m.channel.topic) {
+            if let Some(i) = sample_channel(&m.channel.topic, &m.channel.message_encoding) {
                 seen_raw = true;
                 raw[i].push((m.sequence, m.publish_time, m.data.into_owned()));
             }
@@ -162,8 +159,8 @@ impl Recorded {
     }
 }
 
-/// Writes `rec` back into `dir` as a records directory of its own (run.mcap with its raw
-/// channels, and the manifest): for tests that change a recorded sample.
+/// Writes `rec` back into `dir` as a records directory of its own (run.mcap with its
+/// samples' channels, and the manifest): for tests that change a recorded sample.
 pub fn write(rec: &Recorded, dir: &Path, h_s: f64) -> Result<(), monitor::records::RecordError> {
     // The original summary where it reads (a replay needs only its manifest); its law
     // names the trace's slot columns.

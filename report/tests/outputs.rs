@@ -27,9 +27,10 @@ fn mcap_counts(path: &Path) -> BTreeMap<String, u64> {
     let mut counts = BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
-        // The raw channels for replay: a sample's bytes, no schema.
-        if m.channel.message_encoding == monitor::records::RAW_ENCODING {
-            assert!(m.channel.topic.starts_with("raw/") && m.channel.schema.is_none());
+        // The samples: their bytes under a ROS 1 schema that names them all.
+        if m.channel.message_encoding == monitor::records::ros1::ENCODING {
+            let schema = m.channel.schema.as_ref().unwrap();
+            monitor::records::ros1::decode(std::str::from_utf8(&schema.data).unwrap(), &m.data).unwrap();
             *counts.entry(m.channel.topic.clone()).or_insert(0) += 1;
             continue;
         }
@@ -84,9 +85,7 @@ fn report_writes_figures_records_and_the_comparison() {
             serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
         assert_eq!(summary.ticks, 13_000);
         let counts = mcap_counts(&d.join("run.mcap"));
-        assert_eq!(counts.len(), 7, "{run}: channels {counts:?}");
-        assert_eq!(counts["raw/arm/plant/state"], summary.ticks);
-        assert_eq!(counts["raw/arm/gate/actuation"], summary.events);
+        assert_eq!(counts.len(), 4, "{run}: channels {counts:?}");
         assert_eq!(counts["arm/plant/state"], summary.ticks);
         assert_eq!(counts["arm/controller/command"], summary.ticks);
         assert_eq!(counts["arm/gate/actuation"], summary.events);

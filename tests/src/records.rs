@@ -32,29 +32,39 @@ pub fn reference(args: &[&str]) -> Result<(Summary, String)> {
 }
 
 /// Messages per topic in an MCAP file, read back with the `mcap` crate; every message
-/// of a JSON channel must be a JSON object, and every sample of a service (not the
-/// recorder's derived `arm/records/*` channels) must carry its `seq`. The raw channels
-/// (`raw/*`, for replay) are counted as they are.
+/// must read by its channel's schema ([`message`]), and every sample of a service (not
+/// the recorder's derived `arm/records/*` channels) must carry its `seq`. A channel
+/// without a schema (`raw/*`, for replay) is counted as it is.
 pub fn mcap_counts(path: &Path) -> Result<std::collections::BTreeMap<String, u64>> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut counts = std::collections::BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes).map_err(|e| format!("{}: {e}", path.display()))? {
         let m = m.map_err(|e| format!("{}: {e}", path.display()))?;
-        if m.channel.message_encoding == monitor::records::RAW_ENCODING {
-            *counts.entry(m.channel.topic.clone()).or_insert(0) += 1;
-            continue;
-        }
-        let v: serde_json::Value = serde_json::from_slice(&m.data).map_err(|e| format!("message not JSON: {e}"))?;
-        let derived = m.channel.topic.starts_with("arm/records/");
-        if !v.is_object() || (!derived && v.get("seq").is_none()) {
-            return Err(format!("message on {} without seq: {v}", m.channel.topic));
-        }
-        if m.channel.schema.as_ref().is_none_or(|s| s.encoding != "jsonschema") {
-            return Err(format!("channel {} has no JSON schema", m.channel.topic));
+        if m.channel.message_encoding != monitor::records::RAW_ENCODING {
+            let v = message(&m)?;
+            let derived = m.channel.topic.starts_with("arm/records/");
+            if !v.is_object() || (!derived && v.get("seq").is_none()) {
+                return Err(format!("message on {} without seq: {v}", m.channel.topic));
+            }
         }
         *counts.entry(m.channel.topic.clone()).or_insert(0) += 1;
     }
     Ok(counts)
+}
+
+/// A message as its channel's schema reads it: a sample's bytes by its ROS 1 schema, a
+/// row as JSON by its JSON schema.
+pub fn message(m: &mcap::Message) -> Result<serde_json::Value> {
+    use monitor::records::ros1;
+    let schema = m.channel.schema.as_ref().ok_or_else(|| format!("channel {} has no schema", m.channel.topic))?;
+    match (m.channel.message_encoding.as_str(), schema.encoding.as_str()) {
+        (ros1::ENCODING, ros1::SCHEMA_ENCODING) => {
+            let text = std::str::from_utf8(&schema.data).map_err(|e| format!("{}: schema not text: {e}", m.channel.topic))?;
+            ros1::decode(text, &m.data).map(serde_json::Value::Object).map_err(|e| format!("{}: {e}", m.channel.topic))
+        }
+        ("json", "jsonschema") => serde_json::from_slice(&m.data).map_err(|e| format!("message not JSON: {e}")),
+        (encoding, schema) => Err(format!("channel {}: {encoding} messages with a {schema} schema", m.channel.topic)),
+    }
 }
 
 /// Rows of `events.csv`.
@@ -72,14 +82,15 @@ fn csv_rows<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
     r.deserialize().map(|row| row.map_err(|e| format!("{}: {e}", path.display()))).collect()
 }
 
-/// The JSON messages of one topic of an MCAP file, in file order.
+/// The messages of one topic of an MCAP file, in file order, as their schema reads them
+/// ([`message`]).
 pub fn mcap_messages(path: &Path, topic: &str) -> Result<Vec<serde_json::Value>> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut out = Vec::new();
     for m in mcap::MessageStream::new(&bytes).map_err(|e| format!("{}: {e}", path.display()))? {
         let m = m.map_err(|e| format!("{}: {e}", path.display()))?;
         if m.channel.topic == topic {
-            out.push(serde_json::from_slice(&m.data).map_err(|e| format!("message not JSON: {e}"))?);
+            out.push(message(&m)?);
         }
     }
     Ok(out)

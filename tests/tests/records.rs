@@ -18,7 +18,7 @@ fn check_mcap(path: &std::path::Path) -> serde_json::Value {
 }
 
 #[test]
-fn run_mcap_is_zstd_in_log_time_order_and_json_safe_for_an_independent_reader() {
+fn run_mcap_is_zstd_in_log_time_order_and_its_schemas_read_every_sample_for_an_independent_reader() {
     for clock in ["stepped", "realtime"] {
         let stack = Stack::new("mcap").unwrap().builtin_plant().args(["--clock", clock, "--duration", "2"]);
         let run = stack.run(Duration::from_secs(60)).unwrap();
@@ -28,13 +28,18 @@ fn run_mcap_is_zstd_in_log_time_order_and_json_safe_for_an_independent_reader() 
         assert_eq!(v["counts"]["arm/plant/state"], 2000, "{clock}: {v}");
         assert_eq!(v["counts"]["arm/controller/command"], 2000, "{clock}: {v}");
         assert_eq!(v["counts"]["arm/gate/actuation"], s.events, "{clock}: {v}");
-        // The raw channels for replay: one message per sample, in the same time order.
-        assert_eq!(v["counts"]["raw/arm/plant/state"], 2000, "{clock}: {v}");
-        assert_eq!(v["counts"]["raw/arm/gate/actuation"], s.events, "{clock}: {v}");
+        assert_eq!(v["counts"]["arm/records/events"], s.events, "{clock}: {v}");
+        assert_eq!(v["counts"].as_object().map(|c| c.len()), Some(4), "{clock}: one channel per service, and the rows: {v}");
         assert_eq!(v["backward_steps"], 0, "{clock}: file order is log-time order: {v}");
         assert_eq!(v["compression"], serde_json::json!(["zstd"]), "{clock}: {v}");
-        // Before the first actuation: null, not u64::MAX (which a double cannot hold).
-        assert!(v["first_state_seq_applied"].is_null(), "{clock}: {v}");
+        // Read by its schema alone: the first state's tick, and before the first
+        // actuation 2^64 - 1, as the schema's comment says.
+        assert_eq!(v["first_state"]["tick"], 0, "{clock}: {v}");
+        assert_eq!(v["first_state"]["t_s"], 0.0, "{clock}: {v}");
+        assert_eq!(v["first_state"]["actuation_seq_applied"], u64::MAX, "{clock}: {v}");
+        // The last state's time, from its bytes, is the run's end.
+        assert_eq!(v["last_state"]["tick"], 1999, "{clock}: {v}");
+        assert_eq!(v["last_state"]["t_s"], 1.999, "{clock}: {v}");
         stack.assert_clean();
     }
 }

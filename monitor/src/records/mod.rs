@@ -1,14 +1,15 @@
 //! The records of a run, written by `sim --out` and by the monitor alike:
 //! `trace.csv` (one row per tick), `events.csv` (one row per event), `run.mcap` (one
-//! channel per service, JSON messages with JSON schemas, for Foxglove or PlotJuggler) and
-//! `summary.json`.
+//! channel per service, each sample's bytes as delivered under a ROS 1 schema, for
+//! Foxglove or PlotJuggler, and the events' rows as JSON) and `summary.json`.
 //!
 //! `rows` holds the rows (a tick, an event) and their CSV writer, `recorder` the writer of
-//! a whole run, `merge` its log-time order of run.mcap's messages, `salvage` the
-//! finishing of a run whose monitor died.
+//! a whole run, `ros1` the samples' schemas, `merge` its log-time order of run.mcap's
+//! messages, `salvage` the finishing of a run whose monitor died.
 
 mod merge;
 mod recorder;
+pub mod ros1;
 mod rows;
 mod salvage;
 
@@ -21,12 +22,13 @@ pub use recorder::{mcap_options, RunRecorder};
 pub use rows::*;
 pub use salvage::{recover, Recovered};
 
-/// A JSON channel of the records: its topic, schema name and JSON schema.
+/// A JSON channel: its topic, schema name and JSON schema.
 pub type JsonChannel = (&'static str, &'static str, Vec<u8>);
 
-/// The JSON channels of the records, in order (state, command, actuation, events): each
-/// one's topic, schema name and JSON schema. `run.mcap` holds them, and the live viewer
-/// serves the same, so one Foxglove layout shows both.
+/// The JSON channels of the live view, in order (state, command, actuation, events): each
+/// one's topic, schema name and JSON schema. `run.mcap` holds the same topics with the
+/// same field names (the samples under their ROS 1 schemas, the events' rows as this
+/// JSON), so one Foxglove layout shows both.
 pub fn json_channels() -> Result<[JsonChannel; 4], serde_json::Error> {
     Ok([
         (PLANT_STATE, "ArmPlantState", serde_json::to_vec(&schemars::schema_for!(PlantState))?),
@@ -80,16 +82,38 @@ pub struct Delivery {
     pub writer: u64,
 }
 
-/// The raw channels' topics: each message is a [`Delivery`] followed by the sample's
-/// `#[repr(C)]` bytes, little-endian, as they were in shared memory (so every float,
-/// a NaN's payload too, is exact). No schema: [`RAW_ENCODING`] says how to read them.
-/// The fourth holds the controller's answers to live trajectory posts, each with the post
-/// as it came: what a replay needs to follow a run whose target changed while it ran.
-pub const RAW_TOPICS: [&str; 4] =
-    ["raw/arm/plant/state", "raw/arm/controller/command", "raw/arm/gate/actuation", "raw/arm/controller/reference"];
+/// The samples' topics in `run.mcap`, one channel each, in the replay's order (state,
+/// command, actuation, reference notices). Each message is a [`Delivery`] followed by
+/// the sample's `#[repr(C)]` bytes, little-endian, as they were in shared memory (so
+/// every float, a NaN's payload too, is exact). The first three are in the ROS 1
+/// encoding with a schema that names those bytes ([`ros1`]); the fourth holds the
+/// controller's answers to live trajectory posts, each with the post as it came (what a
+/// replay needs to follow a run whose target changed while it ran), in
+/// [`RAW_ENCODING`], without a schema.
+pub const SAMPLE_TOPICS: [&str; 4] = [PLANT_STATE, CONTROLLER_COMMAND, GATE_ACTUATION, NOTICES_TOPIC];
 
-/// The raw channels' message encoding.
+/// The topic of the controller's answers to live posts.
+pub const NOTICES_TOPIC: &str = "raw/arm/controller/reference";
+
+/// Where records written before the ROS 1 channels kept the first three samples' bytes
+/// (the same bytes, in [`RAW_ENCODING`]), beside a JSON copy of each on
+/// [`SAMPLE_TOPICS`]. A reader takes these too, so older records still replay.
+pub const OLD_RAW_TOPICS: [&str; 3] = ["raw/arm/plant/state", "raw/arm/controller/command", "raw/arm/gate/actuation"];
+
+/// The message encoding of a channel whose messages are a [`Delivery`] and a sample's
+/// bytes, without a schema.
 pub const RAW_ENCODING: &str = "arm-repr-c-le";
+
+/// Which of [`SAMPLE_TOPICS`] a channel of `run.mcap` holds, by its topic and message
+/// encoding (an older file's raw channels included; its JSON copies are not samples).
+pub fn sample_channel(topic: &str, encoding: &str) -> Option<usize> {
+    match encoding {
+        ros1::ENCODING => SAMPLE_TOPICS[..3].iter().position(|t| *t == topic),
+        RAW_ENCODING if topic == NOTICES_TOPIC => Some(3),
+        RAW_ENCODING => OLD_RAW_TOPICS.iter().position(|t| *t == topic),
+        _ => None,
+    }
+}
 
 #[cfg(test)]
 mod tests {
@@ -133,15 +157,14 @@ mod tests {
         text.push_str("0.3000,1.0"); // half a row, as a crash leaves it
         std::fs::write(&trace, text).unwrap();
         let got = recover(&dir, &protocol::Scenario::paper()).unwrap();
-        // Up to the flush but the last 100 ms, which wait for the time order: 200 states,
-        // each as JSON and as raw bytes.
-        assert_eq!(got.mcap_messages, 400, "every message up to the flush but the held ones");
+        // Up to the flush but the last 100 ms, which wait for the time order: 200 states.
+        assert_eq!(got.mcap_messages, 200, "every message up to the flush but the held ones");
         assert_eq!(got.cut_rows, 1);
         assert_eq!(got.summary.ticks, 300);
         assert!(got.summary.incomplete.is_some());
         // The rewritten file is complete: the standard (strict) reader opens it.
         let bytes = std::fs::read(dir.join(RUN_MCAP)).unwrap();
-        assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 400);
+        assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 200);
         assert!(dir.join(SUMMARY_JSON).exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }
@@ -188,22 +211,29 @@ mod tests {
         for m in mcap::MessageStream::new(&bytes).unwrap() {
             let m = m.unwrap();
             *per_topic.entry(m.channel.topic.clone()).or_default() += 1;
-            if m.channel.message_encoding == RAW_ENCODING {
-                // A delivery, then the sample's bytes: 16 + 152 for a state.
-                if m.channel.topic == RAW_TOPICS[0] {
+            let schema = m.channel.schema.as_ref().unwrap();
+            if m.channel.message_encoding == ros1::ENCODING {
+                assert_eq!(schema.encoding, ros1::SCHEMA_ENCODING);
+                // A delivery, then the sample's bytes: 16 + 152 for a state, named by
+                // the schema.
+                if m.channel.topic == PLANT_STATE {
                     assert_eq!(m.data.len(), 16 + std::mem::size_of::<PlantState>());
                     let s: PlantState = bytemuck::pod_read_unaligned(&m.data[16..]);
                     assert_eq!(s.seq, s.tick);
+                    let v = ros1::decode(std::str::from_utf8(&schema.data).unwrap(), &m.data).unwrap();
+                    assert_eq!(v["tick"], s.tick);
                 }
                 continue;
             }
+            assert_eq!((m.channel.topic.as_str(), schema.encoding.as_str()), (EVENTS_TOPIC, "jsonschema"));
             let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
-            assert!(v.get("tick").is_some() && v.get("_reserved").is_none());
+            assert!(v.get("tick").is_some() && v.get("interval_s").is_some());
         }
         assert_eq!(per_topic.get(PLANT_STATE), Some(&10));
+        assert_eq!(per_topic.get(CONTROLLER_COMMAND), Some(&10));
         assert_eq!(per_topic.get(GATE_ACTUATION), Some(&3));
-        assert_eq!(per_topic.get(RAW_TOPICS[0]), Some(&10));
-        assert_eq!(per_topic.get(RAW_TOPICS[2]), Some(&3));
+        assert_eq!(per_topic.get(EVENTS_TOPIC), Some(&3));
+        assert_eq!(per_topic.len(), 4, "{per_topic:?}");
         assert!(dir.join(SUMMARY_JSON).exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -1,5 +1,5 @@
-//! The writer of a whole run's records: trace.csv, events.csv, run.mcap (the JSON channels
-//! and the raw samples, merged in time order) and summary.json.
+//! The writer of a whole run's records: trace.csv, events.csv, run.mcap (every sample as
+//! delivered, the events as rows, merged in time order) and summary.json.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -8,7 +8,6 @@ use std::path::{Path, PathBuf};
 
 use protocol::law::LawKind;
 use protocol::messages::{ControllerCommand, GateActuation, PlantState};
-use serde::Serialize;
 
 use crate::summary::Summary;
 
@@ -22,20 +21,27 @@ pub struct RunRecorder {
     events: csv::Writer<BufWriter<File>>,
     h_s: f64,
     mcap: mcap::Writer<BufWriter<File>>,
-    /// The JSON channels (state, command, actuation, events), then the raw ones.
-    channels: [u16; 8],
-    sequences: [u32; 8],
+    /// The samples' channels (state, command, actuation), the events' rows, the reference
+    /// notices ([`CHANNELS`]).
+    channels: [u16; CHANNELS],
+    sequences: [u32; CHANNELS],
     last_event_tick: Option<u64>,
     /// Messages waiting to go out in log-time order (they arrive a service at a time).
-    pending: Merge<8>,
+    pending: Merge<CHANNELS>,
     /// The newest log time seen on the state and the command channels, ns (None: none yet).
     newest: [Option<u64>; 2],
     /// Buffers of messages written, emptied, for the next messages to fill: a chain's
-    /// monitor holds about seven a tick a joint, which would be as many allocations.
+    /// monitor holds about two a tick a joint, which would be as many allocations.
     spare: Vec<Vec<u8>>,
     /// The log time up to which held messages were written, ns.
     written_until: u64,
 }
+
+/// The channels of run.mcap: the three services' samples ([`ros1`]), the events' rows
+/// (JSON), the controller's answers to live posts (raw).
+const CHANNELS: usize = 5;
+const EVENTS_CHANNEL: usize = 3;
+const NOTICES_CHANNEL: usize = 4;
 
 /// How long (run time) a message is held before it is written: the three services reach
 /// the monitor a drain at a time, an actuation a little after the command it answers.
@@ -76,6 +82,12 @@ fn create(dir: &Path, name: &str) -> Result<BufWriter<File>, RecordError> {
         .map_err(|source| RecordError::Io { path, error: source })
 }
 
+/// A message's log time: its run time, ns (so a stepped and a realtime run line up; the
+/// publish time is the sample's CLOCK_MONOTONIC stamp).
+fn log_time(t_s: f64) -> u64 {
+    (t_s * 1e9).round() as u64
+}
+
 impl RunRecorder {
     /// Creates `dir` (if needed) and the record files of a run of `law` with sample
     /// period `h_s`.
@@ -84,14 +96,15 @@ impl RunRecorder {
         let mcap_path = dir.join(RUN_MCAP);
         let mcap_err = |source| RecordError::Mcap { path: mcap_path.clone(), error: source };
         let mut mcap = mcap_writer(create(dir, RUN_MCAP)?).map_err(mcap_err)?;
-        let mut channels = [0u16; 8];
-        for (i, (topic, name, schema)) in json_channels()?.iter().enumerate() {
-            let schema_id = mcap.add_schema(name, "jsonschema", schema).map_err(mcap_err)?;
-            channels[i] = mcap.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(mcap_err)?;
+        let mut channels = [0u16; CHANNELS];
+        for (i, (name, schema)) in ros1::schemas().iter().enumerate() {
+            let schema_id = mcap.add_schema(name, ros1::SCHEMA_ENCODING, schema.as_bytes()).map_err(mcap_err)?;
+            channels[i] = mcap.add_channel(schema_id, SAMPLE_TOPICS[i], ros1::ENCODING, &BTreeMap::new()).map_err(mcap_err)?;
         }
-        for (i, topic) in RAW_TOPICS.iter().enumerate() {
-            channels[4 + i] = mcap.add_channel(0, topic, RAW_ENCODING, &BTreeMap::new()).map_err(mcap_err)?;
-        }
+        let [.., (topic, name, schema)] = json_channels()?;
+        let schema_id = mcap.add_schema(name, "jsonschema", &schema).map_err(mcap_err)?;
+        channels[EVENTS_CHANNEL] = mcap.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(mcap_err)?;
+        channels[NOTICES_CHANNEL] = mcap.add_channel(0, SAMPLE_TOPICS[3], RAW_ENCODING, &BTreeMap::new()).map_err(mcap_err)?;
         Ok(Self {
             dir: dir.to_owned(),
             trace: TraceWriter::new(create(dir, TRACE_CSV)?, h_s, law),
@@ -104,7 +117,7 @@ impl RunRecorder {
             h_s,
             mcap,
             channels,
-            sequences: [0; 8],
+            sequences: [0; CHANNELS],
             last_event_tick: None,
             pending: Merge::default(),
             newest: [None; 2],
@@ -127,28 +140,27 @@ impl RunRecorder {
         self.spare.pop().unwrap_or_default()
     }
 
-    /// Log time is the run time t (so a stepped and a realtime run line up); publish time
-    /// is the sample's CLOCK_MONOTONIC stamp.
+    /// The events' row, JSON, on its channel.
+    fn row(&mut self, t_s: f64, publish_ns: u64, row: &EventRow) -> Result<(), RecordError> {
+        let mut data = self.buffer();
+        serde_json::to_writer(&mut data, row)?;
+        self.hold(EVENTS_CHANNEL, log_time(t_s), publish_ns, data);
+        Ok(())
+    }
+
+    /// A sample's bytes as delivered, after its delivery, on channel `i` (0 state,
+    /// 1 command, 2 actuation, [`NOTICES_CHANNEL`]).
     /// Messages are written in log-time order across channels: each is held until a
     /// batch ends with the state and command channels [`MERGE_HOLD_NS`] past it.
-    fn message<T: Serialize>(&mut self, i: usize, t_s: f64, publish_ns: u64, msg: &T) -> Result<(), RecordError> {
-        let log_time = (t_s * 1e9).round() as u64;
+    fn sample<T: bytemuck::Pod>(&mut self, i: usize, t_s: f64, publish_ns: u64, d: Delivery, sample: &T) {
+        let log_time = log_time(t_s);
         if i < 2 {
             self.newest[i] = Some(self.newest[i].map_or(log_time, |n| n.max(log_time)));
         }
         let mut data = self.buffer();
-        serde_json::to_writer(&mut data, msg)?;
-        self.hold(i, log_time, publish_ns, data);
-        Ok(())
-    }
-
-    /// A sample's bytes as delivered, on raw channel `i` (0 state, 1 command, 2 actuation,
-    /// 3 reference notice).
-    fn raw<T: bytemuck::Pod>(&mut self, i: usize, t_s: f64, publish_ns: u64, d: Delivery, sample: &T) {
-        let mut data = self.buffer();
         data.extend_from_slice(bytemuck::bytes_of(&d));
         data.extend_from_slice(bytemuck::bytes_of(sample));
-        self.hold(4 + i, (t_s * 1e9).round() as u64, publish_ns, data);
+        self.hold(i, log_time, publish_ns, data);
     }
 
     fn hold(&mut self, i: usize, log_time: u64, publish_ns: u64, data: Vec<u8>) {
@@ -199,35 +211,34 @@ impl RunRecorder {
         Ok(())
     }
 
-    /// A state as delivered: its JSON message and its raw bytes.
+    /// A state as delivered.
     pub fn state(&mut self, s: &PlantState, d: Delivery) -> Result<(), RecordError> {
-        self.raw(0, s.t_s, s.publish_ns, d, s);
-        self.message(0, s.t_s, s.publish_ns, s)
-    }
-
-    pub fn command(&mut self, c: &ControllerCommand, d: Delivery) -> Result<(), RecordError> {
-        self.raw(1, c.t_s, c.publish_ns, d, c);
-        self.message(1, c.t_s, c.publish_ns, c)
-    }
-
-    /// The controller's answer to a live post (raw only: the post's points are for the
-    /// replay; the trace's y_d shows what they did).
-    pub fn notice(&mut self, n: &protocol::live::ReferenceNotice, d: Delivery) -> Result<(), RecordError> {
-        self.raw(3, n.t_s, n.publish_ns, d, n);
+        self.sample(0, s.t_s, s.publish_ns, d, s);
         Ok(())
     }
 
-    /// An event: into the MCAP file (JSON and raw) and `events.csv`.
+    pub fn command(&mut self, c: &ControllerCommand, d: Delivery) -> Result<(), RecordError> {
+        self.sample(1, c.t_s, c.publish_ns, d, c);
+        Ok(())
+    }
+
+    /// The controller's answer to a live post (raw, no schema: the post's points are for
+    /// the replay; the trace's y_d shows what they did).
+    pub fn notice(&mut self, n: &protocol::live::ReferenceNotice, d: Delivery) -> Result<(), RecordError> {
+        self.sample(NOTICES_CHANNEL, n.t_s, n.publish_ns, d, n);
+        Ok(())
+    }
+
+    /// An event: into the MCAP file (the sample and its row) and `events.csv`.
     pub fn actuation(&mut self, a: &GateActuation, d: Delivery) -> Result<(), RecordError> {
-        self.raw(2, a.t_s, a.publish_ns, d, a);
-        self.message(2, a.t_s, a.publish_ns, a)?;
+        self.sample(2, a.t_s, a.publish_ns, d, a);
         // The interval from ticks, not from differences of floats.
         let d = self.trace.decimals;
         let ticks_since = self.last_event_tick.map(|k| a.tick.saturating_sub(k));
         let interval = ticks_since.map(|n| fixed(n as f64 * self.h_s, d));
         let row = EventRow::of(a, self.last_event_tick, self.h_s);
         self.last_event_tick = Some(a.tick);
-        self.message(3, a.t_s, a.publish_ns, &row)?;
+        self.row(a.t_s, a.publish_ns, &row)?;
         self.events
             .write_record([
                 a.event_index.to_string(),
