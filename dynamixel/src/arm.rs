@@ -234,7 +234,7 @@ impl Driver for DynamixelArm {
     /// The state, and after a silence the Bus Watchdog ([`check_watchdog`]): a run whose
     /// gate sends no event after a stall writes no Goal Current that could be refused.
     fn read(&mut self, _t_s: f64) -> Result<JointState, DriverError> {
-        let silence = self.servo.silence();
+        let silence = self.servo.take_silence();
         let state = self.read_state()?;
         if self.torque_on {
             let id = self.servo.id;

@@ -214,7 +214,7 @@ impl State {
     fn round(&mut self, slot: u64) {
         let ids: Vec<u8> = self.joints.iter().filter(|j| j.phase == Phase::Running).map(|j| j.id).collect();
         let (address, len) = table::STATE_BLOCK;
-        let silence = self.servo.silence();
+        let silence = self.servo.take_silence();
         let started = Instant::now();
         let (replies, traffic) = self.servo.sync_read(&ids, address, len);
         let round_trip_us = started.elapsed().as_micros().max(1) as u64;

@@ -91,8 +91,33 @@ pub struct Servo {
     return_delay: Duration,
     retries: u32,
     pub stats: BusStats,
+    silence: Silence,
+}
+
+/// The bus's silences as a servo's Bus Watchdog counts them: the gaps between the
+/// instruction packets the host sends.
+#[derive(Debug, Default, Clone, Copy)]
+struct Silence {
     /// When the last instruction packet went out (None: none yet).
     last_sent: Option<Instant>,
+    /// The longest gap between two packets since [`Silence::take`].
+    longest_gap: Duration,
+}
+
+impl Silence {
+    fn sent(&mut self, now: Instant) {
+        if let Some(t) = self.last_sent {
+            self.longest_gap = self.longest_gap.max(now.saturating_duration_since(t));
+        }
+        self.last_sent = Some(now);
+    }
+
+    /// The longest silence since the previous take: the longest gap between packets, or
+    /// the one since the last packet if longer (None before the first packet).
+    fn take(&mut self, now: Instant) -> Option<Duration> {
+        let gap = std::mem::take(&mut self.longest_gap);
+        self.last_sent.map(|t| now.saturating_duration_since(t).max(gap))
+    }
 }
 
 /// Bytes of an instruction packet with `params` parameters (header 4, id, length 2,
@@ -122,7 +147,7 @@ impl Servo {
             return_delay: Duration::ZERO,
             retries,
             stats: BusStats::default(),
-            last_sent: None,
+            silence: Silence::default(),
         })
     }
 
@@ -131,15 +156,17 @@ impl Servo {
         self.return_delay = delay;
     }
 
-    /// How long the bus has been silent: since the last instruction packet went out (None
-    /// before the first). A servo's Bus Watchdog counts the same silence from its side.
-    pub fn silence(&self) -> Option<Duration> {
-        self.last_sent.map(|t| t.elapsed())
+    /// The longest the bus was silent since the previous call: the longest gap between two
+    /// instruction packets, or since the last one if that is longer (None before the first).
+    /// A servo's Bus Watchdog counts the same silences from its side, so a stall of the
+    /// host is seen even when a packet (a Sync Write after the stall) went out since.
+    pub fn take_silence(&mut self) -> Option<Duration> {
+        self.silence.take(Instant::now())
     }
 
     /// Writes one instruction packet to `id` (0xFE: every servo), and notes when.
     fn send(&mut self, id: u8, instr: u8, params: &[u8]) -> Result<(), dynamixel2::WriteError> {
-        self.last_sent = Some(Instant::now());
+        self.silence.sent(Instant::now());
         self.bus.write_instruction(id, instr, params.len(), |buf| buf.copy_from_slice(params))
     }
 
@@ -455,4 +482,27 @@ pub fn sync_write_bytes(n: usize, len: usize) -> u64 {
 /// How long `bytes` take on the wire at `baud` (8N1: 10 bits a byte), µs.
 pub fn wire_us(bytes: u64, baud: u32) -> f64 {
     bytes as f64 * 10.0 * 1e6 / f64::from(baud.max(1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stall_before_the_last_packet_is_still_the_silence_a_read_takes() {
+        let t0 = Instant::now();
+        let ms = |n| t0 + Duration::from_millis(n);
+        let mut s = Silence::default();
+        assert_eq!(s.take(ms(0)), None, "no packet yet");
+        s.sent(ms(0));
+        s.sent(ms(1));
+        // The host stalls 300 ms, then writes (a Sync Write) before it reads.
+        s.sent(ms(301));
+        assert_eq!(s.take(ms(302)), Some(Duration::from_millis(300)));
+        // Taken: the next read sees only what came after (the gap from 301 to 303 ms).
+        s.sent(ms(303));
+        assert_eq!(s.take(ms(304)), Some(Duration::from_millis(2)));
+        // A silence still going on is the one since the last packet.
+        assert_eq!(s.take(ms(404)), Some(Duration::from_millis(101)));
+    }
 }
