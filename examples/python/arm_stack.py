@@ -30,6 +30,7 @@ EVENT_LAST_TICK_DONE = 3
 # Quality of service every process opens the pub-sub services with.
 MAX_READER_BUFFER = 2048
 LOOP_READER_BUFFER = 256
+OFF_LOOP_READER_BUFFER = 256  # live trajectories: the posts and the controller's answers
 MAX_PUBLISHERS = 2
 MAX_SUBSCRIBERS = 8
 HISTORY_SIZE = 0
@@ -267,7 +268,7 @@ class Stack:
             self.node.service_builder(iox2.ServiceName.new(name))
             .publish_subscribe(payload)
             .enable_safe_overflow(True)
-            .subscriber_max_buffer_size(MAX_READER_BUFFER)
+            .subscriber_max_buffer_size(OFF_LOOP_READER_BUFFER)
             .history_size(HISTORY_SIZE)
             .max_publishers(publishers)
             .max_subscribers(MAX_SUBSCRIBERS)

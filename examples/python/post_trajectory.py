@@ -25,7 +25,7 @@ def main():
     stack = arm.Stack(args.domain, "python-poster", "realtime")
     # The answers first, so the one to this post cannot be missed.
     answers = stack.off_loop(arm.REFERENCE_NOTICE, arm.ReferenceNotice).subscriber_builder() \
-        .buffer_size(arm.MAX_READER_BUFFER).create()
+        .buffer_size(arm.OFF_LOOP_READER_BUFFER).create()
     posts = stack.off_loop(arm.TRAJECTORY_POST, arm.TrajectoryPost, arm.POST_PUBLISHERS).publisher_builder().create()
     writer = (os.getpid() << 32) | (arm.monotonic_ns() & 0xFFFFFFFF)
     post = arm.TrajectoryPost(seq=0, writer=writer, n_points=1, flags=arm.POST_ON_RECEIPT,

@@ -99,7 +99,7 @@ fn post(a: &PostArgs, points: &[Waypoint]) -> anyhow::Result<i32> {
         );
     }
     let stack = Stack::join(&a.domain, "poster", Clock::Realtime)?;
-    let mut answers = stack.reader::<ReferenceNotice>(protocol::services::MAX_READER_BUFFER)?;
+    let mut answers = stack.reader::<ReferenceNotice>(protocol::services::OFF_LOOP_READER_BUFFER)?;
     let mut writer = stack.writer::<TrajectoryPost>()?;
     let me = writer_id();
     let mut sample = TrajectoryPost::through(me, points);

@@ -74,6 +74,23 @@ pub const MAX_READER_BUFFER: usize = 2048;
 /// tick by tick, but after a stall the plant catches up on missed ticks back to back, and
 /// every tick must still reach the controller. 256 covers a quarter-second stall at 1 kHz.
 pub const LOOP_READER_BUFFER: usize = 256;
+/// The most samples a reader of a service off the loop ([`TRAJECTORY_POST`],
+/// [`REFERENCE_NOTICE`]) may queue. Its writers send at most 50 posts a second each
+/// ([`crate::live::POST_MIN_INTERVAL_NS`]), 8 of them at most: 256 hold more than half a
+/// second of all of them. Every writer's shared memory is sized for 8 readers' queues,
+/// so this is what keeps the controller's segment of answers (616-byte samples) at
+/// 1.3 MB where [`MAX_READER_BUFFER`] made it 10.9 MB, locked in memory, for every joint.
+pub const OFF_LOOP_READER_BUFFER: usize = 256;
+
+/// The most samples a reader of `T`'s service may queue: [`MAX_READER_BUFFER`] on the
+/// loop's services, [`OFF_LOOP_READER_BUFFER`] off it.
+pub const fn max_reader_buffer(on_loop: bool) -> usize {
+    if on_loop {
+        MAX_READER_BUFFER
+    } else {
+        OFF_LOOP_READER_BUFFER
+    }
+}
 /// Publishers allowed per pub-sub service (one writer, one spare for tools).
 pub const MAX_PUBLISHERS: usize = 2;
 /// Writers allowed on [`TRAJECTORY_POST`]: several posters may connect at once, so a

@@ -118,7 +118,7 @@ impl Stack {
             // Stepped: nothing of the loop may be lost, writers wait. Realtime: the loop
             // never waits. Off the loop (live trajectories): no poster ever waits.
             .enable_safe_overflow(self.clock == Clock::Realtime || !T::LOOP)
-            .subscriber_max_buffer_size(services::MAX_READER_BUFFER)
+            .subscriber_max_buffer_size(services::max_reader_buffer(T::LOOP))
             .history_size(T::HISTORY)
             .max_publishers(T::PUBLISHERS)
             .max_subscribers(services::MAX_SUBSCRIBERS)

@@ -6,7 +6,7 @@ use protocol::messages::{
     monotonic_ns, ControllerCommand, GateActuation, PlantBus, PlantFault, PlantState, Sample, CONTROLLER_COMMAND_BYTES,
     GATE_ACTUATION_BYTES, PLANT_STATE_BYTES,
 };
-use protocol::services::{MAX_READER_BUFFER, NODE_CONTROLLER, NODE_GATE, NODE_PLANT};
+use protocol::services::{MAX_READER_BUFFER, NODE_CONTROLLER, NODE_GATE, NODE_PLANT, OFF_LOOP_READER_BUFFER};
 use runtime::peers::Watch;
 use runtime::{LoopEnd, Reader, Stack};
 
@@ -116,7 +116,7 @@ impl Readers {
             state: stack.reader(MAX_READER_BUFFER)?,
             command: stack.reader(MAX_READER_BUFFER)?,
             actuation: stack.reader(MAX_READER_BUFFER)?,
-            notices: stack.reader(MAX_READER_BUFFER)?,
+            notices: stack.reader(OFF_LOOP_READER_BUFFER)?,
             bus_last: None,
             link_last: None,
             fault_seen_ns: None,
