@@ -5,7 +5,7 @@
 //! - [`serve`]: the process: joins the stack's domain as an outside reader (node
 //!   `viewer`, which no start-up wait counts), reads the services with the realtime
 //!   clock's safe overflow (a slow viewer loses samples, never slows a writer), and serves
-//!   the Foxglove WebSocket protocol with the topics and JSON schemas of `run.mcap`;
+//!   the Foxglove WebSocket protocol with the topics and field names of `run.mcap`, as JSON;
 //! - [`door`]: the listener in front of the SDK's server, which takes the protocol's own
 //!   subprotocol name (`foxglove.websocket.v1`) as well as the SDK's.
 

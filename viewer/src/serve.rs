@@ -17,8 +17,8 @@ use crate::live::{Live, LiveStats, STATS_TOPIC};
 
 pub use protocol::services::NODE_VIEWER;
 
-/// Serves a running stack live to Foxglove (its WebSocket protocol): the topics and JSON
-/// schemas of run.mcap, and a statistics topic a few times a second. Off the loop: it
+/// Serves a running stack live to Foxglove (its WebSocket protocol): the topics of
+/// run.mcap with their field names, as JSON, and a statistics topic a few times a second. Off the loop: it
 /// reads with the realtime clock's safe overflow, so a slow viewer loses samples (and
 /// counts them), never slows the loop. In Foxglove: Open connection → Foxglove WebSocket →
 /// the address it prints.
@@ -89,7 +89,7 @@ impl PlantWatch {
     }
 }
 
-/// The Foxglove channels: the JSON ones of run.mcap, then the statistics.
+/// The Foxglove channels: run.mcap's topics as JSON ([`json_channels`]), then the statistics.
 struct Channels {
     state: Arc<RawChannel>,
     command: Arc<RawChannel>,
