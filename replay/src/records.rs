@@ -45,7 +45,7 @@ pub enum ReadError {
         path.display(),
         SAMPLE_TOPICS.join(", ")
     )]
-    NoRaw { path: PathBuf },
+    NoSamples { path: PathBuf },
     #[error("{}: {error}", path.display())]
     Csv { path: PathBuf, error: csv::Error },
 }
@@ -120,22 +120,22 @@ impl Recorded {
         let path = dir.join(RUN_MCAP);
         let bytes = std::fs::read(&path).map_err(|source| ReadError::Io { path: path.clone(), error: source })?;
         let mcap_err = |source| ReadError::Mcap { path: path.clone(), error: source };
-        let mut raw: [Vec<(u32, u64, Vec<u8>)>; 4] = Default::default();
-        let mut seen_raw = false;
+        let mut by_channel: [Vec<(u32, u64, Vec<u8>)>; 4] = Default::default();
+        let mut seen = false;
         for m in mcap::io::MessageReader::new_with_options(std::io::Cursor::new(&bytes), checked_reading()) {
             let m = m.map_err(mcap_err)?;
             if let Some(i) = sample_channel(&m.channel.topic, &m.channel.message_encoding) {
-                seen_raw = true;
-                raw[i].push((m.sequence, m.publish_time, m.data.into_owned()));
+                seen = true;
+                by_channel[i].push((m.sequence, m.publish_time, m.data.into_owned()));
             }
         }
-        if !seen_raw {
-            return Err(ReadError::NoRaw { path });
+        if !seen {
+            return Err(ReadError::NoSamples { path });
         }
-        for channel in &mut raw {
+        for channel in &mut by_channel {
             channel.sort_by_key(|(seq, ..)| *seq);
         }
-        let [s, c, a, n] = raw;
+        let [s, c, a, n] = by_channel;
         let states = channel(&path, 0, s, |x: &PlantState| (x.seq, x.tick, x.publish_ns))?;
         let commands = channel(&path, 1, c, |x: &ControllerCommand| (x.seq, x.tick, x.publish_ns))?;
         let actuations = channel(&path, 2, a, |x: &GateActuation| (x.seq, x.tick, x.publish_ns))?;

@@ -34,12 +34,10 @@ fn write_the_older_way(from: &Path, to: &Path) -> usize {
     let mut moved = 0;
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
-        let schema = m.channel.schema.clone();
         let i = sample_channel(&m.channel.topic, &m.channel.message_encoding).filter(|&i| i < 3);
-        let mut messages = vec![(m.channel.topic.clone(), m.channel.message_encoding.clone(), schema.clone(), m.data.to_vec())];
+        let mut messages = vec![(m.channel.topic.clone(), m.channel.message_encoding.clone(), m.channel.schema.clone(), m.data.to_vec())];
         if let Some(i) = i {
-            let text = std::str::from_utf8(&schema.as_ref().unwrap().data).unwrap().to_owned();
-            let json = serde_json::to_vec(&ros1::decode(&text, &m.data).unwrap()).unwrap();
+            let json = serde_json::to_vec(&ros1::decode_message(&m).unwrap()).unwrap();
             let json_schema = mcap::Schema { id: 0, name: "json".into(), encoding: "jsonschema".into(), data: Cow::Owned(b"{}".to_vec()) };
             messages = vec![
                 (OLD_RAW_TOPICS[i].to_owned(), RAW_ENCODING.to_owned(), None, m.data.to_vec()),

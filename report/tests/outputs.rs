@@ -29,8 +29,7 @@ fn mcap_counts(path: &Path) -> BTreeMap<String, u64> {
         let m = m.unwrap();
         // The samples: their bytes under a ROS 1 schema that names them all.
         if m.channel.message_encoding == monitor::records::ros1::ENCODING {
-            let schema = m.channel.schema.as_ref().unwrap();
-            monitor::records::ros1::decode(std::str::from_utf8(&schema.data).unwrap(), &m.data).unwrap();
+            monitor::records::ros1::decode_message(&m).unwrap();
             *counts.entry(m.channel.topic.clone()).or_insert(0) += 1;
             continue;
         }

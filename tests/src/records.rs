@@ -58,12 +58,8 @@ pub fn message(m: &mcap::Message) -> Result<serde_json::Value> {
     use monitor::records::ros1;
     let schema = m.channel.schema.as_ref().ok_or_else(|| format!("channel {} has no schema", m.channel.topic))?;
     match (m.channel.message_encoding.as_str(), schema.encoding.as_str()) {
-        (ros1::ENCODING, ros1::SCHEMA_ENCODING) => {
-            let text = std::str::from_utf8(&schema.data).map_err(|e| format!("{}: schema not text: {e}", m.channel.topic))?;
-            ros1::decode(text, &m.data).map(serde_json::Value::Object).map_err(|e| format!("{}: {e}", m.channel.topic))
-        }
         ("json", "jsonschema") => serde_json::from_slice(&m.data).map_err(|e| format!("message not JSON: {e}")),
-        (encoding, schema) => Err(format!("channel {}: {encoding} messages with a {schema} schema", m.channel.topic)),
+        _ => ros1::decode_message(m).map(serde_json::Value::Object),
     }
 }
 

@@ -34,8 +34,13 @@ pub fn json_channels() -> Result<[JsonChannel; 4], serde_json::Error> {
         (PLANT_STATE, "ArmPlantState", serde_json::to_vec(&schemars::schema_for!(PlantState))?),
         (CONTROLLER_COMMAND, "ArmControllerCommand", serde_json::to_vec(&schemars::schema_for!(ControllerCommand))?),
         (GATE_ACTUATION, "ArmGateActuation", serde_json::to_vec(&schemars::schema_for!(GateActuation))?),
-        (EVENTS_TOPIC, "ArmEventRow", serde_json::to_vec(&schemars::schema_for!(EventRow))?),
+        events_channel()?,
     ])
+}
+
+/// The events' rows channel, the one JSON channel of `run.mcap` too.
+pub fn events_channel() -> Result<JsonChannel, serde_json::Error> {
+    Ok((EVENTS_TOPIC, "ArmEventRow", serde_json::to_vec(&schemars::schema_for!(EventRow))?))
 }
 
 /// The MCAP channel of the events as rows (with their interval), derived by the
@@ -220,7 +225,7 @@ mod tests {
                     assert_eq!(m.data.len(), 16 + std::mem::size_of::<PlantState>());
                     let s: PlantState = bytemuck::pod_read_unaligned(&m.data[16..]);
                     assert_eq!(s.seq, s.tick);
-                    let v = ros1::decode(std::str::from_utf8(&schema.data).unwrap(), &m.data).unwrap();
+                    let v = ros1::decode_message(&m).unwrap();
                     assert_eq!(v["tick"], s.tick);
                 }
                 continue;

@@ -101,7 +101,7 @@ impl RunRecorder {
             let schema_id = mcap.add_schema(name, ros1::SCHEMA_ENCODING, schema.as_bytes()).map_err(mcap_err)?;
             channels[i] = mcap.add_channel(schema_id, SAMPLE_TOPICS[i], ros1::ENCODING, &BTreeMap::new()).map_err(mcap_err)?;
         }
-        let [.., (topic, name, schema)] = json_channels()?;
+        let (topic, name, schema) = events_channel()?;
         let schema_id = mcap.add_schema(name, "jsonschema", &schema).map_err(mcap_err)?;
         channels[EVENTS_CHANNEL] = mcap.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(mcap_err)?;
         channels[NOTICES_CHANNEL] = mcap.add_channel(0, SAMPLE_TOPICS[3], RAW_ENCODING, &BTreeMap::new()).map_err(mcap_err)?;

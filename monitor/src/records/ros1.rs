@@ -7,7 +7,8 @@
 //! and a message Foxglove plots by name. One copy of each sample, no JSON beside it: at
 //! 1 kHz the JSON copies were most of the records' CPU (docs/performance.md).
 //!
-//! [`decode`] reads such a message back by its schema, for tests and tools.
+//! [`decode`] reads such a message back by its schema, [`decode_message`] one of
+//! `run.mcap` by its channel's schema, for tests and tools.
 
 use protocol::law::LAW_SLOTS;
 use protocol::messages::RECORDED_SWITCHES;
@@ -158,6 +159,18 @@ pub fn decode(schema: &str, data: &[u8]) -> Result<serde_json::Map<String, serde
         return Err(format!("the schema's fields are {at} bytes, the message {}", data.len()));
     }
     Ok(out)
+}
+
+/// A message of one of `run.mcap`'s samples' channels, read by that channel's schema
+/// ([`decode`]); an error for a channel of another encoding.
+pub fn decode_message(m: &mcap::Message) -> Result<serde_json::Map<String, serde_json::Value>, String> {
+    let topic = &m.channel.topic;
+    let schema = m.channel.schema.as_ref().ok_or_else(|| format!("{topic}: no schema"))?;
+    if m.channel.message_encoding != ENCODING || schema.encoding != SCHEMA_ENCODING {
+        return Err(format!("{topic}: {} messages with a {} schema, not ROS 1", m.channel.message_encoding, schema.encoding));
+    }
+    let text = std::str::from_utf8(&schema.data).map_err(|e| format!("{topic}: the schema is not text: {e}"))?;
+    decode(text, &m.data).map_err(|e| format!("{topic}: {e}"))
 }
 
 #[cfg(test)]
