@@ -15,6 +15,7 @@ pub mod run;
 pub mod shutdown;
 pub mod signals;
 pub mod stagger;
+pub mod steal;
 pub mod supervise;
 pub mod tools;
 pub mod validate;

@@ -31,8 +31,17 @@ pub(crate) use announce::{register, write_manifest};
 pub(crate) use children::command_line;
 
 /// Runs a stack, or a chain (one process per role for its joints, and the bus host); returns the launcher's exit
-/// status.
+/// status. A realtime run ends by naming the CPU time the machine's host took from it, if any.
 pub fn run(args: RunArgs) -> i32 {
+    let steal = (args.clock == protocol::services::Clock::Realtime).then(crate::steal::Steal::now).flatten();
+    let status = run_checked(args);
+    if let Some(said) = steal.and_then(|s| s.since()) {
+        runtime::say!("arm run: {said}");
+    }
+    status
+}
+
+fn run_checked(args: RunArgs) -> i32 {
     // Everything `arm check` checks, before a single process starts; a chain runs as
     // it was checked.
     match crate::validate::scenario_file(&args.scenario) {
