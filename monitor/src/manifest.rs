@@ -87,7 +87,8 @@ pub fn sha256(bytes: &[u8]) -> String {
 /// The SHA-256 of the file at `path`, kept for the rest of the process while the file's
 /// size and modification time stay what they were: a chain's launcher writes a manifest
 /// for every joint, each naming the same binaries (tens of MB each with their debug
-/// info), and hashing them again for every joint took most of its start-up.
+/// info), and hashing them again for every joint took most of its start-up. Beneath
+/// that, a hash is kept across runs in the user's cache directory ([`kept_hashes_dir`]).
 fn file_sha256(path: &Path) -> std::io::Result<String> {
     type Kept = (std::path::PathBuf, u64, std::time::SystemTime, String);
     static KEPT: std::sync::Mutex<Vec<Kept>> = std::sync::Mutex::new(Vec::new());
@@ -97,9 +98,70 @@ fn file_sha256(path: &Path) -> std::io::Result<String> {
     if let Some((.., hash)) = kept.iter().find(|(p, l, m, _)| p == path && *l == len && *m == modified) {
         return Ok(hash.clone());
     }
-    let hash = sha256(&std::fs::read(path)?);
+    let hash = kept_sha256(path, &meta, kept_hashes_dir().as_deref())?;
     kept.retain(|(p, ..)| p != path);
     kept.push((path.to_owned(), len, modified, hash.clone()));
+    Ok(hash)
+}
+
+/// Where hashes of binaries are kept between runs: `$XDG_CACHE_HOME/arm-stack/sha256`, or
+/// `~/.cache/arm-stack/sha256`; None without either variable (then every run hashes).
+/// Every launch hashed each binary it starts (about 160 MB with their debug info, 0.15 s
+/// of CPU before the first process started).
+pub fn kept_hashes_dir() -> Option<std::path::PathBuf> {
+    let base = std::env::var_os("XDG_CACHE_HOME")
+        .filter(|v| !v.is_empty())
+        .map(std::path::PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").filter(|v| !v.is_empty()).map(|h| Path::new(&h).join(".cache")))?;
+    Some(base.join("arm-stack").join("sha256"))
+}
+
+/// What identifies a file's contents without reading them, as git's index does: device,
+/// inode, size, and modification and change times in ns. Writing the file changes its
+/// change time, which no program can set back.
+fn file_key(meta: &std::fs::Metadata) -> String {
+    use std::os::unix::fs::MetadataExt;
+    let ns = |s: i64, n: i64| i128::from(s) * 1_000_000_000 + i128::from(n);
+    format!(
+        "{} {} {} {} {}",
+        meta.dev(),
+        meta.ino(),
+        meta.size(),
+        ns(meta.mtime(), meta.mtime_nsec()),
+        ns(meta.ctime(), meta.ctime_nsec())
+    )
+}
+
+/// How long ago a file must have been modified for its hash to be kept between runs.
+const SETTLED: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// The SHA-256 of `path` (whose metadata is `meta`), from `dir` while its entry's key is
+/// the file's; otherwise read, hashed and kept there (one small file per path, replaced
+/// whole by a rename, so launches at once never see half an entry). A cache that cannot
+/// be read or written only costs the hashing.
+fn kept_sha256(path: &Path, meta: &std::fs::Metadata, dir: Option<&Path>) -> std::io::Result<String> {
+    let key = file_key(meta);
+    let entry = dir.map(|d| d.join(sha256(path.as_os_str().as_encoded_bytes())));
+    if let Some(text) = entry.as_ref().and_then(|e| std::fs::read_to_string(e).ok()) {
+        if let Some((k, hash)) = text.trim_end().rsplit_once(' ') {
+            if k == key && hash.len() == 64 {
+                return Ok(hash.to_owned());
+            }
+        }
+    }
+    let hash = sha256(&std::fs::read(path)?);
+    // A file written within the last second may be written again within the same tick of
+    // the file system's clock, keeping its key: it is not kept yet (git's "racy" entries).
+    let settled = meta.modified().ok().and_then(|m| m.elapsed().ok()).is_some_and(|age| age >= SETTLED);
+    if let (Some(dir), Some(entry), true) = (dir, entry, settled) {
+        let fresh = entry.with_extension(format!("{}.new", std::process::id()));
+        let written = std::fs::create_dir_all(dir)
+            .and_then(|()| std::fs::write(&fresh, format!("{key} {hash}\n")))
+            .and_then(|()| std::fs::rename(&fresh, &entry));
+        if written.is_err() {
+            let _ = std::fs::remove_file(&fresh);
+        }
+    }
     Ok(hash)
 }
 
@@ -218,5 +280,37 @@ mod tests {
         std::fs::write(&file, "three").unwrap();
         assert_eq!(file_sha256(&file).unwrap(), sha256(b"three"));
         assert!(file_sha256(&dir.path().join("none")).is_err());
+    }
+
+    /// A hash kept on disk is used while its key is the file's (an entry planted with a
+    /// wrong hash is what comes back, so it was not hashed again), and the file is hashed
+    /// afresh once it changed.
+    #[test]
+    fn a_hash_kept_between_runs_is_used_until_the_file_changes() {
+        let dir = tempfile::tempdir().unwrap();
+        let (file, kept) = (dir.path().join("binary"), dir.path().join("kept"));
+        let written_long_ago = |text: &str| {
+            std::fs::write(&file, text).unwrap();
+            let hour_ago = std::time::SystemTime::now() - std::time::Duration::from_secs(3600);
+            std::fs::File::options().write(true).open(&file).unwrap().set_modified(hour_ago).unwrap();
+        };
+        let meta = || std::fs::metadata(&file).unwrap();
+        written_long_ago("one");
+        assert_eq!(kept_sha256(&file, &meta(), Some(&kept)).unwrap(), sha256(b"one"));
+        let entries: Vec<_> = std::fs::read_dir(&kept).unwrap().flatten().map(|e| e.path()).collect();
+        assert_eq!(entries.len(), 1, "one entry, no temporary left: {entries:?}");
+        let planted = "f".repeat(64);
+        std::fs::write(&entries[0], format!("{} {planted}\n", file_key(&meta()))).unwrap();
+        assert_eq!(kept_sha256(&file, &meta(), Some(&kept)).unwrap(), planted);
+        // Changed: hashed again, and not kept while it was written just now.
+        std::fs::write(&file, "three").unwrap();
+        assert_eq!(kept_sha256(&file, &meta(), Some(&kept)).unwrap(), sha256(b"three"));
+        assert!(std::fs::read_to_string(&entries[0]).unwrap().ends_with(&format!("{planted}\n")));
+        written_long_ago("three");
+        assert_eq!(kept_sha256(&file, &meta(), Some(&kept)).unwrap(), sha256(b"three"));
+        assert_eq!(std::fs::read_to_string(&entries[0]).unwrap(), format!("{} {}\n", file_key(&meta()), sha256(b"three")));
+        // Without a cache directory, or with one that cannot be made, it still hashes.
+        assert_eq!(kept_sha256(&file, &meta(), None).unwrap(), sha256(b"three"));
+        assert_eq!(kept_sha256(&file, &meta(), Some(&file.join("x"))).unwrap(), sha256(b"three"));
     }
 }

@@ -125,6 +125,33 @@ pub fn steady_cpu_pct(domains: &[String], seconds: f64) -> Option<f64> {
     Some((c1 - c0) * 100.0 / (t1 - t0).as_secs_f64())
 }
 
+/// Where iceoryx2 keeps its node and service files (/tmp/iceoryx2) and on what: an ext4
+/// mounted without a journal checks every inode it may reuse for a recent deletion
+/// (ext4's `recently_deleted`), and each run creates and deletes about 90 such files a
+/// joint, so there a run's start-up grows with the runs just before it. For the benches'
+/// headers: "ext4 without a journal", "ext4", "tmpfs", or the mount's type.
+pub fn iceoryx2_files_on() -> String {
+    let dir = std::path::Path::new("/tmp/iceoryx2");
+    let mounts = std::fs::read_to_string("/proc/self/mounts").unwrap_or_default();
+    // The longest mount point that holds the directory.
+    let Some((device, fs)) = mounts
+        .lines()
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(' ').collect();
+            (f.len() > 2 && dir.starts_with(f[1])).then(|| (f[1].len(), f[0], f[2]))
+        })
+        .max_by_key(|m| m.0)
+        .map(|(_, device, fs)| (device, fs))
+    else {
+        return "unknown".into();
+    };
+    let dev = device.rsplit('/').next().unwrap_or(device);
+    match (fs, std::fs::read_to_string(format!("/sys/fs/ext4/{dev}/journal_task"))) {
+        ("ext4", Ok(task)) if task.trim() == "<none>" => "ext4 without a journal".into(),
+        (fs, _) => fs.to_owned(),
+    }
+}
+
 #[cfg(test)]
 mod cyclictest_tests {
     use super::Cyclictest;
