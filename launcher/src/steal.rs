@@ -1,9 +1,28 @@
 //! Time a virtual machine's host took from it during a run (steal time, the eighth field
 //! of each `cpuN` line of /proc/stat): a vCPU the host does not run misses deadlines that
-//! no process of the stack can keep. A realtime run ends with a line naming the CPUs that
-//! lost a noticeable share of the run, so a run's misses are not blamed on the stack alone.
+//! no process of the stack can keep. A realtime run's last lines name the CPUs that lost a
+//! noticeable share of the run (before its outcome), so its misses are not blamed on the
+//! stack alone.
 
 use std::time::{Duration, Instant};
+
+/// The run's start, for [`say_since_start`]: one run a launcher.
+static START: std::sync::OnceLock<Steal> = std::sync::OnceLock::new();
+
+/// Notes each CPU's steal time now, as the run's start.
+pub fn mark_start() {
+    if let Some(now) = Steal::now() {
+        let _ = START.set(now);
+    }
+}
+
+/// Says (as `arm run`) what the host took since [`mark_start`], if worth saying: called
+/// once the run's processes have ended, before its outcome, which stays the last line.
+pub fn say_since_start() {
+    if let Some(said) = START.get().and_then(Steal::since) {
+        runtime::say!("arm run: {said}");
+    }
+}
 
 /// Below this share of the run's wall time on every CPU, nothing is said.
 const WORTH_SAYING: f64 = 0.01;

@@ -210,6 +210,7 @@ fn bus_command(
 /// Each joint's report in order (recovered from its records if the monitor died), the
 /// outcome per joint, the bus report's place; the exit status, the supervisor's.
 fn conclude(chain: &Chain, out: &Path, args: &RunArgs, sup: &Supervisor) -> i32 {
+    crate::steal::say_since_start();
     for j in &chain.joints {
         let dir = joints::dir(out, j);
         println!("── {} (id {}): {} ──", j.name, j.id, dir.display());

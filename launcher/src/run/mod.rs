@@ -31,17 +31,11 @@ pub(crate) use announce::{register, write_manifest};
 pub(crate) use children::command_line;
 
 /// Runs a stack, or a chain (one process per role for its joints, and the bus host); returns the launcher's exit
-/// status. A realtime run ends by naming the CPU time the machine's host took from it, if any.
+/// status. A realtime run names the CPU time the machine's host took from it, if any, before its outcome.
 pub fn run(args: RunArgs) -> i32 {
-    let steal = (args.clock == protocol::services::Clock::Realtime).then(crate::steal::Steal::now).flatten();
-    let status = run_checked(args);
-    if let Some(said) = steal.and_then(|s| s.since()) {
-        runtime::say!("arm run: {said}");
+    if args.clock == protocol::services::Clock::Realtime {
+        crate::steal::mark_start();
     }
-    status
-}
-
-fn run_checked(args: RunArgs) -> i32 {
     // Everything `arm check` checks, before a single process starts; a chain runs as
     // it was checked.
     match crate::validate::scenario_file(&args.scenario) {
@@ -237,6 +231,7 @@ pub(crate) fn stop_all(children: &mut Children, signals: &Signals) {
 }
 
 fn finish(plan: &Plan, sup: &Supervisor, side: Option<&str>) -> anyhow::Result<i32> {
+    crate::steal::say_since_start();
     if let Err(why) = domain::clean_up(&plan.domain) {
         runtime::say!("arm run: {why}");
     }
