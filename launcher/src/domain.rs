@@ -104,7 +104,7 @@ pub fn clean_up(domain: &str) -> Result<(), String> {
         return Err(format!("left domain {domain}'s shared memory alone: still used by {}", who.join(", ")));
     }
     runtime::remove_domain_files(domain);
-    remove_prefixed(Path::new("/tmp/iceoryx2"), &protocol::services::domain_prefix(domain));
+    remove_prefixed(&runtime::iceoryx2_dir(), &protocol::services::domain_prefix(domain));
     Ok(())
 }
 

@@ -28,14 +28,14 @@ pub fn say_since_start() {
 const WORTH_SAYING: f64 = 0.01;
 
 /// Each CPU's steal time at one moment, and that moment.
-pub struct Steal {
+struct Steal {
     at: Instant,
     cpus: Vec<(usize, Duration)>,
 }
 
 impl Steal {
     /// Now, from /proc/stat; None where it cannot be read (not Linux, no procfs).
-    pub fn now() -> Option<Self> {
+    fn now() -> Option<Self> {
         let text = std::fs::read_to_string("/proc/stat").ok()?;
         // SAFETY: sysconf has no preconditions.
         let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
@@ -43,7 +43,7 @@ impl Steal {
     }
 
     /// What to say about the steal since `self`, if any CPU lost at least 1 % of the time.
-    pub fn since(&self) -> Option<String> {
+    fn since(&self) -> Option<String> {
         let later = Self::now()?;
         words(&self.cpus, &later.cpus, later.at - self.at)
     }

@@ -85,22 +85,22 @@ pub fn sha256(bytes: &[u8]) -> String {
 }
 
 /// The SHA-256 of the file at `path`, kept for the rest of the process while the file's
-/// size and modification time stay what they were: a chain's launcher writes a manifest
-/// for every joint, each naming the same binaries (tens of MB each with their debug
-/// info), and hashing them again for every joint took most of its start-up. Beneath
-/// that, a hash is kept across runs in the user's cache directory ([`kept_hashes_dir`]).
+/// key ([`file_key`]) stays what it was: a chain's launcher writes a manifest for every
+/// joint, each naming the same binaries (tens of MB each with their debug info), and
+/// hashing them again for every joint took most of its start-up. Beneath that, a hash is
+/// kept across runs in the user's cache directory ([`kept_hashes_dir`]).
 fn file_sha256(path: &Path) -> std::io::Result<String> {
-    type Kept = (std::path::PathBuf, u64, std::time::SystemTime, String);
+    type Kept = (std::path::PathBuf, String, String);
     static KEPT: std::sync::Mutex<Vec<Kept>> = std::sync::Mutex::new(Vec::new());
     let meta = std::fs::metadata(path)?;
-    let (len, modified) = (meta.len(), meta.modified()?);
+    let key = file_key(&meta);
     let mut kept = KEPT.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-    if let Some((.., hash)) = kept.iter().find(|(p, l, m, _)| p == path && *l == len && *m == modified) {
+    if let Some((.., hash)) = kept.iter().find(|(p, k, _)| p == path && *k == key) {
         return Ok(hash.clone());
     }
     let hash = kept_sha256(path, &meta, kept_hashes_dir().as_deref())?;
     kept.retain(|(p, ..)| p != path);
-    kept.push((path.to_owned(), len, modified, hash.clone()));
+    kept.push((path.to_owned(), key, hash.clone()));
     Ok(hash)
 }
 

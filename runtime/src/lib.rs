@@ -28,7 +28,7 @@ mod stack;
 pub use notify::Notify;
 pub use ports::{Reader, ReaderCounts, SeqCheck, SeqVerdict, Writer};
 pub use react::{each_joint, react, say_joint_stops, LoopEnd};
-pub use stack::{domain_config, domain_config_file, remove_domain_files, Stack, StackError};
+pub use stack::{domain_config, domain_config_file, iceoryx2_dir, remove_domain_files, Stack, StackError};
 
 pub use iceoryx2_bb_posix::signal::SignalHandler;
 

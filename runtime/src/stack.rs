@@ -110,17 +110,30 @@ impl Stack {
 
     /// Opens (or creates) the pub-sub service of `T` with the stack's QoS.
     pub fn pubsub<T: Sample>(&self) -> Result<pubsub_factory::PortFactory<ipc::Service, T, ()>, StackError> {
-        let name = T::SERVICE;
+        self.pubsub_of::<T>(T::SERVICE, T::LOOP, T::HISTORY, T::PUBLISHERS)
+    }
+
+    /// Opens (or creates) the pub-sub service `name` of payload `T` with the stack's QoS
+    /// for a service on the loop or off it, `history` samples kept and `publishers`
+    /// writers: [`Stack::pubsub`] for the stack's samples, and a bench's payloads that are
+    /// not one of them.
+    pub fn pubsub_of<T: std::fmt::Debug + ZeroCopySend + 'static>(
+        &self,
+        name: &str,
+        on_loop: bool,
+        history: usize,
+        publishers: usize,
+    ) -> Result<pubsub_factory::PortFactory<ipc::Service, T, ()>, StackError> {
         let service_name: ServiceName = name.try_into().map_err(StackError::on(format!("service name {name}")))?;
         self.node
             .service_builder(&service_name)
             .publish_subscribe::<T>()
             // Stepped: nothing of the loop may be lost, writers wait. Realtime: the loop
             // never waits. Off the loop (live trajectories): no poster ever waits.
-            .enable_safe_overflow(self.clock == Clock::Realtime || !T::LOOP)
-            .subscriber_max_buffer_size(services::max_reader_buffer(T::LOOP))
-            .history_size(T::HISTORY)
-            .max_publishers(T::PUBLISHERS)
+            .enable_safe_overflow(self.clock == Clock::Realtime || !on_loop)
+            .subscriber_max_buffer_size(services::max_reader_buffer(on_loop))
+            .history_size(history)
+            .max_publishers(publishers)
             .max_subscribers(services::MAX_SUBSCRIBERS)
             .open_or_create()
             .map_err(StackError::on(format!("opening service {name} ({} clock)", self.clock)))
@@ -164,6 +177,13 @@ impl Stack {
     }
 }
 
+/// iceoryx2's own directory of node and service files (its default root path,
+/// /tmp/iceoryx2): every domain keeps it, since a driver joins with iceoryx2's default
+/// configuration and the domain's prefix (docs/driver-contract.md).
+pub fn iceoryx2_dir() -> std::path::PathBuf {
+    std::path::PathBuf::from(Config::default().global.root_path().to_string())
+}
+
 /// Removes a domain's files from /dev/shm. iceoryx2 removes a service when its last user
 /// leaves, but each domain's management file stays after a clean exit; only whoever owns
 /// the domain may remove it, once no process uses it (the launcher after a run, a test).
@@ -185,6 +205,11 @@ mod tests {
         let text = domain_config_file("run7").unwrap();
         let back: Config = toml::from_str(&text).unwrap();
         assert_eq!(back.global.prefix.as_bytes(), b"run7_");
+    }
+
+    #[test]
+    fn iceoryx2s_directory_is_its_default_root_path() {
+        assert_eq!(iceoryx2_dir(), std::path::Path::new("/tmp/iceoryx2"));
     }
 
     #[test]

@@ -161,7 +161,7 @@ fn main() {
     if std::process::Command::new("cyclictest").arg("--help").output().is_err() {
         println!("note: cyclictest (Debian package rt-tests) is not installed: its column is empty");
     }
-    println!("iceoryx2's node and service files: /tmp/iceoryx2, on {}", tests::iceoryx2_files_on());
+    println!("iceoryx2's node and service files: {}, on {}", runtime::iceoryx2_dir().display(), tests::iceoryx2_files_on());
     let dir = tempfile::tempdir().expect("a directory for the chain files");
     for round in 1..=rounds {
         println!("round {round} of {rounds}: {seconds} s realtime at 1 kHz per run, launch defaults");

@@ -19,8 +19,9 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
-use protocol::messages::PlantState;
-use protocol::services::{HISTORY_SIZE, LOOP_READER_BUFFER, MAX_PUBLISHERS, MAX_READER_BUFFER, MAX_SUBSCRIBERS};
+use protocol::messages::{PlantState, Sample};
+use protocol::services::{Clock, LOOP_READER_BUFFER};
+use runtime::Stack;
 
 const TICKS: u32 = 20_000;
 const WARM_UP: u32 = 2_000;
@@ -31,27 +32,20 @@ struct Port<T: std::fmt::Debug + ZeroCopySend + 'static> {
     publisher: Publisher<ipc::Service, T, ()>,
     subscriber: Subscriber<ipc::Service, T, ()>,
     _service: PortFactory<ipc::Service, T, ()>,
-    _node: Node<ipc::Service>,
+    _stack: Stack,
 }
 
 impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Port<T> {
+    /// `arm/plant/state`'s service in `domain`, carrying `T`, with the stack's QoS
+    /// (`Stack::pubsub_of`, as `Stack::pubsub` opens it for `PlantState`).
     fn open(domain: &str) -> Self {
-        let config = runtime::domain_config(domain).expect("a bench domain");
-        let node = NodeBuilder::new().config(&config).create::<ipc::Service>().expect("a node");
-        let name: ServiceName = protocol::services::PLANT_STATE.try_into().expect("the service name");
-        let service = node
-            .service_builder(&name)
-            .publish_subscribe::<T>()
-            .enable_safe_overflow(true)
-            .subscriber_max_buffer_size(MAX_READER_BUFFER)
-            .history_size(HISTORY_SIZE)
-            .max_publishers(MAX_PUBLISHERS)
-            .max_subscribers(MAX_SUBSCRIBERS)
-            .open_or_create()
+        let stack = Stack::join(domain, "transport-bench", Clock::Realtime).expect("a bench domain");
+        let service = stack
+            .pubsub_of::<T>(PlantState::SERVICE, PlantState::LOOP, PlantState::HISTORY, PlantState::PUBLISHERS)
             .expect("the service");
         let publisher = service.publisher_builder().create().expect("a publisher");
         let subscriber = service.subscriber_builder().buffer_size(LOOP_READER_BUFFER).create().expect("a subscriber");
-        Self { publisher, subscriber, _service: service, _node: node }
+        Self { publisher, subscriber, _service: service, _stack: stack }
     }
 
     /// One sample through: loan, write, send, receive.

@@ -125,13 +125,13 @@ pub fn steady_cpu_pct(domains: &[String], seconds: f64) -> Option<f64> {
     Some((c1 - c0) * 100.0 / (t1 - t0).as_secs_f64())
 }
 
-/// Where iceoryx2 keeps its node and service files (/tmp/iceoryx2) and on what: an ext4
+/// What iceoryx2's node and service files ([`runtime::iceoryx2_dir`]) are on: an ext4
 /// mounted without a journal checks every inode it may reuse for a recent deletion
 /// (ext4's `recently_deleted`), and each run creates and deletes about 90 such files a
 /// joint, so there a run's start-up grows with the runs just before it. For the benches'
 /// headers: "ext4 without a journal", "ext4", "tmpfs", or the mount's type.
 pub fn iceoryx2_files_on() -> String {
-    let dir = std::path::Path::new("/tmp/iceoryx2");
+    let dir = runtime::iceoryx2_dir();
     let mounts = std::fs::read_to_string("/proc/self/mounts").unwrap_or_default();
     // The longest mount point that holds the directory.
     let Some((device, fs)) = mounts

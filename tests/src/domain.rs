@@ -13,7 +13,9 @@ pub fn unique_domain(tag: &str) -> String {
 
 /// iceoryx2's directory of node directories (one per node, named by the node's id, holding
 /// its tag files, which carry the domain's prefix).
-const NODE_DIRS: &str = "/tmp/iceoryx2/nodes";
+fn node_dirs_dir() -> PathBuf {
+    runtime::iceoryx2_dir().join("nodes")
+}
 
 /// The entries of `dir` whose names start with `prefix`.
 fn entries_with_prefix(dir: &Path, prefix: &str) -> Vec<PathBuf> {
@@ -21,9 +23,9 @@ fn entries_with_prefix(dir: &Path, prefix: &str) -> Vec<PathBuf> {
     entries.flatten().filter(|e| e.file_name().to_string_lossy().starts_with(prefix)).map(|e| e.path()).collect()
 }
 
-/// Every node's directory in [`NODE_DIRS`].
+/// Every node's directory in [`node_dirs_dir`].
 fn node_dirs() -> Vec<PathBuf> {
-    let Ok(entries) = std::fs::read_dir(NODE_DIRS) else { return Vec::new() };
+    let Ok(entries) = std::fs::read_dir(node_dirs_dir()) else { return Vec::new() };
     entries.flatten().map(|e| e.path()).filter(|p| p.is_dir()).collect()
 }
 
@@ -31,7 +33,8 @@ fn node_dirs() -> Vec<PathBuf> {
 /// directories included.
 pub fn shm_leftovers(domain: &str) -> Vec<String> {
     let prefix = format!("{domain}_");
-    let dirs = ["/dev/shm", "/tmp/iceoryx2", NODE_DIRS, "/tmp/iceoryx2/services"].map(PathBuf::from);
+    let iox2 = runtime::iceoryx2_dir();
+    let dirs = [PathBuf::from("/dev/shm"), iox2.clone(), node_dirs_dir(), iox2.join("services")];
     dirs.into_iter()
         .chain(node_dirs())
         .flat_map(|dir| entries_with_prefix(&dir, &prefix))
