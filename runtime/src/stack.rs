@@ -42,6 +42,15 @@ pub fn domain_config(domain: &str) -> Result<Config, StackError> {
     let mut cfg = Config::default();
     cfg.global.prefix = FileName::new(services::domain_prefix(domain).as_bytes())
         .map_err(StackError::on(format!("--domain {domain:?}")))?;
+    // A node made or dropped with iceoryx2's defaults first looks at every node of every
+    // domain on the machine for dead ones: a chain of N joints makes and drops 5N nodes,
+    // so its start and end looked at about 25 N² nodes (a seventh of an 8-joint chain's
+    // start-up CPU). A dead node's resources are still cleaned up when a service it held
+    // is opened (the service's own nodes only, `cleanup_dead_nodes_on_open`), and what a
+    // killed process left is the domain's owner's to remove once no process uses it
+    // (`arm run` does, launcher::domain::clean_up).
+    cfg.global.node.cleanup_dead_nodes_on_creation = false;
+    cfg.global.node.cleanup_dead_nodes_on_destruction = false;
     Ok(cfg)
 }
 

@@ -85,11 +85,14 @@ pub(super) fn hold(chain: &Chain, plans: Vec<Plan>, bin: &Path) -> Result<Vec<Jo
 /// the joints not up in time, in words.
 pub(super) fn wait_up(children: &mut Children, domains: &[String], signals: &Signals, bound: Duration) -> Result<(), String> {
     let me = std::process::id();
+    // A joint seen up is not looked at again: each look lists the nodes of every domain.
+    let mut late = domains.to_vec();
     let polled = poll(signals, bound, Duration::from_millis(20), || {
         if let Some((name, end)) = children.ended().into_iter().next() {
             return Err(format!("the {name} ended before every joint was up ({end})"));
         }
-        Ok(domains.iter().filter(|d| !up(d, &[NODE_CONTROLLER, NODE_GATE, NODE_MONITOR], me)).cloned().collect())
+        late.retain(|d| !up(d, &[NODE_CONTROLLER, NODE_GATE, NODE_MONITOR], me));
+        Ok(late.clone())
     });
     match polled {
         Polled::Up => Ok(()),
