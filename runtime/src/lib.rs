@@ -20,6 +20,7 @@ pub mod peers;
 pub mod registry;
 pub mod say;
 pub mod sched;
+pub mod steal;
 mod notify;
 mod ports;
 mod react;

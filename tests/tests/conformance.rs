@@ -52,28 +52,56 @@ fn conformance_stepped_run_is_complete_and_in_order() {
     stack.assert_clean();
 }
 
+/// Above this share of a run taken from one CPU by the VM's host (steal time in
+/// /proc/stat), the run says nothing about the stack's period: on the CI host a run once
+/// lost 2.4 s of CPU 0's 3.7 s (a mean period of 3.1 ms, the emulator on the other CPU
+/// stalled too), which no process of the stack could have kept.
+const HOST_TOOK_TOO_MUCH: f64 = 0.10;
+
+/// Runs whose CPUs the host took too much of are run again, this many runs in all; the
+/// test fails, naming what the host took, if no run was left alone.
+const TRIES: usize = 3;
+
 /// Realtime: the period is held (measured from the publication times the plant stamps,
-/// not from its own lateness figures), and every actuation reaches it.
+/// not from its own lateness figures), and every actuation reaches it, in a run the
+/// host left its CPUs to (at most [`TRIES`] runs).
 #[test]
 fn conformance_realtime_holds_the_period() {
-    let stack = Stack::new("crt").unwrap().args(["--duration", "3"]);
-    let run = stack.run(BOUND).unwrap();
-    run.outcome.expect_code(0, "realtime run");
-    // What the plant and its helpers said (its ticks' lateness, its bus's timeouts and
-    // retries), for a failure to show.
-    let said = &run.outcome.stderr;
-    let s = run.summary.expect("summary.json");
-    let sv = s.services.expect("traffic");
-    assert_eq!((sv.state.sent, sv.state.lost, sv.actuation.lost), (3000, 0, 0), "{said}");
-    assert_eq!(sv.actuation_received_by_plant, Some(sv.actuation.sent), "{said}");
-    let states = mcap_messages(&stack.out.path().join("run.mcap"), "arm/plant/state").unwrap();
-    let stamps: Vec<u64> = states.iter().map(|m| field(m, "publish_ns")).collect();
-    assert!(stamps.windows(2).all(|w| w[1] > w[0]), "publication times must rise");
-    let mean_period_s = (stamps[stamps.len() - 1] - stamps[0]) as f64 / (stamps.len() - 1) as f64 / 1e9;
-    // Absolute deadlines cannot drift: over 3 s the mean period is h within 1 %, however
-    // noisy the machine (a late tick is late, not a longer period).
-    assert!((mean_period_s - 1e-3).abs() < 1e-5, "mean period {mean_period_s} s for h = 1 ms; the run said:\n{said}");
-    stack.assert_clean();
+    let mut taken = Vec::new();
+    for _ in 0..TRIES {
+        let stack = Stack::new("crt").unwrap().args(["--duration", "3"]);
+        let before = runtime::steal::Steal::now();
+        let run = stack.run(BOUND).unwrap();
+        let host = before.and_then(|b| b.since());
+        if let Some(t) = host.filter(|t| t.worst().is_some_and(|(_, share)| share >= HOST_TOOK_TOO_MUCH)) {
+            eprintln!("the host took {}: this run is not judged", t.words());
+            taken.push(t.words());
+            stack.assert_clean();
+            continue;
+        }
+        run.outcome.expect_code(0, "realtime run");
+        // What the plant and its helpers said (its ticks' lateness, its bus's timeouts and
+        // retries), for a failure to show.
+        let said = &run.outcome.stderr;
+        let s = run.summary.expect("summary.json");
+        let sv = s.services.expect("traffic");
+        assert_eq!((sv.state.sent, sv.state.lost, sv.actuation.lost), (3000, 0, 0), "{said}");
+        assert_eq!(sv.actuation_received_by_plant, Some(sv.actuation.sent), "{said}");
+        let states = mcap_messages(&stack.out.path().join("run.mcap"), "arm/plant/state").unwrap();
+        let stamps: Vec<u64> = states.iter().map(|m| field(m, "publish_ns")).collect();
+        assert!(stamps.windows(2).all(|w| w[1] > w[0]), "publication times must rise");
+        let mean_period_s = (stamps[stamps.len() - 1] - stamps[0]) as f64 / (stamps.len() - 1) as f64 / 1e9;
+        // Absolute deadlines cannot drift: over 3 s the mean period is h within 1 %, however
+        // noisy the machine (a late tick is late, not a longer period).
+        assert!((mean_period_s - 1e-3).abs() < 1e-5, "mean period {mean_period_s} s for h = 1 ms; the run said:\n{said}");
+        stack.assert_clean();
+        return;
+    }
+    panic!(
+        "the VM's host took at least {:.0} % of a CPU in each of {TRIES} runs ({}): the period could not be judged",
+        HOST_TOOK_TOO_MUCH * 100.0,
+        taken.join("; ")
+    );
 }
 
 /// SIGINT to the launcher mid-run: every process gone within a second or so, the monitor
