@@ -7,11 +7,11 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex, MutexGuard};
-use std::time::Duration;
 
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
+use iceoryx2_bb_posix::socket_pair::StreamingSocket;
 use protocol::messages::{monotonic_ns, GateActuation, Sample, FLAG_RESUME};
 use protocol::services::{Clock, LOOP_READER_BUFFER, NODE_CONTROLLER, NODE_PLANT};
 use runtime::peers::{Lost, Process, Watch, WATCH_EVERY};
@@ -57,6 +57,8 @@ struct Shared {
 /// A joint's side of the intake: its link starts and stops it, and reads what its watch saw.
 pub struct JointIntake {
     shared: Arc<Shared>,
+    /// Wakes the thread at this joint's stop ([`wake`]).
+    wake: StreamingSocket,
     /// The thread's word on this joint after its last drain.
     done: mpsc::Receiver<Result<(), StackError>>,
     /// Held only: the last joint's side gone, the thread is joined.
@@ -67,6 +69,14 @@ pub struct JointIntake {
 struct IntakeThread {
     handle: Mutex<Option<std::thread::JoinHandle<()>>>,
     joints: Vec<Arc<Shared>>,
+    wake: StreamingSocket,
+}
+
+/// Wakes the thread through its wait set, so that a stop is carried out now, not at the
+/// next slice. Should the byte not go (the socket full of earlier wakes, which the thread
+/// drains at each), the slice's wake still comes.
+fn wake(socket: &StreamingSocket) {
+    let _ = socket.try_send(&[1]);
 }
 
 impl Drop for IntakeThread {
@@ -74,6 +84,7 @@ impl Drop for IntakeThread {
         for j in &self.joints {
             j.stop.store(true, Ordering::Release);
         }
+        wake(&self.wake);
         if let Some(h) = lock(&self.handle).take() {
             let _ = h.join();
         }
@@ -102,10 +113,13 @@ pub fn start(domains: &[(String, bool)], clock: Clock) -> Result<Vec<JointIntake
     let (dones, done_rxs): (Vec<_>, Vec<_>) = domains.iter().map(|_| mpsc::channel()).unzip();
     let (ready_tx, ready_rx) = mpsc::channel();
     let (domains, thread_joints) = (domains.to_vec(), joints.clone());
-    // One joint's wait lasts a slice before it looks at its stop flag and its peers again;
-    // a thread serving N joints waits a slice N times shorter, so a joint's stop is seen as
-    // soon, and the thread wakes as often as N threads would.
-    let slice = WAIT_SLICE / (domains.len().max(1) as u32);
+    // A joint's stop wakes the thread at once (`wake`); otherwise it wakes on a gate's
+    // notification or after a slice, to look at every joint's peers, as one joint's would:
+    // at 8 joints a slice an eighth as long woke it 400 times a second more, for nothing.
+    let socket_failed = |e: &dyn std::fmt::Debug| (0, HostError::Intake(format!("creating the socket pair that wakes it: {e:?}")));
+    let (wake_tx, wake_rx) = StreamingSocket::create_pair().map_err(|e| socket_failed(&e))?;
+    let wakes = (0..joints.len()).map(|_| wake_tx.duplicate()).collect::<Result<Vec<_>, _>>();
+    let wakes = wakes.map_err(|e| socket_failed(&e))?;
     let handle = std::thread::Builder::new()
         .name("actuation".into())
         .spawn(move || {
@@ -122,7 +136,7 @@ pub fn start(domains: &[(String, bool)], clock: Clock) -> Result<Vec<JointIntake
                 Ok(slots) => {
                     let _ = ready_tx.send(Ok(()));
                     let (listeners, slots): (Vec<_>, Vec<_>) = slots.into_iter().unzip();
-                    serve(&listeners, slots, clock, slice);
+                    serve(&listeners, &wake_rx, slots, clock);
                 }
                 Err(e) => {
                     let _ = ready_tx.send(Err(e));
@@ -130,22 +144,23 @@ pub fn start(domains: &[(String, bool)], clock: Clock) -> Result<Vec<JointIntake
             }
         })
         .map_err(|e| (0, HostError::Intake(format!("starting the thread: {e}"))))?;
-    let thread = Arc::new(IntakeThread { handle: Mutex::new(Some(handle)), joints: joints.clone() });
+    let thread = Arc::new(IntakeThread { handle: Mutex::new(Some(handle)), joints: joints.clone(), wake: wake_tx });
     match ready_rx.recv() {
         Ok(Ok(())) => Ok(joints
             .into_iter()
             .zip(done_rxs)
-            .map(|(shared, done)| JointIntake { shared, done, _thread: thread.clone() })
+            .zip(wakes)
+            .map(|((shared, done), wake)| JointIntake { shared, wake, done, _thread: thread.clone() })
             .collect()),
         Ok(Err((i, e))) => Err((i, e.into())),
         Err(_) => Err((0, HostError::Intake("the thread ended during start-up".into()))),
     }
 }
 
-/// The thread's loop: woken by any joint's gate (or every `slice`), each joint's
-/// actuations handed on, its stop carried out, its peers watched; over once every joint
-/// has stopped.
-fn serve(listeners: &[Listener<ipc::Service>], mut slots: Vec<Slot>, clock: Clock, slice: Duration) {
+/// The thread's loop: woken by any joint's gate, by a joint's stop (`woken`) or every
+/// [`WAIT_SLICE`], each joint's actuations handed on, its stop carried out, its peers
+/// watched; over once every joint has stopped.
+fn serve(listeners: &[Listener<ipc::Service>], woken: &StreamingSocket, mut slots: Vec<Slot>, clock: Clock) {
     if clock == Clock::Realtime {
         above_the_gate();
     }
@@ -162,9 +177,13 @@ fn serve(listeners: &[Listener<ipc::Service>], mut slots: Vec<Slot>, clock: Cloc
             Err(e) => return fail_all(&mut slots, StackError::on("attaching an actuation listener")(e)),
         }
     }
-    let _slice = match waitset.attach_interval(slice) {
+    let _slice = match waitset.attach_interval(WAIT_SLICE) {
         Ok(g) => g,
         Err(e) => return fail_all(&mut slots, StackError::on("attaching the intake's interval")(e)),
+    };
+    let stops = match waitset.attach_notification(woken) {
+        Ok(g) => g,
+        Err(e) => return fail_all(&mut slots, StackError::on("attaching the intake's wake socket")(e)),
     };
     loop {
         let woke = waitset.wait_and_process_once(|id| {
@@ -173,6 +192,11 @@ fn serve(listeners: &[Listener<ipc::Service>], mut slots: Vec<Slot>, clock: Cloc
                     // The events say only "look"; the readers are drained below.
                     let _ = l.try_wait(|_| {});
                 }
+            }
+            if id.has_event_from(&stops) {
+                // A stop flag is set; the bytes only woke the thread.
+                let mut bytes = [0u8; 64];
+                while woken.try_receive(&mut bytes).is_ok_and(|n| n > 0) {}
             }
             CallbackProgression::Continue
         });
@@ -296,6 +320,7 @@ impl JointIntake {
     /// is dropped (the host takes its driver back).
     pub fn finish(self) -> Result<(), HostError> {
         self.shared.stop.store(true, Ordering::Release);
+        wake(&self.wake);
         match self.done.recv() {
             Ok(result) => Ok(result?),
             Err(_) => Err(HostError::Intake("the thread ended before this joint's stop".into())),
@@ -306,6 +331,7 @@ impl JointIntake {
 impl Drop for JointIntake {
     fn drop(&mut self) {
         self.shared.stop.store(true, Ordering::Release);
+        wake(&self.wake);
     }
 }
 
