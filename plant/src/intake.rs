@@ -114,8 +114,9 @@ pub fn start(domains: &[(String, bool)], clock: Clock) -> Result<Vec<JointIntake
     let (ready_tx, ready_rx) = mpsc::channel();
     let (domains, thread_joints) = (domains.to_vec(), joints.clone());
     // A joint's stop wakes the thread at once (`wake`); otherwise it wakes on a gate's
-    // notification or after a slice, to look at every joint's peers, as one joint's would:
-    // at 8 joints a slice an eighth as long woke it 400 times a second more, for nothing.
+    // notification or after one joint's slice, to look at every joint's peers (each at
+    // most every WATCH_EVERY), as one stack's does: a slice N times shorter, for a stop
+    // seen as soon, woke it 400 times a second more at 8 joints.
     let socket_failed = |e: &dyn std::fmt::Debug| (0, HostError::Intake(format!("creating the socket pair that wakes it: {e:?}")));
     let (wake_tx, wake_rx) = StreamingSocket::create_pair().map_err(|e| socket_failed(&e))?;
     let wakes = (0..joints.len()).map(|_| wake_tx.duplicate()).collect::<Result<Vec<_>, _>>();
