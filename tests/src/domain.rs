@@ -32,7 +32,7 @@ fn node_dirs() -> Vec<PathBuf> {
 /// Files iceoryx2 left for `domain` in /dev/shm and /tmp/iceoryx2, the nodes' own
 /// directories included.
 pub fn shm_leftovers(domain: &str) -> Vec<String> {
-    let prefix = format!("{domain}_");
+    let prefix = protocol::services::domain_prefix(domain);
     let iox2 = runtime::iceoryx2_dir();
     let dirs = [PathBuf::from("/dev/shm"), iox2.clone(), node_dirs_dir(), iox2.join("services")];
     dirs.into_iter()
@@ -45,7 +45,7 @@ pub fn shm_leftovers(domain: &str) -> Vec<String> {
 /// The node directories that hold a file of `domain`: the nodes of that domain's live
 /// processes (and of dead ones not yet cleaned up).
 pub fn node_dirs_of(domain: &str) -> Vec<PathBuf> {
-    let prefix = format!("{domain}_");
+    let prefix = protocol::services::domain_prefix(domain);
     node_dirs().into_iter().filter(|dir| !entries_with_prefix(dir, &prefix).is_empty()).collect()
 }
 

@@ -74,8 +74,9 @@ fn conformance_realtime_holds_the_period() {
         let run = stack.run(BOUND).unwrap();
         let host = before.and_then(|b| b.since());
         if let Some(t) = host.filter(|t| t.worst().is_some_and(|(_, share)| share >= HOST_TOOK_TOO_MUCH)) {
-            eprintln!("the host took {}: this run is not judged", t.words());
-            taken.push(t.words());
+            let words = t.words();
+            eprintln!("the host took {words}: this run is not judged");
+            taken.push(words);
             stack.assert_clean();
             continue;
         }
